@@ -1,0 +1,1 @@
+//! Result datasets: loading, aggregation, tables, plots, reports.

@@ -1,0 +1,66 @@
+//! Random streams. Determinism contract (CONTRACT.md "Determinism", STYLE.md "RNG"): every random
+//! number of a run comes from a `ChaCha8Rng` derived from the run's **seed** and a
+//! (vehicle, purpose) pair, or from the world stream. Streams never depend on thread, shard or
+//! grid position, so two runs that differ only in a swept parameter see the same noise (paired
+//! comparisons), and adding a new purpose never shifts the numbers of an existing one.
+
+use rand::SeedableRng;
+pub use rand_chacha::ChaCha8Rng;
+
+/// What a stream is used for. The discriminant is part of the stream id: never reorder or reuse
+/// a value, only append.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Purpose {
+    /// Per-propeller thrust noise (MODEL §1).
+    ThrustNoise = 1,
+    /// Self sensors: height, optic flow, IMU, gyro (MODEL §3).
+    SelfSensors = 2,
+    /// Relative sensor measurement noise (ideal / IR / camera).
+    RelativeSensor = 3,
+    /// ψ_b bias sign / magnitude draw (MODEL §1).
+    Bias = 4,
+    /// Auto-pilot AHRS errors.
+    Ahrs = 5,
+    /// Start positions, goals, clutter, link loss: the world stream (vehicle index ignored).
+    World = 6,
+    /// Steering (external system measurement noise, command link loss).
+    Steering = 7,
+}
+
+/// Vehicle index used for streams that belong to the world rather than to a UAV.
+pub const WORLD: u32 = u32::MAX;
+
+/// The stream for `(seed, vehicle, purpose)`. The 256-bit ChaCha key is the seed, and the
+/// 64-bit stream id is `vehicle << 32 | purpose`, so streams are independent by construction.
+pub fn stream(seed: u64, vehicle: u32, purpose: Purpose) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    // A fixed tag in the rest of the key keeps our streams apart from `seed_from_u64` users.
+    key[8..16].copy_from_slice(b"formatn1");
+    let mut rng = ChaCha8Rng::from_seed(key);
+    rng.set_stream(((vehicle as u64) << 32) | purpose as u64);
+    rng
+}
+
+/// The world stream of a run.
+pub fn world_stream(seed: u64) -> ChaCha8Rng {
+    stream(seed, WORLD, Purpose::World)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: Vec<u64> = (0..4).map({ let mut r = stream(7, 0, Purpose::ThrustNoise); move |_| r.next_u64() }).collect();
+        let b: Vec<u64> = (0..4).map({ let mut r = stream(7, 0, Purpose::ThrustNoise); move |_| r.next_u64() }).collect();
+        let c: Vec<u64> = (0..4).map({ let mut r = stream(7, 1, Purpose::ThrustNoise); move |_| r.next_u64() }).collect();
+        let d: Vec<u64> = (0..4).map({ let mut r = stream(8, 0, Purpose::ThrustNoise); move |_| r.next_u64() }).collect();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, d);
+    }
+}
