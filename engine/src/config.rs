@@ -1,1 +1,611 @@
-//! Scenario configuration (placeholder)
+//! The scenario configuration: the resolved form of a scenario TOML file. Each section maps one
+//! to one onto a parameter struct of the engine (STYLE.md "Params / State / Spec"). Defaults are
+//! the thesis's values where it gives them and documented choices where it does not.
+//!
+//! This module only describes and validates values; reading files is the `experiments` crate's job.
+
+use serde::{Deserialize, Serialize};
+
+/// A fully resolved scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Scenario name (recorded in the `scenario` column).
+    pub name: String,
+    /// Free text for humans.
+    pub description: String,
+    /// Time base.
+    pub sim: SimConfig,
+    /// Desired geometry and graphs.
+    pub formation: FormationConfig,
+    /// Relative sensor.
+    pub sensor: SensorConfig,
+    /// Actuation and calibration uncertainty (thesis §6.2.1).
+    pub uncertainty: UncertaintyConfig,
+    /// How the formation is steered (§5.2.2).
+    pub steering: SteeringConfig,
+    /// Formation-control gains and switches (§4.2.2, §5.2.1).
+    pub control: ControlConfig,
+    /// The arena (empty or a course with obstacles).
+    pub course: CourseConfig,
+    /// Metric definitions (MODEL §9).
+    pub metrics: MetricsConfig,
+    /// Test-only fault injection, used to check that sweeps isolate failures.
+    pub debug: DebugConfig,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            name: "unnamed".into(),
+            description: String::new(),
+            sim: SimConfig::default(),
+            formation: FormationConfig::default(),
+            sensor: SensorConfig::default(),
+            uncertainty: UncertaintyConfig::default(),
+            steering: SteeringConfig::default(),
+            control: ControlConfig::default(),
+            course: CourseConfig::default(),
+            metrics: MetricsConfig::default(),
+            debug: DebugConfig::default(),
+        }
+    }
+}
+
+/// Time base. The physics runs at `physics_hz`, the onboard stack (estimators, controllers) at
+/// `control_hz`; the first must be an integer multiple of the second (validated).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Simulated duration [s].
+    pub duration_s: f64,
+    /// Physics (integration) rate [Hz]. 1 kHz [chosen]: results change little from 400 Hz up.
+    pub physics_hz: u32,
+    /// Onboard stack rate [Hz]; the thesis's stack ran at 40 Hz (L8878).
+    pub control_hz: u32,
+    /// Decimation rate of the `series` table [Hz].
+    pub trace_hz: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            duration_s: 60.0,
+            physics_hz: 1000,
+            control_hz: 40,
+            trace_hz: 10.0,
+        }
+    }
+}
+
+/// Named formation shapes (desired positions in the formation frame).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// UAVs on a line along the formation y axis, `edge_m` apart.
+    Line,
+    /// Equilateral triangle of side `edge_m` (N = 3 only).
+    Triangle,
+    /// Square of side `edge_m` (N = 4 only).
+    Square,
+    /// Regular N-gon of side `edge_m` (any N ≥ 2).
+    Polygon,
+}
+
+impl Shape {
+    /// The only N this shape admits, if it fixes one.
+    pub fn fixed_n(self) -> Option<usize> {
+        match self {
+            Shape::Triangle => Some(3),
+            Shape::Square => Some(4),
+            Shape::Line | Shape::Polygon => None,
+        }
+    }
+}
+
+/// Which designed sensing/control graph (G_S = G_F) the shape uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraphKind {
+    /// Every pair is an edge.
+    Complete,
+    /// Each UAV senses its two polygon neighbours (a path for `line`).
+    Ring,
+}
+
+/// How the UAVs are placed on the ground at t = 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// At the desired positions (from the formation frame at the origin).
+    Formation,
+    /// Desired positions plus a uniform random offset of up to `start_spread_m` per axis and a
+    /// random heading offset of up to `start_yaw_spread_deg` (from the world stream).
+    Random,
+}
+
+/// Desired geometry (MODEL §7) and start placement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FormationConfig {
+    /// Number of UAVs.
+    pub n_uav: usize,
+    /// Shape of the desired geometry.
+    pub shape: Shape,
+    /// Side length / neighbour distance [m].
+    pub edge_m: f64,
+    /// Formation height [m] (MODEL §9: 1 m).
+    pub height_m: f64,
+    /// Designed graph.
+    pub graph: GraphKind,
+    /// Index of the leader (leader-follower steering).
+    pub leader: usize,
+    /// Start placement.
+    pub start: StartKind,
+    /// Horizontal spread of random starts [m].
+    pub start_spread_m: f64,
+    /// Heading spread of random starts [deg].
+    pub start_yaw_spread_deg: f64,
+}
+
+impl Default for FormationConfig {
+    fn default() -> Self {
+        Self {
+            n_uav: 4,
+            shape: Shape::Polygon,
+            edge_m: 1.5,
+            height_m: 1.0,
+            graph: GraphKind::Complete,
+            leader: 0,
+            start: StartKind::Random,
+            start_spread_m: 0.4,
+            start_yaw_spread_deg: 20.0,
+        }
+    }
+}
+
+/// Which relative sensor the UAVs carry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorKind {
+    /// Truth plus Gaussian noise, optional horizontal FOV, configurable rate and delay.
+    Ideal,
+    /// Infrared RSS system (§5.1.2).
+    Ir,
+    /// Camera with LED markers (§5.1.1).
+    Camera,
+}
+
+/// Relative sensor configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Sensor kind.
+    pub kind: SensorKind,
+    /// Maximum range [m] (MODEL §9: capped at 3 m in the §7.2 experiments, L9760).
+    pub max_range_m: f64,
+    /// Ideal sensor parameters.
+    pub ideal: IdealSensorConfig,
+    /// Camera parameters (§5.1.1).
+    pub camera: CameraConfig,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            kind: SensorKind::Ideal,
+            max_range_m: 3.0,
+            ideal: IdealSensorConfig::default(),
+            camera: CameraConfig::default(),
+        }
+    }
+}
+
+/// The `ideal` relative sensor: truth plus Gaussian noise in spherical coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdealSensorConfig {
+    /// Measurement rate per neighbour [Hz] [chosen: 40 Hz, the stack rate].
+    pub rate_hz: f64,
+    /// Delivery delay [s] [chosen: 0].
+    pub delay_s: f64,
+    /// Range noise σ [m] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
+    pub range_std_m: f64,
+    /// Bearing noise σ [deg] [chosen: 1°].
+    pub bearing_std_deg: f64,
+    /// Elevation noise σ [deg] [chosen: 1°].
+    pub elevation_std_deg: f64,
+    /// Relative-yaw noise σ [deg] [chosen: 3°].
+    pub rel_yaw_std_deg: f64,
+    /// Horizontal field of view centred on the body x axis [deg]; none = 360°.
+    pub hfov_deg: Option<f64>,
+}
+
+impl Default for IdealSensorConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 40.0,
+            delay_s: 0.0,
+            range_std_m: 0.03,
+            bearing_std_deg: 1.0,
+            elevation_std_deg: 1.0,
+            rel_yaw_std_deg: 3.0,
+            hfov_deg: None,
+        }
+    }
+}
+
+/// Camera parameters (§5.1.1; MODEL §5). The camera system itself is a later issue; the keys
+/// exist now because the contract fixes them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Image width [px] (thesis: 320).
+    pub width_px: u32,
+    /// Image height [px] (thesis: 240).
+    pub height_px: u32,
+    /// Horizontal FOV [deg] (simulated camera of §7.2: 90°, L9844).
+    pub hfov_deg: f64,
+    /// Focal length [px]; when given it must agree with `hfov_deg` by Eq 5.9.
+    pub focal_px: Option<f64>,
+    /// Bound of the pixel noise [px] (thesis: at most 2.5 px, L8250).
+    pub pixel_noise_px: f64,
+    /// Marker circumsphere diameter [m] (thesis: 0.28 m, L4948).
+    pub marker_circumsphere_m: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            width_px: 320,
+            height_px: 240,
+            hfov_deg: 90.0,
+            focal_px: None,
+            pixel_noise_px: 2.5,
+            marker_circumsphere_m: 0.28,
+        }
+    }
+}
+
+/// How the per-UAV ψ_b is drawn from its magnitude (MODEL §1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BiasMode {
+    /// ±ψ_b with a random sign per UAV (default; §7.2.4 "±10°").
+    RandomSign,
+    /// Uniform in [−ψ_b, ψ_b] per UAV.
+    Uniform,
+}
+
+/// Uncertainty sources of §6.2.1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UncertaintyConfig {
+    /// ψ_b bias magnitude [deg] (L8295).
+    pub psi_b_deg: f64,
+    /// How each UAV's ψ_b is drawn.
+    pub psi_b_mode: BiasMode,
+    /// Per-propeller thrust noise σ as a fraction of the thrust (thesis 5 %, L8219).
+    pub thrust_noise: f64,
+    /// How long each thrust-noise draw is held [s] [chosen: 20 ms], so the disturbance does not
+    /// vanish as the physics rate grows.
+    pub thrust_noise_hold_s: f64,
+}
+
+impl Default for UncertaintyConfig {
+    fn default() -> Self {
+        Self {
+            psi_b_deg: 0.0,
+            psi_b_mode: BiasMode::RandomSign,
+            thrust_noise: 0.05,
+            thrust_noise_hold_s: 0.02,
+        }
+    }
+}
+
+/// Steering mode (§5.2.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SteeringMode {
+    /// A leader receives `vgoto` commands, the followers keep the geometry.
+    LeaderFollower,
+    /// A broadcast formation-frame command interpreted by every UAV (Eqs 5.25–5.29).
+    VirtualStructure,
+}
+
+/// Steering configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SteeringConfig {
+    /// Steering mode.
+    pub mode: SteeringMode,
+    /// Hierarchical leader-follower of §7.2.4.
+    pub hierarchy: bool,
+}
+
+impl Default for SteeringConfig {
+    fn default() -> Self {
+        Self {
+            mode: SteeringMode::LeaderFollower,
+            hierarchy: false,
+        }
+    }
+}
+
+/// Formation-control gains (Eqs 4.9–4.13; not given by the thesis, chosen) and switches.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlConfig {
+    /// k_p of Eqs 4.9/4.10 [1/s²].
+    pub kp: f64,
+    /// k_v of Eqs 4.9/4.10 [1/s].
+    pub kv: f64,
+    /// k_ψ of Eq 4.11 [1/s].
+    pub kpsi: f64,
+    /// k_p1 of Eq 4.12 (own height) [1/s²].
+    pub kp1: f64,
+    /// k_v1 of Eqs 4.12/4.13 (own velocity) [1/s].
+    pub kv1: f64,
+    /// Saturation of the horizontal acceleration command [m/s²].
+    pub a_max_mps2: f64,
+    /// Saturation of the yaw-rate command [deg/s].
+    pub yaw_rate_max_dps: f64,
+    /// Aperture (FOV) control, Eqs 5.20–5.21.
+    pub fov_constraints: bool,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            kp: 1.2,
+            kv: 1.6,
+            kpsi: 1.0,
+            kp1: 2.0,
+            kv1: 0.6,
+            a_max_mps2: 3.0,
+            yaw_rate_max_dps: 60.0,
+            fov_constraints: false,
+        }
+    }
+}
+
+/// The arena.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CourseConfig {
+    /// `empty` (no obstacles) for now; courses with obstacles come with the robustness study.
+    pub kind: String,
+}
+
+impl Default for CourseConfig {
+    fn default() -> Self {
+        Self {
+            kind: "empty".into(),
+        }
+    }
+}
+
+/// Metric definitions (MODEL §9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MetricsConfig {
+    /// T_rec [s]: an edge undetectable for longer than this breaks the formation [chosen: 2 s].
+    pub t_rec_s: f64,
+    /// Distance between two UAV centres below which they are in contact [m]
+    /// [chosen: two rotor spans, 2·(arm + prop radius) ≈ 0.5 m].
+    pub collision_distance_m: f64,
+    /// Metrics start when every UAV is OPERATING, plus this settling time [s].
+    pub settle_s: f64,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            t_rec_s: 2.0,
+            collision_distance_m: 0.5,
+            settle_s: 0.0,
+        }
+    }
+}
+
+/// Test-only fault injection.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DebugConfig {
+    /// Panic when the simulated time passes this [s].
+    pub panic_at_s: Option<f64>,
+    /// Inject a NaN into vehicle 0's state when the simulated time passes this [s].
+    pub nan_at_s: Option<f64>,
+}
+
+/// One problem found by [`ScenarioConfig::validate`]: the dotted key, what was expected and what
+/// was found. The `experiments` crate maps the key back to a file position.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigIssue {
+    /// Dotted key, e.g. `sim.physics_hz`.
+    pub key: String,
+    /// What a valid value looks like.
+    pub expected: String,
+    /// The offending value, rendered.
+    pub found: String,
+}
+
+/// Largest formation the engine accepts (the tracker keeps one slot per UAV).
+pub const MAX_UAV: usize = 64;
+
+impl ScenarioConfig {
+    /// Semantic checks that the type system cannot express. Returns every issue found.
+    pub fn validate(&self) -> Result<(), Vec<ConfigIssue>> {
+        let mut v = Vec::new();
+        let mut bad = |key: &str, expected: &str, found: String| {
+            v.push(ConfigIssue {
+                key: key.into(),
+                expected: expected.into(),
+                found,
+            })
+        };
+        let s = &self.sim;
+        if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
+            bad(
+                "sim.duration_s",
+                "a duration in seconds, > 0 and ≤ 1e6",
+                s.duration_s.to_string(),
+            );
+        }
+        if s.control_hz == 0 || s.control_hz > 1000 {
+            bad(
+                "sim.control_hz",
+                "an integer rate in 1..=1000 Hz",
+                s.control_hz.to_string(),
+            );
+        }
+        if s.physics_hz < 100 || s.physics_hz > 100_000 {
+            bad(
+                "sim.physics_hz",
+                "an integer rate in 100..=100000 Hz",
+                s.physics_hz.to_string(),
+            );
+        } else if s.control_hz != 0 && s.physics_hz % s.control_hz != 0 {
+            bad(
+                "sim.physics_hz",
+                &format!("an integer multiple of sim.control_hz = {}", s.control_hz),
+                s.physics_hz.to_string(),
+            );
+        }
+        if !(s.trace_hz.is_finite() && s.trace_hz > 0.0) {
+            bad("sim.trace_hz", "a rate > 0 Hz", s.trace_hz.to_string());
+        }
+        let f = &self.formation;
+        if f.n_uav < 2 || f.n_uav > MAX_UAV {
+            bad(
+                "formation.n_uav",
+                &format!("an integer in 2..={MAX_UAV}"),
+                f.n_uav.to_string(),
+            );
+        } else if let Some(n) = f.shape.fixed_n() {
+            if n != f.n_uav {
+                bad(
+                    "formation.n_uav",
+                    &format!("{n}, the only size of formation.shape = \"{:?}\" (use \"polygon\" for other sizes)", f.shape)
+                        .to_lowercase(),
+                    f.n_uav.to_string(),
+                );
+            }
+        }
+        if f.leader >= f.n_uav.max(1) {
+            bad(
+                "formation.leader",
+                "an index below formation.n_uav",
+                f.leader.to_string(),
+            );
+        }
+        if !(f.edge_m.is_finite() && f.edge_m > 0.2 && f.edge_m < 100.0) {
+            bad(
+                "formation.edge_m",
+                "a distance in metres, 0.2 < edge < 100",
+                f.edge_m.to_string(),
+            );
+        }
+        if !(f.height_m.is_finite() && f.height_m > 0.2 && f.height_m < 50.0) {
+            bad(
+                "formation.height_m",
+                "a height in metres, 0.2 < h < 50",
+                f.height_m.to_string(),
+            );
+        }
+        if !(f.start_spread_m.is_finite() && f.start_spread_m >= 0.0) {
+            bad(
+                "formation.start_spread_m",
+                "a distance ≥ 0",
+                f.start_spread_m.to_string(),
+            );
+        }
+        let se = &self.sensor;
+        if !(se.max_range_m.is_finite() && se.max_range_m > 0.0) {
+            bad(
+                "sensor.max_range_m",
+                "a range > 0 m",
+                se.max_range_m.to_string(),
+            );
+        }
+        match se.kind {
+            SensorKind::Ideal => {}
+            k => bad(
+                "sensor.kind",
+                "\"ideal\" (the IR and camera systems are not implemented in this engine version)",
+                format!("{k:?}").to_lowercase(),
+            ),
+        }
+        let id = &se.ideal;
+        if !(id.rate_hz.is_finite() && id.rate_hz > 0.0) {
+            bad(
+                "sensor.ideal.rate_hz",
+                "a rate > 0 Hz",
+                id.rate_hz.to_string(),
+            );
+        }
+        if !(id.delay_s.is_finite() && id.delay_s >= 0.0 && id.delay_s <= 2.0) {
+            bad(
+                "sensor.ideal.delay_s",
+                "a delay in 0..=2 s",
+                id.delay_s.to_string(),
+            );
+        }
+        for (k, x) in [
+            ("sensor.ideal.range_std_m", id.range_std_m),
+            ("sensor.ideal.bearing_std_deg", id.bearing_std_deg),
+            ("sensor.ideal.elevation_std_deg", id.elevation_std_deg),
+            ("sensor.ideal.rel_yaw_std_deg", id.rel_yaw_std_deg),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                bad(k, "a standard deviation ≥ 0", x.to_string());
+            }
+        }
+        if let Some(h) = id.hfov_deg {
+            if !(h.is_finite() && h > 0.0 && h <= 360.0) {
+                bad(
+                    "sensor.ideal.hfov_deg",
+                    "an angle in (0, 360] degrees",
+                    h.to_string(),
+                );
+            }
+        }
+        let u = &self.uncertainty;
+        if !(u.psi_b_deg.is_finite() && u.psi_b_deg >= 0.0 && u.psi_b_deg <= 90.0) {
+            bad(
+                "uncertainty.psi_b_deg",
+                "a bias magnitude in 0..=90 degrees",
+                u.psi_b_deg.to_string(),
+            );
+        }
+        if !(u.thrust_noise.is_finite() && u.thrust_noise >= 0.0 && u.thrust_noise <= 0.5) {
+            bad(
+                "uncertainty.thrust_noise",
+                "a fraction of the thrust in 0..=0.5",
+                u.thrust_noise.to_string(),
+            );
+        }
+        if !(u.thrust_noise_hold_s.is_finite() && u.thrust_noise_hold_s > 0.0) {
+            bad(
+                "uncertainty.thrust_noise_hold_s",
+                "a hold period > 0 s",
+                u.thrust_noise_hold_s.to_string(),
+            );
+        }
+        if self.course.kind != "empty" {
+            bad(
+                "course.kind",
+                "\"empty\" (obstacle courses come with the robustness study)",
+                self.course.kind.clone(),
+            );
+        }
+        if !(self.metrics.t_rec_s.is_finite() && self.metrics.t_rec_s > 0.0) {
+            bad(
+                "metrics.t_rec_s",
+                "a time > 0 s",
+                self.metrics.t_rec_s.to_string(),
+            );
+        }
+        if v.is_empty() { Ok(()) } else { Err(v) }
+    }
+}

@@ -1,1 +1,5 @@
-//! experiments library
+//! `experiments`: scenario configs → runs → metrics, the sweep driver, Parquet output, and the
+//! `formation` command line.
+#![warn(missing_docs)]
+
+pub mod record;
