@@ -32,6 +32,8 @@ pub struct ScenarioConfig {
     pub metrics: MetricsConfig,
     /// Test-only fault injection, used to check that sweeps isolate failures.
     pub debug: DebugConfig,
+    /// The §6.1.1 command set as a timeline (`takeoff`, `operate`, `vgoto`, `stop`, `land`).
+    pub timeline: Vec<TimelineEvent>,
 }
 
 impl Default for ScenarioConfig {
@@ -48,6 +50,7 @@ impl Default for ScenarioConfig {
             course: CourseConfig::default(),
             metrics: MetricsConfig::default(),
             debug: DebugConfig::default(),
+            timeline: default_timeline(),
         }
     }
 }
@@ -290,6 +293,11 @@ pub struct UncertaintyConfig {
     /// How long each thrust-noise draw is held [s] [chosen: 20 ms], so the disturbance does not
     /// vanish as the physics rate grows.
     pub thrust_noise_hold_s: f64,
+    /// σ of the auto-pilot AHRS's constant roll/pitch bias [deg] [chosen: 0.5°, a calibrated
+    /// commercial AHRS]. The inner attitude loop runs at the physics rate on this AHRS; a bias
+    /// rather than white noise keeps that loop cheap and is what the disturbance estimate f of the
+    /// self-state KF must absorb.
+    pub ahrs_bias_std_deg: f64,
 }
 
 impl Default for UncertaintyConfig {
@@ -406,6 +414,47 @@ impl Default for MetricsConfig {
             settle_s: 0.0,
         }
     }
+}
+
+/// A command of the §6.1.1 command set (thesis L8050–8110).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Command {
+    /// DOWN → HOME: take off to the formation height and hover.
+    Takeoff,
+    /// HOME/WAITING → OPERATING: start the formation controller.
+    Operate,
+    /// Velocity command in the UAV's flying frame (the leader, by default).
+    Vgoto,
+    /// Back to WAITING: hover in place, formation controller off.
+    Stop,
+    /// Land and switch the motors off.
+    Land,
+}
+
+/// One timed command.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimelineEvent {
+    /// When [s].
+    pub t_s: f64,
+    /// What.
+    pub command: Command,
+    /// Which UAV; none = every UAV (for `vgoto`: the leader).
+    #[serde(default)]
+    pub uav: Option<usize>,
+    /// `vgoto` velocity in the UAV's flying frame [m/s]; zeros stop it.
+    #[serde(default)]
+    pub v_mps: [f64; 3],
+    /// `vgoto` yaw rate [deg/s].
+    #[serde(default)]
+    pub yaw_rate_dps: f64,
+}
+
+/// Take off at t = 0 and start the formation controller at 5 s, once HOME is reached.
+pub fn default_timeline() -> Vec<TimelineEvent> {
+    let ev = |t_s, command| TimelineEvent { t_s, command, uav: None, v_mps: [0.0; 3], yaw_rate_dps: 0.0 };
+    vec![ev(0.0, Command::Takeoff), ev(5.0, Command::Operate)]
 }
 
 /// Test-only fault injection.
@@ -605,6 +654,19 @@ impl ScenarioConfig {
                 "a time > 0 s",
                 self.metrics.t_rec_s.to_string(),
             );
+        }
+        for (k, e) in self.timeline.iter().enumerate() {
+            if !(e.t_s.is_finite() && e.t_s >= 0.0) {
+                bad(&format!("timeline[{k}].t_s"), "a time ≥ 0 s", e.t_s.to_string());
+            }
+            if let Some(u) = e.uav {
+                if u >= f.n_uav {
+                    bad(&format!("timeline[{k}].uav"), "a UAV index below formation.n_uav", u.to_string());
+                }
+            }
+            if !e.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
+                bad(&format!("timeline[{k}].v_mps"), "a velocity with components in −10..=10 m/s", format!("{:?}", e.v_mps));
+            }
         }
         if v.is_empty() { Ok(()) } else { Err(v) }
     }

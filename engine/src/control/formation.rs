@@ -1,0 +1,357 @@
+//! Formation specification and the baseline formation controller, §4.2.2 Eqs 4.9–4.13 with the
+//! yaw law 4.11 and Laplacian weights L_ij = 1/N_i (thesis L10418).
+//!
+//! Signs follow MODEL.md §0/§7 (the printed 4.7/4.9 and 4.11 are reversed with respect to the
+//! definitions z_ij = z_j − z_i, β_ij = atan2 of x_ij in L_i):
+//! - 4.9  `a_z = k_p Σ L_ij (z_ij − z_ij,d) + k_v Σ L_ij v_ij,z`  (a neighbour higher than desired
+//!   pulls i up),
+//! - 4.10 `a_h = k_p Σ r_ij L_ij (e_ij − e_ij,d) + k_v Σ L_ij v_ij,h`,
+//! - 4.11 `ω_z = k_ψ Σ c_ij L_ij (β_ij − β_ij,d)` (a neighbour further left than desired turns i
+//!   left),
+//! - 4.12/4.13 own height and velocity tracking.
+//!
+//! The laws take only what UAV i has on board: its own estimates and its tracked neighbours'
+//! relative states in its flying frame L_i. Only designed neighbours enter (MODEL §7).
+
+use crate::config::{ControlConfig, FormationConfig, GraphKind, Shape};
+use crate::math::wrap_pi;
+use nalgebra::{Vector2, Vector3};
+use std::f64::consts::PI;
+
+/// Desired geometry in the formation frame F and the designed graph (G_S = G_F here).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FormationSpec {
+    /// Desired horizontal positions in F, centred on the geometric centre [m].
+    pub pos_f: Vec<Vector2<f64>>,
+    /// Desired headings ψ_fi,d in F [rad].
+    pub yaw_f: Vec<f64>,
+    /// Designed neighbours of each UAV (bidirectional, sorted).
+    pub neighbours: Vec<Vec<usize>>,
+    /// The leader (leader-follower steering).
+    pub leader: usize,
+    /// Formation height [m]; relative heights are zero (MODEL §9).
+    pub height_m: f64,
+}
+
+impl FormationSpec {
+    /// Builds the named shape of `cfg`. Headings are all zero in F (the formation x axis), so the
+    /// desired bearings follow from the positions alone.
+    pub fn from_config(cfg: &FormationConfig) -> Self {
+        let n = cfg.n_uav;
+        let a = cfg.edge_m;
+        let pos: Vec<Vector2<f64>> = match cfg.shape {
+            // A line across the formation's x axis (UAVs side by side, facing +x).
+            Shape::Line => (0..n).map(|k| Vector2::new(0.0, -(k as f64) * a)).collect(),
+            Shape::Triangle | Shape::Square | Shape::Polygon => {
+                // Regular N-gon of side a: circumradius a / (2 sin(π/N)). Vertex 0 at the front,
+                // numbered counter-clockwise; for N = 2 this is a pair across the x axis.
+                let r = a / (2.0 * (PI / n as f64).sin());
+                (0..n)
+                    .map(|k| {
+                        let ang = 2.0 * PI * k as f64 / n as f64;
+                        Vector2::new(r * ang.cos(), r * ang.sin())
+                    })
+                    .collect()
+            }
+        };
+        let c = pos.iter().fold(Vector2::zeros(), |s, p| s + p) / n as f64;
+        let pos_f: Vec<Vector2<f64>> = pos.iter().map(|p| p - c).collect();
+        let neighbours = match cfg.graph {
+            GraphKind::Complete => (0..n).map(|i| (0..n).filter(|&j| j != i).collect()).collect(),
+            GraphKind::Ring => (0..n)
+                .map(|i| {
+                    let mut v = Vec::new();
+                    let closed = cfg.shape != Shape::Line && n > 2;
+                    if i > 0 {
+                        v.push(i - 1);
+                    } else if closed {
+                        v.push(n - 1);
+                    }
+                    if i + 1 < n {
+                        v.push(i + 1);
+                    } else if closed {
+                        v.push(0);
+                    }
+                    v.sort_unstable();
+                    v.dedup();
+                    v
+                })
+                .collect(),
+        };
+        Self { pos_f, yaw_f: vec![0.0; n], neighbours, leader: cfg.leader, height_m: cfg.height_m }
+    }
+
+    /// Number of UAVs.
+    pub fn n(&self) -> usize {
+        self.pos_f.len()
+    }
+
+    /// Desired horizontal position of j relative to i, in i's desired flying frame
+    /// (rotated by −ψ_fi,d).
+    pub fn desired_rel_l(&self, i: usize, j: usize) -> Vector2<f64> {
+        let d = self.pos_f[j] - self.pos_f[i];
+        let (s, c) = self.yaw_f[i].sin_cos();
+        Vector2::new(c * d.x + s * d.y, -s * d.x + c * d.y)
+    }
+
+    /// Desired horizontal range e_ij,d [m].
+    pub fn desired_range(&self, i: usize, j: usize) -> f64 {
+        (self.pos_f[j] - self.pos_f[i]).norm()
+    }
+
+    /// Desired bearing β_ij,d in i's flying frame [rad].
+    pub fn desired_bearing(&self, i: usize, j: usize) -> f64 {
+        let d = self.desired_rel_l(i, j);
+        d.y.atan2(d.x)
+    }
+
+    /// Desired ψ_ij,d = ψ_fj,d − ψ_fi,d [rad].
+    pub fn desired_rel_yaw(&self, i: usize, j: usize) -> f64 {
+        wrap_pi(self.yaw_f[j] - self.yaw_f[i])
+    }
+
+    /// Whether j is a designed neighbour of i.
+    pub fn is_neighbour(&self, i: usize, j: usize) -> bool {
+        self.neighbours[i].binary_search(&j).is_ok()
+    }
+
+    /// Designed edges (i < j).
+    pub fn edges(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.neighbours
+            .iter()
+            .enumerate()
+            .flat_map(|(i, nb)| nb.iter().filter(move |&&j| j > i).map(move |&j| (i, j)))
+    }
+}
+
+/// The formation-control gains of Eqs 4.9–4.13 and their saturations (from [`ControlConfig`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FormationGains {
+    /// k_p [1/s²].
+    pub kp: f64,
+    /// k_v [1/s].
+    pub kv: f64,
+    /// k_ψ [1/s].
+    pub kpsi: f64,
+    /// k_p1 [1/s²].
+    pub kp1: f64,
+    /// k_v1 [1/s].
+    pub kv1: f64,
+    /// Horizontal acceleration saturation [m/s²].
+    pub a_max: f64,
+    /// Vertical acceleration saturation [m/s²].
+    pub az_max: f64,
+    /// Yaw-rate saturation [rad/s].
+    pub yaw_rate_max: f64,
+}
+
+impl FormationGains {
+    /// Gains from the scenario's control section.
+    pub fn from_config(c: &ControlConfig) -> Self {
+        Self {
+            kp: c.kp,
+            kv: c.kv,
+            kpsi: c.kpsi,
+            kp1: c.kp1,
+            kv1: c.kv1,
+            a_max: c.a_max_mps2,
+            az_max: 0.5 * c.a_max_mps2,
+            yaw_rate_max: c.yaw_rate_max_dps.to_radians(),
+        }
+    }
+}
+
+/// What UAV i knows about one tracked neighbour, in its flying frame L_i.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NeighbourEstimate {
+    /// Neighbour id.
+    pub id: usize,
+    /// x_ij in L_i [m].
+    pub rel_pos_l: Vector3<f64>,
+    /// v_ij = v_j − v_i in L_i [m/s].
+    pub rel_vel_l: Vector3<f64>,
+    /// ψ_ij [rad].
+    pub rel_yaw: f64,
+    /// Laplacian weight L_ij (filled by the caller: 1/N_i for the baseline).
+    pub weight: f64,
+}
+
+/// UAV i's own estimates (self-state KF, §4.1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OwnEstimate {
+    /// Height z_i [m].
+    pub z_m: f64,
+    /// Velocity v_i in L_i [m/s].
+    pub vel_l: Vector3<f64>,
+}
+
+/// Output of the formation layer: desired acceleration in L_i and desired yaw rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FormationCommand {
+    /// Desired acceleration in L_i [m/s²] (Eqs 4.12–4.13, saturated).
+    pub accel_l: Vector3<f64>,
+    /// Desired yaw rate ω_z,d [rad/s] (Eq 4.11, saturated).
+    pub yaw_rate: f64,
+}
+
+/// Eqs 4.9–4.13 for UAV `i`: the consensus terms over the tracked designed neighbours `nbrs`
+/// (weights already set), plus own velocity/height tracking towards `v_d_l` and `z_d`.
+/// `yaw_weight(j)` is c_ij of Eq 4.11 (1 for every neighbour in the baseline).
+pub fn baseline_law(
+    g: &FormationGains,
+    spec: &FormationSpec,
+    i: usize,
+    own: &OwnEstimate,
+    nbrs: &[NeighbourEstimate],
+    v_d_l: &Vector3<f64>,
+    z_d: f64,
+) -> FormationCommand {
+    let mut a_h = Vector2::zeros();
+    let mut a_z = 0.0;
+    let mut w = 0.0;
+    for nb in nbrs {
+        let j = nb.id;
+        let x = nb.rel_pos_l;
+        let e = x.xy().norm();
+        let lij = nb.weight;
+        // 4.9: relative heights are designed to be zero (flat formations, MODEL §9).
+        a_z += g.kp * lij * x.z + g.kv * lij * nb.rel_vel_l.z;
+        // 4.10: the range term acts along the unit bearing r_ij; guard the degenerate e → 0.
+        if e > 1e-6 {
+            let r = x.xy() / e;
+            a_h += r * (g.kp * lij * (e - spec.desired_range(i, j)));
+        }
+        a_h += nb.rel_vel_l.xy() * (g.kv * lij);
+        // 4.11 with c_ij = 1; the bearing error is wrapped so a neighbour seen just behind does
+        // not spin the UAV the long way round.
+        let beta = x.y.atan2(x.x);
+        w += g.kpsi * lij * wrap_pi(beta - spec.desired_bearing(i, j));
+    }
+    // 4.12 / 4.13: own height and horizontal velocity tracking.
+    a_z += g.kp1 * (z_d - own.z_m) + g.kv1 * (v_d_l.z - own.vel_l.z);
+    a_h += (v_d_l.xy() - own.vel_l.xy()) * g.kv1;
+    let n = a_h.norm();
+    if n > g.a_max {
+        a_h *= g.a_max / n;
+    }
+    FormationCommand {
+        accel_l: Vector3::new(a_h.x, a_h.y, a_z.clamp(-g.az_max, g.az_max)),
+        yaw_rate: w.clamp(-g.yaw_rate_max, g.yaw_rate_max),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square() -> FormationSpec {
+        FormationSpec::from_config(&FormationConfig { n_uav: 4, ..Default::default() })
+    }
+
+    fn gains() -> FormationGains {
+        FormationGains::from_config(&ControlConfig::default())
+    }
+
+    /// Relative estimates of every neighbour of i at the desired geometry, shifted by `dj` for
+    /// neighbour `pert` (positions in L_i with i at its desired heading).
+    fn at_desired(spec: &FormationSpec, i: usize, pert: usize, dj: Vector3<f64>) -> Vec<NeighbourEstimate> {
+        let nb = &spec.neighbours[i];
+        nb.iter()
+            .map(|&j| {
+                let d = spec.desired_rel_l(i, j);
+                let mut x = Vector3::new(d.x, d.y, 0.0);
+                if j == pert {
+                    x += dj;
+                }
+                NeighbourEstimate { id: j, rel_pos_l: x, rel_vel_l: Vector3::zeros(), rel_yaw: 0.0, weight: 1.0 / nb.len() as f64 }
+            })
+            .collect()
+    }
+
+    fn hover() -> OwnEstimate {
+        OwnEstimate { z_m: 1.0, vel_l: Vector3::zeros() }
+    }
+
+    #[test]
+    fn square_geometry() {
+        let s = square();
+        assert!((s.desired_range(0, 1) - 1.5).abs() < 1e-12);
+        assert!((s.desired_range(0, 2) - 1.5 * 2f64.sqrt()).abs() < 1e-12);
+        let c = s.pos_f.iter().fold(Vector2::zeros(), |a, p| a + p);
+        assert!(c.norm() < 1e-12);
+        assert_eq!(s.edges().count(), 6);
+    }
+
+    #[test]
+    fn at_desired_geometry_the_command_is_zero() {
+        let s = square();
+        for i in 0..4 {
+            let cmd = baseline_law(&gains(), &s, i, &hover(), &at_desired(&s, i, usize::MAX, Vector3::zeros()), &Vector3::zeros(), 1.0);
+            assert!(cmd.accel_l.norm() < 1e-9 && cmd.yaw_rate.abs() < 1e-9, "{cmd:?}");
+        }
+    }
+
+    #[test]
+    fn sign_range_term_closes_a_too_far_neighbour() {
+        // Neighbour 1 moved 0.3 m further away along its bearing: i must accelerate towards it.
+        let s = square();
+        let d = s.desired_rel_l(0, 1);
+        let u = Vector3::new(d.x, d.y, 0.0).normalize();
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, u * 0.3), &Vector3::zeros(), 1.0);
+        assert!(cmd.accel_l.dot(&u) > 0.0, "{cmd:?}");
+        // ... and away from a too-close one.
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, -u * 0.3), &Vector3::zeros(), 1.0);
+        assert!(cmd.accel_l.dot(&u) < 0.0, "{cmd:?}");
+    }
+
+    #[test]
+    fn sign_height_term_follows_a_higher_neighbour() {
+        let s = square();
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 2, Vector3::new(0.0, 0.0, 0.3)), &Vector3::zeros(), 1.0);
+        assert!(cmd.accel_l.z > 0.0);
+        // Own height below z_d pulls up (4.12).
+        let low = OwnEstimate { z_m: 0.8, vel_l: Vector3::zeros() };
+        let cmd = baseline_law(&gains(), &s, 0, &low, &at_desired(&s, 0, usize::MAX, Vector3::zeros()), &Vector3::zeros(), 1.0);
+        assert!(cmd.accel_l.z > 0.0);
+    }
+
+    #[test]
+    fn sign_yaw_term_turns_towards_a_neighbour_further_left() {
+        // Rotate neighbour 1 by +10° about i (further left than desired): i must turn left (ω > 0),
+        // which reduces β_ij (dβ/dt = −ψ̇ for a static neighbour).
+        let s = square();
+        let d = s.desired_rel_l(0, 1);
+        let (sn, cs) = 10f64.to_radians().sin_cos();
+        let rotated = Vector3::new(cs * d.x - sn * d.y, sn * d.x + cs * d.y, 0.0);
+        let shift = rotated - Vector3::new(d.x, d.y, 0.0);
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, shift), &Vector3::zeros(), 1.0);
+        assert!(cmd.yaw_rate > 0.0, "{cmd:?}");
+    }
+
+    #[test]
+    fn sign_velocity_terms() {
+        // A neighbour moving away at +x relative velocity drags i along (k_v term) and own
+        // velocity error is damped (k_v1 term): a desired +x velocity accelerates +x.
+        let s = square();
+        let mut nb = at_desired(&s, 0, usize::MAX, Vector3::zeros());
+        nb[0].rel_vel_l = Vector3::new(0.5, 0.0, 0.0);
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &nb, &Vector3::zeros(), 1.0);
+        assert!(cmd.accel_l.x > 0.0);
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, usize::MAX, Vector3::zeros()), &Vector3::new(0.5, 0.0, 0.0), 1.0);
+        assert!(cmd.accel_l.x > 0.0 && cmd.accel_l.y.abs() < 1e-12);
+    }
+
+    #[test]
+    fn shapes_and_graphs() {
+        let cfg = FormationConfig { n_uav: 6, graph: GraphKind::Ring, ..Default::default() };
+        let s = FormationSpec::from_config(&cfg);
+        assert_eq!(s.neighbours[0], vec![1, 5]);
+        for (i, j) in s.edges() {
+            assert!((s.desired_range(i, j) - 1.5).abs() < 1e-9);
+        }
+        let l = FormationSpec::from_config(&FormationConfig { n_uav: 3, shape: Shape::Line, graph: GraphKind::Ring, ..Default::default() });
+        assert_eq!(l.neighbours, vec![vec![1], vec![0, 2], vec![1]]);
+        let t = FormationSpec::from_config(&FormationConfig { n_uav: 3, shape: Shape::Triangle, ..Default::default() });
+        assert!((t.desired_range(1, 2) - 1.5).abs() < 1e-9);
+    }
+}

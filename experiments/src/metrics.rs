@@ -1,0 +1,209 @@
+//! Formation metrics from ground truth (MODEL §9, thesis L10459): M1, break / recover / M2,
+//! collisions. The controllers never see any of this; it reads the simulation's true states and
+//! the sensor's geometric detectability only.
+//!
+//! - **M1** (instantaneous) = max over designed edges (L_ij ≠ 0) of |e_ij − e_ij,d|, e the true
+//!   horizontal range. Reported as the run maximum, the time mean, the time std (so runs can be
+//!   pooled as Fig 7.20's mean ± std), and the mean over the last 2 s.
+//! - **Break**: a designed (directed) sensing edge i→j undetectable in truth for longer than
+//!   T_rec, or a UAV with no detectable designed neighbour for longer than T_rec. Applying T_rec to
+//!   the second condition too [chosen] keeps a one-sample occlusion from counting as a break; it
+//!   then differs from the first only in what it reports.
+//! - **Recovered**: after a break, every designed edge detectable again, continuously, for at
+//!   least T_rec before the end. **m2_fail** = broke ∧ ¬recovered.
+//! - **Collisions**: onsets of two UAV centres closer than `collision_distance_m` (3-D).
+
+use engine::sim::Simulation;
+use std::collections::VecDeque;
+
+/// Window of `m1_final_m` [s] (CONTRACT.md: the last 2 s of the run).
+pub const FINAL_WINDOW_S: f64 = 2.0;
+
+/// Accumulates the metrics of one run, sampled once per control period.
+#[derive(Clone, Debug)]
+pub struct MetricsAccumulator {
+    t_rec_s: f64,
+    collision_d2: f64,
+    settle_s: f64,
+    /// Designed edges (i < j) with their desired range.
+    edges: Vec<(usize, usize, f64)>,
+    /// Directed designed edges and the time each became undetectable (None = detectable).
+    directed: Vec<(usize, usize, Option<f64>)>,
+    /// Per UAV: since when it has had no detectable designed neighbour.
+    isolated_since: Vec<Option<f64>>,
+    /// When the whole designed graph last became detectable (None = not whole now).
+    whole_since: Option<f64>,
+    start_t: Option<f64>,
+    n_samples: u64,
+    sum: f64,
+    sumsq: f64,
+    max: f64,
+    last: VecDeque<(f64, f64)>,
+    last_m1: f64,
+    broke_at: Option<f64>,
+    contact: Vec<bool>,
+    collisions: u64,
+}
+
+/// The metrics of a finished run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetricsSummary {
+    /// Run maximum of M1 [m].
+    pub m1_max_m: f64,
+    /// Time mean of M1 [m].
+    pub m1_mean_m: f64,
+    /// Time std of M1 [m].
+    pub m1_std_m: f64,
+    /// Mean of M1 over the last 2 s [m].
+    pub m1_final_m: f64,
+    /// Number of M1 samples.
+    pub m1_samples: u64,
+    /// Broke.
+    pub broke: bool,
+    /// Recovered after breaking.
+    pub recovered: bool,
+    /// Time of the first break [s].
+    pub time_to_break_s: Option<f64>,
+    /// Contact onsets.
+    pub collisions: u64,
+}
+
+impl MetricsAccumulator {
+    /// Set up from the simulation's spec and the scenario's metric parameters.
+    pub fn new(sim: &Simulation) -> Self {
+        let spec = sim.spec();
+        let m = &sim.config().metrics;
+        let edges: Vec<(usize, usize, f64)> = spec.edges().map(|(i, j)| (i, j, spec.desired_range(i, j))).collect();
+        let directed = spec
+            .neighbours
+            .iter()
+            .enumerate()
+            .flat_map(|(i, nb)| nb.iter().map(move |&j| (i, j, None)))
+            .collect();
+        let n = spec.n();
+        Self {
+            t_rec_s: m.t_rec_s,
+            collision_d2: m.collision_distance_m * m.collision_distance_m,
+            settle_s: m.settle_s,
+            edges,
+            directed,
+            isolated_since: vec![None; n],
+            whole_since: None,
+            start_t: None,
+            n_samples: 0,
+            sum: 0.0,
+            sumsq: 0.0,
+            max: 0.0,
+            last: VecDeque::with_capacity(256),
+            last_m1: f64::NAN,
+            broke_at: None,
+            contact: vec![false; n * n],
+            collisions: 0,
+        }
+    }
+
+    /// Instantaneous M1 of the current true states [m].
+    pub fn instantaneous_m1(&self, sim: &Simulation) -> f64 {
+        let s = sim.states();
+        self.edges
+            .iter()
+            .map(|&(i, j, ed)| ((s[j].pos_w - s[i].pos_w).xy().norm() - ed).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// The last sampled M1 (NaN before the metrics window opens).
+    pub fn last_m1(&self) -> f64 {
+        self.last_m1
+    }
+
+    /// Samples the current state. Collisions count from t = 0; M1 and the break logic start once
+    /// every UAV is OPERATING (plus `settle_s`), as the thesis measured formation flight.
+    pub fn sample(&mut self, sim: &Simulation) {
+        let t = sim.t_s();
+        let s = sim.states();
+        let n = s.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                let c = (s[j].pos_w - s[i].pos_w).norm_squared() < self.collision_d2;
+                let k = i * n + j;
+                if c && !self.contact[k] {
+                    self.collisions += 1;
+                }
+                self.contact[k] = c;
+            }
+        }
+        if self.start_t.is_none() && sim.all_operating() {
+            self.start_t = Some(t + self.settle_s);
+        }
+        match self.start_t {
+            Some(t0) if t >= t0 => {}
+            _ => return,
+        }
+        let m1 = self.instantaneous_m1(sim);
+        self.last_m1 = m1;
+        self.n_samples += 1;
+        self.sum += m1;
+        self.sumsq += m1 * m1;
+        self.max = self.max.max(m1);
+        self.last.push_back((t, m1));
+        while self.last.front().is_some_and(|&(tf, _)| tf < t - FINAL_WINDOW_S + 1e-9) {
+            self.last.pop_front();
+        }
+        // Break / recover from the sensor's geometric detectability in truth.
+        let mut whole = true;
+        for e in &mut self.directed {
+            if sim.detectable(e.0, e.1) {
+                e.2 = None;
+            } else {
+                whole = false;
+                let since = *e.2.get_or_insert(t);
+                if t - since > self.t_rec_s && self.broke_at.is_none() {
+                    self.broke_at = Some(t);
+                }
+            }
+        }
+        for i in 0..n {
+            let any = sim.spec().neighbours[i].iter().any(|&j| sim.detectable(i, j));
+            if any {
+                self.isolated_since[i] = None;
+            } else {
+                let since = *self.isolated_since[i].get_or_insert(t);
+                if t - since > self.t_rec_s && self.broke_at.is_none() {
+                    self.broke_at = Some(t);
+                }
+            }
+        }
+        if whole {
+            self.whole_since.get_or_insert(t);
+        } else {
+            self.whole_since = None;
+        }
+    }
+
+    /// Closes the run at time `t_end`.
+    pub fn finish(&self, t_end: f64) -> MetricsSummary {
+        let n = self.n_samples.max(1) as f64;
+        let mean = if self.n_samples > 0 { self.sum / n } else { f64::NAN };
+        let var = if self.n_samples > 1 { ((self.sumsq - self.sum * self.sum / n) / (n - 1.0)).max(0.0) } else { 0.0 };
+        let fin = if self.last.is_empty() {
+            f64::NAN
+        } else {
+            self.last.iter().map(|x| x.1).sum::<f64>() / self.last.len() as f64
+        };
+        let broke = self.broke_at.is_some();
+        // A break needs an undetectable edge, so a graph that is whole at the end became whole
+        // after the break.
+        let recovered = broke && self.whole_since.is_some_and(|ws| t_end - ws >= self.t_rec_s);
+        MetricsSummary {
+            m1_max_m: if self.n_samples > 0 { self.max } else { f64::NAN },
+            m1_mean_m: mean,
+            m1_std_m: var.sqrt(),
+            m1_final_m: fin,
+            m1_samples: self.n_samples,
+            broke,
+            recovered,
+            time_to_break_s: self.broke_at,
+            collisions: self.collisions,
+        }
+    }
+}

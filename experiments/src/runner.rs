@@ -1,0 +1,172 @@
+//! One run: build the simulation, step it to the end, sample the metrics every control period,
+//! decimate the `series` table, and turn the outcome — including a panic or a divergence — into a
+//! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
+
+use crate::metrics::MetricsAccumulator;
+use crate::record::{RunRecord, RunRow, RunStatus, SeriesRow};
+use engine::config::ScenarioConfig;
+use engine::math::yaw;
+use engine::sim::{SimError, Simulation};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::time::Instant;
+
+/// How to run and label one run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunOptions {
+    /// Write the `series` table.
+    pub trace: bool,
+    /// Sweep name ("" for a single run).
+    pub sweep_name: String,
+    /// The resolved scenario as TOML (the `config_toml` column).
+    pub config_toml: String,
+    /// The run id.
+    pub run_id: String,
+}
+
+/// What the simulation loop returns before it is turned into rows.
+struct Outcome {
+    metrics: crate::metrics::MetricsSummary,
+    sim_time_s: f64,
+    rate_hz: f64,
+    series: Vec<SeriesRow>,
+    error: Option<SimError>,
+}
+
+fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcome, SimError> {
+    let mut sim = Simulation::new(cfg, seed)?;
+    let mut metrics = MetricsAccumulator::new(&sim);
+    let ctrl_per_trace = ((cfg.sim.control_hz as f64 / cfg.sim.trace_hz).round() as u64).max(1);
+    let mut series = Vec::new();
+    let mut k: u64 = 0;
+    let mut error = None;
+    while !sim.finished() {
+        if let Err(e) = sim.step() {
+            error = Some(e);
+            break;
+        }
+        metrics.sample(&sim);
+        if opts.trace && k % ctrl_per_trace == 0 {
+            push_series(&sim, &metrics, &opts.run_id, &mut series);
+        }
+        k += 1;
+    }
+    let t_end = sim.t_s();
+    let directed: usize = sim.spec().neighbours.iter().map(Vec::len).sum();
+    let delivered: u64 = sim.vehicles().iter().map(|v| v.delivered).sum();
+    let rate_hz = if directed > 0 && t_end > 0.0 { delivered as f64 / (directed as f64 * t_end) } else { 0.0 };
+    Ok(Outcome { metrics: metrics.finish(t_end), sim_time_s: t_end, rate_hz, series, error })
+}
+
+fn push_series(sim: &Simulation, metrics: &MetricsAccumulator, run_id: &str, out: &mut Vec<SeriesRow>) {
+    let t = sim.t_s();
+    for (i, (st, v)) in sim.states().iter().zip(sim.vehicles()).enumerate() {
+        let vel = v.self_est.vel_l();
+        let n_tracked = sim.spec().neighbours[i].iter().filter(|&&j| v.tracker.is_tracked(j)).count();
+        out.push(SeriesRow {
+            run_id: run_id.to_string(),
+            t_s: t,
+            uav: i as i64,
+            x_m: st.pos_w.x,
+            y_m: st.pos_w.y,
+            z_m: st.pos_w.z,
+            yaw_deg: yaw(&st.q_wb).to_degrees(),
+            vx_mps: st.vel_w.x,
+            vy_mps: st.vel_w.y,
+            vz_mps: st.vel_w.z,
+            est_z_m: v.self_est.z(),
+            est_vx_l_mps: vel.x,
+            est_vy_l_mps: vel.y,
+            cmd_ax_l_mps2: v.formation_cmd.accel_l.x,
+            cmd_ay_l_mps2: v.formation_cmd.accel_l.y,
+            cmd_yaw_rate_dps: v.formation_cmd.yaw_rate.to_degrees(),
+            mode: format!("{:?}", v.fsm.mode()).to_lowercase(),
+            n_tracked: n_tracked as i64,
+            m1_m: metrics.last_m1(),
+        });
+    }
+}
+
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "panic with a non-string payload".to_string()
+    }
+}
+
+/// Runs one scenario with one seed. Never panics: a panic inside the engine becomes
+/// `status = panicked`, a non-finite state `status = diverged`, each with its error text.
+pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRecord {
+    let wall = Instant::now();
+    let result = catch_unwind(AssertUnwindSafe(|| simulate(cfg, seed, opts)));
+    let wall_time_s = wall.elapsed().as_secs_f64();
+    let mut row = RunRow {
+        run_id: opts.run_id.clone(),
+        sweep: opts.sweep_name.clone(),
+        scenario: cfg.name.clone(),
+        seed,
+        n_uav: cfg.formation.n_uav as i64,
+        psi_b_deg: cfg.uncertainty.psi_b_deg,
+        steering: enum_name(&cfg.steering.mode),
+        sensor: enum_name(&cfg.sensor.kind),
+        fov_control: cfg.control.fov_constraints,
+        course: cfg.course.kind.clone(),
+        m1_max_m: f64::NAN,
+        m1_mean_m: f64::NAN,
+        m1_final_m: f64::NAN,
+        m1_std_m: f64::NAN,
+        m1_samples: 0,
+        broke: false,
+        recovered: false,
+        m2_fail: false,
+        time_to_break_s: None,
+        collisions: 0,
+        sim_time_s: 0.0,
+        wall_time_s,
+        rate_hz: 0.0,
+        status: RunStatus::Ok,
+        error: None,
+        config_toml: opts.config_toml.clone(),
+        engine_version: engine::ENGINE_VERSION.to_string(),
+        swept: Vec::new(),
+    };
+    let mut series = Vec::new();
+    match result {
+        Ok(Ok(o)) => {
+            let m = o.metrics;
+            row.m1_max_m = m.m1_max_m;
+            row.m1_mean_m = m.m1_mean_m;
+            row.m1_final_m = m.m1_final_m;
+            row.m1_std_m = m.m1_std_m;
+            row.m1_samples = m.m1_samples as i64;
+            row.broke = m.broke;
+            row.recovered = m.recovered;
+            row.m2_fail = m.broke && !m.recovered;
+            row.time_to_break_s = m.time_to_break_s;
+            row.collisions = m.collisions as i64;
+            row.sim_time_s = o.sim_time_s;
+            row.rate_hz = o.rate_hz;
+            series = o.series;
+            if let Some(e) = o.error {
+                row.status = RunStatus::Diverged;
+                row.error = Some(e.to_string());
+            }
+        }
+        Ok(Err(e)) => {
+            row.status = if matches!(e, SimError::Diverged { .. }) { RunStatus::Diverged } else { RunStatus::Panicked };
+            row.error = Some(e.to_string());
+        }
+        Err(p) => {
+            row.status = RunStatus::Panicked;
+            row.error = Some(panic_text(p.as_ref()));
+        }
+    }
+    RunRecord { run: Some(row), segments: Vec::new(), measurements: Vec::new(), series }
+}
+
+/// The snake_case serde name of a config enum value.
+fn enum_name<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|x| x.as_str().map(str::to_string)).unwrap_or_default()
+}

@@ -1,0 +1,165 @@
+//! Behaviour of the whole stack against the engine-foundation bounds (issue "engine foundation",
+//! MODEL §0–4, §7): convergence, noise, steering, determinism, rate independence, safety.
+//! These run full simulations, so they belong in the release-profile test command.
+
+use engine::config::{Command, ScenarioConfig, StartKind, TimelineEvent};
+use engine::sim::Simulation;
+use experiments::metrics::MetricsAccumulator;
+use experiments::runner::{RunOptions, run_scenario};
+
+fn hover_cfg() -> ScenarioConfig {
+    let mut c = ScenarioConfig::default();
+    c.name = "test-hover".into();
+    c.formation.n_uav = 4;
+    c.sim.duration_s = 30.0;
+    c
+}
+
+/// Runs and returns (time series of (t, M1) after OPERATING, the simulation at the end).
+fn fly(cfg: &ScenarioConfig, seed: u64) -> (Vec<(f64, f64)>, Simulation) {
+    let mut sim = Simulation::new(cfg, seed).expect("valid");
+    let mut m = MetricsAccumulator::new(&sim);
+    let mut out = Vec::new();
+    while !sim.finished() {
+        sim.step().expect("no divergence");
+        m.sample(&sim);
+        if sim.all_operating() {
+            out.push((sim.t_s(), m.instantaneous_m1(&sim)));
+        }
+    }
+    (out, sim)
+}
+
+fn operate_time(cfg: &ScenarioConfig) -> f64 {
+    cfg.timeline.iter().find(|e| e.command == Command::Operate).map(|e| e.t_s).unwrap()
+}
+
+#[test]
+fn four_uavs_from_random_starts_converge_to_the_square_within_20_s() {
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.uncertainty.psi_b_deg = 0.0;
+    cfg.formation.start = StartKind::Random;
+    cfg.formation.start_spread_m = 0.5;
+    for seed in 0..5 {
+        let (m1, _) = fly(&cfg, seed);
+        let t0 = operate_time(&cfg);
+        // Converged: M1 < 10 cm from some time within 20 s of OPERATING until the end.
+        let last_bad = m1.iter().rev().find(|x| x.1 >= 0.10).map_or(t0, |x| x.0);
+        assert!(last_bad - t0 < 20.0, "seed {seed}: M1 ≥ 10 cm until {:.1} s after OPERATING; start M1 {:.2} m", last_bad - t0, m1[0].1);
+        assert!(m1[0].1 > 0.15, "seed {seed}: the random start should be visibly off the square (M1 {:.3})", m1[0].1);
+    }
+}
+
+#[test]
+fn thrust_noise_keeps_m1_under_the_documented_bound() {
+    // 5 % held thrust noise (thesis §6.2.1). Documented bound: after convergence M1 stays below
+    // 15 cm (10 % of the 1.5 m edge) and its time mean below 5 cm.
+    let cfg = hover_cfg();
+    for seed in 0..3 {
+        let (m1, _) = fly(&cfg, seed);
+        let t0 = operate_time(&cfg) + 15.0;
+        let tail: Vec<f64> = m1.iter().filter(|x| x.0 > t0).map(|x| x.1).collect();
+        let max = tail.iter().cloned().fold(0.0, f64::max);
+        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        assert!(max < 0.15 && mean < 0.05, "seed {seed}: max {max:.3} mean {mean:.3}");
+        // The noise is really there: the formation is not perfectly still.
+        assert!(mean > 1e-3, "seed {seed}: mean {mean}");
+    }
+}
+
+#[test]
+fn vgoto_moves_the_leader_and_the_followers_follow() {
+    let mut cfg = hover_cfg();
+    cfg.sim.duration_s = 40.0;
+    cfg.timeline.push(TimelineEvent { t_s: 20.0, command: Command::Vgoto, uav: None, v_mps: [0.5, 0.0, 0.0], yaw_rate_dps: 0.0 });
+    cfg.timeline.push(TimelineEvent { t_s: 30.0, command: Command::Vgoto, uav: None, v_mps: [0.0, 0.0, 0.0], yaw_rate_dps: 0.0 });
+    let mut sim = Simulation::new(&cfg, 3).unwrap();
+    let mut before = Vec::new();
+    while !sim.finished() {
+        sim.step().unwrap();
+        if (sim.t_s() - 20.0).abs() < 1e-9 {
+            before = sim.states().iter().map(|s| s.pos_w).collect();
+        }
+    }
+    let after: Vec<_> = sim.states().iter().map(|s| s.pos_w).collect();
+    let leader = sim.spec().leader;
+    // The leader flies along its own flying-frame x: its heading at 20 s is ≈ the formation's.
+    let d_leader = (after[leader] - before[leader]).xy().norm();
+    assert!(d_leader > 2.5, "leader moved {d_leader:.2} m for 10 s at 0.5 m/s");
+    for i in 0..4 {
+        if i != leader {
+            let d = (after[i] - before[i]).xy().norm();
+            assert!(d > 2.0, "follower {i} moved only {d:.2} m");
+        }
+    }
+    let mut m = MetricsAccumulator::new(&sim);
+    m.sample(&sim);
+    assert!(m.instantaneous_m1(&sim) < 0.3, "formation kept after the move");
+}
+
+#[test]
+fn same_seed_same_metrics_other_seed_different() {
+    let cfg = hover_cfg();
+    let opts = RunOptions::default();
+    let a = run_scenario(&cfg, 11, &opts).run.unwrap();
+    let b = run_scenario(&cfg, 11, &opts).run.unwrap();
+    let c = run_scenario(&cfg, 12, &opts).run.unwrap();
+    let bits = |r: &experiments::record::RunRow| {
+        (r.m1_max_m.to_bits(), r.m1_mean_m.to_bits(), r.m1_final_m.to_bits(), r.m1_std_m.to_bits(), r.broke, r.recovered, r.collisions)
+    };
+    assert_eq!(a.status.as_str(), "ok");
+    assert_eq!(bits(&a), bits(&b));
+    assert_ne!(bits(&a), bits(&c));
+}
+
+#[test]
+fn results_change_little_between_400_hz_and_1_khz_physics() {
+    let mut cfg = hover_cfg();
+    cfg.sim.duration_s = 25.0;
+    let mut hi = cfg.clone();
+    hi.sim.physics_hz = 1000;
+    let mut lo = cfg.clone();
+    lo.sim.physics_hz = 400;
+    let (m_hi, s_hi) = fly(&hi, 5);
+    let (m_lo, s_lo) = fly(&lo, 5);
+    let mean = |m: &[(f64, f64)]| m.iter().map(|x| x.1).sum::<f64>() / m.len() as f64;
+    let (a, b) = (mean(&m_hi), mean(&m_lo));
+    assert!((a - b).abs() < 0.02, "M1 mean {a:.4} at 1 kHz vs {b:.4} at 400 Hz");
+    for (p, q) in s_hi.states().iter().zip(s_lo.states()) {
+        assert!((p.pos_w - q.pos_w).norm() < 0.25, "final positions {:?} vs {:?}", p.pos_w, q.pos_w);
+    }
+}
+
+#[test]
+fn losing_own_height_and_velocity_measurements_lands_the_uav() {
+    let mut cfg = hover_cfg();
+    cfg.sim.duration_s = 30.0;
+    cfg.self_sensors.dropout_after_s = Some(15.0);
+    let mut sim = Simulation::new(&cfg, 1).unwrap();
+    let mut flew = false;
+    while !sim.finished() {
+        sim.step().unwrap();
+        if sim.t_s() > 12.0 && sim.t_s() < 14.0 {
+            flew |= sim.states().iter().all(|s| s.pos_w.z > 0.7);
+        }
+    }
+    assert!(flew, "the UAVs were flying before the dropout");
+    for (v, s) in sim.vehicles().iter().zip(sim.states()) {
+        assert_eq!(v.fsm.mode(), engine::autopilot::FlightMode::Down);
+        assert!(s.pos_w.z < 0.05, "landed: z = {}", s.pos_w.z);
+    }
+}
+
+#[test]
+fn a_nan_in_the_state_is_a_diverged_run_not_a_crash() {
+    let mut cfg = hover_cfg();
+    cfg.debug.nan_at_s = Some(3.0);
+    let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
+    assert_eq!(r.status.as_str(), "diverged");
+    assert!(r.error.unwrap().contains("non-finite"));
+    let mut cfg = hover_cfg();
+    cfg.debug.panic_at_s = Some(2.0);
+    let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
+    assert_eq!(r.status.as_str(), "panicked");
+}
