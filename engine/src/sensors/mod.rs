@@ -1,1 +1,29 @@
-//! placeholder module, filled in by its owner
+//! Onboard sensors (thesis §3.4, §5.1; MODEL §3, §5, §6): the self sensors (height, optic flow,
+//! IMU, gyro) and the relative sensors that measure neighbours. Every relative sensor (ideal,
+//! IR, camera) delivers [`RelMeasurement`]s, which the neighbour tracker (Eqs 4.4–4.5) fuses.
+
+use nalgebra::{Matrix3, Vector3};
+
+pub mod self_sensors;
+
+/// One relative measurement of neighbour `target` taken by an observer, expressed in the
+/// observer's flying frame L at capture time (Eq 4.5's `x^{L_i}_{o,ij}`, `ψ_{o,ij}`).
+///
+/// The measurement may be delivered later than `t_capture_s` (the camera's ≈150 ms delay,
+/// thesis L8850); the tracker compensates for the observer's rotation and the neighbour's
+/// relative motion since capture.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RelMeasurement {
+    /// Neighbour ID (index into the tracker; both sensors deliver IDs).
+    pub target: usize,
+    /// Time at which the measurement was captured [s].
+    pub t_capture_s: f64,
+    /// Position of the neighbour in the observer's flying frame at capture [m].
+    pub rel_pos_l: Vector3<f64>,
+    /// Covariance of `rel_pos_l` [m²], supplied by the sensor (camera ellipse, IR EKF, ideal σ²).
+    pub cov_pos_l: Matrix3<f64>,
+    /// Relative yaw `ψ_ij = ψ_j − ψ_i` [rad], when the sensor measures it.
+    pub rel_yaw: Option<f64>,
+    /// Variance of `rel_yaw` [rad²] (ignored when `rel_yaw` is `None`).
+    pub var_rel_yaw: f64,
+}

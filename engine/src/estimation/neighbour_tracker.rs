@@ -1,0 +1,623 @@
+//! Neighbour relative-pose tracker, thesis §4.2.1 Eqs 4.4–4.5 (L3489–3700) and §5.1.1.2
+//! Eqs 5.1–5.2 (L4457); track management after §5.1.2.3 (L5920). MODEL §4.
+//!
+//! One independent linear Kalman filter per neighbour ID on `[x_ij (3), v_ij (3), ψ_ij]` in
+//! the observer's flying frame L_i, with `x_ij = R_ψiᵀ (p_j − p_i)`, `v_ij = R_ψiᵀ (v_j − v_i)`
+//! (the world relative velocity expressed in L_i) and `ψ_ij = ψ_j − ψ_i`. Differentiating in the
+//! frame that turns with Ω = (0, 0, ψ̇_i):
+//!
+//! `ẋ_ij = v_ij − Ω × x_ij`, `v̇_ij = a_j − a_i − Ω × v_ij`, `ψ̇_ij = ψ̇_j − ψ̇_i`,
+//!
+//! with the neighbour's own motion (`a_j`, `ψ̇_j`) as process noise. The printed Eq 4.4
+//! (L3630) adds `x_ij × Ω` without Δt; the kinematics above (a rotation by −ψ̇_i Δt per step,
+//! `dβ_ij/dt = −ψ̇_i` for a static neighbour, MODEL §0) is what is implemented and tested.
+//!
+//! Delayed measurements (camera ≈ 150 ms, L8850) are fused at arrival with a measurement model
+//! referred to the current state instead of as if current: the capture-frame position is
+//! turned into the current frame with the observer's yaw change since capture (a small ring
+//! buffer of the integrated gyro yaw), and the neighbour's relative motion over the delay is
+//! accounted for in `H = [I, −d·I, 0]` (`x_cap ≈ x_now − d·v_now`). The thesis fused its
+//! measurements as they came (§5.1.1.2); `compensate_delay = false` reproduces that.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::kalman;
+use crate::math::{rot2, wrap_pi};
+use crate::sensors::RelMeasurement;
+
+/// Tuning and track management of the neighbour tracker.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerParams {
+    /// Process noise covering the neighbour's own (unknown) acceleration and the observer's
+    /// ego-acceleration error: continuous white acceleration of amplitude spectral density
+    /// this value [m/s²/√Hz], i.e. the 1σ relative-velocity drift after 1 s. [chosen] 0.5:
+    /// the trade-off between lag and velocity noise (the thesis notes that position noise
+    /// turns into large velocity fluctuations, §5.1.1.2). With the camera's ≈ 0.15 m at
+    /// 20 Hz it gives a steady-state velocity std ≈ 0.3 m/s and a bandwidth ≈ 4 rad/s; with
+    /// an ideal 3 cm sensor at 40 Hz ≈ 0.18 m/s and ≈ 10 rad/s. Formation manoeuvres change a
+    /// neighbour's velocity by ≲ 1 m/s (the command saturation) over a few seconds.
+    pub rel_accel_std_mps2: f64,
+    /// Random walk of ψ_ij [deg/√s] (1σ change after 1 s), covering the neighbour's own yaw
+    /// rate. [chosen] 30: formation rotations run at up to 0.6 rad/s ≈ 34 °/s (§7.2.4).
+    pub rel_yaw_rate_std_dps: f64,
+    /// Drop a track after this long without a fused measurement [s]. [chosen] 0.5 s: the
+    /// thesis flags 100 ms without data (Fig 7.26, L10913) — one or two missed camera frames
+    /// at 17–20 Hz — which is a warning, not a loss; 0.5 s (≈ 10 missed frames) rides through
+    /// short occlusions while the coasted position stays within ≈ 0.15 m for a neighbour
+    /// accelerating at 1 m/s² (a·t²/2 = 0.125 m), small against the 1.5–1.7 m spacing.
+    pub timeout_s: f64,
+    /// Velocity std of a newly initialised track [m/s]. [chosen] 1.0: the command saturation.
+    pub init_vel_std_mps: f64,
+    /// ψ_ij std of a new track whose sensor gives no ψ_ij [deg]. [chosen] 180: unknown.
+    pub init_yaw_std_deg: f64,
+    /// Optional χ² gate on the 3-D position innovation (NIS); `None` = accept all. [chosen]
+    /// `None`: the thesis describes no gate and both sensors deliver IDs; e.g. 16.27 (3 dof,
+    /// 99.9 %) rejects outliers.
+    pub gate_chi2: Option<f64>,
+    /// Compensate the measurement delay (observer yaw since capture and relative motion).
+    /// [chosen] `true`; `false` fuses measurements as if current, like the thesis.
+    pub compensate_delay: bool,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        Self {
+            rel_accel_std_mps2: 0.5,
+            rel_yaw_rate_std_dps: 30.0,
+            timeout_s: 0.5,
+            init_vel_std_mps: 1.0,
+            init_yaw_std_deg: 180.0,
+            gate_chi2: None,
+            compensate_delay: true,
+        }
+    }
+}
+
+/// State index of the relative position (3).
+const IX: usize = 0;
+/// State index of the relative velocity (3).
+const IV: usize = 3;
+/// State index of ψ_ij.
+const IPSI: usize = 6;
+
+/// One neighbour's filter.
+#[derive(Clone, Copy, Debug)]
+pub struct Track {
+    /// State `[x_ij (3), v_ij (3), ψ_ij]` in L_i [m, m/s, rad].
+    pub x: SVector<f64, 7>,
+    /// State covariance.
+    pub p: SMatrix<f64, 7, 7>,
+    /// Time of the last fused measurement (arrival time) [s].
+    pub last_update_s: f64,
+    /// Measurements fused since the last (re-)initialisation.
+    pub n_updates: u32,
+    /// False for a never-seen or dropped neighbour.
+    pub active: bool,
+}
+
+impl Track {
+    const EMPTY: Track = Track {
+        x: SVector::<f64, 7>::from_array_storage(nalgebra::ArrayStorage([[0.0; 7]; 1])),
+        p: SMatrix::<f64, 7, 7>::from_array_storage(nalgebra::ArrayStorage([[0.0; 7]; 7])),
+        last_update_s: f64::NEG_INFINITY,
+        n_updates: 0,
+        active: false,
+    };
+
+    /// Estimated relative position `x_ij` in L_i [m].
+    #[inline]
+    pub fn rel_pos_l(&self) -> Vector3<f64> {
+        Vector3::new(self.x[IX], self.x[IX + 1], self.x[IX + 2])
+    }
+
+    /// Estimated relative velocity `v_ij` (world relative velocity expressed in L_i) [m/s].
+    #[inline]
+    pub fn rel_vel_l(&self) -> Vector3<f64> {
+        Vector3::new(self.x[IV], self.x[IV + 1], self.x[IV + 2])
+    }
+
+    /// Estimated relative yaw `ψ_ij` in (−π, π] [rad].
+    #[inline]
+    pub fn rel_yaw(&self) -> f64 {
+        self.x[IPSI]
+    }
+
+    /// Covariance of the relative position [m²].
+    #[inline]
+    pub fn rel_pos_cov_l(&self) -> Matrix3<f64> {
+        self.p.fixed_view::<3, 3>(IX, IX).into_owned()
+    }
+}
+
+/// Length of the own-yaw history used for delay compensation: 32 steps = 0.8 s at 40 Hz,
+/// well beyond the camera's 150 ms.
+const HISTORY: usize = 32;
+
+/// One filter per neighbour ID; fixed capacity = formation size (the `Vec<Track>` is allocated
+/// once at construction and indexed by neighbour id).
+#[derive(Clone, Debug)]
+pub struct NeighbourTracker {
+    tracks: Vec<Track>,
+    q_a: f64,
+    q_psi: f64,
+    timeout_s: f64,
+    init_vel_var: f64,
+    init_yaw_var: f64,
+    gate: Option<f64>,
+    compensate_delay: bool,
+    /// Integrated gyro yaw since construction [rad] (not wrapped: only differences are used).
+    psi_cum: f64,
+    /// Ring buffer of (time, psi_cum) after each predict.
+    hist: [(f64, f64); HISTORY],
+    hist_head: usize,
+    hist_len: usize,
+    /// +1 normally; −1 flips the Ω term (test-only control that the sign test can fail).
+    omega_sign: f64,
+}
+
+impl NeighbourTracker {
+    /// A tracker for neighbour IDs `0..n_ids`, all inactive.
+    pub fn new(p: &TrackerParams, n_ids: usize) -> Self {
+        Self {
+            tracks: vec![Track::EMPTY; n_ids],
+            q_a: p.rel_accel_std_mps2.powi(2),
+            q_psi: p.rel_yaw_rate_std_dps.to_radians().powi(2),
+            timeout_s: p.timeout_s,
+            init_vel_var: p.init_vel_std_mps.powi(2),
+            init_yaw_var: p.init_yaw_std_deg.to_radians().powi(2),
+            gate: p.gate_chi2,
+            compensate_delay: p.compensate_delay,
+            psi_cum: 0.0,
+            hist: [(f64::NEG_INFINITY, 0.0); HISTORY],
+            hist_head: 0,
+            hist_len: 0,
+            omega_sign: 1.0,
+        }
+    }
+
+    /// Eq 4.4 prediction over `dt` to time `t_s`: constant relative velocity minus the own
+    /// ego-acceleration `a_i` (in L_i at the step start, e.g.
+    /// [`SelfStateEstimator::ego_accel_l`](super::self_state::SelfStateEstimator::ego_accel_l)),
+    /// plus the rotation by the own yaw rate: `ẋ_ij = v_ij − Ω × x_ij`,
+    /// `v̇_ij = −a_i − Ω × v_ij`, `ψ_ij ← ψ_ij − ψ̇_i Δt`. Exact for constant ψ̇_i over the step:
+    /// integrate in the start frame, then re-express in the end frame (rotation by −ψ̇_i Δt).
+    /// Also drops tracks without a measurement for longer than the timeout (`active = false`).
+    pub fn predict(&mut self, dt: f64, ego_accel_l: &Vector3<f64>, yaw_rate: f64, t_s: f64) {
+        let dpsi = yaw_rate * dt;
+        let dpsi_xv = self.omega_sign * dpsi;
+        // The ego-acceleration is body-fixed: over the step it turns by +ψ̇ s in the start
+        // frame, so its mean direction is at +Δψ/2.
+        let a_h = rot2(0.5 * dpsi_xv, &ego_accel_l.xy());
+        let a = Vector3::new(a_h.x, a_h.y, ego_accel_l.z);
+        let (s, c) = (-dpsi_xv).sin_cos();
+        let dt2 = dt * dt;
+
+        // F = Rot(−Δψ)·A with A the constant-velocity matrix of Eq 4.4.
+        let mut f = SMatrix::<f64, 7, 7>::identity();
+        for base in [IX, IV] {
+            f[(base, base)] = c;
+            f[(base, base + 1)] = -s;
+            f[(base + 1, base)] = s;
+            f[(base + 1, base + 1)] = c;
+        }
+        for k in 0..3 {
+            for j in 0..3 {
+                f[(IX + k, IV + j)] = f[(IX + k, IX + j)] * dt;
+            }
+        }
+        // Continuous white relative acceleration: isotropic, so invariant under the rotation.
+        let mut q = SMatrix::<f64, 7, 7>::zeros();
+        for k in 0..3 {
+            q[(IX + k, IX + k)] = self.q_a * dt2 * dt / 3.0;
+            q[(IX + k, IV + k)] = self.q_a * dt2 / 2.0;
+            q[(IV + k, IX + k)] = self.q_a * dt2 / 2.0;
+            q[(IV + k, IV + k)] = self.q_a * dt;
+        }
+        q[(IPSI, IPSI)] = self.q_psi * dt;
+
+        let timeout = self.timeout_s;
+        for tr in self.tracks.iter_mut().filter(|t| t.active) {
+            if t_s - tr.last_update_s > timeout {
+                tr.active = false;
+                continue;
+            }
+            let x = tr.rel_pos_l() + tr.rel_vel_l() * dt - a * (0.5 * dt2);
+            let v = tr.rel_vel_l() - a * dt;
+            let xh = rot2(-dpsi_xv, &x.xy());
+            let vh = rot2(-dpsi_xv, &v.xy());
+            tr.x = SVector::<f64, 7>::from([
+                xh.x,
+                xh.y,
+                x.z,
+                vh.x,
+                vh.y,
+                v.z,
+                wrap_pi(tr.x[IPSI] - dpsi),
+            ]);
+            kalman::predict_cov(&mut tr.p, &f, &q);
+        }
+
+        self.psi_cum += dpsi;
+        self.hist[self.hist_head] = (t_s, self.psi_cum);
+        self.hist_head = (self.hist_head + 1) % HISTORY;
+        self.hist_len = (self.hist_len + 1).min(HISTORY);
+    }
+
+    /// Integrated own yaw at time `t` from the history (linear interpolation; clamped to the
+    /// oldest entry, and to the current value for `t` at or after the last predict).
+    fn psi_at(&self, t: f64) -> f64 {
+        let mut newer = None::<(f64, f64)>;
+        for k in 0..self.hist_len {
+            let idx = (self.hist_head + HISTORY - 1 - k) % HISTORY;
+            let (te, pe) = self.hist[idx];
+            if te <= t {
+                return match newer {
+                    None => pe,
+                    Some((tn, pn)) => pe + (pn - pe) * (t - te) / (tn - te),
+                };
+            }
+            newer = Some((te, pe));
+        }
+        newer.map_or(self.psi_cum, |(_, p)| p)
+    }
+
+    /// Eq 4.5 update of track `m.target` with the measured position (and ψ_ij when given),
+    /// using the sensor's covariance. A dropped or never-seen track is (re-)initialised from
+    /// the measurement. Returns true if the measurement was used (false: unknown ID, gated
+    /// out, or numerically singular).
+    pub fn update(&mut self, m: &RelMeasurement, t_s: f64) -> bool {
+        let Some(&tr0) = self.tracks.get(m.target) else {
+            return false;
+        };
+        let (d, dpsi) = if self.compensate_delay {
+            let d = (t_s - m.t_capture_s).max(0.0);
+            (d, self.psi_cum - self.psi_at(m.t_capture_s))
+        } else {
+            (0.0, 0.0)
+        };
+        // Capture frame → current frame.
+        let (s, c) = (-dpsi).sin_cos();
+        let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        let z = rot * m.rel_pos_l;
+        let r = rot * m.cov_pos_l * rot.transpose();
+        let yaw_meas = m.rel_yaw.map(|y| wrap_pi(y - dpsi));
+
+        let tr = &mut self.tracks[m.target];
+        if !tr0.active {
+            let mut x = SVector::<f64, 7>::zeros();
+            let mut p = SMatrix::<f64, 7, 7>::zeros();
+            x.fixed_rows_mut::<3>(IX).copy_from(&z);
+            // Unknown velocity over the delay adds d²·σ_v² to the position uncertainty.
+            p.fixed_view_mut::<3, 3>(IX, IX)
+                .copy_from(&(r + Matrix3::identity() * (d * d * self.init_vel_var)));
+            for k in 0..3 {
+                p[(IV + k, IV + k)] = self.init_vel_var;
+            }
+            match yaw_meas {
+                Some(y) => {
+                    x[IPSI] = y;
+                    p[(IPSI, IPSI)] = m.var_rel_yaw;
+                }
+                None => p[(IPSI, IPSI)] = self.init_yaw_var,
+            }
+            *tr = Track {
+                x,
+                p,
+                last_update_s: t_s,
+                n_updates: 1,
+                active: true,
+            };
+            return true;
+        }
+
+        // z = x_now − d·v_now + η (relative motion over the delay, constant-velocity model).
+        let mut h = SMatrix::<f64, 3, 7>::zeros();
+        for k in 0..3 {
+            h[(k, IX + k)] = 1.0;
+            h[(k, IV + k)] = -d;
+        }
+        let innov = z - (tr.rel_pos_l() - tr.rel_vel_l() * d);
+        let out = kalman::update_innov(&mut tr.x, &mut tr.p, &h, &innov, &r, self.gate);
+        if !out.applied() {
+            return false;
+        }
+        if let Some(y) = yaw_meas {
+            let innov = wrap_pi(y - tr.x[IPSI]);
+            kalman::update_component(&mut tr.x, &mut tr.p, IPSI, innov, m.var_rel_yaw, None);
+            tr.x[IPSI] = wrap_pi(tr.x[IPSI]);
+        }
+        tr.last_update_s = t_s;
+        tr.n_updates += 1;
+        true
+    }
+
+    /// The track of neighbour `id`, if active.
+    #[inline]
+    pub fn get(&self, id: usize) -> Option<&Track> {
+        self.tracks.get(id).filter(|t| t.active)
+    }
+
+    /// True if neighbour `id` has an active track.
+    #[inline]
+    pub fn is_tracked(&self, id: usize) -> bool {
+        self.get(id).is_some()
+    }
+
+    /// Active tracks with their neighbour IDs.
+    pub fn active(&self) -> impl Iterator<Item = (usize, &Track)> {
+        self.tracks.iter().enumerate().filter(|(_, t)| t.active)
+    }
+
+    /// Number of neighbour IDs (the capacity).
+    #[inline]
+    pub fn n_ids(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// Drops the track of `id` (e.g. on a safety decision); it re-initialises on the next
+    /// measurement.
+    pub fn drop_track(&mut self, id: usize) {
+        if let Some(t) = self.tracks.get_mut(id) {
+            t.active = false;
+        }
+    }
+
+    #[cfg(test)]
+    fn set_omega_sign(&mut self, s: f64) {
+        self.omega_sign = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::world_to_flying;
+    use crate::rng::{ChaCha8Rng, Purpose, stream};
+    use rand::RngExt;
+    use rand_distr::StandardNormal;
+
+    const DT: f64 = 0.025;
+    const SIGMA: f64 = 0.03;
+
+    fn ideal(
+        target: usize,
+        t: f64,
+        rel_l: Vector3<f64>,
+        rel_yaw: Option<f64>,
+        rng: &mut ChaCha8Rng,
+    ) -> RelMeasurement {
+        let noise = Vector3::from_fn(|_, _| SIGMA * rng.sample::<f64, _>(StandardNormal));
+        RelMeasurement {
+            target,
+            t_capture_s: t,
+            rel_pos_l: rel_l + noise,
+            cov_pos_l: Matrix3::identity() * SIGMA * SIGMA,
+            rel_yaw,
+            var_rel_yaw: 0.05f64.powi(2),
+        }
+    }
+
+    struct Errs {
+        pos_rms: f64,
+        pos_max: f64,
+        vel_rms: f64,
+        prior_rms: f64,
+    }
+
+    /// Observer hovering at the origin and yawing at 30 °/s; neighbour at constant 0.5 m/s;
+    /// ideal sensor σ = 3 cm at 40 Hz, delivered `delay_steps` late, every `every` steps.
+    fn run_cv(omega_sign: f64, every: usize, delay_steps: usize, compensate: bool) -> Errs {
+        let p = TrackerParams {
+            compensate_delay: compensate,
+            ..Default::default()
+        };
+        let mut tr = NeighbourTracker::new(&p, 3);
+        tr.set_omega_sign(omega_sign);
+        let mut rng = stream(21, 0, Purpose::RelativeSensor);
+        let yaw_rate = 30f64.to_radians();
+        let p0 = Vector3::new(2.0, -2.0, 0.3);
+        let vj = Vector3::new(0.0, 0.5, 0.0);
+        let truth = |t: f64| world_to_flying(yaw_rate * t, &(p0 + vj * t));
+        let truth_v = |t: f64| world_to_flying(yaw_rate * t, &vj);
+        let mut pending: [Option<RelMeasurement>; 16] = [None; 16];
+        let (mut se, mut sv, mut sp, mut emax, mut n) = (0.0, 0.0, 0.0, 0.0f64, 0);
+        for k in 0..400 {
+            let t = k as f64 * DT;
+            if k > 0 {
+                tr.predict(DT, &Vector3::zeros(), yaw_rate, t);
+            }
+            let prior = tr.get(1).map(|x| x.rel_pos_l());
+            if k % every == 0 {
+                pending[(k + delay_steps) % 16] = Some(ideal(1, t, truth(t), None, &mut rng));
+            }
+            if let Some(m) = pending[k % 16].take() {
+                tr.update(&m, t);
+            }
+            if t > 3.0 {
+                let track = tr.get(1).expect("track lost");
+                let e = (track.rel_pos_l() - truth(t)).norm();
+                se += e * e;
+                emax = emax.max(e);
+                sv += (track.rel_vel_l() - truth_v(t)).norm_squared();
+                sp += (prior.unwrap() - truth(t)).norm_squared();
+                n += 1;
+            }
+        }
+        let n = n as f64;
+        Errs {
+            pos_rms: (se / n).sqrt(),
+            pos_max: emax,
+            vel_rms: (sv / n).sqrt(),
+            prior_rms: (sp / n).sqrt(),
+        }
+    }
+
+    #[test]
+    fn tracks_moving_neighbour_while_yawing_and_sign_matters() {
+        let good = run_cv(1.0, 1, 0, true);
+        let bad = run_cv(-1.0, 1, 0, true);
+        println!(
+            "tracker yaw 30°/s: pos RMS {:.4} max {:.4} vel RMS {:.4} prior RMS {:.4}; \
+             flipped Ω: pos RMS {:.4} max {:.4} vel RMS {:.4} prior RMS {:.4}",
+            good.pos_rms,
+            good.pos_max,
+            good.vel_rms,
+            good.prior_rms,
+            bad.pos_rms,
+            bad.pos_max,
+            bad.vel_rms,
+            bad.prior_rms
+        );
+        assert!(good.pos_rms < 0.10 && good.pos_max < 0.25);
+        assert!(good.vel_rms < 0.2, "vel RMS {}", good.vel_rms);
+        assert!(bad.vel_rms > 4.0 * good.vel_rms, "flipped Ω not caught");
+        assert!(bad.vel_rms > 1.0, "flipped Ω not caught");
+    }
+
+    #[test]
+    fn timeout_drops_and_redetection_reinitialises() {
+        let p = TrackerParams::default();
+        let mut tr = NeighbourTracker::new(&p, 4);
+        let mut rng = stream(22, 0, Purpose::RelativeSensor);
+        let rel = Vector3::new(1.5, 0.5, 0.0);
+        assert!(!tr.is_tracked(2) && tr.get(2).is_none());
+        for k in 0..40 {
+            let t = k as f64 * DT;
+            if k > 0 {
+                tr.predict(DT, &Vector3::zeros(), 0.0, t);
+            }
+            tr.update(&ideal(2, t, rel, None, &mut rng), t);
+        }
+        assert!(tr.is_tracked(2) && tr.get(2).unwrap().n_updates == 40);
+        let t_last = 39.0 * DT;
+        let mut k = 40;
+        while (k as f64 * DT) - t_last < p.timeout_s - 1e-6 {
+            tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+            assert!(tr.is_tracked(2), "dropped early at {}", k as f64 * DT);
+            k += 1;
+        }
+        // Exactly at the timeout (up to rounding) it may go either way; one step later it is gone.
+        tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+        k += 1;
+        tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+        assert!(!tr.is_tracked(2) && tr.get(2).is_none());
+        assert!(!tr.is_tracked(5) && !tr.update(&ideal(5, 0.0, rel, None, &mut rng), 0.0));
+        // Re-detection at a new place: fresh track at the measurement, velocity reset.
+        let t = k as f64 * DT;
+        let rel2 = Vector3::new(-1.0, 2.0, 0.2);
+        assert!(tr.update(&ideal(2, t, rel2, None, &mut rng), t));
+        let track = tr.get(2).unwrap();
+        assert_eq!(track.n_updates, 1);
+        assert!((track.rel_pos_l() - rel2).norm() < 0.15);
+        assert_eq!(track.rel_vel_l(), Vector3::zeros());
+        assert!(track.p[(3, 3)] == p.init_vel_std_mps.powi(2));
+    }
+
+    #[test]
+    fn rel_yaw_follows_minus_own_yaw_rate() {
+        let p = TrackerParams::default();
+        let mut tr = NeighbourTracker::new(&p, 2);
+        let mut rng = stream(23, 0, Purpose::RelativeSensor);
+        let yaw_rate = 30f64.to_radians();
+        let (pj, psi_j) = (Vector3::new(1.2, 0.8, 0.0), 2.5);
+        let psi_i = |t: f64| yaw_rate * t;
+        let meas = |t: f64, rng: &mut ChaCha8Rng| {
+            let rel = world_to_flying(psi_i(t), &pj);
+            ideal(0, t, rel, Some(wrap_pi(psi_j - psi_i(t))), rng)
+        };
+        // One measurement initialises the track with v_ij = 0 (a hovering observer and a
+        // static neighbour: the world relative velocity is zero), then 0.45 s of prediction
+        // only: ψ_ij and the bearing β_ij must both fall at exactly −ψ̇_i, the range unchanged.
+        tr.update(&meas(0.0, &mut rng), 0.0);
+        let (yaw0, pos0) = (tr.get(0).unwrap().rel_yaw(), tr.get(0).unwrap().rel_pos_l());
+        let mut k = 1;
+        for _ in 0..18 {
+            tr.predict(DT, &Vector3::zeros(), yaw_rate, k as f64 * DT);
+            k += 1;
+        }
+        let t = (k - 1) as f64 * DT;
+        let track = tr.get(0).unwrap();
+        assert!(wrap_pi(track.rel_yaw() - (yaw0 - yaw_rate * t)).abs() < 1e-9);
+        let beta = |v: &Vector3<f64>| v.y.atan2(v.x);
+        let dbeta = wrap_pi(beta(&track.rel_pos_l()) - beta(&pos0));
+        assert!((dbeta + yaw_rate * t).abs() < 1e-9, "dβ {dbeta}");
+        assert!((track.rel_pos_l().norm() - pos0.norm()).abs() < 1e-9);
+        let truth = world_to_flying(psi_i(t), &pj);
+        assert!((track.rel_pos_l() - truth).norm() < 0.12);
+        // Then 20 s with updates: ψ_ij wraps through ±π several times and stays locked.
+        let mut emax = 0.0f64;
+        for _ in 0..800 {
+            let t = k as f64 * DT;
+            tr.predict(DT, &Vector3::zeros(), yaw_rate, t);
+            tr.update(&meas(t, &mut rng), t);
+            emax = emax.max(wrap_pi(tr.get(0).unwrap().rel_yaw() - (psi_j - psi_i(t))).abs());
+            k += 1;
+        }
+        assert!(emax < 0.1, "ψ_ij max error {emax}");
+    }
+
+    /// Observer accelerating at a = (1.0, −0.5, 0.3) m/s² (no yaw) with a static neighbour:
+    /// measured for 2 s, then coasted for 0.45 s on the ego-acceleration alone.
+    fn ego_accel_coast_error(sign: f64) -> (f64, f64) {
+        // The neighbour is static and the ego-motion known: a low process noise is the right
+        // tuning here and makes the coasted error a sharp test of the ego-acceleration term.
+        let p = TrackerParams {
+            rel_accel_std_mps2: 0.2,
+            ..Default::default()
+        };
+        let mut tr = NeighbourTracker::new(&p, 1);
+        let mut rng = stream(24, 0, Purpose::RelativeSensor);
+        let a = Vector3::new(1.0, -0.5, 0.3);
+        let pj = Vector3::new(3.0, 1.0, 0.0);
+        let truth = |t: f64| pj - a * (0.5 * t * t);
+        let mut k = 0;
+        let mut emax_tracked = 0.0f64;
+        loop {
+            let t = k as f64 * DT;
+            if k > 0 {
+                tr.predict(DT, &(a * sign), 0.0, t);
+            }
+            if t < 2.0 {
+                tr.update(&ideal(0, t, truth(t), None, &mut rng), t);
+                if t > 1.0 {
+                    emax_tracked =
+                        emax_tracked.max((tr.get(0).unwrap().rel_pos_l() - truth(t)).norm());
+                }
+            } else if t > 2.44 {
+                let track = tr.get(0).unwrap();
+                // Relative velocity of a static neighbour = −v_i = −a t.
+                assert!(sign < 0.0 || (track.rel_vel_l() + a * t).norm() < 0.1);
+                return (emax_tracked, (track.rel_pos_l() - truth(t)).norm());
+            }
+            k += 1;
+        }
+    }
+
+    #[test]
+    fn ego_acceleration_is_compensated() {
+        let (tracked, coast) = ego_accel_coast_error(1.0);
+        let (_, coast_flipped) = ego_accel_coast_error(-1.0);
+        println!(
+            "ego accel: max err tracked {tracked:.4} m, after 0.45 s coast {coast:.4} m \
+             (sign flipped: {coast_flipped:.4} m)"
+        );
+        assert!(tracked < 0.08 && coast < 0.1, "{tracked} {coast}");
+        assert!(coast_flipped > 0.3);
+    }
+
+    #[test]
+    fn delayed_measurements_are_compensated() {
+        // Camera-like: 20 Hz, delivered 150 ms (6 steps) late.
+        let comp = run_cv(1.0, 2, 6, true);
+        let raw = run_cv(1.0, 2, 6, false);
+        println!(
+            "delay 150 ms: compensated pos RMS {:.4} max {:.4} vel RMS {:.4}; \
+             as-if-current pos RMS {:.4} max {:.4} vel RMS {:.4}",
+            comp.pos_rms, comp.pos_max, comp.vel_rms, raw.pos_rms, raw.pos_max, raw.vel_rms
+        );
+        assert!(comp.pos_rms < 0.07, "compensated RMS {}", comp.pos_rms);
+        assert!(raw.pos_rms > 2.0 * comp.pos_rms);
+    }
+}
