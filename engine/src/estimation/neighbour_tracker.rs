@@ -131,6 +131,99 @@ impl Track {
     }
 }
 
+/// Discretised process noise of one prediction step (isotropic per axis).
+struct CvNoise {
+    xx: f64,
+    xv: f64,
+    vv: f64,
+    psi: f64,
+}
+
+/// `P ← F P Fᵀ + Q` for `F = Rot(−Δψ)·A` (A: constant velocity, `x += v·dt`; Rot: the x-y
+/// rotation of position and velocity with `c = cos(−Δψ)`, `s = sin(−Δψ)`), exploiting the
+/// structure: row/column operations instead of two dense 7×7 products (≈ 6× fewer flops).
+/// Q is isotropic in x-y, so it commutes with the rotation and is added last.
+#[inline]
+fn predict_cov_cv_rot(p: &mut SMatrix<f64, 7, 7>, dt: f64, c: f64, s: f64, q: &CvNoise) {
+    // A P Aᵀ: rows x += dt·rows v, then columns x += dt·columns v.
+    for k in 0..3 {
+        for j in 0..7 {
+            p[(IX + k, j)] += dt * p[(IV + k, j)];
+        }
+    }
+    for k in 0..3 {
+        for i in 0..7 {
+            p[(i, IX + k)] += dt * p[(i, IV + k)];
+        }
+    }
+    // Rot (A P Aᵀ) Rotᵀ: rotate the (x, y) row pairs, then the column pairs.
+    for base in [IX, IV] {
+        for j in 0..7 {
+            let (a, b) = (p[(base, j)], p[(base + 1, j)]);
+            p[(base, j)] = c * a - s * b;
+            p[(base + 1, j)] = s * a + c * b;
+        }
+    }
+    for base in [IX, IV] {
+        for i in 0..7 {
+            let (a, b) = (p[(i, base)], p[(i, base + 1)]);
+            p[(i, base)] = c * a - s * b;
+            p[(i, base + 1)] = s * a + c * b;
+        }
+    }
+    for k in 0..3 {
+        p[(IX + k, IX + k)] += q.xx;
+        p[(IX + k, IV + k)] += q.xv;
+        p[(IV + k, IX + k)] += q.xv;
+        p[(IV + k, IV + k)] += q.vv;
+    }
+    p[(IPSI, IPSI)] += q.psi;
+    kalman::symmetrize(p);
+}
+
+/// The Eq 4.5 position update with `H = [I₃, −d·I₃, 0]`, written out so that no 7×7 product
+/// with the mostly-zero H is formed: `P Hᵀ = P[:, x] − d·P[:, v]`, `S = H P Hᵀ + R`,
+/// `K = P Hᵀ S⁻¹`, `P ← P − K (P Hᵀ)ᵀ` (symmetric form, as [`kalman::update_innov`]).
+#[inline]
+fn update_pos_delayed(
+    x: &mut SVector<f64, 7>,
+    p: &mut SMatrix<f64, 7, 7>,
+    d: f64,
+    innov: &Vector3<f64>,
+    r: &Matrix3<f64>,
+    gate: Option<f64>,
+) -> kalman::UpdateOutcome {
+    use kalman::UpdateOutcome;
+    let pht: SMatrix<f64, 7, 3> =
+        p.fixed_columns::<3>(IX).into_owned() - p.fixed_columns::<3>(IV) * d;
+    let s = pht.fixed_rows::<3>(IX) - pht.fixed_rows::<3>(IV) * d + r;
+    let Some(s_inv) = s.try_inverse() else {
+        return UpdateOutcome::Singular;
+    };
+    let si_nu = s_inv * innov;
+    let nis = innov.dot(&si_nu);
+    if !nis.is_finite() {
+        return UpdateOutcome::Singular;
+    }
+    if let Some(g) = gate
+        && nis > g
+    {
+        return UpdateOutcome::Rejected { nis };
+    }
+    *x += pht * si_nu;
+    let k = pht * s_inv;
+    // P −= K phtᵀ, upper triangle then mirrored (the result is symmetric).
+    for j in 0..7 {
+        for i in 0..=j {
+            let v = p[(i, j)]
+                - (k[(i, 0)] * pht[(j, 0)] + k[(i, 1)] * pht[(j, 1)] + k[(i, 2)] * pht[(j, 2)]);
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
+    UpdateOutcome::Applied { nis }
+}
+
 /// Length of the own-yaw history used for delay compensation: 32 steps = 0.8 s at 40 Hz,
 /// well beyond the camera's 150 ms.
 const HISTORY: usize = 32;
@@ -194,28 +287,13 @@ impl NeighbourTracker {
         let (s, c) = (-dpsi_xv).sin_cos();
         let dt2 = dt * dt;
 
-        // F = Rot(−Δψ)·A with A the constant-velocity matrix of Eq 4.4.
-        let mut f = SMatrix::<f64, 7, 7>::identity();
-        for base in [IX, IV] {
-            f[(base, base)] = c;
-            f[(base, base + 1)] = -s;
-            f[(base + 1, base)] = s;
-            f[(base + 1, base + 1)] = c;
-        }
-        for k in 0..3 {
-            for j in 0..3 {
-                f[(IX + k, IV + j)] = f[(IX + k, IX + j)] * dt;
-            }
-        }
-        // Continuous white relative acceleration: isotropic, so invariant under the rotation.
-        let mut q = SMatrix::<f64, 7, 7>::zeros();
-        for k in 0..3 {
-            q[(IX + k, IX + k)] = self.q_a * dt2 * dt / 3.0;
-            q[(IX + k, IV + k)] = self.q_a * dt2 / 2.0;
-            q[(IV + k, IX + k)] = self.q_a * dt2 / 2.0;
-            q[(IV + k, IV + k)] = self.q_a * dt;
-        }
-        q[(IPSI, IPSI)] = self.q_psi * dt;
+        // Continuous white relative acceleration (per axis: [dt³/3, dt²/2; dt²/2, dt]).
+        let qn = CvNoise {
+            xx: self.q_a * dt2 * dt / 3.0,
+            xv: self.q_a * dt2 / 2.0,
+            vv: self.q_a * dt,
+            psi: self.q_psi * dt,
+        };
 
         let timeout = self.timeout_s;
         for tr in self.tracks.iter_mut().filter(|t| t.active) {
@@ -236,7 +314,7 @@ impl NeighbourTracker {
                 v.z,
                 wrap_pi(tr.x[IPSI] - dpsi),
             ]);
-            kalman::predict_cov(&mut tr.p, &f, &q);
+            predict_cov_cv_rot(&mut tr.p, dt, c, s, &qn);
         }
 
         self.psi_cum += dpsi;
@@ -268,7 +346,7 @@ impl NeighbourTracker {
     /// the measurement. Returns true if the measurement was used (false: unknown ID, gated
     /// out, or numerically singular).
     pub fn update(&mut self, m: &RelMeasurement, t_s: f64) -> bool {
-        let Some(&tr0) = self.tracks.get(m.target) else {
+        let Some(was_active) = self.tracks.get(m.target).map(|t| t.active) else {
             return false;
         };
         let (d, dpsi) = if self.compensate_delay {
@@ -285,7 +363,7 @@ impl NeighbourTracker {
         let yaw_meas = m.rel_yaw.map(|y| wrap_pi(y - dpsi));
 
         let tr = &mut self.tracks[m.target];
-        if !tr0.active {
+        if !was_active {
             let mut x = SVector::<f64, 7>::zeros();
             let mut p = SMatrix::<f64, 7, 7>::zeros();
             x.fixed_rows_mut::<3>(IX).copy_from(&z);
@@ -313,13 +391,8 @@ impl NeighbourTracker {
         }
 
         // z = x_now − d·v_now + η (relative motion over the delay, constant-velocity model).
-        let mut h = SMatrix::<f64, 3, 7>::zeros();
-        for k in 0..3 {
-            h[(k, IX + k)] = 1.0;
-            h[(k, IV + k)] = -d;
-        }
         let innov = z - (tr.rel_pos_l() - tr.rel_vel_l() * d);
-        let out = kalman::update_innov(&mut tr.x, &mut tr.p, &h, &innov, &r, self.gate);
+        let out = update_pos_delayed(&mut tr.x, &mut tr.p, d, &innov, &r, self.gate);
         if !out.applied() {
             return false;
         }
@@ -452,6 +525,75 @@ mod tests {
             vel_rms: (sv / n).sqrt(),
             prior_rms: (sp / n).sqrt(),
         }
+    }
+
+    #[test]
+    fn structured_update_matches_generic() {
+        let l = SMatrix::<f64, 7, 7>::from_fn(|i, j| ((i * 7 + j) as f64 * 0.61).cos());
+        let p0 = l * l.transpose() + SMatrix::<f64, 7, 7>::identity();
+        let x0 = SVector::<f64, 7>::from_fn(|i, _| i as f64 * 0.1);
+        let r = Matrix3::new(0.02, 0.005, 0.0, 0.005, 0.03, 0.001, 0.0, 0.001, 0.01);
+        let nu = Vector3::new(0.1, -0.2, 0.05);
+        let d = 0.15;
+        let mut h = SMatrix::<f64, 3, 7>::zeros();
+        for k in 0..3 {
+            h[(k, IX + k)] = 1.0;
+            h[(k, IV + k)] = -d;
+        }
+        let (mut xa, mut pa) = (x0, p0);
+        let (mut xb, mut pb) = (x0, p0);
+        let oa = kalman::update_innov(&mut xa, &mut pa, &h, &nu, &r, None);
+        let ob = update_pos_delayed(&mut xb, &mut pb, d, &nu, &r, None);
+        assert!((xa - xb).norm() < 1e-12 && (pa - pb).abs().max() < 1e-12);
+        match (oa, ob) {
+            (
+                kalman::UpdateOutcome::Applied { nis: a },
+                kalman::UpdateOutcome::Applied { nis: b },
+            ) => {
+                assert!((a - b).abs() < 1e-12)
+            }
+            _ => panic!("not applied"),
+        }
+    }
+
+    #[test]
+    fn structured_covariance_prediction_matches_dense() {
+        let (dt, dpsi) = (0.025, 0.3);
+        let (s, c) = (-dpsi as f64).sin_cos();
+        let l = SMatrix::<f64, 7, 7>::from_fn(|i, j| ((i * 7 + j) as f64 * 0.37).sin());
+        let p0 = l * l.transpose() + SMatrix::<f64, 7, 7>::identity();
+        let qn = CvNoise {
+            xx: 0.1,
+            xv: 0.2,
+            vv: 0.7,
+            psi: 0.05,
+        };
+        let mut rot = SMatrix::<f64, 7, 7>::identity();
+        let mut a = SMatrix::<f64, 7, 7>::identity();
+        let mut q = SMatrix::<f64, 7, 7>::zeros();
+        for base in [IX, IV] {
+            rot[(base, base)] = c;
+            rot[(base, base + 1)] = -s;
+            rot[(base + 1, base)] = s;
+            rot[(base + 1, base + 1)] = c;
+        }
+        for k in 0..3 {
+            a[(IX + k, IV + k)] = dt;
+            q[(IX + k, IX + k)] = qn.xx;
+            q[(IX + k, IV + k)] = qn.xv;
+            q[(IV + k, IX + k)] = qn.xv;
+            q[(IV + k, IV + k)] = qn.vv;
+        }
+        q[(IPSI, IPSI)] = qn.psi;
+        let f = rot * a;
+        let dense = f * p0 * f.transpose() + q;
+        let mut p = p0;
+        predict_cov_cv_rot(&mut p, dt, c, s, &qn);
+        assert!(
+            (p - dense).abs().max() < 1e-12,
+            "{}",
+            (p - dense).abs().max()
+        );
     }
 
     #[test]
