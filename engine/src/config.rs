@@ -32,6 +32,14 @@ pub struct ScenarioConfig {
     pub metrics: MetricsConfig,
     /// Test-only fault injection, used to check that sweeps isolate failures.
     pub debug: DebugConfig,
+    /// Platform parameters (MODEL §1; Hummingbird-class, chosen).
+    pub vehicle: crate::dynamics::QuadrotorParams,
+    /// Auto-pilot parameters (MODEL §2).
+    pub autopilot: crate::autopilot::AutopilotParams,
+    /// Self sensors: height, optic flow, IMU, gyro (MODEL §3).
+    pub self_sensors: crate::sensors::self_sensors::SelfSensorParams,
+    /// Self-state KF and neighbour tracker (MODEL §3, §4).
+    pub estimation: EstimationConfig,
     /// The §6.1.1 command set as a timeline (`takeoff`, `operate`, `vgoto`, `stop`, `land`).
     pub timeline: Vec<TimelineEvent>,
 }
@@ -50,6 +58,10 @@ impl Default for ScenarioConfig {
             course: CourseConfig::default(),
             metrics: MetricsConfig::default(),
             debug: DebugConfig::default(),
+            vehicle: Default::default(),
+            autopilot: Default::default(),
+            self_sensors: Default::default(),
+            estimation: Default::default(),
             timeline: default_timeline(),
         }
     }
@@ -414,6 +426,16 @@ impl Default for MetricsConfig {
             settle_s: 0.0,
         }
     }
+}
+
+/// Onboard estimators.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimationConfig {
+    /// Self-state KF (Eqs 4.2–4.3).
+    pub self_state: crate::estimation::self_state::SelfStateParams,
+    /// Neighbour tracker (Eqs 4.4–4.6).
+    pub tracker: crate::estimation::neighbour_tracker::TrackerParams,
 }
 
 /// A command of the §6.1.1 command set (thesis L8050–8110).

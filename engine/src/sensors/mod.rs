@@ -27,3 +27,31 @@ pub struct RelMeasurement {
     /// Variance of `rel_yaw` [rad²] (ignored when `rel_yaw` is `None`).
     pub var_rel_yaw: f64,
 }
+
+pub mod ideal;
+
+use crate::dynamics::QuadState;
+
+/// A relative positioning system (ideal now; camera §5.1.1 and IR §5.1.2 implement it too).
+/// Sensors read the frozen true states of the step (STYLE.md step order) and take their RNG
+/// explicitly, as nyx's sensors do.
+pub trait RelativeSensor {
+    /// Whether observer `i` can detect `j` in truth (range, field of view, occlusion): the
+    /// geometric condition the break metric (MODEL §9) is computed from.
+    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool;
+    /// Measurement period in physics steps.
+    fn period_steps(&self) -> u64;
+    /// Capture-to-delivery delay [s].
+    fn delay_s(&self) -> f64;
+    /// Appends observer `i`'s measurements of the `candidates` (UAVs near enough to matter)
+    /// captured at `t_s` to `out`.
+    fn measure<R: rand::Rng>(
+        &mut self,
+        states: &[QuadState],
+        i: usize,
+        candidates: &[usize],
+        t_s: f64,
+        rng: &mut R,
+        out: &mut Vec<RelMeasurement>,
+    );
+}
