@@ -1,1 +1,133 @@
-fn main() {}
+//! Per-vehicle-step cost of the physics (Eq 3.6 step + held thrust noise) and of the inner loop
+//! (Eq 4.1 attitude PD + mixer) at a hover with small perturbations. Seeded, deterministic.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use engine::autopilot::{AttitudeCommand, Autopilot, AutopilotParams};
+use engine::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
+use engine::rng::{Purpose, stream};
+use nalgebra::Vector3;
+use std::hint::black_box;
+
+const DT: f64 = 1e-3;
+
+/// Roll and pitch from the quaternion (what an ideal AHRS reports), R = Rψ Rθ Rφ.
+#[inline]
+fn roll_pitch(s: &QuadState) -> (f64, f64) {
+    let q = s.q_wb.quaternion();
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let phi = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let theta = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    (phi, theta)
+}
+
+fn hover_state(qp: &QuadrotorParams, i: usize) -> QuadState {
+    let mut s = QuadState::at_rest(Vector3::new(i as f64, 0.0, 1.0), 0.1 * i as f64);
+    s.rotor_omega = [qp.hover_omega_rads(); 4];
+    s.omega_b = Vector3::new(0.01, -0.02, 0.03);
+    s
+}
+
+fn benches(c: &mut Criterion) {
+    let qp = QuadrotorParams::default();
+    let ap = Autopilot::new(&AutopilotParams::default(), &qp);
+    let f0 = Vector3::zeros();
+    let hover = [qp.hover_omega_rads(); 4];
+    let cmd = AttitudeCommand {
+        thrust_n: qp.hover_thrust_n(),
+        phi_d: 0.02,
+        theta_d: -0.01,
+        yaw_rate_d: 0.1,
+    };
+
+    let mut g = c.benchmark_group("vehicle_step");
+    g.throughput(Throughput::Elements(1));
+    {
+        let mut s = hover_state(&qp, 0);
+        let mut noise = PropellerNoise::new(0.05, 0.02);
+        let mut rng = stream(1, 0, Purpose::ThrustNoise);
+        let mut t = 0.0;
+        g.bench_function("physics_step", |b| {
+            b.iter(|| {
+                let f = noise.factors(t, &mut rng);
+                dynamics::step(&qp, &mut s, black_box(&hover), &f, &f0, DT);
+                t += DT;
+                // Keep the state bounded over millions of iterations.
+                if t > 1.0 {
+                    s = hover_state(&qp, 0);
+                    t = 0.0;
+                }
+            })
+        });
+    }
+    {
+        let mut s = hover_state(&qp, 0);
+        let mut noise = PropellerNoise::new(0.05, 0.02);
+        let mut rng = stream(1, 0, Purpose::ThrustNoise);
+        let mut t = 0.0;
+        g.bench_function("attitude_plus_physics", |b| {
+            b.iter(|| {
+                let (phi, theta) = roll_pitch(&s);
+                let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
+                let f = noise.factors(t, &mut rng);
+                dynamics::step(&qp, &mut s, &w, &f, &f0, DT);
+                t += DT;
+                if t > 1.0 {
+                    s = hover_state(&qp, 0);
+                    t = 0.0;
+                }
+            })
+        });
+    }
+    g.finish();
+
+    const N: usize = 256;
+    let mut g = c.benchmark_group("batch256");
+    g.throughput(Throughput::Elements(N as u64));
+    {
+        let mut states: Vec<QuadState> = (0..N).map(|i| hover_state(&qp, i)).collect();
+        let mut noises: Vec<PropellerNoise> =
+            (0..N).map(|_| PropellerNoise::new(0.05, 0.02)).collect();
+        let mut rngs: Vec<_> = (0..N)
+            .map(|i| stream(1, i as u32, Purpose::ThrustNoise))
+            .collect();
+        let mut t = 0.0;
+        g.bench_function("physics_step", |b| {
+            b.iter(|| {
+                for ((s, n), r) in states.iter_mut().zip(&mut noises).zip(&mut rngs) {
+                    let f = n.factors(t, r);
+                    dynamics::step(&qp, s, black_box(&hover), &f, &f0, DT);
+                }
+                t += DT;
+                if t > 1.0 {
+                    states
+                        .iter_mut()
+                        .enumerate()
+                        .for_each(|(i, s)| *s = hover_state(&qp, i));
+                    t = 0.0;
+                }
+            })
+        });
+        g.bench_function("attitude_plus_physics", |b| {
+            b.iter(|| {
+                for ((s, n), r) in states.iter_mut().zip(&mut noises).zip(&mut rngs) {
+                    let (phi, theta) = roll_pitch(s);
+                    let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
+                    let f = n.factors(t, r);
+                    dynamics::step(&qp, s, &w, &f, &f0, DT);
+                }
+                t += DT;
+                if t > 1.0 {
+                    states
+                        .iter_mut()
+                        .enumerate()
+                        .for_each(|(i, s)| *s = hover_state(&qp, i));
+                    t = 0.0;
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(step_benches, benches);
+criterion_main!(step_benches);
