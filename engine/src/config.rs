@@ -319,6 +319,7 @@ impl Default for UncertaintyConfig {
             psi_b_mode: BiasMode::RandomSign,
             thrust_noise: 0.05,
             thrust_noise_hold_s: 0.02,
+            ahrs_bias_std_deg: 0.5,
         }
     }
 }

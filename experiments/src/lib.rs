@@ -3,3 +3,5 @@
 #![warn(missing_docs)]
 
 pub mod record;
+pub mod metrics;
+pub mod runner;

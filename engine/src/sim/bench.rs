@@ -46,7 +46,7 @@ pub fn run(kind: BenchKind, n: usize, seconds: f64) -> BenchResult {
 fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     let cfg = ScenarioConfig::default();
     let qp = cfg.vehicle.clone();
-    let ap = Autopilot::new(cfg.autopilot.clone(), qp.clone());
+    let ap = Autopilot::new(&cfg.autopilot, &qp);
     let mut states: Vec<QuadState> = (0..n).map(|i| QuadState::at_rest(Vector3::new(i as f64, 0.0, 1.0), 0.0)).collect();
     for s in &mut states {
         s.rotor_omega = [(qp.hover_thrust_n() / (4.0 * qp.thrust_coeff)).sqrt(); 4];

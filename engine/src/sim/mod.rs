@@ -19,7 +19,7 @@ pub mod vehicle;
 
 use crate::autopilot::{
     AttitudeCommand, Autopilot, FlightCommand, FlightMode, FlightStateMachine, OuterSetpoint, accel_to_attitude,
-    hold_accel,
+    descend_accel, hold_accel,
 };
 use crate::config::{BiasMode, Command, ScenarioConfig, SensorKind, StartKind, SteeringMode};
 use crate::control::formation::{
@@ -147,7 +147,7 @@ impl Simulation {
                 let ahrs_bias = [ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal), ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal)];
                 Vehicle {
                     id: i,
-                    autopilot: Autopilot::new(cfg.autopilot.clone(), quad.clone()),
+                    autopilot: Autopilot::new(&cfg.autopilot, &quad),
                     fsm: FlightStateMachine::new(&cfg.autopilot),
                     self_est: SelfStateEstimator::new(&cfg.estimation.self_state, 0.0),
                     tracker: NeighbourTracker::new(&cfg.estimation.tracker, n),
@@ -250,10 +250,18 @@ impl Simulation {
             for u in targets {
                 let v = &mut self.vehicles[u];
                 match ev.command {
-                    Command::Takeoff => v.fsm.command(FlightCommand::Takeoff, t),
-                    Command::Operate => v.fsm.command(FlightCommand::Operate, t),
-                    Command::Stop => v.fsm.command(FlightCommand::Stop, t),
-                    Command::Land => v.fsm.command(FlightCommand::Land, t),
+                    Command::Takeoff => {
+                        v.fsm.command(FlightCommand::Takeoff, t);
+                    }
+                    Command::Operate => {
+                        v.fsm.command(FlightCommand::Operate, t);
+                    }
+                    Command::Stop => {
+                        v.fsm.command(FlightCommand::Stop, t);
+                    }
+                    Command::Land => {
+                        v.fsm.command(FlightCommand::Land, t);
+                    }
                     Command::Vgoto => {
                         v.vgoto_l = Vector3::from(ev.v_mps);
                         v.vgoto_yaw_rate = ev.yaw_rate_dps.to_radians();
@@ -382,13 +390,16 @@ impl Simulation {
                     self.events.push(SimEvent { t_s: t, uav: i, what: "leader_back".into() });
                 }
             }
-            let mode_before = v.fsm.mode();
             let z = v.self_est.z();
             let vel_l = v.self_est.vel_l();
             let f_l = v.self_est.dist_l();
             let sp = v.fsm.tick(t, own_ok, z, dt);
-            if v.fsm.mode() != mode_before {
-                self.events.push(SimEvent { t_s: t, uav: i, what: format!("mode {:?} -> {:?}", mode_before, v.fsm.mode()) });
+            for tr in v.fsm.take_events() {
+                self.events.push(SimEvent {
+                    t_s: tr.t_s,
+                    uav: i,
+                    what: format!("mode {:?} -> {:?} ({:?})", tr.from, tr.to, tr.cause).to_lowercase(),
+                });
             }
             self.motors_off[i] = matches!(sp, OuterSetpoint::MotorsOff);
             let ap = &self.cfg.autopilot;
@@ -403,9 +414,7 @@ impl Simulation {
                     accel_to_attitude(ap, &self.quad, &a, &f_l, 0.0)
                 }
                 OuterSetpoint::Descend { rate_mps } => {
-                    // Track a constant sink rate with the hold loop's damping on the horizontal.
-                    let mut a = hold_accel(ap, z, z, vel_l.z + rate_mps, &vel_l.xy());
-                    a.z = a.z.clamp(-2.0, 2.0);
+                    let a = descend_accel(ap, rate_mps, vel_l.z, &vel_l.xy());
                     v.formation_cmd = FormationCommand { accel_l: a, yaw_rate: 0.0 };
                     accel_to_attitude(ap, &self.quad, &a, &f_l, 0.0)
                 }
