@@ -173,7 +173,7 @@ impl Default for FormationConfig {
             graph: GraphKind::Complete,
             leader: 0,
             start: StartKind::Random,
-            start_spread_m: 0.4,
+            start_spread_m: 0.3,
             start_yaw_spread_deg: 20.0,
         }
     }
@@ -474,10 +474,12 @@ pub struct TimelineEvent {
     pub yaw_rate_dps: f64,
 }
 
-/// Take off at t = 0 and start the formation controller at 5 s, once HOME is reached.
+/// Take off at t = 0 and start the formation controller at 3 s, as the climb to the 1 m HOME
+/// height ends: the formation law then also holds the height (Eq 4.12), and starting it before
+/// the hover has drifted keeps random starts inside the 3 m sensing range.
 pub fn default_timeline() -> Vec<TimelineEvent> {
     let ev = |t_s, command| TimelineEvent { t_s, command, uav: None, v_mps: [0.0; 3], yaw_rate_dps: 0.0 };
-    vec![ev(0.0, Command::Takeoff), ev(5.0, Command::Operate)]
+    vec![ev(0.0, Command::Takeoff), ev(3.0, Command::Operate)]
 }
 
 /// Test-only fault injection.

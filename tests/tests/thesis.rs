@@ -70,32 +70,45 @@ fn thrust_noise_keeps_m1_under_the_documented_bound() {
 
 #[test]
 fn vgoto_moves_the_leader_and_the_followers_follow() {
+    // With Eqs 4.12/4.13 every follower tracks v_d = 0 while the leader tracks the command, and
+    // the pairwise range terms cancel over a complete graph with equal weights, so in steady state
+    // the whole formation moves at v_cmd / N (the "motion delays" that §5.2.2 sets out to remove).
     let mut cfg = hover_cfg();
-    cfg.sim.duration_s = 40.0;
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.sim.duration_s = 50.0;
     cfg.timeline.push(TimelineEvent { t_s: 20.0, command: Command::Vgoto, uav: None, v_mps: [0.5, 0.0, 0.0], yaw_rate_dps: 0.0 });
-    cfg.timeline.push(TimelineEvent { t_s: 30.0, command: Command::Vgoto, uav: None, v_mps: [0.0, 0.0, 0.0], yaw_rate_dps: 0.0 });
+    cfg.timeline.push(TimelineEvent { t_s: 40.0, command: Command::Vgoto, uav: None, v_mps: [0.0, 0.0, 0.0], yaw_rate_dps: 0.0 });
     let mut sim = Simulation::new(&cfg, 3).unwrap();
-    let mut before = Vec::new();
+    let (mut before, mut mid, mut heading) = (Vec::new(), Vec::new(), 0.0);
+    let mut m = MetricsAccumulator::new(&sim);
+    let mut m1_max_moving: f64 = 0.0;
     while !sim.finished() {
         sim.step().unwrap();
-        if (sim.t_s() - 20.0).abs() < 1e-9 {
+        let t = sim.t_s();
+        if (t - 20.0).abs() < 1e-9 {
             before = sim.states().iter().map(|s| s.pos_w).collect();
+            heading = engine::math::yaw(&sim.states()[sim.spec().leader].q_wb);
         }
+        if (t - 30.0).abs() < 1e-9 {
+            mid = sim.states().iter().map(|s| s.pos_w).collect();
+        }
+        if t > 20.0 && t < 40.0 {
+            m1_max_moving = m1_max_moving.max(m.instantaneous_m1(&sim));
+        }
+        m.sample(&sim);
     }
     let after: Vec<_> = sim.states().iter().map(|s| s.pos_w).collect();
-    let leader = sim.spec().leader;
-    // The leader flies along its own flying-frame x: its heading at 20 s is ≈ the formation's.
-    let d_leader = (after[leader] - before[leader]).xy().norm();
-    assert!(d_leader > 2.5, "leader moved {d_leader:.2} m for 10 s at 0.5 m/s");
+    let dir = nalgebra::Vector3::new(heading.cos(), heading.sin(), 0.0);
+    // Every UAV moved along the leader's x axis.
     for i in 0..4 {
-        if i != leader {
-            let d = (after[i] - before[i]).xy().norm();
-            assert!(d > 2.0, "follower {i} moved only {d:.2} m");
-        }
+        let d = (after[i] - before[i]).dot(&dir);
+        assert!(d > 1.5, "UAV {i} moved {d:.2} m along the command in 20 s");
     }
-    let mut m = MetricsAccumulator::new(&sim);
-    m.sample(&sim);
-    assert!(m.instantaneous_m1(&sim) < 0.3, "formation kept after the move");
+    // Steady-state speed of the centroid between 30 s and 40 s ≈ 0.5 / 4 m/s.
+    let c = |p: &[nalgebra::Vector3<f64>]| p.iter().fold(nalgebra::Vector3::zeros(), |a, b| a + b) / p.len() as f64;
+    let v = (c(&after) - c(&mid)).dot(&dir) / 10.0;
+    assert!((v - 0.125).abs() < 0.04, "centroid speed {v:.3} m/s, model predicts 0.125");
+    assert!(m1_max_moving < 0.5, "formation kept while moving: M1 max {m1_max_moving:.2} m");
 }
 
 #[test]

@@ -357,7 +357,11 @@ impl Simulation {
             let st = self.states[i];
             let v = &mut self.vehicles[i];
             // Self sensors and KF (Eqs 4.2–4.3).
-            let m = measure_self(&self.cfg.self_sensors, &st.pos_w, &st.vel_w, &st.q_wb, &st.omega_b, t, &mut v.rng_self);
+            let mut m = measure_self(&self.cfg.self_sensors, &st.pos_w, &st.vel_w, &st.q_wb, &st.omega_b, t, &mut v.rng_self);
+            // One IMU serves the auto-pilot's AHRS and the KF: both see the same attitude bias, so
+            // the KF's disturbance estimate f absorbs the acceleration error it causes.
+            m.phi += v.ahrs_bias[0];
+            m.theta += v.ahrs_bias[1];
             let thrust_per_mass = if self.motors_off[i] { 0.0 } else { v.cmd.thrust_n / mass };
             v.self_est.predict(thrust_per_mass, m.phi, m.theta, m.yaw_rate, dt);
             v.self_est.update(&m);
