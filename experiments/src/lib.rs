@@ -2,4 +2,11 @@
 //! `formation` command line.
 #![warn(missing_docs)]
 
+pub mod bench_shim;
+pub mod cli;
+pub mod manifest;
+pub mod output;
 pub mod record;
+pub mod runid;
+pub mod runner;
+pub mod scenario;
