@@ -2,6 +2,11 @@
 //! `formation` command line.
 #![warn(missing_docs)]
 
-pub mod record;
+pub mod cli;
+pub mod manifest;
 pub mod metrics;
+pub mod output;
+pub mod record;
+pub mod runid;
 pub mod runner;
+pub mod scenario;

@@ -35,7 +35,8 @@ pub struct BenchResult {
     pub wall_s: f64,
 }
 
-/// Runs `kind` with `n` vehicles for about `seconds` of wall time (single thread).
+/// Runs `kind` with `n` vehicles for `seconds` of simulated time (single thread), so the work is
+/// the same on every machine and only the wall time varies.
 pub fn run(kind: BenchKind, n: usize, seconds: f64) -> BenchResult {
     match kind {
         BenchKind::AttitudeOnly => attitude_only(n, seconds),
@@ -58,8 +59,9 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     let zero = Vector3::zeros();
     let start = Instant::now();
     let mut steps: u64 = 0;
-    loop {
-        for _ in 0..1000 {
+    let total = (seconds / dt).ceil() as u64;
+    while steps < total {
+        for _ in 0..1000.min(total - steps) {
             let t = steps as f64 * dt;
             for i in 0..n {
                 let st = &mut states[i];
@@ -69,9 +71,6 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
                 dynamics::step(&qp, st, &omega, &f, &zero, dt);
             }
             steps += 1;
-        }
-        if start.elapsed().as_secs_f64() >= seconds {
-            break;
         }
     }
     std::hint::black_box(&states);
@@ -97,10 +96,9 @@ fn full_stack(n: usize, seconds: f64) -> BenchResult {
     }
     let s0 = sim.physics_steps();
     let start = Instant::now();
-    while start.elapsed().as_secs_f64() < seconds {
-        for _ in 0..40 {
-            sim.step().expect("bench run diverged");
-        }
+    let t_end = sim.t_s() + seconds;
+    while sim.t_s() < t_end - 1e-9 {
+        sim.step().expect("bench run diverged");
     }
     let wall = start.elapsed().as_secs_f64();
     let steps = sim.physics_steps() - s0;
