@@ -478,7 +478,13 @@ pub struct TimelineEvent {
 /// height ends: the formation law then also holds the height (Eq 4.12), and starting it before
 /// the hover has drifted keeps random starts inside the 3 m sensing range.
 pub fn default_timeline() -> Vec<TimelineEvent> {
-    let ev = |t_s, command| TimelineEvent { t_s, command, uav: None, v_mps: [0.0; 3], yaw_rate_dps: 0.0 };
+    let ev = |t_s, command| TimelineEvent {
+        t_s,
+        command,
+        uav: None,
+        v_mps: [0.0; 3],
+        yaw_rate_dps: 0.0,
+    };
     vec![ev(0.0, Command::Takeoff), ev(3.0, Command::Operate)]
 }
 
@@ -504,8 +510,10 @@ pub struct ConfigIssue {
     pub found: String,
 }
 
-/// Largest formation the engine accepts (the tracker keeps one slot per UAV).
-pub const MAX_UAV: usize = 64;
+/// Largest formation the engine accepts. The tracker keeps one dense slot per UAV id (≈ 0.5 kB),
+/// so memory grows as N²: 256 UAVs need ≈ 30 MB of tracks, which is the sensible ceiling until
+/// tracks are keyed sparsely.
+pub const MAX_UAV: usize = 256;
 
 impl ScenarioConfig {
     /// Semantic checks that the type system cannot express. Returns every issue found.
@@ -550,10 +558,10 @@ impl ScenarioConfig {
             bad("sim.trace_hz", "a rate > 0 Hz", s.trace_hz.to_string());
         }
         let f = &self.formation;
-        if f.n_uav < 2 || f.n_uav > MAX_UAV {
+        if f.n_uav < 1 || f.n_uav > MAX_UAV {
             bad(
                 "formation.n_uav",
-                &format!("an integer in 2..={MAX_UAV}"),
+                &format!("an integer in 1..={MAX_UAV}"),
                 f.n_uav.to_string(),
             );
         } else if let Some(n) = f.shape.fixed_n() {
@@ -682,15 +690,27 @@ impl ScenarioConfig {
         }
         for (k, e) in self.timeline.iter().enumerate() {
             if !(e.t_s.is_finite() && e.t_s >= 0.0) {
-                bad(&format!("timeline[{k}].t_s"), "a time ≥ 0 s", e.t_s.to_string());
+                bad(
+                    &format!("timeline[{k}].t_s"),
+                    "a time ≥ 0 s",
+                    e.t_s.to_string(),
+                );
             }
             if let Some(u) = e.uav {
                 if u >= f.n_uav {
-                    bad(&format!("timeline[{k}].uav"), "a UAV index below formation.n_uav", u.to_string());
+                    bad(
+                        &format!("timeline[{k}].uav"),
+                        "a UAV index below formation.n_uav",
+                        u.to_string(),
+                    );
                 }
             }
             if !e.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
-                bad(&format!("timeline[{k}].v_mps"), "a velocity with components in −10..=10 m/s", format!("{:?}", e.v_mps));
+                bad(
+                    &format!("timeline[{k}].v_mps"),
+                    "a velocity with components in −10..=10 m/s",
+                    format!("{:?}", e.v_mps),
+                );
             }
         }
         if v.is_empty() { Ok(()) } else { Err(v) }

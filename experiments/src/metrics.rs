@@ -73,7 +73,10 @@ impl MetricsAccumulator {
     pub fn new(sim: &Simulation) -> Self {
         let spec = sim.spec();
         let m = &sim.config().metrics;
-        let edges: Vec<(usize, usize, f64)> = spec.edges().map(|(i, j)| (i, j, spec.desired_range(i, j))).collect();
+        let edges: Vec<(usize, usize, f64)> = spec
+            .edges()
+            .map(|(i, j)| (i, j, spec.desired_range(i, j)))
+            .collect();
         let directed = spec
             .neighbours
             .iter()
@@ -146,7 +149,11 @@ impl MetricsAccumulator {
         self.sumsq += m1 * m1;
         self.max = self.max.max(m1);
         self.last.push_back((t, m1));
-        while self.last.front().is_some_and(|&(tf, _)| tf < t - FINAL_WINDOW_S + 1e-9) {
+        while self
+            .last
+            .front()
+            .is_some_and(|&(tf, _)| tf < t - FINAL_WINDOW_S + 1e-9)
+        {
             self.last.pop_front();
         }
         // Break / recover from the sensor's geometric detectability in truth.
@@ -163,7 +170,9 @@ impl MetricsAccumulator {
             }
         }
         for i in 0..n {
-            let any = sim.spec().neighbours[i].iter().any(|&j| sim.detectable(i, j));
+            let any = sim.spec().neighbours[i]
+                .iter()
+                .any(|&j| sim.detectable(i, j));
             if any {
                 self.isolated_since[i] = None;
             } else {
@@ -183,8 +192,16 @@ impl MetricsAccumulator {
     /// Closes the run at time `t_end`.
     pub fn finish(&self, t_end: f64) -> MetricsSummary {
         let n = self.n_samples.max(1) as f64;
-        let mean = if self.n_samples > 0 { self.sum / n } else { f64::NAN };
-        let var = if self.n_samples > 1 { ((self.sumsq - self.sum * self.sum / n) / (n - 1.0)).max(0.0) } else { 0.0 };
+        let mean = if self.n_samples > 0 {
+            self.sum / n
+        } else {
+            f64::NAN
+        };
+        let var = if self.n_samples > 1 {
+            ((self.sumsq - self.sum * self.sum / n) / (n - 1.0)).max(0.0)
+        } else {
+            0.0
+        };
         let fin = if self.last.is_empty() {
             f64::NAN
         } else {
@@ -193,9 +210,16 @@ impl MetricsAccumulator {
         let broke = self.broke_at.is_some();
         // A break needs an undetectable edge, so a graph that is whole at the end became whole
         // after the break.
-        let recovered = broke && self.whole_since.is_some_and(|ws| t_end - ws >= self.t_rec_s);
+        let recovered = broke
+            && self
+                .whole_since
+                .is_some_and(|ws| t_end - ws >= self.t_rec_s);
         MetricsSummary {
-            m1_max_m: if self.n_samples > 0 { self.max } else { f64::NAN },
+            m1_max_m: if self.n_samples > 0 {
+                self.max
+            } else {
+                f64::NAN
+            },
             m1_mean_m: mean,
             m1_std_m: var.sqrt(),
             m1_final_m: fin,

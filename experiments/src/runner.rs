@@ -53,15 +53,33 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
     let t_end = sim.t_s();
     let directed: usize = sim.spec().neighbours.iter().map(Vec::len).sum();
     let delivered: u64 = sim.vehicles().iter().map(|v| v.delivered).sum();
-    let rate_hz = if directed > 0 && t_end > 0.0 { delivered as f64 / (directed as f64 * t_end) } else { 0.0 };
-    Ok(Outcome { metrics: metrics.finish(t_end), sim_time_s: t_end, rate_hz, series, error })
+    let rate_hz = if directed > 0 && t_end > 0.0 {
+        delivered as f64 / (directed as f64 * t_end)
+    } else {
+        0.0
+    };
+    Ok(Outcome {
+        metrics: metrics.finish(t_end),
+        sim_time_s: t_end,
+        rate_hz,
+        series,
+        error,
+    })
 }
 
-fn push_series(sim: &Simulation, metrics: &MetricsAccumulator, run_id: &str, out: &mut Vec<SeriesRow>) {
+fn push_series(
+    sim: &Simulation,
+    metrics: &MetricsAccumulator,
+    run_id: &str,
+    out: &mut Vec<SeriesRow>,
+) {
     let t = sim.t_s();
     for (i, (st, v)) in sim.states().iter().zip(sim.vehicles()).enumerate() {
         let vel = v.self_est.vel_l();
-        let n_tracked = sim.spec().neighbours[i].iter().filter(|&&j| v.tracker.is_tracked(j)).count();
+        let n_tracked = sim.spec().neighbours[i]
+            .iter()
+            .filter(|&&j| v.tracker.is_tracked(j))
+            .count();
         out.push(SeriesRow {
             run_id: run_id.to_string(),
             t_s: t,
@@ -155,7 +173,11 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             }
         }
         Ok(Err(e)) => {
-            row.status = if matches!(e, SimError::Diverged { .. }) { RunStatus::Diverged } else { RunStatus::Panicked };
+            row.status = if matches!(e, SimError::Diverged { .. }) {
+                RunStatus::Diverged
+            } else {
+                RunStatus::Panicked
+            };
             row.error = Some(e.to_string());
         }
         Err(p) => {
@@ -163,10 +185,18 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.error = Some(panic_text(p.as_ref()));
         }
     }
-    RunRecord { run: Some(row), segments: Vec::new(), measurements: Vec::new(), series }
+    RunRecord {
+        run: Some(row),
+        segments: Vec::new(),
+        measurements: Vec::new(),
+        series,
+    }
 }
 
 /// The snake_case serde name of a config enum value.
 fn enum_name<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_value(v).ok().and_then(|x| x.as_str().map(str::to_string)).unwrap_or_default()
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|x| x.as_str().map(str::to_string))
+        .unwrap_or_default()
 }

@@ -111,7 +111,7 @@ fn absurd_formation_size_is_refused() {
     rejects(
         &f,
         &[],
-        &["big.toml:2:9", "`formation.n_uav`", "100000", "2..="],
+        &["big.toml:2:9", "`formation.n_uav`", "100000", "1..="],
     );
 }
 

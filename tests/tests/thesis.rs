@@ -31,7 +31,11 @@ fn fly(cfg: &ScenarioConfig, seed: u64) -> (Vec<(f64, f64)>, Simulation) {
 }
 
 fn operate_time(cfg: &ScenarioConfig) -> f64 {
-    cfg.timeline.iter().find(|e| e.command == Command::Operate).map(|e| e.t_s).unwrap()
+    cfg.timeline
+        .iter()
+        .find(|e| e.command == Command::Operate)
+        .map(|e| e.t_s)
+        .unwrap()
 }
 
 #[test]
@@ -46,8 +50,17 @@ fn four_uavs_from_random_starts_converge_to_the_square_within_20_s() {
         let t0 = operate_time(&cfg);
         // Converged: M1 < 10 cm from some time within 20 s of OPERATING until the end.
         let last_bad = m1.iter().rev().find(|x| x.1 >= 0.10).map_or(t0, |x| x.0);
-        assert!(last_bad - t0 < 20.0, "seed {seed}: M1 ≥ 10 cm until {:.1} s after OPERATING; start M1 {:.2} m", last_bad - t0, m1[0].1);
-        assert!(m1[0].1 > 0.15, "seed {seed}: the random start should be visibly off the square (M1 {:.3})", m1[0].1);
+        assert!(
+            last_bad - t0 < 20.0,
+            "seed {seed}: M1 ≥ 10 cm until {:.1} s after OPERATING; start M1 {:.2} m",
+            last_bad - t0,
+            m1[0].1
+        );
+        assert!(
+            m1[0].1 > 0.15,
+            "seed {seed}: the random start should be visibly off the square (M1 {:.3})",
+            m1[0].1
+        );
     }
 }
 
@@ -62,7 +75,10 @@ fn thrust_noise_keeps_m1_under_the_documented_bound() {
         let tail: Vec<f64> = m1.iter().filter(|x| x.0 > t0).map(|x| x.1).collect();
         let max = tail.iter().cloned().fold(0.0, f64::max);
         let mean = tail.iter().sum::<f64>() / tail.len() as f64;
-        assert!(max < 0.15 && mean < 0.05, "seed {seed}: max {max:.3} mean {mean:.3}");
+        assert!(
+            max < 0.15 && mean < 0.05,
+            "seed {seed}: max {max:.3} mean {mean:.3}"
+        );
         // The noise is really there: the formation is not perfectly still.
         assert!(mean > 1e-3, "seed {seed}: mean {mean}");
     }
@@ -76,8 +92,20 @@ fn vgoto_moves_the_leader_and_the_followers_follow() {
     let mut cfg = hover_cfg();
     cfg.uncertainty.thrust_noise = 0.0;
     cfg.sim.duration_s = 50.0;
-    cfg.timeline.push(TimelineEvent { t_s: 20.0, command: Command::Vgoto, uav: None, v_mps: [0.5, 0.0, 0.0], yaw_rate_dps: 0.0 });
-    cfg.timeline.push(TimelineEvent { t_s: 40.0, command: Command::Vgoto, uav: None, v_mps: [0.0, 0.0, 0.0], yaw_rate_dps: 0.0 });
+    cfg.timeline.push(TimelineEvent {
+        t_s: 20.0,
+        command: Command::Vgoto,
+        uav: None,
+        v_mps: [0.5, 0.0, 0.0],
+        yaw_rate_dps: 0.0,
+    });
+    cfg.timeline.push(TimelineEvent {
+        t_s: 40.0,
+        command: Command::Vgoto,
+        uav: None,
+        v_mps: [0.0, 0.0, 0.0],
+        yaw_rate_dps: 0.0,
+    });
     let mut sim = Simulation::new(&cfg, 3).unwrap();
     let (mut before, mut mid, mut heading) = (Vec::new(), Vec::new(), 0.0);
     let mut m = MetricsAccumulator::new(&sim);
@@ -105,10 +133,18 @@ fn vgoto_moves_the_leader_and_the_followers_follow() {
         assert!(d > 1.5, "UAV {i} moved {d:.2} m along the command in 20 s");
     }
     // Steady-state speed of the centroid between 30 s and 40 s ≈ 0.5 / 4 m/s.
-    let c = |p: &[nalgebra::Vector3<f64>]| p.iter().fold(nalgebra::Vector3::zeros(), |a, b| a + b) / p.len() as f64;
+    let c = |p: &[nalgebra::Vector3<f64>]| {
+        p.iter().fold(nalgebra::Vector3::zeros(), |a, b| a + b) / p.len() as f64
+    };
     let v = (c(&after) - c(&mid)).dot(&dir) / 10.0;
-    assert!((v - 0.125).abs() < 0.04, "centroid speed {v:.3} m/s, model predicts 0.125");
-    assert!(m1_max_moving < 0.5, "formation kept while moving: M1 max {m1_max_moving:.2} m");
+    assert!(
+        (v - 0.125).abs() < 0.04,
+        "centroid speed {v:.3} m/s, model predicts 0.125"
+    );
+    assert!(
+        m1_max_moving < 0.5,
+        "formation kept while moving: M1 max {m1_max_moving:.2} m"
+    );
 }
 
 #[test]
@@ -119,7 +155,15 @@ fn same_seed_same_metrics_other_seed_different() {
     let b = run_scenario(&cfg, 11, &opts).run.unwrap();
     let c = run_scenario(&cfg, 12, &opts).run.unwrap();
     let bits = |r: &experiments::record::RunRow| {
-        (r.m1_max_m.to_bits(), r.m1_mean_m.to_bits(), r.m1_final_m.to_bits(), r.m1_std_m.to_bits(), r.broke, r.recovered, r.collisions)
+        (
+            r.m1_max_m.to_bits(),
+            r.m1_mean_m.to_bits(),
+            r.m1_final_m.to_bits(),
+            r.m1_std_m.to_bits(),
+            r.broke,
+            r.recovered,
+            r.collisions,
+        )
     };
     assert_eq!(a.status.as_str(), "ok");
     assert_eq!(bits(&a), bits(&b));
@@ -138,9 +182,17 @@ fn results_change_little_between_400_hz_and_1_khz_physics() {
     let (m_lo, s_lo) = fly(&lo, 5);
     let mean = |m: &[(f64, f64)]| m.iter().map(|x| x.1).sum::<f64>() / m.len() as f64;
     let (a, b) = (mean(&m_hi), mean(&m_lo));
-    assert!((a - b).abs() < 0.02, "M1 mean {a:.4} at 1 kHz vs {b:.4} at 400 Hz");
+    assert!(
+        (a - b).abs() < 0.02,
+        "M1 mean {a:.4} at 1 kHz vs {b:.4} at 400 Hz"
+    );
     for (p, q) in s_hi.states().iter().zip(s_lo.states()) {
-        assert!((p.pos_w - q.pos_w).norm() < 0.25, "final positions {:?} vs {:?}", p.pos_w, q.pos_w);
+        assert!(
+            (p.pos_w - q.pos_w).norm() < 0.25,
+            "final positions {:?} vs {:?}",
+            p.pos_w,
+            q.pos_w
+        );
     }
 }
 

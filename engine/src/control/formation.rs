@@ -42,6 +42,7 @@ impl FormationSpec {
         let pos: Vec<Vector2<f64>> = match cfg.shape {
             // A line across the formation's x axis (UAVs side by side, facing +x).
             Shape::Line => (0..n).map(|k| Vector2::new(0.0, -(k as f64) * a)).collect(),
+            Shape::Polygon if n == 1 => vec![Vector2::zeros()],
             Shape::Triangle | Shape::Square | Shape::Polygon => {
                 // Regular N-gon of side a: circumradius a / (2 sin(π/N)). Vertex 0 at the front,
                 // numbered counter-clockwise; for N = 2 this is a pair across the x axis.
@@ -57,7 +58,9 @@ impl FormationSpec {
         let c = pos.iter().fold(Vector2::zeros(), |s, p| s + p) / n as f64;
         let pos_f: Vec<Vector2<f64>> = pos.iter().map(|p| p - c).collect();
         let neighbours = match cfg.graph {
-            GraphKind::Complete => (0..n).map(|i| (0..n).filter(|&j| j != i).collect()).collect(),
+            GraphKind::Complete => (0..n)
+                .map(|i| (0..n).filter(|&j| j != i).collect())
+                .collect(),
             GraphKind::Ring => (0..n)
                 .map(|i| {
                     let mut v = Vec::new();
@@ -78,7 +81,13 @@ impl FormationSpec {
                 })
                 .collect(),
         };
-        Self { pos_f, yaw_f: vec![0.0; n], neighbours, leader: cfg.leader, height_m: cfg.height_m }
+        Self {
+            pos_f,
+            yaw_f: vec![0.0; n],
+            neighbours,
+            leader: cfg.leader,
+            height_m: cfg.height_m,
+        }
     }
 
     /// Number of UAVs.
@@ -245,7 +254,10 @@ mod tests {
     use super::*;
 
     fn square() -> FormationSpec {
-        FormationSpec::from_config(&FormationConfig { n_uav: 4, ..Default::default() })
+        FormationSpec::from_config(&FormationConfig {
+            n_uav: 4,
+            ..Default::default()
+        })
     }
 
     fn gains() -> FormationGains {
@@ -254,7 +266,12 @@ mod tests {
 
     /// Relative estimates of every neighbour of i at the desired geometry, shifted by `dj` for
     /// neighbour `pert` (positions in L_i with i at its desired heading).
-    fn at_desired(spec: &FormationSpec, i: usize, pert: usize, dj: Vector3<f64>) -> Vec<NeighbourEstimate> {
+    fn at_desired(
+        spec: &FormationSpec,
+        i: usize,
+        pert: usize,
+        dj: Vector3<f64>,
+    ) -> Vec<NeighbourEstimate> {
         let nb = &spec.neighbours[i];
         nb.iter()
             .map(|&j| {
@@ -263,13 +280,22 @@ mod tests {
                 if j == pert {
                     x += dj;
                 }
-                NeighbourEstimate { id: j, rel_pos_l: x, rel_vel_l: Vector3::zeros(), rel_yaw: 0.0, weight: 1.0 / nb.len() as f64 }
+                NeighbourEstimate {
+                    id: j,
+                    rel_pos_l: x,
+                    rel_vel_l: Vector3::zeros(),
+                    rel_yaw: 0.0,
+                    weight: 1.0 / nb.len() as f64,
+                }
             })
             .collect()
     }
 
     fn hover() -> OwnEstimate {
-        OwnEstimate { z_m: 1.0, vel_l: Vector3::zeros() }
+        OwnEstimate {
+            z_m: 1.0,
+            vel_l: Vector3::zeros(),
+        }
     }
 
     #[test]
@@ -286,8 +312,19 @@ mod tests {
     fn at_desired_geometry_the_command_is_zero() {
         let s = square();
         for i in 0..4 {
-            let cmd = baseline_law(&gains(), &s, i, &hover(), &at_desired(&s, i, usize::MAX, Vector3::zeros()), &Vector3::zeros(), 1.0);
-            assert!(cmd.accel_l.norm() < 1e-9 && cmd.yaw_rate.abs() < 1e-9, "{cmd:?}");
+            let cmd = baseline_law(
+                &gains(),
+                &s,
+                i,
+                &hover(),
+                &at_desired(&s, i, usize::MAX, Vector3::zeros()),
+                &Vector3::zeros(),
+                1.0,
+            );
+            assert!(
+                cmd.accel_l.norm() < 1e-9 && cmd.yaw_rate.abs() < 1e-9,
+                "{cmd:?}"
+            );
         }
     }
 
@@ -297,21 +334,56 @@ mod tests {
         let s = square();
         let d = s.desired_rel_l(0, 1);
         let u = Vector3::new(d.x, d.y, 0.0).normalize();
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, u * 0.3), &Vector3::zeros(), 1.0);
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &hover(),
+            &at_desired(&s, 0, 1, u * 0.3),
+            &Vector3::zeros(),
+            1.0,
+        );
         assert!(cmd.accel_l.dot(&u) > 0.0, "{cmd:?}");
         // ... and away from a too-close one.
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, -u * 0.3), &Vector3::zeros(), 1.0);
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &hover(),
+            &at_desired(&s, 0, 1, -u * 0.3),
+            &Vector3::zeros(),
+            1.0,
+        );
         assert!(cmd.accel_l.dot(&u) < 0.0, "{cmd:?}");
     }
 
     #[test]
     fn sign_height_term_follows_a_higher_neighbour() {
         let s = square();
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 2, Vector3::new(0.0, 0.0, 0.3)), &Vector3::zeros(), 1.0);
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &hover(),
+            &at_desired(&s, 0, 2, Vector3::new(0.0, 0.0, 0.3)),
+            &Vector3::zeros(),
+            1.0,
+        );
         assert!(cmd.accel_l.z > 0.0);
         // Own height below z_d pulls up (4.12).
-        let low = OwnEstimate { z_m: 0.8, vel_l: Vector3::zeros() };
-        let cmd = baseline_law(&gains(), &s, 0, &low, &at_desired(&s, 0, usize::MAX, Vector3::zeros()), &Vector3::zeros(), 1.0);
+        let low = OwnEstimate {
+            z_m: 0.8,
+            vel_l: Vector3::zeros(),
+        };
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &low,
+            &at_desired(&s, 0, usize::MAX, Vector3::zeros()),
+            &Vector3::zeros(),
+            1.0,
+        );
         assert!(cmd.accel_l.z > 0.0);
     }
 
@@ -324,7 +396,15 @@ mod tests {
         let (sn, cs) = 10f64.to_radians().sin_cos();
         let rotated = Vector3::new(cs * d.x - sn * d.y, sn * d.x + cs * d.y, 0.0);
         let shift = rotated - Vector3::new(d.x, d.y, 0.0);
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, 1, shift), &Vector3::zeros(), 1.0);
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &hover(),
+            &at_desired(&s, 0, 1, shift),
+            &Vector3::zeros(),
+            1.0,
+        );
         assert!(cmd.yaw_rate > 0.0, "{cmd:?}");
     }
 
@@ -337,21 +417,42 @@ mod tests {
         nb[0].rel_vel_l = Vector3::new(0.5, 0.0, 0.0);
         let cmd = baseline_law(&gains(), &s, 0, &hover(), &nb, &Vector3::zeros(), 1.0);
         assert!(cmd.accel_l.x > 0.0);
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &at_desired(&s, 0, usize::MAX, Vector3::zeros()), &Vector3::new(0.5, 0.0, 0.0), 1.0);
+        let cmd = baseline_law(
+            &gains(),
+            &s,
+            0,
+            &hover(),
+            &at_desired(&s, 0, usize::MAX, Vector3::zeros()),
+            &Vector3::new(0.5, 0.0, 0.0),
+            1.0,
+        );
         assert!(cmd.accel_l.x > 0.0 && cmd.accel_l.y.abs() < 1e-12);
     }
 
     #[test]
     fn shapes_and_graphs() {
-        let cfg = FormationConfig { n_uav: 6, graph: GraphKind::Ring, ..Default::default() };
+        let cfg = FormationConfig {
+            n_uav: 6,
+            graph: GraphKind::Ring,
+            ..Default::default()
+        };
         let s = FormationSpec::from_config(&cfg);
         assert_eq!(s.neighbours[0], vec![1, 5]);
         for (i, j) in s.edges() {
             assert!((s.desired_range(i, j) - 1.5).abs() < 1e-9);
         }
-        let l = FormationSpec::from_config(&FormationConfig { n_uav: 3, shape: Shape::Line, graph: GraphKind::Ring, ..Default::default() });
+        let l = FormationSpec::from_config(&FormationConfig {
+            n_uav: 3,
+            shape: Shape::Line,
+            graph: GraphKind::Ring,
+            ..Default::default()
+        });
         assert_eq!(l.neighbours, vec![vec![1], vec![0, 2], vec![1]]);
-        let t = FormationSpec::from_config(&FormationConfig { n_uav: 3, shape: Shape::Triangle, ..Default::default() });
+        let t = FormationSpec::from_config(&FormationConfig {
+            n_uav: 3,
+            shape: Shape::Triangle,
+            ..Default::default()
+        });
         assert!((t.desired_range(1, 2) - 1.5).abs() < 1e-9);
     }
 }

@@ -42,7 +42,9 @@ impl IdealSensor {
         let period_steps = ((physics_hz as f64 / cfg.rate_hz).round() as u64).max(1);
         Self {
             max_range_m,
-            half_fov_rad: cfg.hfov_deg.map_or(std::f64::consts::PI, |h| (0.5 * h).to_radians()),
+            half_fov_rad: cfg
+                .hfov_deg
+                .map_or(std::f64::consts::PI, |h| (0.5 * h).to_radians()),
             range_std_m: cfg.range_std_m,
             bearing_std_rad: cfg.bearing_std_deg.to_radians(),
             elevation_std_rad: cfg.elevation_std_deg.to_radians(),
@@ -116,9 +118,10 @@ impl RelativeSensor for IdealSensor {
             let s_b = rm.max(0.05) * ce * self.bearing_std_rad;
             let s_e = rm.max(0.05) * self.elevation_std_rad;
             let floor = 1e-6; // keeps the covariance invertible when a σ is configured as 0
-            let cov_pos_l: Matrix3<f64> = u_r * u_r.transpose() * (self.range_std_m.powi(2) + floor)
-                + u_b * u_b.transpose() * (s_b * s_b + floor)
-                + u_e * u_e.transpose() * (s_e * s_e + floor);
+            let cov_pos_l: Matrix3<f64> =
+                u_r * u_r.transpose() * (self.range_std_m.powi(2) + floor)
+                    + u_b * u_b.transpose() * (s_b * s_b + floor)
+                    + u_e * u_e.transpose() * (s_e * s_e + floor);
             let psi_ij = wrap_pi(yaw(&states[j].q_wb) - psi_i + self.rel_yaw_std_rad * n[3]);
             out.push(RelMeasurement {
                 target: j,
@@ -147,7 +150,10 @@ mod tests {
 
     #[test]
     fn range_and_fov_limits() {
-        let cfg = IdealSensorConfig { hfov_deg: Some(90.0), ..Default::default() };
+        let cfg = IdealSensorConfig {
+            hfov_deg: Some(90.0),
+            ..Default::default()
+        };
         let s = IdealSensor::new(&cfg, 3.0, 1000);
         assert!(s.detectable(&pair(Vector3::new(2.0, 0.0, 0.0), 0.0), 0, 1));
         assert!(!s.detectable(&pair(Vector3::new(3.1, 0.0, 0.0), 0.0), 0, 1));

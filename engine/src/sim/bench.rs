@@ -48,13 +48,22 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     let cfg = ScenarioConfig::default();
     let qp = cfg.vehicle.clone();
     let ap = Autopilot::new(&cfg.autopilot, &qp);
-    let mut states: Vec<QuadState> = (0..n).map(|i| QuadState::at_rest(Vector3::new(i as f64, 0.0, 1.0), 0.0)).collect();
+    let mut states: Vec<QuadState> = (0..n)
+        .map(|i| QuadState::at_rest(Vector3::new(i as f64, 0.0, 1.0), 0.0))
+        .collect();
     for s in &mut states {
         s.rotor_omega = [(qp.hover_thrust_n() / (4.0 * qp.thrust_coeff)).sqrt(); 4];
     }
     let mut noise: Vec<PropellerNoise> = (0..n).map(|_| PropellerNoise::new(0.05, 0.02)).collect();
-    let mut rngs: Vec<_> = (0..n).map(|i| stream(0, i as u32, Purpose::ThrustNoise)).collect();
-    let cmd = AttitudeCommand { thrust_n: qp.hover_thrust_n(), phi_d: 0.0, theta_d: 0.0, yaw_rate_d: 0.0 };
+    let mut rngs: Vec<_> = (0..n)
+        .map(|i| stream(0, i as u32, Purpose::ThrustNoise))
+        .collect();
+    let cmd = AttitudeCommand {
+        thrust_n: qp.hover_thrust_n(),
+        phi_d: 0.0,
+        theta_d: 0.0,
+        yaw_rate_d: 0.0,
+    };
     let dt = 1e-3;
     let zero = Vector3::zeros();
     let start = Instant::now();
@@ -76,7 +85,13 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     std::hint::black_box(&states);
     let wall = start.elapsed().as_secs_f64();
     let sim = steps as f64 * dt;
-    BenchResult { n, vehicle_steps_per_s: (steps * n as u64) as f64 / wall, real_time_factor: sim / wall, sim_s: sim, wall_s: wall }
+    BenchResult {
+        n,
+        vehicle_steps_per_s: (steps * n as u64) as f64 / wall,
+        real_time_factor: sim / wall,
+        sim_s: sim,
+        wall_s: wall,
+    }
 }
 
 fn full_stack(n: usize, seconds: f64) -> BenchResult {
@@ -103,5 +118,11 @@ fn full_stack(n: usize, seconds: f64) -> BenchResult {
     let wall = start.elapsed().as_secs_f64();
     let steps = sim.physics_steps() - s0;
     let sim_s = steps as f64 / cfg.sim.physics_hz as f64;
-    BenchResult { n, vehicle_steps_per_s: (steps * n as u64) as f64 / wall, real_time_factor: sim_s / wall, sim_s, wall_s: wall }
+    BenchResult {
+        n,
+        vehicle_steps_per_s: (steps * n as u64) as f64 / wall,
+        real_time_factor: sim_s / wall,
+        sim_s,
+        wall_s: wall,
+    }
 }

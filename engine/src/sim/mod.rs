@@ -18,8 +18,8 @@ pub mod bench;
 pub mod vehicle;
 
 use crate::autopilot::{
-    AttitudeCommand, Autopilot, FlightCommand, FlightMode, FlightStateMachine, OuterSetpoint, accel_to_attitude,
-    descend_accel, hold_accel,
+    AttitudeCommand, Autopilot, FlightCommand, FlightMode, FlightStateMachine, OuterSetpoint,
+    accel_to_attitude, descend_accel, hold_accel,
 };
 use crate::config::{BiasMode, Command, ScenarioConfig, SensorKind, StartKind, SteeringMode};
 use crate::control::formation::{
@@ -107,14 +107,27 @@ impl Simulation {
     /// every onboard stack. The config must have passed [`ScenarioConfig::validate`].
     pub fn new(cfg: &ScenarioConfig, seed: u64) -> Result<Self, SimError> {
         cfg.validate().map_err(|v| {
-            SimError::Config(v.iter().map(|i| format!("{}: expected {}, found {}", i.key, i.expected, i.found)).collect::<Vec<_>>().join("; "))
+            SimError::Config(
+                v.iter()
+                    .map(|i| format!("{}: expected {}, found {}", i.key, i.expected, i.found))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            )
         })?;
         let n = cfg.formation.n_uav;
         let spec = FormationSpec::from_config(&cfg.formation);
         let quad = cfg.vehicle.clone();
         let sensor = match cfg.sensor.kind {
-            SensorKind::Ideal => SensorSystem::Ideal(IdealSensor::new(&cfg.sensor.ideal, cfg.sensor.max_range_m, cfg.sim.physics_hz)),
-            k => return Err(SimError::Config(format!("sensor.kind {k:?} is not available in this engine version"))),
+            SensorKind::Ideal => SensorSystem::Ideal(IdealSensor::new(
+                &cfg.sensor.ideal,
+                cfg.sensor.max_range_m,
+                cfg.sim.physics_hz,
+            )),
+            k => {
+                return Err(SimError::Config(format!(
+                    "sensor.kind {k:?} is not available in this engine version"
+                )));
+            }
         };
         let mut world = world_stream(seed);
         let mut states = Vec::with_capacity(n);
@@ -128,7 +141,10 @@ impl Simulation {
                 dy = u[1] * cfg.formation.start_spread_m;
                 dpsi = u[2] * cfg.formation.start_yaw_spread_deg.to_radians();
             }
-            states.push(QuadState::at_rest(Vector3::new(p.x + dx, p.y + dy, 0.0), spec.yaw_f[i] + dpsi));
+            states.push(QuadState::at_rest(
+                Vector3::new(p.x + dx, p.y + dy, 0.0),
+                spec.yaw_f[i] + dpsi,
+            ));
         }
         let substeps = (cfg.sim.physics_hz / cfg.sim.control_hz) as u64;
         let dt_phys = 1.0 / cfg.sim.physics_hz as f64;
@@ -144,7 +160,10 @@ impl Simulation {
                 };
                 let mut ra = stream(seed, id, Purpose::Ahrs);
                 let ahrs_std = cfg.uncertainty.ahrs_bias_std_deg.to_radians();
-                let ahrs_bias = [ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal), ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal)];
+                let ahrs_bias = [
+                    ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal),
+                    ahrs_std * ra.sample::<f64, _>(rand_distr::StandardNormal),
+                ];
                 Vehicle {
                     id: i,
                     autopilot: Autopilot::new(&cfg.autopilot, &quad),
@@ -152,7 +171,12 @@ impl Simulation {
                     self_est: SelfStateEstimator::new(&cfg.estimation.self_state, 0.0),
                     tracker: NeighbourTracker::new(&cfg.estimation.tracker, n),
                     last_self: None,
-                    cmd: AttitudeCommand { thrust_n: 0.0, phi_d: 0.0, theta_d: 0.0, yaw_rate_d: 0.0 },
+                    cmd: AttitudeCommand {
+                        thrust_n: 0.0,
+                        phi_d: 0.0,
+                        theta_d: 0.0,
+                        yaw_rate_d: 0.0,
+                    },
                     formation_cmd: FormationCommand::default(),
                     vgoto_l: Vector3::zeros(),
                     vgoto_yaw_rate: 0.0,
@@ -162,7 +186,10 @@ impl Simulation {
                     nbr_buf: Vec::with_capacity(n),
                     leader_lost: false,
                     delivered: 0,
-                    prop_noise: PropellerNoise::new(cfg.uncertainty.thrust_noise, cfg.uncertainty.thrust_noise_hold_s),
+                    prop_noise: PropellerNoise::new(
+                        cfg.uncertainty.thrust_noise,
+                        cfg.uncertainty.thrust_noise_hold_s,
+                    ),
                     rng_thrust: stream(seed, id, Purpose::ThrustNoise),
                     rng_self: stream(seed, id, Purpose::SelfSensors),
                     rng_rel: stream(seed, id, Purpose::RelativeSensor),
@@ -235,11 +262,15 @@ impl Simulation {
     }
     /// Whether every UAV is OPERATING.
     pub fn all_operating(&self) -> bool {
-        self.vehicles.iter().all(|v| v.fsm.mode() == FlightMode::Operating)
+        self.vehicles
+            .iter()
+            .all(|v| v.fsm.mode() == FlightMode::Operating)
     }
 
     fn apply_timeline(&mut self, t: f64) {
-        while self.next_event < self.timeline.len() && self.timeline[self.next_event].t_s <= t + 1e-9 {
+        while self.next_event < self.timeline.len()
+            && self.timeline[self.next_event].t_s <= t + 1e-9
+        {
             let ev = self.timeline[self.next_event].clone();
             self.next_event += 1;
             let targets: Vec<usize> = match (ev.command, ev.uav) {
@@ -267,7 +298,11 @@ impl Simulation {
                         v.vgoto_yaw_rate = ev.yaw_rate_dps.to_radians();
                     }
                 }
-                self.events.push(SimEvent { t_s: t, uav: u, what: format!("{:?}", ev.command).to_lowercase() });
+                self.events.push(SimEvent {
+                    t_s: t,
+                    uav: u,
+                    what: format!("{:?}", ev.command).to_lowercase(),
+                });
             }
         }
     }
@@ -290,7 +325,14 @@ impl Simulation {
             }
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
-            sensor.measure(&self.states, i, &self.cand_buf, t, &mut v.rng_rel, &mut self.meas_buf);
+            sensor.measure(
+                &self.states,
+                i,
+                &self.cand_buf,
+                t,
+                &mut v.rng_rel,
+                &mut self.meas_buf,
+            );
             for m in &self.meas_buf {
                 // Only designed neighbours are tracked: the laws ignore everyone else (MODEL §7).
                 if self.spec.is_neighbour(i, m.target) {
@@ -332,7 +374,12 @@ impl Simulation {
                     [0.0; 4]
                 } else {
                     let (phi, theta, _) = euler(&st.q_wb);
-                    v.autopilot.inner_step(&v.cmd, phi + v.ahrs_bias[0], theta + v.ahrs_bias[1], &st.omega_b)
+                    v.autopilot.inner_step(
+                        &v.cmd,
+                        phi + v.ahrs_bias[0],
+                        theta + v.ahrs_bias[1],
+                        &st.omega_b,
+                    )
                 };
                 let f = v.prop_noise.factors(tk, &mut v.rng_thrust);
                 dynamics::step(&self.quad, st, &omega, &f, &zero, self.dt_phys);
@@ -341,7 +388,10 @@ impl Simulation {
         }
         for (i, st) in self.states.iter().enumerate() {
             if !st.is_finite() || st.pos_w.norm_squared() > 1e10 {
-                return Err(SimError::Diverged { vehicle: i, t_s: self.t_s() });
+                return Err(SimError::Diverged {
+                    vehicle: i,
+                    t_s: self.t_s(),
+                });
             }
         }
         Ok(())
@@ -357,18 +407,32 @@ impl Simulation {
             let st = self.states[i];
             let v = &mut self.vehicles[i];
             // Self sensors and KF (Eqs 4.2–4.3).
-            let mut m = measure_self(&self.cfg.self_sensors, &st.pos_w, &st.vel_w, &st.q_wb, &st.omega_b, t, &mut v.rng_self);
+            let mut m = measure_self(
+                &self.cfg.self_sensors,
+                &st.pos_w,
+                &st.vel_w,
+                &st.q_wb,
+                &st.omega_b,
+                t,
+                &mut v.rng_self,
+            );
             // One IMU serves the auto-pilot's AHRS and the KF: both see the same attitude bias, so
             // the KF's disturbance estimate f absorbs the acceleration error it causes.
             m.phi += v.ahrs_bias[0];
             m.theta += v.ahrs_bias[1];
-            let thrust_per_mass = if self.motors_off[i] { 0.0 } else { v.cmd.thrust_n / mass };
-            v.self_est.predict(thrust_per_mass, m.phi, m.theta, m.yaw_rate, dt);
+            let thrust_per_mass = if self.motors_off[i] {
+                0.0
+            } else {
+                v.cmd.thrust_n / mass
+            };
+            v.self_est
+                .predict(thrust_per_mass, m.phi, m.theta, m.yaw_rate, dt);
             v.self_est.update(&m);
             let own_ok = m.height_m.is_some() && m.vel_h_l.is_some();
             v.last_self = Some(m);
             // Neighbour tracker (Eqs 4.4–4.5): predict, then the measurements whose delay is over.
-            v.tracker.predict(dt, &v.self_est.ego_accel_l(), m.yaw_rate, t);
+            v.tracker
+                .predict(dt, &v.self_est.ego_accel_l(), m.yaw_rate, t);
             let delay = self.sensor.get().delay_s();
             let mut k = 0;
             while k < v.inbox.len() {
@@ -387,11 +451,19 @@ impl Simulation {
                 if !tracked && !v.leader_lost && v.fsm.mode() == FlightMode::Operating {
                     v.leader_lost = true;
                     v.fsm.command(FlightCommand::LeaderLost, t);
-                    self.events.push(SimEvent { t_s: t, uav: i, what: "leader_lost".into() });
+                    self.events.push(SimEvent {
+                        t_s: t,
+                        uav: i,
+                        what: "leader_lost".into(),
+                    });
                 } else if tracked && v.leader_lost {
                     v.leader_lost = false;
                     v.fsm.command(FlightCommand::LeaderBack, t);
-                    self.events.push(SimEvent { t_s: t, uav: i, what: "leader_back".into() });
+                    self.events.push(SimEvent {
+                        t_s: t,
+                        uav: i,
+                        what: "leader_back".into(),
+                    });
                 }
             }
             let z = v.self_est.z();
@@ -402,7 +474,8 @@ impl Simulation {
                 self.events.push(SimEvent {
                     t_s: tr.t_s,
                     uav: i,
-                    what: format!("mode {:?} -> {:?} ({:?})", tr.from, tr.to, tr.cause).to_lowercase(),
+                    what: format!("mode {:?} -> {:?} ({:?})", tr.from, tr.to, tr.cause)
+                        .to_lowercase(),
                 });
             }
             self.motors_off[i] = matches!(sp, OuterSetpoint::MotorsOff);
@@ -410,16 +483,27 @@ impl Simulation {
             v.cmd = match sp {
                 OuterSetpoint::MotorsOff => {
                     v.formation_cmd = FormationCommand::default();
-                    AttitudeCommand { thrust_n: 0.0, phi_d: 0.0, theta_d: 0.0, yaw_rate_d: 0.0 }
+                    AttitudeCommand {
+                        thrust_n: 0.0,
+                        phi_d: 0.0,
+                        theta_d: 0.0,
+                        yaw_rate_d: 0.0,
+                    }
                 }
                 OuterSetpoint::Hold { z_d_m } => {
                     let a = hold_accel(ap, z_d_m, z, vel_l.z, &vel_l.xy());
-                    v.formation_cmd = FormationCommand { accel_l: a, yaw_rate: 0.0 };
+                    v.formation_cmd = FormationCommand {
+                        accel_l: a,
+                        yaw_rate: 0.0,
+                    };
                     accel_to_attitude(ap, &self.quad, &a, &f_l, 0.0)
                 }
                 OuterSetpoint::Descend { rate_mps } => {
                     let a = descend_accel(ap, rate_mps, vel_l.z, &vel_l.xy());
-                    v.formation_cmd = FormationCommand { accel_l: a, yaw_rate: 0.0 };
+                    v.formation_cmd = FormationCommand {
+                        accel_l: a,
+                        yaw_rate: 0.0,
+                    };
                     accel_to_attitude(ap, &self.quad, &a, &f_l, 0.0)
                 }
                 OuterSetpoint::Formation => {
@@ -441,8 +525,17 @@ impl Simulation {
                         nb.weight = w;
                     }
                     let own = OwnEstimate { z_m: z, vel_l };
-                    let mut fc = baseline_law(&self.gains, &self.spec, i, &own, &v.nbr_buf, &v.vgoto_l, self.spec.height_m);
-                    fc.yaw_rate = (fc.yaw_rate + v.vgoto_yaw_rate).clamp(-self.gains.yaw_rate_max, self.gains.yaw_rate_max);
+                    let mut fc = baseline_law(
+                        &self.gains,
+                        &self.spec,
+                        i,
+                        &own,
+                        &v.nbr_buf,
+                        &v.vgoto_l,
+                        self.spec.height_m,
+                    );
+                    fc.yaw_rate = (fc.yaw_rate + v.vgoto_yaw_rate)
+                        .clamp(-self.gains.yaw_rate_max, self.gains.yaw_rate_max);
                     // ψ_b (MODEL §1): the desired horizontal acceleration reaches the low-level
                     // controller rotated by the UAV's constant calibration bias.
                     let ah = rot2(v.psi_b, &Vector2::new(fc.accel_l.x, fc.accel_l.y));
