@@ -83,6 +83,10 @@ impl RelativeSensor for IdealSensor {
         self.delay_s
     }
 
+    fn max_range_m(&self) -> f64 {
+        self.max_range_m
+    }
+
     fn measure<R: Rng>(
         &mut self,
         states: &[QuadState],

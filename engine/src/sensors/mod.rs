@@ -41,6 +41,9 @@ pub trait RelativeSensor {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool;
     /// Measurement period in physics steps.
     fn period_steps(&self) -> u64;
+    /// Beyond this range nothing is detected [m]; the simulation only offers UAVs within it as
+    /// candidates, so neighbour work is bounded by the sensing range.
+    fn max_range_m(&self) -> f64;
     /// Capture-to-delivery delay [s].
     fn delay_s(&self) -> f64;
     /// Appends observer `i`'s measurements of the `candidates` (UAVs near enough to matter)

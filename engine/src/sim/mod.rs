@@ -44,10 +44,39 @@ pub enum SensorSystem {
     Ideal(IdealSensor),
 }
 
-impl SensorSystem {
-    fn get(&self) -> &IdealSensor {
+/// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
+impl RelativeSensor for SensorSystem {
+    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
         match self {
-            SensorSystem::Ideal(s) => s,
+            SensorSystem::Ideal(s) => s.detectable(states, i, j),
+        }
+    }
+    fn period_steps(&self) -> u64 {
+        match self {
+            SensorSystem::Ideal(s) => s.period_steps(),
+        }
+    }
+    fn max_range_m(&self) -> f64 {
+        match self {
+            SensorSystem::Ideal(s) => s.max_range_m(),
+        }
+    }
+    fn delay_s(&self) -> f64 {
+        match self {
+            SensorSystem::Ideal(s) => s.delay_s(),
+        }
+    }
+    fn measure<R: rand::Rng>(
+        &mut self,
+        states: &[QuadState],
+        i: usize,
+        candidates: &[usize],
+        t_s: f64,
+        rng: &mut R,
+        out: &mut Vec<RelMeasurement>,
+    ) {
+        match self {
+            SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
         }
     }
 }
@@ -258,7 +287,7 @@ impl Simulation {
     }
     /// Whether `i` can detect `j` in truth now (range, FOV, occlusion): for the break metric.
     pub fn detectable(&self, i: usize, j: usize) -> bool {
-        self.sensor.get().detectable(&self.states, i, j)
+        self.sensor.detectable(&self.states, i, j)
     }
     /// Whether every UAV is OPERATING.
     pub fn all_operating(&self) -> bool {
@@ -310,10 +339,8 @@ impl Simulation {
     /// Relative-sensor capture by every observer from the current true states.
     fn capture(&mut self, t: f64) {
         let n = self.states.len();
-        let sensor = match &mut self.sensor {
-            SensorSystem::Ideal(s) => s,
-        };
-        let r2 = sensor.max_range_m * sensor.max_range_m;
+        let sensor = &mut self.sensor;
+        let r2 = sensor.max_range_m().powi(2);
         for i in 0..n {
             // Neighbour work bounded by the sensing range: only UAVs within range are candidates.
             self.cand_buf.clear();
@@ -356,7 +383,7 @@ impl Simulation {
             }
         }
         self.apply_timeline(t);
-        let period = self.sensor.get().period_steps();
+        let period = self.sensor.period_steps();
         if self.physics_step % period == 0 {
             self.capture(t);
         }
@@ -433,7 +460,7 @@ impl Simulation {
             // Neighbour tracker (Eqs 4.4–4.5): predict, then the measurements whose delay is over.
             v.tracker
                 .predict(dt, &v.self_est.ego_accel_l(), m.yaw_rate, t);
-            let delay = self.sensor.get().delay_s();
+            let delay = self.sensor.delay_s();
             let mut k = 0;
             while k < v.inbox.len() {
                 if v.inbox[k].t_capture_s + delay <= t + 1e-9 {
