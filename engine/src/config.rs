@@ -40,6 +40,9 @@ pub struct ScenarioConfig {
     pub self_sensors: crate::sensors::self_sensors::SelfSensorParams,
     /// Self-state KF and neighbour tracker (MODEL §3, §4).
     pub estimation: EstimationConfig,
+    /// Sensor characterisation (§7.1): when present, the run places a target UAV at fixed poses
+    /// (or moves it) in front of a static observer instead of flying a formation.
+    pub characterization: Option<CharacterizationConfig>,
     /// The §6.1.1 command set as a timeline (`takeoff`, `operate`, `vgoto`, `stop`, `land`).
     pub timeline: Vec<TimelineEvent>,
 }
@@ -62,6 +65,7 @@ impl Default for ScenarioConfig {
             autopilot: Default::default(),
             self_sensors: Default::default(),
             estimation: Default::default(),
+            characterization: None,
             timeline: default_timeline(),
         }
     }
@@ -439,6 +443,91 @@ pub struct EstimationConfig {
     pub tracker: crate::estimation::neighbour_tracker::TrackerParams,
 }
 
+/// How the characterisation target is placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CharacterizationMode {
+    /// Every combination of the pose lists, each held for `dwell_s` (Tables 7.1/7.2 static
+    /// positions).
+    Static,
+    /// The target circles the observer at `moving_range_m` and `moving_speed_mps` while yawing
+    /// at `moving_turn_dps` (the moving-marker experiments: velocity and attitude errors).
+    Moving,
+}
+
+/// Sensor characterisation set-up (§7.1.1, §7.1.2). The observer (UAV 0) hovers level at the
+/// origin at `height_m`, yaw 0; the target (UAV 1) is placed in the observer's frame. Poses are
+/// exact (no flight dynamics), as on the thesis's test benches.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CharacterizationConfig {
+    /// Static grid or moving target.
+    pub mode: CharacterizationMode,
+    /// Observer height [m].
+    pub height_m: f64,
+    /// Target ranges [m] (3-D distance between the centres).
+    pub ranges_m: Vec<f64>,
+    /// Target bearings in the observer's frame [deg].
+    pub bearings_deg: Vec<f64>,
+    /// Target elevations in the observer's frame [deg].
+    pub elevations_deg: Vec<f64>,
+    /// Target yaw relative to the observer [deg].
+    pub target_yaw_deg: Vec<f64>,
+    /// Target roll [deg] (rotation about its x axis).
+    pub target_roll_deg: Vec<f64>,
+    /// Target pitch [deg] (rotation about its y axis).
+    pub target_pitch_deg: Vec<f64>,
+    /// Time spent at each static pose [s].
+    pub dwell_s: f64,
+    /// Moving mode: circle radius [m].
+    pub moving_range_m: f64,
+    /// Moving mode: tangential speed [m/s].
+    pub moving_speed_mps: f64,
+    /// Moving mode: the target's own yaw rate [deg/s] (a full 360° turn over the run).
+    pub moving_turn_dps: f64,
+}
+
+impl Default for CharacterizationConfig {
+    fn default() -> Self {
+        Self {
+            mode: CharacterizationMode::Static,
+            height_m: 1.0,
+            ranges_m: vec![1.0, 2.0, 3.0],
+            bearings_deg: vec![0.0],
+            elevations_deg: vec![0.0],
+            target_yaw_deg: vec![0.0],
+            target_roll_deg: vec![0.0],
+            target_pitch_deg: vec![0.0],
+            dwell_s: 2.0,
+            moving_range_m: 2.0,
+            moving_speed_mps: 0.5,
+            moving_turn_dps: 12.0,
+        }
+    }
+}
+
+impl CharacterizationConfig {
+    /// The static poses, in a fixed order: (range, bearing, elevation, yaw, roll, pitch) with
+    /// angles in degrees.
+    pub fn poses(&self) -> Vec<[f64; 6]> {
+        let mut v = Vec::new();
+        for &r in &self.ranges_m {
+            for &b in &self.bearings_deg {
+                for &e in &self.elevations_deg {
+                    for &y in &self.target_yaw_deg {
+                        for &ro in &self.target_roll_deg {
+                            for &p in &self.target_pitch_deg {
+                                v.push([r, b, e, y, ro, p]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        v
+    }
+}
+
 /// A command of the §6.1.1 command set (thesis L8050–8110).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -687,6 +776,34 @@ impl ScenarioConfig {
                 "a time > 0 s",
                 self.metrics.t_rec_s.to_string(),
             );
+        }
+        if let Some(c) = &self.characterization {
+            if c.ranges_m.iter().any(|r| !(r.is_finite() && *r > 0.05)) || c.ranges_m.is_empty() {
+                bad("characterization.ranges_m", "a non-empty list of ranges > 0.05 m", format!("{:?}", c.ranges_m));
+            }
+            for (k, l) in [
+                ("characterization.bearings_deg", &c.bearings_deg),
+                ("characterization.elevations_deg", &c.elevations_deg),
+                ("characterization.target_yaw_deg", &c.target_yaw_deg),
+                ("characterization.target_roll_deg", &c.target_roll_deg),
+                ("characterization.target_pitch_deg", &c.target_pitch_deg),
+            ] {
+                if l.is_empty() || l.iter().any(|x| !x.is_finite()) {
+                    bad(k, "a non-empty list of finite angles in degrees", format!("{l:?}"));
+                }
+            }
+            if c.elevations_deg.iter().any(|e| e.abs() > 89.0) {
+                bad("characterization.elevations_deg", "elevations within ±89°", format!("{:?}", c.elevations_deg));
+            }
+            if !(c.dwell_s.is_finite() && c.dwell_s > 0.0) {
+                bad("characterization.dwell_s", "a time > 0 s", c.dwell_s.to_string());
+            }
+            if !(c.moving_range_m.is_finite() && c.moving_range_m > 0.05) {
+                bad("characterization.moving_range_m", "a radius > 0.05 m", c.moving_range_m.to_string());
+            }
+            if f.n_uav != 2 {
+                bad("formation.n_uav", "2 in a characterisation scenario (an observer and a target)", f.n_uav.to_string());
+            }
         }
         for (k, e) in self.timeline.iter().enumerate() {
             if !(e.t_s.is_finite() && e.t_s >= 0.0) {

@@ -394,6 +394,9 @@ pub fn measurements_batch(rows: &[MeasurementRow]) -> Result<RecordBatch, ArrowE
     c.f64("err_pos_m", rows.iter().map(|r| r.err_pos_m));
     c.opt_f64("err_vel_mps", rows.iter().map(|r| r.err_vel_mps));
     c.f64("latency_s", rows.iter().map(|r| r.latency_s));
+    c.i64("pose", rows.iter().map(|r| r.pose));
+    c.f64("target_roll_deg", rows.iter().map(|r| r.target_roll_deg));
+    c.f64("target_pitch_deg", rows.iter().map(|r| r.target_pitch_deg));
     c.batch()
 }
 

@@ -205,6 +205,12 @@ pub struct MeasurementRow {
     pub err_vel_mps: Option<f64>,
     /// Capture-to-delivery latency [s].
     pub latency_s: f64,
+    /// Index of the static pose in the characterisation grid (−1 when moving).
+    pub pose: i64,
+    /// The target's roll [deg].
+    pub target_roll_deg: f64,
+    /// The target's pitch [deg].
+    pub target_pitch_deg: f64,
 }
 
 /// Everything one run produced.

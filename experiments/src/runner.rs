@@ -3,7 +3,7 @@
 //! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
 
 use crate::metrics::MetricsAccumulator;
-use crate::record::{RunRecord, RunRow, RunStatus, SeriesRow};
+use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SeriesRow};
 use engine::config::ScenarioConfig;
 use engine::math::yaw;
 use engine::sim::{SimError, Simulation};
@@ -29,10 +29,34 @@ struct Outcome {
     sim_time_s: f64,
     rate_hz: f64,
     series: Vec<SeriesRow>,
+    measurements: Vec<MeasurementRow>,
     error: Option<SimError>,
 }
 
 fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcome, SimError> {
+    if cfg.characterization.is_some() {
+        // Characterisation runs measure a sensor, not a formation: no M1 / M2.
+        let c = crate::characterize::characterize(cfg, seed, &opts.run_id)?;
+        let nan = crate::metrics::MetricsSummary {
+            m1_max_m: f64::NAN,
+            m1_mean_m: f64::NAN,
+            m1_std_m: f64::NAN,
+            m1_final_m: f64::NAN,
+            m1_samples: 0,
+            broke: false,
+            recovered: false,
+            time_to_break_s: None,
+            collisions: 0,
+        };
+        return Ok(Outcome {
+            metrics: nan,
+            sim_time_s: c.sim_time_s,
+            rate_hz: c.rate_hz,
+            series: Vec::new(),
+            measurements: c.rows,
+            error: None,
+        });
+    }
     let mut sim = Simulation::new(cfg, seed)?;
     let mut metrics = MetricsAccumulator::new(&sim);
     let ctrl_per_trace = ((cfg.sim.control_hz as f64 / cfg.sim.trace_hz).round() as u64).max(1);
@@ -63,6 +87,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
         sim_time_s: t_end,
         rate_hz,
         series,
+        measurements: Vec::new(),
         error,
     })
 }
@@ -151,6 +176,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         swept: Vec::new(),
     };
     let mut series = Vec::new();
+    let mut measurements = Vec::new();
     match result {
         Ok(Ok(o)) => {
             let m = o.metrics;
@@ -167,6 +193,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;
             series = o.series;
+            measurements = o.measurements;
             if let Some(e) = o.error {
                 row.status = RunStatus::Diverged;
                 row.error = Some(e.to_string());
@@ -188,7 +215,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
     RunRecord {
         run: Some(row),
         segments: Vec::new(),
-        measurements: Vec::new(),
+        measurements,
         series,
     }
 }

@@ -228,3 +228,43 @@ fn a_nan_in_the_state_is_a_diverged_run_not_a_crash() {
     let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
     assert_eq!(r.status.as_str(), "panicked");
 }
+
+#[test]
+fn characterization_harness_measures_the_ideal_sensor_against_truth() {
+    use engine::config::{CharacterizationConfig, CharacterizationMode};
+    let mut cfg = ScenarioConfig::default();
+    cfg.formation.n_uav = 2;
+    cfg.sensor.ideal.hfov_deg = Some(90.0);
+    cfg.characterization = Some(CharacterizationConfig {
+        ranges_m: vec![1.0, 2.5, 3.5],
+        bearings_deg: vec![0.0, 30.0, 60.0],
+        elevations_deg: vec![0.0, 20.0],
+        dwell_s: 1.0,
+        ..Default::default()
+    });
+    let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
+    assert_eq!(c.rows.len(), 3 * 3 * 2 * 40, "one row per capture at 40 Hz for 1 s per pose");
+    for r in &c.rows {
+        // Beyond the 3 m range or outside ±45° nothing is detected; inside, always.
+        let inside = r.true_range_m <= 3.0 && r.true_bearing_deg.abs() <= 45.0;
+        assert_eq!(r.detected, inside, "{r:?}");
+        if r.detected {
+            assert!((r.true_range_m - [1.0, 2.5, 3.5][(r.pose / 6) as usize]).abs() < 1e-9);
+        }
+    }
+    // The measured errors match the configured σ's (range 3 cm, bearing 1°).
+    let det: Vec<_> = c.rows.iter().filter(|r| r.detected).collect();
+    let rms = |f: &dyn Fn(&&experiments::record::MeasurementRow) -> f64| (det.iter().map(|r| f(r).powi(2)).sum::<f64>() / det.len() as f64).sqrt();
+    let (er, eb) = (rms(&|r| r.err_range_m), rms(&|r| r.err_bearing_deg));
+    assert!((er - 0.03).abs() < 0.006 && (eb - 1.0).abs() < 0.2, "range rms {er}, bearing rms {eb}");
+    // Moving target: the tracker's relative-velocity error is reported and bounded.
+    cfg.sensor.ideal.hfov_deg = None;
+    cfg.sim.duration_s = 20.0;
+    cfg.characterization = Some(CharacterizationConfig { mode: CharacterizationMode::Moving, ..Default::default() });
+    let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
+    let ev: Vec<f64> = c.rows.iter().filter_map(|r| r.err_vel_mps).skip(40).collect();
+    assert!(ev.len() > 600);
+    let mean = ev.iter().sum::<f64>() / ev.len() as f64;
+    assert!(mean < 0.25, "mean velocity error {mean}");
+    assert!((c.rate_hz - 40.0).abs() < 0.5);
+}

@@ -281,6 +281,10 @@ impl Simulation {
     pub fn spec(&self) -> &FormationSpec {
         &self.spec
     }
+    /// The relative sensor (the characterisation harness drives it directly).
+    pub fn sensor_mut(&mut self) -> &mut SensorSystem {
+        &mut self.sensor
+    }
     /// Discrete events so far.
     pub fn events(&self) -> &[SimEvent] {
         &self.events
