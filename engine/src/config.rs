@@ -779,7 +779,11 @@ impl ScenarioConfig {
         }
         if let Some(c) = &self.characterization {
             if c.ranges_m.iter().any(|r| !(r.is_finite() && *r > 0.05)) || c.ranges_m.is_empty() {
-                bad("characterization.ranges_m", "a non-empty list of ranges > 0.05 m", format!("{:?}", c.ranges_m));
+                bad(
+                    "characterization.ranges_m",
+                    "a non-empty list of ranges > 0.05 m",
+                    format!("{:?}", c.ranges_m),
+                );
             }
             for (k, l) in [
                 ("characterization.bearings_deg", &c.bearings_deg),
@@ -789,20 +793,40 @@ impl ScenarioConfig {
                 ("characterization.target_pitch_deg", &c.target_pitch_deg),
             ] {
                 if l.is_empty() || l.iter().any(|x| !x.is_finite()) {
-                    bad(k, "a non-empty list of finite angles in degrees", format!("{l:?}"));
+                    bad(
+                        k,
+                        "a non-empty list of finite angles in degrees",
+                        format!("{l:?}"),
+                    );
                 }
             }
             if c.elevations_deg.iter().any(|e| e.abs() > 89.0) {
-                bad("characterization.elevations_deg", "elevations within ±89°", format!("{:?}", c.elevations_deg));
+                bad(
+                    "characterization.elevations_deg",
+                    "elevations within ±89°",
+                    format!("{:?}", c.elevations_deg),
+                );
             }
             if !(c.dwell_s.is_finite() && c.dwell_s > 0.0) {
-                bad("characterization.dwell_s", "a time > 0 s", c.dwell_s.to_string());
+                bad(
+                    "characterization.dwell_s",
+                    "a time > 0 s",
+                    c.dwell_s.to_string(),
+                );
             }
             if !(c.moving_range_m.is_finite() && c.moving_range_m > 0.05) {
-                bad("characterization.moving_range_m", "a radius > 0.05 m", c.moving_range_m.to_string());
+                bad(
+                    "characterization.moving_range_m",
+                    "a radius > 0.05 m",
+                    c.moving_range_m.to_string(),
+                );
             }
             if f.n_uav != 2 {
-                bad("formation.n_uav", "2 in a characterisation scenario (an observer and a target)", f.n_uav.to_string());
+                bad(
+                    "formation.n_uav",
+                    "2 in a characterisation scenario (an observer and a target)",
+                    f.n_uav.to_string(),
+                );
             }
         }
         for (k, e) in self.timeline.iter().enumerate() {

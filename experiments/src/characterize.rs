@@ -23,7 +23,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// Spherical coordinates (range, bearing, elevation) [m, rad, rad] of a flying-frame vector.
 fn spherical(x: &Vector3<f64>) -> (f64, f64, f64) {
     let r = x.norm();
-    (r, x.y.atan2(x.x), if r > 0.0 { (x.z / r).asin() } else { 0.0 })
+    (
+        r,
+        x.y.atan2(x.x),
+        if r > 0.0 { (x.z / r).asin() } else { 0.0 },
+    )
 }
 
 /// What a characterisation run produced.
@@ -42,17 +46,26 @@ fn place(obs: &QuadState, p: &[f64; 6]) -> QuadState {
     let (r, b, e) = (p[0], p[1].to_radians(), p[2].to_radians());
     let rel = Vector3::new(r * e.cos() * b.cos(), r * e.cos() * b.sin(), r * e.sin());
     let mut t = QuadState::at_rest(obs.pos_w + rel, 0.0);
-    t.q_wb = UnitQuaternion::from_euler_angles(p[4].to_radians(), p[5].to_radians(), p[3].to_radians());
+    t.q_wb =
+        UnitQuaternion::from_euler_angles(p[4].to_radians(), p[5].to_radians(), p[3].to_radians());
     t
 }
 
 /// Runs the characterisation of `cfg` with `seed`. The sensor stream is the observer's
 /// relative-sensor stream, as in formation runs.
-pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Characterization, SimError> {
-    let ch: &CharacterizationConfig =
-        cfg.characterization.as_ref().ok_or_else(|| SimError::Config("no [characterization] section".into()))?;
+pub fn characterize(
+    cfg: &ScenarioConfig,
+    seed: u64,
+    run_id: &str,
+) -> Result<Characterization, SimError> {
+    let ch: &CharacterizationConfig = cfg
+        .characterization
+        .as_ref()
+        .ok_or_else(|| SimError::Config("no [characterization] section".into()))?;
     // The sensor is built exactly as a formation run builds it.
-    let new_sensor = || -> Result<SensorSystem, SimError> { Ok(Simulation::new(cfg, seed)?.sensor_mut().clone()) };
+    let new_sensor = || -> Result<SensorSystem, SimError> {
+        Ok(Simulation::new(cfg, seed)?.sensor_mut().clone())
+    };
     let mut sensor = new_sensor()?;
     let sensor_name = format!("{:?}", cfg.sensor.kind).to_lowercase();
     let mut rng = stream(seed, 0, Purpose::RelativeSensor);
@@ -73,7 +86,11 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
             .enumerate()
             .map(|(k, p)| (k as i64, p, (ch.dwell_s / dt).round() as u64))
             .collect(),
-        CharacterizationMode::Moving => vec![(-1, [ch.moving_range_m, 0.0, 0.0, 0.0, 0.0, 0.0], (cfg.sim.duration_s / dt).round() as u64)],
+        CharacterizationMode::Moving => vec![(
+            -1,
+            [ch.moving_range_m, 0.0, 0.0, 0.0, 0.0, 0.0],
+            (cfg.sim.duration_s / dt).round() as u64,
+        )],
     };
     let ctrl_every = (cfg.sim.physics_hz / cfg.sim.control_hz) as u64;
     let mut k_global: u64 = 0;
@@ -92,7 +109,17 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
                 CharacterizationMode::Moving => {
                     let w = ch.moving_speed_mps / ch.moving_range_m;
                     let ang = w * t;
-                    let mut s = place(&observer, &[ch.moving_range_m, ang.to_degrees(), 0.0, (ch.moving_turn_dps * t) % 360.0, 0.0, 0.0]);
+                    let mut s = place(
+                        &observer,
+                        &[
+                            ch.moving_range_m,
+                            ang.to_degrees(),
+                            0.0,
+                            (ch.moving_turn_dps * t) % 360.0,
+                            0.0,
+                            0.0,
+                        ],
+                    );
                     s.vel_w = Vector3::new(-ang.sin(), ang.cos(), 0.0) * ch.moving_speed_mps;
                     s.omega_b = Vector3::new(0.0, 0.0, ch.moving_turn_dps.to_radians());
                     s
@@ -105,7 +132,8 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
             if k % period == 0 {
                 out.clear();
                 sensor.measure(&states, 0, &[1], t, &mut rng, &mut out);
-                let rel_true = world_to_flying(yaw(&observer.q_wb), &(target.pos_w - observer.pos_w));
+                let rel_true =
+                    world_to_flying(yaw(&observer.q_wb), &(target.pos_w - observer.pos_w));
                 let (tr, tb, te) = spherical(&rel_true);
                 let true_rel_yaw = wrap_pi(yaw(&target.q_wb) - yaw(&observer.q_wb));
                 let (roll, pitch, _) = target.q_wb.euler_angles();
@@ -146,7 +174,9 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
                     row.err_bearing_deg = wrap_pi(mb - tb).abs().to_degrees();
                     row.err_elevation_deg = (me - te).abs().to_degrees();
                     row.meas_rel_yaw_deg = m.rel_yaw.map(f64::to_degrees);
-                    row.err_rel_yaw_deg = m.rel_yaw.map(|y| wrap_pi(y - true_rel_yaw).abs().to_degrees());
+                    row.err_rel_yaw_deg = m
+                        .rel_yaw
+                        .map(|y| wrap_pi(y - true_rel_yaw).abs().to_degrees());
                     row.err_pos_m = (m.rel_pos_l - rel_true).norm();
                     pending.push((m, rows.len()));
                 }
@@ -161,7 +191,10 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
                     tracker.update(&m, t);
                     if ch.mode == CharacterizationMode::Moving {
                         if let Some(trk) = tracker.get(1) {
-                            let v_true = world_to_flying(yaw(&observer.q_wb), &(target.vel_w - observer.vel_w));
+                            let v_true = world_to_flying(
+                                yaw(&observer.q_wb),
+                                &(target.vel_w - observer.vel_w),
+                            );
                             rows[row].err_vel_mps = Some((trk.rel_vel_l() - v_true).norm());
                         }
                     }
@@ -173,6 +206,14 @@ pub fn characterize(cfg: &ScenarioConfig, seed: u64, run_id: &str) -> Result<Cha
         }
     }
     let sim_time_s = k_global as f64 * dt;
-    let rate_hz = if sim_time_s > 0.0 { detections as f64 / sim_time_s } else { 0.0 };
-    Ok(Characterization { rows, rate_hz, sim_time_s })
+    let rate_hz = if sim_time_s > 0.0 {
+        detections as f64 / sim_time_s
+    } else {
+        0.0
+    };
+    Ok(Characterization {
+        rows,
+        rate_hz,
+        sim_time_s,
+    })
 }

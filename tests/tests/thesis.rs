@@ -243,7 +243,11 @@ fn characterization_harness_measures_the_ideal_sensor_against_truth() {
         ..Default::default()
     });
     let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
-    assert_eq!(c.rows.len(), 3 * 3 * 2 * 40, "one row per capture at 40 Hz for 1 s per pose");
+    assert_eq!(
+        c.rows.len(),
+        3 * 3 * 2 * 40,
+        "one row per capture at 40 Hz for 1 s per pose"
+    );
     for r in &c.rows {
         // Beyond the 3 m range or outside ±45° nothing is detected; inside, always.
         let inside = r.true_range_m <= 3.0 && r.true_bearing_deg.abs() <= 45.0;
@@ -254,15 +258,28 @@ fn characterization_harness_measures_the_ideal_sensor_against_truth() {
     }
     // The measured errors match the configured σ's (range 3 cm, bearing 1°).
     let det: Vec<_> = c.rows.iter().filter(|r| r.detected).collect();
-    let rms = |f: &dyn Fn(&&experiments::record::MeasurementRow) -> f64| (det.iter().map(|r| f(r).powi(2)).sum::<f64>() / det.len() as f64).sqrt();
+    let rms = |f: &dyn Fn(&&experiments::record::MeasurementRow) -> f64| {
+        (det.iter().map(|r| f(r).powi(2)).sum::<f64>() / det.len() as f64).sqrt()
+    };
     let (er, eb) = (rms(&|r| r.err_range_m), rms(&|r| r.err_bearing_deg));
-    assert!((er - 0.03).abs() < 0.006 && (eb - 1.0).abs() < 0.2, "range rms {er}, bearing rms {eb}");
+    assert!(
+        (er - 0.03).abs() < 0.006 && (eb - 1.0).abs() < 0.2,
+        "range rms {er}, bearing rms {eb}"
+    );
     // Moving target: the tracker's relative-velocity error is reported and bounded.
     cfg.sensor.ideal.hfov_deg = None;
     cfg.sim.duration_s = 20.0;
-    cfg.characterization = Some(CharacterizationConfig { mode: CharacterizationMode::Moving, ..Default::default() });
+    cfg.characterization = Some(CharacterizationConfig {
+        mode: CharacterizationMode::Moving,
+        ..Default::default()
+    });
     let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
-    let ev: Vec<f64> = c.rows.iter().filter_map(|r| r.err_vel_mps).skip(40).collect();
+    let ev: Vec<f64> = c
+        .rows
+        .iter()
+        .filter_map(|r| r.err_vel_mps)
+        .skip(40)
+        .collect();
     assert!(ev.len() > 600);
     let mean = ev.iter().sum::<f64>() / ev.len() as f64;
     assert!(mean < 0.25, "mean velocity error {mean}");

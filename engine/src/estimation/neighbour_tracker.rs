@@ -233,6 +233,9 @@ const HISTORY: usize = 32;
 #[derive(Clone, Debug)]
 pub struct NeighbourTracker {
     tracks: Vec<Track>,
+    /// IDs of the active tracks: predict visits only these, so its cost scales with the
+    /// neighbours in range rather than with the formation size.
+    active_ids: Vec<usize>,
     q_a: f64,
     q_psi: f64,
     timeout_s: f64,
@@ -255,6 +258,7 @@ impl NeighbourTracker {
     pub fn new(p: &TrackerParams, n_ids: usize) -> Self {
         Self {
             tracks: vec![Track::EMPTY; n_ids],
+            active_ids: Vec::with_capacity(n_ids),
             q_a: p.rel_accel_std_mps2.powi(2),
             q_psi: p.rel_yaw_rate_std_dps.to_radians().powi(2),
             timeout_s: p.timeout_s,
@@ -296,11 +300,15 @@ impl NeighbourTracker {
         };
 
         let timeout = self.timeout_s;
-        for tr in self.tracks.iter_mut().filter(|t| t.active) {
+        let mut k = 0;
+        while k < self.active_ids.len() {
+            let tr = &mut self.tracks[self.active_ids[k]];
             if t_s - tr.last_update_s > timeout {
                 tr.active = false;
+                self.active_ids.swap_remove(k);
                 continue;
             }
+            k += 1;
             let x = tr.rel_pos_l() + tr.rel_vel_l() * dt - a * (0.5 * dt2);
             let v = tr.rel_vel_l() - a * dt;
             let xh = rot2(-dpsi_xv, &x.xy());
@@ -387,6 +395,7 @@ impl NeighbourTracker {
                 n_updates: 1,
                 active: true,
             };
+            self.active_ids.push(m.target);
             return true;
         }
 
@@ -434,6 +443,7 @@ impl NeighbourTracker {
     pub fn drop_track(&mut self, id: usize) {
         if let Some(t) = self.tracks.get_mut(id) {
             t.active = false;
+            self.active_ids.retain(|&a| a != id);
         }
     }
 

@@ -53,6 +53,47 @@ pub fn yaw(q_wb: &UnitQuaternion<f64>) -> f64 {
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
+/// atan(z) for |z| ≤ 1, a fifth-order odd minimax polynomial in z (max error ≈ 1e-5 rad).
+#[inline]
+fn atan_unit(z: f64) -> f64 {
+    let z2 = z * z;
+    z * (0.999_866_0
+        + z2 * (-0.330_299_5 + z2 * (0.180_141_0 + z2 * (-0.085_133_0 + z2 * 0.020_835_1))))
+}
+
+/// atan2 with a polynomial core (max error ≈ 1e-5 rad = 0.0006°). Used where a libm atan2 per
+/// physics step would dominate the cost (the AHRS of the inner loop) and the error is far below
+/// the sensor's own (the AHRS bias is 0.5°); deterministic, no fast-math.
+#[inline]
+pub fn atan2_fast(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let a = if ay <= ax {
+        atan_unit(ay / ax)
+    } else {
+        FRAC_PI_2 - atan_unit(ax / ay)
+    };
+    let a = if x < 0.0 { PI - a } else { a };
+    if y < 0.0 { -a } else { a }
+}
+
+/// Roll and pitch (φ, θ) of a body attitude (extrinsic x-y-z), from the third row of R:
+/// `R_20 = −sin θ`, `R_21 = sin φ cos θ`, `R_22 = cos φ cos θ`, with [`atan2_fast`].
+#[inline]
+pub fn tilt_fast(q_wb: &UnitQuaternion<f64>) -> (f64, f64) {
+    let q = q_wb.quaternion();
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let r20 = 2.0 * (x * z - w * y);
+    let r21 = 2.0 * (y * z + w * x);
+    let r22 = 1.0 - 2.0 * (x * x + y * y);
+    let phi = atan2_fast(r21, r22);
+    let theta = atan2_fast(-r20, (r21 * r21 + r22 * r22).sqrt());
+    (phi, theta)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -64,6 +105,29 @@ mod tests {
         assert!((v_l - Vector3::new(1.0, 0.0, 0.3)).norm() < 1e-12);
         let back = flying_to_world(std::f64::consts::FRAC_PI_2, &v_l);
         assert!((back - Vector3::new(0.0, 1.0, 0.3)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn fast_tilt_matches_euler() {
+        for k in 0..2000 {
+            let a = k as f64 * 0.37;
+            let (phi, theta, psi) = ((a.sin()) * 1.2, (a * 1.7).cos() * 1.2, a * 3.1);
+            let q = UnitQuaternion::from_euler_angles(phi, theta, psi);
+            let (p, t) = tilt_fast(&q);
+            assert!(
+                (p - phi).abs() < 2e-5 && (t - theta).abs() < 2e-5,
+                "{phi} {theta} -> {p} {t}"
+            );
+        }
+        for &(y, x) in &[
+            (0.0, -1.0),
+            (-1e-3, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.3, -0.2),
+        ] {
+            assert!((atan2_fast(y, x) - f64::atan2(y, x)).abs() < 2e-5);
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@ use super::Simulation;
 use crate::autopilot::{AttitudeCommand, Autopilot};
 use crate::config::{GraphKind, ScenarioConfig, StartKind};
 use crate::dynamics::{self, PropellerNoise, QuadState};
-use crate::math::euler;
+use crate::math::tilt_fast;
 use crate::rng::{Purpose, stream};
 use nalgebra::Vector3;
 use std::time::Instant;
@@ -74,7 +74,7 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
             let t = steps as f64 * dt;
             for i in 0..n {
                 let st = &mut states[i];
-                let (phi, theta, _) = euler(&st.q_wb);
+                let (phi, theta) = tilt_fast(&st.q_wb);
                 let omega = ap.inner_step(&cmd, phi, theta, &st.omega_b);
                 let f = noise[i].factors(t, &mut rngs[i]);
                 dynamics::step(&qp, st, &omega, &f, &zero, dt);

@@ -28,7 +28,7 @@ use crate::control::formation::{
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
-use crate::math::{euler, rot2};
+use crate::math::{rot2, tilt_fast};
 use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::self_sensors::measure_self;
@@ -404,7 +404,7 @@ impl Simulation {
                 let omega = if self.motors_off[i] {
                     [0.0; 4]
                 } else {
-                    let (phi, theta, _) = euler(&st.q_wb);
+                    let (phi, theta) = tilt_fast(&st.q_wb);
                     v.autopilot.inner_step(
                         &v.cmd,
                         phi + v.ahrs_bias[0],
