@@ -10,14 +10,10 @@ use std::hint::black_box;
 
 const DT: f64 = 1e-3;
 
-/// Roll and pitch from the quaternion (what an ideal AHRS reports), R = Rψ Rθ Rφ.
+/// Roll and pitch as the simulation's inner-loop AHRS computes them.
 #[inline]
 fn roll_pitch(s: &QuadState) -> (f64, f64) {
-    let q = s.q_wb.quaternion();
-    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
-    let phi = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-    let theta = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-    (phi, theta)
+    engine::math::tilt_fast(&s.q_wb)
 }
 
 fn hover_state(qp: &QuadrotorParams, i: usize) -> QuadState {
@@ -129,5 +125,25 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(step_benches, benches);
+/// One control step of the whole stack: a 4-UAV hover formation with the ideal sensor, one
+/// control period (self sensors, KF, tracker, formation law, auto-pilot) plus its 25 physics
+/// sub-steps. Throughput is counted in control steps × vehicles.
+fn control_step(c: &mut Criterion) {
+    use engine::config::ScenarioConfig;
+    use engine::sim::Simulation;
+    let mut cfg = ScenarioConfig::default();
+    cfg.sim.duration_s = 1.0e6;
+    let mut sim = Simulation::new(&cfg, 0).expect("valid default scenario");
+    while sim.t_s() < 10.0 {
+        sim.step().expect("no divergence");
+    }
+    let mut g = c.benchmark_group("control_step");
+    g.throughput(Throughput::Elements(cfg.formation.n_uav as u64));
+    g.bench_function("formation4_ideal_40hz_with_physics", |b| {
+        b.iter(|| sim.step().expect("no divergence"))
+    });
+    g.finish();
+}
+
+criterion_group!(step_benches, benches, control_step);
 criterion_main!(step_benches);
