@@ -93,18 +93,12 @@ fn vgoto_moves_the_leader_and_the_followers_follow() {
     cfg.uncertainty.thrust_noise = 0.0;
     cfg.sim.duration_s = 50.0;
     cfg.timeline.push(TimelineEvent {
-        t_s: 20.0,
-        command: Command::Vgoto,
-        uav: None,
         v_mps: [0.5, 0.0, 0.0],
-        yaw_rate_dps: 0.0,
+        ..TimelineEvent::at(20.0, Command::Vgoto)
     });
     cfg.timeline.push(TimelineEvent {
-        t_s: 40.0,
-        command: Command::Vgoto,
-        uav: None,
         v_mps: [0.0, 0.0, 0.0],
-        yaw_rate_dps: 0.0,
+        ..TimelineEvent::at(40.0, Command::Vgoto)
     });
     let mut sim = Simulation::new(&cfg, 3).unwrap();
     let (mut before, mut mid, mut heading) = (Vec::new(), Vec::new(), 0.0);
@@ -284,4 +278,51 @@ fn characterization_harness_measures_the_ideal_sensor_against_truth() {
     let mean = ev.iter().sum::<f64>() / ev.len() as f64;
     assert!(mean < 0.25, "mean velocity error {mean}");
     assert!((c.rate_hz - 40.0).abs() < 0.5);
+}
+
+#[test]
+fn timeline_waits_for_convergence_and_formation_starts_the_consensus_laws() {
+    use engine::config::Condition;
+    // Without `formation`, OPERATING only holds velocity and height: a random start stays off
+    // the square.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.timeline.retain(|e| e.command != Command::Formation);
+    let (m1, _) = fly(&cfg, 2);
+    assert!(
+        m1.last().unwrap().1 > 0.15,
+        "no consensus, no convergence: M1 {:.3}",
+        m1.last().unwrap().1
+    );
+    // A `when = converged` event fires only once the true M1 has held below 10 cm for 2 s.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.timeline.push(TimelineEvent {
+        when: Some(Condition::Converged),
+        delay_s: 0.0,
+        ..TimelineEvent::at(0.0, Command::Stop)
+    });
+    let mut sim = Simulation::new(&cfg, 2).unwrap();
+    let mut m = MetricsAccumulator::new(&sim);
+    let mut below_since: Option<f64> = None;
+    while !sim.finished() {
+        sim.step().unwrap();
+        m.sample(&sim);
+        let t = sim.t_s();
+        if sim.events().iter().any(|e| e.what == "stop") {
+            let since = below_since.expect("stop fired before convergence");
+            assert!(
+                t - since >= 2.0 - 0.05,
+                "stop fired {:.2} s after convergence",
+                t - since
+            );
+            return;
+        }
+        if sim.all_operating() && sim.true_m1() < 0.1 {
+            below_since.get_or_insert(t);
+        } else {
+            below_since = None;
+        }
+    }
+    panic!("the converged condition never fired");
 }

@@ -21,7 +21,9 @@ use crate::autopilot::{
     AttitudeCommand, Autopilot, FlightCommand, FlightMode, FlightStateMachine, OuterSetpoint,
     accel_to_attitude, descend_accel, hold_accel,
 };
-use crate::config::{BiasMode, Command, ScenarioConfig, SensorKind, StartKind, SteeringMode};
+use crate::config::{
+    BiasMode, Command, Condition, ScenarioConfig, SensorKind, StartKind, SteeringMode,
+};
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
@@ -126,6 +128,10 @@ pub struct Simulation {
     end_step: u64,
     timeline: Vec<crate::config::TimelineEvent>,
     next_event: usize,
+    last_event_t: f64,
+    converged_since: Option<f64>,
+    /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
+    fgoto: [f64; 4],
     meas_buf: Vec<RelMeasurement>,
     cand_buf: Vec<usize>,
     events: Vec<SimEvent>,
@@ -214,6 +220,8 @@ impl Simulation {
                     inbox: Vec::with_capacity(4 * n),
                     nbr_buf: Vec::with_capacity(n),
                     leader_lost: false,
+                    formation_on: false,
+                    z_cmd_m: cfg.formation.height_m,
                     delivered: 0,
                     prop_noise: PropellerNoise::new(
                         cfg.uncertainty.thrust_noise,
@@ -225,8 +233,7 @@ impl Simulation {
                 }
             })
             .collect();
-        let mut timeline = cfg.timeline.clone();
-        timeline.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let timeline = cfg.timeline.clone();
         Ok(Self {
             gains: FormationGains::from_config(&cfg.control),
             cfg: cfg.clone(),
@@ -243,6 +250,9 @@ impl Simulation {
             end_step: (cfg.sim.duration_s * cfg.sim.physics_hz as f64).round() as u64,
             timeline,
             next_event: 0,
+            last_event_t: 0.0,
+            converged_since: None,
+            fgoto: [0.0, 0.0, cfg.formation.height_m, 0.0],
             meas_buf: Vec::with_capacity(n),
             cand_buf: Vec::with_capacity(n),
             events: Vec::new(),
@@ -300,36 +310,96 @@ impl Simulation {
             .all(|v| v.fsm.mode() == FlightMode::Operating)
     }
 
+    /// Whether the timeline's `converged` condition holds now (the operator's view: truth).
+    fn converged_for(&mut self, t: f64) -> bool {
+        let m = &self.cfg.metrics;
+        let ok = self.all_operating() && self.true_m1() < m.converged_m1_m;
+        if !ok {
+            self.converged_since = None;
+            return false;
+        }
+        let since = *self.converged_since.get_or_insert(t);
+        t - since >= m.converged_hold_s - 1e-9
+    }
+
+    /// The instantaneous M1 of the true states: max over designed edges of |e_ij − e_ij,d|.
+    pub fn true_m1(&self) -> f64 {
+        let s = &self.states;
+        self.spec
+            .edges()
+            .map(|(i, j)| {
+                ((s[j].pos_w - s[i].pos_w).xy().norm() - self.spec.desired_range(i, j)).abs()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Fires the due timeline events, in script order.
     fn apply_timeline(&mut self, t: f64) {
-        while self.next_event < self.timeline.len()
-            && self.timeline[self.next_event].t_s <= t + 1e-9
-        {
+        // The convergence clock runs whenever the next event waits for it.
+        while self.next_event < self.timeline.len() {
             let ev = self.timeline[self.next_event].clone();
+            if t + 1e-9 < ev.t_s || t + 1e-9 < self.last_event_t + ev.delay_s {
+                return;
+            }
+            if let Some(c) = ev.when {
+                match c {
+                    Condition::Converged => {
+                        if !self.converged_for(t) {
+                            return;
+                        }
+                    }
+                }
+            }
             self.next_event += 1;
+            self.last_event_t = t;
+            self.converged_since = None;
             let targets: Vec<usize> = match (ev.command, ev.uav) {
                 (_, Some(u)) => vec![u],
                 (Command::Vgoto, None) => vec![self.spec.leader],
                 (_, None) => (0..self.vehicles.len()).collect(),
             };
+            if ev.command == Command::Fgoto {
+                self.fgoto = [
+                    ev.v_mps[0],
+                    ev.v_mps[1],
+                    ev.z_m.unwrap_or(self.spec.height_m),
+                    ev.yaw_rate_dps.to_radians(),
+                ];
+            }
+            if ev.command == Command::FormationConfig {
+                self.fgoto = [0.0, 0.0, self.spec.height_m, 0.0];
+            }
             for u in targets {
                 let v = &mut self.vehicles[u];
                 match ev.command {
+                    Command::FormationConfig => {
+                        v.vgoto_l = Vector3::zeros();
+                        v.vgoto_yaw_rate = 0.0;
+                        v.z_cmd_m = self.spec.height_m;
+                    }
                     Command::Takeoff => {
                         v.fsm.command(FlightCommand::Takeoff, t);
                     }
                     Command::Operate => {
                         v.fsm.command(FlightCommand::Operate, t);
                     }
+                    Command::Formation => v.formation_on = true,
                     Command::Stop => {
+                        v.formation_on = false;
                         v.fsm.command(FlightCommand::Stop, t);
                     }
                     Command::Land => {
+                        v.formation_on = false;
                         v.fsm.command(FlightCommand::Land, t);
                     }
                     Command::Vgoto => {
                         v.vgoto_l = Vector3::from(ev.v_mps);
                         v.vgoto_yaw_rate = ev.yaw_rate_dps.to_radians();
+                        if let Some(z) = ev.z_m {
+                            v.z_cmd_m = z;
+                        }
                     }
+                    Command::Fgoto => {}
                 }
                 self.events.push(SimEvent {
                     t_s: t,
@@ -539,7 +609,14 @@ impl Simulation {
                 }
                 OuterSetpoint::Formation => {
                     v.nbr_buf.clear();
-                    for &j in &self.spec.neighbours[i] {
+                    // Before the `formation` command the consensus terms are off: the UAV only
+                    // tracks its own velocity and height commands.
+                    let designed: &[usize] = if v.formation_on {
+                        &self.spec.neighbours[i]
+                    } else {
+                        &[]
+                    };
+                    for &j in designed {
                         if let Some(tr) = v.tracker.get(j) {
                             v.nbr_buf.push(NeighbourEstimate {
                                 id: j,
@@ -563,7 +640,7 @@ impl Simulation {
                         &own,
                         &v.nbr_buf,
                         &v.vgoto_l,
-                        self.spec.height_m,
+                        v.z_cmd_m,
                     );
                     fc.yaw_rate = (fc.yaw_rate + v.vgoto_yaw_rate)
                         .clamp(-self.gains.yaw_rate_max, self.gains.yaw_rate_max);

@@ -44,6 +44,11 @@ pub struct Vehicle {
     pub inbox: Vec<RelMeasurement>,
     /// Scratch buffer for the controller's neighbour list (reused: no allocation per step).
     pub nbr_buf: Vec<NeighbourEstimate>,
+    /// The formation algorithms run (`formation` command); otherwise OPERATING only tracks the
+    /// own velocity and height commands (Eqs 4.12–4.13 without consensus terms).
+    pub formation_on: bool,
+    /// Height set-point z_d [m] (formation height, or a `vgoto` height).
+    pub z_cmd_m: f64,
     /// Whether the lost-leader trigger currently holds this UAV in WAITING.
     pub leader_lost: bool,
     /// Relative measurements delivered to the tracker (for `rate_hz`).
