@@ -394,18 +394,28 @@ impl Default for ControlConfig {
     }
 }
 
-/// The arena.
+/// The arena: a label, static obstacles, and named course segments (MODEL §9 item 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CourseConfig {
-    /// `empty` (no obstacles) for now; courses with obstacles come with the robustness study.
+    /// The course's name (`empty`, `cluttered`, …): the `course` column.
     pub kind: String,
+    /// Obstacles (`[[course.obstacles]]` with `kind = "cylinder" | "box" | "wall"`).
+    pub obstacles: Vec<crate::world::Obstacle>,
+    /// Named segments (`[[course.segments]]`, a floor polygon each) for the `segments` table.
+    pub segments: Vec<crate::world::SegmentRegion>,
+    /// Radius of the UAV's body sphere for contacts with obstacles [m] [chosen: 0.25 m, the arm
+    /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
+    pub body_radius_m: f64,
 }
 
 impl Default for CourseConfig {
     fn default() -> Self {
         Self {
             kind: "empty".into(),
+            obstacles: Vec::new(),
+            segments: Vec::new(),
+            body_radius_m: 0.25,
         }
     }
 }
@@ -813,11 +823,20 @@ impl ScenarioConfig {
                 u.thrust_noise_hold_s.to_string(),
             );
         }
-        if self.course.kind != "empty" {
+        for (k, seg) in self.course.segments.iter().enumerate() {
+            if seg.polygon.len() < 3 {
+                bad(
+                    &format!("course.segments[{k}].polygon"),
+                    "at least 3 vertices",
+                    format!("{:?}", seg.polygon),
+                );
+            }
+        }
+        if !(self.course.body_radius_m.is_finite() && self.course.body_radius_m > 0.0) {
             bad(
-                "course.kind",
-                "\"empty\" (obstacle courses come with the robustness study)",
-                self.course.kind.clone(),
+                "course.body_radius_m",
+                "a radius > 0 m",
+                self.course.body_radius_m.to_string(),
             );
         }
         if !(self.metrics.t_rec_s.is_finite() && self.metrics.t_rec_s > 0.0) {

@@ -14,6 +14,7 @@ pub mod math;
 pub mod rng;
 pub mod sensors;
 pub mod sim;
+pub mod world;
 
 /// Engine version recorded in every result row and manifest.
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -43,6 +43,38 @@ pub struct MetricsAccumulator {
     broke_at: Option<f64>,
     contact: Vec<bool>,
     collisions: u64,
+    obstacle_contacts: u64,
+    /// Per course segment: (first entry, last exit, M1 max, M1 sum, samples, broke inside).
+    segments: Vec<SegmentAcc>,
+}
+
+/// Running metrics of one course segment (all visits pooled).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentAcc {
+    /// Segment name.
+    pub name: String,
+    /// First time the formation centre entered [s].
+    pub t_enter_s: f64,
+    /// Last time it was inside [s].
+    pub t_exit_s: f64,
+    /// M1 max inside [m].
+    pub m1_max_m: f64,
+    m1_sum: f64,
+    /// Samples inside.
+    pub samples: u64,
+    /// A break happened while inside.
+    pub broke: bool,
+}
+
+impl SegmentAcc {
+    /// M1 time mean inside [m].
+    pub fn m1_mean_m(&self) -> f64 {
+        if self.samples > 0 {
+            self.m1_sum / self.samples as f64
+        } else {
+            f64::NAN
+        }
+    }
 }
 
 /// The metrics of a finished run.
@@ -64,7 +96,7 @@ pub struct MetricsSummary {
     pub recovered: bool,
     /// Time of the first break [s].
     pub time_to_break_s: Option<f64>,
-    /// Contact onsets.
+    /// Contact onsets: UAV–UAV and UAV–obstacle.
     pub collisions: u64,
 }
 
@@ -102,6 +134,20 @@ impl MetricsAccumulator {
             broke_at: None,
             contact: vec![false; n * n],
             collisions: 0,
+            obstacle_contacts: 0,
+            segments: sim
+                .world()
+                .segment_names()
+                .map(|name| SegmentAcc {
+                    name: name.to_string(),
+                    t_enter_s: f64::NAN,
+                    t_exit_s: f64::NAN,
+                    m1_max_m: 0.0,
+                    m1_sum: 0.0,
+                    samples: 0,
+                    broke: false,
+                })
+                .collect(),
         }
     }
 
@@ -120,7 +166,7 @@ impl MetricsAccumulator {
     }
 
     /// Samples the current state. Collisions count from t = 0; M1 and the break logic start once
-    /// every UAV is OPERATING (plus `settle_s`), as the thesis measured formation flight.
+    /// every UAV has been OPERATING (plus `settle_s`), as the thesis measured formation flight.
     pub fn sample(&mut self, sim: &Simulation) {
         let t = sim.t_s();
         let s = sim.states();
@@ -135,7 +181,8 @@ impl MetricsAccumulator {
                 self.contact[k] = c;
             }
         }
-        if self.start_t.is_none() && sim.all_operating() {
+        self.obstacle_contacts = sim.obstacle_contacts();
+        if self.start_t.is_none() && sim.all_have_operated() {
             self.start_t = Some(t + self.settle_s);
         }
         match self.start_t {
@@ -182,11 +229,42 @@ impl MetricsAccumulator {
                 }
             }
         }
+        // Course segments, located by the true formation centre.
+        if !self.segments.is_empty() {
+            let c = s
+                .iter()
+                .fold(nalgebra::Vector2::zeros(), |a, st| a + st.pos_w.xy())
+                / n as f64;
+            if let Some(k) = sim.world().segment_at(&c) {
+                let seg = &mut self.segments[k];
+                if seg.samples == 0 {
+                    seg.t_enter_s = t;
+                }
+                seg.t_exit_s = t;
+                seg.samples += 1;
+                seg.m1_sum += m1;
+                seg.m1_max_m = seg.m1_max_m.max(m1);
+                let breaking = self
+                    .directed
+                    .iter()
+                    .any(|e| e.2.is_some_and(|s0| t - s0 > self.t_rec_s))
+                    || self
+                        .isolated_since
+                        .iter()
+                        .any(|e| e.is_some_and(|s0| t - s0 > self.t_rec_s));
+                seg.broke |= breaking;
+            }
+        }
         if whole {
             self.whole_since.get_or_insert(t);
         } else {
             self.whole_since = None;
         }
+    }
+
+    /// The per-segment accumulators (visited or not).
+    pub fn segments(&self) -> &[SegmentAcc] {
+        &self.segments
     }
 
     /// Closes the run at time `t_end`.
@@ -227,7 +305,7 @@ impl MetricsAccumulator {
             broke,
             recovered,
             time_to_break_s: self.broke_at,
-            collisions: self.collisions,
+            collisions: self.collisions + self.obstacle_contacts,
         }
     }
 }

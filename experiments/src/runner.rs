@@ -3,7 +3,7 @@
 //! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
 
 use crate::metrics::MetricsAccumulator;
-use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SeriesRow};
+use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SegmentRow, SeriesRow};
 use engine::config::ScenarioConfig;
 use engine::math::yaw;
 use engine::sim::{SimError, Simulation};
@@ -30,6 +30,7 @@ struct Outcome {
     rate_hz: f64,
     series: Vec<SeriesRow>,
     measurements: Vec<MeasurementRow>,
+    segments: Vec<SegmentRow>,
     error: Option<SimError>,
 }
 
@@ -54,6 +55,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             rate_hz: c.rate_hz,
             series: Vec::new(),
             measurements: c.rows,
+            segments: Vec::new(),
             error: None,
         });
     }
@@ -88,6 +90,23 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
         rate_hz,
         series,
         measurements: Vec::new(),
+        segments: metrics
+            .segments()
+            .iter()
+            .map(|sg| SegmentRow {
+                run_id: opts.run_id.clone(),
+                segment: sg.name.clone(),
+                t_enter_s: sg.t_enter_s,
+                t_exit_s: sg.t_exit_s,
+                m1_max_m: if sg.samples > 0 {
+                    sg.m1_max_m
+                } else {
+                    f64::NAN
+                },
+                m1_mean_m: sg.m1_mean_m(),
+                broke: sg.broke,
+            })
+            .collect(),
         error,
     })
 }
@@ -177,6 +196,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
     };
     let mut series = Vec::new();
     let mut measurements = Vec::new();
+    let mut segments = Vec::new();
     match result {
         Ok(Ok(o)) => {
             let m = o.metrics;
@@ -194,6 +214,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.rate_hz = o.rate_hz;
             series = o.series;
             measurements = o.measurements;
+            segments = o.segments;
             if let Some(e) = o.error {
                 row.status = RunStatus::Diverged;
                 row.error = Some(e.to_string());
@@ -214,7 +235,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
     }
     RunRecord {
         run: Some(row),
-        segments: Vec::new(),
+        segments,
         measurements,
         series,
     }

@@ -326,3 +326,67 @@ fn timeline_waits_for_convergence_and_formation_starts_the_consensus_laws() {
     }
     panic!("the converged condition never fired");
 }
+
+#[test]
+fn obstacles_occlude_sensing_and_walls_are_solid() {
+    use engine::world::{Obstacle, SegmentRegion};
+    // Two UAVs 1.5 m apart along x with a wall between them: the edge is undetectable, so the
+    // formation breaks (MODEL §9) and never recovers.
+    let mut cfg = hover_cfg();
+    cfg.formation.n_uav = 2;
+    cfg.formation.start = StartKind::Formation;
+    cfg.sim.duration_s = 12.0;
+    cfg.course.kind = "wall".into();
+    cfg.course.obstacles = vec![Obstacle::Wall {
+        from: [0.0, -3.0],
+        to: [0.0, 3.0],
+        thickness_m: 0.05,
+        height_m: 3.0,
+    }];
+    let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
+    assert!(r.broke && !r.recovered && r.m2_fail, "{r:?}");
+    // A leader flown into a wall stops at it, slides, and the contact is counted.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.formation.start = StartKind::Formation;
+    cfg.sim.duration_s = 25.0;
+    cfg.course.kind = "box".into();
+    cfg.course.obstacles = vec![Obstacle::Wall {
+        from: [2.0, -5.0],
+        to: [2.0, 5.0],
+        thickness_m: 0.1,
+        height_m: 3.0,
+    }];
+    cfg.course.segments = vec![SegmentRegion {
+        name: "all".into(),
+        polygon: vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]],
+    }];
+    cfg.timeline.push(TimelineEvent {
+        v_mps: [1.0, 0.0, 0.0],
+        ..TimelineEvent::at(8.0, Command::Vgoto)
+    });
+    let mut sim = Simulation::new(&cfg, 0).unwrap();
+    while !sim.finished() {
+        sim.step().unwrap();
+        for s in sim.states() {
+            assert!(
+                s.pos_w.x <= 2.0 - 0.05 - 0.25 + 1e-6,
+                "a UAV went through the wall: x = {}",
+                s.pos_w.x
+            );
+        }
+    }
+    assert!(sim.obstacle_contacts() >= 1);
+    let rec = run_scenario(
+        &cfg,
+        0,
+        &RunOptions {
+            run_id: "w".into(),
+            ..Default::default()
+        },
+    );
+    let r = rec.run.unwrap();
+    assert!(r.collisions >= 1, "contacts counted in `collisions`");
+    assert_eq!(rec.segments.len(), 1);
+    assert!(rec.segments[0].m1_max_m >= r.m1_final_m);
+}

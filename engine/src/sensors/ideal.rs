@@ -11,6 +11,7 @@ use super::{RelMeasurement, RelativeSensor};
 use crate::config::IdealSensorConfig;
 use crate::dynamics::QuadState;
 use crate::math::{world_to_flying, wrap_pi, yaw};
+use crate::world::World;
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -34,6 +35,8 @@ pub struct IdealSensor {
     pub delay_s: f64,
     /// Measurement period in physics steps (rate rounded to the physics grid).
     pub period_steps: u64,
+    /// Obstacles that occlude the line of sight.
+    pub world: World,
 }
 
 impl IdealSensor {
@@ -51,7 +54,14 @@ impl IdealSensor {
             rel_yaw_std_rad: cfg.rel_yaw_std_deg.to_radians(),
             delay_s: cfg.delay_s,
             period_steps,
+            world: World::default(),
         }
+    }
+
+    /// The same sensor, occluded by the obstacles of `world`.
+    pub fn with_world(mut self, world: World) -> Self {
+        self.world = world;
+        self
     }
 
     /// True relative position of j in i's flying frame.
@@ -72,7 +82,9 @@ impl IdealSensor {
 
 impl RelativeSensor for IdealSensor {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
-        i != j && self.visible_rel(&Self::rel_l(states, i, j))
+        i != j
+            && self.visible_rel(&Self::rel_l(states, i, j))
+            && (self.world.is_empty() || !self.world.blocked(&states[i].pos_w, &states[j].pos_w))
     }
 
     fn period_steps(&self) -> u64 {
@@ -102,7 +114,10 @@ impl RelativeSensor for IdealSensor {
                 continue;
             }
             let x = world_to_flying(psi_i, &(states[j].pos_w - states[i].pos_w));
-            if !self.visible_rel(&x) {
+            if !self.visible_rel(&x)
+                || (!self.world.is_empty()
+                    && self.world.blocked(&states[i].pos_w, &states[j].pos_w))
+            {
                 continue;
             }
             let r = x.norm();

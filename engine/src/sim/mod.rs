@@ -35,6 +35,7 @@ use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::self_sensors::measure_self;
 use crate::sensors::{RelMeasurement, RelativeSensor};
+use crate::world::World;
 use nalgebra::{Vector2, Vector3};
 use rand::RngExt;
 use vehicle::Vehicle;
@@ -132,6 +133,11 @@ pub struct Simulation {
     converged_since: Option<f64>,
     /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
     fgoto: [f64; 4],
+    world: World,
+    /// Per UAV: in contact with an obstacle at the last physics step.
+    in_contact: Vec<bool>,
+    /// Onsets of UAV–obstacle contact.
+    obstacle_contacts: u64,
     meas_buf: Vec<RelMeasurement>,
     cand_buf: Vec<usize>,
     events: Vec<SimEvent>,
@@ -153,11 +159,14 @@ impl Simulation {
         let spec = FormationSpec::from_config(&cfg.formation);
         let quad = cfg.vehicle.clone();
         let sensor = match cfg.sensor.kind {
-            SensorKind::Ideal => SensorSystem::Ideal(IdealSensor::new(
-                &cfg.sensor.ideal,
-                cfg.sensor.max_range_m,
-                cfg.sim.physics_hz,
-            )),
+            SensorKind::Ideal => SensorSystem::Ideal(
+                IdealSensor::new(
+                    &cfg.sensor.ideal,
+                    cfg.sensor.max_range_m,
+                    cfg.sim.physics_hz,
+                )
+                .with_world(World::new(&cfg.course.obstacles, &cfg.course.segments)),
+            ),
             k => {
                 return Err(SimError::Config(format!(
                     "sensor.kind {k:?} is not available in this engine version"
@@ -221,6 +230,7 @@ impl Simulation {
                     nbr_buf: Vec::with_capacity(n),
                     leader_lost: false,
                     formation_on: false,
+                    has_operated: false,
                     z_cmd_m: cfg.formation.height_m,
                     delivered: 0,
                     prop_noise: PropellerNoise::new(
@@ -253,6 +263,9 @@ impl Simulation {
             last_event_t: 0.0,
             converged_since: None,
             fgoto: [0.0, 0.0, cfg.formation.height_m, 0.0],
+            world: World::new(&cfg.course.obstacles, &cfg.course.segments),
+            in_contact: vec![false; n],
+            obstacle_contacts: 0,
             meas_buf: Vec::with_capacity(n),
             cand_buf: Vec::with_capacity(n),
             events: Vec::new(),
@@ -294,6 +307,14 @@ impl Simulation {
     /// The relative sensor (the characterisation harness drives it directly).
     pub fn sensor_mut(&mut self) -> &mut SensorSystem {
         &mut self.sensor
+    }
+    /// The arena.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    /// Onsets of UAV–obstacle contact so far.
+    pub fn obstacle_contacts(&self) -> u64 {
+        self.obstacle_contacts
     }
     /// Discrete events so far.
     pub fn events(&self) -> &[SimEvent] {
@@ -484,6 +505,17 @@ impl Simulation {
                 };
                 let f = v.prop_noise.factors(tk, &mut v.rng_thrust);
                 dynamics::step(&self.quad, st, &omega, &f, &zero, self.dt_phys);
+                if !self.world.is_empty() {
+                    let c = self.world.resolve_contact(
+                        &mut st.pos_w,
+                        &mut st.vel_w,
+                        self.cfg.course.body_radius_m,
+                    );
+                    if c && !self.in_contact[i] {
+                        self.obstacle_contacts += 1;
+                    }
+                    self.in_contact[i] = c;
+                }
             }
             self.physics_step += 1;
         }
@@ -545,6 +577,7 @@ impl Simulation {
                     k += 1;
                 }
             }
+            v.has_operated |= v.fsm.mode() == FlightMode::Operating;
             // Safety trigger 1 (§6.1.1, L8140): a follower whose leader is a designed neighbour and is
             // no longer tracked hovers in WAITING until it is back.
             if lf && i != leader && self.spec.is_neighbour(i, leader) {

@@ -47,6 +47,8 @@ pub struct Vehicle {
     /// The formation algorithms run (`formation` command); otherwise OPERATING only tracks the
     /// own velocity and height commands (Eqs 4.12–4.13 without consensus terms).
     pub formation_on: bool,
+    /// Has been OPERATING at least once.
+    pub has_operated: bool,
     /// Height set-point z_d [m] (formation height, or a `vgoto` height).
     pub z_cmd_m: f64,
     /// Whether the lost-leader trigger currently holds this UAV in WAITING.

@@ -1,0 +1,398 @@
+//! The arena (§7.2.4 Scenario 2, MODEL §9 item 4): static obstacles declared in the scenario
+//! (vertical cylinders, boxes, walls), line-of-sight tests for the relative sensors, solid contact
+//! for the UAVs, and named course segments (regions of the floor plan) for the `segments` table.
+//!
+//! Obstacles stand on the floor and are `height_m` tall. Walls are solid, as Webots' rigid bodies
+//! were [chosen, MODEL §9]: a UAV whose body sphere touches one is pushed back onto the surface
+//! and keeps only its tangential velocity, so it slides along; contacts are counted.
+
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// One obstacle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Obstacle {
+    /// A vertical cylinder (a pole, a tree trunk).
+    Cylinder {
+        /// Centre of the base [m].
+        center: [f64; 2],
+        /// Radius [m].
+        radius_m: f64,
+        /// Height [m].
+        #[serde(default = "default_height")]
+        height_m: f64,
+    },
+    /// A box, rotated by `yaw_deg` about its centre.
+    Box {
+        /// Centre of the base [m].
+        center: [f64; 2],
+        /// Side lengths along its own x and y [m].
+        size_m: [f64; 2],
+        /// Rotation [deg].
+        #[serde(default)]
+        yaw_deg: f64,
+        /// Height [m].
+        #[serde(default = "default_height")]
+        height_m: f64,
+    },
+    /// A straight wall between two floor points.
+    Wall {
+        /// One end [m].
+        from: [f64; 2],
+        /// Other end [m].
+        to: [f64; 2],
+        /// Thickness [m].
+        #[serde(default = "default_thickness")]
+        thickness_m: f64,
+        /// Height [m].
+        #[serde(default = "default_height")]
+        height_m: f64,
+    },
+}
+
+fn default_height() -> f64 {
+    3.0
+}
+fn default_thickness() -> f64 {
+    0.1
+}
+
+/// A named region of the course (a convex or concave polygon on the floor).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentRegion {
+    /// Name (`bottleneck`, `curve1`, …): the `segment` column.
+    pub name: String,
+    /// Polygon vertices [m].
+    pub polygon: Vec<[f64; 2]>,
+}
+
+/// An obstacle prepared for fast queries: every shape is a 2-D "capsule-like" primitive on the
+/// floor extruded to a height.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Shape {
+    /// Circle.
+    Circle { c: Vector2<f64>, r: f64 },
+    /// Oriented rectangle: centre, unit axes and half sizes.
+    Rect {
+        c: Vector2<f64>,
+        ax: Vector2<f64>,
+        ay: Vector2<f64>,
+        hx: f64,
+        hy: f64,
+    },
+}
+
+/// The static world of a run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct World {
+    shapes: Vec<(Shape, f64)>,
+    segments: Vec<SegmentRegion>,
+}
+
+impl World {
+    /// From the scenario's obstacle and segment lists.
+    pub fn new(obstacles: &[Obstacle], segments: &[SegmentRegion]) -> Self {
+        let shapes = obstacles
+            .iter()
+            .map(|o| match *o {
+                Obstacle::Cylinder {
+                    center,
+                    radius_m,
+                    height_m,
+                } => (
+                    Shape::Circle {
+                        c: Vector2::from(center),
+                        r: radius_m,
+                    },
+                    height_m,
+                ),
+                Obstacle::Box {
+                    center,
+                    size_m,
+                    yaw_deg,
+                    height_m,
+                } => {
+                    let (s, c) = yaw_deg.to_radians().sin_cos();
+                    (
+                        Shape::Rect {
+                            c: Vector2::from(center),
+                            ax: Vector2::new(c, s),
+                            ay: Vector2::new(-s, c),
+                            hx: 0.5 * size_m[0],
+                            hy: 0.5 * size_m[1],
+                        },
+                        height_m,
+                    )
+                }
+                Obstacle::Wall {
+                    from,
+                    to,
+                    thickness_m,
+                    height_m,
+                } => {
+                    let (a, b) = (Vector2::from(from), Vector2::from(to));
+                    let d = b - a;
+                    let len = d.norm().max(1e-9);
+                    let ax = d / len;
+                    (
+                        Shape::Rect {
+                            c: 0.5 * (a + b),
+                            ax,
+                            ay: Vector2::new(-ax.y, ax.x),
+                            hx: 0.5 * len,
+                            hy: 0.5 * thickness_m,
+                        },
+                        height_m,
+                    )
+                }
+            })
+            .collect();
+        Self {
+            shapes,
+            segments: segments.to_vec(),
+        }
+    }
+
+    /// No obstacles at all (fast paths skip every query).
+    pub fn is_empty(&self) -> bool {
+        self.shapes.is_empty()
+    }
+
+    /// Whether the straight segment a→b is blocked by an obstacle (line of sight, §5.1:
+    /// occlusions of the relative sensing by clutter).
+    pub fn blocked(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        self.shapes.iter().any(|(s, h)| segment_hits(s, *h, a, b))
+    }
+
+    /// Pushes a body sphere of `radius` at `pos` out of every obstacle it penetrates and removes
+    /// the velocity component into the surface (the UAV slides along). Returns whether it was in
+    /// contact.
+    pub fn resolve_contact(
+        &self,
+        pos: &mut Vector3<f64>,
+        vel: &mut Vector3<f64>,
+        radius: f64,
+    ) -> bool {
+        let mut touched = false;
+        for (s, h) in &self.shapes {
+            if pos.z - radius > *h {
+                continue;
+            }
+            let p = pos.xy();
+            // Closest point on the shape's footprint and the outward normal.
+            let (dist, n) = match *s {
+                Shape::Circle { c, r } => {
+                    let d = p - c;
+                    let l = d.norm();
+                    let n = if l > 1e-12 {
+                        d / l
+                    } else {
+                        Vector2::new(1.0, 0.0)
+                    };
+                    (l - r, n)
+                }
+                Shape::Rect { c, ax, ay, hx, hy } => {
+                    let d = p - c;
+                    let (u, v) = (d.dot(&ax), d.dot(&ay));
+                    let (qu, qv) = (u.clamp(-hx, hx), v.clamp(-hy, hy));
+                    if u.abs() <= hx && v.abs() <= hy {
+                        // Inside: leave through the nearest face.
+                        let (du, dv) = (hx - u.abs(), hy - v.abs());
+                        if du < dv {
+                            (-du, ax * u.signum())
+                        } else {
+                            (-dv, ay * v.signum())
+                        }
+                    } else {
+                        let e = d - (ax * qu + ay * qv);
+                        let l = e.norm();
+                        (l, e / l.max(1e-12))
+                    }
+                }
+            };
+            if dist < radius {
+                let push = radius - dist;
+                pos.x += n.x * push;
+                pos.y += n.y * push;
+                let vn = vel.x * n.x + vel.y * n.y;
+                if vn < 0.0 {
+                    vel.x -= vn * n.x;
+                    vel.y -= vn * n.y;
+                }
+                touched = true;
+            }
+        }
+        touched
+    }
+
+    /// The named segment containing the floor point `p`, if any (first match in file order).
+    pub fn segment_at(&self, p: &Vector2<f64>) -> Option<usize> {
+        self.segments
+            .iter()
+            .position(|s| point_in_polygon(p, &s.polygon))
+    }
+
+    /// Segment names, in file order.
+    pub fn segment_names(&self) -> impl Iterator<Item = &str> {
+        self.segments.iter().map(|s| s.name.as_str())
+    }
+}
+
+/// Even–odd rule.
+fn point_in_polygon(p: &Vector2<f64>, poly: &[[f64; 2]]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if (a[1] > p.y) != (b[1] > p.y) {
+            let x = a[0] + (p.y - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// Whether segment a→b meets the extruded shape (footprint × [0, h]). The footprint test is
+/// exact for circles and rectangles (slab method); the height test clips the parameter range to
+/// the part of the segment below the top.
+fn segment_hits(s: &Shape, h: f64, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+    let d = b - a;
+    // Parameter interval where the segment is below the obstacle's top (and above the floor).
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (z0, dz, lo, hi) in [(a.z, d.z, 0.0, h)] {
+        if dz.abs() < 1e-12 {
+            if z0 < lo || z0 > hi {
+                return false;
+            }
+        } else {
+            let (ta, tb) = ((lo - z0) / dz, (hi - z0) / dz);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+    }
+    if t0 > t1 {
+        return false;
+    }
+    let a2 = a.xy();
+    let d2 = d.xy();
+    match *s {
+        Shape::Circle { c, r } => {
+            // Closest approach of the segment (restricted to [t0, t1]) to the centre.
+            let dd = d2.norm_squared();
+            let t = if dd > 1e-18 {
+                ((c - a2).dot(&d2) / dd).clamp(t0, t1)
+            } else {
+                t0
+            };
+            (a2 + d2 * t - c).norm_squared() <= r * r
+        }
+        Shape::Rect { c, ax, ay, hx, hy } => {
+            let o = a2 - c;
+            for (axis, half) in [(ax, hx), (ay, hy)] {
+                let (p0, dp) = (o.dot(&axis), d2.dot(&axis));
+                if dp.abs() < 1e-12 {
+                    if p0.abs() > half {
+                        return false;
+                    }
+                } else {
+                    let (ta, tb) = ((-half - p0) / dp, (half - p0) / dp);
+                    t0 = t0.max(ta.min(tb));
+                    t1 = t1.min(ta.max(tb));
+                    if t0 > t1 {
+                        return false;
+                    }
+                }
+            }
+            true
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn world() -> World {
+        World::new(
+            &[
+                Obstacle::Cylinder {
+                    center: [2.0, 0.0],
+                    radius_m: 0.3,
+                    height_m: 3.0,
+                },
+                Obstacle::Wall {
+                    from: [0.0, 2.0],
+                    to: [4.0, 2.0],
+                    thickness_m: 0.1,
+                    height_m: 3.0,
+                },
+                Obstacle::Box {
+                    center: [-2.0, 0.0],
+                    size_m: [1.0, 0.5],
+                    yaw_deg: 90.0,
+                    height_m: 0.5,
+                },
+            ],
+            &[SegmentRegion {
+                name: "gate".into(),
+                polygon: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+            }],
+        )
+    }
+
+    #[test]
+    fn line_of_sight() {
+        let w = world();
+        let p = |x, y, z| Vector3::new(x, y, z);
+        assert!(
+            w.blocked(&p(0.0, 0.0, 1.0), &p(4.0, 0.0, 1.0)),
+            "through the cylinder"
+        );
+        assert!(
+            !w.blocked(&p(0.0, 0.5, 1.0), &p(4.0, 0.5, 1.0)),
+            "beside it"
+        );
+        assert!(
+            w.blocked(&p(1.0, 1.0, 1.0), &p(1.0, 3.0, 1.0)),
+            "through the wall"
+        );
+        assert!(
+            !w.blocked(&p(-1.0, 1.0, 1.0), &p(-1.0, 3.0, 1.0)),
+            "past the wall's end"
+        );
+        // The low box only blocks rays that pass below its top (0.5 m).
+        assert!(!w.blocked(&p(-3.0, 0.0, 1.0), &p(-1.0, 0.0, 1.0)));
+        assert!(w.blocked(&p(-3.0, 0.0, 0.3), &p(-1.0, 0.0, 0.3)));
+    }
+
+    #[test]
+    fn contact_slides_along_a_wall() {
+        let w = world();
+        let mut pos = Vector3::new(1.0, 1.9, 1.0);
+        let mut vel = Vector3::new(0.5, 1.0, 0.0);
+        assert!(w.resolve_contact(&mut pos, &mut vel, 0.25));
+        // Pushed back to the surface (y = 2 − 0.05 − 0.25), normal velocity removed, tangential kept.
+        assert!((pos.y - 1.70).abs() < 1e-9, "{pos}");
+        assert!(vel.y.abs() < 1e-12 && (vel.x - 0.5).abs() < 1e-12, "{vel}");
+        let mut pos = Vector3::new(2.0, -0.4, 1.0);
+        let mut vel = Vector3::new(0.0, 1.0, 0.0);
+        assert!(w.resolve_contact(&mut pos, &mut vel, 0.25));
+        assert!(((pos.xy() - Vector2::new(2.0, 0.0)).norm() - 0.55).abs() < 1e-9);
+        assert_eq!(vel.y, 0.0);
+        // Free space: untouched.
+        let mut pos = Vector3::new(0.0, 0.0, 1.0);
+        let mut vel = Vector3::new(1.0, 0.0, 0.0);
+        assert!(!w.resolve_contact(&mut pos, &mut vel, 0.25));
+    }
+
+    #[test]
+    fn segments() {
+        let w = world();
+        assert_eq!(w.segment_at(&Vector2::new(0.5, 0.5)), Some(0));
+        assert_eq!(w.segment_at(&Vector2::new(1.5, 0.5)), None);
+    }
+}
