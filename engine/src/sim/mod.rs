@@ -330,6 +330,11 @@ impl Simulation {
             .iter()
             .all(|v| v.fsm.mode() == FlightMode::Operating)
     }
+    /// Whether every UAV has been OPERATING at some point (a safety trigger may have sent it
+    /// back to WAITING since): formation flight has begun, so the metrics window opens.
+    pub fn all_have_operated(&self) -> bool {
+        self.vehicles.iter().all(|v| v.has_operated)
+    }
 
     /// Whether the timeline's `converged` condition holds now (the operator's view: truth).
     fn converged_for(&mut self, t: f64) -> bool {
