@@ -109,6 +109,12 @@ pub enum Shape {
     Square,
     /// Regular N-gon of side `edge_m` (any N ≥ 2).
     Polygon,
+    /// The §7.2.4 formations (Fig 7.19a, not given numerically; our reading): an arrowhead on a
+    /// triangular lattice of spacing `edge_m`, filled row by row from the front (row r has r
+    /// places; within a row, centre-out, left before right). Rows are the hop groups L(k); with
+    /// `graph = "nearest"` the designed edges are the lattice neighbours, so every N ≥ 3 is
+    /// triangulated (rigid) and, beyond 3, not complete. Any N works.
+    Lattice,
 }
 
 impl Shape {
@@ -117,7 +123,7 @@ impl Shape {
         match self {
             Shape::Triangle => Some(3),
             Shape::Square => Some(4),
-            Shape::Line | Shape::Polygon => None,
+            Shape::Line | Shape::Polygon | Shape::Lattice => None,
         }
     }
 }
@@ -130,6 +136,9 @@ pub enum GraphKind {
     Complete,
     /// Each UAV senses its two polygon neighbours (a path for `line`).
     Ring,
+    /// Pairs whose desired distance is at most 1.01 × `edge_m` (lattice neighbours; the ring
+    /// for a polygon, the path for a line).
+    Nearest,
 }
 
 /// How the UAVs are placed on the ground at t = 0.

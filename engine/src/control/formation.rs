@@ -43,6 +43,7 @@ impl FormationSpec {
             // A line across the formation's x axis (UAVs side by side, facing +x).
             Shape::Line => (0..n).map(|k| Vector2::new(0.0, -(k as f64) * a)).collect(),
             Shape::Polygon if n == 1 => vec![Vector2::zeros()],
+            Shape::Lattice => lattice_arrowhead(n, a),
             Shape::Triangle | Shape::Square | Shape::Polygon => {
                 // Regular N-gon of side a: circumradius a / (2 sin(π/N)). Vertex 0 at the front,
                 // numbered counter-clockwise; for N = 2 this is a pair across the x axis.
@@ -58,6 +59,13 @@ impl FormationSpec {
         let c = pos.iter().fold(Vector2::zeros(), |s, p| s + p) / n as f64;
         let pos_f: Vec<Vector2<f64>> = pos.iter().map(|p| p - c).collect();
         let neighbours = match cfg.graph {
+            GraphKind::Nearest => (0..n)
+                .map(|i| {
+                    (0..n)
+                        .filter(|&j| j != i && (pos_f[j] - pos_f[i]).norm() <= 1.01 * a)
+                        .collect()
+                })
+                .collect(),
             GraphKind::Complete => (0..n)
                 .map(|i| (0..n).filter(|&j| j != i).collect())
                 .collect(),
@@ -131,6 +139,43 @@ impl FormationSpec {
             .enumerate()
             .flat_map(|(i, nb)| nb.iter().filter(move |&&j| j > i).map(move |&j| (i, j)))
     }
+}
+
+/// Places of the lattice arrowhead (see [`Shape::Lattice`]): row r (0-based) sits
+/// r·a·√3/2 behind the front; its r + 1 lattice places are at y = (k − r/2)·a, taken centre-out,
+/// left (+y) before right.
+fn lattice_arrowhead(n: usize, a: f64) -> Vec<Vector2<f64>> {
+    let mut out = Vec::with_capacity(n);
+    let mut r = 0usize;
+    while out.len() < n {
+        let mut places: Vec<f64> = (0..=r).map(|k| (k as f64 - 0.5 * r as f64) * a).collect();
+        // Centre-out order: by |y|, then left (+y) first; exact ties broken by sign.
+        places.sort_by(|p, q| p.abs().total_cmp(&q.abs()).then(q.total_cmp(p)));
+        for y in places {
+            if out.len() == n {
+                break;
+            }
+            out.push(Vector2::new(-(r as f64) * a * 3f64.sqrt() / 2.0, y));
+        }
+        r += 1;
+    }
+    out
+}
+
+/// Hop groups of the lattice arrowhead: the row of each UAV (0 = the front L1), which equals its
+/// hop distance from the front in the nearest-neighbour graph.
+pub fn lattice_rows(n: usize) -> Vec<usize> {
+    let mut rows = Vec::with_capacity(n);
+    let mut r = 0;
+    while rows.len() < n {
+        for _ in 0..=r {
+            if rows.len() < n {
+                rows.push(r);
+            }
+        }
+        r += 1;
+    }
+    rows
 }
 
 /// The formation-control gains of Eqs 4.9–4.13 and their saturations (from [`ControlConfig`]).
@@ -427,6 +472,54 @@ mod tests {
             1.0,
         );
         assert!(cmd.accel_l.x > 0.0 && cmd.accel_l.y.abs() < 1e-12);
+    }
+
+    #[test]
+    fn lattice_formations_are_rigid_not_complete_and_rows_are_hop_groups() {
+        for n in 2..=10 {
+            let cfg = FormationConfig {
+                n_uav: n,
+                shape: Shape::Lattice,
+                graph: GraphKind::Nearest,
+                edge_m: 1.7,
+                ..Default::default()
+            };
+            let s = FormationSpec::from_config(&cfg);
+            let e = s.edges().count();
+            // Triangulated: 2N − 3 edges (Laman count, minimally rigid) for N ≥ 2 in these shapes,
+            // complete only up to 3.
+            assert!(e >= 2 * n - 3, "N = {n}: {e} edges");
+            if n > 3 {
+                assert!(e < n * (n - 1) / 2, "N = {n} must not be complete");
+            }
+            for (i, j) in s.edges() {
+                assert!((s.desired_range(i, j) - 1.7).abs() < 1e-9);
+            }
+            // Non-designed pairs are the lattice's second neighbours or further (≥ 2.94 m).
+            for i in 0..n {
+                for j in 0..n {
+                    if i != j && !s.is_neighbour(i, j) {
+                        assert!(s.desired_range(i, j) > 2.9);
+                    }
+                }
+            }
+            // Rows = hop distance from the front (BFS over the designed graph).
+            let rows = lattice_rows(n);
+            let mut hop = vec![usize::MAX; n];
+            hop[0] = 0;
+            let mut q = std::collections::VecDeque::from([0usize]);
+            while let Some(u) = q.pop_front() {
+                for &v in &s.neighbours[u] {
+                    if hop[v] == usize::MAX {
+                        hop[v] = hop[u] + 1;
+                        q.push_back(v);
+                    }
+                }
+            }
+            assert_eq!(hop, rows, "N = {n}");
+            // The front is the UAV furthest along the formation's x axis.
+            assert!((1..n).all(|k| s.pos_f[k].x < s.pos_f[0].x));
+        }
     }
 
     #[test]
