@@ -413,6 +413,8 @@ pub struct CourseConfig {
     pub obstacles: Vec<crate::world::Obstacle>,
     /// Named segments (`[[course.segments]]`, a floor polygon each) for the `segments` table.
     pub segments: Vec<crate::world::SegmentRegion>,
+    /// Randomly placed clutter (cylinders drawn from the run's seed), added to `obstacles`.
+    pub clutter: Option<crate::world::ClutterConfig>,
     /// Radius of the UAV's body sphere for contacts with obstacles [m] [chosen: 0.25 m, the arm
     /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
     pub body_radius_m: f64,
@@ -424,6 +426,7 @@ impl Default for CourseConfig {
             kind: "empty".into(),
             obstacles: Vec::new(),
             segments: Vec::new(),
+            clutter: None,
             body_radius_m: 0.25,
         }
     }
@@ -838,6 +841,22 @@ impl ScenarioConfig {
                     &format!("course.segments[{k}].polygon"),
                     "at least 3 vertices",
                     format!("{:?}", seg.polygon),
+                );
+            }
+        }
+        if let Some(c) = &self.course.clutter {
+            if !(c.region[2] > c.region[0] && c.region[3] > c.region[1]) {
+                bad(
+                    "course.clutter.region",
+                    "[x_min, y_min, x_max, y_max] with max > min",
+                    format!("{:?}", c.region),
+                );
+            }
+            if !(c.radius_m > 0.0 && c.radius_m.is_finite()) || c.count > 10_000 {
+                bad(
+                    "course.clutter",
+                    "radius_m > 0 and count ≤ 10000",
+                    format!("radius {} count {}", c.radius_m, c.count),
                 );
             }
         }

@@ -26,6 +26,8 @@ pub enum Purpose {
     World = 6,
     /// Steering (external system measurement noise, command link loss).
     Steering = 7,
+    /// Clutter placement of the course (world-level; vehicle index ignored).
+    Clutter = 8,
 }
 
 /// Vehicle index used for streams that belong to the world rather than to a UAV.

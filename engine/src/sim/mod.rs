@@ -165,7 +165,7 @@ impl Simulation {
                     cfg.sensor.max_range_m,
                     cfg.sim.physics_hz,
                 )
-                .with_world(World::new(&cfg.course.obstacles, &cfg.course.segments)),
+                .with_world(World::for_course(&cfg.course, seed)),
             ),
             k => {
                 return Err(SimError::Config(format!(
@@ -263,7 +263,7 @@ impl Simulation {
             last_event_t: 0.0,
             converged_since: None,
             fgoto: [0.0, 0.0, cfg.formation.height_m, 0.0],
-            world: World::new(&cfg.course.obstacles, &cfg.course.segments),
+            world: World::for_course(&cfg.course, seed),
             in_contact: vec![false; n],
             obstacle_contacts: 0,
             meas_buf: Vec::with_capacity(n),

@@ -68,6 +68,66 @@ pub struct SegmentRegion {
     pub polygon: Vec<[f64; 2]>,
 }
 
+/// Clutter: `count` vertical cylinders placed uniformly at random in `region`, at least
+/// `min_gap_m` apart (surface to surface), drawn from the run's clutter stream so that every
+/// seed sees its own field and cells that differ only in a swept parameter see the same one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClutterConfig {
+    /// [x_min, y_min, x_max, y_max] [m].
+    pub region: [f64; 4],
+    /// Number of cylinders.
+    pub count: usize,
+    /// Radius [m].
+    pub radius_m: f64,
+    /// Height [m].
+    pub height_m: f64,
+    /// Minimum gap between cylinders [m].
+    pub min_gap_m: f64,
+}
+
+impl Default for ClutterConfig {
+    fn default() -> Self {
+        Self {
+            region: [0.0, 0.0, 10.0, 5.0],
+            count: 12,
+            radius_m: 0.15,
+            height_m: 3.0,
+            min_gap_m: 1.0,
+        }
+    }
+}
+
+impl ClutterConfig {
+    /// The cylinders. Rejection sampling with a bounded number of tries per cylinder, so a
+    /// region too small for `count` simply yields fewer.
+    pub fn place(&self, rng: &mut impl rand::Rng) -> Vec<Obstacle> {
+        use rand::RngExt;
+        let [x0, y0, x1, y1] = self.region;
+        let mut out: Vec<Obstacle> = Vec::with_capacity(self.count);
+        let mut centres: Vec<[f64; 2]> = Vec::with_capacity(self.count);
+        let min_d = 2.0 * self.radius_m + self.min_gap_m;
+        for _ in 0..self.count {
+            for _try in 0..200 {
+                let c = [rng.random_range(x0..x1), rng.random_range(y0..y1)];
+                if centres
+                    .iter()
+                    .all(|o| ((o[0] - c[0]).powi(2) + (o[1] - c[1]).powi(2)).sqrt() >= min_d)
+                {
+                    centres.push(c);
+                    out.push(Obstacle::Cylinder {
+                        center: c,
+                        radius_m: self.radius_m,
+                        height_m: self.height_m,
+                    });
+                    break;
+                }
+            }
+        }
+        out
+    }
+}
+
 /// An obstacle prepared for fast queries: every shape is a 2-D "capsule-like" primitive on the
 /// floor extruded to a height.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,6 +141,27 @@ enum Shape {
         ay: Vector2<f64>,
         hx: f64,
         hy: f64,
+    },
+}
+
+/// An obstacle's footprint on the floor, for plots.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Footprint {
+    /// A circle.
+    Circle {
+        /// Centre [m].
+        center: [f64; 2],
+        /// Radius [m].
+        radius: f64,
+    },
+    /// An oriented rectangle.
+    Rect {
+        /// Centre [m].
+        center: [f64; 2],
+        /// Half sizes along its axes [m].
+        half: [f64; 2],
+        /// Rotation [rad].
+        angle: f64,
     },
 }
 
@@ -153,6 +234,35 @@ impl World {
             shapes,
             segments: segments.to_vec(),
         }
+    }
+
+    /// The world of a scenario's course for `seed`: its obstacles plus its clutter.
+    pub fn for_course(course: &crate::config::CourseConfig, seed: u64) -> Self {
+        let mut obstacles = course.obstacles.clone();
+        if let Some(c) = &course.clutter {
+            let mut rng = crate::rng::stream(seed, crate::rng::WORLD, crate::rng::Purpose::Clutter);
+            obstacles.extend(c.place(&mut rng));
+        }
+        Self::new(&obstacles, &course.segments)
+    }
+
+    /// The footprints, for drawing: (kind, parameters) as circles (cx, cy, r) and oriented
+    /// rectangles (cx, cy, half x, half y, angle).
+    pub fn footprints(&self) -> Vec<Footprint> {
+        self.shapes
+            .iter()
+            .map(|(s, _)| match *s {
+                Shape::Circle { c, r } => Footprint::Circle {
+                    center: [c.x, c.y],
+                    radius: r,
+                },
+                Shape::Rect { c, ax, hx, hy, .. } => Footprint::Rect {
+                    center: [c.x, c.y],
+                    half: [hx, hy],
+                    angle: ax.y.atan2(ax.x),
+                },
+            })
+            .collect()
     }
 
     /// No obstacles at all (fast paths skip every query).
