@@ -142,8 +142,8 @@ pub fn largest_aperture_pair(nbrs: &[NeighbourEstimate]) -> Option<(usize, usize
         if xa.norm_squared() < 1e-12 {
             continue;
         }
-        for b in (a + 1)..nbrs.len() {
-            let xb = nbrs[b].rel_pos_l.xy();
+        for (b, nbb) in nbrs.iter().enumerate().skip(a + 1) {
+            let xb = nbb.rel_pos_l.xy();
             if xb.norm_squared() < 1e-12 {
                 continue;
             }
@@ -557,7 +557,7 @@ mod tests {
         ];
         let dpsi = [0.10, -0.12, 0.06, -0.08];
         let mut x: Vec<Vector2<f64>> = (0..4).map(|i| s.pos_f[i] + off[i]).collect();
-        let mut v = vec![Vector2::zeros(); 4];
+        let mut v = [Vector2::zeros(); 4];
         let mut psi: Vec<f64> = (0..4).map(|i| s.yaw_f[i] + dpsi[i]).collect();
         let p = ApertureParams {
             k_perp: aperture.unwrap_or_default(),

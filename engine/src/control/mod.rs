@@ -6,3 +6,4 @@
 
 pub mod aperture;
 pub mod formation;
+pub mod steering;
