@@ -545,6 +545,17 @@ mod tests {
     /// in L_i) while inside the FOV; outside it the link is dropped and the weights renormalised
     /// (§6.1.1). `aperture = None` is the §7.2.1 baseline (4.11 yaw law, no aperture term).
     fn square_closed_loop(aperture: Option<KPerp>, t_end: f64) -> LoopStats {
+        square_closed_loop_lf(aperture, t_end, None)
+    }
+
+    /// As [`square_closed_loop`], with an optional leader move: `(t0, t1, v)` commands the leader
+    /// (UAV 0) with `v_h,d = v` in its flying frame between t0 and t1 (a `vgoto`, §7.2.1).
+    /// `LoopStats::m1_tail` then holds the peak M1 during and after the move.
+    fn square_closed_loop_lf(
+        aperture: Option<KPerp>,
+        t_end: f64,
+        leader_move: Option<(f64, f64, Vector2<f64>)>,
+    ) -> LoopStats {
         let s = fig713_square();
         let g = FormationGains::from_config(&ControlConfig::default());
         let dt = 0.025;
@@ -617,12 +628,18 @@ mod tests {
                     z_m: 1.0,
                     vel_l: world_to_flying(psi[i], &Vector3::new(v[i].x, v[i].y, 0.0)),
                 };
+                let v_d = match leader_move {
+                    Some((t0, t1, vl)) if i == 0 && t >= t0 && t < t1 => {
+                        Vector3::new(vl.x, vl.y, 0.0)
+                    }
+                    _ => Vector3::zeros(),
+                };
                 let (cmd, term) = if aperture.is_some() {
-                    fov_law(&g, &p, &s, i, &own, &nbrs[..n], &Vector3::zeros(), 1.0)
+                    fov_law(&g, &p, &s, i, &own, &nbrs[..n], &v_d, 1.0)
                 } else {
                     // §7.2.1 keeps the bearing law 4.11; with the headings of Fig 7.13c it
                     // centres the camera too.
-                    let c = baseline_law(&g, &s, i, &own, &nbrs[..n], &Vector3::zeros(), 1.0);
+                    let c = baseline_law(&g, &s, i, &own, &nbrs[..n], &v_d, 1.0);
                     (c, aperture_accel(&p, &s, i, &nbrs[..n]))
                 };
                 st.alpha_err = st.alpha_err.max((term.alpha - term.alpha_d).abs());
@@ -641,7 +658,8 @@ mod tests {
             if m > 1e-3 {
                 st.settle_1mm = t + dt;
             }
-            if t > t_end - 10.0 {
+            let tail_from = leader_move.map_or(t_end - 10.0, |(t0, _, _)| t0);
+            if t > tail_from {
                 st.m1_tail = st.m1_tail.max(m);
             }
             st.m1_end = m;
@@ -673,5 +691,20 @@ mod tests {
             (none.m1_end - none.m1_tail).abs() < 1e-3,
             "static, not converging: {none:?}"
         );
+    }
+
+    #[test]
+    fn s722_point_mass_leader_move_reconverges() {
+        // From the converged square (first 40 s), the leader flies 4 s at 0.5 m/s along its
+        // flying-frame y axis (sideways, the direction the thesis found worst) and stops.
+        let mv = Some((40.0, 44.0, Vector2::new(0.0, 0.5)));
+        let with = square_closed_loop_lf(Some(KPerp::Zero), 120.0, mv);
+        let proof = square_closed_loop_lf(Some(KPerp::Proof), 200.0, mv);
+        let none = square_closed_loop_lf(None, 120.0, mv);
+        eprintln!("leader move, K⊥ = 0: {with:?}\nK⊥ = proof: {proof:?}\nno aperture: {none:?}");
+        assert!(with.m1_end < 1e-3 && proof.m1_end < 5e-3, "back in shape");
+        assert!(!with.lost && !proof.lost);
+        // Without the aperture term the move leaves the square flexed (8 cm here).
+        assert!(none.m1_end > 0.05);
     }
 }
