@@ -139,6 +139,19 @@ pub enum GraphKind {
     /// Pairs whose desired distance is at most 1.01 × `edge_m` (lattice neighbours; the ring
     /// for a polygon, the path for a line).
     Nearest,
+    /// The edges listed in `formation.edges`.
+    Custom,
+}
+
+/// How the desired headings ψ_fi,d are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingRule {
+    /// Every UAV faces the formation's x axis.
+    Forward,
+    /// Every UAV faces the bisector of its designed neighbours' desired bearings, centring a
+    /// limited-FOV sensor on them (§7.2.1: "headings centring the camera").
+    CentreNeighbours,
 }
 
 /// How the UAVs are placed on the ground at t = 0.
@@ -166,6 +179,10 @@ pub struct FormationConfig {
     pub height_m: f64,
     /// Designed graph.
     pub graph: GraphKind,
+    /// Edges (0-based pairs) for `graph = "custom"`.
+    pub edges: Vec<[usize; 2]>,
+    /// Desired headings.
+    pub heading: HeadingRule,
     /// Index of the leader (leader-follower steering).
     pub leader: usize,
     /// Start placement.
@@ -184,6 +201,8 @@ impl Default for FormationConfig {
             edge_m: 1.5,
             height_m: 1.0,
             graph: GraphKind::Complete,
+            edges: Vec::new(),
+            heading: HeadingRule::Forward,
             leader: 0,
             start: StartKind::Random,
             start_spread_m: 0.3,
@@ -347,14 +366,72 @@ pub enum SteeringMode {
     VirtualStructure,
 }
 
-/// Steering configuration.
+/// Who sends the steering commands (§5.2.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// Only the timeline's `vgoto` / `fgoto` commands.
+    Timeline,
+    /// The external system: Algorithm 2 through `steering.goals` (for leader-follower it steers
+    /// the leader, observing its position and heading as a teleoperator would).
+    External,
+    /// A scripted teleoperator: `steering.teleop` segments (times relative to the `steer`
+    /// command), velocities in the commanded frame (the leader's flying frame for
+    /// leader-follower, the formation frame for the virtual structure).
+    Teleop,
+    /// The leader (or the formation) to `random_points.n` random points at `speed_mps`, drawn
+    /// from the world stream (§7.2.1/7.2.2).
+    RandomPoints,
+}
+
+/// "Random points" driver parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RandomPointsConfig {
+    /// Number of points.
+    pub n: usize,
+    /// Points uniform in [−h, h]² around the start [m].
+    pub half_extent_m: f64,
+    /// Speed [m/s] (0.5 in §7.2.1/7.2.2, L9810).
+    pub speed_mps: f64,
+    /// Hover after each point [s] (for the formation to re-converge).
+    pub pause_s: f64,
+}
+
+impl Default for RandomPointsConfig {
+    fn default() -> Self {
+        Self {
+            n: 4,
+            half_extent_m: 2.0,
+            speed_mps: 0.5,
+            pause_s: 8.0,
+        }
+    }
+}
+
+/// Steering configuration (§5.2.2, MODEL §8).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SteeringConfig {
     /// Steering mode.
     pub mode: SteeringMode,
-    /// Hierarchical leader-follower of §7.2.4.
+    /// Hierarchical leader-follower of §7.2.4 (hop groups from the front = `formation.leader`).
     pub hierarchy: bool,
+    /// Who sends the commands; it starts at the timeline's `steer` command.
+    pub driver: Driver,
+    /// Goals of the external system (Algorithm 2).
+    pub goals: Vec<crate::control::steering::external::Goal>,
+    /// External system parameters (KF 5.30–5.31, heading 5.32, Algorithm 2).
+    pub external: crate::control::steering::external::ExternalParams,
+    /// Teleoperator script.
+    pub teleop: Vec<crate::control::steering::external::TeleopSegment>,
+    /// Random-points driver.
+    pub random_points: RandomPointsConfig,
+    /// Command link (perfect by default, as in the thesis).
+    pub link: crate::control::steering::external::Link,
+    /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
+    /// 5.27/5.29, or `exact`: measured neighbour + its known offset).
+    pub centre_estimate: crate::control::steering::CentreEstimate,
 }
 
 impl Default for SteeringConfig {
@@ -362,6 +439,13 @@ impl Default for SteeringConfig {
         Self {
             mode: SteeringMode::LeaderFollower,
             hierarchy: false,
+            driver: Driver::Timeline,
+            goals: Vec::new(),
+            external: Default::default(),
+            teleop: Vec::new(),
+            random_points: RandomPointsConfig::default(),
+            link: Default::default(),
+            centre_estimate: Default::default(),
         }
     }
 }
@@ -386,6 +470,10 @@ pub struct ControlConfig {
     pub yaw_rate_max_dps: f64,
     /// Aperture (FOV) control, Eqs 5.20–5.21.
     pub fov_constraints: bool,
+    /// k_α of Eq 5.21 (see `control::aperture::ApertureParams`) [chosen: 2.0].
+    pub k_alpha: f64,
+    /// K⊥ of Eq 5.21: `zero` (the thesis) or `proof`.
+    pub k_perp: crate::control::aperture::KPerp,
 }
 
 impl Default for ControlConfig {
@@ -399,6 +487,8 @@ impl Default for ControlConfig {
             a_max_mps2: 3.0,
             yaw_rate_max_dps: 60.0,
             fov_constraints: false,
+            k_alpha: 2.0,
+            k_perp: crate::control::aperture::KPerp::Zero,
         }
     }
 }
@@ -578,6 +668,8 @@ pub enum Command {
     Stop,
     /// Land and switch the motors off.
     Land,
+    /// Start the steering driver (`steering.driver`).
+    Steer,
 }
 
 /// A condition a timeline event waits for (the operator's decision, taken from what the
@@ -734,6 +826,22 @@ impl ScenarioConfig {
                     f.n_uav.to_string(),
                 );
             }
+        }
+        for e in &f.edges {
+            if e[0] >= f.n_uav || e[1] >= f.n_uav || e[0] == e[1] {
+                bad(
+                    "formation.edges",
+                    "pairs of distinct UAV indices below formation.n_uav",
+                    format!("{e:?}"),
+                );
+            }
+        }
+        if f.graph == GraphKind::Custom && f.edges.is_empty() {
+            bad(
+                "formation.edges",
+                "a non-empty list of pairs when formation.graph = \"custom\"",
+                "[]".into(),
+            );
         }
         if f.leader >= f.n_uav.max(1) {
             bad(

@@ -390,3 +390,159 @@ fn obstacles_occlude_sensing_and_walls_are_solid() {
     assert_eq!(rec.segments.len(), 1);
     assert!(rec.segments[0].m1_max_m >= r.m1_final_m);
 }
+
+// ---- §7.2.1–7.2.3: aperture control and steering (issue 6) -----------------------------------
+
+fn load(name: &str, sets: &[&str]) -> ScenarioConfig {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    experiments::scenario::load_scenario(
+        std::path::Path::new(&format!("../experiments/scenarios/{name}.toml")),
+        &sets,
+    )
+    .unwrap()
+    .0
+}
+
+/// Max |e_ij − e_ij,d| over ALL pairs (the whole square, designed or not).
+fn all_pairs_error(sim: &Simulation) -> f64 {
+    let s = sim.states();
+    let spec = sim.spec();
+    let mut m: f64 = 0.0;
+    for i in 0..s.len() {
+        for j in i + 1..s.len() {
+            m = m.max(((s[j].pos_w - s[i].pos_w).xy().norm() - spec.desired_range(i, j)).abs());
+        }
+    }
+    m
+}
+
+/// Mean of the all-pairs error over the last `window_s` of the run.
+fn final_shape_error(cfg: &ScenarioConfig, seed: u64, window_s: f64) -> f64 {
+    let mut sim = Simulation::new(cfg, seed).unwrap();
+    let (mut sum, mut n) = (0.0, 0);
+    while !sim.finished() {
+        sim.step().unwrap();
+        if sim.t_s() > cfg.sim.duration_s - window_s {
+            sum += all_pairs_error(&sim);
+            n += 1;
+        }
+    }
+    sum / n as f64
+}
+
+#[test]
+fn s721_baseline_shape_does_not_reconverge_and_s722_aperture_control_does() {
+    // Documented bounds (90° FOV, Fig 7.13a graph, leader to random points at 0.5 m/s): over the
+    // last 10 s, the whole square's worst range error stays above 12 cm without aperture control
+    // and falls below 10 cm with it, on every seed.
+    for seed in 0..3 {
+        let base = final_shape_error(&load("s721_baseline_camera", &[]), seed, 10.0);
+        let fov = final_shape_error(&load("s722_fov_camera", &[]), seed, 10.0);
+        assert!(
+            base > 0.12,
+            "seed {seed}: baseline shape error {base:.3} m converged"
+        );
+        assert!(
+            fov < 0.10,
+            "seed {seed}: aperture-controlled shape error {fov:.3} m"
+        );
+        // K⊥ from the proof stays stable on the same case (bounded: under 20 % of the edge), but in
+        // the full loop it does not recover the shape within the run as K⊥ = 0 does (its slowest
+        // mode decays ≈ 4× slower already in the point-mass analysis of control::aperture).
+        let proof = final_shape_error(
+            &load("s722_fov_camera", &["control.k_perp=proof"]),
+            seed,
+            10.0,
+        );
+        assert!(
+            proof < 0.3,
+            "seed {seed}: K⊥ = proof shape error {proof:.3} m"
+        );
+    }
+}
+
+/// (M1 time mean after the steer command, goals reached, worst centre-estimate error [m]).
+fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64) {
+    let mut sim = Simulation::new(cfg, seed).unwrap();
+    let (mut sum, mut n, mut est_err) = (0.0, 0, 0.0f64);
+    while !sim.finished() {
+        sim.step().unwrap();
+        if sim.events().iter().any(|e| e.what == "steer") {
+            sum += sim.true_m1();
+            n += 1;
+            if cfg.steering.mode == engine::config::SteeringMode::VirtualStructure {
+                let c = sim
+                    .states()
+                    .iter()
+                    .fold(nalgebra::Vector3::zeros(), |a, s| a + s.pos_w)
+                    / sim.states().len() as f64;
+                let (ce, _, _) = sim.external_estimate().unwrap();
+                est_err = est_err.max((ce - c).xy().norm());
+            }
+        }
+    }
+    (
+        sum / n.max(1) as f64,
+        sim.external().map_or(0, |e| e.goal_index()),
+        est_err,
+    )
+}
+
+#[test]
+fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
+    for seed in 0..3 {
+        let (vs, goals, est) = steer_run(&load("s723_virtual_structure_ir", &[]), seed);
+        let (lf, _, _) = steer_run(
+            &load(
+                "s723_virtual_structure_ir",
+                &[
+                    "steering.mode=leader_follower",
+                    "steering.external.v_max_mps=0.5",
+                ],
+            ),
+            seed,
+        );
+        assert!(
+            vs < 0.7 * lf,
+            "seed {seed}: VS M1 mean {vs:.3} vs LF {lf:.3}"
+        );
+        assert!(goals >= 3, "seed {seed}: VS reached {goals} goals");
+        // The external system measures the exact mean position (L10136): its KF follows it.
+        assert!(est < 0.1, "seed {seed}: centre estimate off by {est:.3} m");
+    }
+}
+
+#[test]
+fn virtual_structure_with_a_lossy_link_degrades_gracefully() {
+    for seed in 0..2 {
+        let cfg = load(
+            "s723_virtual_structure_ir",
+            &["steering.link.loss=0.3", "steering.link.delay_s=0.1"],
+        );
+        let r = run_scenario(&cfg, seed, &RunOptions::default())
+            .run
+            .unwrap();
+        assert_eq!(r.status.as_str(), "ok");
+        assert!(!r.broke, "seed {seed}: the link alone broke the formation");
+        let (_, goals, _) = steer_run(&cfg, seed);
+        assert!(
+            goals >= 1,
+            "seed {seed}: the formation stopped following the commands"
+        );
+        // A dead link holds the formation in place.
+        let cfg = load("s723_virtual_structure_ir", &["steering.link.loss=1.0"]);
+        let mut sim = Simulation::new(&cfg, seed).unwrap();
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+        let c = sim
+            .states()
+            .iter()
+            .fold(nalgebra::Vector3::zeros(), |a, s| a + s.pos_w)
+            / 4.0;
+        assert!(
+            c.xy().norm() < 1.0,
+            "seed {seed}: moved to {c:?} without commands"
+        );
+    }
+}

@@ -13,7 +13,7 @@
 //! The laws take only what UAV i has on board: its own estimates and its tracked neighbours'
 //! relative states in its flying frame L_i. Only designed neighbours enter (MODEL §7).
 
-use crate::config::{ControlConfig, FormationConfig, GraphKind, Shape};
+use crate::config::{ControlConfig, FormationConfig, GraphKind, HeadingRule, Shape};
 use crate::math::wrap_pi;
 use nalgebra::{Vector2, Vector3};
 use std::f64::consts::PI;
@@ -58,7 +58,19 @@ impl FormationSpec {
         };
         let c = pos.iter().fold(Vector2::zeros(), |s, p| s + p) / n as f64;
         let pos_f: Vec<Vector2<f64>> = pos.iter().map(|p| p - c).collect();
-        let neighbours = match cfg.graph {
+        let neighbours: Vec<Vec<usize>> = match cfg.graph {
+            GraphKind::Custom => {
+                let mut nb = vec![Vec::new(); n];
+                for e in &cfg.edges {
+                    nb[e[0]].push(e[1]);
+                    nb[e[1]].push(e[0]);
+                }
+                for v in &mut nb {
+                    v.sort_unstable();
+                    v.dedup();
+                }
+                nb
+            }
             GraphKind::Nearest => (0..n)
                 .map(|i| {
                     (0..n)
@@ -89,9 +101,24 @@ impl FormationSpec {
                 })
                 .collect(),
         };
+        let yaw_f = match cfg.heading {
+            HeadingRule::Forward => vec![0.0; n],
+            HeadingRule::CentreNeighbours => (0..n)
+                .map(|i| {
+                    // Direction of the sum of unit vectors to the designed neighbours (the
+                    // bisector for two); forward when there are none or they cancel.
+                    let s = neighbours[i]
+                        .iter()
+                        .fold(Vector2::zeros(), |a: Vector2<f64>, &j| {
+                            a + (pos_f[j] - pos_f[i]).normalize()
+                        });
+                    if s.norm() > 1e-9 { s.y.atan2(s.x) } else { 0.0 }
+                })
+                .collect(),
+        };
         Self {
             pos_f,
-            yaw_f: vec![0.0; n],
+            yaw_f,
             neighbours,
             leader: cfg.leader,
             height_m: cfg.height_m,

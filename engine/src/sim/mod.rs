@@ -22,15 +22,20 @@ use crate::autopilot::{
     accel_to_attitude, descend_accel, hold_accel,
 };
 use crate::config::{
-    BiasMode, Command, Condition, ScenarioConfig, SensorKind, StartKind, SteeringMode,
+    BiasMode, Command, Condition, Driver, ScenarioConfig, SensorKind, StartKind, SteeringMode,
 };
+use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
+use crate::control::steering::external::{CommandLink, ExternalSystem, Teleop, noisy_centre};
+use crate::control::steering::leader_follower::{apply_hierarchical_weights, hop_groups, upstream};
+use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
-use crate::math::{rot2, tilt_fast};
+use crate::math::{rot2, tilt_fast, yaw};
+use crate::rng::ChaCha8Rng;
 use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::self_sensors::measure_self;
@@ -134,6 +139,23 @@ pub struct Simulation {
     /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
     fgoto: [f64; 4],
     world: World,
+    /// Hop groups from the front (formation.leader), MODEL §8.
+    groups: Vec<usize>,
+    /// Per UAV: the designed neighbours whose loss triggers the lost-leader hover.
+    upstream: Vec<Vec<usize>>,
+    /// Aperture control parameters (Eqs 5.20–5.21), with the sensor's FOV.
+    aperture: ApertureParams,
+    /// Steering: when the driver started (the `steer` command).
+    steer_t0: Option<f64>,
+    /// Steering: the external system (driver = external).
+    external: Option<ExternalSystem>,
+    /// Steering: the teleoperator script (driver = teleop | random_points).
+    teleop: Option<Teleop>,
+    /// Command links: one per UAV (virtual structure) or the leader's (leader-follower).
+    links_vs: Vec<CommandLink<VsCommand>>,
+    link_leader: CommandLink<(Vector3<f64>, f64)>,
+    rng_links: Vec<ChaCha8Rng>,
+    rng_ext: ChaCha8Rng,
     /// Per UAV: in contact with an obstacle at the last physics step.
     in_contact: Vec<bool>,
     /// Onsets of UAV–obstacle contact.
@@ -231,6 +253,10 @@ impl Simulation {
                     leader_lost: false,
                     formation_on: false,
                     has_operated: false,
+                    was_tracked: vec![false; spec.neighbours[i].len()],
+                    vs_cmd: VsCommand::hold(cfg.formation.height_m),
+                    vs_interp: VsInterpretation::default(),
+                    aperture: ApertureTerm::default(),
                     z_cmd_m: cfg.formation.height_m,
                     delivered: 0,
                     prop_noise: PropellerNoise::new(
@@ -244,6 +270,67 @@ impl Simulation {
             })
             .collect();
         let timeline = cfg.timeline.clone();
+        let groups = hop_groups(&spec, spec.leader);
+        let lf = cfg.steering.mode == SteeringMode::LeaderFollower;
+        let upstream: Vec<Vec<usize>> = (0..n)
+            .map(|i| {
+                if !lf || i == spec.leader {
+                    Vec::new()
+                } else if cfg.steering.hierarchy {
+                    upstream(&spec, &groups, i)
+                } else if spec.is_neighbour(i, spec.leader) {
+                    vec![spec.leader]
+                } else {
+                    Vec::new()
+                }
+            })
+            .collect();
+        // The aperture law works with the relative sensor's horizontal FOV.
+        let hfov_deg = match cfg.sensor.kind {
+            SensorKind::Ideal => cfg.sensor.ideal.hfov_deg.unwrap_or(360.0),
+            SensorKind::Camera => cfg.sensor.camera.hfov_deg,
+            SensorKind::Ir => 360.0,
+        };
+        let aperture = ApertureParams {
+            k_alpha: cfg.control.k_alpha,
+            k_perp: cfg.control.k_perp,
+            hfov_deg,
+            sensor_dir_deg: 0.0,
+        };
+        let st = &cfg.steering;
+        let external = match (st.driver, st.mode) {
+            (Driver::External, SteeringMode::VirtualStructure) => {
+                Some(ExternalSystem::new(&st.external, st.goals.clone()))
+            }
+            (Driver::External, SteeringMode::LeaderFollower) => {
+                let l = spec.leader;
+                Some(ExternalSystem::new_leader(
+                    &st.external,
+                    st.goals.clone(),
+                    spec.pos_f[l],
+                    spec.yaw_f[l],
+                ))
+            }
+            _ => None,
+        };
+        let teleop = match st.driver {
+            Driver::Teleop => Some(Teleop::new(st.teleop.clone())),
+            Driver::RandomPoints => {
+                let r = &st.random_points;
+                Some(
+                    Teleop::random_points(
+                        &mut world,
+                        r.n,
+                        r.half_extent_m,
+                        r.speed_mps,
+                        0.0,
+                        r.pause_s,
+                    )
+                    .0,
+                )
+            }
+            _ => None,
+        };
         Ok(Self {
             gains: FormationGains::from_config(&cfg.control),
             cfg: cfg.clone(),
@@ -264,6 +351,20 @@ impl Simulation {
             converged_since: None,
             fgoto: [0.0, 0.0, cfg.formation.height_m, 0.0],
             world: World::for_course(&cfg.course, seed),
+            groups,
+            upstream,
+            aperture,
+            steer_t0: None,
+            external,
+            teleop,
+            links_vs: (0..n)
+                .map(|_| CommandLink::new(&cfg.steering.link))
+                .collect(),
+            link_leader: CommandLink::new(&cfg.steering.link),
+            rng_links: (0..n)
+                .map(|i| stream(seed, i as u32, Purpose::Steering))
+                .collect(),
+            rng_ext: stream(seed, crate::rng::WORLD, Purpose::Steering),
             in_contact: vec![false; n],
             obstacle_contacts: 0,
             meas_buf: Vec::with_capacity(n),
@@ -392,6 +493,9 @@ impl Simulation {
                     ev.yaw_rate_dps.to_radians(),
                 ];
             }
+            if ev.command == Command::Steer {
+                self.steer_t0 = Some(t);
+            }
             if ev.command == Command::FormationConfig {
                 self.fgoto = [0.0, 0.0, self.spec.height_m, 0.0];
             }
@@ -426,6 +530,7 @@ impl Simulation {
                         }
                     }
                     Command::Fgoto => {}
+                    Command::Steer => {}
                 }
                 self.events.push(SimEvent {
                     t_s: t,
@@ -487,6 +592,7 @@ impl Simulation {
         if self.physics_step % period == 0 {
             self.capture(t);
         }
+        self.steer(t);
         self.control(t);
         let zero = Vector3::zeros();
         for s in 0..self.substeps {
@@ -535,12 +641,91 @@ impl Simulation {
         Ok(())
     }
 
+    /// The steering layer (§5.2.2): the driver's command goes through the command link(s) to the
+    /// UAVs. The external system sees only the true formation centre plus its measurement noise
+    /// (and, for leader-follower, the leader's pose, as a teleoperator watching would).
+    fn steer(&mut self, t: f64) {
+        let dt = self.dt_ctrl;
+        let n = self.vehicles.len();
+        let h = self.spec.height_m;
+        let st = &self.cfg.steering;
+        let rel_t = self.steer_t0.map(|t0| t - t0);
+        match st.mode {
+            SteeringMode::VirtualStructure => {
+                let fg = self.fgoto;
+                let cmd = match (rel_t, st.driver) {
+                    (Some(_), Driver::External) => {
+                        let c = self
+                            .states
+                            .iter()
+                            .fold(Vector3::zeros(), |a, s| a + s.pos_w)
+                            / n as f64;
+                        let meas = noisy_centre(&st.external, &c, &mut self.rng_ext);
+                        self.external.as_mut().map(|e| e.step(t, Some(meas), dt))
+                    }
+                    (Some(tr), Driver::Teleop | Driver::RandomPoints) => {
+                        self.teleop.as_ref().map(|tp| tp.vs_command(tr, h))
+                    }
+                    _ => None,
+                }
+                .unwrap_or(VsCommand {
+                    u_vfx: fg[0],
+                    u_vfy: fg[1],
+                    u_zf: fg[2],
+                    u_wfz: fg[3],
+                });
+                for i in 0..n {
+                    self.links_vs[i].send(t, cmd, &mut self.rng_links[i]);
+                    // A dead link holds the formation in place (the thesis's worst case, L10280).
+                    self.vehicles[i].vs_cmd = self.links_vs[i]
+                        .receive(t)
+                        .unwrap_or(VsCommand::hold(fg[2]));
+                }
+            }
+            SteeringMode::LeaderFollower => {
+                let Some(tr) = rel_t else { return };
+                let l = self.spec.leader;
+                let cmd = match st.driver {
+                    Driver::External => {
+                        let s = &self.states[l];
+                        self.external
+                            .as_mut()
+                            .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), dt))
+                    }
+                    Driver::Teleop | Driver::RandomPoints => self.teleop.as_ref().map(|tp| {
+                        let (v, w) = tp.command(tr);
+                        (Vector3::new(v.x, v.y, 0.0), w)
+                    }),
+                    Driver::Timeline => None,
+                };
+                if let Some(c) = cmd {
+                    self.link_leader.send(t, c, &mut self.rng_links[l]);
+                    let (v, w) = self
+                        .link_leader
+                        .receive(t)
+                        .unwrap_or((Vector3::zeros(), 0.0));
+                    self.vehicles[l].vgoto_l = v;
+                    self.vehicles[l].vgoto_yaw_rate = w;
+                }
+            }
+        }
+    }
+
+    /// The external system's estimate (centre, velocity, heading), when it runs.
+    pub fn external_estimate(&self) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+        self.external.as_ref().map(|e| e.estimate())
+    }
+
+    /// The external system, when it runs.
+    pub fn external(&self) -> Option<&ExternalSystem> {
+        self.external.as_ref()
+    }
+
     /// Steps 2–4 of the step order for every vehicle.
     fn control(&mut self, t: f64) {
         let dt = self.dt_ctrl;
         let mass = self.quad.mass_kg;
         let lf = self.cfg.steering.mode == SteeringMode::LeaderFollower;
-        let leader = self.spec.leader;
         for i in 0..self.vehicles.len() {
             let st = self.states[i];
             let v = &mut self.vehicles[i];
@@ -583,10 +768,23 @@ impl Simulation {
                 }
             }
             v.has_operated |= v.fsm.mode() == FlightMode::Operating;
-            // Safety trigger 1 (§6.1.1, L8140): a follower whose leader is a designed neighbour and is
-            // no longer tracked hovers in WAITING until it is back.
-            if lf && i != leader && self.spec.is_neighbour(i, leader) {
-                let tracked = v.tracker.is_tracked(leader);
+            // Safety trigger 1 (§6.1.1, L8140): a lost designed neighbour is dropped from the
+            // laws (weights renormalise over the tracked ones) with a warning; a follower whose
+            // leader — the leader itself, or with the hierarchy its upstream group L(k−1)
+            // (MODEL §8) — is lost hovers in WAITING until an operate command.
+            for (slot, &j) in self.spec.neighbours[i].iter().enumerate() {
+                let tracked = v.tracker.is_tracked(j);
+                if v.was_tracked[slot] && !tracked && v.fsm.mode() == FlightMode::Operating {
+                    self.events.push(SimEvent {
+                        t_s: t,
+                        uav: i,
+                        what: format!("neighbour_lost {j}"),
+                    });
+                }
+                v.was_tracked[slot] = tracked;
+            }
+            if lf && !self.upstream[i].is_empty() {
+                let tracked = self.upstream[i].iter().any(|&j| v.tracker.is_tracked(j));
                 if !tracked && !v.leader_lost && v.fsm.mode() == FlightMode::Operating {
                     v.leader_lost = true;
                     v.fsm.command(FlightCommand::LeaderLost, t);
@@ -665,22 +863,60 @@ impl Simulation {
                             });
                         }
                     }
-                    // L_ij = 1/N_i over the designed neighbours currently tracked (MODEL §7).
-                    let w = 1.0 / v.nbr_buf.len().max(1) as f64;
-                    for nb in &mut v.nbr_buf {
-                        nb.weight = w;
+                    // L_ij = 1/N_i over the designed neighbours currently tracked (MODEL §7), or
+                    // the hierarchical weights of §7.2.4 (MODEL §8).
+                    if self.cfg.steering.hierarchy && lf {
+                        apply_hierarchical_weights(&self.spec, &self.groups, i, &mut v.nbr_buf);
+                    } else {
+                        let w = 1.0 / v.nbr_buf.len().max(1) as f64;
+                        for nb in &mut v.nbr_buf {
+                            nb.weight = w;
+                        }
                     }
                     let own = OwnEstimate { z_m: z, vel_l };
-                    let mut fc = baseline_law(
-                        &self.gains,
-                        &self.spec,
-                        i,
-                        &own,
-                        &v.nbr_buf,
-                        &v.vgoto_l,
-                        v.z_cmd_m,
-                    );
-                    fc.yaw_rate = (fc.yaw_rate + v.vgoto_yaw_rate)
+                    // The steering command: the leader's `vgoto` (leader-follower), or each UAV's
+                    // own reading of the broadcast formation command (Eq 5.25, virtual structure).
+                    let (v_d_l, z_d, yaw_ff) = if lf {
+                        (v.vgoto_l, v.z_cmd_m, v.vgoto_yaw_rate)
+                    } else {
+                        let vs = interpret_full(
+                            &self.spec,
+                            i,
+                            &v.nbr_buf,
+                            &v.vs_cmd,
+                            self.cfg.steering.centre_estimate,
+                        );
+                        v.vs_interp = vs;
+                        // The k_v consensus of Eqs 4.9–4.10 drives relative velocities to zero,
+                        // which damps every commanded rotation of the structure. Each UAV instead
+                        // compares v_ij with the relative velocity of the commanded rigid motion,
+                        // ω_f × x_ij (ω_f = u_wfz, broadcast; x_ij measured) [our choice, beyond
+                        // the printed laws: without it the formation turns at a fraction of u_wfz].
+                        let w = v.vs_cmd.u_wfz;
+                        for nb in &mut v.nbr_buf {
+                            let x = nb.rel_pos_l;
+                            nb.rel_vel_l.x += w * x.y;
+                            nb.rel_vel_l.y -= w * x.x;
+                        }
+                        (Vector3::new(vs.v_h_d_l.x, vs.v_h_d_l.y, 0.0), vs.z_d, 0.0)
+                    };
+                    let mut fc = if self.cfg.control.fov_constraints {
+                        let (fc, term) = fov_law(
+                            &self.gains,
+                            &self.aperture,
+                            &self.spec,
+                            i,
+                            &own,
+                            &v.nbr_buf,
+                            &v_d_l,
+                            z_d,
+                        );
+                        v.aperture = term;
+                        fc
+                    } else {
+                        baseline_law(&self.gains, &self.spec, i, &own, &v.nbr_buf, &v_d_l, z_d)
+                    };
+                    fc.yaw_rate = (fc.yaw_rate + yaw_ff)
                         .clamp(-self.gains.yaw_rate_max, self.gains.yaw_rate_max);
                     // ψ_b (MODEL §1): the desired horizontal acceleration reaches the low-level
                     // controller rotated by the UAV's constant calibration bias.

@@ -4,7 +4,9 @@
 //! measurement process.
 
 use crate::autopilot::{AttitudeCommand, Autopilot, FlightStateMachine};
+use crate::control::aperture::ApertureTerm;
 use crate::control::formation::{FormationCommand, NeighbourEstimate};
+use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation};
 use crate::dynamics::PropellerNoise;
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
@@ -47,6 +49,14 @@ pub struct Vehicle {
     /// The formation algorithms run (`formation` command); otherwise OPERATING only tracks the
     /// own velocity and height commands (Eqs 4.12–4.13 without consensus terms).
     pub formation_on: bool,
+    /// Per designed neighbour (in `spec.neighbours[i]` order): tracked at the last step.
+    pub was_tracked: Vec<bool>,
+    /// The formation command as received over the link (virtual structure).
+    pub vs_cmd: VsCommand,
+    /// The last local interpretation of `vs_cmd` (Eq 5.25; for the series table).
+    pub vs_interp: VsInterpretation,
+    /// The last aperture-term diagnostics (Eq 5.21; for the series table).
+    pub aperture: ApertureTerm,
     /// Has been OPERATING at least once.
     pub has_operated: bool,
     /// Height set-point z_d [m] (formation height, or a `vgoto` height).

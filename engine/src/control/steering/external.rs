@@ -116,6 +116,11 @@ pub struct ExternalParams {
     /// Scale of the issued u_wfz used to predict ψ̂_f while rotating [chosen: 1; N/(N−1) would
     /// match the printed centre estimate of a complete graph].
     pub rot_rate_scale: f64,
+    /// Optional time constant of the formation's response to u_wfz used to predict ψ̂_f while
+    /// rotating [s] [chosen: 0 = none]. The UAVs track their share of a rotation through the
+    /// first-order velocity loop of Eq 4.13 (τ = 1/k_v1), so a larger τ here matches a slower
+    /// formation; nothing can correct ψ̂_f while rotating in place.
+    pub rot_lag_s: f64,
     /// Initial heading estimate [deg] (the formation is still at the start).
     pub initial_heading_deg: f64,
     /// Goal position tolerance [m] [chosen: 0.1 m].
@@ -144,6 +149,7 @@ impl Default for ExternalParams {
             heading_tau_s: 1.0,
             heading_min_speed_mps: 0.15,
             rot_rate_scale: 1.0,
+            rot_lag_s: 0.0,
             initial_heading_deg: 0.0,
             goal_tol_m: 0.1,
             goal_tol_deg: 5.0,
@@ -317,6 +323,8 @@ pub struct ExternalSystem {
     mode: SteerMode,
     leader_pos_f: Vector2<f64>,
     leader_yaw_f: f64,
+    /// Predicted angular rate of the formation: the issued u_wfz through the `rot_lag_s` lag.
+    w_hat: f64,
 }
 
 impl ExternalSystem {
@@ -331,6 +339,7 @@ impl ExternalSystem {
             mode: SteerMode::Waiting,
             leader_pos_f: Vector2::zeros(),
             leader_yaw_f: 0.0,
+            w_hat: 0.0,
         }
     }
 
@@ -361,7 +370,13 @@ impl ExternalSystem {
     /// an optional centre measurement; returns the command to broadcast.
     pub fn step(&mut self, _t_s: f64, centre_meas_w: Option<Vector3<f64>>, dt: f64) -> VsCommand {
         let scale = self.p.rot_rate_scale;
-        self.est.predict(dt, scale * self.last.u_wfz);
+        let a = if self.p.rot_lag_s > 0.0 {
+            (dt / self.p.rot_lag_s).min(1.0)
+        } else {
+            1.0
+        };
+        self.w_hat += a * (scale * self.last.u_wfz - self.w_hat);
+        self.est.predict(dt, self.w_hat);
         if let Some(m) = centre_meas_w {
             self.est.update(&m);
         }
