@@ -422,6 +422,14 @@ pub fn series_batch(rows: &[SeriesRow]) -> Result<RecordBatch, ArrowError> {
     c.str("mode", rows.iter().map(|r| r.mode.as_str()));
     c.i64("n_tracked", rows.iter().map(|r| r.n_tracked));
     c.f64("m1_m", rows.iter().map(|r| r.m1_m));
+    c.f64("aperture_deg", rows.iter().map(|r| r.aperture_deg));
+    c.f64("aperture_des_deg", rows.iter().map(|r| r.aperture_des_deg));
+    c.f64("bearing_j_deg", rows.iter().map(|r| r.bearing_j_deg));
+    c.f64("bearing_k_deg", rows.iter().map(|r| r.bearing_k_deg));
+    c.f64("est_fx_deg", rows.iter().map(|r| r.est_fx_deg));
+    c.f64("ext_cx_m", rows.iter().map(|r| r.ext_cx_m));
+    c.f64("ext_cy_m", rows.iter().map(|r| r.ext_cy_m));
+    c.f64("ext_heading_deg", rows.iter().map(|r| r.ext_heading_deg));
     c.batch()
 }
 

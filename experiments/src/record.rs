@@ -158,6 +158,23 @@ pub struct SeriesRow {
     pub n_tracked: i64,
     /// Instantaneous M1 of the formation at this time [m] (same on every UAV's row).
     pub m1_m: f64,
+    /// Aperture α_kij of the largest-aperture pair (Eq 5.21) [deg]; NaN without FOV control.
+    pub aperture_deg: f64,
+    /// Its desired value α_kij,d [deg].
+    pub aperture_des_deg: f64,
+    /// Measured bearing of the pair's first (counter-clockwise) neighbour in L_i [deg].
+    pub bearing_j_deg: f64,
+    /// Measured bearing of the pair's second neighbour [deg].
+    pub bearing_k_deg: f64,
+    /// Virtual structure: this UAV's estimate of the formation x axis, as a world angle [deg]
+    /// (Fig 7.18b; NaN in leader-follower).
+    pub est_fx_deg: f64,
+    /// External system's estimate of the formation centre [m] (NaN when it does not run).
+    pub ext_cx_m: f64,
+    /// External system's estimate of the formation centre [m].
+    pub ext_cy_m: f64,
+    /// External system's estimate of the formation heading [deg].
+    pub ext_heading_deg: f64,
 }
 
 /// One row of the `measurements` table (characterisation scenarios), CONTRACT.md columns.

@@ -118,8 +118,22 @@ fn push_series(
     out: &mut Vec<SeriesRow>,
 ) {
     let t = sim.t_s();
+    let vs = sim.config().steering.mode == engine::config::SteeringMode::VirtualStructure;
+    let ext = sim.external_estimate();
     for (i, (st, v)) in sim.states().iter().zip(sim.vehicles()).enumerate() {
         let vel = v.self_est.vel_l();
+        let ap = if sim.config().control.fov_constraints && v.aperture.pair.is_some() {
+            Some(v.aperture)
+        } else {
+            None
+        };
+        let pair = ap.and_then(|a| a.pair);
+        let bearing = |j: Option<usize>| {
+            j.and_then(|j| v.tracker.get(j)).map_or(f64::NAN, |tr| {
+                let x = tr.rel_pos_l();
+                x.y.atan2(x.x).to_degrees()
+            })
+        };
         let n_tracked = sim.spec().neighbours[i]
             .iter()
             .filter(|&&j| v.tracker.is_tracked(j))
@@ -144,6 +158,18 @@ fn push_series(
             mode: format!("{:?}", v.fsm.mode()).to_lowercase(),
             n_tracked: n_tracked as i64,
             m1_m: metrics.last_m1(),
+            aperture_deg: ap.map_or(f64::NAN, |a| a.alpha.to_degrees()),
+            aperture_des_deg: ap.map_or(f64::NAN, |a| a.alpha_d.to_degrees()),
+            bearing_j_deg: bearing(pair.map(|p| p.0)),
+            bearing_k_deg: bearing(pair.map(|p| p.1)),
+            est_fx_deg: if vs && v.vs_interp.n_used > 0 {
+                engine::math::wrap_pi(v.vs_interp.fx_angle_l + yaw(&st.q_wb)).to_degrees()
+            } else {
+                f64::NAN
+            },
+            ext_cx_m: ext.map_or(f64::NAN, |e| e.0.x),
+            ext_cy_m: ext.map_or(f64::NAN, |e| e.0.y),
+            ext_heading_deg: ext.map_or(f64::NAN, |e| e.2.to_degrees()),
         });
     }
 }
