@@ -1,1 +1,33 @@
-//! Result datasets: loading, aggregation, tables, plots, reports.
+//! `analysis`: reads result datasets (the Parquet tables of CONTRACT.md "Output dataset"),
+//! aggregates them per cell of a sweep, and renders tables and reports. It depends on the file
+//! format only, never on the simulator, so notebooks and this crate read the same thing.
+#![warn(missing_docs)]
+
+pub mod aggregate;
+pub mod load;
+pub mod report;
+pub mod tables;
+
+/// Reading a dataset or writing a report failed. Every variant names the path.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    /// A file or directory could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The path.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A Parquet file is not a readable table of the expected shape.
+    #[error("{}: {message}", path.display())]
+    Format {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The directory holds no `runs` table.
+    #[error("{}: no runs/*.parquet files (is this a dataset directory?)", .0.display())]
+    NotADataset(std::path::PathBuf),
+}

@@ -10,3 +10,4 @@ pub mod record;
 pub mod runid;
 pub mod runner;
 pub mod scenario;
+pub mod sweep;

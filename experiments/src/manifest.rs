@@ -116,6 +116,154 @@ impl Manifest {
     }
 }
 
+/// One swept axis in a sweep manifest: the key, its column type and its resolved values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AxisInfo {
+    /// Dotted scenario key (the column name).
+    pub key: String,
+    /// Column type: `int64`, `float64`, `bool` or `utf8`.
+    #[serde(rename = "type")]
+    pub ty: String,
+    /// The values as resolved into the scenario (e.g. `5` on a float key is `5.0`).
+    pub values: Vec<serde_json::Value>,
+}
+
+/// Size and identity of a sweep's plan (all shards).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanInfo {
+    /// Cells (axis combinations).
+    pub cells: u64,
+    /// Seeds per cell.
+    pub seeds: u64,
+    /// Runs in the whole plan.
+    pub runs: u64,
+    /// SHA-256 over the sorted run ids (16 hex digits): shards of one sweep agree on it.
+    pub fingerprint: String,
+}
+
+/// Shard `k` of `n` (1-based).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardInfo {
+    /// This shard, 1-based.
+    pub k: u64,
+    /// Shard count.
+    pub n: u64,
+}
+
+/// Run counts of a sweep (or of one shard).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SweepCounts {
+    /// Runs planned (in this shard, or in the whole plan for the merged manifest).
+    pub planned: u64,
+    /// Planned runs with a row in DIR.
+    pub written: u64,
+    /// Rows with status `ok`.
+    pub ok: u64,
+    /// Rows with status `diverged`.
+    pub diverged: u64,
+    /// Rows with status `panicked`.
+    pub panicked: u64,
+    /// Runs skipped because DIR already had them (`--resume`).
+    pub skipped: u64,
+    /// Runs executed by this process.
+    pub ran: u64,
+}
+
+/// What one shard's process reported, kept in the merged manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardSummary {
+    /// Its manifest file, relative to DIR.
+    pub file: PathBuf,
+    /// Which shard.
+    pub shard: Option<ShardInfo>,
+    /// Its final state.
+    pub state: String,
+    /// Host it ran on.
+    pub host: Option<String>,
+    /// Engine version it ran.
+    pub engine_version: String,
+    /// Git revision of its binary.
+    pub git_revision: Option<String>,
+    /// Start.
+    pub started_utc: String,
+    /// End, if it ended.
+    pub finished_utc: Option<String>,
+    /// Its counts.
+    pub counts: SweepCounts,
+}
+
+/// `DIR/manifest.json` of a sweep, or `DIR/manifest-K-of-N.json` of one shard.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepManifest {
+    /// Always `sweep`.
+    pub kind: String,
+    /// Sweep name.
+    pub sweep: String,
+    /// Sweep description.
+    pub description: Option<String>,
+    /// The sweep file as given.
+    pub sweep_file: PathBuf,
+    /// Scenario name.
+    pub scenario: String,
+    /// The scenario file, resolved against the sweep file.
+    pub scenario_file: PathBuf,
+    /// The sweep file as written (its TOML table as JSON).
+    pub definition: serde_json::Value,
+    /// `grid` or `zip`.
+    pub mode: String,
+    /// The resolved axes, in order.
+    pub axes: Vec<AxisInfo>,
+    /// `--set` overrides as given.
+    pub overrides: Vec<String>,
+    /// The plan.
+    pub plan: PlanInfo,
+    /// This process's shard (`None` for an unsharded sweep and for the merged manifest).
+    pub shard: Option<ShardInfo>,
+    /// `running`, `complete`, `interrupted`, `output-error`, or for the merged manifest
+    /// `finalized` / `incomplete`.
+    pub state: String,
+    /// The command line.
+    pub command: Vec<String>,
+    /// Parallel runs used.
+    pub jobs: Option<usize>,
+    /// Build and host.
+    pub provenance: Provenance,
+    /// Start, RFC 3339 UTC (the earliest shard's, when merged).
+    pub started_utc: String,
+    /// End, RFC 3339 UTC (the latest shard's, when merged).
+    pub finished_utc: Option<String>,
+    /// Wall-clock seconds of this process (or from the earliest start to the latest end).
+    pub wall_time_s: Option<f64>,
+    /// Counts.
+    pub counts: SweepCounts,
+    /// Files written by this process (shard manifest) or present in DIR (merged), relative.
+    pub files: Vec<PathBuf>,
+    /// The shards merged into this manifest.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shards: Vec<ShardSummary>,
+}
+
+impl SweepManifest {
+    /// Writes the manifest atomically as `DIR/<name>`.
+    pub fn write(&self, dir: &Path, name: &str) -> Result<PathBuf, OutputError> {
+        let path = dir.join(name);
+        let mut text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
+        text.push('\n');
+        write_bytes_atomic(&path, text.as_bytes())?;
+        Ok(path)
+    }
+
+    /// Reads a sweep manifest file.
+    pub fn read(path: &Path) -> Result<Self, OutputError> {
+        let err = |message: String| OutputError::Read {
+            path: path.to_owned(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        serde_json::from_str(&text).map_err(|e| err(e.to_string()))
+    }
+}
+
 fn git_state() -> (Option<String>, Option<bool>) {
     // The source tree the binary was built from; tolerate a missing git or tree.
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"));

@@ -764,6 +764,77 @@ pub fn read_run_ids(dir: &Path) -> Result<Vec<(String, String)>, OutputError> {
     Ok(out)
 }
 
+/// `(run_id, status)` of every row of one `runs` file.
+pub fn read_run_ids_in(path: &Path) -> Result<Vec<(String, String)>, OutputError> {
+    let mut out = Vec::new();
+    for b in read_file(path, Some(&["run_id", "status"]))? {
+        let ids = column::<StringArray>(&b, "run_id", path)?;
+        let st = column::<StringArray>(&b, "status", path)?;
+        for i in 0..b.num_rows() {
+            out.push((ids.value(i).to_string(), st.value(i).to_string()));
+        }
+    }
+    Ok(out)
+}
+
+/// The Arrow schema of a Parquet file, read from its footer only.
+pub fn file_schema(path: &Path) -> Result<SchemaRef, OutputError> {
+    let err = |message: String| OutputError::Read {
+        path: path.to_owned(),
+        message,
+    };
+    let file = File::open(path).map_err(|e| err(e.to_string()))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| err(e.to_string()))?;
+    Ok(builder.schema().clone())
+}
+
+/// Rewrites a dataset file without the rows whose `run_id` is in `drop` (`--retry-failed`):
+/// atomically under the same name, or removes the file when no row is left. Returns how many
+/// rows were dropped; a file holding none of them is left untouched.
+pub fn drop_rows(
+    path: &Path,
+    drop: &std::collections::HashSet<String>,
+) -> Result<usize, OutputError> {
+    let batches = read_file(path, None)?;
+    let Some(first) = batches.first() else {
+        return Ok(0);
+    };
+    let schema = first.schema();
+    let mut kept = Vec::with_capacity(batches.len());
+    let mut dropped = 0;
+    for b in &batches {
+        let ids = column::<StringArray>(b, "run_id", path)?;
+        let mask: BooleanArray = (0..b.num_rows())
+            .map(|i| Some(!drop.contains(ids.value(i))))
+            .collect();
+        dropped += mask.values().count_set_bits().abs_diff(b.num_rows());
+        let arrow = |source| OutputError::Arrow {
+            path: path.to_owned(),
+            table: "rewritten",
+            source,
+        };
+        kept.push(arrow_select::filter::filter_record_batch(b, &mask).map_err(arrow)?);
+    }
+    if dropped == 0 {
+        return Ok(0);
+    }
+    let rows: usize = kept.iter().map(RecordBatch::num_rows).sum();
+    if rows == 0 {
+        fs::remove_file(path).map_err(io_err(path))?;
+        sync_dir(path.parent().unwrap_or(Path::new(".")))?;
+        return Ok(dropped);
+    }
+    let batch = arrow_select::concat::concat_batches(&schema, &kept).map_err(|source| {
+        OutputError::Arrow {
+            path: path.to_owned(),
+            table: "rewritten",
+            source,
+        }
+    })?;
+    write_parquet(path, &batch)?;
+    Ok(dropped)
+}
+
 fn column<'a, A: Array + 'static>(
     b: &'a RecordBatch,
     name: &str,

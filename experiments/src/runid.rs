@@ -98,18 +98,30 @@ fn canonical_number(n: &serde_json::Number) -> String {
 
 /// The SHA-256 of the canonical config and the seed (`<canonical>\nseed=<seed>`).
 pub fn run_digest(cfg: &ScenarioConfig, seed: u64) -> [u8; 32] {
+    digest_of_canonical(&canonical_config(cfg), seed)
+}
+
+/// [`run_digest`] from an already computed [`canonical_config`]: a sweep computes the canonical
+/// form once per cell and hashes it with every seed.
+pub fn digest_of_canonical(canonical: &str, seed: u64) -> [u8; 32] {
     let mut h = Sha256::new();
-    h.update(canonical_config(cfg).as_bytes());
+    h.update(canonical.as_bytes());
     h.update(format!("\nseed={seed}").as_bytes());
     h.finalize().into()
 }
 
+/// [`run_id`] from an already computed [`canonical_config`].
+pub fn run_id_of_canonical(canonical: &str, seed: u64) -> String {
+    hex16(&digest_of_canonical(canonical, seed))
+}
+
+fn hex16(d: &[u8; 32]) -> String {
+    d[..8].iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The stable run id: the first 16 hex digits (8 bytes) of [`run_digest`].
 pub fn run_id(cfg: &ScenarioConfig, seed: u64) -> String {
-    run_digest(cfg, seed)[..8]
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex16(&run_digest(cfg, seed))
 }
 
 /// `h(run_id)` of `--shard K/N`: the first 8 bytes of the run's hash read as a big-endian `u64`,

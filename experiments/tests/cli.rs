@@ -366,14 +366,7 @@ fn bad_usage_exits_2() {
 
 #[test]
 fn not_yet_implemented_commands_exit_2() {
-    let d = tmp("sweep");
-    let s = write(
-        &d,
-        "s.toml",
-        "name = \"s\"\nscenario = \"x.toml\"\nseeds = 1\n",
-    );
-    let o = formation(&["sweep", s.to_str().unwrap()]);
+    let o = formation(&["reproduce", "--quick"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("not implemented"), "{}", stderr(&o));
-    std::fs::remove_dir_all(&d).unwrap();
 }

@@ -1,5 +1,5 @@
-//! `formation check FILE.toml...`: validates each scenario file (types, ranges, unknown keys)
-//! without running it; prints `OK` or the precise error per file; exit 2 if any is bad.
+//! `formation check FILE.toml...`: validates each scenario or sweep file (types, ranges,
+//! unknown keys; for a sweep, every resolved cell) without running it; prints `OK` or the precise error per file; exit 2 if any is bad.
 
 use std::path::PathBuf;
 
@@ -7,6 +7,7 @@ use clap::Args;
 
 use super::{CliError, EXIT_OK, EXIT_USAGE};
 use crate::scenario::{self, SourceFile};
+use crate::sweep::SweepPlan;
 
 /// Arguments of `formation check`.
 #[derive(Debug, Args)]
@@ -27,12 +28,20 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             .map(|s| SWEEP_KEYS.iter().any(|k| s.table.contains_key(*k)))
             .unwrap_or(false);
         if is_sweep {
-            bad += 1;
-            eprintln!(
-                "{}: a sweep file; checking sweep files comes with `formation sweep` (not \
-                 implemented yet)",
-                f.display()
-            );
+            match SweepPlan::load(f, &[]) {
+                Ok(p) => println!(
+                    "OK  {} (sweep `{}`: {} cells × {} seeds = {} runs)",
+                    f.display(),
+                    p.name,
+                    p.cells.len(),
+                    p.seeds.len(),
+                    p.runs.len()
+                ),
+                Err(e) => {
+                    bad += 1;
+                    eprintln!("error: {e}");
+                }
+            }
             continue;
         }
         match scenario::load_scenario(f, &[]) {

@@ -1,11 +1,12 @@
-//! `formation report DIR... [--out DIR] [--compare-thesis]`: the flags are final; the report
-//! comes with the analysis issue.
+//! `formation report DIR... [--out DIR] [--compare-thesis]`: per cell of each dataset, M1 mean ±
+//! std, the mean M1 maximum, M2 with its Wilson interval and the runs by status (the aggregation
+//! lives in the `analysis` crate); `--out` also writes the tables as Markdown and CSV.
 
 use std::path::PathBuf;
 
 use clap::Args;
 
-use super::CliError;
+use super::{CliError, EXIT_FAILED, EXIT_OK};
 
 /// Arguments of `formation report`.
 #[derive(Debug, Args)]
@@ -21,7 +22,52 @@ pub struct ReportArgs {
     pub compare_thesis: bool,
 }
 
-/// Runs `formation report` (not implemented yet: exit 2).
-pub fn run(_a: ReportArgs) -> Result<u8, CliError> {
-    Err(CliError::NotImplemented("report"))
+/// Runs `formation report`.
+pub fn run(a: ReportArgs) -> Result<u8, CliError> {
+    if a.compare_thesis {
+        return Err(CliError::Usage(
+            "--compare-thesis is not implemented yet (it comes with the robustness-study \
+             report)"
+                .into(),
+        ));
+    }
+    let mut reports = Vec::new();
+    for d in &a.dirs {
+        if !d.is_dir() {
+            return Err(CliError::Usage(format!(
+                "{} is not a dataset directory",
+                d.display()
+            )));
+        }
+        match analysis::report::build(d) {
+            Ok(r) => reports.push(r),
+            Err(analysis::AnalysisError::NotADataset(p)) => {
+                return Err(CliError::Usage(format!(
+                    "{}: no runs/*.parquet files (is this a dataset directory?)",
+                    p.display()
+                )));
+            }
+            Err(e) => return Err(CliError::Runner(e.to_string())),
+        }
+    }
+    let text = reports
+        .iter()
+        .map(|r| r.to_text())
+        .collect::<Vec<_>>()
+        .join("\n");
+    print!("{text}");
+    if let Some(out) = &a.out {
+        match analysis::report::write(&reports, out) {
+            Ok(files) => {
+                for f in files {
+                    eprintln!("wrote {}", f.display());
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Ok(EXIT_FAILED);
+            }
+        }
+    }
+    Ok(EXIT_OK)
 }

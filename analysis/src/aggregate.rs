@@ -1,0 +1,158 @@
+//! Per-cell aggregates of a sweep (thesis §7.2, Fig 7.20 style): M1 pooled over every
+//! instantaneous sample of the cell's runs (mean ± std), the mean of the runs' M1 maxima, and M2
+//! (the share of runs that broke and did not recover) with a Wilson 95 % interval.
+//!
+//! M1 and M2 are computed over the runs that ended `ok`; runs that diverged or panicked are
+//! counted by status and left out, since their metrics stop at the failure.
+
+use std::collections::BTreeMap;
+
+use crate::load::{Runs, Value};
+
+/// z of a two-sided 95 % interval.
+pub const Z95: f64 = 1.959_963_984_540_054;
+
+/// The aggregates of one cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellStats {
+    /// The swept values.
+    pub cell: Vec<Value>,
+    /// Runs in the cell (any status).
+    pub runs: u64,
+    /// Runs with status `ok`.
+    pub ok: u64,
+    /// Runs with status `diverged`.
+    pub diverged: u64,
+    /// Runs with status `panicked` (or another non-ok status).
+    pub panicked: u64,
+    /// Pooled mean of the instantaneous M1 [m] (NaN without samples).
+    pub m1_mean_m: f64,
+    /// Pooled sample std of the instantaneous M1 [m].
+    pub m1_std_m: f64,
+    /// Instantaneous M1 samples pooled.
+    pub m1_samples: i64,
+    /// Mean over runs of the M1 maximum [m].
+    pub m1_max_mean_m: f64,
+    /// M2: runs that broke and did not recover, in % of the ok runs.
+    pub m2_pct: f64,
+    /// Wilson 95 % interval of M2 [%].
+    pub m2_ci_pct: (f64, f64),
+}
+
+/// Pools per-run (samples, mean, sample std) into the mean and sample std of all samples: the
+/// sum of squares of run i is (n_i − 1)·s_i² + n_i·μ_i².
+pub fn pool(parts: &[(i64, f64, f64)]) -> (f64, f64, i64) {
+    let n: i64 = parts.iter().map(|p| p.0).filter(|&n| n > 0).sum();
+    if n == 0 {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let nf = n as f64;
+    let (mut sum, mut sumsq) = (0.0, 0.0);
+    for &(ni, mean, std) in parts.iter().filter(|p| p.0 > 0) {
+        let k = ni as f64;
+        let s = if ni > 1 && std.is_finite() { std } else { 0.0 };
+        sum += k * mean;
+        sumsq += (k - 1.0) * s * s + k * mean * mean;
+    }
+    let mean = sum / nf;
+    let var = if n > 1 {
+        ((sumsq - nf * mean * mean) / (nf - 1.0)).max(0.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt(), n)
+}
+
+/// Wilson score interval of `k` successes in `n` trials, as fractions.
+pub fn wilson(k: u64, n: u64, z: f64) -> (f64, f64) {
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let den = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / den;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / den;
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// The aggregates of every cell, ordered by the swept values.
+pub fn by_cell(runs: &Runs) -> Vec<CellStats> {
+    let mut cells: BTreeMap<Vec<Value>, Vec<&crate::load::Run>> = BTreeMap::new();
+    for r in &runs.rows {
+        cells.entry(r.cell.clone()).or_default().push(r);
+    }
+    cells
+        .into_iter()
+        .map(|(cell, rs)| {
+            let ok: Vec<_> = rs.iter().filter(|r| r.status == "ok").collect();
+            let diverged = rs.iter().filter(|r| r.status == "diverged").count() as u64;
+            let parts: Vec<(i64, f64, f64)> = ok
+                .iter()
+                .map(|r| (r.m1_samples, r.m1_mean_m, r.m1_std_m))
+                .collect();
+            let (m1_mean_m, m1_std_m, m1_samples) = pool(&parts);
+            let m1_max_mean_m = if ok.is_empty() {
+                f64::NAN
+            } else {
+                ok.iter().map(|r| r.m1_max_m).sum::<f64>() / ok.len() as f64
+            };
+            let fails = ok.iter().filter(|r| r.m2_fail).count() as u64;
+            let n_ok = ok.len() as u64;
+            let (lo, hi) = wilson(fails, n_ok, Z95);
+            CellStats {
+                cell,
+                runs: rs.len() as u64,
+                ok: n_ok,
+                diverged,
+                panicked: rs.len() as u64 - n_ok - diverged,
+                m1_mean_m,
+                m1_std_m,
+                m1_samples,
+                m1_max_mean_m,
+                m2_pct: if n_ok > 0 {
+                    100.0 * fails as f64 / n_ok as f64
+                } else {
+                    f64::NAN
+                },
+                m2_ci_pct: (100.0 * lo, 100.0 * hi),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pooling_equals_the_direct_computation() {
+        let a = [1.0, 2.0, 3.0];
+        let b = [10.0, 12.0];
+        let stats = |x: &[f64]| {
+            let n = x.len() as f64;
+            let m = x.iter().sum::<f64>() / n;
+            let v = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0);
+            (x.len() as i64, m, v.sqrt())
+        };
+        let (m, s, n) = pool(&[stats(&a), stats(&b)]);
+        let all: Vec<f64> = a.iter().chain(&b).copied().collect();
+        let (_, m2, s2) = stats(&all);
+        assert_eq!(n, 5);
+        assert!(
+            (m - m2).abs() < 1e-12 && (s - s2).abs() < 1e-12,
+            "{m} {s} vs {m2} {s2}"
+        );
+        assert!(pool(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn wilson_interval() {
+        let (lo, hi) = wilson(0, 10, Z95);
+        assert_eq!(lo, 0.0);
+        assert!((hi - 0.2775).abs() < 1e-3, "{hi}");
+        let (lo, hi) = wilson(5, 10, Z95);
+        assert!((lo - 0.2366).abs() < 1e-3 && (hi - 0.7634).abs() < 1e-3);
+    }
+}

@@ -1,0 +1,288 @@
+//! Loading a dataset's `runs` table (CONTRACT.md "Output dataset") into memory: the columns the
+//! aggregates need, the swept columns that define a cell, and one row per `run_id` (a repeated id
+//! is counted and dropped, so a damaged dataset cannot be double counted).
+
+use std::cmp::Ordering;
+use std::collections::HashSet;
+use std::fmt;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+use crate::AnalysisError;
+
+/// A swept value, ordered numerically where it is a number.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// int64 column.
+    Int(i64),
+    /// float64 column.
+    Float(f64),
+    /// bool column.
+    Bool(bool),
+    /// utf8 (or any other) column, as text.
+    Str(String),
+    /// A null.
+    Null,
+}
+
+impl Value {
+    fn rank(&self) -> u8 {
+        match self {
+            Value::Null => 0,
+            Value::Bool(_) => 1,
+            Value::Int(_) | Value::Float(_) => 2,
+            Value::Str(_) => 3,
+        }
+    }
+}
+
+impl Eq for Value {}
+
+impl Ord for Value {
+    fn cmp(&self, other: &Self) -> Ordering {
+        use Value::*;
+        match (self, other) {
+            (Int(a), Int(b)) => a.cmp(b),
+            (Float(a), Float(b)) => a.total_cmp(b),
+            (Int(a), Float(b)) => (*a as f64).total_cmp(b),
+            (Float(a), Int(b)) => a.total_cmp(&(*b as f64)),
+            (Bool(a), Bool(b)) => a.cmp(b),
+            (Str(a), Str(b)) => a.cmp(b),
+            _ => self.rank().cmp(&other.rank()),
+        }
+    }
+}
+
+impl PartialOrd for Value {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl fmt::Display for Value {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Value::Int(x) => write!(f, "{x}"),
+            Value::Float(x) => write!(f, "{x:?}"),
+            Value::Bool(x) => write!(f, "{x}"),
+            Value::Str(x) => write!(f, "{x}"),
+            Value::Null => write!(f, "null"),
+        }
+    }
+}
+
+/// One `runs` row, reduced to what the aggregates use.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Run {
+    /// Stable id.
+    pub run_id: String,
+    /// `ok`, `diverged` or `panicked`.
+    pub status: String,
+    /// The swept values, in [`Runs::swept`] order.
+    pub cell: Vec<Value>,
+    /// M1 maximum [m].
+    pub m1_max_m: f64,
+    /// Time mean of the instantaneous M1 [m].
+    pub m1_mean_m: f64,
+    /// Sample std of the instantaneous M1 over the run [m].
+    pub m1_std_m: f64,
+    /// Samples in the mean and std.
+    pub m1_samples: i64,
+    /// Broke and did not recover.
+    pub m2_fail: bool,
+}
+
+/// A dataset's `runs` table.
+#[derive(Clone, Debug)]
+pub struct Runs {
+    /// The dataset directory.
+    pub dir: PathBuf,
+    /// Sweep name(s) found in the rows.
+    pub sweeps: Vec<String>,
+    /// The swept column names (dotted scenario keys), in sweep order.
+    pub swept: Vec<String>,
+    /// One row per run id.
+    pub rows: Vec<Run>,
+    /// Rows dropped because their run id was already seen.
+    pub duplicates: usize,
+}
+
+/// The final (non-hidden) Parquet files of `DIR/<table>/`, sorted; empty when there are none.
+pub fn table_files(dir: &Path, table: &str) -> Result<Vec<PathBuf>, AnalysisError> {
+    let d = dir.join(table);
+    let entries = match std::fs::read_dir(&d) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => return Err(AnalysisError::Io { path: d, source }),
+    };
+    let mut files: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            let n = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            !n.starts_with('.') && n.ends_with(".parquet")
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Every record batch of one Parquet file.
+pub fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, AnalysisError> {
+    let fmt = |message: String| AnalysisError::Format {
+        path: path.to_owned(),
+        message,
+    };
+    let file = File::open(path).map_err(|source| AnalysisError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(|e| fmt(e.to_string()))?;
+    reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| fmt(e.to_string()))
+}
+
+/// The swept keys of a dataset: the `axes` of its manifest (`manifest.json`, else any shard's
+/// `manifest-K-of-N.json`), else the columns whose names are dotted keys.
+pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
+    let mut manifests = vec![dir.join("manifest.json")];
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        let mut shard: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                p.file_name()
+                    .map(|n| n.to_string_lossy())
+                    .is_some_and(|n| n.starts_with("manifest-") && n.ends_with(".json"))
+            })
+            .collect();
+        shard.sort();
+        manifests.extend(shard);
+    }
+    for m in manifests {
+        let Ok(text) = std::fs::read_to_string(&m) else {
+            continue;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            continue;
+        };
+        if let Some(axes) = v["axes"].as_array() {
+            let keys: Vec<String> = axes
+                .iter()
+                .filter_map(|a| a["key"].as_str().map(str::to_string))
+                .filter(|k| columns.contains(k))
+                .collect();
+            return keys;
+        }
+    }
+    columns
+        .iter()
+        .filter(|c| c.contains('.'))
+        .cloned()
+        .collect()
+}
+
+fn col<'a, A: Array + 'static>(
+    b: &'a RecordBatch,
+    name: &str,
+    path: &Path,
+) -> Result<&'a A, AnalysisError> {
+    b.column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<A>())
+        .ok_or_else(|| AnalysisError::Format {
+            path: path.to_owned(),
+            message: format!("column `{name}` is missing or of an unexpected type"),
+        })
+}
+
+fn value_at(c: &dyn Array, i: usize) -> Value {
+    if c.is_null(i) {
+        return Value::Null;
+    }
+    let any = c.as_any();
+    if let Some(a) = any.downcast_ref::<Int64Array>() {
+        Value::Int(a.value(i))
+    } else if let Some(a) = any.downcast_ref::<Float64Array>() {
+        Value::Float(a.value(i))
+    } else if let Some(a) = any.downcast_ref::<BooleanArray>() {
+        Value::Bool(a.value(i))
+    } else if let Some(a) = any.downcast_ref::<StringArray>() {
+        Value::Str(a.value(i).to_string())
+    } else {
+        Value::Str(format!("{:?}", c.slice(i, 1)))
+    }
+}
+
+/// Loads `DIR/runs/*.parquet`.
+pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
+    let files = table_files(dir, "runs")?;
+    if files.is_empty() {
+        return Err(AnalysisError::NotADataset(dir.to_owned()));
+    }
+    let mut swept: Option<Vec<String>> = None;
+    let mut rows = Vec::new();
+    let mut seen = HashSet::new();
+    let mut duplicates = 0;
+    let mut sweeps: Vec<String> = Vec::new();
+    for f in &files {
+        for b in read_batches(f)? {
+            let schema = b.schema();
+            let columns: Vec<String> = schema.fields().iter().map(|x| x.name().clone()).collect();
+            let keys = swept
+                .get_or_insert_with(|| swept_keys(dir, &columns))
+                .clone();
+            let ids = col::<StringArray>(&b, "run_id", f)?;
+            let status = col::<StringArray>(&b, "status", f)?;
+            let sweep = col::<StringArray>(&b, "sweep", f)?;
+            let m1max = col::<Float64Array>(&b, "m1_max_m", f)?;
+            let m1mean = col::<Float64Array>(&b, "m1_mean_m", f)?;
+            let m1std = col::<Float64Array>(&b, "m1_std_m", f)?;
+            let m1n = col::<Int64Array>(&b, "m1_samples", f)?;
+            let m2 = col::<BooleanArray>(&b, "m2_fail", f)?;
+            let cells: Vec<Option<&dyn Array>> = keys
+                .iter()
+                .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
+                .collect();
+            for i in 0..b.num_rows() {
+                let id = ids.value(i).to_string();
+                if !seen.insert(id.clone()) {
+                    duplicates += 1;
+                    continue;
+                }
+                let s = sweep.value(i);
+                if !sweeps.iter().any(|x| x == s) {
+                    sweeps.push(s.to_string());
+                }
+                rows.push(Run {
+                    run_id: id,
+                    status: status.value(i).to_string(),
+                    cell: cells
+                        .iter()
+                        .map(|c| c.map_or(Value::Null, |c| value_at(c, i)))
+                        .collect(),
+                    m1_max_m: m1max.value(i),
+                    m1_mean_m: m1mean.value(i),
+                    m1_std_m: m1std.value(i),
+                    m1_samples: m1n.value(i),
+                    m2_fail: m2.value(i),
+                });
+            }
+        }
+    }
+    Ok(Runs {
+        dir: dir.to_owned(),
+        sweeps,
+        swept: swept.unwrap_or_default(),
+        rows,
+        duplicates,
+    })
+}

@@ -1,0 +1,245 @@
+//! `formation report`: a dataset → a report made of sections, one per table the dataset has.
+//! [`SECTIONS`] lists the section builders; each returns `None` when its table is absent, so a
+//! dataset with a `measurements` table gets its sections by adding a builder here, without
+//! touching the others.
+
+use std::path::{Path, PathBuf};
+
+use crate::AnalysisError;
+use crate::aggregate::{self, CellStats};
+use crate::load;
+use crate::tables::{Align, Table};
+
+/// One part of a report: a titled table with notes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Section {
+    /// Title.
+    pub title: String,
+    /// File stem for the CSV written with `--out` (`m1_m2_by_cell` → `m1_m2_by_cell.csv`).
+    pub slug: String,
+    /// The table.
+    pub table: Table,
+    /// Lines printed under the table.
+    pub notes: Vec<String>,
+}
+
+/// The report of one dataset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Report {
+    /// The dataset directory.
+    pub dir: PathBuf,
+    /// Its sections, in [`SECTIONS`] order.
+    pub sections: Vec<Section>,
+}
+
+/// A section builder: `Ok(None)` when the dataset lacks what it needs.
+pub type SectionFn = fn(&Path) -> Result<Option<Section>, AnalysisError>;
+
+/// Every section builder, in report order. Builders for `measurements` (IR, camera
+/// characterisation) and `segments` go here.
+pub const SECTIONS: &[SectionFn] = &[runs_section];
+
+/// Builds the report of the dataset in `dir`.
+pub fn build(dir: &Path) -> Result<Report, AnalysisError> {
+    let mut sections = Vec::new();
+    for f in SECTIONS {
+        sections.extend(f(dir)?);
+    }
+    Ok(Report {
+        dir: dir.to_owned(),
+        sections,
+    })
+}
+
+/// The report of `dir` as terminal text.
+pub fn render(dir: &Path) -> Result<String, AnalysisError> {
+    Ok(build(dir)?.to_text())
+}
+
+fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
+fn raw(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:?}")
+    } else {
+        String::new()
+    }
+}
+
+/// M1 and M2 per cell, from `runs`.
+pub fn runs_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
+    if load::table_files(dir, "runs")?.is_empty() {
+        return Ok(None);
+    }
+    let runs = load::load_runs(dir)?;
+    let stats = aggregate::by_cell(&runs);
+    Ok(Some(cells_section(&runs, &stats)))
+}
+
+fn cells_section(runs: &load::Runs, stats: &[CellStats]) -> Section {
+    let mut headers: Vec<String> = runs.swept.clone();
+    let mut align = vec![Align::Right; headers.len()];
+    for h in [
+        "runs",
+        "ok",
+        "diverged",
+        "panicked",
+        "M1 mean ± std [m]",
+        "M1 max mean [m]",
+        "M2 [%]",
+        "M2 95 % CI [%]",
+    ] {
+        headers.push(h.into());
+        align.push(Align::Right);
+    }
+    let mut csv_headers: Vec<String> = runs.swept.clone();
+    csv_headers.extend(
+        [
+            "runs",
+            "ok",
+            "diverged",
+            "panicked",
+            "m1_mean_m",
+            "m1_std_m",
+            "m1_samples",
+            "m1_max_mean_m",
+            "m2_pct",
+            "m2_ci_low_pct",
+            "m2_ci_high_pct",
+        ]
+        .map(String::from),
+    );
+    let mut rows = Vec::new();
+    let mut csv_rows = Vec::new();
+    for s in stats {
+        let cell: Vec<String> = s.cell.iter().map(|v| v.to_string()).collect();
+        let mut r = cell.clone();
+        r.extend([
+            s.runs.to_string(),
+            s.ok.to_string(),
+            s.diverged.to_string(),
+            s.panicked.to_string(),
+            format!("{} ± {}", num(s.m1_mean_m, 3), num(s.m1_std_m, 3)),
+            num(s.m1_max_mean_m, 3),
+            num(s.m2_pct, 1),
+            format!("[{}, {}]", num(s.m2_ci_pct.0, 1), num(s.m2_ci_pct.1, 1)),
+        ]);
+        rows.push(r);
+        let mut c = cell;
+        c.extend([
+            s.runs.to_string(),
+            s.ok.to_string(),
+            s.diverged.to_string(),
+            s.panicked.to_string(),
+            raw(s.m1_mean_m),
+            raw(s.m1_std_m),
+            s.m1_samples.to_string(),
+            raw(s.m1_max_mean_m),
+            raw(s.m2_pct),
+            raw(s.m2_ci_pct.0),
+            raw(s.m2_ci_pct.1),
+        ]);
+        csv_rows.push(c);
+    }
+    let total: u64 = stats.iter().map(|s| s.runs).sum();
+    let ok: u64 = stats.iter().map(|s| s.ok).sum();
+    let mut notes = vec![format!(
+        "{total} runs in {} cells, {ok} ok; M1 pools every instantaneous sample of the ok \
+             runs; M2 = broke and did not recover, % of ok runs (Wilson 95 % interval).",
+        stats.len()
+    )];
+    if runs.duplicates > 0 {
+        notes.push(format!(
+            "warning: {} rows repeat a run_id and were ignored",
+            runs.duplicates
+        ));
+    }
+    Section {
+        title: format!(
+            "M1 and M2 per cell — sweep {}",
+            if runs.sweeps.is_empty() {
+                "-".to_string()
+            } else {
+                runs.sweeps.join(", ")
+            }
+        ),
+        slug: "m1_m2_by_cell".into(),
+        table: Table {
+            headers,
+            align,
+            rows,
+            csv_rows,
+            csv_headers,
+        },
+        notes,
+    }
+}
+
+impl Report {
+    /// Terminal text.
+    pub fn to_text(&self) -> String {
+        let mut out = format!("# {}\n", self.dir.display());
+        for s in &self.sections {
+            out.push_str(&format!("\n{}\n\n{}", s.title, s.table.to_text()));
+            for n in &s.notes {
+                out.push_str(&format!("{n}\n"));
+            }
+        }
+        out
+    }
+
+    /// Markdown.
+    pub fn to_markdown(&self) -> String {
+        let mut out = format!("# Report: `{}`\n", self.dir.display());
+        for s in &self.sections {
+            out.push_str(&format!("\n## {}\n\n{}\n", s.title, s.table.to_markdown()));
+            for n in &s.notes {
+                out.push_str(&format!("{n}\n\n"));
+            }
+        }
+        out
+    }
+}
+
+/// Writes `report.md` with every report and one CSV per section into `out`
+/// (`<slug>.csv`, or `<dataset>-<slug>.csv` when there are several datasets). Returns the files.
+pub fn write(reports: &[Report], out: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| AnalysisError::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let mut files = Vec::new();
+    let md: String = reports
+        .iter()
+        .map(Report::to_markdown)
+        .collect::<Vec<_>>()
+        .join("\n");
+    let p = out.join("report.md");
+    std::fs::write(&p, md).map_err(io(&p))?;
+    files.push(p);
+    for (i, r) in reports.iter().enumerate() {
+        let stem = r
+            .dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| format!("dataset{i}"));
+        for s in &r.sections {
+            let name = if reports.len() == 1 {
+                format!("{}.csv", s.slug)
+            } else {
+                format!("{i}-{stem}-{}.csv", s.slug)
+            };
+            let p = out.join(name);
+            std::fs::write(&p, s.table.to_csv()).map_err(io(&p))?;
+            files.push(p);
+        }
+    }
+    Ok(files)
+}

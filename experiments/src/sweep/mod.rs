@@ -1,0 +1,12 @@
+//! The sweep driver (CONTRACT.md "Sweep file", "Commands", "Output dataset"): a sweep file is
+//! planned and validated whole ([`plan`]), its runs executed on a rayon pool and streamed to
+//! Parquet in batches ([`exec`], [`progress`]), into a directory that can be resumed, shared by
+//! shards and finalized ([`dataset`]).
+
+pub mod dataset;
+pub mod exec;
+pub mod plan;
+pub mod progress;
+
+pub use dataset::{DirError, Shard};
+pub use plan::{SweepMode, SweepPlan};
