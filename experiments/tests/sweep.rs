@@ -628,3 +628,20 @@ fn plain_progress_lines_when_not_a_terminal() {
     assert!(o.stderr.is_empty() && o.stdout.is_empty());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// Used by `sweeps/cluster/test-slurm-local.sh`: the datasets in `FORMATION_COMPARE_A` and
+/// `FORMATION_COMPARE_B` hold the same set of (run_id, metric columns).
+#[test]
+#[ignore = "run by sweeps/cluster/test-slurm-local.sh"]
+fn compare_datasets_from_env() {
+    let (Ok(a), Ok(b)) = (
+        std::env::var("FORMATION_COMPARE_A"),
+        std::env::var("FORMATION_COMPARE_B"),
+    ) else {
+        panic!("set FORMATION_COMPARE_A and FORMATION_COMPARE_B to two dataset directories");
+    };
+    let (da, db) = (dataset(Path::new(&a)), dataset(Path::new(&b)));
+    assert!(!da.is_empty(), "{a} is empty");
+    assert_eq!(da, db, "{a} and {b} differ");
+    eprintln!("{} runs, identical (run_id and metric columns)", da.len());
+}
