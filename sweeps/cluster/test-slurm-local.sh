@@ -34,16 +34,28 @@ if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! comm
 fi
 
 started=()
+# Stops what this script started, newest first (slurm needs munge to accept the shutdown), by
+# the daemons' own pid files.
+stop_pidfile() {
+    local pid
+    pid=$(cat "$1" 2>/dev/null || true)
+    if [ -n "$pid" ]; then kill "$pid" 2>/dev/null || true; fi
+}
 cleanup() {
-    for d in "${started[@]}"; do
-        case $d in
-            slurm) scontrol shutdown >/dev/null 2>&1 || true ;;
-            munge) pkill_pid=$(cat /run/munge/munged.pid 2>/dev/null || true)
-                   [ -n "$pkill_pid" ] && kill "$pkill_pid" 2>/dev/null || true ;;
+    local i
+    for ((i = ${#started[@]} - 1; i >= 0; i--)); do
+        case ${started[$i]} in
+            slurm)
+                scontrol shutdown >/dev/null 2>&1 || true
+                sleep 2
+                stop_pidfile /run/slurmd.pid
+                stop_pidfile /run/slurmctld.pid
+                ;;
+            munge) stop_pidfile /run/munge/munged.pid ;;
         esac
     done
 }
-trap cleanup EXIT
+trap '[ ${#started[@]} -eq 0 ] || cleanup' EXIT
 
 # munge: a key, then the daemon as the munge user.
 if [ ! -s /etc/munge/munge.key ]; then

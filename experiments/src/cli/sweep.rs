@@ -137,16 +137,17 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         let id = &plan.runs[i].run_id;
         match existing.rows.get(id) {
             None => todo.push(i),
-            Some((status, file)) if status != "ok" && a.retry_failed => {
+            Some((status, file)) if *status != "ok" && a.retry_failed => {
                 todo.push(i);
                 retry.insert(id.clone());
+                let file = &existing.files[*file as usize];
                 if !retry_files.contains(file) {
                     retry_files.push(file.clone());
                 }
             }
             Some((status, _)) => {
                 kept.skipped += 1;
-                match status.as_str() {
+                match *status {
                     "ok" => kept.ok += 1,
                     "diverged" => kept.diverged += 1,
                     _ => kept.panicked += 1,
@@ -393,7 +394,7 @@ fn dry_run(
             .map_err(dir_err)?
             .rows
             .into_iter()
-            .map(|(k, (s, _))| (k, s))
+            .map(|(k, (s, _))| (k, s.to_string()))
             .collect()
     } else {
         HashMap::new()

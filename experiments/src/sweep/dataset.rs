@@ -381,15 +381,24 @@ pub fn clean_temporaries(dir: &Path, shard: Shard) -> Result<usize, DirError> {
     Ok(removed)
 }
 
-/// What DIR holds: one entry per `run_id` found in `runs/`.
+/// What DIR holds: one entry per `run_id` found in `runs/`. Compact (≈ 100 bytes a row), since
+/// `--resume` and finalize hold every id of a sweep.
 #[derive(Debug, Default)]
 pub struct Existing {
-    /// `run_id` → (status, the `runs` file holding it).
-    pub rows: HashMap<String, (String, PathBuf)>,
+    /// `run_id` → (status, index into [`files`](Self::files) of the `runs` file holding it).
+    pub rows: HashMap<String, (&'static str, u32)>,
     /// Ids found in more than one row.
     pub duplicates: Vec<String>,
-    /// `runs` files read.
-    pub files_read: usize,
+    /// The `runs` files read.
+    pub files: Vec<PathBuf>,
+}
+
+fn status_str(s: &str) -> &'static str {
+    match s {
+        "ok" => "ok",
+        "diverged" => "diverged",
+        _ => "panicked",
+    }
 }
 
 /// Reads the `run_id` and `status` of every row in DIR. Only complete files exist under final
@@ -397,14 +406,15 @@ pub struct Existing {
 pub fn scan(dir: &Path) -> Result<Existing, DirError> {
     let mut ex = Existing::default();
     for f in output::table_files(dir, Table::Runs)? {
-        ex.files_read += 1;
+        let fi = ex.files.len() as u32;
         for (id, status) in output::read_run_ids_in(&f)? {
             if ex.rows.contains_key(&id) {
                 ex.duplicates.push(id);
             } else {
-                ex.rows.insert(id, (status, f.clone()));
+                ex.rows.insert(id, (status_str(&status), fi));
             }
         }
+        ex.files.push(f);
     }
     Ok(ex)
 }
@@ -516,7 +526,7 @@ pub fn finalize(
         match ex.rows.get(*id) {
             Some((status, _)) => {
                 out.counts.written += 1;
-                match status.as_str() {
+                match *status {
                     "ok" => out.counts.ok += 1,
                     "diverged" => out.counts.diverged += 1,
                     _ => out.counts.panicked += 1,

@@ -130,7 +130,8 @@ pub fn execute(
     // A write error also stops scheduling.
     let halt = AtomicBool::new(false);
     let next = AtomicUsize::new(0);
-    let (tx, rx) = mpsc::sync_channel::<(usize, RunRecord)>(jobs * 2);
+    // Room for a batch: workers keep running while the writer fsyncs a flush.
+    let (tx, rx) = mpsc::sync_channel::<(usize, RunRecord)>(cfg.batch_runs.max(jobs * 2));
     let batch_time = Duration::from_secs_f64(cfg.batch_seconds);
     let halted = || stop.load(Ordering::SeqCst) || halt.load(Ordering::SeqCst);
 
