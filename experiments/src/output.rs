@@ -107,7 +107,7 @@ pub enum OutputError {
         source: io::Error,
     },
     /// Encoding a Parquet file failed.
-    #[error("cannot write Parquet file {}: {source}", path.display())]
+    #[error("cannot write Parquet file {}: {source}{}", path.display(), parquet_hint(source))]
     Parquet {
         /// The final file name.
         path: PathBuf,
@@ -146,6 +146,16 @@ pub enum OutputError {
 
 fn disk_full_hint(e: &io::Error) -> &'static str {
     if e.kind() == io::ErrorKind::StorageFull || e.raw_os_error() == Some(28) {
+        " (the disk is full: free space, then re-run with --resume where available)"
+    } else {
+        ""
+    }
+}
+
+/// The Parquet writer sometimes reports an I/O failure as text; recognise a full disk there too.
+fn parquet_hint(e: &ParquetError) -> &'static str {
+    let t = e.to_string();
+    if t.contains("os error 28") || t.contains("No space left") {
         " (the disk is full: free space, then re-run with --resume where available)"
     } else {
         ""

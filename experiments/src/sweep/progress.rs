@@ -34,7 +34,7 @@ impl Progress {
         } else if std::io::stderr().is_terminal() {
             let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
             let style = ProgressStyle::with_template(
-                "{bar:30.cyan/blue} {pos}/{len} runs ({percent}%)  {msg}  {per_sec}  ETA {eta}",
+                "{bar:30.cyan/blue} {pos}/{len} runs ({percent}%)  {msg}  ETA {eta}",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar());
             bar.set_style(style);
@@ -61,10 +61,11 @@ impl Progress {
     fn update_message(&self) {
         if let Kind::Bar(b) = &self.kind {
             b.set_message(format!(
-                "ok {} · failed {} · skipped {}",
+                "ok {} · failed {} · skipped {} · {:.1} runs/s",
                 self.done - self.failed,
                 self.failed,
-                self.skipped
+                self.skipped,
+                self.rate()
             ));
         }
     }
