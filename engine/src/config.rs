@@ -380,8 +380,7 @@ pub enum Driver {
     /// leader-follower, the formation frame for the virtual structure).
     Teleop,
     /// The leader (or the formation) to `random_points.n` random points at `speed_mps`, drawn
-    /// from the world stream (§7.2.1/7.2.2) and visited in closed loop by the external system
-    /// (positions only; headings are left to the formation).
+    /// from the world stream (§7.2.1/7.2.2).
     RandomPoints,
 }
 
@@ -395,7 +394,7 @@ pub struct RandomPointsConfig {
     pub half_extent_m: f64,
     /// Speed [m/s] (0.5 in §7.2.1/7.2.2, L9810).
     pub speed_mps: f64,
-    /// Unused by the closed-loop driver (kept for scripts that set it) [s].
+    /// Hover after each point [s] (for the formation to re-converge).
     pub pause_s: f64,
 }
 

@@ -28,7 +28,7 @@ use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
-use crate::control::steering::external::{CommandLink, ExternalSystem, Goal, Teleop, noisy_centre};
+use crate::control::steering::external::{CommandLink, ExternalSystem, Teleop, noisy_centre};
 use crate::control::steering::leader_follower::{apply_hierarchical_weights, hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
@@ -298,35 +298,37 @@ impl Simulation {
             sensor_dir_deg: 0.0,
         };
         let st = &cfg.steering;
-        // "Random points" (§7.2.1/7.2.2): the points are drawn from the world stream and visited
-        // in closed loop by the external system, at the configured speed, so the leader (or the
-        // structure) really reaches them; the goal heading is kept as it is.
-        let random_goals: Vec<Goal> = if st.driver == Driver::RandomPoints {
-            let r = &st.random_points;
-            let (_, pts) = Teleop::random_points(&mut world, r.n, r.half_extent_m, r.speed_mps, 0.0, r.pause_s);
-            pts.iter().map(|p| Goal { x: p.x, y: p.y, heading_deg: 0.0 }).collect()
-        } else {
-            Vec::new()
-        };
-        let mut ext_params = st.external.clone();
-        if st.driver == Driver::RandomPoints {
-            ext_params.v_max_mps = st.random_points.speed_mps;
-            ext_params.leader_goal_heading = false;
-            // Only positions matter: any heading is within tolerance.
-            ext_params.goal_tol_deg = 360.0;
-            ext_params.th1_deg = 360.0;
-        }
-        let goals = if st.driver == Driver::RandomPoints { random_goals } else { st.goals.clone() };
         let external = match (st.driver, st.mode) {
-            (Driver::External | Driver::RandomPoints, SteeringMode::VirtualStructure) => Some(ExternalSystem::new(&ext_params, goals)),
-            (Driver::External | Driver::RandomPoints, SteeringMode::LeaderFollower) => {
+            (Driver::External, SteeringMode::VirtualStructure) => {
+                Some(ExternalSystem::new(&st.external, st.goals.clone()))
+            }
+            (Driver::External, SteeringMode::LeaderFollower) => {
                 let l = spec.leader;
-                Some(ExternalSystem::new_leader(&ext_params, goals, spec.pos_f[l], spec.yaw_f[l]))
+                Some(ExternalSystem::new_leader(
+                    &st.external,
+                    st.goals.clone(),
+                    spec.pos_f[l],
+                    spec.yaw_f[l],
+                ))
             }
             _ => None,
         };
         let teleop = match st.driver {
             Driver::Teleop => Some(Teleop::new(st.teleop.clone())),
+            Driver::RandomPoints => {
+                let r = &st.random_points;
+                Some(
+                    Teleop::random_points(
+                        &mut world,
+                        r.n,
+                        r.half_extent_m,
+                        r.speed_mps,
+                        0.0,
+                        r.pause_s,
+                    )
+                    .0,
+                )
+            }
             _ => None,
         };
         Ok(Self {
@@ -652,7 +654,7 @@ impl Simulation {
             SteeringMode::VirtualStructure => {
                 let fg = self.fgoto;
                 let cmd = match (rel_t, st.driver) {
-                    (Some(_), Driver::External | Driver::RandomPoints) => {
+                    (Some(_), Driver::External) => {
                         let c = self
                             .states
                             .iter()
@@ -661,7 +663,7 @@ impl Simulation {
                         let meas = noisy_centre(&st.external, &c, &mut self.rng_ext);
                         self.external.as_mut().map(|e| e.step(t, Some(meas), dt))
                     }
-                    (Some(tr), Driver::Teleop) => {
+                    (Some(tr), Driver::Teleop | Driver::RandomPoints) => {
                         self.teleop.as_ref().map(|tp| tp.vs_command(tr, h))
                     }
                     _ => None,
@@ -684,13 +686,13 @@ impl Simulation {
                 let Some(tr) = rel_t else { return };
                 let l = self.spec.leader;
                 let cmd = match st.driver {
-                    Driver::External | Driver::RandomPoints => {
+                    Driver::External => {
                         let s = &self.states[l];
                         self.external
                             .as_mut()
                             .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), dt))
                     }
-                    Driver::Teleop => self.teleop.as_ref().map(|tp| {
+                    Driver::Teleop | Driver::RandomPoints => self.teleop.as_ref().map(|tp| {
                         let (v, w) = tp.command(tr);
                         (Vector3::new(v.x, v.y, 0.0), w)
                     }),
