@@ -425,6 +425,12 @@ pub struct SteeringConfig {
     pub external: crate::control::steering::external::ExternalParams,
     /// Teleoperator script.
     pub teleop: Vec<crate::control::steering::external::TeleopSegment>,
+    /// Teleoperator script for leader-follower, when it must differ (§7.2.4: the LF leader could
+    /// only move away from the formation and not rotate it, L10506). Empty: `teleop` is used.
+    pub teleop_leader: Vec<crate::control::steering::external::TeleopSegment>,
+    /// Fly `teleop` (the full script) in leader-follower too, ignoring `teleop_leader`: the
+    /// stricter comparison.
+    pub leader_full_script: bool,
     /// Random-points driver.
     pub random_points: RandomPointsConfig,
     /// Command link (perfect by default, as in the thesis).
@@ -443,6 +449,8 @@ impl Default for SteeringConfig {
             goals: Vec::new(),
             external: Default::default(),
             teleop: Vec::new(),
+            teleop_leader: Vec::new(),
+            leader_full_script: false,
             random_points: RandomPointsConfig::default(),
             link: Default::default(),
             centre_estimate: Default::default(),

@@ -9,7 +9,6 @@ use nalgebra::Vector3;
 /// Body torque [N·m] that drives (φ, θ) [rad] to `cmd` and the yaw rate to `cmd.yaw_rate_d`;
 /// `omega_b` are the gyro body rates [rad/s].
 #[inline]
-#[inline]
 pub fn attitude_control(
     ap: &AutopilotParams,
     qp: &QuadrotorParams,

@@ -71,7 +71,6 @@ impl Mixer {
     /// Rotor speeds [rad/s] for a total thrust `thrust_n` [N] and body torque `torque_b` [N·m],
     /// within the motor limits, with the saturation priority of the module comment.
     #[inline]
-    #[inline]
     pub fn allocate(&self, thrust_n: f64, torque_b: &Vector3<f64>) -> [f64; 4] {
         let a = &self.allocation;
         let (lo, hi) = (self.u_min, self.u_max);

@@ -63,7 +63,6 @@ impl Autopilot {
     /// its vertical part is the F_d of Eq 4.1 (which assumed level flight); the factor is capped
     /// at 1.5 × the tilt limit and the result at `thrust_max_frac`.
     #[inline]
-    #[inline]
     pub fn inner_step(
         &self,
         cmd: &AttitudeCommand,

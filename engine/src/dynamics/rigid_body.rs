@@ -46,7 +46,6 @@ fn level(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
 /// (`ground_friction`) holds it unless the horizontal force is larger, then it slides against
 /// kinetic friction. A touchdown stops the vertical velocity.
 #[inline]
-#[inline]
 pub fn step(
     p: &QuadrotorParams,
     s: &mut QuadState,

@@ -314,7 +314,14 @@ impl Simulation {
             _ => None,
         };
         let teleop = match st.driver {
-            Driver::Teleop => Some(Teleop::new(st.teleop.clone())),
+            Driver::Teleop => {
+                let leader_script = lf && !st.leader_full_script && !st.teleop_leader.is_empty();
+                Some(Teleop::new(if leader_script {
+                    st.teleop_leader.clone()
+                } else {
+                    st.teleop.clone()
+                }))
+            }
             Driver::RandomPoints => {
                 let r = &st.random_points;
                 Some(
