@@ -203,6 +203,8 @@ pub struct SensorConfig {
     pub ideal: IdealSensorConfig,
     /// Camera parameters (§5.1.1).
     pub camera: CameraConfig,
+    /// IR system parameters (§5.1.2).
+    pub ir: crate::sensors::ir::IrConfig,
 }
 
 impl Default for SensorConfig {
@@ -212,6 +214,7 @@ impl Default for SensorConfig {
             max_range_m: 3.0,
             ideal: IdealSensorConfig::default(),
             camera: CameraConfig::default(),
+            ir: Default::default(),
         }
     }
 }
@@ -612,9 +615,14 @@ impl ScenarioConfig {
         }
         match se.kind {
             SensorKind::Ideal => {}
+            SensorKind::Ir => {
+                for (key, expected, found) in se.ir.issues() {
+                    bad(&key, &expected, found);
+                }
+            }
             k => bad(
                 "sensor.kind",
-                "\"ideal\" (the IR and camera systems are not implemented in this engine version)",
+                "\"ideal\" or \"ir\" (the camera system is not implemented in this engine version)",
                 format!("{k:?}").to_lowercase(),
             ),
         }

@@ -29,10 +29,11 @@ pub struct RelMeasurement {
 }
 
 pub mod ideal;
+pub mod ir;
 
 use crate::dynamics::QuadState;
 
-/// A relative positioning system (ideal now; camera §5.1.1 and IR §5.1.2 implement it too).
+/// A relative positioning system (ideal, IR §5.1.2; the camera §5.1.1 will implement it too).
 /// Sensors read the frozen true states of the step (STYLE.md step order) and take their RNG
 /// explicitly, as nyx's sensors do.
 pub trait RelativeSensor {

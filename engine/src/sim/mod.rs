@@ -31,6 +31,7 @@ use crate::estimation::self_state::SelfStateEstimator;
 use crate::math::{euler, rot2};
 use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::ideal::IdealSensor;
+use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::measure_self;
 use crate::sensors::{RelMeasurement, RelativeSensor};
 use nalgebra::{Vector2, Vector3};
@@ -42,6 +43,8 @@ use vehicle::Vehicle;
 pub enum SensorSystem {
     /// Truth + Gaussian noise.
     Ideal(IdealSensor),
+    /// The infrared RSS system (§5.1.2).
+    Ir(Box<IrSensor>),
 }
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
@@ -49,21 +52,25 @@ impl RelativeSensor for SensorSystem {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
         match self {
             SensorSystem::Ideal(s) => s.detectable(states, i, j),
+            SensorSystem::Ir(s) => s.detectable(states, i, j),
         }
     }
     fn period_steps(&self) -> u64 {
         match self {
             SensorSystem::Ideal(s) => s.period_steps(),
+            SensorSystem::Ir(s) => s.period_steps(),
         }
     }
     fn max_range_m(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.max_range_m(),
+            SensorSystem::Ir(s) => s.max_range_m(),
         }
     }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
+            SensorSystem::Ir(s) => s.delay_s(),
         }
     }
     fn measure<R: rand::Rng>(
@@ -77,6 +84,7 @@ impl RelativeSensor for SensorSystem {
     ) {
         match self {
             SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
+            SensorSystem::Ir(s) => s.measure(states, i, candidates, t_s, rng, out),
         }
     }
 }
@@ -152,6 +160,13 @@ impl Simulation {
                 cfg.sensor.max_range_m,
                 cfg.sim.physics_hz,
             )),
+            SensorKind::Ir => SensorSystem::Ir(Box::new(IrSensor::new(
+                &cfg.sensor.ir,
+                cfg.sensor.max_range_m,
+                cfg.sim.physics_hz,
+                &cfg.vehicle,
+                n,
+            ))),
             k => {
                 return Err(SimError::Config(format!(
                     "sensor.kind {k:?} is not available in this engine version"

@@ -1,0 +1,625 @@
+//! Geometry of the IR system, thesis §5.1.2.1 and §5.1.2.5 (Figs 5.8, 5.18, 5.20; L5040–5100,
+//! L6320–6440), MODEL §6: four beacons at the arm tips with outward beacon headings and
+//! per-beacon gains C_b; a top and a bottom receiver station, each a 10 cm half-sphere with
+//! 8 sections × (horizontal + 45°) receivers; arbitrary layouts from the scenario; receiver faults
+//! (dead, mis-mounted) that make the *true* geometry differ from the *believed* one; and the UAV
+//! bodies, arms and rotor discs as simple shapes for line of sight and propeller interference.
+//!
+//! All poses are in the body (marker) frame B (x front, z up). Receiver `n` of the default
+//! layout is `16·station + 2·section + e` with station 0 = top, 1 = bottom, section k at azimuth
+//! k·45°, and e = 0 horizontal, 1 at ±45° (up on the top station, down on the bottom one).
+
+use super::rss::RssModel;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// One beacon of a custom layout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeaconSpec {
+    /// Position in the body frame [m].
+    pub pos_b_m: [f64; 3],
+    /// Intensity gain C_b [-].
+    #[serde(default = "one")]
+    pub gain: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Beacon layout (§5.1.2.5, Fig 5.18a).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BeaconLayout {
+    /// Distance of a beacon beyond the rotor hub along its arm [m]. [chosen] 0.02 m: the 4 cm
+    /// diffuser sphere (L6460) sits on the arm's end, just outside the motor.
+    pub arm_tip_offset_m: f64,
+    /// Height of the beacons in the body frame [m]. [chosen] 0: in the arm plane.
+    pub z_m: f64,
+    /// C_b of the four arm-tip beacons (front, right, rear, left) [-]. [thesis] each beacon has
+    /// its own gain; [chosen] all 1 (the calibrated values of a well-matched set).
+    pub gains: [f64; 4],
+    /// A custom beacon list; when non-empty it replaces the four arm-tip beacons. Beacon
+    /// headings are outward from the body centre in the horizontal plane.
+    pub custom: Vec<BeaconSpec>,
+}
+
+impl Default for BeaconLayout {
+    fn default() -> Self {
+        Self {
+            arm_tip_offset_m: 0.02,
+            z_m: 0.0,
+            gains: [1.0; 4],
+            custom: Vec::new(),
+        }
+    }
+}
+
+/// Which way a receiver station points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Facing {
+    /// On top of the body, the inclined receivers pointing up.
+    Up,
+    /// Under the body, the inclined receivers pointing down.
+    Down,
+}
+
+/// A receiver station: a half-sphere with `sections` azimuth sections and one receiver per entry
+/// of `elevations_deg` in each (Fig 5.20b).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StationSpec {
+    /// Centre of the half-sphere in the body frame [m].
+    pub centre_b_m: [f64; 3],
+    /// Up (top station) or down (bottom station).
+    pub facing: Facing,
+    /// Half-sphere radius [m]; receivers sit on its border. [thesis] 10 cm diameter (L6378).
+    pub radius_m: f64,
+    /// Number of azimuth sections. [thesis] 8, 45° apart.
+    pub sections: u32,
+    /// Azimuth of section 0 [deg]. [chosen] 0 (the body x axis).
+    pub azimuth_offset_deg: f64,
+    /// Receiver elevations of each section, measured away from the horizontal towards the
+    /// facing direction [deg]. [thesis] 0° and 45°.
+    pub elevations_deg: Vec<f64>,
+}
+
+impl Default for StationSpec {
+    fn default() -> Self {
+        Self::top()
+    }
+}
+
+impl StationSpec {
+    /// The top station: [chosen] centred 7 cm above the body centre (a 5 cm body half-height
+    /// and a 2 cm spacer, Eq 5.18).
+    pub fn top() -> Self {
+        Self {
+            centre_b_m: [0.0, 0.0, 0.07],
+            facing: Facing::Up,
+            radius_m: 0.05,
+            sections: 8,
+            azimuth_offset_deg: 0.0,
+            elevations_deg: vec![0.0, 45.0],
+        }
+    }
+    /// The bottom station, mirrored (simulated platform, L8260).
+    pub fn bottom() -> Self {
+        Self {
+            centre_b_m: [0.0, 0.0, -0.07],
+            facing: Facing::Down,
+            ..Self::top()
+        }
+    }
+}
+
+/// One receiver of a custom list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReceiverSpec {
+    /// Position in the body frame [m].
+    pub pos_b_m: [f64; 3],
+    /// Heading azimuth [deg].
+    pub azimuth_deg: f64,
+    /// Heading elevation (positive up) [deg].
+    pub elevation_deg: f64,
+    /// Index of the station it belongs to for line of sight (its rays are traced to that
+    /// station's centre); `None` traces to the receiver itself as a one-receiver station.
+    #[serde(default)]
+    pub station: Option<usize>,
+}
+
+/// A deployment fault of one receiver: it changes the *true* geometry only; the estimator keeps
+/// believing the design (or calibrated) values (thesis L9325–9331: one receiver deactivated, one
+/// mis-calibrated).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReceiverFault {
+    /// Receiver index.
+    pub receiver: usize,
+    /// Deactivated: it measures nothing.
+    pub dead: bool,
+    /// True heading azimuth minus the design azimuth [deg].
+    pub azimuth_error_deg: f64,
+    /// True heading elevation minus the design elevation [deg] (positive up).
+    pub elevation_error_deg: f64,
+    /// True amplifier gain relative to the design one (multiplies the RSS) [-].
+    pub rss_factor: f64,
+}
+
+impl Default for ReceiverFault {
+    fn default() -> Self {
+        Self {
+            receiver: 0,
+            dead: false,
+            azimuth_error_deg: 0.0,
+            elevation_error_deg: 0.0,
+            rss_factor: 1.0,
+        }
+    }
+}
+
+/// Shapes of a quadrotor for line of sight (body sphere, arm capsules) and for propeller
+/// interference (rotor discs). [chosen] values for a Hummingbird-class frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BodyShape {
+    /// Radius of the central body sphere [m]. [chosen] 5 cm.
+    pub body_radius_m: f64,
+    /// Radius of the arm capsules (centre to rotor hub) [m]. [chosen] 1.2 cm.
+    pub arm_radius_m: f64,
+    /// Propeller radius [m]. [chosen] 0.1 m (8" propellers).
+    pub rotor_radius_m: f64,
+    /// Height of the rotor discs above the arm plane [m]. [chosen] 3 cm.
+    pub rotor_z_m: f64,
+}
+
+impl Default for BodyShape {
+    fn default() -> Self {
+        Self {
+            body_radius_m: 0.05,
+            arm_radius_m: 0.012,
+            rotor_radius_m: 0.10,
+            rotor_z_m: 0.03,
+        }
+    }
+}
+
+/// The receiver and beacon layout of the scenario (`sensor.ir.geometry`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeometryConfig {
+    /// Beacons.
+    pub beacons: BeaconLayout,
+    /// Receiver stations. [thesis] top + bottom for the simulated platform (L8260); one station
+    /// only is `stations = [{ facing = "up" }]`.
+    pub stations: Vec<StationSpec>,
+    /// Extra receivers appended after the stations' (all of them when `stations = []`).
+    pub receivers: Vec<ReceiverSpec>,
+    /// Faults of the true receivers.
+    pub faults: Vec<ReceiverFault>,
+    /// UAV shapes.
+    pub body: BodyShape,
+}
+
+impl Default for GeometryConfig {
+    fn default() -> Self {
+        Self {
+            beacons: BeaconLayout::default(),
+            stations: vec![StationSpec::top(), StationSpec::bottom()],
+            receivers: Vec::new(),
+            faults: Vec::new(),
+            body: BodyShape::default(),
+        }
+    }
+}
+
+/// A beacon in the marker frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Beacon {
+    /// Position [m].
+    pub pos_b: Vector3<f64>,
+    /// Beacon heading: outward, horizontal, unit (Fig 5.18a).
+    pub heading_b: Vector3<f64>,
+    /// Intensity gain C_b.
+    pub gain: f64,
+}
+
+/// A receiver in the body frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Receiver {
+    /// Position [m].
+    pub pos_b: Vector3<f64>,
+    /// Heading (photosensitive side), unit.
+    pub heading_b: Vector3<f64>,
+    /// Station index (line-of-sight point).
+    pub station: usize,
+    /// False for a deactivated receiver.
+    pub alive: bool,
+    /// RSS model (f, g) of this receiver.
+    pub model: RssModel,
+    /// Multiplies the RSS (true-geometry gain faults).
+    pub rss_factor: f64,
+}
+
+/// A station: the point its receivers' rays are traced to, and which way it faces.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Station {
+    /// Centre [m].
+    pub centre_b: Vector3<f64>,
+    /// +1 facing up, −1 facing down, 0 for a single free receiver.
+    pub facing: f64,
+}
+
+/// A complete IR geometry: what is true, or what the estimator believes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IrGeometry {
+    /// The marker's beacons.
+    pub beacons: Vec<Beacon>,
+    /// The receivers.
+    pub receivers: Vec<Receiver>,
+    /// The stations.
+    pub stations: Vec<Station>,
+}
+
+/// Unit heading from azimuth and elevation [rad].
+#[inline]
+pub fn heading(az: f64, el: f64) -> Vector3<f64> {
+    let (sa, ca) = az.sin_cos();
+    let (se, ce) = el.sin_cos();
+    Vector3::new(ce * ca, ce * sa, se)
+}
+
+/// Azimuth and elevation [rad] of a heading.
+#[inline]
+pub fn az_el(h: &Vector3<f64>) -> (f64, f64) {
+    (h.y.atan2(h.x), (h.z / h.norm()).clamp(-1.0, 1.0).asin())
+}
+
+impl IrGeometry {
+    /// The design geometry (no faults) for a vehicle with arms of `arm_m`.
+    pub fn design(cfg: &GeometryConfig, arm_m: f64, rss: &RssModel) -> Self {
+        let beacons = if cfg.beacons.custom.is_empty() {
+            let r = arm_m + cfg.beacons.arm_tip_offset_m;
+            // Front, right, rear, left: the propeller order of QuadrotorParams.
+            [(1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 1.0)]
+                .iter()
+                .zip(cfg.beacons.gains)
+                .map(|(&(x, y), gain)| Beacon {
+                    pos_b: Vector3::new(r * x, r * y, cfg.beacons.z_m),
+                    heading_b: Vector3::new(x, y, 0.0),
+                    gain,
+                })
+                .collect()
+        } else {
+            cfg.beacons
+                .custom
+                .iter()
+                .map(|b| {
+                    let p = Vector3::from(b.pos_b_m);
+                    let h = Vector3::new(p.x, p.y, 0.0);
+                    Beacon {
+                        pos_b: p,
+                        heading_b: if h.norm() > 1e-9 {
+                            h.normalize()
+                        } else {
+                            Vector3::x()
+                        },
+                        gain: b.gain,
+                    }
+                })
+                .collect()
+        };
+        let mut stations = Vec::new();
+        let mut receivers = Vec::new();
+        for st in &cfg.stations {
+            let c = Vector3::from(st.centre_b_m);
+            let sgn = match st.facing {
+                Facing::Up => 1.0,
+                Facing::Down => -1.0,
+            };
+            let sid = stations.len();
+            stations.push(Station {
+                centre_b: c,
+                facing: sgn,
+            });
+            for k in 0..st.sections {
+                let az = (st.azimuth_offset_deg + 360.0 * k as f64 / st.sections as f64)
+                    .to_radians();
+                for el in &st.elevations_deg {
+                    let h = heading(az, sgn * el.to_radians());
+                    receivers.push(Receiver {
+                        pos_b: c + h * st.radius_m,
+                        heading_b: h,
+                        station: sid,
+                        alive: true,
+                        model: rss.clone(),
+                        rss_factor: 1.0,
+                    });
+                }
+            }
+        }
+        for r in &cfg.receivers {
+            let p = Vector3::from(r.pos_b_m);
+            let sid = match r.station {
+                Some(s) if s < stations.len() => s,
+                _ => {
+                    stations.push(Station {
+                        centre_b: p,
+                        facing: 0.0,
+                    });
+                    stations.len() - 1
+                }
+            };
+            receivers.push(Receiver {
+                pos_b: p,
+                heading_b: heading(r.azimuth_deg.to_radians(), r.elevation_deg.to_radians()),
+                station: sid,
+                alive: true,
+                model: rss.clone(),
+                rss_factor: 1.0,
+            });
+        }
+        Self {
+            beacons,
+            receivers,
+            stations,
+        }
+    }
+
+    /// The true geometry: the design with `cfg.faults` applied.
+    pub fn truth(cfg: &GeometryConfig, arm_m: f64, rss: &RssModel) -> Self {
+        let mut g = Self::design(cfg, arm_m, rss);
+        for f in &cfg.faults {
+            if let Some(r) = g.receivers.get_mut(f.receiver) {
+                r.alive &= !f.dead;
+                let (az, el) = az_el(&r.heading_b);
+                r.heading_b = heading(
+                    az + f.azimuth_error_deg.to_radians(),
+                    el + f.elevation_error_deg.to_radians(),
+                );
+                r.rss_factor *= f.rss_factor;
+            }
+        }
+        g
+    }
+
+    /// Largest beacon gain (sets the physical detection range).
+    pub fn max_gain(&self) -> f64 {
+        self.beacons.iter().map(|b| b.gain).fold(0.0, f64::max)
+    }
+
+    /// Largest distance of a beacon or receiver from the body centre [m].
+    pub fn extent_m(&self) -> f64 {
+        self.beacons
+            .iter()
+            .map(|b| b.pos_b.norm())
+            .chain(self.receivers.iter().map(|r| r.pos_b.norm()))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Squared distance from point `c` to segment `[a, b]`.
+#[inline]
+pub fn seg_point_dist2(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 {
+        ((c - a).dot(&ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * t - c).norm_squared()
+}
+
+/// Squared distance between segments `[p1, q1]` and `[p2, q2]` (Ericson, Real-Time Collision
+/// Detection §5.1.9).
+#[inline]
+pub fn seg_seg_dist2(
+    p1: &Vector3<f64>,
+    q1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    q2: &Vector3<f64>,
+) -> f64 {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.norm_squared();
+    let e = d2.norm_squared();
+    let f = d2.dot(&r);
+    let (s, t);
+    if a <= 1e-18 && e <= 1e-18 {
+        return r.norm_squared();
+    }
+    if a <= 1e-18 {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(&r);
+        if e <= 1e-18 {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 1e-18 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    (p1 + d1 * s - (p2 + d2 * t)).norm_squared()
+}
+
+/// The shapes of one quadrotor in its body frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuadShape {
+    /// Body sphere radius [m].
+    pub body_r: f64,
+    /// Arm capsule radius [m].
+    pub arm_r: f64,
+    /// Rotor hubs (arm ends) [m].
+    pub hubs: [Vector3<f64>; 4],
+    /// Rotor radius [m].
+    pub rotor_r: f64,
+    /// Rotor-disc height [m].
+    pub rotor_z: f64,
+    /// Radius of a sphere around the body centre containing body and arms [m].
+    pub bound_r: f64,
+}
+
+impl QuadShape {
+    /// From the scenario's shapes and the rotor positions of the platform.
+    pub fn new(b: &BodyShape, hubs: [[f64; 3]; 4]) -> Self {
+        let hubs = hubs.map(Vector3::from);
+        let arm = hubs.iter().map(|h| h.norm()).fold(0.0, f64::max);
+        Self {
+            body_r: b.body_radius_m,
+            arm_r: b.arm_radius_m,
+            hubs,
+            rotor_r: b.rotor_radius_m,
+            rotor_z: b.rotor_z_m,
+            bound_r: (arm + b.arm_radius_m).max(b.body_radius_m),
+        }
+    }
+
+    /// Whether the segment `[a, b]` (body frame) passes through the body or an arm.
+    #[inline]
+    pub fn blocks(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        let o = Vector3::zeros();
+        if seg_point_dist2(a, b, &o) > self.bound_r * self.bound_r {
+            return false;
+        }
+        if seg_point_dist2(a, b, &o) < self.body_r * self.body_r {
+            return true;
+        }
+        let r2 = self.arm_r * self.arm_r;
+        self.hubs.iter().any(|h| seg_seg_dist2(a, b, &o, h) < r2)
+    }
+
+    /// Whether the segment `[a, b]` (body frame) crosses one of the rotor discs.
+    #[inline]
+    pub fn crosses_rotor(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        let (za, zb) = (a.z - self.rotor_z, b.z - self.rotor_z);
+        if za * zb > 0.0 || za == zb {
+            return false;
+        }
+        let t = za / (za - zb);
+        let p = a + (b - a) * t;
+        let r2 = self.rotor_r * self.rotor_r;
+        self.hubs
+            .iter()
+            .any(|h| (p.x - h.x).powi(2) + (p.y - h.y).powi(2) < r2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_geometry() -> IrGeometry {
+        IrGeometry::design(&GeometryConfig::default(), 0.17, &RssModel::default())
+    }
+
+    #[test]
+    fn default_layout_matches_the_thesis_hardware() {
+        let g = default_geometry();
+        assert_eq!(g.beacons.len(), 4);
+        assert_eq!(g.receivers.len(), 32);
+        // Beacons at the arm tips with outward headings.
+        for b in &g.beacons {
+            assert!((b.pos_b.xy().norm() - 0.19).abs() < 1e-12);
+            assert!((b.heading_b - b.pos_b.normalize()).norm() < 1e-12);
+        }
+        // Receiver 10 = top station, 225° section, horizontal; 11 = the 45° one above it;
+        // 27 = bottom station, 225°, pointing 45° down.
+        let (az, el) = az_el(&g.receivers[10].heading_b);
+        assert!((az.to_degrees() + 135.0).abs() < 1e-9 && el.abs() < 1e-12);
+        let (_, el) = az_el(&g.receivers[11].heading_b);
+        assert!((el.to_degrees() - 45.0).abs() < 1e-9);
+        let (_, el) = az_el(&g.receivers[27].heading_b);
+        assert!((el.to_degrees() + 45.0).abs() < 1e-9);
+        // Receivers on the 5 cm half-sphere around their station's centre.
+        for r in &g.receivers {
+            let c = g.stations[r.station].centre_b;
+            assert!(((r.pos_b - c).norm() - 0.05).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn variants_from_config_one_station_custom_receivers_and_faults() {
+        let cfg = GeometryConfig {
+            stations: vec![StationSpec::top()],
+            receivers: vec![ReceiverSpec {
+                pos_b_m: [0.0, 0.0, 0.1],
+                azimuth_deg: 0.0,
+                elevation_deg: 90.0,
+                station: Some(0),
+            }],
+            faults: vec![ReceiverFault {
+                receiver: 3,
+                elevation_error_deg: 10.0,
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let d = IrGeometry::design(&cfg, 0.17, &RssModel::default());
+        let t = IrGeometry::truth(&cfg, 0.17, &RssModel::default());
+        assert_eq!(d.receivers.len(), 17);
+        assert!((d.receivers[16].heading_b - Vector3::z()).norm() < 1e-12);
+        let (_, el_d) = az_el(&d.receivers[3].heading_b);
+        let (_, el_t) = az_el(&t.receivers[3].heading_b);
+        assert!((el_d.to_degrees() - 45.0).abs() < 1e-9);
+        assert!((el_t.to_degrees() - 55.0).abs() < 1e-9, "mis-mounted at 55°");
+    }
+
+    #[test]
+    fn body_arms_and_rotor_discs_block_and_interfere() {
+        let shape = QuadShape::new(
+            &BodyShape::default(),
+            [
+                [0.17, 0.0, 0.0],
+                [0.0, -0.17, 0.0],
+                [-0.17, 0.0, 0.0],
+                [0.0, 0.17, 0.0],
+            ],
+        );
+        let top = Vector3::new(0.0, 0.0, 0.07);
+        // Level neighbour: free line of sight, no propeller in the ray.
+        let far = Vector3::new(2.0, 0.3, 0.0);
+        assert!(!shape.blocks(&far, &top) && !shape.crosses_rotor(&far, &top));
+        // A beacon well below, in the direction of an arm: the top station's ray hits the arm.
+        let below = Vector3::new(1.0, 0.0, -1.0);
+        assert!(shape.blocks(&below, &top));
+        // A beacon 20° below, 20° off an arm: no occlusion, but the ray crosses its rotor disc.
+        let d = Vector3::new(20f64.to_radians().cos(), 20f64.to_radians().sin(), 0.0);
+        let el = -20f64.to_radians();
+        let b = top + (d * el.cos() + Vector3::z() * el.sin()) * 2.0;
+        assert!(!shape.blocks(&b, &top), "beside the arm");
+        assert!(shape.crosses_rotor(&b, &top), "through the rotor disc");
+        // Straight below the body: blocked by the body sphere.
+        assert!(shape.blocks(&Vector3::new(0.0, 0.01, -2.0), &top));
+        // Segment–segment distance sanity.
+        let o = Vector3::zeros();
+        let x = Vector3::x();
+        assert!(
+            (seg_seg_dist2(&Vector3::new(0.5, -1.0, 0.2), &Vector3::new(0.5, 1.0, 0.2), &o, &x)
+                - 0.04)
+                .abs()
+                < 1e-12
+        );
+    }
+}

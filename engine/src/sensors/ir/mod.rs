@@ -1,0 +1,819 @@
+//! The infrared (IR) relative positioning system, thesis §5.1.2 (L4980–6627), Appendices B–C,
+//! results §7.1.2; MODEL §6. Each UAV carries four beacons at its arm tips and 32 receivers in
+//! a top and a bottom station; a report (≈ 83 Hz, Eq 5.19) holds the RSS of every beacon in
+//! range at every receiver (Eqs 5.11–5.12, with 2 % noise, line of sight and propeller
+//! interference), the beacons' IDs come over the IR channel itself (Appendix B), and one EKF
+//! per neighbour turns the selected RSS into the marker's pose (Eqs 5.13–5.15).
+//!
+//! Two geometries are kept: the *true* one generates the RSS (receiver faults: dead,
+//! mis-mounted, mis-calibrated) and the *believed* one is what the EKF models (the design, or
+//! the output of the calibration of Algorithm 1, [`IrSensor::set_belief`]).
+//!
+//! Frames: everything is computed in the observer's body frame B_i, where the receivers are
+//! fixed; the EKF's pose is then rotated into the flying frame L_i with the observer's roll and
+//! pitch, as the thesis's tracker does with the IMU's φ, θ (L5895). The sensor is handed the
+//! true states only, so it uses the true φ, θ: the AHRS bias of the auto-pilot (0.5° by default)
+//! is not applied here, which is a small optimism (0.5° ≈ 1.3 cm at 1.5 m) [chosen].
+//!
+//! Cost (one report of one observer): for each neighbour, 4 beacons × 32 receivers incidence
+//! tests (receivers facing away are dropped after one dot product), 8 beacon-to-station rays for
+//! line of sight and propeller interference (the receivers of a station lie within 5 cm of its
+//! centre, ≪ the ≥ 0.5 m ranges, so one ray per station stands for its receivers [chosen]),
+//! noise only for RSS near or above the threshold, and ≤ ~24 scalar EKF updates. No allocation
+//! after construction.
+
+pub mod calibration;
+pub mod channel;
+pub mod geometry;
+pub mod ids;
+pub mod pose_ekf;
+pub mod rss;
+
+use super::{RelMeasurement, RelativeSensor};
+use crate::dynamics::{QuadState, QuadrotorParams};
+use channel::ChannelConfig;
+use geometry::{GeometryConfig, IrGeometry, QuadShape, seg_point_dist2};
+use ids::{CodeBook, IdDecoder, normal_cdf};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, Span};
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use rss::RssModel;
+use serde::{Deserialize, Serialize};
+
+/// Beacon-ID acquisition parameters (`sensor.ir.ids`, Appendix B).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdConfig {
+    /// Model the ID acquisition bit by bit (fuzzy bits, decoding); `false` = IDs known at once.
+    pub enabled: bool,
+    /// Fuzzy weight w of Eq B.1. [thesis] 0.5 (L12200).
+    pub fuzzy_weight: f64,
+    /// Probability of a false pulse in an empty slot (external IR, reflections) [-].
+    /// [chosen] 0: a clean indoor channel; raise it to study ID robustness.
+    pub false_pulse_prob: f64,
+    /// A beacon undetected for this long loses its ID [s]. [chosen] 0.25 s (≈ 20 reports).
+    pub lost_after_s: f64,
+}
+
+impl Default for IdConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            fuzzy_weight: 0.5,
+            false_pulse_prob: 0.0,
+            lost_after_s: 0.25,
+        }
+    }
+}
+
+/// The IR system's parameters (`sensor.ir`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IrConfig {
+    /// Beacons, receivers, faults, UAV shapes.
+    pub geometry: GeometryConfig,
+    /// True f and g of every receiver. [thesis] one calibrated set for all receivers in
+    /// simulation (L8265); values [chosen] (rss.rs).
+    pub rss: RssModel,
+    /// Detection threshold [RSS units]: smaller RSS are "no pulse" (App. B) and never
+    /// measurements. [chosen] 200 = g(0.04): head-on detection to 5 m, and every receiver within
+    /// 45° of a beacon detects it out to 4.2 m — the thesis's "≈ 4 m" (L9676).
+    pub detection_threshold: f64,
+    /// True RSS noise σ as a fraction of the RSS. [thesis] 0.02 (L9250).
+    pub rss_noise_frac: f64,
+    /// Largest RSS decay when the ray crosses one of the receiving UAV's rotor discs; each
+    /// report draws the decay uniformly in [0, this]. [thesis] up to 30 % (L6421).
+    pub propeller_decay_max: f64,
+    /// Beacon anisotropy: intensity decay at 120° from the beacon heading, growing as
+    /// (1 − cos φ)/1.5 [-]. [thesis] 15–20 % measured (L9228), ignored by the thesis's
+    /// simulation (L8268); [chosen] 0 by default.
+    pub beacon_anisotropy: f64,
+    /// Line of sight: UAV bodies and arms occlude.
+    pub line_of_sight: bool,
+    /// TDMA channel and report timing.
+    pub channel: ChannelConfig,
+    /// Beacon-ID acquisition.
+    pub ids: IdConfig,
+    /// Pose extraction (EKF and selection).
+    pub estimator: EstimatorConfig,
+    /// Let the EKF believe the *true* geometry (perfect calibration of the faults) instead of
+    /// the design. [chosen] false: faults stay unknown, as in the thesis's experiment.
+    pub estimator_knows_faults: bool,
+}
+
+impl Default for IrConfig {
+    fn default() -> Self {
+        Self {
+            geometry: GeometryConfig::default(),
+            rss: RssModel::default(),
+            detection_threshold: 200.0,
+            rss_noise_frac: 0.02,
+            propeller_decay_max: 0.3,
+            beacon_anisotropy: 0.0,
+            line_of_sight: true,
+            channel: ChannelConfig::default(),
+            ids: IdConfig::default(),
+            estimator: EstimatorConfig::default(),
+            estimator_knows_faults: false,
+        }
+    }
+}
+
+impl IrConfig {
+    /// Semantic checks: (dotted key below `sensor.ir`, expected, found).
+    pub fn issues(&self) -> Vec<(String, String, String)> {
+        let mut v = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| {
+            v.push((format!("sensor.ir.{k}"), e.to_string(), f));
+        };
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        let frac = |x: f64| x.is_finite() && (0.0..=1.0).contains(&x);
+        if !pos(self.detection_threshold) {
+            bad("detection_threshold", "an RSS > 0", self.detection_threshold.to_string());
+        }
+        if !(self.rss_noise_frac.is_finite() && (0.0..=0.5).contains(&self.rss_noise_frac)) {
+            bad("rss_noise_frac", "a fraction in 0..=0.5", self.rss_noise_frac.to_string());
+        }
+        if !frac(self.propeller_decay_max) {
+            bad("propeller_decay_max", "a fraction in 0..=1", self.propeller_decay_max.to_string());
+        }
+        if !frac(self.beacon_anisotropy) {
+            bad("beacon_anisotropy", "a fraction in 0..=1", self.beacon_anisotropy.to_string());
+        }
+        let g = IrGeometry::design(&self.geometry, 0.17, &self.rss);
+        let nb = g.beacons.len();
+        if nb == 0 || nb > 8 {
+            bad("geometry.beacons", "1..=8 beacons", nb.to_string());
+        }
+        if g.receivers.len() < 3 || g.receivers.len() > 255 {
+            bad("geometry", "3..=255 receivers", g.receivers.len().to_string());
+        }
+        for (k, f) in self.geometry.faults.iter().enumerate() {
+            if f.receiver >= g.receivers.len() {
+                bad(
+                    &format!("geometry.faults[{k}].receiver"),
+                    &format!("a receiver index below {}", g.receivers.len()),
+                    f.receiver.to_string(),
+                );
+            }
+            if !(f.rss_factor.is_finite() && f.rss_factor > 0.0) {
+                bad(&format!("geometry.faults[{k}].rss_factor"), "a factor > 0", f.rss_factor.to_string());
+            }
+        }
+        for (k, s) in self.geometry.stations.iter().enumerate() {
+            if s.sections == 0 || s.elevations_deg.is_empty() || !pos(s.radius_m) {
+                bad(
+                    &format!("geometry.stations[{k}]"),
+                    "sections ≥ 1, at least one elevation, radius_m > 0",
+                    format!("sections {}, {} elevations, radius {}", s.sections, s.elevations_deg.len(), s.radius_m),
+                );
+            }
+        }
+        let c = &self.channel;
+        if (c.slots as usize) < 4 * nb.max(1) {
+            bad(
+                "channel.slots",
+                &format!("at least {} slots (own + one neighbour marker, 2 slots per beacon)", 4 * nb.max(1)),
+                c.slots.to_string(),
+            );
+        }
+        if c.periods_per_report == 0 {
+            bad("channel.periods_per_report", "an integer ≥ 1", "0".into());
+        }
+        if !pos(c.slot_us) {
+            bad("channel.slot_us", "a slot length > 0 µs", c.slot_us.to_string());
+        }
+        if !(c.latency_s.is_finite() && (0.0..=1.0).contains(&c.latency_s)) {
+            bad("channel.latency_s", "a latency in 0..=1 s", c.latency_s.to_string());
+        }
+        if !(self.ids.fuzzy_weight.is_finite() && (0.0..1.0).contains(&self.ids.fuzzy_weight)) {
+            bad("ids.fuzzy_weight", "a weight in [0, 1)", self.ids.fuzzy_weight.to_string());
+        }
+        if !frac(self.ids.false_pulse_prob) {
+            bad("ids.false_pulse_prob", "a probability in 0..=1", self.ids.false_pulse_prob.to_string());
+        }
+        if !pos(self.ids.lost_after_s) {
+            bad("ids.lost_after_s", "a time > 0 s", self.ids.lost_after_s.to_string());
+        }
+        let e = &self.estimator;
+        for (k, x) in [
+            ("estimator.max_rel_speed_mps", e.max_rel_speed_mps),
+            ("estimator.max_rel_yaw_rate_dps", e.max_rel_yaw_rate_dps),
+            ("estimator.rss_noise_frac", e.rss_noise_frac),
+            ("estimator.reinit_after_s", e.reinit_after_s),
+        ] {
+            if !pos(x) {
+                bad(k, "a value > 0", x.to_string());
+            }
+        }
+        if !(e.max_incidence_deg.is_finite() && e.max_incidence_deg > 0.0 && e.max_incidence_deg <= 90.0) {
+            bad("estimator.max_incidence_deg", "an angle in (0, 90] degrees", e.max_incidence_deg.to_string());
+        }
+        if e.per_beacon == 0 {
+            bad("estimator.per_beacon", "an integer ≥ 1", "0".into());
+        }
+        if !(1..=3).contains(&e.independent_headings) {
+            bad("estimator.independent_headings", "1, 2 or 3", e.independent_headings.to_string());
+        }
+        v
+    }
+}
+
+/// A world obstacle for line of sight: a capsule (a sphere when `a_w == b_w`). The hook for
+/// courses with obstacles; none in the empty arena.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obstacle {
+    /// One end of the axis [m].
+    pub a_w: Vector3<f64>,
+    /// Other end [m].
+    pub b_w: Vector3<f64>,
+    /// Radius [m].
+    pub radius_m: f64,
+}
+
+impl Obstacle {
+    #[inline]
+    fn blocks(&self, p: &Vector3<f64>, q: &Vector3<f64>) -> bool {
+        geometry::seg_seg_dist2(p, q, &self.a_w, &self.b_w) < self.radius_m * self.radius_m
+    }
+}
+
+/// Counters of what the sensor did (for tests, characterisation and diagnostics).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct IrStats {
+    /// Observer reports processed.
+    pub reports: u64,
+    /// (observer, neighbour) pose outputs.
+    pub outputs: u64,
+    /// RSS samples fused into EKFs.
+    pub fused: u64,
+    /// Beacons decoded as another marker's (their RSS dropped).
+    pub wrong_marker: u64,
+    /// Beacons decoded as another beacon of the right marker (their RSS misattributed).
+    pub wrong_beacon: u64,
+    /// Markers in range but beyond the slot capacity.
+    pub over_capacity: u64,
+    /// Beacon-station rays blocked (line of sight).
+    pub blocked_rays: u64,
+    /// Beacon-station rays through the receiving UAV's rotor discs.
+    pub rotor_rays: u64,
+}
+
+/// One neighbour slot of an observer: the marker's EKF and its beacons' ID decoders.
+#[derive(Clone, Debug)]
+struct PairState {
+    target: usize,
+    last_seen_s: f64,
+    ekf: PoseEkf,
+    ids: Vec<IdDecoder>,
+    used: bool,
+}
+
+/// Scratch of one report (reused).
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    in_range: Vec<usize>,
+    occluders: Vec<usize>,
+    samples: Vec<RssSample>,
+    order: Vec<u16>,
+    sel: Vec<u16>,
+}
+
+/// The IR sensor of a run (all observers).
+#[derive(Clone, Debug)]
+pub struct IrSensor {
+    truth: IrGeometry,
+    belief: IrGeometry,
+    shape: QuadShape,
+    threshold: f64,
+    noise_frac: f64,
+    prop_decay: f64,
+    aniso: f64,
+    los: bool,
+    channel: ChannelConfig,
+    capacity: usize,
+    period_steps: u64,
+    report_period_s: f64,
+    max_range_m: f64,
+    ids: IdConfig,
+    book: &'static CodeBook,
+    est: EstimatorConfig,
+    /// Per observer: neighbour slots (capacity + 2, allocated once).
+    slots: Vec<Vec<PairState>>,
+    obstacles: Vec<Obstacle>,
+    scratch: Scratch,
+    stats: IrStats,
+}
+
+/// Spinning rotors below this speed do not interfere [rad/s].
+const ROTOR_SPINNING_RADS: f64 = 10.0;
+
+impl IrSensor {
+    /// From the scenario's `sensor.ir`, the common range cap `sensor.max_range_m`, the physics
+    /// rate, the platform (arm length, rotor hubs) and the number of UAVs.
+    pub fn new(
+        cfg: &IrConfig,
+        max_range_cap_m: f64,
+        physics_hz: u32,
+        quad: &QuadrotorParams,
+        n_uav: usize,
+    ) -> Self {
+        let truth = IrGeometry::truth(&cfg.geometry, quad.arm_m, &cfg.rss);
+        let design = IrGeometry::design(&cfg.geometry, quad.arm_m, &cfg.rss);
+        let belief = if cfg.estimator_knows_faults {
+            truth.clone()
+        } else {
+            design
+        };
+        // Physical range: head-on detection of the strongest beacon, plus the marker and
+        // station extents.
+        let e_thr = cfg.rss.g.inverse(cfg.detection_threshold).max(1e-12);
+        let phys = (truth.max_gain() * cfg.rss.f.f(1.0) / e_thr).sqrt() + 2.0 * truth.extent_m();
+        let nb = truth.beacons.len();
+        let capacity = cfg.channel.capacity(nb);
+        let ids = vec![IdDecoder::new(0); nb];
+        let slot = PairState {
+            target: usize::MAX,
+            last_seen_s: f64::NEG_INFINITY,
+            ekf: PoseEkf::default(),
+            ids,
+            used: false,
+        };
+        let n_slots = capacity.min(n_uav.saturating_sub(1)) + 2;
+        Self {
+            shape: QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b()),
+            threshold: cfg.detection_threshold,
+            noise_frac: cfg.rss_noise_frac,
+            prop_decay: cfg.propeller_decay_max,
+            aniso: cfg.beacon_anisotropy,
+            los: cfg.line_of_sight,
+            capacity,
+            period_steps: cfg.channel.period_steps(physics_hz),
+            report_period_s: cfg.channel.report_period_s(),
+            channel: cfg.channel.clone(),
+            max_range_m: phys.min(max_range_cap_m),
+            ids: cfg.ids.clone(),
+            book: CodeBook::default_book(),
+            est: cfg.estimator.clone(),
+            slots: vec![vec![slot; n_slots]; n_uav],
+            obstacles: Vec::new(),
+            scratch: Scratch {
+                in_range: Vec::with_capacity(n_uav),
+                occluders: Vec::with_capacity(n_uav),
+                samples: Vec::with_capacity(nb * truth.receivers.len()),
+                order: Vec::with_capacity(nb * truth.receivers.len()),
+                sel: Vec::with_capacity(nb * truth.receivers.len()),
+            },
+            stats: IrStats::default(),
+            truth,
+            belief,
+        }
+    }
+
+    /// The geometry that generates the RSS.
+    pub fn truth(&self) -> &IrGeometry {
+        &self.truth
+    }
+    /// The geometry the EKF models.
+    pub fn belief(&self) -> &IrGeometry {
+        &self.belief
+    }
+    /// Replaces the believed geometry (e.g. by a calibrated one, Algorithm 1). It must have the
+    /// same beacon and receiver counts as the truth.
+    pub fn set_belief(&mut self, g: IrGeometry) {
+        assert_eq!(g.beacons.len(), self.truth.beacons.len());
+        assert_eq!(g.receivers.len(), self.truth.receivers.len());
+        self.belief = g;
+    }
+    /// World obstacles for line of sight (the hook for obstacle courses).
+    pub fn set_obstacles(&mut self, obstacles: Vec<Obstacle>) {
+        self.obstacles = obstacles;
+    }
+    /// What the sensor did so far.
+    pub fn stats(&self) -> IrStats {
+        self.stats
+    }
+    /// Report rate [Hz] (Eq 5.19).
+    pub fn report_rate_hz(&self) -> f64 {
+        self.channel.report_rate_hz()
+    }
+    /// Slot capacity (neighbour markers per observer).
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+    /// The EKF of observer `i` for neighbour `j`, if it holds one.
+    pub fn ekf(&self, i: usize, j: usize) -> Option<&PoseEkf> {
+        self.slots
+            .get(i)?
+            .iter()
+            .find(|s| s.used && s.target == j && s.ekf.initialised)
+            .map(|s| &s.ekf)
+    }
+
+    /// The beacon-ID (code book index) of beacon `m` of marker `j`.
+    #[inline]
+    fn beacon_code(&self, j: usize, m: usize) -> usize {
+        (j * self.truth.beacons.len() + m) % self.book.seqs.len()
+    }
+
+    /// Whether the ray from beacon position `pb` (B_i) of marker j to station point `ps` (B_i)
+    /// is blocked by i's or j's body, another UAV or an obstacle. `xb_j` is the beacon in B_j.
+    #[allow(clippy::too_many_arguments)]
+    fn blocked(
+        &self,
+        states: &[QuadState],
+        i: usize,
+        j: usize,
+        occluders: &[usize],
+        pb: &Vector3<f64>,
+        ps: &Vector3<f64>,
+        station_facing: f64,
+        beacon: &geometry::Beacon,
+    ) -> bool {
+        // Own body: all of it lies on the other side of a station from where it faces, so a
+        // ray arriving from the facing side cannot touch it.
+        if (pb.z - ps.z) * station_facing < 0.0 || station_facing == 0.0 {
+            if self.shape.blocks(pb, ps) {
+                return true;
+            }
+        }
+        let (si, sj) = (&states[i], &states[j]);
+        // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
+        let ps_w = si.pos_w + si.q_wb * ps;
+        let ps_j = sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w));
+        let dir = ps_j - beacon.pos_b;
+        if dir.x * beacon.heading_b.x + dir.y * beacon.heading_b.y < 0.0
+            && self.shape.blocks(&beacon.pos_b, &ps_j)
+        {
+            return true;
+        }
+        if occluders.is_empty() && self.obstacles.is_empty() {
+            return false;
+        }
+        let pb_w = si.pos_w + si.q_wb * pb;
+        for &k in occluders {
+            let sk = &states[k];
+            let a = sk.q_wb.inverse_transform_vector(&(pb_w - sk.pos_w));
+            let b = sk.q_wb.inverse_transform_vector(&(ps_w - sk.pos_w));
+            if self.shape.blocks(&a, &b) {
+                return true;
+            }
+        }
+        self.obstacles.iter().any(|o| o.blocks(&pb_w, &ps_w))
+    }
+
+    /// Beacon positions and headings of marker j in B_i.
+    #[inline]
+    fn beacons_in_i(
+        &self,
+        si: &QuadState,
+        sj: &QuadState,
+        m: usize,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let b = &self.truth.beacons[m];
+        let pw = sj.pos_w + sj.q_wb * b.pos_b;
+        (
+            si.q_wb.inverse_transform_vector(&(pw - si.pos_w)),
+            si.q_wb.inverse_transform_vector(&(sj.q_wb * b.heading_b)),
+        )
+    }
+
+    /// Beacon intensity factor towards direction `to_rx` (B_i) given its heading (B_i).
+    #[inline]
+    fn anisotropy(&self, heading: &Vector3<f64>, to_rx: &Vector3<f64>) -> f64 {
+        if self.aniso == 0.0 {
+            return 1.0;
+        }
+        let c = heading.dot(to_rx) / to_rx.norm().max(1e-12);
+        (1.0 - self.aniso * (1.0 - c) / 1.5).max(0.0)
+    }
+
+    /// UAVs other than i, j that could stand between them.
+    fn collect_occluders(&mut self, states: &[QuadState], i: usize, j: usize) {
+        self.scratch.occluders.clear();
+        if !self.los {
+            return;
+        }
+        let margin = self.shape.bound_r + 0.15;
+        for (k, sk) in states.iter().enumerate() {
+            if k != i
+                && k != j
+                && seg_point_dist2(&states[i].pos_w, &states[j].pos_w, &sk.pos_w) < margin * margin
+            {
+                self.scratch.occluders.push(k);
+            }
+        }
+    }
+
+    /// Noise-free check of L5790's minimal set in truth: at least three receivers with
+    /// linearly independent headings see a beacon of j above the threshold, within 72°, with
+    /// line of sight.
+    fn geometric_detect(&self, states: &[QuadState], i: usize, j: usize, occluders: &[usize]) -> bool {
+        let (si, sj) = (&states[i], &states[j]);
+        let cos_max = self.est.max_incidence_deg.to_radians().cos();
+        let tol = self.est.collinear_tol_deg.to_radians().sin();
+        let mut span = Span::default();
+        let mut count = 0;
+        for (m, b) in self.truth.beacons.iter().enumerate() {
+            let (pb, hb) = self.beacons_in_i(si, sj, m);
+            for (s, st) in self.truth.stations.iter().enumerate() {
+                if self.los && self.blocked(states, i, j, occluders, &pb, &st.centre_b, st.facing, b) {
+                    continue;
+                }
+                let aniso = self.anisotropy(&hb, &(st.centre_b - pb));
+                for r in self.truth.receivers.iter().filter(|r| r.station == s && r.alive) {
+                    let d = pb - r.pos_b;
+                    let c = r.heading_b.dot(&d);
+                    if c <= 0.0 {
+                        continue;
+                    }
+                    let d2 = d.norm_squared();
+                    let c = c / d2.sqrt();
+                    if c < cos_max {
+                        continue;
+                    }
+                    let rss = r.rss_factor * r.model.rss(b.gain * aniso, c, d2);
+                    if rss >= self.threshold {
+                        count += 1;
+                        span.add(&r.heading_b, tol);
+                        if count >= 3 && span.n >= 3 {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+impl RelativeSensor for IrSensor {
+    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+        if i == j {
+            return false;
+        }
+        let pi = states[i].pos_w;
+        let r2 = self.max_range_m * self.max_range_m;
+        if (states[j].pos_w - pi).norm_squared() > r2 {
+            return false;
+        }
+        let in_range = (0..states.len())
+            .filter(|&k| k != i && k != j && (states[k].pos_w - pi).norm_squared() <= r2);
+        if !channel::within_capacity(j, self.capacity, in_range) {
+            return false;
+        }
+        let margin = self.shape.bound_r + 0.15;
+        // At most a handful of UAVs can stand between two others; a fixed array avoids allocating.
+        let mut occ = [0usize; 8];
+        let mut n_occ = 0;
+        if self.los {
+            for (k, sk) in states.iter().enumerate() {
+                if k != i
+                    && k != j
+                    && n_occ < occ.len()
+                    && seg_point_dist2(&pi, &states[j].pos_w, &sk.pos_w) < margin * margin
+                {
+                    occ[n_occ] = k;
+                    n_occ += 1;
+                }
+            }
+        }
+        self.geometric_detect(states, i, j, &occ[..n_occ])
+    }
+
+    fn period_steps(&self) -> u64 {
+        self.period_steps
+    }
+
+    fn max_range_m(&self) -> f64 {
+        self.max_range_m
+    }
+
+    fn delay_s(&self) -> f64 {
+        self.channel.latency_s
+    }
+
+    fn measure<R: Rng>(
+        &mut self,
+        states: &[QuadState],
+        i: usize,
+        candidates: &[usize],
+        t_s: f64,
+        rng: &mut R,
+        out: &mut Vec<RelMeasurement>,
+    ) {
+        self.stats.reports += 1;
+        let si = states[i];
+        let r2 = self.max_range_m * self.max_range_m;
+        let mut in_range = std::mem::take(&mut self.scratch.in_range);
+        in_range.clear();
+        in_range.extend(
+            candidates
+                .iter()
+                .copied()
+                .filter(|&j| j != i && (states[j].pos_w - si.pos_w).norm_squared() <= r2),
+        );
+        in_range.sort_unstable();
+        if in_range.len() > self.capacity {
+            self.stats.over_capacity += (in_range.len() - self.capacity) as u64;
+            in_range.truncate(self.capacity);
+        }
+        // Emitter bit position of this report in every beacon's 24-bit sequence (global time).
+        let report_idx = (t_s / self.report_period_s).round() as u64;
+        let n_bits = self.channel.periods_per_report;
+        let tx_pos = ((report_idx * n_bits as u64) % ids::SEQ_BITS as u64) as u32;
+        let (phi, theta, _) = si.q_wb.euler_angles();
+        let q_lb = UnitQuaternion::from_euler_angles(phi, theta, 0.0);
+        let rotor_on = si.rotor_omega.iter().any(|w| *w > ROTOR_SPINNING_RADS);
+        let nb = self.truth.beacons.len();
+        for &j in &in_range {
+            let sj = states[j];
+            self.collect_occluders(states, i, j);
+            let occluders = std::mem::take(&mut self.scratch.occluders);
+            let mut samples = std::mem::take(&mut self.scratch.samples);
+            samples.clear();
+            let mut strongest = [0.0f64; 8];
+            for m in 0..nb {
+                let b = self.truth.beacons[m];
+                let (pb, hb) = self.beacons_in_i(&si, &sj, m);
+                for (s, st) in self.truth.stations.iter().enumerate() {
+                    if self.los && self.blocked(states, i, j, &occluders, &pb, &st.centre_b, st.facing, &b) {
+                        self.stats.blocked_rays += 1;
+                        continue;
+                    }
+                    let mut gain = b.gain * self.anisotropy(&hb, &(st.centre_b - pb));
+                    if rotor_on && self.prop_decay > 0.0 && self.shape.crosses_rotor(&pb, &st.centre_b) {
+                        self.stats.rotor_rays += 1;
+                        gain *= 1.0 - self.prop_decay * rng.random::<f64>();
+                    }
+                    let thr_skip = self.threshold * (1.0 - 6.0 * self.noise_frac).max(0.5);
+                    for (n, r) in self.truth.receivers.iter().enumerate() {
+                        if r.station != s || !r.alive {
+                            continue;
+                        }
+                        let d = pb - r.pos_b;
+                        let c = r.heading_b.dot(&d);
+                        if c <= 0.0 {
+                            continue; // facing away
+                        }
+                        let d2 = d.norm_squared();
+                        let rss = r.rss_factor * r.model.rss(gain, c / d2.sqrt(), d2);
+                        if rss < thr_skip {
+                            continue; // cannot clear the threshold even with +6σ of noise
+                        }
+                        strongest[m] = strongest[m].max(rss);
+                        let n0: f64 = StandardNormal.sample(rng);
+                        let meas = rss * (1.0 + self.noise_frac * n0);
+                        if meas >= self.threshold {
+                            samples.push(RssSample {
+                                beacon: m as u8,
+                                receiver: n as u8,
+                                rss: meas,
+                            });
+                        }
+                    }
+                }
+            }
+            // Neighbour slot: the existing one, else a free one, else the stalest.
+            let slots = &mut self.slots[i];
+            let k = match slots.iter().position(|s| s.used && s.target == j) {
+                Some(k) => k,
+                None => {
+                    let k = slots
+                        .iter()
+                        .enumerate()
+                        .min_by(|a, b| {
+                            (a.1.used, a.1.last_seen_s)
+                                .partial_cmp(&(b.1.used, b.1.last_seen_s))
+                                .unwrap_or(std::cmp::Ordering::Equal)
+                        })
+                        .map(|(k, _)| k)
+                        .unwrap_or(0);
+                    let sl = &mut slots[k];
+                    sl.target = j;
+                    sl.used = true;
+                    sl.ekf = PoseEkf::default();
+                    for (m, d) in sl.ids.iter_mut().enumerate() {
+                        *d = IdDecoder::new((7 * i as u32 + 11 * j as u32 + 5 * m as u32) % ids::SEQ_BITS);
+                    }
+                    k
+                }
+            };
+            // Beacon IDs (Appendix B): which beacon each slot's RSS belong to.
+            let mut map = [None::<u8>; 8];
+            let mut codes = [0usize; 8];
+            for (m, c) in codes.iter_mut().enumerate().take(nb) {
+                *c = self.beacon_code(j, m);
+            }
+            {
+                let sl = &mut self.slots[i][k];
+                for m in 0..nb {
+                    let s = strongest[m];
+                    let detected = s >= self.threshold;
+                    if !self.ids.enabled {
+                        map[m] = detected.then_some(m as u8);
+                        continue;
+                    }
+                    let p_miss = if s <= 0.0 {
+                        1.0
+                    } else {
+                        normal_cdf((self.threshold - s) / (self.noise_frac * s).max(1e-12))
+                    };
+                    let id = sl.ids[m].report(
+                        self.book,
+                        self.book.seqs[codes[m]],
+                        tx_pos,
+                        n_bits,
+                        p_miss,
+                        self.ids.false_pulse_prob,
+                        self.ids.fuzzy_weight as f32,
+                        detected,
+                        t_s,
+                        self.ids.lost_after_s,
+                        rng,
+                    );
+                    if let Some(id) = id {
+                        // The decoded ID names beacon m' of marker j, or another marker.
+                        match codes[..nb].iter().position(|&c| c == id) {
+                            Some(m2) => {
+                                if m2 != m {
+                                    self.stats.wrong_beacon += 1;
+                                }
+                                map[m] = Some(m2 as u8);
+                            }
+                            None => self.stats.wrong_marker += 1,
+                        }
+                    }
+                }
+            }
+            samples.retain_mut(|s| match map[s.beacon as usize] {
+                Some(b) => {
+                    s.beacon = b;
+                    true
+                }
+                None => false,
+            });
+            let sl = &mut self.slots[i][k];
+            if !samples.is_empty() {
+                sl.last_seen_s = t_s;
+                let ekf = &mut sl.ekf;
+                if !ekf.initialised || t_s - ekf.last_update_s > self.est.reinit_after_s {
+                    let best = samples
+                        .iter()
+                        .max_by(|a, b| a.rss.total_cmp(&b.rss))
+                        .copied()
+                        .expect("non-empty");
+                    ekf.initialise(&self.belief, &best, t_s);
+                } else {
+                    ekf.predict(&self.est, t_s);
+                }
+                let e = *ekf;
+                let belief = &self.belief;
+                pose_ekf::select(
+                    &samples,
+                    belief,
+                    &self.est,
+                    |s| e.cos_incidence(belief, s),
+                    &mut self.scratch.order,
+                    &mut self.scratch.sel,
+                );
+                let mut beacons_used = 0u32;
+                for &q in &self.scratch.sel {
+                    let s = &samples[q as usize];
+                    if ekf.update(belief, s, self.est.rss_noise_frac) {
+                        beacons_used |= 1 << s.beacon;
+                        self.stats.fused += 1;
+                    }
+                }
+                ekf.last_update_s = t_s;
+                ekf.reports += 1;
+                let sane = ekf.x.iter().all(|v| v.is_finite())
+                    && ekf.x.fixed_rows::<3>(0).norm() < 2.0 * self.max_range_m + 1.0;
+                if !sane {
+                    ekf.initialised = false;
+                } else if ekf.reports >= self.est.reports_before_output && beacons_used != 0 {
+                    let x_b = Vector3::new(ekf.x[0], ekf.x[1], ekf.x[2]);
+                    let rot = q_lb.to_rotation_matrix();
+                    let fl = self.est.output_floor_m.powi(2);
+                    let cov_b: Matrix3<f64> = ekf.p.fixed_view::<3, 3>(0, 0).into_owned();
+                    let cov_l = rot.matrix() * cov_b * rot.matrix().transpose()
+                        + Matrix3::identity() * fl;
+                    let two_beacons = beacons_used.count_ones() >= 2;
+                    out.push(RelMeasurement {
+                        target: j,
+                        t_capture_s: t_s,
+                        rel_pos_l: q_lb * x_b,
+                        cov_pos_l: 0.5 * (cov_l + cov_l.transpose()),
+                        rel_yaw: two_beacons.then_some(ekf.x[3]),
+                        var_rel_yaw: ekf.p[(3, 3)] + self.est.output_floor_deg.to_radians().powi(2),
+                    });
+                    self.stats.outputs += 1;
+                }
+            }
+            self.scratch.samples = samples;
+            self.scratch.occluders = occluders;
+        }
+        self.scratch.in_range = in_range;
+    }
+}

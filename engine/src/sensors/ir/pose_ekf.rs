@@ -1,0 +1,531 @@
+//! Relative pose of one neighbour marker from its beacons' RSS, thesis §5.1.2.2 Eqs 5.13–5.15
+//! (L5700–5850), Fig 5.15, Appendix A; MODEL §6.
+//!
+//! One EKF per neighbour on `x = (x_ij, y_ij, z_ij, ψ_ij)` in the observer's body (marker) frame
+//! B_i, the marker taken as horizontal (`R_ij = R_ψij`, L5710). Prediction is a random walk
+//! (Eq 5.14) whose step σ is the largest relative speed times the elapsed time. Each selected RSS
+//! is one scalar update (Eq 5.15) with `h = g(C_b f(cos θ) / d²)`, the beacon at
+//! `x_ij + R_ψ x_b` (Eq 5.13), and `σ = 2 % of the RSS` [thesis L9250]. Sequential scalar updates
+//! relinearise after each RSS, and need no matrix inverse.
+//!
+//! Selection (L5805–5850), in order: RSS below the detection threshold are not measurements at
+//! all (the channel drops them); receivers whose incidence under the current estimate exceeds
+//! 72° are dropped; the six largest RSS of each beacon are kept; then, when at least two beacons
+//! are seen and the kept receivers' headings do not span three dimensions, the largest unused
+//! RSS whose receiver heading is not in the span of those already chosen is added, until three
+//! linearly independent headings are used. With a single beacon nothing is added (its attitude
+//! is then unobservable and diverges; the position is still used).
+//!
+//! Initialisation (Fig 5.15): from the strongest RSS, the beacon is put on that receiver's
+//! heading at the range that inverts the model at zero incidence, with ψ_ij such that the beacon
+//! faces the observer; P = I.
+
+use super::geometry::IrGeometry;
+use crate::estimation::kalman;
+use crate::math::wrap_pi;
+use nalgebra::{Matrix4, SMatrix, SVector, Vector3, Vector4};
+use serde::{Deserialize, Serialize};
+
+/// Pose-extraction parameters (`sensor.ir.estimator`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// Largest relative speed between two UAVs [m/s]; the random walk's position step σ is this
+    /// times the time since the last report (Eq 5.14, "related to the maximum linear … speeds",
+    /// L5760). [chosen] 2 m/s: two UAVs at the ≈ 1 m/s command saturation, opposite.
+    pub max_rel_speed_mps: f64,
+    /// Largest relative yaw rate [deg/s] for the ψ_ij step. [chosen] 90 °/s.
+    pub max_rel_yaw_rate_dps: f64,
+    /// Believed RSS noise σ as a fraction of the RSS. [thesis] 0.02 (L9250).
+    pub rss_noise_frac: f64,
+    /// Incidence cut-off [deg]. [thesis] 72° (L5820).
+    pub max_incidence_deg: f64,
+    /// Largest RSS kept per beacon. [thesis] 6 (L5828).
+    pub per_beacon: usize,
+    /// Linearly independent receiver headings the selection completes to. [thesis] 3 (L5836).
+    pub independent_headings: usize,
+    /// A heading adds a dimension when its distance to the span of the chosen ones exceeds
+    /// sin of this angle [deg]. [chosen] 15°: well below the stations' 45° spacing, well above
+    /// mounting errors.
+    pub collinear_tol_deg: f64,
+    /// Re-initialise (Fig 5.15) when the marker has not been updated for this long [s].
+    /// [chosen] 0.25 s (≈ 20 reports): beyond it the random walk has grown past the model's
+    /// linear range.
+    pub reinit_after_s: f64,
+    /// Reports fused before the pose is output to the tracker. [chosen] 2: the first report only
+    /// places the marker roughly (Fig 5.15: "converge … with just a couple of additional
+    /// measurements").
+    pub reports_before_output: u32,
+    /// Floor added to the output position σ [m] and ψ σ [deg] (the EKF ignores marker tilt and
+    /// model errors). [chosen] 1 cm, 1°.
+    pub output_floor_m: f64,
+    /// See `output_floor_m`.
+    pub output_floor_deg: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            max_rel_speed_mps: 2.0,
+            max_rel_yaw_rate_dps: 90.0,
+            rss_noise_frac: 0.02,
+            max_incidence_deg: 72.0,
+            per_beacon: 6,
+            independent_headings: 3,
+            collinear_tol_deg: 15.0,
+            reinit_after_s: 0.25,
+            reports_before_output: 2,
+            output_floor_m: 0.01,
+            output_floor_deg: 1.0,
+        }
+    }
+}
+
+/// One RSS measurement of beacon `beacon` at receiver `receiver` (indices into the believed
+/// geometry), above the detection threshold and with a known beacon ID.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RssSample {
+    /// Beacon index in the marker.
+    pub beacon: u8,
+    /// Receiver index.
+    pub receiver: u8,
+    /// Measured RSS.
+    pub rss: f64,
+}
+
+/// Up to three orthonormal directions: the span of the receiver headings chosen so far.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Span {
+    e: [Vector3<f64>; 3],
+    /// Dimension of the span.
+    pub(crate) n: usize,
+}
+
+impl Span {
+    /// Adds `h` if it is farther than `tol` from the span; returns whether it did.
+    pub(crate) fn add(&mut self, h: &Vector3<f64>, tol: f64) -> bool {
+        if self.n >= 3 {
+            return false;
+        }
+        let mut r = *h;
+        for k in 0..self.n {
+            r -= self.e[k] * self.e[k].dot(&r);
+        }
+        let l = r.norm();
+        if l > tol {
+            self.e[self.n] = r / l;
+            self.n += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The selection of L5805–5850 (module comment). `cos_incidence(s)` is the incidence cosine of
+/// sample `s` under the current estimate; `order` is scratch (reused, no allocation once grown);
+/// the chosen sample indices are written to `out`.
+pub fn select(
+    samples: &[RssSample],
+    geom: &IrGeometry,
+    cfg: &EstimatorConfig,
+    cos_incidence: impl Fn(&RssSample) -> f64,
+    order: &mut Vec<u16>,
+    out: &mut Vec<u16>,
+) {
+    out.clear();
+    order.clear();
+    order.extend(0..samples.len() as u16);
+    // Largest RSS first; ties by (beacon, receiver) so the order never depends on the input's.
+    order.sort_unstable_by(|&a, &b| {
+        let (sa, sb) = (&samples[a as usize], &samples[b as usize]);
+        sb.rss
+            .total_cmp(&sa.rss)
+            .then(sa.beacon.cmp(&sb.beacon))
+            .then(sa.receiver.cmp(&sb.receiver))
+    });
+    let cos_max = cfg.max_incidence_deg.to_radians().cos();
+    let mut per_beacon = [0usize; 32];
+    let mut seen = 0u32;
+    for &k in order.iter() {
+        let s = &samples[k as usize];
+        seen |= 1 << (s.beacon as u32 % 32);
+        if cos_incidence(s) < cos_max {
+            continue;
+        }
+        let c = &mut per_beacon[s.beacon as usize % 32];
+        if *c < cfg.per_beacon {
+            *c += 1;
+            out.push(k);
+        }
+    }
+    if seen.count_ones() < 2 {
+        return;
+    }
+    let tol = cfg.collinear_tol_deg.to_radians().sin();
+    let mut span = Span::default();
+    for &k in out.iter() {
+        span.add(
+            &geom.receivers[samples[k as usize].receiver as usize].heading_b,
+            tol,
+        );
+    }
+    let need = cfg.independent_headings.min(3);
+    if span.n >= need {
+        return;
+    }
+    for &k in order.iter() {
+        if span.n >= need {
+            break;
+        }
+        if out.contains(&k) {
+            continue;
+        }
+        let h = &geom.receivers[samples[k as usize].receiver as usize].heading_b;
+        if span.add(h, tol) {
+            out.push(k);
+        }
+    }
+}
+
+/// The per-neighbour EKF.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseEkf {
+    /// `(x, y, z, ψ)` of the marker in B_i [m, rad].
+    pub x: Vector4<f64>,
+    /// Covariance.
+    pub p: Matrix4<f64>,
+    /// Time of the last update [s].
+    pub last_update_s: f64,
+    /// Reports fused since (re-)initialisation.
+    pub reports: u32,
+    /// Whether the filter holds an estimate.
+    pub initialised: bool,
+}
+
+impl Default for PoseEkf {
+    fn default() -> Self {
+        Self {
+            x: Vector4::zeros(),
+            p: Matrix4::identity(),
+            last_update_s: f64::NEG_INFINITY,
+            reports: 0,
+            initialised: false,
+        }
+    }
+}
+
+/// Beacon position in B_i for the estimate `x` (Eq 5.13) and its derivative in ψ.
+#[inline]
+fn beacon_pos(x: &Vector4<f64>, xb: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let (s, c) = x[3].sin_cos();
+    let rot = Vector3::new(c * xb.x - s * xb.y, s * xb.x + c * xb.y, xb.z);
+    let drot = Vector3::new(-s * xb.x - c * xb.y, c * xb.x - s * xb.y, 0.0);
+    (Vector3::new(x[0], x[1], x[2]) + rot, drot)
+}
+
+impl PoseEkf {
+    /// Incidence cosine of sample `s` under the current estimate.
+    #[inline]
+    pub fn cos_incidence(&self, geom: &IrGeometry, s: &RssSample) -> f64 {
+        let (pb, _) = beacon_pos(&self.x, &geom.beacons[s.beacon as usize].pos_b);
+        let r = &geom.receivers[s.receiver as usize];
+        let d = pb - r.pos_b;
+        r.heading_b.dot(&d) / d.norm().max(1e-9)
+    }
+
+    /// Fig 5.15 initialisation from the strongest sample.
+    pub fn initialise(&mut self, geom: &IrGeometry, s: &RssSample, t_s: f64) {
+        let r = &geom.receivers[s.receiver as usize];
+        let b = &geom.beacons[s.beacon as usize];
+        let d = r
+            .model
+            .range_for(b.gain, 1.0, s.rss / r.rss_factor)
+            .clamp(0.05, 20.0);
+        let u = r.heading_b;
+        let pb = r.pos_b + u * d;
+        // The beacon faces the observer: R_ψ (beacon heading) = −(horizontal bearing).
+        let psi = if u.xy().norm() > 1e-6 {
+            wrap_pi((-u.y).atan2(-u.x) - b.heading_b.y.atan2(b.heading_b.x))
+        } else {
+            0.0
+        };
+        let (s_, c_) = psi.sin_cos();
+        let xb = b.pos_b;
+        let rot = Vector3::new(c_ * xb.x - s_ * xb.y, s_ * xb.x + c_ * xb.y, xb.z);
+        let centre = pb - rot;
+        self.x = Vector4::new(centre.x, centre.y, centre.z, psi);
+        self.p = Matrix4::identity();
+        self.last_update_s = t_s;
+        self.reports = 0;
+        self.initialised = true;
+    }
+
+    /// Eq 5.14 random-walk prediction to `t_s`.
+    pub fn predict(&mut self, cfg: &EstimatorConfig, t_s: f64) {
+        let dt = (t_s - self.last_update_s).max(0.0);
+        let qx = (cfg.max_rel_speed_mps * dt).powi(2);
+        let qpsi = (cfg.max_rel_yaw_rate_dps.to_radians() * dt).powi(2);
+        for k in 0..3 {
+            self.p[(k, k)] += qx;
+        }
+        self.p[(3, 3)] += qpsi;
+    }
+
+    /// Predicted RSS of sample `s` (Eq 5.15 without noise) and `∂h/∂x`; `None` when the
+    /// estimate puts the beacon behind the receiver (the model says nothing there).
+    #[inline]
+    pub fn predict_rss(&self, geom: &IrGeometry, s: &RssSample) -> Option<(f64, Vector4<f64>)> {
+        let b = &geom.beacons[s.beacon as usize];
+        let r = &geom.receivers[s.receiver as usize];
+        let (pb, dpb_dpsi) = beacon_pos(&self.x, &b.pos_b);
+        let d = pb - r.pos_b;
+        let d2 = d.norm_squared().max(1e-6);
+        let dn = d2.sqrt();
+        let c = r.heading_b.dot(&d) / dn;
+        if c <= 0.02 {
+            return None;
+        }
+        let f = &r.model.f;
+        let fv = f.f(c);
+        let e = b.gain * fv / d2;
+        let (gv, dg) = r.model.g.g_dg(e);
+        // ∂c/∂pb = (h − c u) / |d|, ∂(1/d²)/∂pb = −2 d / d⁴.
+        let dc = (r.heading_b - d * (c / dn)) / dn;
+        let de = (dc * f.df(c) / d2 - d * (2.0 * fv / (d2 * d2))) * b.gain;
+        let k = r.rss_factor * dg;
+        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(&dpb_dpsi) * k);
+        Some((r.rss_factor * gv, h))
+    }
+
+    /// Eq 5.15 scalar update with one RSS; returns whether it was fused.
+    #[inline]
+    pub fn update(&mut self, geom: &IrGeometry, s: &RssSample, noise_frac: f64) -> bool {
+        let Some((h_x, h)) = self.predict_rss(geom, s) else {
+            return false;
+        };
+        let sigma = noise_frac * s.rss.max(1e-9);
+        let mut x: SVector<f64, 4> = self.x;
+        let mut p: SMatrix<f64, 4, 4> = self.p;
+        let ok = kalman::update_scalar(&mut x, &mut p, &h, s.rss - h_x, sigma * sigma, None)
+            .applied();
+        if ok && x.iter().all(|v| v.is_finite()) {
+            x[3] = wrap_pi(x[3]);
+            self.x = x;
+            self.p = p;
+        }
+        ok
+    }
+
+    /// Bearing (azimuth in B_i), elevation and range of the estimate.
+    pub fn spherical(&self) -> (f64, f64, f64) {
+        let v = Vector3::new(self.x[0], self.x[1], self.x[2]);
+        let r = v.norm();
+        (v.y.atan2(v.x), (v.z / r.max(1e-12)).asin(), r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::geometry::GeometryConfig;
+    use super::super::rss::RssModel;
+    use super::*;
+
+    fn geom() -> IrGeometry {
+        IrGeometry::design(&GeometryConfig::default(), 0.17, &RssModel::default())
+    }
+
+    /// Noise-free RSS of a marker at `x` (B_i) for every beacon/receiver pair that faces it and
+    /// clears `threshold` (no occlusion model here: the EKF is tested on its own).
+    fn synth(g: &IrGeometry, x: &Vector4<f64>, threshold: f64) -> Vec<RssSample> {
+        let mut out = Vec::new();
+        for (m, b) in g.beacons.iter().enumerate() {
+            let (pb, _) = beacon_pos(x, &b.pos_b);
+            for (n, r) in g.receivers.iter().enumerate() {
+                let d = pb - r.pos_b;
+                let c = r.heading_b.dot(&d) / d.norm();
+                let rss = r.model.rss(b.gain, c, d.norm_squared());
+                if c > 0.0 && rss >= threshold {
+                    out.push(RssSample {
+                        beacon: m as u8,
+                        receiver: n as u8,
+                        rss,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    fn strongest(s: &[RssSample]) -> RssSample {
+        *s.iter().max_by(|a, b| a.rss.total_cmp(&b.rss)).unwrap()
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let g = geom();
+        let mut ekf = PoseEkf {
+            x: Vector4::new(1.2, 0.4, 0.3, 0.7),
+            ..Default::default()
+        };
+        let s = RssSample {
+            beacon: 2,
+            receiver: 1,
+            rss: 0.0,
+        };
+        let (h0, h) = ekf.predict_rss(&g, &s).unwrap();
+        for k in 0..4 {
+            let x0 = ekf.x;
+            ekf.x[k] += 1e-6;
+            let (h1, _) = ekf.predict_rss(&g, &s).unwrap();
+            ekf.x = x0;
+            let fd = (h1 - h0) / 1e-6;
+            assert!((fd - h[k]).abs() < 1e-3 * (1.0 + h[k].abs()), "∂h/∂x{k}: {fd} vs {}", h[k]);
+        }
+    }
+
+    #[test]
+    fn ekf_converges_from_the_fig_5_15_initialisation_on_noise_free_rss() {
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        let mut order = Vec::new();
+        let mut sel = Vec::new();
+        let mut worst: (f64, f64) = (0.0, 0.0);
+        // Ranges 0.8–3 m, bearings all round, elevations up to 60°, any relative yaw.
+        let mut cases = Vec::new();
+        for (k, &r) in [0.8, 1.5, 2.2, 3.0].iter().enumerate() {
+            for b in 0..8 {
+                let beta = (b as f64 * 45.0 + 10.0 * k as f64 + 7.0).to_radians();
+                let el = ((b % 4) as f64 * 20.0 - 10.0).to_radians();
+                let psi = (b as f64 * 73.0 - 150.0).to_radians();
+                cases.push(Vector4::new(
+                    r * el.cos() * beta.cos(),
+                    r * el.cos() * beta.sin(),
+                    r * el.sin(),
+                    wrap_pi(psi),
+                ));
+            }
+        }
+        for truth in cases {
+            let samples = synth(&g, &truth, 200.0);
+            let mut ekf = PoseEkf::default();
+            ekf.initialise(&g, &strongest(&samples), 0.0);
+            let init_err = (ekf.x - truth).fixed_rows::<3>(0).norm();
+            for k in 1..=60 {
+                ekf.predict(&cfg, k as f64 / 83.3);
+                let e = ekf;
+                select(&samples, &g, &cfg, |s| e.cos_incidence(&g, s), &mut order, &mut sel);
+                for &i in &sel {
+                    ekf.update(&g, &samples[i as usize], cfg.rss_noise_frac);
+                }
+                ekf.last_update_s = k as f64 / 83.3;
+            }
+            let ep = (ekf.x - truth).fixed_rows::<3>(0).norm();
+            let ey = wrap_pi(ekf.x[3] - truth[3]).abs().to_degrees();
+            worst = (worst.0.max(ep), worst.1.max(ey));
+            assert!(
+                ep < 0.01 && ey < 1.0,
+                "truth {truth:?}: init error {init_err:.2} m → {ep:.4} m, {ey:.2}°"
+            );
+        }
+        println!(
+            "EKF after 60 noise-free reports: worst position error {:.2e} m, yaw {:.2e}°",
+            worst.0, worst.1
+        );
+    }
+
+    fn sample(beacon: u8, receiver: u8, rss: f64) -> RssSample {
+        RssSample {
+            beacon,
+            receiver,
+            rss,
+        }
+    }
+
+    #[test]
+    fn selection_drops_receivers_beyond_72_degrees_of_incidence() {
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        let s = [sample(0, 0, 900.0), sample(0, 2, 800.0), sample(1, 4, 700.0)];
+        let (mut o, mut out) = (Vec::new(), Vec::new());
+        // Receiver 2's incidence is 75°: dropped even though its RSS is large.
+        select(
+            &s,
+            &g,
+            &cfg,
+            |x| if x.receiver == 2 { 75f64.to_radians().cos() } else { 1.0 },
+            &mut o,
+            &mut out,
+        );
+        assert!(!out.contains(&1));
+        assert!(out.contains(&0) && out.contains(&2));
+        // At 70° it is kept.
+        select(&s, &g, &cfg, |x| if x.receiver == 2 { 70f64.to_radians().cos() } else { 1.0 }, &mut o, &mut out);
+        assert!(out.contains(&1));
+    }
+
+    #[test]
+    fn selection_keeps_the_six_largest_rss_per_beacon() {
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        // Beacon 0 at 9 receivers spanning 3-D (horizontal and 45° of the top and bottom
+        // stations); beacon 1 at two.
+        let rx = [0u8, 1, 2, 3, 16, 17, 18, 19, 15];
+        let mut s: Vec<RssSample> = rx
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| sample(0, r, 1000.0 - 10.0 * k as f64))
+            .collect();
+        s.push(sample(1, 4, 300.0));
+        s.push(sample(1, 5, 250.0));
+        let (mut o, mut out) = (Vec::new(), Vec::new());
+        select(&s, &g, &cfg, |_| 1.0, &mut o, &mut out);
+        let b0: Vec<u16> = out.iter().copied().filter(|&k| s[k as usize].beacon == 0).collect();
+        assert_eq!(b0.len(), 6, "six per beacon");
+        assert!(b0.iter().all(|&k| k < 6), "the six largest: {b0:?}");
+        assert_eq!(out.len(), 8, "and both of beacon 1's");
+    }
+
+    #[test]
+    fn selection_adds_non_collinear_receivers_until_three_headings_span_3d() {
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        // The kept samples all come from horizontal receivers (0, 2, 4: headings in a plane);
+        // receiver 1 (45° up) and 17 (45° down) are beyond 72° under the estimate but have RSS.
+        let s = [
+            sample(0, 0, 900.0),
+            sample(0, 2, 800.0),
+            sample(1, 4, 700.0),
+            sample(1, 1, 400.0),
+            sample(1, 17, 300.0),
+            sample(0, 6, 200.0),
+        ];
+        let horizontal = |x: &RssSample| if x.receiver % 2 == 0 { 1.0 } else { 0.0 };
+        let (mut o, mut out) = (Vec::new(), Vec::new());
+        select(&s, &g, &cfg, horizontal, &mut o, &mut out);
+        // The largest non-coplanar one (receiver 1) is added, and only it.
+        assert!(out.contains(&3), "{out:?}");
+        assert!(!out.contains(&4), "one is enough for three dimensions: {out:?}");
+        // Receiver 6 (horizontal, coplanar with the others) is never what completes the set.
+        let mut no_up = s.to_vec();
+        no_up.remove(3);
+        no_up.remove(3);
+        select(&no_up, &g, &cfg, |x| if x.receiver == 6 { 0.0 } else { horizontal(x) }, &mut o, &mut out);
+        assert!(!out.contains(&3), "coplanar heading not added: {out:?}");
+    }
+
+    #[test]
+    fn selection_adds_nothing_when_a_single_beacon_is_seen() {
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        let s = [sample(2, 0, 900.0), sample(2, 2, 800.0), sample(2, 1, 500.0)];
+        let horizontal = |x: &RssSample| if x.receiver % 2 == 0 { 1.0 } else { 0.0 };
+        let (mut o, mut out) = (Vec::new(), Vec::new());
+        select(&s, &g, &cfg, horizontal, &mut o, &mut out);
+        assert_eq!(out, vec![0, 1], "no extra selection with one beacon");
+        // With a second beacon seen, the same receiver 1 would be added.
+        let s2 = [s[0], s[1], s[2], sample(3, 4, 450.0)];
+        select(&s2, &g, &cfg, horizontal, &mut o, &mut out);
+        assert!(out.contains(&2));
+    }
+}
