@@ -326,8 +326,8 @@ impl IrGeometry {
                 facing: sgn,
             });
             for k in 0..st.sections {
-                let az = (st.azimuth_offset_deg + 360.0 * k as f64 / st.sections as f64)
-                    .to_radians();
+                let az =
+                    (st.azimuth_offset_deg + 360.0 * k as f64 / st.sections as f64).to_radians();
                 for el in &st.elevations_deg {
                     let h = heading(az, sgn * el.to_radians());
                     receivers.push(Receiver {
@@ -479,6 +479,8 @@ pub struct QuadShape {
     pub rotor_z: f64,
     /// Radius of a sphere around the body centre containing body and arms [m].
     pub bound_r: f64,
+    /// The slab `z ∈ [lo, hi]` containing the arms [m].
+    pub arm_slab: (f64, f64),
 }
 
 impl QuadShape {
@@ -493,6 +495,10 @@ impl QuadShape {
             rotor_r: b.rotor_radius_m,
             rotor_z: b.rotor_z_m,
             bound_r: (arm + b.arm_radius_m).max(b.body_radius_m),
+            arm_slab: (
+                hubs.iter().map(|h| h.z).fold(0.0, f64::min) - b.arm_radius_m,
+                hubs.iter().map(|h| h.z).fold(0.0, f64::max) + b.arm_radius_m,
+            ),
         }
     }
 
@@ -500,11 +506,43 @@ impl QuadShape {
     #[inline]
     pub fn blocks(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
         let o = Vector3::zeros();
-        if seg_point_dist2(a, b, &o) > self.bound_r * self.bound_r {
+        let d2 = seg_point_dist2(a, b, &o);
+        if d2 > self.bound_r * self.bound_r {
             return false;
         }
-        if seg_point_dist2(a, b, &o) < self.body_r * self.body_r {
+        if d2 < self.body_r * self.body_r {
             return true;
+        }
+        // The arms lie in a thin slab around the arm plane: only the part of the ray inside the
+        // slab can touch them, and only if it comes within bound_r of the axis there. Most rays
+        // (to a station above or below the arm plane) cross the slab far away.
+        let (lo, hi) = self.arm_slab;
+        let (za, zb) = (a.z, b.z);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        let dz = zb - za;
+        if dz.abs() > 1e-12 {
+            let (ta, tb) = ((lo - za) / dz, (hi - za) / dz);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+            if t0 > t1 {
+                return false;
+            }
+        } else if za < lo || za > hi {
+            return false;
+        }
+        // Smallest horizontal distance to the axis over [t0, t1].
+        let (px, py) = (a.x + (b.x - a.x) * t0, a.y + (b.y - a.y) * t0);
+        let (qx, qy) = (a.x + (b.x - a.x) * t1, a.y + (b.y - a.y) * t1);
+        let (ex, ey) = (qx - px, qy - py);
+        let l2 = ex * ex + ey * ey;
+        let u = if l2 > 0.0 {
+            (-(px * ex + py * ey) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (cx, cy) = (px + ex * u, py + ey * u);
+        if cx * cx + cy * cy > self.bound_r * self.bound_r {
+            return false;
         }
         let r2 = self.arm_r * self.arm_r;
         self.hubs.iter().any(|h| seg_seg_dist2(a, b, &o, h) < r2)
@@ -583,7 +621,10 @@ mod tests {
         let (_, el_d) = az_el(&d.receivers[3].heading_b);
         let (_, el_t) = az_el(&t.receivers[3].heading_b);
         assert!((el_d.to_degrees() - 45.0).abs() < 1e-9);
-        assert!((el_t.to_degrees() - 55.0).abs() < 1e-9, "mis-mounted at 55°");
+        assert!(
+            (el_t.to_degrees() - 55.0).abs() < 1e-9,
+            "mis-mounted at 55°"
+        );
     }
 
     #[test]
@@ -616,8 +657,12 @@ mod tests {
         let o = Vector3::zeros();
         let x = Vector3::x();
         assert!(
-            (seg_seg_dist2(&Vector3::new(0.5, -1.0, 0.2), &Vector3::new(0.5, 1.0, 0.2), &o, &x)
-                - 0.04)
+            (seg_seg_dist2(
+                &Vector3::new(0.5, -1.0, 0.2),
+                &Vector3::new(0.5, 1.0, 0.2),
+                &o,
+                &x
+            ) - 0.04)
                 .abs()
                 < 1e-12
         );

@@ -128,6 +128,8 @@ pub struct IdDecoder {
     id: Option<u16>,
     /// When the beacon was last detected [s].
     last_seen_s: f64,
+    /// Every fuzzy bit within 0.01 of 0 or 1.
+    saturated: bool,
 }
 
 impl IdDecoder {
@@ -140,6 +142,7 @@ impl IdDecoder {
             word: u32::MAX,
             id: None,
             last_seen_s: f64::NEG_INFINITY,
+            saturated: false,
         }
     }
 
@@ -181,6 +184,18 @@ impl IdDecoder {
             // A lost beacon's slot is not tracked: nothing to accumulate.
             return None;
         }
+        // A decoded code received without errors: every fuzzy bit is already saturated towards
+        // what arrives (w^k after k agreeing receptions), so the update changes no decision and
+        // is skipped; the bit clock still advances.
+        let offset = (tx_pos + SEQ_BITS - self.pos % SEQ_BITS) % SEQ_BITS;
+        if p_miss <= 1e-12
+            && p_false <= 1e-12
+            && self.saturated
+            && self.word == rotate(tx_seq, offset)
+        {
+            self.pos = (self.pos + n_bits) % SEQ_BITS;
+            return self.id();
+        }
         let bernoulli = |p: f64, rng: &mut R| {
             if p <= 1e-12 {
                 false
@@ -190,17 +205,25 @@ impl IdDecoder {
                 rng.random::<f64>() < p
             }
         };
-        for k in 0..n_bits {
-            let tx = (tx_seq >> ((tx_pos + k) % SEQ_BITS)) & 1 == 1;
+        let (mut tx_bit, mut l) = (tx_pos % SEQ_BITS, self.pos % SEQ_BITS);
+        for _ in 0..n_bits {
+            let tx = (tx_seq >> tx_bit) & 1 == 1;
             let rx = if tx {
                 !bernoulli(p_miss, rng)
             } else {
                 bernoulli(p_false, rng)
             };
-            let l = ((self.pos + k) % SEQ_BITS) as usize;
-            self.fuzzy[l] = self.fuzzy[l] * w + (1.0 - w) * if rx { 1.0 } else { 0.0 };
+            let f = &mut self.fuzzy[l as usize];
+            *f = *f * w + if rx { 1.0 - w } else { 0.0 };
+            tx_bit = if tx_bit + 1 == SEQ_BITS {
+                0
+            } else {
+                tx_bit + 1
+            };
+            l = if l + 1 == SEQ_BITS { 0 } else { l + 1 };
         }
-        self.pos = (self.pos + n_bits) % SEQ_BITS;
+        self.pos = l;
+        self.saturated = self.fuzzy.iter().all(|&f| !(0.01..=0.99).contains(&f));
         let mut word = 0u32;
         for (l, &f) in self.fuzzy.iter().enumerate() {
             if f > FUZZY_HI {
@@ -228,7 +251,8 @@ pub fn normal_cdf(x: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let poly = t
         * (0.254_829_592
-            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     let erf = 1.0 - poly * (-z * z).exp();
     if x >= 0.0 {
         0.5 * (1.0 + erf)
@@ -302,13 +326,19 @@ mod tests {
         // 3 % lost pulses (a far beacon): the fuzzy bits keep the right ID most of the time.
         let ids = run(0.03, 0.0, 400, 2);
         let right = ids.iter().filter(|&&x| x == Some(13)).count();
-        let wrong = ids.iter().filter(|x| matches!(x, Some(v) if *v != 13)).count();
+        let wrong = ids
+            .iter()
+            .filter(|x| matches!(x, Some(v) if *v != 13))
+            .count();
         assert!(right > 360 && wrong == 0, "right {right} wrong {wrong}");
         // Heavy interference (30 % false pulses, 30 % missed): the ID is mostly unknown, and
         // whatever is decoded is not reliable.
         let ids = run(0.3, 0.3, 400, 3);
         let right = ids.iter().filter(|&&x| x == Some(13)).count();
         let none_or_wrong = 400 - right;
-        assert!(none_or_wrong > 200, "right {right} of 400 under heavy noise");
+        assert!(
+            none_or_wrong > 200,
+            "right {right} of 400 under heavy noise"
+        );
     }
 }

@@ -130,16 +130,32 @@ impl IrConfig {
         let pos = |x: f64| x.is_finite() && x > 0.0;
         let frac = |x: f64| x.is_finite() && (0.0..=1.0).contains(&x);
         if !pos(self.detection_threshold) {
-            bad("detection_threshold", "an RSS > 0", self.detection_threshold.to_string());
+            bad(
+                "detection_threshold",
+                "an RSS > 0",
+                self.detection_threshold.to_string(),
+            );
         }
         if !(self.rss_noise_frac.is_finite() && (0.0..=0.5).contains(&self.rss_noise_frac)) {
-            bad("rss_noise_frac", "a fraction in 0..=0.5", self.rss_noise_frac.to_string());
+            bad(
+                "rss_noise_frac",
+                "a fraction in 0..=0.5",
+                self.rss_noise_frac.to_string(),
+            );
         }
         if !frac(self.propeller_decay_max) {
-            bad("propeller_decay_max", "a fraction in 0..=1", self.propeller_decay_max.to_string());
+            bad(
+                "propeller_decay_max",
+                "a fraction in 0..=1",
+                self.propeller_decay_max.to_string(),
+            );
         }
         if !frac(self.beacon_anisotropy) {
-            bad("beacon_anisotropy", "a fraction in 0..=1", self.beacon_anisotropy.to_string());
+            bad(
+                "beacon_anisotropy",
+                "a fraction in 0..=1",
+                self.beacon_anisotropy.to_string(),
+            );
         }
         let g = IrGeometry::design(&self.geometry, 0.17, &self.rss);
         let nb = g.beacons.len();
@@ -147,7 +163,11 @@ impl IrConfig {
             bad("geometry.beacons", "1..=8 beacons", nb.to_string());
         }
         if g.receivers.len() < 3 || g.receivers.len() > 255 {
-            bad("geometry", "3..=255 receivers", g.receivers.len().to_string());
+            bad(
+                "geometry",
+                "3..=255 receivers",
+                g.receivers.len().to_string(),
+            );
         }
         for (k, f) in self.geometry.faults.iter().enumerate() {
             if f.receiver >= g.receivers.len() {
@@ -158,7 +178,11 @@ impl IrConfig {
                 );
             }
             if !(f.rss_factor.is_finite() && f.rss_factor > 0.0) {
-                bad(&format!("geometry.faults[{k}].rss_factor"), "a factor > 0", f.rss_factor.to_string());
+                bad(
+                    &format!("geometry.faults[{k}].rss_factor"),
+                    "a factor > 0",
+                    f.rss_factor.to_string(),
+                );
             }
         }
         for (k, s) in self.geometry.stations.iter().enumerate() {
@@ -166,7 +190,12 @@ impl IrConfig {
                 bad(
                     &format!("geometry.stations[{k}]"),
                     "sections ≥ 1, at least one elevation, radius_m > 0",
-                    format!("sections {}, {} elevations, radius {}", s.sections, s.elevations_deg.len(), s.radius_m),
+                    format!(
+                        "sections {}, {} elevations, radius {}",
+                        s.sections,
+                        s.elevations_deg.len(),
+                        s.radius_m
+                    ),
                 );
             }
         }
@@ -174,7 +203,10 @@ impl IrConfig {
         if (c.slots as usize) < 4 * nb.max(1) {
             bad(
                 "channel.slots",
-                &format!("at least {} slots (own + one neighbour marker, 2 slots per beacon)", 4 * nb.max(1)),
+                &format!(
+                    "at least {} slots (own + one neighbour marker, 2 slots per beacon)",
+                    4 * nb.max(1)
+                ),
                 c.slots.to_string(),
             );
         }
@@ -182,19 +214,39 @@ impl IrConfig {
             bad("channel.periods_per_report", "an integer ≥ 1", "0".into());
         }
         if !pos(c.slot_us) {
-            bad("channel.slot_us", "a slot length > 0 µs", c.slot_us.to_string());
+            bad(
+                "channel.slot_us",
+                "a slot length > 0 µs",
+                c.slot_us.to_string(),
+            );
         }
         if !(c.latency_s.is_finite() && (0.0..=1.0).contains(&c.latency_s)) {
-            bad("channel.latency_s", "a latency in 0..=1 s", c.latency_s.to_string());
+            bad(
+                "channel.latency_s",
+                "a latency in 0..=1 s",
+                c.latency_s.to_string(),
+            );
         }
         if !(self.ids.fuzzy_weight.is_finite() && (0.0..1.0).contains(&self.ids.fuzzy_weight)) {
-            bad("ids.fuzzy_weight", "a weight in [0, 1)", self.ids.fuzzy_weight.to_string());
+            bad(
+                "ids.fuzzy_weight",
+                "a weight in [0, 1)",
+                self.ids.fuzzy_weight.to_string(),
+            );
         }
         if !frac(self.ids.false_pulse_prob) {
-            bad("ids.false_pulse_prob", "a probability in 0..=1", self.ids.false_pulse_prob.to_string());
+            bad(
+                "ids.false_pulse_prob",
+                "a probability in 0..=1",
+                self.ids.false_pulse_prob.to_string(),
+            );
         }
         if !pos(self.ids.lost_after_s) {
-            bad("ids.lost_after_s", "a time > 0 s", self.ids.lost_after_s.to_string());
+            bad(
+                "ids.lost_after_s",
+                "a time > 0 s",
+                self.ids.lost_after_s.to_string(),
+            );
         }
         let e = &self.estimator;
         for (k, x) in [
@@ -207,14 +259,25 @@ impl IrConfig {
                 bad(k, "a value > 0", x.to_string());
             }
         }
-        if !(e.max_incidence_deg.is_finite() && e.max_incidence_deg > 0.0 && e.max_incidence_deg <= 90.0) {
-            bad("estimator.max_incidence_deg", "an angle in (0, 90] degrees", e.max_incidence_deg.to_string());
+        if !(e.max_incidence_deg.is_finite()
+            && e.max_incidence_deg > 0.0
+            && e.max_incidence_deg <= 90.0)
+        {
+            bad(
+                "estimator.max_incidence_deg",
+                "an angle in (0, 90] degrees",
+                e.max_incidence_deg.to_string(),
+            );
         }
         if e.per_beacon == 0 {
             bad("estimator.per_beacon", "an integer ≥ 1", "0".into());
         }
         if !(1..=3).contains(&e.independent_headings) {
-            bad("estimator.independent_headings", "1, 2 or 3", e.independent_headings.to_string());
+            bad(
+                "estimator.independent_headings",
+                "1, 2 or 3",
+                e.independent_headings.to_string(),
+            );
         }
         v
     }
@@ -302,6 +365,11 @@ pub struct IrSensor {
     /// Per observer: neighbour slots (capacity + 2, allocated once).
     slots: Vec<Vec<PairState>>,
     obstacles: Vec<Obstacle>,
+    /// Receiver indices of each true station (so a ray's receivers are visited directly).
+    station_rx: Vec<Vec<u8>>,
+    /// Per true receiver: the energy below which its RSS cannot clear the threshold even with
+    /// +6σ of noise (g is not evaluated below it).
+    e_skip: Vec<f64>,
     scratch: Scratch,
     stats: IrStats,
 }
@@ -358,6 +426,22 @@ impl IrSensor {
             est: cfg.estimator.clone(),
             slots: vec![vec![slot; n_slots]; n_uav],
             obstacles: Vec::new(),
+            station_rx: (0..truth.stations.len())
+                .map(|s| {
+                    (0..truth.receivers.len())
+                        .filter(|&n| truth.receivers[n].station == s)
+                        .map(|n| n as u8)
+                        .collect()
+                })
+                .collect(),
+            e_skip: truth
+                .receivers
+                .iter()
+                .map(|r| {
+                    let thr = cfg.detection_threshold * (1.0 - 6.0 * cfg.rss_noise_frac).max(0.5);
+                    r.model.g.inverse(thr / r.rss_factor)
+                })
+                .collect(),
             scratch: Scratch {
                 in_range: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
@@ -509,7 +593,13 @@ impl IrSensor {
     /// Noise-free check of L5790's minimal set in truth: at least three receivers with
     /// linearly independent headings see a beacon of j above the threshold, within 72°, with
     /// line of sight.
-    fn geometric_detect(&self, states: &[QuadState], i: usize, j: usize, occluders: &[usize]) -> bool {
+    fn geometric_detect(
+        &self,
+        states: &[QuadState],
+        i: usize,
+        j: usize,
+        occluders: &[usize],
+    ) -> bool {
         let (si, sj) = (&states[i], &states[j]);
         let cos_max = self.est.max_incidence_deg.to_radians().cos();
         let tol = self.est.collinear_tol_deg.to_radians().sin();
@@ -518,11 +608,17 @@ impl IrSensor {
         for (m, b) in self.truth.beacons.iter().enumerate() {
             let (pb, hb) = self.beacons_in_i(si, sj, m);
             for (s, st) in self.truth.stations.iter().enumerate() {
-                if self.los && self.blocked(states, i, j, occluders, &pb, &st.centre_b, st.facing, b) {
+                if self.los
+                    && self.blocked(states, i, j, occluders, &pb, &st.centre_b, st.facing, b)
+                {
                     continue;
                 }
                 let aniso = self.anisotropy(&hb, &(st.centre_b - pb));
-                for r in self.truth.receivers.iter().filter(|r| r.station == s && r.alive) {
+                for &n in &self.station_rx[s] {
+                    let r = &self.truth.receivers[n as usize];
+                    if !r.alive {
+                        continue;
+                    }
                     let d = pb - r.pos_b;
                     let c = r.heading_b.dot(&d);
                     if c <= 0.0 {
@@ -638,18 +734,23 @@ impl RelativeSensor for IrSensor {
                 let b = self.truth.beacons[m];
                 let (pb, hb) = self.beacons_in_i(&si, &sj, m);
                 for (s, st) in self.truth.stations.iter().enumerate() {
-                    if self.los && self.blocked(states, i, j, &occluders, &pb, &st.centre_b, st.facing, &b) {
+                    if self.los
+                        && self.blocked(states, i, j, &occluders, &pb, &st.centre_b, st.facing, &b)
+                    {
                         self.stats.blocked_rays += 1;
                         continue;
                     }
                     let mut gain = b.gain * self.anisotropy(&hb, &(st.centre_b - pb));
-                    if rotor_on && self.prop_decay > 0.0 && self.shape.crosses_rotor(&pb, &st.centre_b) {
+                    if rotor_on
+                        && self.prop_decay > 0.0
+                        && self.shape.crosses_rotor(&pb, &st.centre_b)
+                    {
                         self.stats.rotor_rays += 1;
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
-                    let thr_skip = self.threshold * (1.0 - 6.0 * self.noise_frac).max(0.5);
-                    for (n, r) in self.truth.receivers.iter().enumerate() {
-                        if r.station != s || !r.alive {
+                    for &n in &self.station_rx[s] {
+                        let r = &self.truth.receivers[n as usize];
+                        if !r.alive {
                             continue;
                         }
                         let d = pb - r.pos_b;
@@ -657,18 +758,19 @@ impl RelativeSensor for IrSensor {
                         if c <= 0.0 {
                             continue; // facing away
                         }
-                        let d2 = d.norm_squared();
-                        let rss = r.rss_factor * r.model.rss(gain, c / d2.sqrt(), d2);
-                        if rss < thr_skip {
+                        let inv_d2 = 1.0 / d.norm_squared();
+                        let e = gain * r.model.f.f(c * inv_d2.sqrt()) * inv_d2;
+                        if e < self.e_skip[n as usize] {
                             continue; // cannot clear the threshold even with +6σ of noise
                         }
+                        let rss = r.rss_factor * r.model.g.g(e);
                         strongest[m] = strongest[m].max(rss);
                         let n0: f64 = StandardNormal.sample(rng);
                         let meas = rss * (1.0 + self.noise_frac * n0);
                         if meas >= self.threshold {
                             samples.push(RssSample {
                                 beacon: m as u8,
-                                receiver: n as u8,
+                                receiver: n,
                                 rss: meas,
                             });
                         }
@@ -695,7 +797,9 @@ impl RelativeSensor for IrSensor {
                     sl.used = true;
                     sl.ekf = PoseEkf::default();
                     for (m, d) in sl.ids.iter_mut().enumerate() {
-                        *d = IdDecoder::new((7 * i as u32 + 11 * j as u32 + 5 * m as u32) % ids::SEQ_BITS);
+                        *d = IdDecoder::new(
+                            (7 * i as u32 + 11 * j as u32 + 5 * m as u32) % ids::SEQ_BITS,
+                        );
                     }
                     k
                 }
@@ -768,24 +872,33 @@ impl RelativeSensor for IrSensor {
                 } else {
                     ekf.predict(&self.est, t_s);
                 }
-                let e = *ekf;
                 let belief = &self.belief;
+                let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
+                ekf.beacon_positions(belief, &mut pbs);
+                let cos_max = self.est.max_incidence_deg.to_radians().cos();
                 pose_ekf::select(
                     &samples,
                     belief,
                     &self.est,
-                    |s| e.cos_incidence(belief, s),
+                    |s| {
+                        PoseEkf::within_incidence(
+                            belief,
+                            s.receiver as usize,
+                            &pbs[s.beacon as usize],
+                            cos_max,
+                        )
+                    },
                     &mut self.scratch.order,
                     &mut self.scratch.sel,
                 );
-                let mut beacons_used = 0u32;
-                for &q in &self.scratch.sel {
-                    let s = &samples[q as usize];
-                    if ekf.update(belief, s, self.est.rss_noise_frac) {
-                        beacons_used |= 1 << s.beacon;
-                        self.stats.fused += 1;
-                    }
-                }
+                let (fused, beacons_used) = ekf.update_all(
+                    belief,
+                    &samples,
+                    &self.scratch.sel,
+                    self.est.rss_noise_frac,
+                    self.est.relinearize_reports,
+                );
+                self.stats.fused += fused as u64;
                 ekf.last_update_s = t_s;
                 ekf.reports += 1;
                 let sane = ekf.x.iter().all(|v| v.is_finite())
@@ -797,8 +910,8 @@ impl RelativeSensor for IrSensor {
                     let rot = q_lb.to_rotation_matrix();
                     let fl = self.est.output_floor_m.powi(2);
                     let cov_b: Matrix3<f64> = ekf.p.fixed_view::<3, 3>(0, 0).into_owned();
-                    let cov_l = rot.matrix() * cov_b * rot.matrix().transpose()
-                        + Matrix3::identity() * fl;
+                    let cov_l =
+                        rot.matrix() * cov_b * rot.matrix().transpose() + Matrix3::identity() * fl;
                     let two_beacons = beacons_used.count_ones() >= 2;
                     out.push(RelMeasurement {
                         target: j,
@@ -815,5 +928,227 @@ impl RelativeSensor for IrSensor {
             self.scratch.occluders = occluders;
         }
         self.scratch.in_range = in_range;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{world_to_flying, wrap_pi, yaw};
+    use crate::rng::{Purpose, stream};
+
+    fn hover(p: Vector3<f64>, psi: f64, qp: &QuadrotorParams) -> QuadState {
+        let mut s = QuadState::at_rest(p, psi);
+        s.rotor_omega = [qp.hover_omega_rads(); 4];
+        s
+    }
+
+    fn sensor(cfg: &IrConfig, n: usize, cap_m: f64) -> IrSensor {
+        IrSensor::new(cfg, cap_m, 1000, &QuadrotorParams::default(), n)
+    }
+
+    /// Runs `reports` reports of observer 0 and returns every measurement with its report index.
+    fn run(s: &mut IrSensor, states: &[QuadState], reports: usize) -> Vec<(usize, RelMeasurement)> {
+        let mut rng = stream(5, 0, Purpose::RelativeSensor);
+        let cand: Vec<usize> = (1..states.len()).collect();
+        let mut out = Vec::new();
+        let mut all = Vec::new();
+        for k in 0..reports {
+            out.clear();
+            s.measure(
+                states,
+                0,
+                &cand,
+                k as f64 * s.report_period_s,
+                &mut rng,
+                &mut out,
+            );
+            all.extend(out.iter().map(|m| (k, *m)));
+        }
+        all
+    }
+
+    #[test]
+    fn static_pair_is_measured_accurately_after_id_acquisition() {
+        let qp = QuadrotorParams::default();
+        let (beta, el, r): (f64, f64, f64) = (30f64.to_radians(), 10f64.to_radians(), 2.0);
+        let d = Vector3::new(el.cos() * beta.cos(), el.cos() * beta.sin(), el.sin()) * r;
+        let states = vec![
+            hover(Vector3::new(0.0, 0.0, 1.0), 0.3, &qp),
+            hover(
+                Vector3::new(0.0, 0.0, 1.0) + crate::math::flying_to_world(0.3, &d),
+                1.0,
+                &qp,
+            ),
+        ];
+        let mut s = sensor(&IrConfig::default(), 2, 4.0);
+        assert!(s.detectable(&states, 0, 1));
+        let ms = run(&mut s, &states, 100);
+        // IDs need two reports, then the EKF two more before it outputs.
+        let first = ms.first().expect("measured").0;
+        assert!((2..=4).contains(&first), "first output at report {first}");
+        let truth = world_to_flying(yaw(&states[0].q_wb), &(states[1].pos_w - states[0].pos_w));
+        let tail = &ms[ms.len() - 50..];
+        let mut worst: (f64, f64) = (0.0, 0.0);
+        for (_, m) in tail {
+            worst.0 = worst.0.max((m.rel_pos_l - truth).norm());
+            worst.1 = worst
+                .1
+                .max(wrap_pi(m.rel_yaw.unwrap() - 0.7).abs().to_degrees());
+        }
+        assert!(
+            worst.0 < 0.06 && worst.1 < 5.0,
+            "worst |Δx| {:.3} m, |Δψ| {:.2}°",
+            worst.0,
+            worst.1
+        );
+        assert!(s.stats().fused > 0 && s.stats().wrong_beacon == 0);
+    }
+
+    #[test]
+    fn markers_beyond_the_slot_capacity_are_not_measured() {
+        let qp = QuadrotorParams::default();
+        let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
+        for k in 0..9 {
+            let a = k as f64 * 40f64.to_radians();
+            states.push(hover(
+                Vector3::new(2.0 * a.cos(), 2.0 * a.sin(), 1.0),
+                0.0,
+                &qp,
+            ));
+        }
+        let mut s = sensor(&IrConfig::default(), states.len(), 4.0);
+        let ms = run(&mut s, &states, 20);
+        let mut seen: Vec<usize> = ms.iter().map(|(_, m)| m.target).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen, vec![1, 2, 3, 4, 5, 6], "six neighbours, lowest IDs");
+        assert!(!s.detectable(&states, 0, 8) && s.detectable(&states, 0, 6));
+        assert!(s.stats().over_capacity > 0);
+    }
+
+    #[test]
+    fn range_obstacles_and_rotor_discs_shape_what_is_seen() {
+        let qp = QuadrotorParams::default();
+        let obs = hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp);
+        let far = vec![obs, hover(Vector3::new(5.5, 0.0, 1.0), 0.0, &qp)];
+        let s = sensor(&IrConfig::default(), 2, 10.0);
+        assert!(
+            s.max_range_m() > 4.0 && s.max_range_m() < 6.0,
+            "{}",
+            s.max_range_m()
+        );
+        assert!(!s.detectable(&far, 0, 1), "beyond the physical range");
+        let mid = vec![obs, hover(Vector3::new(3.5, 0.0, 1.0), 0.0, &qp)];
+        assert!(s.detectable(&mid, 0, 1), "3.5 m is within range");
+        // A wall-like obstacle between them hides the marker.
+        let mut s2 = sensor(&IrConfig::default(), 2, 10.0);
+        s2.set_obstacles(vec![Obstacle {
+            a_w: Vector3::new(1.7, -2.0, 1.0),
+            b_w: Vector3::new(1.7, 2.0, 1.0),
+            radius_m: 0.5,
+        }]);
+        assert!(!s2.detectable(&mid, 0, 1));
+        assert!(run(&mut s2, &mid, 10).is_empty());
+        // A marker 25° below, off an arm: rays into the top station cross the rotor discs.
+        let el = -25f64.to_radians();
+        let az = 20f64.to_radians();
+        let below = vec![
+            obs,
+            hover(
+                Vector3::new(az.cos() * el.cos(), az.sin() * el.cos(), el.sin()) * 1.5
+                    + Vector3::new(0.0, 0.0, 1.0),
+                0.0,
+                &qp,
+            ),
+        ];
+        let mut s3 = sensor(&IrConfig::default(), 2, 10.0);
+        let ms = run(&mut s3, &below, 30);
+        assert!(s3.stats().rotor_rays > 0, "{:?}", s3.stats());
+        assert!(!ms.is_empty(), "still measured through the bottom station");
+        // Straight under the body the top station is occluded.
+        let under = vec![obs, hover(Vector3::new(0.05, 0.0, -1.0), 0.0, &qp)];
+        let mut s4 = sensor(&IrConfig::default(), 2, 10.0);
+        run(&mut s4, &under, 3);
+        assert!(s4.stats().blocked_rays > 0);
+    }
+
+    #[test]
+    fn a_dead_receiver_never_measures() {
+        let qp = QuadrotorParams::default();
+        let mut cfg = IrConfig::default();
+        cfg.geometry.faults.push(geometry::ReceiverFault {
+            receiver: 0,
+            dead: true,
+            ..Default::default()
+        });
+        let states = vec![
+            hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp),
+            hover(Vector3::new(1.5, 0.0, 1.07), 0.0, &qp),
+        ];
+        let mut s = sensor(&cfg, 2, 4.0);
+        let mut healthy = sensor(&IrConfig::default(), 2, 4.0);
+        // After ID acquisition (a few reports) the last report's samples are in the scratch.
+        assert!(!run(&mut s, &states, 5).is_empty());
+        assert!(!s.scratch.samples.iter().any(|x| x.receiver == 0));
+        run(&mut healthy, &states, 5);
+        assert!(
+            healthy.scratch.samples.iter().any(|x| x.receiver == 0),
+            "receiver 0 faces it"
+        );
+    }
+
+    #[test]
+    fn config_issues_name_the_key() {
+        let mut c = IrConfig::default();
+        c.detection_threshold = -1.0;
+        c.geometry.faults.push(geometry::ReceiverFault {
+            receiver: 99,
+            ..Default::default()
+        });
+        let keys: Vec<String> = c.issues().into_iter().map(|x| x.0).collect();
+        assert!(keys.contains(&"sensor.ir.detection_threshold".to_string()));
+        assert!(keys.contains(&"sensor.ir.geometry.faults[0].receiver".to_string()));
+        assert!(IrConfig::default().issues().is_empty());
+    }
+}
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::rng::{Purpose, stream};
+    #[test]
+    #[ignore]
+    fn time_reports() {
+        let qp = QuadrotorParams::default();
+        let mut states = vec![];
+        for k in 0..6 {
+            let a = k as f64 * 60f64.to_radians();
+            let mut s = QuadState::at_rest(
+                Vector3::new(1.5 * a.cos(), 1.5 * a.sin(), 1.0),
+                0.2 * k as f64,
+            );
+            s.rotor_omega = [400.0; 4];
+            states.push(s);
+        }
+        let mut s = IrSensor::new(&IrConfig::default(), 4.0, 1000, &qp, 6);
+        let mut rng = stream(1, 0, Purpose::RelativeSensor);
+        let mut out = Vec::new();
+        let cand = [1, 2, 3, 4, 5];
+        let n = 20000;
+        let mut nsamp = 0;
+        let t0 = std::time::Instant::now();
+        for k in 0..n {
+            out.clear();
+            s.measure(&states, 0, &cand, k as f64 * 0.012, &mut rng, &mut out);
+            nsamp += s.scratch.samples.len();
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        println!(
+            "{:.2} us per report (5 nbrs); {:?}; last samples {} avg {}",
+            dt / n as f64 * 1e6,
+            s.stats(),
+            s.scratch.samples.len(),
+            nsamp / n
+        );
     }
 }

@@ -21,9 +21,8 @@
 //! faces the observer; P = I.
 
 use super::geometry::IrGeometry;
-use crate::estimation::kalman;
 use crate::math::wrap_pi;
-use nalgebra::{Matrix4, SMatrix, SVector, Vector3, Vector4};
+use nalgebra::{Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Pose-extraction parameters (`sensor.ir.estimator`).
@@ -52,6 +51,9 @@ pub struct EstimatorConfig {
     /// [chosen] 0.25 s (≈ 20 reports): beyond it the random walk has grown past the model's
     /// linear range.
     pub reinit_after_s: f64,
+    /// Reports after (re-)initialisation whose RSS are fused one by one, relinearising after
+    /// each; later reports are linearised once (see [`PoseEkf::update_all`]). [chosen] 5.
+    pub relinearize_reports: u32,
     /// Reports fused before the pose is output to the tracker. [chosen] 2: the first report only
     /// places the marker roughly (Fig 5.15: "converge … with just a couple of additional
     /// measurements").
@@ -74,6 +76,7 @@ impl Default for EstimatorConfig {
             independent_headings: 3,
             collinear_tol_deg: 15.0,
             reinit_after_s: 0.25,
+            relinearize_reports: 5,
             reports_before_output: 2,
             output_floor_m: 0.01,
             output_floor_deg: 1.0,
@@ -122,43 +125,64 @@ impl Span {
     }
 }
 
-/// The selection of L5805–5850 (module comment). `cos_incidence(s)` is the incidence cosine of
-/// sample `s` under the current estimate; `order` is scratch (reused, no allocation once grown);
-/// the chosen sample indices are written to `out`.
+/// Largest `per_beacon` honoured (fixed-size scratch).
+pub const MAX_PER_BEACON: usize = 16;
+/// Largest number of beacons per marker.
+pub const MAX_BEACONS: usize = 8;
+
+/// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
+/// `s`'s incidence under the current estimate is within the cut-off ([`PoseEkf::within_incidence`]); `order` is scratch (reused, no allocation once grown);
+/// the chosen sample indices are written to `out`, beacon by beacon, largest RSS first. Ties in
+/// RSS are broken by (beacon, receiver), so the result never depends on the input order.
 pub fn select(
     samples: &[RssSample],
     geom: &IrGeometry,
     cfg: &EstimatorConfig,
-    cos_incidence: impl Fn(&RssSample) -> f64,
+    within_incidence: impl Fn(&RssSample) -> bool,
     order: &mut Vec<u16>,
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    order.clear();
-    order.extend(0..samples.len() as u16);
-    // Largest RSS first; ties by (beacon, receiver) so the order never depends on the input's.
-    order.sort_unstable_by(|&a, &b| {
+    let before = |a: u16, b: u16| {
         let (sa, sb) = (&samples[a as usize], &samples[b as usize]);
-        sb.rss
-            .total_cmp(&sa.rss)
-            .then(sa.beacon.cmp(&sb.beacon))
-            .then(sa.receiver.cmp(&sb.receiver))
-    });
-    let cos_max = cfg.max_incidence_deg.to_radians().cos();
-    let mut per_beacon = [0usize; 32];
+        sa.rss > sb.rss || (sa.rss == sb.rss && (sa.beacon, sa.receiver) < (sb.beacon, sb.receiver))
+    };
+    let keep = cfg.per_beacon.min(MAX_PER_BEACON);
+    // Per beacon, the `keep` largest RSS within the incidence cut (insertion into a short list).
+    let mut top = [[0u16; MAX_PER_BEACON]; MAX_BEACONS];
+    let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
-    for &k in order.iter() {
-        let s = &samples[k as usize];
-        seen |= 1 << (s.beacon as u32 % 32);
-        if cos_incidence(s) < cos_max {
+    for (k, s) in samples.iter().enumerate() {
+        let b = s.beacon as usize % MAX_BEACONS;
+        seen |= 1 << b;
+        if keep == 0 || !within_incidence(s) {
             continue;
         }
-        let c = &mut per_beacon[s.beacon as usize % 32];
-        if *c < cfg.per_beacon {
-            *c += 1;
-            out.push(k);
+        let (list, n) = (&mut top[b], &mut n_top[b]);
+        let k = k as u16;
+        if *n == keep && !before(k, list[keep - 1]) {
+            continue;
         }
+        let mut p = (*n).min(keep - 1);
+        while p > 0 && before(k, list[p - 1]) {
+            list[p] = list[p - 1];
+            p -= 1;
+        }
+        list[p] = k;
+        *n = (*n + 1).min(keep);
     }
+    for b in 0..MAX_BEACONS {
+        out.extend_from_slice(&top[b][..n_top[b]]);
+    }
+    // Fuse in global RSS order, interleaving the beacons: sequential scalar updates from one
+    // beacon only would first pull ψ_ij wherever that beacon alone explains its RSS.
+    out.sort_unstable_by(|&a, &b| {
+        if before(a, b) {
+            std::cmp::Ordering::Less
+        } else {
+            std::cmp::Ordering::Greater
+        }
+    });
     if seen.count_ones() < 2 {
         return;
     }
@@ -174,12 +198,21 @@ pub fn select(
     if span.n >= need {
         return;
     }
+    // Rare: complete the headings with the largest unused RSS, in global order.
+    order.clear();
+    order.extend((0..samples.len() as u16).filter(|k| !out.contains(k)));
+    order.sort_unstable_by(|&a, &b| {
+        if before(a, b) {
+            std::cmp::Ordering::Less
+        } else if before(b, a) {
+            std::cmp::Ordering::Greater
+        } else {
+            std::cmp::Ordering::Equal
+        }
+    });
     for &k in order.iter() {
         if span.n >= need {
             break;
-        }
-        if out.contains(&k) {
-            continue;
         }
         let h = &geom.receivers[samples[k as usize].receiver as usize].heading_b;
         if span.add(h, tol) {
@@ -234,6 +267,27 @@ impl PoseEkf {
         r.heading_b.dot(&d) / d.norm().max(1e-9)
     }
 
+    /// Beacon positions in B_i under the current estimate (Eq 5.13), for the selection's
+    /// incidence test without one `sin_cos` per sample.
+    pub fn beacon_positions(&self, geom: &IrGeometry, out: &mut [Vector3<f64>; MAX_BEACONS]) {
+        let (s, c) = self.x[3].sin_cos();
+        let t = Vector3::new(self.x[0], self.x[1], self.x[2]);
+        for (o, b) in out.iter_mut().zip(&geom.beacons) {
+            let xb = b.pos_b;
+            *o = t + Vector3::new(c * xb.x - s * xb.y, s * xb.x + c * xb.y, xb.z);
+        }
+    }
+
+    /// Whether a beacon at `pb` (B_i) reaches receiver `n` within the incidence cut-off whose
+    /// cosine is `cos_max` (> 0): `h·d ≥ cos_max |d|`, squared to avoid a root and a division.
+    #[inline]
+    pub fn within_incidence(geom: &IrGeometry, n: usize, pb: &Vector3<f64>, cos_max: f64) -> bool {
+        let r = &geom.receivers[n];
+        let d = pb - r.pos_b;
+        let hd = r.heading_b.dot(&d);
+        hd > 0.0 && hd * hd >= cos_max * cos_max * d.norm_squared()
+    }
+
     /// Fig 5.15 initialisation from the strongest sample.
     pub fn initialise(&mut self, geom: &IrGeometry, s: &RssSample, t_s: f64) {
         let r = &geom.receivers[s.receiver as usize];
@@ -276,23 +330,43 @@ impl PoseEkf {
     /// estimate puts the beacon behind the receiver (the model says nothing there).
     #[inline]
     pub fn predict_rss(&self, geom: &IrGeometry, s: &RssSample) -> Option<(f64, Vector4<f64>)> {
+        let (sn, cs) = self.x[3].sin_cos();
+        self.predict_rss_sc(geom, s, sn, cs)
+    }
+
+    /// [`Self::predict_rss`] with `sin ψ`, `cos ψ` given.
+    #[inline]
+    fn predict_rss_sc(
+        &self,
+        geom: &IrGeometry,
+        s: &RssSample,
+        sn: f64,
+        cs: f64,
+    ) -> Option<(f64, Vector4<f64>)> {
         let b = &geom.beacons[s.beacon as usize];
         let r = &geom.receivers[s.receiver as usize];
-        let (pb, dpb_dpsi) = beacon_pos(&self.x, &b.pos_b);
+        let xb = &b.pos_b;
+        let rot = Vector3::new(cs * xb.x - sn * xb.y, sn * xb.x + cs * xb.y, xb.z);
+        let dpb_dpsi = Vector3::new(-sn * xb.x - cs * xb.y, cs * xb.x - sn * xb.y, 0.0);
+        let pb = Vector3::new(self.x[0], self.x[1], self.x[2]) + rot;
         let d = pb - r.pos_b;
         let d2 = d.norm_squared().max(1e-6);
-        let dn = d2.sqrt();
-        let c = r.heading_b.dot(&d) / dn;
+        let inv_dn = 1.0 / d2.sqrt();
+        let inv_d2 = inv_dn * inv_dn;
+        let c = r.heading_b.dot(&d) * inv_dn;
         if c <= 0.02 {
             return None;
         }
+        // f and f' share √c (one square root, one division).
         let f = &r.model.f;
-        let fv = f.f(c);
-        let e = b.gain * fv / d2;
+        let sc = c.sqrt();
+        let fv = (f.alpha * c + f.beta * sc).max(0.0);
+        let dfv = f.alpha + 0.5 * f.beta / sc.max(0.0316);
+        let e = b.gain * fv * inv_d2;
         let (gv, dg) = r.model.g.g_dg(e);
         // ∂c/∂pb = (h − c u) / |d|, ∂(1/d²)/∂pb = −2 d / d⁴.
-        let dc = (r.heading_b - d * (c / dn)) / dn;
-        let de = (dc * f.df(c) / d2 - d * (2.0 * fv / (d2 * d2))) * b.gain;
+        let dc = (r.heading_b - d * (c * inv_dn)) * inv_dn;
+        let de = (dc * (dfv * inv_d2) - d * (2.0 * fv * inv_d2 * inv_d2)) * b.gain;
         let k = r.rss_factor * dg;
         let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(&dpb_dpsi) * k);
         Some((r.rss_factor * gv, h))
@@ -301,20 +375,101 @@ impl PoseEkf {
     /// Eq 5.15 scalar update with one RSS; returns whether it was fused.
     #[inline]
     pub fn update(&mut self, geom: &IrGeometry, s: &RssSample, noise_frac: f64) -> bool {
-        let Some((h_x, h)) = self.predict_rss(geom, s) else {
+        let (sn, cs) = self.x[3].sin_cos();
+        let ok = self.update_sc(geom, s, noise_frac, sn, cs);
+        self.x[3] = wrap_pi(self.x[3]);
+        ok
+    }
+
+    /// The scalar EKF update of [`kalman::update_scalar`] written out for the 4-state filter:
+    /// one division, and the covariance downdate on the upper triangle, mirrored.
+    #[inline]
+    fn update_sc(
+        &mut self,
+        geom: &IrGeometry,
+        s: &RssSample,
+        noise_frac: f64,
+        sn: f64,
+        cs: f64,
+    ) -> bool {
+        let Some((h_x, h)) = self.predict_rss_sc(geom, s, sn, cs) else {
             return false;
         };
         let sigma = noise_frac * s.rss.max(1e-9);
-        let mut x: SVector<f64, 4> = self.x;
-        let mut p: SMatrix<f64, 4, 4> = self.p;
-        let ok = kalman::update_scalar(&mut x, &mut p, &h, s.rss - h_x, sigma * sigma, None)
-            .applied();
-        if ok && x.iter().all(|v| v.is_finite()) {
-            x[3] = wrap_pi(x[3]);
-            self.x = x;
-            self.p = p;
+        let ph: Vector4<f64> = self.p * h;
+        let sv = h.dot(&ph) + sigma * sigma;
+        if !(sv > 0.0 && sv.is_finite()) {
+            return false;
         }
-        ok
+        let k = ph * (1.0 / sv);
+        self.x += k * (s.rss - h_x);
+        for j in 0..4 {
+            for i in 0..=j {
+                let v = self.p[(i, j)] - k[i] * ph[j];
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
+            }
+        }
+        true
+    }
+
+    /// The updates of one report, in the order of `sel` (indices into `samples`).
+    ///
+    /// While the filter is young (fewer than `relinearize_reports` reports since the Fig 5.15
+    /// initialisation, which can be tens of centimetres and degrees off) each RSS is a scalar
+    /// update relinearised at the latest estimate. Afterwards the estimate moves by at most a
+    /// random-walk step per report, so all RSS of the report are linearised at the predicted
+    /// state and fused at once in information form, `P⁺⁻¹ = P⁻¹ + Σ h hᵀ / r`,
+    /// `x⁺ = x + P⁺ Σ h ν / r` — algebraically the same as the sequential scalar updates with
+    /// that linearisation, but without their serial chain of divisions. Returns the number
+    /// fused and the mask of beacons they came from.
+    pub fn update_all(
+        &mut self,
+        geom: &IrGeometry,
+        samples: &[RssSample],
+        sel: &[u16],
+        noise_frac: f64,
+        relinearize_reports: u32,
+    ) -> (u32, u32) {
+        let (mut fused, mut mask) = (0, 0u32);
+        if self.reports >= relinearize_reports {
+            let (sn, cs) = self.x[3].sin_cos();
+            let Some(mut info) = self.p.try_inverse() else {
+                return (0, 0);
+            };
+            let mut b = Vector4::zeros();
+            for &q in sel {
+                let s = &samples[q as usize];
+                if let Some((h_x, h)) = self.predict_rss_sc(geom, s, sn, cs) {
+                    let sigma = noise_frac * s.rss.max(1e-9);
+                    let w = 1.0 / (sigma * sigma);
+                    info += h * (h.transpose() * w);
+                    b += h * (w * (s.rss - h_x));
+                    fused += 1;
+                    mask |= 1 << s.beacon;
+                }
+            }
+            if fused == 0 {
+                return (0, 0);
+            }
+            let Some(p) = info.try_inverse() else {
+                return (0, 0);
+            };
+            self.p = 0.5 * (p + p.transpose());
+            self.x += self.p * b;
+        } else {
+            let (mut sn, mut cs) = self.x[3].sin_cos();
+            for &q in sel {
+                let s = &samples[q as usize];
+                if self.update_sc(geom, s, noise_frac, sn, cs) {
+                    fused += 1;
+                    mask |= 1 << s.beacon;
+                    (sn, cs) = self.x[3].sin_cos();
+                }
+            }
+        }
+        self.x[3] = wrap_pi(self.x[3]);
+        (fused, mask)
     }
 
     /// Bearing (azimuth in B_i), elevation and range of the estimate.
@@ -380,7 +535,11 @@ mod tests {
             let (h1, _) = ekf.predict_rss(&g, &s).unwrap();
             ekf.x = x0;
             let fd = (h1 - h0) / 1e-6;
-            assert!((fd - h[k]).abs() < 1e-3 * (1.0 + h[k].abs()), "∂h/∂x{k}: {fd} vs {}", h[k]);
+            assert!(
+                (fd - h[k]).abs() < 1e-3 * (1.0 + h[k].abs()),
+                "∂h/∂x{k}: {fd} vs {}",
+                h[k]
+            );
         }
     }
 
@@ -414,10 +573,22 @@ mod tests {
             for k in 1..=60 {
                 ekf.predict(&cfg, k as f64 / 83.3);
                 let e = ekf;
-                select(&samples, &g, &cfg, |s| e.cos_incidence(&g, s), &mut order, &mut sel);
-                for &i in &sel {
-                    ekf.update(&g, &samples[i as usize], cfg.rss_noise_frac);
-                }
+                let cm = cfg.max_incidence_deg.to_radians().cos();
+                select(
+                    &samples,
+                    &g,
+                    &cfg,
+                    |s| e.cos_incidence(&g, s) >= cm,
+                    &mut order,
+                    &mut sel,
+                );
+                ekf.update_all(
+                    &g,
+                    &samples,
+                    &sel,
+                    cfg.rss_noise_frac,
+                    cfg.relinearize_reports,
+                );
                 ekf.last_update_s = k as f64 / 83.3;
             }
             let ep = (ekf.x - truth).fixed_rows::<3>(0).norm();
@@ -446,21 +617,18 @@ mod tests {
     fn selection_drops_receivers_beyond_72_degrees_of_incidence() {
         let g = geom();
         let cfg = EstimatorConfig::default();
-        let s = [sample(0, 0, 900.0), sample(0, 2, 800.0), sample(1, 4, 700.0)];
+        let s = [
+            sample(0, 0, 900.0),
+            sample(0, 2, 800.0),
+            sample(1, 4, 700.0),
+        ];
         let (mut o, mut out) = (Vec::new(), Vec::new());
         // Receiver 2's incidence is 75°: dropped even though its RSS is large.
-        select(
-            &s,
-            &g,
-            &cfg,
-            |x| if x.receiver == 2 { 75f64.to_radians().cos() } else { 1.0 },
-            &mut o,
-            &mut out,
-        );
+        select(&s, &g, &cfg, |x| x.receiver != 2, &mut o, &mut out);
         assert!(!out.contains(&1));
         assert!(out.contains(&0) && out.contains(&2));
         // At 70° it is kept.
-        select(&s, &g, &cfg, |x| if x.receiver == 2 { 70f64.to_radians().cos() } else { 1.0 }, &mut o, &mut out);
+        select(&s, &g, &cfg, |_| true, &mut o, &mut out);
         assert!(out.contains(&1));
     }
 
@@ -479,8 +647,12 @@ mod tests {
         s.push(sample(1, 4, 300.0));
         s.push(sample(1, 5, 250.0));
         let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(&s, &g, &cfg, |_| 1.0, &mut o, &mut out);
-        let b0: Vec<u16> = out.iter().copied().filter(|&k| s[k as usize].beacon == 0).collect();
+        select(&s, &g, &cfg, |_| true, &mut o, &mut out);
+        let b0: Vec<u16> = out
+            .iter()
+            .copied()
+            .filter(|&k| s[k as usize].beacon == 0)
+            .collect();
         assert_eq!(b0.len(), 6, "six per beacon");
         assert!(b0.iter().all(|&k| k < 6), "the six largest: {b0:?}");
         assert_eq!(out.len(), 8, "and both of beacon 1's");
@@ -500,17 +672,27 @@ mod tests {
             sample(1, 17, 300.0),
             sample(0, 6, 200.0),
         ];
-        let horizontal = |x: &RssSample| if x.receiver % 2 == 0 { 1.0 } else { 0.0 };
+        let horizontal = |x: &RssSample| x.receiver % 2 == 0;
         let (mut o, mut out) = (Vec::new(), Vec::new());
         select(&s, &g, &cfg, horizontal, &mut o, &mut out);
         // The largest non-coplanar one (receiver 1) is added, and only it.
         assert!(out.contains(&3), "{out:?}");
-        assert!(!out.contains(&4), "one is enough for three dimensions: {out:?}");
+        assert!(
+            !out.contains(&4),
+            "one is enough for three dimensions: {out:?}"
+        );
         // Receiver 6 (horizontal, coplanar with the others) is never what completes the set.
         let mut no_up = s.to_vec();
         no_up.remove(3);
         no_up.remove(3);
-        select(&no_up, &g, &cfg, |x| if x.receiver == 6 { 0.0 } else { horizontal(x) }, &mut o, &mut out);
+        select(
+            &no_up,
+            &g,
+            &cfg,
+            |x| x.receiver != 6 && horizontal(x),
+            &mut o,
+            &mut out,
+        );
         assert!(!out.contains(&3), "coplanar heading not added: {out:?}");
     }
 
@@ -518,8 +700,12 @@ mod tests {
     fn selection_adds_nothing_when_a_single_beacon_is_seen() {
         let g = geom();
         let cfg = EstimatorConfig::default();
-        let s = [sample(2, 0, 900.0), sample(2, 2, 800.0), sample(2, 1, 500.0)];
-        let horizontal = |x: &RssSample| if x.receiver % 2 == 0 { 1.0 } else { 0.0 };
+        let s = [
+            sample(2, 0, 900.0),
+            sample(2, 2, 800.0),
+            sample(2, 1, 500.0),
+        ];
+        let horizontal = |x: &RssSample| x.receiver % 2 == 0;
         let (mut o, mut out) = (Vec::new(), Vec::new());
         select(&s, &g, &cfg, horizontal, &mut o, &mut out);
         assert_eq!(out, vec![0, 1], "no extra selection with one beacon");

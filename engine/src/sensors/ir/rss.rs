@@ -57,16 +57,23 @@ impl Absorption {
     }
 }
 
+/// Most knots a [`GainCurve`] holds (fixed-size storage keeps g inline and cache-friendly).
+pub const MAX_KNOTS: usize = 8;
+
 /// The amplifier characteristic `RSS = g(E)` (Eq 5.12), see the module comment.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "GainCurveSpec", into = "GainCurveSpec")]
 pub struct GainCurve {
+    /// Number of knots.
+    n: usize,
     /// Knots `E_k` [E units], `E_0 = 0`, increasing.
-    knots: Vec<f64>,
+    knots: [f64; MAX_KNOTS],
     /// Slopes `g'(E_k)` [RSS/E], positive.
-    slopes: Vec<f64>,
+    slopes: [f64; MAX_KNOTS],
     /// `g(E_k)` [RSS].
-    values: Vec<f64>,
+    values: [f64; MAX_KNOTS],
+    /// Quadratic coefficient of each segment (0 for the last, unbounded one).
+    curv: [f64; MAX_KNOTS],
 }
 
 /// The serde form of [`GainCurve`]: `g(0)`, the knots and the slopes at the knots.
@@ -92,8 +99,8 @@ impl From<GainCurve> for GainCurveSpec {
     fn from(g: GainCurve) -> Self {
         GainCurveSpec {
             offset: g.values[0],
-            knots: g.knots,
-            slopes: g.slopes,
+            knots: g.knots().to_vec(),
+            slopes: g.slopes().to_vec(),
         }
     }
 }
@@ -118,9 +125,9 @@ impl Default for GainCurve {
 impl GainCurve {
     /// A curve from `g(0)`, the knots (0 first, increasing) and the positive slopes at them.
     pub fn new(offset: f64, knots: &[f64], slopes: &[f64]) -> Result<Self, String> {
-        if knots.is_empty() || knots.len() != slopes.len() {
+        if knots.is_empty() || knots.len() != slopes.len() || knots.len() > MAX_KNOTS {
             return Err(format!(
-                "knots ({}) and slopes ({}) must be non-empty and of equal length",
+                "knots ({}) and slopes ({}) must be of equal length, 1..={MAX_KNOTS}",
                 knots.len(),
                 slopes.len()
             ));
@@ -131,36 +138,44 @@ impl GainCurve {
         if slopes.iter().any(|s| !(s.is_finite() && *s > 0.0)) || !offset.is_finite() {
             return Err("slopes must be finite and > 0 (g injective), offset finite".into());
         }
-        let mut values = vec![offset; knots.len()];
-        for k in 1..knots.len() {
+        let n = knots.len();
+        let mut g = Self {
+            n,
+            knots: [f64::INFINITY; MAX_KNOTS],
+            slopes: [0.0; MAX_KNOTS],
+            values: [f64::INFINITY; MAX_KNOTS],
+            curv: [0.0; MAX_KNOTS],
+        };
+        g.knots[..n].copy_from_slice(knots);
+        g.slopes[..n].copy_from_slice(slopes);
+        g.values[0] = offset;
+        for k in 1..n {
             let h = knots[k] - knots[k - 1];
-            values[k] = values[k - 1] + 0.5 * (slopes[k - 1] + slopes[k]) * h;
+            g.values[k] = g.values[k - 1] + 0.5 * (slopes[k - 1] + slopes[k]) * h;
+            g.curv[k - 1] = (slopes[k] - slopes[k - 1]) / (2.0 * h);
         }
-        Ok(Self {
-            knots: knots.to_vec(),
-            slopes: slopes.to_vec(),
-            values,
-        })
+        Ok(g)
     }
 
     /// Knots `E_k`.
     pub fn knots(&self) -> &[f64] {
-        &self.knots
+        &self.knots[..self.n]
     }
     /// Slopes at the knots.
     pub fn slopes(&self) -> &[f64] {
-        &self.slopes
+        &self.slopes[..self.n]
     }
     /// `g(0)`.
     pub fn offset(&self) -> f64 {
         self.values[0]
     }
 
-    /// Segment index of energy `e` (the last index means "beyond the last knot").
+    /// Segment index of energy `e` (the last index means "beyond the last knot"). Unused knots
+    /// are +∞, so the scan needs no length test.
     #[inline]
     fn segment(&self, e: f64) -> usize {
         let mut k = 0;
-        while k + 1 < self.knots.len() && e >= self.knots[k + 1] {
+        while k + 1 < MAX_KNOTS && e >= self.knots[k + 1] {
             k += 1;
         }
         k
@@ -169,11 +184,7 @@ impl GainCurve {
     /// Quadratic coefficient of segment k (0 beyond the last knot).
     #[inline]
     fn curv(&self, k: usize) -> f64 {
-        if k + 1 < self.knots.len() {
-            (self.slopes[k + 1] - self.slopes[k]) / (2.0 * (self.knots[k + 1] - self.knots[k]))
-        } else {
-            0.0
-        }
+        self.curv[k]
     }
 
     /// `g(E)` (E < 0 is clamped to 0: no light).
@@ -213,7 +224,7 @@ impl GainCurve {
             return 0.0;
         }
         let mut k = 0;
-        while k + 1 < self.values.len() && rss >= self.values[k + 1] {
+        while k + 1 < MAX_KNOTS && rss >= self.values[k + 1] {
             k += 1;
         }
         let d = rss - self.values[k];
@@ -233,13 +244,13 @@ impl GainCurve {
 
     /// Number of segments (including the unbounded last one).
     pub fn n_segments(&self) -> usize {
-        self.knots.len()
+        self.n
     }
 
     /// The basis of g for fixed knots: `g(E) = Σ_k w_k(E) p_k` with `p = (g(0), s_0 … s_K)`.
     /// Writes the K+2 weights into `out` (calibration's linear least squares).
     pub fn basis(&self, e: f64, out: &mut [f64]) {
-        let n = self.knots.len();
+        let n = self.n;
         debug_assert_eq!(out.len(), n + 1);
         out.iter_mut().for_each(|w| *w = 0.0);
         out[0] = 1.0;
@@ -269,13 +280,13 @@ impl GainCurve {
     /// floored at `min_slope` so the result stays injective.
     pub fn with_params(&self, p: &[f64], min_slope: f64) -> Self {
         let slopes: Vec<f64> = p[1..].iter().map(|s| s.max(min_slope)).collect();
-        GainCurve::new(p[0], &self.knots, &slopes).expect("knots unchanged, slopes floored")
+        GainCurve::new(p[0], self.knots(), &slopes).expect("knots unchanged, slopes floored")
     }
 }
 
 /// One receiver's full RSS model `g(C f(cos θ) / d²)` with its derivative, used by both the
 /// simulation (true parameters) and the EKF (believed parameters).
-#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RssModel {
     /// Absorption f.
@@ -356,7 +367,10 @@ mod tests {
             let (a1, b1, c1) = g.segment_coeffs(s + 1);
             let left = a0 + b0 * e + c0 * e * e;
             let right = a1 + b1 * e + c1 * e * e;
-            assert!((left - right).abs() < 1e-9, "C0 at E = {e}: {left} vs {right}");
+            assert!(
+                (left - right).abs() < 1e-9,
+                "C0 at E = {e}: {left} vs {right}"
+            );
             let dl = b0 + 2.0 * c0 * e;
             let dr = b1 + 2.0 * c1 * e;
             assert!((dl - dr).abs() < 1e-9, "C1 at E = {e}: {dl} vs {dr}");
@@ -370,7 +384,10 @@ mod tests {
             let v = g.g(e);
             assert!(v > last, "not increasing at E = {e}");
             last = v;
-            assert!((g.inverse(v) - e).abs() < 1e-9 * (1.0 + e), "inverse at {e}");
+            assert!(
+                (g.inverse(v) - e).abs() < 1e-9 * (1.0 + e),
+                "inverse at {e}"
+            );
             let fd = (g.g(e + 1e-7) - g.g((e - 1e-7).max(0.0))) / (e + 1e-7 - (e - 1e-7).max(0.0));
             assert!((fd - g.dg(e)).abs() < 1e-3 * g.dg(e), "g' at {e}");
         }
