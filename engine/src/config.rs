@@ -40,6 +40,9 @@ pub struct ScenarioConfig {
     pub self_sensors: crate::sensors::self_sensors::SelfSensorParams,
     /// Self-state KF and neighbour tracker (MODEL §3, §4).
     pub estimation: EstimationConfig,
+    /// Sensor characterisation (§7.1): when present, the run places a target UAV at fixed poses
+    /// (or moves it) in front of a static observer instead of flying a formation.
+    pub characterization: Option<CharacterizationConfig>,
     /// The §6.1.1 command set as a timeline (`takeoff`, `operate`, `vgoto`, `stop`, `land`).
     pub timeline: Vec<TimelineEvent>,
 }
@@ -62,6 +65,7 @@ impl Default for ScenarioConfig {
             autopilot: Default::default(),
             self_sensors: Default::default(),
             estimation: Default::default(),
+            characterization: None,
             timeline: default_timeline(),
         }
     }
@@ -105,6 +109,12 @@ pub enum Shape {
     Square,
     /// Regular N-gon of side `edge_m` (any N ≥ 2).
     Polygon,
+    /// The §7.2.4 formations (Fig 7.19a, not given numerically; our reading): an arrowhead on a
+    /// triangular lattice of spacing `edge_m`, filled row by row from the front (row r has r
+    /// places; within a row, centre-out, left before right). Rows are the hop groups L(k); with
+    /// `graph = "nearest"` the designed edges are the lattice neighbours, so every N ≥ 3 is
+    /// triangulated (rigid) and, beyond 3, not complete. Any N works.
+    Lattice,
 }
 
 impl Shape {
@@ -113,7 +123,7 @@ impl Shape {
         match self {
             Shape::Triangle => Some(3),
             Shape::Square => Some(4),
-            Shape::Line | Shape::Polygon => None,
+            Shape::Line | Shape::Polygon | Shape::Lattice => None,
         }
     }
 }
@@ -126,6 +136,9 @@ pub enum GraphKind {
     Complete,
     /// Each UAV senses its two polygon neighbours (a path for `line`).
     Ring,
+    /// Pairs whose desired distance is at most 1.01 × `edge_m` (lattice neighbours; the ring
+    /// for a polygon, the path for a line).
+    Nearest,
 }
 
 /// How the UAVs are placed on the ground at t = 0.
@@ -393,18 +406,31 @@ impl Default for ControlConfig {
     }
 }
 
-/// The arena.
+/// The arena: a label, static obstacles, and named course segments (MODEL §9 item 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CourseConfig {
-    /// `empty` (no obstacles) for now; courses with obstacles come with the robustness study.
+    /// The course's name (`empty`, `cluttered`, …): the `course` column.
     pub kind: String,
+    /// Obstacles (`[[course.obstacles]]` with `kind = "cylinder" | "box" | "wall"`).
+    pub obstacles: Vec<crate::world::Obstacle>,
+    /// Named segments (`[[course.segments]]`, a floor polygon each) for the `segments` table.
+    pub segments: Vec<crate::world::SegmentRegion>,
+    /// Randomly placed clutter (cylinders drawn from the run's seed), added to `obstacles`.
+    pub clutter: Option<crate::world::ClutterConfig>,
+    /// Radius of the UAV's body sphere for contacts with obstacles [m] [chosen: 0.25 m, the arm
+    /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
+    pub body_radius_m: f64,
 }
 
 impl Default for CourseConfig {
     fn default() -> Self {
         Self {
             kind: "empty".into(),
+            obstacles: Vec::new(),
+            segments: Vec::new(),
+            clutter: None,
+            body_radius_m: 0.25,
         }
     }
 }
@@ -420,6 +446,10 @@ pub struct MetricsConfig {
     pub collision_distance_m: f64,
     /// Metrics start when every UAV is OPERATING, plus this settling time [s].
     pub settle_s: f64,
+    /// The timeline's `converged` condition: true M1 below this [m] [chosen: 0.1 m]...
+    pub converged_m1_m: f64,
+    /// ... for at least this long [s] [chosen: 2 s].
+    pub converged_hold_s: f64,
 }
 
 impl Default for MetricsConfig {
@@ -428,6 +458,8 @@ impl Default for MetricsConfig {
             t_rec_s: 2.0,
             collision_distance_m: 0.5,
             settle_s: 0.0,
+            converged_m1_m: 0.1,
+            converged_hold_s: 2.0,
         }
     }
 }
@@ -442,53 +474,182 @@ pub struct EstimationConfig {
     pub tracker: crate::estimation::neighbour_tracker::TrackerParams,
 }
 
+/// How the characterisation target is placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CharacterizationMode {
+    /// Every combination of the pose lists, each held for `dwell_s` (Tables 7.1/7.2 static
+    /// positions).
+    Static,
+    /// The target circles the observer at `moving_range_m` and `moving_speed_mps` while yawing
+    /// at `moving_turn_dps` (the moving-marker experiments: velocity and attitude errors).
+    Moving,
+}
+
+/// Sensor characterisation set-up (§7.1.1, §7.1.2). The observer (UAV 0) hovers level at the
+/// origin at `height_m`, yaw 0; the target (UAV 1) is placed in the observer's frame. Poses are
+/// exact (no flight dynamics), as on the thesis's test benches.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CharacterizationConfig {
+    /// Static grid or moving target.
+    pub mode: CharacterizationMode,
+    /// Observer height [m].
+    pub height_m: f64,
+    /// Target ranges [m] (3-D distance between the centres).
+    pub ranges_m: Vec<f64>,
+    /// Target bearings in the observer's frame [deg].
+    pub bearings_deg: Vec<f64>,
+    /// Target elevations in the observer's frame [deg].
+    pub elevations_deg: Vec<f64>,
+    /// Target yaw relative to the observer [deg].
+    pub target_yaw_deg: Vec<f64>,
+    /// Target roll [deg] (rotation about its x axis).
+    pub target_roll_deg: Vec<f64>,
+    /// Target pitch [deg] (rotation about its y axis).
+    pub target_pitch_deg: Vec<f64>,
+    /// Time spent at each static pose [s].
+    pub dwell_s: f64,
+    /// Moving mode: circle radius [m].
+    pub moving_range_m: f64,
+    /// Moving mode: tangential speed [m/s].
+    pub moving_speed_mps: f64,
+    /// Moving mode: the target's own yaw rate [deg/s] (a full 360° turn over the run).
+    pub moving_turn_dps: f64,
+}
+
+impl Default for CharacterizationConfig {
+    fn default() -> Self {
+        Self {
+            mode: CharacterizationMode::Static,
+            height_m: 1.0,
+            ranges_m: vec![1.0, 2.0, 3.0],
+            bearings_deg: vec![0.0],
+            elevations_deg: vec![0.0],
+            target_yaw_deg: vec![0.0],
+            target_roll_deg: vec![0.0],
+            target_pitch_deg: vec![0.0],
+            dwell_s: 2.0,
+            moving_range_m: 2.0,
+            moving_speed_mps: 0.5,
+            moving_turn_dps: 12.0,
+        }
+    }
+}
+
+impl CharacterizationConfig {
+    /// The static poses, in a fixed order: (range, bearing, elevation, yaw, roll, pitch) with
+    /// angles in degrees.
+    pub fn poses(&self) -> Vec<[f64; 6]> {
+        let mut v = Vec::new();
+        for &r in &self.ranges_m {
+            for &b in &self.bearings_deg {
+                for &e in &self.elevations_deg {
+                    for &y in &self.target_yaw_deg {
+                        for &ro in &self.target_roll_deg {
+                            for &p in &self.target_pitch_deg {
+                                v.push([r, b, e, y, ro, p]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        v
+    }
+}
+
 /// A command of the §6.1.1 command set (thesis L8050–8110).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Command {
+    /// Load the geometry and reset the motion command: zero velocity, the formation height.
+    FormationConfig,
     /// DOWN → HOME: take off to the formation height and hover.
     Takeoff,
-    /// HOME/WAITING → OPERATING: start the formation controller.
+    /// HOME/WAITING → OPERATING: the low-level controller takes the formation controller's
+    /// outputs (own velocity and height tracking, Eqs 4.12–4.13).
     Operate,
-    /// Velocity command in the UAV's flying frame (the leader, by default).
+    /// Start the formation control algorithms (the consensus terms of Eqs 4.9–4.11).
+    Formation,
+    /// Velocity (and optionally height) command in the UAV's flying frame (default: the leader).
     Vgoto,
-    /// Back to WAITING: hover in place, formation controller off.
+    /// Formation motion command (u_vfx, u_vfy, u_zf, u_wfz) broadcast to every UAV (§5.2.2):
+    /// `v_mps[0..2]` are u_vfx, u_vfy, `z_m` is u_zf, `yaw_rate_dps` is u_wfz.
+    Fgoto,
+    /// Formation controller off, hover in WAITING.
     Stop,
     /// Land and switch the motors off.
     Land,
 }
 
-/// One timed command.
+/// A condition a timeline event waits for (the operator's decision, taken from what the
+/// experimenter sees — the truth — never fed to the UAVs' controllers).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Condition {
+    /// Every UAV OPERATING and the true M1 below `metrics.converged_m1_m` for
+    /// `metrics.converged_hold_s`.
+    Converged,
+}
+
+/// One command of the scenario's script. Events fire in file order: each at the first time
+/// that is ≥ `t_s`, ≥ the previous event's firing time + `delay_s`, and at which its `when`
+/// condition (if any) holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimelineEvent {
-    /// When [s].
+    /// Earliest time [s].
+    #[serde(default)]
     pub t_s: f64,
+    /// Wait after the previous event fired [s].
+    #[serde(default)]
+    pub delay_s: f64,
+    /// Condition to wait for.
+    #[serde(default)]
+    pub when: Option<Condition>,
     /// What.
     pub command: Command,
     /// Which UAV; none = every UAV (for `vgoto`: the leader).
     #[serde(default)]
     pub uav: Option<usize>,
-    /// `vgoto` velocity in the UAV's flying frame [m/s]; zeros stop it.
+    /// `vgoto` velocity in the UAV's flying frame, or `fgoto` (u_vfx, u_vfy, ·) [m/s].
     #[serde(default)]
     pub v_mps: [f64; 3],
-    /// `vgoto` yaw rate [deg/s].
+    /// `vgoto` / `fgoto` yaw rate [deg/s].
     #[serde(default)]
     pub yaw_rate_dps: f64,
+    /// `vgoto` / `fgoto` height [m]; none keeps the current one.
+    #[serde(default)]
+    pub z_m: Option<f64>,
 }
 
-/// Take off at t = 0 and start the formation controller at 3 s, as the climb to the 1 m HOME
-/// height ends: the formation law then also holds the height (Eq 4.12), and starting it before
-/// the hover has drifted keeps random starts inside the 3 m sensing range.
+impl TimelineEvent {
+    /// An event at `t_s` with no arguments.
+    pub fn at(t_s: f64, command: Command) -> Self {
+        Self {
+            t_s,
+            delay_s: 0.0,
+            when: None,
+            command,
+            uav: None,
+            v_mps: [0.0; 3],
+            yaw_rate_dps: 0.0,
+            z_m: None,
+        }
+    }
+}
+
+/// The §6.1.1 start-up: take off at t = 0; at 3 s, as the climb to the 1 m HOME height ends,
+/// operate and start the formation algorithms (starting before the hover has drifted keeps
+/// random starts inside the 3 m sensing range).
 pub fn default_timeline() -> Vec<TimelineEvent> {
-    let ev = |t_s, command| TimelineEvent {
-        t_s,
-        command,
-        uav: None,
-        v_mps: [0.0; 3],
-        yaw_rate_dps: 0.0,
-    };
-    vec![ev(0.0, Command::Takeoff), ev(3.0, Command::Operate)]
+    vec![
+        TimelineEvent::at(0.0, Command::FormationConfig),
+        TimelineEvent::at(0.0, Command::Takeoff),
+        TimelineEvent::at(3.0, Command::Operate),
+        TimelineEvent::at(3.0, Command::Formation),
+    ]
 }
 
 /// Test-only fault injection.
@@ -682,11 +843,36 @@ impl ScenarioConfig {
                 u.thrust_noise_hold_s.to_string(),
             );
         }
-        if self.course.kind != "empty" {
+        for (k, seg) in self.course.segments.iter().enumerate() {
+            if seg.polygon.len() < 3 {
+                bad(
+                    &format!("course.segments[{k}].polygon"),
+                    "at least 3 vertices",
+                    format!("{:?}", seg.polygon),
+                );
+            }
+        }
+        if let Some(c) = &self.course.clutter {
+            if !(c.region[2] > c.region[0] && c.region[3] > c.region[1]) {
+                bad(
+                    "course.clutter.region",
+                    "[x_min, y_min, x_max, y_max] with max > min",
+                    format!("{:?}", c.region),
+                );
+            }
+            if !(c.radius_m > 0.0 && c.radius_m.is_finite()) || c.count > 10_000 {
+                bad(
+                    "course.clutter",
+                    "radius_m > 0 and count ≤ 10000",
+                    format!("radius {} count {}", c.radius_m, c.count),
+                );
+            }
+        }
+        if !(self.course.body_radius_m.is_finite() && self.course.body_radius_m > 0.0) {
             bad(
-                "course.kind",
-                "\"empty\" (obstacle courses come with the robustness study)",
-                self.course.kind.clone(),
+                "course.body_radius_m",
+                "a radius > 0 m",
+                self.course.body_radius_m.to_string(),
             );
         }
         if !(self.metrics.t_rec_s.is_finite() && self.metrics.t_rec_s > 0.0) {
@@ -695,6 +881,58 @@ impl ScenarioConfig {
                 "a time > 0 s",
                 self.metrics.t_rec_s.to_string(),
             );
+        }
+        if let Some(c) = &self.characterization {
+            if c.ranges_m.iter().any(|r| !(r.is_finite() && *r > 0.05)) || c.ranges_m.is_empty() {
+                bad(
+                    "characterization.ranges_m",
+                    "a non-empty list of ranges > 0.05 m",
+                    format!("{:?}", c.ranges_m),
+                );
+            }
+            for (k, l) in [
+                ("characterization.bearings_deg", &c.bearings_deg),
+                ("characterization.elevations_deg", &c.elevations_deg),
+                ("characterization.target_yaw_deg", &c.target_yaw_deg),
+                ("characterization.target_roll_deg", &c.target_roll_deg),
+                ("characterization.target_pitch_deg", &c.target_pitch_deg),
+            ] {
+                if l.is_empty() || l.iter().any(|x| !x.is_finite()) {
+                    bad(
+                        k,
+                        "a non-empty list of finite angles in degrees",
+                        format!("{l:?}"),
+                    );
+                }
+            }
+            if c.elevations_deg.iter().any(|e| e.abs() > 89.0) {
+                bad(
+                    "characterization.elevations_deg",
+                    "elevations within ±89°",
+                    format!("{:?}", c.elevations_deg),
+                );
+            }
+            if !(c.dwell_s.is_finite() && c.dwell_s > 0.0) {
+                bad(
+                    "characterization.dwell_s",
+                    "a time > 0 s",
+                    c.dwell_s.to_string(),
+                );
+            }
+            if !(c.moving_range_m.is_finite() && c.moving_range_m > 0.05) {
+                bad(
+                    "characterization.moving_range_m",
+                    "a radius > 0.05 m",
+                    c.moving_range_m.to_string(),
+                );
+            }
+            if f.n_uav != 2 {
+                bad(
+                    "formation.n_uav",
+                    "2 in a characterisation scenario (an observer and a target)",
+                    f.n_uav.to_string(),
+                );
+            }
         }
         for (k, e) in self.timeline.iter().enumerate() {
             if !(e.t_s.is_finite() && e.t_s >= 0.0) {

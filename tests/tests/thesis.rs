@@ -93,18 +93,12 @@ fn vgoto_moves_the_leader_and_the_followers_follow() {
     cfg.uncertainty.thrust_noise = 0.0;
     cfg.sim.duration_s = 50.0;
     cfg.timeline.push(TimelineEvent {
-        t_s: 20.0,
-        command: Command::Vgoto,
-        uav: None,
         v_mps: [0.5, 0.0, 0.0],
-        yaw_rate_dps: 0.0,
+        ..TimelineEvent::at(20.0, Command::Vgoto)
     });
     cfg.timeline.push(TimelineEvent {
-        t_s: 40.0,
-        command: Command::Vgoto,
-        uav: None,
         v_mps: [0.0, 0.0, 0.0],
-        yaw_rate_dps: 0.0,
+        ..TimelineEvent::at(40.0, Command::Vgoto)
     });
     let mut sim = Simulation::new(&cfg, 3).unwrap();
     let (mut before, mut mid, mut heading) = (Vec::new(), Vec::new(), 0.0);
@@ -227,4 +221,172 @@ fn a_nan_in_the_state_is_a_diverged_run_not_a_crash() {
     cfg.debug.panic_at_s = Some(2.0);
     let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
     assert_eq!(r.status.as_str(), "panicked");
+}
+
+#[test]
+fn characterization_harness_measures_the_ideal_sensor_against_truth() {
+    use engine::config::{CharacterizationConfig, CharacterizationMode};
+    let mut cfg = ScenarioConfig::default();
+    cfg.formation.n_uav = 2;
+    cfg.sensor.ideal.hfov_deg = Some(90.0);
+    cfg.characterization = Some(CharacterizationConfig {
+        ranges_m: vec![1.0, 2.5, 3.5],
+        bearings_deg: vec![0.0, 30.0, 60.0],
+        elevations_deg: vec![0.0, 20.0],
+        dwell_s: 1.0,
+        ..Default::default()
+    });
+    let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
+    assert_eq!(
+        c.rows.len(),
+        3 * 3 * 2 * 40,
+        "one row per capture at 40 Hz for 1 s per pose"
+    );
+    for r in &c.rows {
+        // Beyond the 3 m range or outside ±45° nothing is detected; inside, always.
+        let inside = r.true_range_m <= 3.0 && r.true_bearing_deg.abs() <= 45.0;
+        assert_eq!(r.detected, inside, "{r:?}");
+        if r.detected {
+            assert!((r.true_range_m - [1.0, 2.5, 3.5][(r.pose / 6) as usize]).abs() < 1e-9);
+        }
+    }
+    // The measured errors match the configured σ's (range 3 cm, bearing 1°).
+    let det: Vec<_> = c.rows.iter().filter(|r| r.detected).collect();
+    let rms = |f: &dyn Fn(&&experiments::record::MeasurementRow) -> f64| {
+        (det.iter().map(|r| f(r).powi(2)).sum::<f64>() / det.len() as f64).sqrt()
+    };
+    let (er, eb) = (rms(&|r| r.err_range_m), rms(&|r| r.err_bearing_deg));
+    assert!(
+        (er - 0.03).abs() < 0.006 && (eb - 1.0).abs() < 0.2,
+        "range rms {er}, bearing rms {eb}"
+    );
+    // Moving target: the tracker's relative-velocity error is reported and bounded.
+    cfg.sensor.ideal.hfov_deg = None;
+    cfg.sim.duration_s = 20.0;
+    cfg.characterization = Some(CharacterizationConfig {
+        mode: CharacterizationMode::Moving,
+        ..Default::default()
+    });
+    let c = experiments::characterize::characterize(&cfg, 1, "x").unwrap();
+    let ev: Vec<f64> = c
+        .rows
+        .iter()
+        .filter_map(|r| r.err_vel_mps)
+        .skip(40)
+        .collect();
+    assert!(ev.len() > 600);
+    let mean = ev.iter().sum::<f64>() / ev.len() as f64;
+    assert!(mean < 0.25, "mean velocity error {mean}");
+    assert!((c.rate_hz - 40.0).abs() < 0.5);
+}
+
+#[test]
+fn timeline_waits_for_convergence_and_formation_starts_the_consensus_laws() {
+    use engine::config::Condition;
+    // Without `formation`, OPERATING only holds velocity and height: a random start stays off
+    // the square.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.timeline.retain(|e| e.command != Command::Formation);
+    let (m1, _) = fly(&cfg, 2);
+    assert!(
+        m1.last().unwrap().1 > 0.15,
+        "no consensus, no convergence: M1 {:.3}",
+        m1.last().unwrap().1
+    );
+    // A `when = converged` event fires only once the true M1 has held below 10 cm for 2 s.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.timeline.push(TimelineEvent {
+        when: Some(Condition::Converged),
+        delay_s: 0.0,
+        ..TimelineEvent::at(0.0, Command::Stop)
+    });
+    let mut sim = Simulation::new(&cfg, 2).unwrap();
+    let mut m = MetricsAccumulator::new(&sim);
+    let mut below_since: Option<f64> = None;
+    while !sim.finished() {
+        sim.step().unwrap();
+        m.sample(&sim);
+        let t = sim.t_s();
+        if sim.events().iter().any(|e| e.what == "stop") {
+            let since = below_since.expect("stop fired before convergence");
+            assert!(
+                t - since >= 2.0 - 0.05,
+                "stop fired {:.2} s after convergence",
+                t - since
+            );
+            return;
+        }
+        if sim.all_operating() && sim.true_m1() < 0.1 {
+            below_since.get_or_insert(t);
+        } else {
+            below_since = None;
+        }
+    }
+    panic!("the converged condition never fired");
+}
+
+#[test]
+fn obstacles_occlude_sensing_and_walls_are_solid() {
+    use engine::world::{Obstacle, SegmentRegion};
+    // Two UAVs 1.5 m apart along x with a wall between them: the edge is undetectable, so the
+    // formation breaks (MODEL §9) and never recovers.
+    let mut cfg = hover_cfg();
+    cfg.formation.n_uav = 2;
+    cfg.formation.start = StartKind::Formation;
+    cfg.sim.duration_s = 12.0;
+    cfg.course.kind = "wall".into();
+    cfg.course.obstacles = vec![Obstacle::Wall {
+        from: [0.0, -3.0],
+        to: [0.0, 3.0],
+        thickness_m: 0.05,
+        height_m: 3.0,
+    }];
+    let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
+    assert!(r.broke && !r.recovered && r.m2_fail, "{r:?}");
+    // A leader flown into a wall stops at it, slides, and the contact is counted.
+    let mut cfg = hover_cfg();
+    cfg.uncertainty.thrust_noise = 0.0;
+    cfg.formation.start = StartKind::Formation;
+    cfg.sim.duration_s = 25.0;
+    cfg.course.kind = "box".into();
+    cfg.course.obstacles = vec![Obstacle::Wall {
+        from: [2.0, -5.0],
+        to: [2.0, 5.0],
+        thickness_m: 0.1,
+        height_m: 3.0,
+    }];
+    cfg.course.segments = vec![SegmentRegion {
+        name: "all".into(),
+        polygon: vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]],
+    }];
+    cfg.timeline.push(TimelineEvent {
+        v_mps: [1.0, 0.0, 0.0],
+        ..TimelineEvent::at(8.0, Command::Vgoto)
+    });
+    let mut sim = Simulation::new(&cfg, 0).unwrap();
+    while !sim.finished() {
+        sim.step().unwrap();
+        for s in sim.states() {
+            assert!(
+                s.pos_w.x <= 2.0 - 0.05 - 0.25 + 1e-6,
+                "a UAV went through the wall: x = {}",
+                s.pos_w.x
+            );
+        }
+    }
+    assert!(sim.obstacle_contacts() >= 1);
+    let rec = run_scenario(
+        &cfg,
+        0,
+        &RunOptions {
+            run_id: "w".into(),
+            ..Default::default()
+        },
+    );
+    let r = rec.run.unwrap();
+    assert!(r.collisions >= 1, "contacts counted in `collisions`");
+    assert_eq!(rec.segments.len(), 1);
+    assert!(rec.segments[0].m1_max_m >= r.m1_final_m);
 }

@@ -9,6 +9,9 @@
 //! mis-mounted, mis-calibrated) and the *believed* one is what the EKF models (the design, or
 //! the output of the calibration of Algorithm 1, [`IrSensor::set_belief`]).
 //!
+//! Obstacles of the course occlude the beacon-to-station rays through the shared
+//! [`World`] (`with_world`), as for every relative sensor.
+//!
 //! Frames: everything is computed in the observer's body frame B_i, where the receivers are
 //! fixed; the EKF's pose is then rotated into the flying frame L_i with the observer's roll and
 //! pitch, as the thesis's tracker does with the IMU's φ, θ (L5895). The sensor is handed the
@@ -31,6 +34,7 @@ pub mod rss;
 
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
+use crate::world::World;
 use channel::ChannelConfig;
 use geometry::{GeometryConfig, IrGeometry, QuadShape, seg_point_dist2};
 use ids::{CodeBook, IdDecoder, normal_cdf};
@@ -283,25 +287,6 @@ impl IrConfig {
     }
 }
 
-/// A world obstacle for line of sight: a capsule (a sphere when `a_w == b_w`). The hook for
-/// courses with obstacles; none in the empty arena.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Obstacle {
-    /// One end of the axis [m].
-    pub a_w: Vector3<f64>,
-    /// Other end [m].
-    pub b_w: Vector3<f64>,
-    /// Radius [m].
-    pub radius_m: f64,
-}
-
-impl Obstacle {
-    #[inline]
-    fn blocks(&self, p: &Vector3<f64>, q: &Vector3<f64>) -> bool {
-        geometry::seg_seg_dist2(p, q, &self.a_w, &self.b_w) < self.radius_m * self.radius_m
-    }
-}
-
 /// Counters of what the sensor did (for tests, characterisation and diagnostics).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct IrStats {
@@ -364,7 +349,7 @@ pub struct IrSensor {
     est: EstimatorConfig,
     /// Per observer: neighbour slots (capacity + 2, allocated once).
     slots: Vec<Vec<PairState>>,
-    obstacles: Vec<Obstacle>,
+    world: World,
     /// Receiver indices of each true station (so a ray's receivers are visited directly).
     station_rx: Vec<Vec<u8>>,
     /// Per true receiver: the energy below which its RSS cannot clear the threshold even with
@@ -425,7 +410,7 @@ impl IrSensor {
             book: CodeBook::default_book(),
             est: cfg.estimator.clone(),
             slots: vec![vec![slot; n_slots]; n_uav],
-            obstacles: Vec::new(),
+            world: World::default(),
             station_rx: (0..truth.stations.len())
                 .map(|s| {
                     (0..truth.receivers.len())
@@ -470,9 +455,10 @@ impl IrSensor {
         assert_eq!(g.receivers.len(), self.truth.receivers.len());
         self.belief = g;
     }
-    /// World obstacles for line of sight (the hook for obstacle courses).
-    pub fn set_obstacles(&mut self, obstacles: Vec<Obstacle>) {
-        self.obstacles = obstacles;
+    /// The same sensor, its rays also occluded by the obstacles of `world` (courses, §7.2.4).
+    pub fn with_world(mut self, world: World) -> Self {
+        self.world = world;
+        self
     }
     /// What the sensor did so far.
     pub fn stats(&self) -> IrStats {
@@ -532,7 +518,7 @@ impl IrSensor {
         {
             return true;
         }
-        if occluders.is_empty() && self.obstacles.is_empty() {
+        if occluders.is_empty() && self.world.is_empty() {
             return false;
         }
         let pb_w = si.pos_w + si.q_wb * pb;
@@ -544,7 +530,7 @@ impl IrSensor {
                 return true;
             }
         }
-        self.obstacles.iter().any(|o| o.blocks(&pb_w, &ps_w))
+        !self.world.is_empty() && self.world.blocked(&pb_w, &ps_w)
     }
 
     /// Beacon positions and headings of marker j in B_i.
@@ -1042,12 +1028,13 @@ mod tests {
         let mid = vec![obs, hover(Vector3::new(3.5, 0.0, 1.0), 0.0, &qp)];
         assert!(s.detectable(&mid, 0, 1), "3.5 m is within range");
         // A wall-like obstacle between them hides the marker.
-        let mut s2 = sensor(&IrConfig::default(), 2, 10.0);
-        s2.set_obstacles(vec![Obstacle {
-            a_w: Vector3::new(1.7, -2.0, 1.0),
-            b_w: Vector3::new(1.7, 2.0, 1.0),
-            radius_m: 0.5,
-        }]);
+        let wall = crate::world::Obstacle::Wall {
+            from: [1.7, -2.0],
+            to: [1.7, 2.0],
+            thickness_m: 0.1,
+            height_m: 3.0,
+        };
+        let mut s2 = sensor(&IrConfig::default(), 2, 10.0).with_world(World::new(&[wall], &[]));
         assert!(!s2.detectable(&mid, 0, 1));
         assert!(run(&mut s2, &mid, 10).is_empty());
         // A marker 25° below, off an arm: rays into the top station cross the rotor discs.
