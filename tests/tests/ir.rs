@@ -74,3 +74,126 @@ fn four_uavs_hold_the_square_with_ir_about_as_well_as_with_the_ideal_sensor() {
         "IR {ir_mean:.4} vs ideal {ideal_mean:.4}"
     );
 }
+
+/// The bundled Table 7.2 scenario with a reduced grid (every bearing section including the
+/// damaged one, ranges 0.8–3 m and 4 m, elevations 0–75°, two marker yaws).
+fn table7_2_cfg(mode: &str) -> ScenarioConfig {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../experiments/scenarios/s712_ir_characterization.toml");
+    let sets = vec![format!("characterization.mode={mode}")];
+    let (mut cfg, _) = experiments::scenario::load_scenario(&path, &sets).expect("scenario loads");
+    if std::env::var("NOFAULT").is_ok() {
+        cfg.sensor.ir.geometry.faults.clear();
+    }
+    let ch = cfg.characterization.as_mut().unwrap();
+    ch.ranges_m = vec![0.8, 1.5, 2.2, 3.0, 4.0];
+    ch.bearings_deg = (0..8)
+        .map(|k| k as f64 * 45.0 + 10.0)
+        .chain([225.0])
+        .collect();
+    ch.elevations_deg = vec![0.0, 30.0, 60.0, 75.0];
+    ch.target_yaw_deg = vec![0.0, 135.0];
+    ch.dwell_s = std::env::var("DWELL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.4);
+    if mode == "moving" {
+        cfg.sim.duration_s = 30.0;
+        let ch = cfg.characterization.as_mut().unwrap();
+        ch.moving_speed_mps = 0.4;
+        ch.moving_turn_dps = 12.0; // a full 360° turn in 30 s
+    }
+    cfg
+}
+
+fn rows_of(c: &experiments::characterize::Characterization) -> Vec<analysis::ir_table::MeasRow> {
+    c.rows
+        .iter()
+        .map(|r| analysis::ir_table::MeasRow {
+            pose: r.pose,
+            t_s: r.t_s,
+            detected: r.detected,
+            true_range_m: r.true_range_m,
+            true_bearing_deg: r.true_bearing_deg,
+            true_elevation_deg: r.true_elevation_deg,
+            err_range_m: r.err_range_m,
+            err_bearing_deg: r.err_bearing_deg,
+            err_elevation_deg: r.err_elevation_deg,
+            err_rel_yaw_deg: r.err_rel_yaw_deg,
+            err_pos_m: r.err_pos_m,
+            err_vel_mps: r.err_vel_mps,
+            latency_s: r.latency_s,
+        })
+        .collect()
+}
+
+#[test]
+fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
+    use analysis::ir_table::{render, summary, table7_2};
+    let st = experiments::characterize::characterize(&table7_2_cfg("static"), 0, "t72s").unwrap();
+    let mv = experiments::characterize::characterize(&table7_2_cfg("moving"), 0, "t72m").unwrap();
+    let mut rows = rows_of(&st);
+    rows.extend(rows_of(&mv));
+    // 0.1 s of each pose (8 reports) are ID acquisition and EKF start-up.
+    let t = table7_2(
+        &rows,
+        std::env::var("SETTLE")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.1),
+    );
+    println!("{}", render(&t));
+    let s = summary(&t, 3.0);
+    // Table 7.2 / issue 4 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m.
+    assert!(
+        s.detected_min > 0.99,
+        "every pose ≤ 3 m detected: {}",
+        s.detected_min
+    );
+    assert!(s.range_q997_m < 0.20, "range {:.3} m", s.range_q997_m);
+    assert!(
+        s.range_q997_rel <= 0.10,
+        "range {:.1} %",
+        100.0 * s.range_q997_rel
+    );
+    assert!(
+        s.bearing_q997_deg < 5.0,
+        "bearing {:.2}°",
+        s.bearing_q997_deg
+    );
+    assert!(
+        s.bearing_damaged_q997_deg <= 15.0,
+        "damaged bearing {:.2}°",
+        s.bearing_damaged_q997_deg
+    );
+    assert!(
+        s.elevation_q997_deg < 10.0,
+        "elevation {:.2}°",
+        s.elevation_q997_deg
+    );
+    assert!(
+        s.attitude_mean_deg <= 10.0 && s.attitude_q997_deg < 23.5,
+        "attitude {s:?}"
+    );
+    assert!(
+        t.moving_attitude.mean <= 10.0 && t.moving_attitude_max_deg < 23.5,
+        "moving attitude {:?} max {}",
+        t.moving_attitude,
+        t.moving_attitude_max_deg
+    );
+    assert!(
+        (80.0..=83.5).contains(&s.rate_min_hz),
+        "rate {:.1} Hz",
+        s.rate_min_hz
+    );
+    assert!(t.latency_s < 0.05, "latency {} s", t.latency_s);
+    assert!(
+        t.moving_velocity.q997 < 0.4,
+        "velocity {:?}",
+        t.moving_velocity
+    );
+    // Still measured at 4 m ("reliable up to 4 m", L9676).
+    let at4: Vec<_> = t.poses.iter().filter(|p| p.range_m > 3.9).collect();
+    let det4 = at4.iter().map(|p| p.detected_frac).sum::<f64>() / at4.len() as f64;
+    assert!(det4 > 0.9, "detected at 4 m: {det4:.2}");
+}
