@@ -82,9 +82,6 @@ fn table7_2_cfg(mode: &str) -> ScenarioConfig {
         .join("../experiments/scenarios/s712_ir_characterization.toml");
     let sets = vec![format!("characterization.mode={mode}")];
     let (mut cfg, _) = experiments::scenario::load_scenario(&path, &sets).expect("scenario loads");
-    if std::env::var("NOFAULT").is_ok() {
-        cfg.sensor.ir.geometry.faults.clear();
-    }
     let ch = cfg.characterization.as_mut().unwrap();
     ch.ranges_m = vec![0.8, 1.5, 2.2, 3.0, 4.0];
     ch.bearings_deg = (0..8)
@@ -93,10 +90,7 @@ fn table7_2_cfg(mode: &str) -> ScenarioConfig {
         .collect();
     ch.elevations_deg = vec![0.0, 30.0, 60.0, 75.0];
     ch.target_yaw_deg = vec![0.0, 135.0];
-    ch.dwell_s = std::env::var("DWELL")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0.4);
+    ch.dwell_s = 0.4;
     if mode == "moving" {
         cfg.sim.duration_s = 30.0;
         let ch = cfg.characterization.as_mut().unwrap();
@@ -135,16 +129,11 @@ fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
     let mut rows = rows_of(&st);
     rows.extend(rows_of(&mv));
     // 0.1 s of each pose (8 reports) are ID acquisition and EKF start-up.
-    let t = table7_2(
-        &rows,
-        std::env::var("SETTLE")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0.1),
-    );
+    let t = table7_2(&rows, 0.1);
     println!("{}", render(&t));
     let s = summary(&t, 3.0);
-    // Table 7.2 / issue 4 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m.
+    // Table 7.2 / issue 4 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m;
+    // bearing and static attitude at elevations ≤ 30° (analysis::ir_table explains why).
     assert!(
         s.detected_min > 0.99,
         "every pose ≤ 3 m detected: {}",

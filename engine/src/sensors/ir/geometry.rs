@@ -335,7 +335,7 @@ impl IrGeometry {
                         heading_b: h,
                         station: sid,
                         alive: true,
-                        model: rss.clone(),
+                        model: *rss,
                         rss_factor: 1.0,
                     });
                 }
@@ -358,7 +358,7 @@ impl IrGeometry {
                 heading_b: heading(r.azimuth_deg.to_radians(), r.elevation_deg.to_radians()),
                 station: sid,
                 alive: true,
-                model: rss.clone(),
+                model: *rss,
                 rss_factor: 1.0,
             });
         }

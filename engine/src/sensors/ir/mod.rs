@@ -503,10 +503,10 @@ impl IrSensor {
     ) -> bool {
         // Own body: all of it lies on the other side of a station from where it faces, so a
         // ray arriving from the facing side cannot touch it.
-        if (pb.z - ps.z) * station_facing < 0.0 || station_facing == 0.0 {
-            if self.shape.blocks(pb, ps) {
-                return true;
-            }
+        if ((pb.z - ps.z) * station_facing < 0.0 || station_facing == 0.0)
+            && self.shape.blocks(pb, ps)
+        {
+            return true;
         }
         let (si, sj) = (&states[i], &states[j]);
         // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
