@@ -590,6 +590,7 @@ mod tests {
                     cfg.relinearize_reports,
                 );
                 ekf.last_update_s = k as f64 / 83.3;
+                ekf.reports += 1; // past `relinearize_reports` the batch update takes over
             }
             let ep = (ekf.x - truth).fixed_rows::<3>(0).norm();
             let ey = wrap_pi(ekf.x[3] - truth[3]).abs().to_degrees();
