@@ -38,6 +38,7 @@ use crate::math::{rot2, tilt_fast, yaw};
 use crate::rng::ChaCha8Rng;
 use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::ideal::IdealSensor;
+use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::measure_self;
 use crate::sensors::{RelMeasurement, RelativeSensor};
 use crate::world::World;
@@ -50,6 +51,8 @@ use vehicle::Vehicle;
 pub enum SensorSystem {
     /// Truth + Gaussian noise.
     Ideal(IdealSensor),
+    /// The infrared RSS system (§5.1.2).
+    Ir(Box<IrSensor>),
 }
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
@@ -57,21 +60,25 @@ impl RelativeSensor for SensorSystem {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
         match self {
             SensorSystem::Ideal(s) => s.detectable(states, i, j),
+            SensorSystem::Ir(s) => s.detectable(states, i, j),
         }
     }
     fn period_steps(&self) -> u64 {
         match self {
             SensorSystem::Ideal(s) => s.period_steps(),
+            SensorSystem::Ir(s) => s.period_steps(),
         }
     }
     fn max_range_m(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.max_range_m(),
+            SensorSystem::Ir(s) => s.max_range_m(),
         }
     }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
+            SensorSystem::Ir(s) => s.delay_s(),
         }
     }
     fn measure<R: rand::Rng>(
@@ -85,6 +92,7 @@ impl RelativeSensor for SensorSystem {
     ) {
         match self {
             SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
+            SensorSystem::Ir(s) => s.measure(states, i, candidates, t_s, rng, out),
         }
     }
 }
@@ -189,6 +197,16 @@ impl Simulation {
                 )
                 .with_world(World::for_course(&cfg.course, seed)),
             ),
+            SensorKind::Ir => SensorSystem::Ir(Box::new(
+                IrSensor::new(
+                    &cfg.sensor.ir,
+                    cfg.sensor.max_range_m,
+                    cfg.sim.physics_hz,
+                    &cfg.vehicle,
+                    n,
+                )
+                .with_world(World::for_course(&cfg.course, seed)),
+            )),
             k => {
                 return Err(SimError::Config(format!(
                     "sensor.kind {k:?} is not available in this engine version"

@@ -1,0 +1,188 @@
+//! The IR system in closed loop (issue 4, "four UAVs with `sensor.kind = "ir"` hold the square
+//! about as well as with the ideal sensor"): the same scenario and seeds flown with the ideal
+//! sensor and with the IR system, M1 compared after convergence.
+
+use engine::config::{ScenarioConfig, SensorKind, Shape};
+use engine::sim::Simulation;
+use experiments::metrics::MetricsAccumulator;
+
+fn square(kind: SensorKind) -> ScenarioConfig {
+    let mut c = ScenarioConfig::default();
+    c.name = format!("test-square-{kind:?}").to_lowercase();
+    c.formation.n_uav = 4;
+    c.formation.shape = Shape::Square;
+    c.sim.duration_s = 30.0;
+    c.sensor.kind = kind;
+    c
+}
+
+/// (mean, max) of M1 over the last 12 s, the rate of delivered measurements per designed
+/// neighbour [Hz], and the wall time [s].
+fn fly(cfg: &ScenarioConfig, seed: u64) -> (f64, f64, f64, f64) {
+    let mut sim = Simulation::new(cfg, seed).expect("valid");
+    let mut m = MetricsAccumulator::new(&sim);
+    let (mut sum, mut n, mut max) = (0.0, 0, 0.0f64);
+    let wall = std::time::Instant::now();
+    let mut delivered0 = 0;
+    let t_tail = cfg.sim.duration_s - 12.0;
+    while !sim.finished() {
+        sim.step().expect("no divergence");
+        m.sample(&sim);
+        if (sim.t_s() - t_tail).abs() < 1e-9 {
+            delivered0 = sim.vehicles().iter().map(|v| v.delivered).sum::<u64>();
+        }
+        if sim.t_s() > t_tail {
+            let x = m.instantaneous_m1(&sim);
+            sum += x;
+            n += 1;
+            max = max.max(x);
+        }
+    }
+    let delivered = sim.vehicles().iter().map(|v| v.delivered).sum::<u64>() - delivered0;
+    // Complete graph of 4: 12 directed edges.
+    let rate = delivered as f64 / 12.0 / 12.0;
+    (sum / n as f64, max, rate, wall.elapsed().as_secs_f64())
+}
+
+#[test]
+fn four_uavs_hold_the_square_with_ir_about_as_well_as_with_the_ideal_sensor() {
+    // Documented bound: over the last 12 s of a 30 s flight (5 % thrust noise), the IR
+    // formation's mean M1 is within 3 cm of the ideal sensor's and below 8 cm, its max below
+    // 20 cm; and it receives ≈ 83 Hz of measurements per neighbour.
+    let (mut ideal_mean, mut ir_mean) = (0.0, 0.0);
+    for seed in 0..3 {
+        let (mi, xi, _, wi) = fly(&square(SensorKind::Ideal), seed);
+        let (mr, xr, rate, wr) = fly(&square(SensorKind::Ir), seed);
+        println!(
+            "seed {seed}: M1 mean/max ideal {mi:.4}/{xi:.4} m, IR {mr:.4}/{xr:.4} m; IR rate \
+             {rate:.1} Hz per neighbour; wall {wi:.2} s vs {wr:.2} s for 30 s"
+        );
+        assert!(
+            mr < 0.08 && xr < 0.20,
+            "seed {seed}: IR M1 mean {mr:.3} max {xr:.3}"
+        );
+        assert!(
+            (78.0..=84.0).contains(&rate),
+            "seed {seed}: rate {rate:.1} Hz"
+        );
+        ideal_mean += mi / 3.0;
+        ir_mean += mr / 3.0;
+    }
+    println!("mean M1 over seeds: ideal {ideal_mean:.4} m, IR {ir_mean:.4} m");
+    assert!(
+        ir_mean < ideal_mean + 0.03,
+        "IR {ir_mean:.4} vs ideal {ideal_mean:.4}"
+    );
+}
+
+/// The bundled Table 7.2 scenario with a reduced grid (every bearing section including the
+/// damaged one, ranges 0.8–3 m and 4 m, elevations 0–75°, two marker yaws).
+fn table7_2_cfg(mode: &str) -> ScenarioConfig {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../experiments/scenarios/s712_ir_characterization.toml");
+    let sets = vec![format!("characterization.mode={mode}")];
+    let (mut cfg, _) = experiments::scenario::load_scenario(&path, &sets).expect("scenario loads");
+    let ch = cfg.characterization.as_mut().unwrap();
+    ch.ranges_m = vec![0.8, 1.5, 2.2, 3.0, 4.0];
+    ch.bearings_deg = (0..8)
+        .map(|k| k as f64 * 45.0 + 10.0)
+        .chain([225.0])
+        .collect();
+    ch.elevations_deg = vec![0.0, 30.0, 60.0, 75.0];
+    ch.target_yaw_deg = vec![0.0, 135.0];
+    ch.dwell_s = 0.4;
+    if mode == "moving" {
+        cfg.sim.duration_s = 30.0;
+        let ch = cfg.characterization.as_mut().unwrap();
+        ch.moving_speed_mps = 0.4;
+        ch.moving_turn_dps = 12.0; // a full 360° turn in 30 s
+    }
+    cfg
+}
+
+fn rows_of(c: &experiments::characterize::Characterization) -> Vec<analysis::ir_table::MeasRow> {
+    c.rows
+        .iter()
+        .map(|r| analysis::ir_table::MeasRow {
+            pose: r.pose,
+            t_s: r.t_s,
+            detected: r.detected,
+            true_range_m: r.true_range_m,
+            true_bearing_deg: r.true_bearing_deg,
+            true_elevation_deg: r.true_elevation_deg,
+            err_range_m: r.err_range_m,
+            err_bearing_deg: r.err_bearing_deg,
+            err_elevation_deg: r.err_elevation_deg,
+            err_rel_yaw_deg: r.err_rel_yaw_deg,
+            err_pos_m: r.err_pos_m,
+            err_vel_mps: r.err_vel_mps,
+            latency_s: r.latency_s,
+        })
+        .collect()
+}
+
+#[test]
+fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
+    use analysis::ir_table::{render, summary, table7_2};
+    let st = experiments::characterize::characterize(&table7_2_cfg("static"), 0, "t72s").unwrap();
+    let mv = experiments::characterize::characterize(&table7_2_cfg("moving"), 0, "t72m").unwrap();
+    let mut rows = rows_of(&st);
+    rows.extend(rows_of(&mv));
+    // 0.1 s of each pose (8 reports) are ID acquisition and EKF start-up.
+    let t = table7_2(&rows, 0.1);
+    println!("{}", render(&t));
+    let s = summary(&t, 3.0);
+    // Table 7.2 / issue 4 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m;
+    // bearing and static attitude at elevations ≤ 30° (analysis::ir_table explains why).
+    assert!(
+        s.detected_min > 0.99,
+        "every pose ≤ 3 m detected: {}",
+        s.detected_min
+    );
+    assert!(s.range_q997_m < 0.20, "range {:.3} m", s.range_q997_m);
+    assert!(
+        s.range_q997_rel <= 0.10,
+        "range {:.1} %",
+        100.0 * s.range_q997_rel
+    );
+    assert!(
+        s.bearing_q997_deg < 5.0,
+        "bearing {:.2}°",
+        s.bearing_q997_deg
+    );
+    assert!(
+        s.bearing_damaged_q997_deg <= 15.0,
+        "damaged bearing {:.2}°",
+        s.bearing_damaged_q997_deg
+    );
+    assert!(
+        s.elevation_q997_deg < 10.0,
+        "elevation {:.2}°",
+        s.elevation_q997_deg
+    );
+    assert!(
+        s.attitude_mean_deg <= 10.0 && s.attitude_q997_deg < 23.5,
+        "attitude {s:?}"
+    );
+    assert!(
+        t.moving_attitude.mean <= 10.0 && t.moving_attitude_max_deg < 23.5,
+        "moving attitude {:?} max {}",
+        t.moving_attitude,
+        t.moving_attitude_max_deg
+    );
+    assert!(
+        (80.0..=83.5).contains(&s.rate_min_hz),
+        "rate {:.1} Hz",
+        s.rate_min_hz
+    );
+    assert!(t.latency_s < 0.05, "latency {} s", t.latency_s);
+    assert!(
+        t.moving_velocity.q997 < 0.4,
+        "velocity {:?}",
+        t.moving_velocity
+    );
+    // Still measured at 4 m ("reliable up to 4 m", L9676).
+    let at4: Vec<_> = t.poses.iter().filter(|p| p.range_m > 3.9).collect();
+    let det4 = at4.iter().map(|p| p.detected_frac).sum::<f64>() / at4.len() as f64;
+    assert!(det4 > 0.9, "detected at 4 m: {det4:.2}");
+}
