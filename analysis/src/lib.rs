@@ -6,6 +6,7 @@
 pub mod aggregate;
 pub mod ir_table;
 pub mod load;
+pub mod measurements;
 pub mod report;
 pub mod tables;
 

@@ -37,7 +37,7 @@ pub type SectionFn = fn(&Path) -> Result<Option<Section>, AnalysisError>;
 
 /// Every section builder, in report order. Builders for `measurements` (IR, camera
 /// characterisation) and `segments` go here.
-pub const SECTIONS: &[SectionFn] = &[runs_section];
+pub const SECTIONS: &[SectionFn] = &[runs_section, crate::measurements::ir_section];
 
 /// Builds the report of the dataset in `dir`.
 pub fn build(dir: &Path) -> Result<Report, AnalysisError> {
