@@ -28,6 +28,7 @@ pub struct RelMeasurement {
     pub var_rel_yaw: f64,
 }
 
+pub mod camera;
 pub mod ideal;
 
 use crate::dynamics::QuadState;

@@ -30,6 +30,7 @@ use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
 use crate::math::{euler, rot2};
 use crate::rng::{Purpose, stream, world_stream};
+use crate::sensors::camera::CameraSystem;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::self_sensors::measure_self;
 use crate::sensors::{RelMeasurement, RelativeSensor};
@@ -42,6 +43,8 @@ use vehicle::Vehicle;
 pub enum SensorSystem {
     /// Truth + Gaussian noise.
     Ideal(IdealSensor),
+    /// Camera and LED markers (§5.1.1).
+    Camera(Box<CameraSystem>),
 }
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
@@ -49,21 +52,25 @@ impl RelativeSensor for SensorSystem {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
         match self {
             SensorSystem::Ideal(s) => s.detectable(states, i, j),
+            SensorSystem::Camera(s) => s.detectable(states, i, j),
         }
     }
     fn period_steps(&self) -> u64 {
         match self {
             SensorSystem::Ideal(s) => s.period_steps(),
+            SensorSystem::Camera(s) => s.period_steps(),
         }
     }
     fn max_range_m(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.max_range_m(),
+            SensorSystem::Camera(s) => s.max_range_m(),
         }
     }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
+            SensorSystem::Camera(s) => s.delay_s(),
         }
     }
     fn measure<R: rand::Rng>(
@@ -77,6 +84,7 @@ impl RelativeSensor for SensorSystem {
     ) {
         match self {
             SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
+            SensorSystem::Camera(s) => s.measure(states, i, candidates, t_s, rng, out),
         }
     }
 }
@@ -152,6 +160,13 @@ impl Simulation {
                 cfg.sensor.max_range_m,
                 cfg.sim.physics_hz,
             )),
+            SensorKind::Camera => SensorSystem::Camera(Box::new(CameraSystem::new(
+                &cfg.sensor.camera,
+                cfg.sensor.max_range_m,
+                cfg.vehicle.arm_m,
+                n,
+                cfg.sim.physics_hz,
+            ))),
             k => {
                 return Err(SimError::Config(format!(
                     "sensor.kind {k:?} is not available in this engine version"
@@ -276,6 +291,10 @@ impl Simulation {
     /// The onboard stacks.
     pub fn vehicles(&self) -> &[Vehicle] {
         &self.vehicles
+    }
+    /// The relative sensor (for diagnostics, e.g. the camera's last detections).
+    pub fn sensor(&self) -> &SensorSystem {
+        &self.sensor
     }
     /// The desired geometry and graph.
     pub fn spec(&self) -> &FormationSpec {
