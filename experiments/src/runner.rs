@@ -3,7 +3,7 @@
 //! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
 
 use crate::metrics::MetricsAccumulator;
-use crate::record::{RunRecord, RunRow, RunStatus, SeriesRow};
+use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SegmentRow, SeriesRow};
 use engine::config::ScenarioConfig;
 use engine::math::yaw;
 use engine::sim::{SimError, Simulation};
@@ -29,10 +29,36 @@ struct Outcome {
     sim_time_s: f64,
     rate_hz: f64,
     series: Vec<SeriesRow>,
+    measurements: Vec<MeasurementRow>,
+    segments: Vec<SegmentRow>,
     error: Option<SimError>,
 }
 
 fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcome, SimError> {
+    if cfg.characterization.is_some() {
+        // Characterisation runs measure a sensor, not a formation: no M1 / M2.
+        let c = crate::characterize::characterize(cfg, seed, &opts.run_id)?;
+        let nan = crate::metrics::MetricsSummary {
+            m1_max_m: f64::NAN,
+            m1_mean_m: f64::NAN,
+            m1_std_m: f64::NAN,
+            m1_final_m: f64::NAN,
+            m1_samples: 0,
+            broke: false,
+            recovered: false,
+            time_to_break_s: None,
+            collisions: 0,
+        };
+        return Ok(Outcome {
+            metrics: nan,
+            sim_time_s: c.sim_time_s,
+            rate_hz: c.rate_hz,
+            series: Vec::new(),
+            measurements: c.rows,
+            segments: Vec::new(),
+            error: None,
+        });
+    }
     let mut sim = Simulation::new(cfg, seed)?;
     let mut metrics = MetricsAccumulator::new(&sim);
     let ctrl_per_trace = ((cfg.sim.control_hz as f64 / cfg.sim.trace_hz).round() as u64).max(1);
@@ -63,6 +89,24 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
         sim_time_s: t_end,
         rate_hz,
         series,
+        measurements: Vec::new(),
+        segments: metrics
+            .segments()
+            .iter()
+            .map(|sg| SegmentRow {
+                run_id: opts.run_id.clone(),
+                segment: sg.name.clone(),
+                t_enter_s: sg.t_enter_s,
+                t_exit_s: sg.t_exit_s,
+                m1_max_m: if sg.samples > 0 {
+                    sg.m1_max_m
+                } else {
+                    f64::NAN
+                },
+                m1_mean_m: sg.m1_mean_m(),
+                broke: sg.broke,
+            })
+            .collect(),
         error,
     })
 }
@@ -74,8 +118,22 @@ fn push_series(
     out: &mut Vec<SeriesRow>,
 ) {
     let t = sim.t_s();
+    let vs = sim.config().steering.mode == engine::config::SteeringMode::VirtualStructure;
+    let ext = sim.external_estimate();
     for (i, (st, v)) in sim.states().iter().zip(sim.vehicles()).enumerate() {
         let vel = v.self_est.vel_l();
+        let ap = if sim.config().control.fov_constraints && v.aperture.pair.is_some() {
+            Some(v.aperture)
+        } else {
+            None
+        };
+        let pair = ap.and_then(|a| a.pair);
+        let bearing = |j: Option<usize>| {
+            j.and_then(|j| v.tracker.get(j)).map_or(f64::NAN, |tr| {
+                let x = tr.rel_pos_l();
+                x.y.atan2(x.x).to_degrees()
+            })
+        };
         let n_tracked = sim.spec().neighbours[i]
             .iter()
             .filter(|&&j| v.tracker.is_tracked(j))
@@ -100,6 +158,18 @@ fn push_series(
             mode: format!("{:?}", v.fsm.mode()).to_lowercase(),
             n_tracked: n_tracked as i64,
             m1_m: metrics.last_m1(),
+            aperture_deg: ap.map_or(f64::NAN, |a| a.alpha.to_degrees()),
+            aperture_des_deg: ap.map_or(f64::NAN, |a| a.alpha_d.to_degrees()),
+            bearing_j_deg: bearing(pair.map(|p| p.0)),
+            bearing_k_deg: bearing(pair.map(|p| p.1)),
+            est_fx_deg: if vs && v.vs_interp.n_used > 0 {
+                engine::math::wrap_pi(v.vs_interp.fx_angle_l + yaw(&st.q_wb)).to_degrees()
+            } else {
+                f64::NAN
+            },
+            ext_cx_m: ext.map_or(f64::NAN, |e| e.0.x),
+            ext_cy_m: ext.map_or(f64::NAN, |e| e.0.y),
+            ext_heading_deg: ext.map_or(f64::NAN, |e| e.2.to_degrees()),
         });
     }
 }
@@ -151,6 +221,8 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         swept: Vec::new(),
     };
     let mut series = Vec::new();
+    let mut measurements = Vec::new();
+    let mut segments = Vec::new();
     match result {
         Ok(Ok(o)) => {
             let m = o.metrics;
@@ -167,6 +239,8 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;
             series = o.series;
+            measurements = o.measurements;
+            segments = o.segments;
             if let Some(e) = o.error {
                 row.status = RunStatus::Diverged;
                 row.error = Some(e.to_string());
@@ -187,8 +261,8 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
     }
     RunRecord {
         run: Some(row),
-        segments: Vec::new(),
-        measurements: Vec::new(),
+        segments,
+        measurements,
         series,
     }
 }

@@ -86,11 +86,8 @@ fn a_camera_pair_follows_a_moving_leader() {
     cfg.uncertainty.thrust_noise = 0.0;
     for (t, v) in [(15.0, 0.3), (25.0, 0.0)] {
         cfg.timeline.push(TimelineEvent {
-            t_s: t,
-            command: Command::Vgoto,
-            uav: None,
             v_mps: [v, 0.0, 0.0],
-            yaw_rate_dps: 0.0,
+            ..TimelineEvent::at(t, Command::Vgoto)
         });
     }
     let (m1, sim) = fly_pair(&cfg, 4);

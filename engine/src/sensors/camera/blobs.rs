@@ -4,8 +4,8 @@
 //! For every beacon of every UAV near enough to matter: project it through the pin-hole model
 //! (Eq 5.4, with the optional radial distortion), keep it if it lands in the image and its line of
 //! sight is free — the observer's own hub and arms (the Eq 5.10 geometry), the observed UAV's
-//! own body (the thesis's self-occlusions of the marker), every other UAV (hub, arms, support)
-//! and the obstacles of the arena — give it a pixel count from its distance (the 2 cm diffuser
+//! own body (the thesis's self-occlusions of the marker), every other UAV (hub, arms, support),
+//! the obstacles of the arena ([`World`]) and any extra occluders — give it a pixel count from its distance (the 2 cm diffuser
 //! plus a constant halo), and displace its centre by the bounded pixel noise. Blobs whose centres
 //! are closer than the merge threshold become one blob at their area-weighted centroid (the
 //! constant merge threshold of L9105 — what ends detection near 3.5–4 m); blue blobs below σc1
@@ -18,6 +18,7 @@
 use super::marker::{BodyShape, CameraMount, MarkerLayout, Occluder};
 use super::projection::Intrinsics;
 use crate::dynamics::QuadState;
+use crate::world::World;
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
@@ -145,6 +146,7 @@ impl ImageModel {
         j: usize,
         others: impl Iterator<Item = usize> + Clone,
         obstacles: &[Occluder],
+        world: &World,
     ) -> [Option<BeaconView>; 5] {
         let sj = &states[j];
         let r_wb_j = *sj.q_wb.to_rotation_matrix().matrix();
@@ -201,7 +203,10 @@ impl ImageModel {
                     break;
                 }
             }
-            if blocked || obstacles.iter().any(|ob| ob.blocks(&cam.p_wc, &p_end_w)) {
+            if blocked
+                || obstacles.iter().any(|ob| ob.blocks(&cam.p_wc, &p_end_w))
+                || (!world.is_empty() && world.blocked(&cam.p_wc, &p_end_w))
+            {
                 continue;
             }
             *slot = Some(BeaconView {
@@ -260,6 +265,7 @@ impl ImageModel {
         i: usize,
         candidates: &[usize],
         obstacles: &[Occluder],
+        world: &World,
         lit: impl Fn(usize) -> bool,
         rng: &mut R,
         img: &mut Image,
@@ -271,8 +277,15 @@ impl ImageModel {
             if j == i {
                 continue;
             }
-            let views =
-                self.beacon_views(states, &cam, i, j, candidates.iter().copied(), obstacles);
+            let views = self.beacon_views(
+                states,
+                &cam,
+                i,
+                j,
+                candidates.iter().copied(),
+                obstacles,
+                world,
+            );
             for (k, v) in views.iter().enumerate() {
                 let Some(v) = v else { continue };
                 if k == 4 && !lit(j) {

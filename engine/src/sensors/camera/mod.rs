@@ -14,7 +14,7 @@
 //!
 //! **Timing** (L8850): a frame is captured when the previous one has been processed; processing
 //! takes `frame_base_ms + frame_per_marker_ms · (markers extracted)`, which with the defaults gives
-//! 20 Hz with one neighbour in view and 17 Hz with two. Captures fall on a 1 ms grid of physics
+//! 20 Hz with one neighbour in view and 17 Hz with two. Captures fall on a 5 ms grid of physics
 //! steps (the schedule keeps the exact times, so the mean rate is not quantised). Measurements
 //! carry their capture time and are delivered `delay_ms` (150 ms) later by the simulation.
 //!
@@ -34,6 +34,7 @@ use super::{RelMeasurement, RelativeSensor};
 use crate::config::CameraConfig;
 use crate::dynamics::QuadState;
 use crate::math::euler;
+use crate::world::World;
 use blobs::{CameraPose, Image, ImageModel};
 use covariance::CovarianceParams;
 use extraction::{ExtractParams, Extractor, pruning_metrics};
@@ -43,8 +44,10 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use projection::Intrinsics;
 use rand::Rng;
 
-/// Capture grid [s]: frames start on physics steps of this spacing.
-const GRID_S: f64 = 0.001;
+/// Capture grid [s]: frames start on physics steps of this spacing. 5 ms: the exact schedule
+/// keeps the mean rate (17 or 20 Hz) unquantised, a frame starts at most 5 ms late, and a
+/// harness that records every capture opportunity (the characterisation) sees 200 per second.
+const GRID_S: f64 = 0.005;
 
 /// Resolved parameters of the camera system.
 #[derive(Clone, Debug, PartialEq)]
@@ -220,6 +223,7 @@ pub struct CameraSystem {
     grid_steps: u64,
     obs: Vec<Observer>,
     obstacles: Vec<Occluder>,
+    world: World,
 }
 
 impl CameraSystem {
@@ -247,11 +251,17 @@ impl CameraSystem {
             grid_steps,
             obs,
             obstacles: Vec::new(),
+            world: World::default(),
         }
     }
 
-    /// Sets the arena's obstacles (world frame); they occlude lines of sight. The engine has no
-    /// obstacle courses yet; this is the hook they will use.
+    /// The same system, with lines of sight occluded by the obstacles of the arena.
+    pub fn with_world(mut self, world: World) -> Self {
+        self.world = world;
+        self
+    }
+
+    /// Adds occluders (world frame) beyond the arena's obstacles (e.g. props in a test rig).
     pub fn set_obstacles(&mut self, obstacles: &[Occluder]) {
         self.obstacles.clear();
         self.obstacles.extend_from_slice(obstacles);
@@ -310,6 +320,7 @@ impl CameraSystem {
             i,
             candidates,
             &self.obstacles,
+            &self.world,
             |j| id.lit(j, t_s),
             rng,
             &mut ob.image,
@@ -371,9 +382,15 @@ impl CameraSystem {
         j: usize,
     ) -> [Option<blobs::BeaconView>; 5] {
         let cam = self.camera(&states[i]);
-        self.params
-            .image
-            .beacon_views(states, &cam, i, j, 0..states.len(), &self.obstacles)
+        self.params.image.beacon_views(
+            states,
+            &cam,
+            i,
+            j,
+            0..states.len(),
+            &self.obstacles,
+            &self.world,
+        )
     }
 }
 

@@ -399,7 +399,7 @@ fn angle_and_attitude_errors_meet_table_7_1() {
     let _ = yaw;
 }
 
-/// 20 Hz with one neighbour in view, 17 Hz with two, through the sensor trait on the 1 ms grid.
+/// 20 Hz with one neighbour in view, 17 Hz with two, through the sensor trait on the 5 ms grid.
 #[test]
 fn frame_rate_is_20_hz_with_one_neighbour_and_17_with_two() {
     let cfg = real_cfg();
@@ -416,13 +416,13 @@ fn frame_rate_is_20_hz_with_one_neighbour_and_17_with_two() {
     ] {
         let n = states.len();
         let mut cam = system(&cfg, n);
-        assert_eq!(cam.period_steps(), 1);
+        assert_eq!(cam.period_steps(), 5);
         assert!((cam.delay_s() - 0.15).abs() < 1e-12);
         let mut rng = stream(11, 0, Purpose::RelativeSensor);
         let cands: Vec<usize> = (1..n).collect();
         let mut out = Vec::new();
-        for k in 0..10_000 {
-            cam.measure(&states, 0, &cands, k as f64 * 1e-3, &mut rng, &mut out);
+        for k in 0..2_000 {
+            cam.measure(&states, 0, &cands, k as f64 * 5e-3, &mut rng, &mut out);
         }
         let rate = cam.frames(0) as f64 / 10.0;
         assert!((rate - hz).abs() < 0.3, "{rate} Hz, expected {hz}");
