@@ -8,6 +8,9 @@
 //! nothing and holds its position), and a triangle whose two rear UAVs look at the front one
 //! (the rear–rear edge is outside both FOVs, so only M1 over the visible edges is bounded).
 
+use analysis::camera_table::{
+    CameraMeasurement, fig_7_6, mean_velocity_error, per_position, render, table_7_1,
+};
 use engine::config::{Command, ScenarioConfig, SensorKind, Shape, StartKind, TimelineEvent};
 use engine::sim::{SensorSystem, Simulation};
 use experiments::metrics::MetricsAccumulator;
@@ -130,4 +133,171 @@ fn camera_triangle_rear_uavs_track_the_front_one() {
         assert!(sim.vehicles()[j].tracker.is_tracked(0));
         assert!(!sim.vehicles()[j].tracker.is_tracked(3 - j));
     }
+}
+
+/// The `measurements` rows of a characterisation, in the analysis crate's form.
+fn char_rows(cfg: &ScenarioConfig, seed: u64) -> (Vec<CameraMeasurement>, f64) {
+    let c = experiments::characterize::characterize(cfg, seed, "t").expect("characterisation");
+    let rows = c
+        .rows
+        .iter()
+        .map(|r| CameraMeasurement {
+            pose: r.pose,
+            t_s: r.t_s,
+            detected: r.detected,
+            true_range_m: r.true_range_m,
+            true_rel_yaw_deg: r.true_rel_yaw_deg,
+            target_roll_deg: r.target_roll_deg,
+            target_pitch_deg: r.target_pitch_deg,
+            err_range_m: r.err_range_m,
+            err_pos_m: r.err_pos_m,
+            err_bearing_deg: r.err_bearing_deg,
+            err_elevation_deg: r.err_elevation_deg,
+            err_rel_yaw_deg: r.err_rel_yaw_deg,
+            err_vel_mps: r.err_vel_mps,
+            latency_s: r.latency_s,
+        })
+        .collect();
+    (rows, c.rate_hz)
+}
+
+fn load_s711(sets: &[&str]) -> ScenarioConfig {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    experiments::scenario::load_scenario(
+        std::path::Path::new("../experiments/scenarios/s711_camera_characterization.toml"),
+        &sets,
+    )
+    .unwrap()
+    .0
+}
+
+/// Table 7.1 bounds on a reduced sample of the s711 grid (nominal attitude at 1–3.5 m, plus
+/// bearings ±30°, a height and rotations at 1.5–2.5 m): 99.7 % quantiles per position.
+#[test]
+fn table_7_1_bounds_from_the_measurements_table() {
+    let mut cfg = load_s711(&[]);
+    {
+        let ch = cfg.characterization.as_mut().unwrap();
+        ch.ranges_m = vec![1.0, 2.0, 3.0, 3.5];
+        ch.bearings_deg = vec![0.0];
+        ch.elevations_deg = vec![0.0];
+        ch.target_yaw_deg = vec![180.0];
+        ch.target_pitch_deg = vec![0.0];
+        ch.dwell_s = 15.0;
+    }
+    let (mut rows, _) = char_rows(&cfg, 1);
+    {
+        let ch = cfg.characterization.as_mut().unwrap();
+        ch.ranges_m = vec![1.5, 2.5];
+        ch.bearings_deg = vec![-30.0, 30.0];
+        ch.elevations_deg = vec![8.0];
+        ch.target_yaw_deg = vec![140.0, 220.0];
+        ch.target_pitch_deg = vec![0.0, 20.0];
+        ch.dwell_s = 6.0;
+    }
+    let (rot, _) = char_rows(&cfg, 2);
+    rows.extend(rot.into_iter().map(|mut r| {
+        r.pose += 1000;
+        r
+    }));
+    let st = per_position(&rows);
+    let rotated: Vec<_> = st.iter().filter(|s| s.pose >= 1000).collect();
+    let seen = rotated.iter().filter(|s| s.n_detected > 20).count();
+    eprintln!(
+        "rotated/off-axis positions measured: {seen} of {}",
+        rotated.len()
+    );
+    assert!(
+        seen * 4 >= rotated.len() * 3,
+        "only {seen} of {} rotated positions",
+        rotated.len()
+    );
+    let t = table_7_1(&st);
+    let fig = fig_7_6(&st, 220.0, 0.28, 2.5);
+    eprintln!("{}", render(&t, &fig));
+    for s in &st {
+        eprintln!(
+            "pose {:4} r {:.1} nominal {} n {:4}  range q {:.3} mean {:.3}  |dx| q {:.3}  bearing q {:.2}  elev q {:.2}  yaw q {:.2}  {:.1} Hz",
+            s.pose,
+            s.range_m,
+            s.nominal,
+            s.n_detected,
+            s.range.q997,
+            s.range.mean,
+            s.pos.q997,
+            s.bearing.q997,
+            s.elevation.q997,
+            s.rel_yaw.q997,
+            s.rate_hz
+        );
+        // Nominal positions must be measured; rotated ones may be outside the marker's
+        // visibility (a marker turned 70° away from a camera looking up at it, §7.1.1.3).
+        if s.nominal {
+            assert!(
+                s.n_detected > 100,
+                "nominal pose {} barely detected",
+                s.pose
+            );
+        }
+    }
+    assert!(t.range_max_m < 0.20, "range {:.3}", t.range_max_m);
+    assert!(
+        (0.12..0.40).contains(&t.range_max_far_m),
+        "3.5 m: {:.3}",
+        t.range_max_far_m
+    );
+    assert!(t.bearing_max_deg < 5.0 && t.elevation_max_deg < 2.0 && t.attitude_max_deg < 15.0);
+    assert!((17.0..=20.5).contains(&t.rate_hz), "rate {:.2}", t.rate_hz);
+    assert!((t.delay_s - 0.15).abs() < 1e-9);
+    // Eq 5.6: the measured maxima grow like e² (1 → 3 m: ×9; allow 4–16) and stay within a
+    // factor 2 of the prediction with the thesis's δp.
+    let m1 = fig.iter().find(|p| p.range_m == 1.0).unwrap();
+    let m3 = fig.iter().find(|p| p.range_m == 3.0).unwrap();
+    let g = m3.measured_m / m1.measured_m;
+    assert!((4.0..16.0).contains(&g), "growth {g:.1}");
+    for p in &fig {
+        assert!(p.measured_m < p.predicted_m, "{p:?}");
+        assert!(p.measured_m > 0.25 * p.predicted_m, "{p:?}");
+    }
+}
+
+/// The sweep's moving runs (constant speed across the line of sight at 3 m) through the harness:
+/// the marker stays tracked with both covariance models and the tracker's velocity error is
+/// recorded. On this constant-velocity circle the two models give similar errors (the spherical
+/// one smooths more); the accelerating, teleoperated-like motion of Fig 7.5 is the engine test
+/// `fig_7_5_ellipse_versus_spherical_velocity_errors`.
+#[test]
+fn moving_marker_runs_record_velocity_errors() {
+    for cov in ["ellipse", "spherical"] {
+        let cfg = load_s711(&[
+            "characterization.mode=\"moving\"",
+            &format!("sensor.camera.covariance=\"{cov}\""),
+            "sim.duration_s=16.0",
+        ]);
+        let (rows, rate) = char_rows(&cfg, 0);
+        let e = mean_velocity_error(&rows);
+        eprintln!("moving marker at 3 m, {cov}: {rate:.1} deliveries/s, mean |Δv| {e:.3} m/s");
+        assert!(rate > 10.0, "{cov}: rate {rate}");
+        assert!(e > 0.0 && e < 0.15, "{cov}: {e}");
+    }
+}
+
+/// Renders Table 7.1 and Fig 7.6 from a characterisation dataset until `formation report` does:
+/// `S711_DIR=results/s711_camera_characterization cargo test --release -p formation-tests
+/// --test camera -- --ignored --nocapture render_table_7_1_from_a_dataset`.
+#[test]
+#[ignore]
+fn render_table_7_1_from_a_dataset() {
+    let dir = std::env::var("S711_DIR").expect("S711_DIR");
+    let batches = experiments::output::read_table(
+        std::path::Path::new(&dir),
+        experiments::output::Table::Measurements,
+    )
+    .expect("measurements table");
+    let rows = analysis::camera_table::rows_from_batches(&batches).expect("columns");
+    let st = per_position(&rows);
+    let t = table_7_1(&st);
+    println!("{}", render(&t, &fig_7_6(&st, 220.0, 0.28, 2.5)));
+    let seen = st.iter().filter(|s| s.n_detected > 0).count();
+    println!("positions measured: {seen} of {}", st.len());
 }

@@ -625,3 +625,89 @@ fn layout_search() {
             .find(|r| r.2 == 0.165 && r.3 == 0.0 && r.4 == 0.11 && r.5 == 0.1)
     );
 }
+
+/// Fig 7.5 set-up: the marker 3 m in front of a static camera, teleoperated-like (sideways and
+/// vertical back-and-forth motion); the neighbour tracker fuses the delayed camera measurements.
+/// Returns the mean |Δv| along the line of sight and across it.
+fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
+    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerParams};
+    let cfg = CameraConfig {
+        covariance: model,
+        ..real_cfg()
+    };
+    let mut cam = system(&cfg, 2);
+    let mut tr = NeighbourTracker::new(&TrackerParams::default(), 2);
+    let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+    let obs = at(0.0, 0.0, 1.0, 0.0);
+    let mut pending: Vec<RelMeasurement> = Vec::new();
+    let mut out = Vec::new();
+    let (mut el, mut et, mut n) = (0.0, 0.0, 0);
+    let dt = 0.005;
+    for k in 0..(40.0 / dt) as usize {
+        let t = k as f64 * dt;
+        let (wy, wz) = (std::f64::consts::TAU / 8.0, std::f64::consts::TAU / 5.0);
+        let mut tgt = at(
+            3.0,
+            0.6 * (wy * t).sin(),
+            1.0 + 0.2 * (wz * t).sin(),
+            std::f64::consts::PI,
+        );
+        tgt.vel_w = Vector3::new(0.0, 0.6 * wy * (wy * t).cos(), 0.2 * wz * (wz * t).cos());
+        let states = [obs, tgt];
+        if k % 5 == 0 {
+            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
+        }
+        out.clear();
+        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
+        pending.extend(out.iter().copied());
+        pending.retain(|m| {
+            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
+                tr.update(m, t);
+                false
+            } else {
+                true
+            }
+        });
+        if t > 10.0 {
+            if let Some(track) = tr.get(1) {
+                let e = track.rel_vel_l() - tgt.vel_w;
+                let los = (tgt.pos_w - obs.pos_w).normalize();
+                el += e.dot(&los).abs();
+                et += (e - los * e.dot(&los)).norm();
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 1000, "tracked {n} samples");
+    (el / n as f64, et / n as f64)
+}
+
+/// Fig 7.5 (L8895): with the longitudinal–transversal model the tracker follows the sideways and
+/// vertical motion with clearly smaller velocity errors than with the spherical (0.15 m)² model.
+/// Along the line of sight both models assume the same σ_long (0.15 m at 3 m), so there the errors
+/// agree; the thesis saw its improvement on the longitudinal axis, which a model whose two
+/// covariances share σ_long cannot reproduce (reported, not hidden: the assertion below checks
+/// equality there).
+#[test]
+fn fig_7_5_ellipse_versus_spherical_velocity_errors() {
+    let (mut l_e, mut t_e, mut l_s, mut t_s) = (0.0, 0.0, 0.0, 0.0);
+    for seed in 0..3 {
+        let (a, b) = fig_7_5_velocity_errors(CameraCovariance::Ellipse, seed);
+        let (c, d) = fig_7_5_velocity_errors(CameraCovariance::Spherical, seed);
+        l_e += a / 3.0;
+        t_e += b / 3.0;
+        l_s += c / 3.0;
+        t_s += d / 3.0;
+    }
+    eprintln!(
+        "Fig 7.5: mean |Δv| longitudinal ellipse {l_e:.3} spherical {l_s:.3}; transversal ellipse {t_e:.3} spherical {t_s:.3} m/s"
+    );
+    assert!(
+        t_e < 0.8 * t_s,
+        "transversal: ellipse {t_e:.3} vs spherical {t_s:.3}"
+    );
+    assert!(
+        (l_e - l_s).abs() < 0.15 * l_s,
+        "longitudinal: ellipse {l_e:.3} vs spherical {l_s:.3}"
+    );
+}

@@ -1,0 +1,458 @@
+//! Table 7.1 and Fig 7.6 of the thesis (§7.1.1.2, L8740–9070) from the `measurements` table of a
+//! camera characterisation run (`experiments/scenarios/s711_camera_characterization.toml`).
+//!
+//! The thesis's accuracy figures are **maxima**: "the maximum errors … inside the 99.7 % quantile"
+//! (L8777, L8943). Per static position (pose index) this module computes the 99.7 % quantile and
+//! the mean of the absolute errors (range, ‖Δx‖, bearing, elevation, ψ_ij), the delivered rate
+//! and the latency; Table 7.1 then takes, like the thesis, the range errors of the positions at
+//! the nominal attitude (marker facing the camera, L8770), the bearing and elevation errors of all
+//! positions, and the attitude errors of the positions up to 2.5 m (L8800). Fig 7.6 compares the
+//! measured maximum range error per range with Eq 5.6, `δe = e²/(l f) δp`, for this system
+//! (f = 220 px, l = 0.28 m) and the literature system of [29] (752×480, f ≈ 517 px, l = 0.22 m).
+//!
+//! The ψ_ij error stands in for the thesis's axis-angle attitude error: the measurements table
+//! carries the relative yaw only.
+
+use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch};
+
+/// The columns of one `measurements` row this module reads.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraMeasurement {
+    /// Static pose index (−1 when moving).
+    pub pose: i64,
+    /// Capture time [s].
+    pub t_s: f64,
+    /// Delivered for the right target.
+    pub detected: bool,
+    /// True range [m].
+    pub true_range_m: f64,
+    /// True relative yaw [deg] (180 = facing the camera).
+    pub true_rel_yaw_deg: f64,
+    /// Target roll [deg].
+    pub target_roll_deg: f64,
+    /// Target pitch [deg].
+    pub target_pitch_deg: f64,
+    /// |Δrange| [m].
+    pub err_range_m: f64,
+    /// ‖Δx‖ [m].
+    pub err_pos_m: f64,
+    /// |Δbearing| [deg].
+    pub err_bearing_deg: f64,
+    /// |Δelevation| [deg].
+    pub err_elevation_deg: f64,
+    /// |Δψ_ij| [deg].
+    pub err_rel_yaw_deg: Option<f64>,
+    /// Tracker ‖Δv‖ [m/s] (moving runs).
+    pub err_vel_mps: Option<f64>,
+    /// Latency [s].
+    pub latency_s: f64,
+}
+
+/// Why a batch could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// A column is missing or has another type.
+    #[error("measurements column `{0}` missing or of the wrong type")]
+    Column(&'static str),
+}
+
+fn f64_col<'a>(b: &'a RecordBatch, name: &'static str) -> Result<&'a Float64Array, TableError> {
+    b.column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
+        .ok_or(TableError::Column(name))
+}
+
+/// Reads the rows of `measurements` batches.
+pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasurement>, TableError> {
+    let mut out = Vec::new();
+    for b in batches {
+        let pose = b
+            .column_by_name("pose")
+            .and_then(|c| c.as_any().downcast_ref::<Int64Array>())
+            .ok_or(TableError::Column("pose"))?;
+        let det = b
+            .column_by_name("detected")
+            .and_then(|c| c.as_any().downcast_ref::<BooleanArray>())
+            .ok_or(TableError::Column("detected"))?;
+        let t = f64_col(b, "t_s")?;
+        let tr = f64_col(b, "true_range_m")?;
+        let ty = f64_col(b, "true_rel_yaw_deg")?;
+        let ro = f64_col(b, "target_roll_deg")?;
+        let pi = f64_col(b, "target_pitch_deg")?;
+        let er = f64_col(b, "err_range_m")?;
+        let ep = f64_col(b, "err_pos_m")?;
+        let eb = f64_col(b, "err_bearing_deg")?;
+        let ee = f64_col(b, "err_elevation_deg")?;
+        let ey = f64_col(b, "err_rel_yaw_deg")?;
+        let ev = f64_col(b, "err_vel_mps")?;
+        let la = f64_col(b, "latency_s")?;
+        let opt = |a: &Float64Array, k: usize| (!a.is_null(k)).then(|| a.value(k));
+        for k in 0..b.num_rows() {
+            out.push(CameraMeasurement {
+                pose: pose.value(k),
+                t_s: t.value(k),
+                detected: det.value(k),
+                true_range_m: tr.value(k),
+                true_rel_yaw_deg: ty.value(k),
+                target_roll_deg: ro.value(k),
+                target_pitch_deg: pi.value(k),
+                err_range_m: er.value(k),
+                err_pos_m: ep.value(k),
+                err_bearing_deg: eb.value(k),
+                err_elevation_deg: ee.value(k),
+                err_rel_yaw_deg: opt(ey, k),
+                err_vel_mps: opt(ev, k),
+                latency_s: la.value(k),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// 99.7 % quantile (nearest rank) and mean of absolute values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuantMean {
+    /// 99.7 % quantile.
+    pub q997: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+impl QuantMean {
+    /// Of `v` (absolute values taken); NaN for an empty slice.
+    pub fn of(v: &mut [f64]) -> Self {
+        if v.is_empty() {
+            return Self {
+                q997: f64::NAN,
+                mean: f64::NAN,
+            };
+        }
+        for x in v.iter_mut() {
+            *x = x.abs();
+        }
+        v.sort_by(f64::total_cmp);
+        let k = ((v.len() as f64 * 0.997).ceil() as usize).clamp(1, v.len()) - 1;
+        Self {
+            q997: v[k],
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+        }
+    }
+}
+
+/// Statistics of one static position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PositionStats {
+    /// Pose index.
+    pub pose: i64,
+    /// True range [m].
+    pub range_m: f64,
+    /// Nominal attitude: facing the camera (ψ_ij = 180°), level.
+    pub nominal: bool,
+    /// Detections.
+    pub n_detected: usize,
+    /// |Δrange| [m].
+    pub range: QuantMean,
+    /// ‖Δx‖ [m].
+    pub pos: QuantMean,
+    /// |Δbearing| [deg].
+    pub bearing: QuantMean,
+    /// |Δelevation| [deg].
+    pub elevation: QuantMean,
+    /// |Δψ_ij| [deg].
+    pub rel_yaw: QuantMean,
+    /// Delivered rate after the first delivery at this position [Hz] (the ID is decoded anew at
+    /// every position, as the harness starts each with a fresh sensor).
+    pub rate_hz: f64,
+    /// Mean latency of the deliveries [s].
+    pub latency_s: f64,
+}
+
+/// Per-position statistics of the static rows (pose ≥ 0), in pose order.
+pub fn per_position(rows: &[CameraMeasurement]) -> Vec<PositionStats> {
+    let mut poses: Vec<i64> = rows
+        .iter()
+        .filter(|r| r.pose >= 0)
+        .map(|r| r.pose)
+        .collect();
+    poses.sort_unstable();
+    poses.dedup();
+    poses
+        .into_iter()
+        .filter_map(|p| {
+            let all: Vec<&CameraMeasurement> = rows.iter().filter(|r| r.pose == p).collect();
+            let det: Vec<&CameraMeasurement> = all.iter().copied().filter(|r| r.detected).collect();
+            let first = all.first()?;
+            let t_last = all.iter().map(|r| r.t_s).fold(f64::NEG_INFINITY, f64::max);
+            let t_first_det = det.iter().map(|r| r.t_s).fold(f64::INFINITY, f64::min);
+            let span = t_last - t_first_det;
+            let rate_hz = if det.len() > 1 && span > 0.0 {
+                (det.len() - 1) as f64 / span
+            } else {
+                0.0
+            };
+            let col = |f: fn(&CameraMeasurement) -> Option<f64>| -> QuantMean {
+                let mut v: Vec<f64> = det.iter().filter_map(|r| f(r)).collect();
+                QuantMean::of(&mut v)
+            };
+            Some(PositionStats {
+                pose: p,
+                range_m: first.true_range_m,
+                nominal: (first.true_rel_yaw_deg.abs() - 180.0).abs() < 1.0
+                    && first.target_roll_deg.abs() < 1.0
+                    && first.target_pitch_deg.abs() < 1.0,
+                n_detected: det.len(),
+                range: col(|r| Some(r.err_range_m)),
+                pos: col(|r| Some(r.err_pos_m)),
+                bearing: col(|r| Some(r.err_bearing_deg)),
+                elevation: col(|r| Some(r.err_elevation_deg)),
+                rel_yaw: col(|r| r.err_rel_yaw_deg),
+                rate_hz,
+                latency_s: if det.is_empty() {
+                    f64::NAN
+                } else {
+                    det.iter().map(|r| r.latency_s).sum::<f64>() / det.len() as f64
+                },
+            })
+        })
+        .collect()
+}
+
+/// The Table 7.1 analogue (this system's column).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Table71 {
+    /// Largest 99.7 % |Δrange| over nominal positions up to 3 m [m] (thesis: < 0.20 m).
+    pub range_max_m: f64,
+    /// Largest 99.7 % |Δrange| at nominal positions beyond 3 m [m] (thesis: ≈ 0.28 m at 3.5 m).
+    pub range_max_far_m: f64,
+    /// Largest 99.7 % ‖Δx‖ over nominal positions up to 3 m [m].
+    pub pos_max_m: f64,
+    /// Largest 99.7 % |Δbearing| over all positions up to 3 m [deg] (thesis: < 5°).
+    pub bearing_max_deg: f64,
+    /// Largest 99.7 % |Δelevation| over all positions up to 3 m [deg] (thesis: < 2°).
+    pub elevation_max_deg: f64,
+    /// Largest 99.7 % |Δψ_ij| over positions up to 2.5 m [deg] (thesis: attitude < 15°).
+    pub attitude_max_deg: f64,
+    /// Mean delivered rate over positions [Hz] (thesis: 17–20 Hz).
+    pub rate_hz: f64,
+    /// Mean latency [s] (thesis: ≈ 150 ms).
+    pub delay_s: f64,
+    /// Farthest nominal position with deliveries [m] (thesis: 3.5 m, reliably 4 m).
+    pub max_range_m: f64,
+}
+
+fn max_of(it: impl Iterator<Item = f64>) -> f64 {
+    it.filter(|x| x.is_finite())
+        .fold(f64::NAN, |m, x| if m.is_nan() { x } else { m.max(x) })
+}
+
+/// Table 7.1 from per-position statistics.
+pub fn table_7_1(stats: &[PositionStats]) -> Table71 {
+    let det = || stats.iter().filter(|s| s.n_detected > 0);
+    let near = 3.0 + 1e-6;
+    let detected_rates: Vec<f64> = det().map(|s| s.rate_hz).filter(|r| *r > 0.0).collect();
+    Table71 {
+        range_max_m: max_of(
+            det()
+                .filter(|s| s.nominal && s.range_m <= near)
+                .map(|s| s.range.q997),
+        ),
+        range_max_far_m: max_of(
+            det()
+                .filter(|s| s.nominal && s.range_m > near)
+                .map(|s| s.range.q997),
+        ),
+        pos_max_m: max_of(
+            det()
+                .filter(|s| s.nominal && s.range_m <= near)
+                .map(|s| s.pos.q997),
+        ),
+        bearing_max_deg: max_of(det().filter(|s| s.range_m <= near).map(|s| s.bearing.q997)),
+        elevation_max_deg: max_of(
+            det()
+                .filter(|s| s.range_m <= near)
+                .map(|s| s.elevation.q997),
+        ),
+        attitude_max_deg: max_of(
+            det()
+                .filter(|s| s.range_m <= 2.5 + 1e-6)
+                .map(|s| s.rel_yaw.q997),
+        ),
+        rate_hz: detected_rates.iter().sum::<f64>() / detected_rates.len().max(1) as f64,
+        delay_s: det().map(|s| s.latency_s).sum::<f64>() / det().count().max(1) as f64,
+        max_range_m: max_of(det().filter(|s| s.nominal).map(|s| s.range_m)),
+    }
+}
+
+/// Eq 5.6 without the cosine: the maximum range error [m] at range `e_m` for a marker of
+/// circumsphere `l_m`, focal length `f_px` and pixel error `dp_px`.
+pub fn eq_5_6(e_m: f64, l_m: f64, f_px: f64, dp_px: f64) -> f64 {
+    e_m * e_m / (l_m * f_px) * dp_px
+}
+
+/// One range of Fig 7.6.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fig76Point {
+    /// Range [m].
+    pub range_m: f64,
+    /// Measured maximum (99.7 %) |Δrange| over the nominal positions at this range [m].
+    pub measured_m: f64,
+    /// Eq 5.6 for this system [m].
+    pub predicted_m: f64,
+    /// Eq 5.6 for the literature system of [29] (f = 2.35 × 220 px, l = 0.22 m, same δp) [m].
+    pub predicted_literature_m: f64,
+}
+
+/// Fig 7.6: measured maxima per range against Eq 5.6 (`f_px`, `l_m`, `dp_px` of this system).
+pub fn fig_7_6(stats: &[PositionStats], f_px: f64, l_m: f64, dp_px: f64) -> Vec<Fig76Point> {
+    let mut ranges: Vec<f64> = stats
+        .iter()
+        .filter(|s| s.nominal && s.n_detected > 0)
+        .map(|s| (s.range_m * 100.0).round() / 100.0)
+        .collect();
+    ranges.sort_by(f64::total_cmp);
+    ranges.dedup();
+    ranges
+        .into_iter()
+        .map(|r| Fig76Point {
+            range_m: r,
+            measured_m: max_of(
+                stats
+                    .iter()
+                    .filter(|s| s.nominal && s.n_detected > 0 && (s.range_m - r).abs() < 0.006)
+                    .map(|s| s.range.q997),
+            ),
+            predicted_m: eq_5_6(r, l_m, f_px, dp_px),
+            predicted_literature_m: eq_5_6(r, 0.22, 2.35 * 220.0, dp_px),
+        })
+        .collect()
+}
+
+/// Mean of the tracker's velocity error over the rows of a moving run (Fig 7.5) [m/s].
+pub fn mean_velocity_error(rows: &[CameraMeasurement]) -> f64 {
+    let v: Vec<f64> = rows.iter().filter_map(|r| r.err_vel_mps).collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Text rendering of Table 7.1 beside the thesis's column, and of Fig 7.6.
+pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
+    let mut s = String::new();
+    s.push_str("Table 7.1 (camera, 320x240)        this run     thesis\n");
+    let row = |s: &mut String, name: &str, v: String, th: &str| {
+        s.push_str(&format!("  {name:<32} {v:>10}   {th}\n"));
+    };
+    row(
+        &mut s,
+        "max. range (nominal, detected)",
+        format!("{:.1} m", t.max_range_m),
+        "3.5 m",
+    );
+    row(
+        &mut s,
+        "range (q99.7, <= 3 m)",
+        format!("{:.3} m", t.range_max_m),
+        "< 0.20 m",
+    );
+    row(
+        &mut s,
+        "range (q99.7, > 3 m)",
+        format!("{:.3} m", t.range_max_far_m),
+        "~ 0.28 m at 3.5 m",
+    );
+    row(
+        &mut s,
+        "|dx| (q99.7, <= 3 m)",
+        format!("{:.3} m", t.pos_max_m),
+        "",
+    );
+    row(
+        &mut s,
+        "bearing (q99.7)",
+        format!("{:.2} deg", t.bearing_max_deg),
+        "< 5 deg",
+    );
+    row(
+        &mut s,
+        "elevation (q99.7)",
+        format!("{:.2} deg", t.elevation_max_deg),
+        "< 2 deg",
+    );
+    row(
+        &mut s,
+        "attitude (psi_ij, q99.7, <= 2.5 m)",
+        format!("{:.2} deg", t.attitude_max_deg),
+        "< 15 deg",
+    );
+    row(
+        &mut s,
+        "delay",
+        format!("{:.0} ms", 1e3 * t.delay_s),
+        "150 ms",
+    );
+    row(
+        &mut s,
+        "frequency",
+        format!("{:.1} Hz", t.rate_hz),
+        "17-20 Hz",
+    );
+    s.push_str("Fig 7.6  range [m]  measured [m]  Eq 5.6 this [m]  Eq 5.6 [29] [m]\n");
+    for p in fig {
+        s.push_str(&format!(
+            "         {:>8.2}  {:>12.3}  {:>15.3}  {:>15.3}\n",
+            p.range_m, p.measured_m, p.predicted_m, p.predicted_literature_m
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(pose: i64, t: f64, det: bool, range: f64, err: f64) -> CameraMeasurement {
+        CameraMeasurement {
+            pose,
+            t_s: t,
+            detected: det,
+            true_range_m: range,
+            true_rel_yaw_deg: 180.0,
+            target_roll_deg: 0.0,
+            target_pitch_deg: 0.0,
+            err_range_m: err,
+            err_pos_m: err,
+            err_bearing_deg: 1.0,
+            err_elevation_deg: 0.5,
+            err_rel_yaw_deg: Some(3.0),
+            err_vel_mps: None,
+            latency_s: 0.15,
+        }
+    }
+
+    #[test]
+    fn quantile_mean_and_rate() {
+        let mut v: Vec<f64> = (1..=1000).map(|k| -(k as f64)).collect();
+        let q = QuantMean::of(&mut v);
+        assert_eq!(q.q997, 997.0);
+        assert!((q.mean - 500.5).abs() < 1e-9);
+        // Position 0: undetected for 3 s (ID), then 20 Hz for 2 s.
+        let mut rows: Vec<CameraMeasurement> = (0..1000)
+            .map(|k| {
+                let t = k as f64 * 0.005;
+                row(0, t, t >= 3.0 && k % 10 == 0, 2.0, 0.01 * (k % 7) as f64)
+            })
+            .collect();
+        rows.extend((0..1000).map(|k| row(1, 5.0 + k as f64 * 0.005, k % 10 == 0, 3.5, 0.2)));
+        let st = per_position(&rows);
+        assert_eq!(st.len(), 2);
+        assert!((st[0].rate_hz - 20.0).abs() < 0.5, "{}", st[0].rate_hz);
+        assert!(st[0].nominal && st[0].range.q997 <= 0.06 + 1e-12);
+        let t = table_7_1(&st);
+        assert!((t.range_max_far_m - 0.2).abs() < 1e-12 && t.range_max_m <= 0.06 + 1e-12);
+        assert!((t.delay_s - 0.15).abs() < 1e-12 && t.max_range_m == 3.5);
+        let fig = fig_7_6(&st, 220.0, 0.28, 2.5);
+        assert_eq!(fig.len(), 2);
+        assert!(
+            (fig[1].predicted_m / fig[1].predicted_literature_m - 2.35 * 0.22 / 0.28).abs() < 1e-9
+        );
+        assert!(render(&t, &fig).contains("Table 7.1"));
+    }
+}
