@@ -4,6 +4,7 @@
 #![warn(missing_docs)]
 
 pub mod aggregate;
+pub mod camera_table;
 pub mod ir_table;
 pub mod load;
 pub mod measurements;

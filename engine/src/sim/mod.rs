@@ -37,6 +37,7 @@ use crate::estimation::self_state::SelfStateEstimator;
 use crate::math::{rot2, tilt_fast, yaw};
 use crate::rng::ChaCha8Rng;
 use crate::rng::{Purpose, stream, world_stream};
+use crate::sensors::camera::CameraSystem;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::measure_self;
@@ -53,6 +54,8 @@ pub enum SensorSystem {
     Ideal(IdealSensor),
     /// The infrared RSS system (§5.1.2).
     Ir(Box<IrSensor>),
+    /// Camera and LED markers (§5.1.1).
+    Camera(Box<CameraSystem>),
 }
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
@@ -61,24 +64,28 @@ impl RelativeSensor for SensorSystem {
         match self {
             SensorSystem::Ideal(s) => s.detectable(states, i, j),
             SensorSystem::Ir(s) => s.detectable(states, i, j),
+            SensorSystem::Camera(s) => s.detectable(states, i, j),
         }
     }
     fn period_steps(&self) -> u64 {
         match self {
             SensorSystem::Ideal(s) => s.period_steps(),
             SensorSystem::Ir(s) => s.period_steps(),
+            SensorSystem::Camera(s) => s.period_steps(),
         }
     }
     fn max_range_m(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.max_range_m(),
             SensorSystem::Ir(s) => s.max_range_m(),
+            SensorSystem::Camera(s) => s.max_range_m(),
         }
     }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
             SensorSystem::Ir(s) => s.delay_s(),
+            SensorSystem::Camera(s) => s.delay_s(),
         }
     }
     fn measure<R: rand::Rng>(
@@ -93,6 +100,7 @@ impl RelativeSensor for SensorSystem {
         match self {
             SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
             SensorSystem::Ir(s) => s.measure(states, i, candidates, t_s, rng, out),
+            SensorSystem::Camera(s) => s.measure(states, i, candidates, t_s, rng, out),
         }
     }
 }
@@ -207,11 +215,16 @@ impl Simulation {
                 )
                 .with_world(World::for_course(&cfg.course, seed)),
             )),
-            k => {
-                return Err(SimError::Config(format!(
-                    "sensor.kind {k:?} is not available in this engine version"
-                )));
-            }
+            SensorKind::Camera => SensorSystem::Camera(Box::new(
+                CameraSystem::new(
+                    &cfg.sensor.camera,
+                    cfg.sensor.max_range_m,
+                    cfg.vehicle.arm_m,
+                    n,
+                    cfg.sim.physics_hz,
+                )
+                .with_world(World::for_course(&cfg.course, seed)),
+            )),
         };
         let mut world = world_stream(seed);
         let mut states = Vec::with_capacity(n);
@@ -306,7 +319,7 @@ impl Simulation {
         // The aperture law works with the relative sensor's horizontal FOV.
         let hfov_deg = match cfg.sensor.kind {
             SensorKind::Ideal => cfg.sensor.ideal.hfov_deg.unwrap_or(360.0),
-            SensorKind::Camera => cfg.sensor.camera.hfov_deg,
+            SensorKind::Camera => cfg.sensor.camera.resolved_hfov_deg(),
             SensorKind::Ir => 360.0,
         };
         let aperture = ApertureParams {
@@ -429,6 +442,10 @@ impl Simulation {
     /// The desired geometry and graph.
     pub fn spec(&self) -> &FormationSpec {
         &self.spec
+    }
+    /// The relative sensor (diagnostics, e.g. the camera's last detections).
+    pub fn sensor(&self) -> &SensorSystem {
+        &self.sensor
     }
     /// The relative sensor (the characterisation harness drives it directly).
     pub fn sensor_mut(&mut self) -> &mut SensorSystem {
