@@ -65,7 +65,18 @@ fn f64_col<'a>(b: &'a RecordBatch, name: &'static str) -> Result<&'a Float64Arra
 /// Reads the rows of `measurements` batches.
 pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasurement>, TableError> {
     let mut out = Vec::new();
+    // Per-position statistics are per run (the same pose in two seeds is two bench
+    // measurements): the pose key carries the run's index. Only the camera's rows count.
+    let mut runs: Vec<String> = Vec::new();
     for b in batches {
+        let run = b
+            .column_by_name("run_id")
+            .and_then(|c| c.as_any().downcast_ref::<arrow_array::StringArray>())
+            .ok_or(TableError::Column("run_id"))?;
+        let sensor = b
+            .column_by_name("sensor")
+            .and_then(|c| c.as_any().downcast_ref::<arrow_array::StringArray>())
+            .ok_or(TableError::Column("sensor"))?;
         let pose = b
             .column_by_name("pose")
             .and_then(|c| c.as_any().downcast_ref::<Int64Array>())
@@ -88,8 +99,19 @@ pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasuremen
         let la = f64_col(b, "latency_s")?;
         let opt = |a: &Float64Array, k: usize| (!a.is_null(k)).then(|| a.value(k));
         for k in 0..b.num_rows() {
+            if sensor.value(k) != "camera" {
+                continue;
+            }
+            let r = match runs.iter().position(|x| x == run.value(k)) {
+                Some(r) => r,
+                None => {
+                    runs.push(run.value(k).to_string());
+                    runs.len() - 1
+                }
+            } as i64;
+            let p = pose.value(k);
             out.push(CameraMeasurement {
-                pose: pose.value(k),
+                pose: if p < 0 { -1 - r } else { r * 1_000_000 + p },
                 t_s: t.value(k),
                 detected: det.value(k),
                 true_range_m: tr.value(k),

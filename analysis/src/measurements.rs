@@ -198,3 +198,40 @@ pub fn ir_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
         notes,
     }))
 }
+
+/// The Table 7.1 analogue (camera) and the Fig 7.6 comparison (Eq 5.6 predicted vs measured
+/// maximum range error; the real camera f = 220 px, l = 0.28 m, δp = 2.5 px).
+pub fn camera_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
+    let files = load::table_files(dir, "measurements")?;
+    if files.is_empty() {
+        return Ok(None);
+    }
+    let mut batches = Vec::new();
+    for f in &files {
+        batches.extend(load::read_batches(f)?);
+    }
+    let rows =
+        crate::camera_table::rows_from_batches(&batches).map_err(|e| AnalysisError::Format {
+            path: dir.join("measurements"),
+            message: e.to_string(),
+        })?;
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    let st = crate::camera_table::per_position(&rows);
+    let t = crate::camera_table::table_7_1(&st);
+    let text =
+        crate::camera_table::render(&t, &crate::camera_table::fig_7_6(&st, 220.0, 0.28, 2.5));
+    let table = Table {
+        headers: vec!["camera characterisation".into()],
+        align: vec![Align::Left],
+        rows: text.lines().map(|l| vec![l.to_string()]).collect(),
+        ..Default::default()
+    };
+    Ok(Some(Section {
+        title: "Camera relative positioning — Table 7.1 and Fig 7.6 analogues".into(),
+        slug: "table7_1_camera".into(),
+        table,
+        notes: Vec::new(),
+    }))
+}

@@ -37,7 +37,11 @@ pub type SectionFn = fn(&Path) -> Result<Option<Section>, AnalysisError>;
 
 /// Every section builder, in report order. Builders for `measurements` (IR, camera
 /// characterisation) and `segments` go here.
-pub const SECTIONS: &[SectionFn] = &[runs_section, crate::measurements::ir_section];
+pub const SECTIONS: &[SectionFn] = &[
+    runs_section,
+    crate::measurements::ir_section,
+    crate::measurements::camera_section,
+];
 
 /// Builds the report of the dataset in `dir`.
 pub fn build(dir: &Path) -> Result<Report, AnalysisError> {
