@@ -3,6 +3,8 @@
 //! Euler angles are extrinsic x-y-z, `R = Rψ·Rθ·Rφ` (thesis L1700), which is nalgebra's
 //! `UnitQuaternion::from_euler_angles(φ, θ, ψ)`.
 
+pub mod geom;
+
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 
 /// Wraps an angle to (−π, π].
