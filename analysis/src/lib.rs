@@ -1,10 +1,13 @@
 //! `analysis`: reads result datasets (the Parquet tables of CONTRACT.md "Output dataset"),
-//! aggregates them per cell of a sweep, and renders tables and reports. It depends on the file
-//! format only, never on the simulator, so notebooks and this crate read the same thing.
+//! aggregates them per cell of a sweep, and renders tables, plots ([`plots`], PNG + SVG) and
+//! reports. It reads the files only, never the `experiments` crate, so notebooks and this crate
+//! read the same thing; the plots use the engine's own configuration types to read a run's
+//! resolved scenario (`config_toml`: desired geometry, obstacles, goals), not its simulation.
 #![warn(missing_docs)]
 
 pub mod aggregate;
 pub mod load;
+pub mod plots;
 pub mod report;
 pub mod tables;
 
@@ -25,6 +28,22 @@ pub enum AnalysisError {
         /// The file.
         path: std::path::PathBuf,
         /// What is wrong.
+        message: String,
+    },
+    /// A figure could not be drawn.
+    #[error("{}: cannot draw: {message}", path.display())]
+    Plot {
+        /// The file being drawn.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A run's `config_toml` is not a scenario this engine reads.
+    #[error("run {run_id}: config_toml: {message}")]
+    Config {
+        /// The run.
+        run_id: String,
+        /// The parse error.
         message: String,
     },
     /// The directory holds no `runs` table.

@@ -1,13 +1,15 @@
 //! `formation report`: a dataset → a report made of sections, one per table the dataset has.
 //! [`SECTIONS`] lists the section builders; each returns `None` when its table is absent, so a
 //! dataset with a `measurements` table gets its sections by adding a builder here, without
-//! touching the others.
+//! touching the others. [`write`] also draws the dataset's figures ([`crate::plots`]) next to
+//! the CSVs and lists them in `report.md`.
 
 use std::path::{Path, PathBuf};
 
 use crate::AnalysisError;
 use crate::aggregate::{self, CellStats};
 use crate::load;
+use crate::plots::PlotSet;
 use crate::tables::{Align, Table};
 
 /// One part of a report: a titled table with notes.
@@ -196,6 +198,12 @@ impl Report {
 
     /// Markdown.
     pub fn to_markdown(&self) -> String {
+        self.to_markdown_with(None)
+    }
+
+    /// Markdown, with a "Plots" section listing `plots` (file names relative to the report)
+    /// when given.
+    pub fn to_markdown_with(&self, plots: Option<&PlotSet>) -> String {
         let mut out = format!("# Report: `{}`\n", self.dir.display());
         for s in &self.sections {
             out.push_str(&format!("\n## {}\n\n{}\n", s.title, s.table.to_markdown()));
@@ -203,43 +211,92 @@ impl Report {
                 out.push_str(&format!("{n}\n\n"));
             }
         }
+        if let Some(p) = plots {
+            out.push_str("\n## Plots\n\n");
+            if p.plots.is_empty() {
+                out.push_str("The dataset supports no plot.\n\n");
+            }
+            let name = |f: &Path| {
+                f.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            };
+            for f in &p.plots {
+                out.push_str(&format!(
+                    "### {}\n\n![{}]({})\n\n[SVG]({})\n\n",
+                    f.title,
+                    f.title,
+                    name(&f.png),
+                    name(&f.svg)
+                ));
+            }
+            for n in &p.notes {
+                out.push_str(&format!("{n}\n\n"));
+            }
+        }
         out
     }
 }
 
-/// Writes `report.md` with every report and one CSV per section into `out`
-/// (`<slug>.csv`, or `<dataset>-<slug>.csv` when there are several datasets). Returns the files.
+/// Writes `report.md` with every report, one CSV per section and the figures each dataset
+/// supports (PNG + SVG, see [`crate::plots::write_all`]) into `out`. With several datasets the
+/// file names start with `<i>-<dataset>-`. Returns the files.
 pub fn write(reports: &[Report], out: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
+    write_with(reports, out, true)
+}
+
+/// [`write`], drawing the figures only when `plots` is true.
+pub fn write_with(
+    reports: &[Report],
+    out: &Path,
+    plots: bool,
+) -> Result<Vec<PathBuf>, AnalysisError> {
     let io = |path: &Path| {
         let path = path.to_owned();
         move |source| AnalysisError::Io { path, source }
     };
     std::fs::create_dir_all(out).map_err(io(out))?;
     let mut files = Vec::new();
-    let md: String = reports
-        .iter()
-        .map(Report::to_markdown)
-        .collect::<Vec<_>>()
-        .join("\n");
-    let p = out.join("report.md");
-    std::fs::write(&p, md).map_err(io(&p))?;
-    files.push(p);
+    let prefix = |i: usize, r: &Report| {
+        if reports.len() == 1 {
+            String::new()
+        } else {
+            let stem = r
+                .dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("dataset{i}"));
+            format!("{i}-{stem}-")
+        }
+    };
+    let mut sets = Vec::new();
     for (i, r) in reports.iter().enumerate() {
-        let stem = r
-            .dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| format!("dataset{i}"));
+        if plots {
+            let set = crate::plots::write_all(&r.dir, out, &prefix(i, r))?;
+            for p in &set.plots {
+                files.push(p.png.clone());
+                files.push(p.svg.clone());
+            }
+            sets.push(Some(set));
+        } else {
+            sets.push(None);
+        }
+    }
+    for (i, r) in reports.iter().enumerate() {
         for s in &r.sections {
-            let name = if reports.len() == 1 {
-                format!("{}.csv", s.slug)
-            } else {
-                format!("{i}-{stem}-{}.csv", s.slug)
-            };
-            let p = out.join(name);
+            let p = out.join(format!("{}{}.csv", prefix(i, r), s.slug));
             std::fs::write(&p, s.table.to_csv()).map_err(io(&p))?;
             files.push(p);
         }
     }
+    let md: String = reports
+        .iter()
+        .zip(&sets)
+        .map(|(r, s)| r.to_markdown_with(s.as_ref()))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let p = out.join("report.md");
+    std::fs::write(&p, md).map_err(io(&p))?;
+    files.insert(0, p);
     Ok(files)
 }

@@ -1,6 +1,9 @@
 //! `formation report DIR... [--out DIR] [--compare-thesis]`: per cell of each dataset, M1 mean ±
 //! std, the mean M1 maximum, M2 with its Wilson interval and the runs by status (the aggregation
-//! lives in the `analysis` crate); `--out` also writes the tables as Markdown and CSV.
+//! lives in the `analysis` crate); `--out` also writes the tables as Markdown and CSV and draws
+//! the figures the datasets support (PNG + SVG: trajectories, range errors, bearings, estimates
+//! from `series`; the Fig 7.20 panels from `runs` and `segments`), listed in `report.md`.
+//! Nothing is written without `--out` (a dataset directory may be shared or read-only).
 
 use std::path::PathBuf;
 
@@ -14,9 +17,12 @@ pub struct ReportArgs {
     /// Result datasets to aggregate.
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
-    /// Where to write the report.
+    /// Where to write the report (report.md, CSVs, PNG + SVG plots).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// With --out: write the tables only, no plots.
+    #[arg(long)]
+    pub no_plots: bool,
     /// Compare the aggregates with the thesis's tables and figures.
     #[arg(long)]
     pub compare_thesis: bool,
@@ -57,7 +63,7 @@ pub fn run(a: ReportArgs) -> Result<u8, CliError> {
         .join("\n");
     print!("{text}");
     if let Some(out) = &a.out {
-        match analysis::report::write(&reports, out) {
+        match analysis::report::write_with(&reports, out, !a.no_plots) {
             Ok(files) => {
                 for f in files {
                     eprintln!("wrote {}", f.display());
