@@ -272,7 +272,18 @@ pub fn write_with(
     let mut sets = Vec::new();
     for (i, r) in reports.iter().enumerate() {
         if plots {
-            let set = crate::plots::write_all(&r.dir, out, &prefix(i, r))?;
+            // A dataset the plots cannot read (an older schema) still gets its tables; a file
+            // that cannot be written is an error.
+            let set = match crate::plots::write_all(&r.dir, out, &prefix(i, r)) {
+                Ok(s) => s,
+                Err(e @ (AnalysisError::Format { .. } | AnalysisError::Config { .. })) => {
+                    crate::plots::PlotSet {
+                        plots: Vec::new(),
+                        notes: vec![format!("warning: no plots: {e}")],
+                    }
+                }
+                Err(e) => return Err(e),
+            };
             for p in &set.plots {
                 files.push(p.png.clone());
                 files.push(p.svg.clone());

@@ -1,6 +1,7 @@
 //! The drawing surface shared by every plot: one figure is drawn twice, on plotters' SVG backend
 //! (`NAME.svg`, vector, text left to the viewer) and on its bitmap backend encoded with the `png`
-//! crate (`NAME.png`). Text in the PNG is rasterised by plotters' pure-Rust `ab_glyph` path from
+//! crate (`NAME.png`), both through one enum backend ([`Canvas`]) so the drawing code is compiled
+//! once. Text in the PNG is rasterised by plotters' pure-Rust `ab_glyph` path from
 //! the bundled DejaVu Sans (`analysis/assets/`), so no system font library is needed. Also here:
 //! the palette, a manual legend panel, NaN-aware polylines and error bars.
 
@@ -9,6 +10,7 @@ use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters_backend::{BackendColor, BackendCoord, DrawingErrorKind};
 
 use crate::AnalysisError;
 
@@ -29,12 +31,140 @@ impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for DrawE
 /// The result of drawing a figure.
 pub type DrawResult = Result<(), DrawError>;
 
-/// A figure: its pixel size and how to draw it on any backend.
+/// A figure: its pixel size and how to draw it on a [`Canvas`].
 pub trait Figure {
     /// Width and height [px].
     fn size(&self) -> (u32, u32);
-    /// Draws on `root` (already filled white).
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
+    /// Draws on `root` (already white).
+    fn draw(&self, root: &Area) -> DrawResult;
+}
+
+/// The SVG or the bitmap backend behind one type: every figure's drawing code is
+/// monomorphised once instead of once per backend (half the compile time of this module).
+pub enum Canvas<'a> {
+    /// plotters' SVG backend (into a string).
+    Svg(SVGBackend<'a>),
+    /// plotters' RGB bitmap backend (into a buffer).
+    Bitmap(BitMapBackend<'a>),
+}
+
+/// A drawing area of a [`Canvas`].
+pub type Area<'a> = DrawingArea<Canvas<'a>, Shift>;
+
+/// A backend error, as text.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CanvasError(String);
+
+fn conv<E: std::error::Error + Send + Sync>(
+    e: DrawingErrorKind<E>,
+) -> DrawingErrorKind<CanvasError> {
+    match e {
+        DrawingErrorKind::DrawingError(e) => {
+            DrawingErrorKind::DrawingError(CanvasError(e.to_string()))
+        }
+        DrawingErrorKind::FontError(f) => DrawingErrorKind::FontError(f),
+    }
+}
+
+macro_rules! forward {
+    ($self:ident, $b:ident => $e:expr) => {
+        match $self {
+            Canvas::Svg($b) => $e.map_err(conv),
+            Canvas::Bitmap($b) => $e.map_err(conv),
+        }
+    };
+}
+
+type CanvasResult<T = ()> = Result<T, DrawingErrorKind<CanvasError>>;
+
+impl DrawingBackend for Canvas<'_> {
+    type ErrorType = CanvasError;
+
+    fn get_size(&self) -> (u32, u32) {
+        match self {
+            Canvas::Svg(b) => b.get_size(),
+            Canvas::Bitmap(b) => b.get_size(),
+        }
+    }
+
+    fn ensure_prepared(&mut self) -> CanvasResult {
+        forward!(self, b => b.ensure_prepared())
+    }
+
+    fn present(&mut self) -> CanvasResult {
+        forward!(self, b => b.present())
+    }
+
+    fn draw_pixel(&mut self, point: BackendCoord, color: BackendColor) -> CanvasResult {
+        forward!(self, b => b.draw_pixel(point, color))
+    }
+
+    fn draw_line<S: plotters_backend::BackendStyle>(
+        &mut self,
+        from: BackendCoord,
+        to: BackendCoord,
+        style: &S,
+    ) -> CanvasResult {
+        forward!(self, b => b.draw_line(from, to, style))
+    }
+
+    fn draw_rect<S: plotters_backend::BackendStyle>(
+        &mut self,
+        upper_left: BackendCoord,
+        bottom_right: BackendCoord,
+        style: &S,
+        fill: bool,
+    ) -> CanvasResult {
+        forward!(self, b => b.draw_rect(upper_left, bottom_right, style, fill))
+    }
+
+    fn draw_path<S: plotters_backend::BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+        &mut self,
+        path: I,
+        style: &S,
+    ) -> CanvasResult {
+        forward!(self, b => b.draw_path(path, style))
+    }
+
+    fn draw_circle<S: plotters_backend::BackendStyle>(
+        &mut self,
+        center: BackendCoord,
+        radius: u32,
+        style: &S,
+        fill: bool,
+    ) -> CanvasResult {
+        forward!(self, b => b.draw_circle(center, radius, style, fill))
+    }
+
+    fn fill_polygon<S: plotters_backend::BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+        &mut self,
+        vert: I,
+        style: &S,
+    ) -> CanvasResult {
+        forward!(self, b => b.fill_polygon(vert, style))
+    }
+
+    fn draw_text<TStyle: plotters_backend::BackendTextStyle>(
+        &mut self,
+        text: &str,
+        style: &TStyle,
+        pos: BackendCoord,
+    ) -> CanvasResult {
+        forward!(self, b => b.draw_text(text, style, pos))
+    }
+
+    fn estimate_text_size<TStyle: plotters_backend::BackendTextStyle>(
+        &self,
+        text: &str,
+        style: &TStyle,
+    ) -> CanvasResult<(u32, u32)> {
+        forward!(self, b => b.estimate_text_size(text, style))
+    }
+
+    fn blit_bitmap(&mut self, pos: BackendCoord, size: (u32, u32), src: &[u8]) -> CanvasResult {
+        forward!(self, b => b.blit_bitmap(pos, size, src))
+    }
 }
 
 fn register_font() {
@@ -58,7 +188,7 @@ pub fn save(fig: &impl Figure, out: &Path, name: &str) -> Result<Vec<PathBuf>, A
 
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        let root = Canvas::Svg(SVGBackend::with_string(&mut svg, (w, h))).into_drawing_area();
         root.fill(&WHITE)
             .map_err(|e| plot_err(&svg_path, e.into()))?;
         fig.draw(&root).map_err(|e| plot_err(&svg_path, e))?;
@@ -68,7 +198,7 @@ pub fn save(fig: &impl Figure, out: &Path, name: &str) -> Result<Vec<PathBuf>, A
 
     let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
     {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let root = Canvas::Bitmap(BitMapBackend::with_buffer(&mut buf, (w, h))).into_drawing_area();
         fig.draw(&root).map_err(|e| plot_err(&png_path, e))?;
         root.present().map_err(|e| plot_err(&png_path, e.into()))?;
     }
@@ -151,11 +281,7 @@ pub enum Mark {
 }
 
 /// Draws legend entries top-down in `area` (a strip beside the chart).
-pub fn legend<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    title: &str,
-    entries: &[(String, Mark)],
-) -> DrawResult {
+pub fn legend(area: &Area, title: &str, entries: &[(String, Mark)]) -> DrawResult {
     let x0 = 8;
     let mut y = 40;
     if !title.is_empty() {

@@ -11,8 +11,9 @@ use std::path::Path;
 use arrow_array::{
     Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
 };
-use engine::config::ScenarioConfig;
+use engine::config::{CourseConfig, FormationConfig, SensorConfig};
 use engine::control::formation::FormationSpec;
+use engine::control::steering::external::Goal;
 use engine::world::{Footprint, World};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -370,13 +371,31 @@ pub struct Scene {
     pub hfov_deg: Option<f64>,
 }
 
+/// The parts of a resolved scenario (`engine::config::ScenarioConfig`) that the plots draw,
+/// read with the engine's own types. Only these are deserialised (the other tables are
+/// skipped), which keeps this crate's compile time down and lets a newer engine's extra keys
+/// elsewhere pass.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct Drawn {
+    formation: FormationConfig,
+    course: CourseConfig,
+    sensor: SensorConfig,
+    steering: DrawnSteering,
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+struct DrawnSteering {
+    goals: Vec<Goal>,
+}
+
 /// Deserialises a run's `config_toml` and derives its [`Scene`].
 pub fn scene(run: &RunInfo) -> Result<Scene, AnalysisError> {
-    let cfg: ScenarioConfig =
-        toml::from_str(&run.config_toml).map_err(|e| AnalysisError::Config {
-            run_id: run.run_id.clone(),
-            message: e.to_string(),
-        })?;
+    let cfg: Drawn = toml::from_str(&run.config_toml).map_err(|e| AnalysisError::Config {
+        run_id: run.run_id.clone(),
+        message: e.to_string(),
+    })?;
     let spec = FormationSpec::from_config(&cfg.formation);
     let world = World::for_course(&cfg.course, run.seed);
     let hfov_deg = match cfg.sensor.kind {

@@ -17,10 +17,11 @@
 
 use std::path::{Path, PathBuf};
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::canvas::{self, DrawResult, Figure, Mark, colour, finite_runs, font, padded_range};
+use super::canvas::{
+    self, Area, DrawResult, Figure, Mark, colour, finite_runs, font, padded_range,
+};
 use super::data::{RunInfo, Scene, Series};
 use crate::AnalysisError;
 use engine::world::Footprint;
@@ -135,11 +136,11 @@ pub fn near(angle: f64, reference: f64) -> f64 {
     angle - 360.0 * ((angle - reference) / 360.0).round()
 }
 
-fn title_area<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
+fn title_area<'a>(
+    root: &Area<'a>,
     title: &str,
     subtitle: &str,
-) -> Result<DrawingArea<DB, Shift>, canvas::DrawError> {
+) -> Result<Area<'a>, canvas::DrawError> {
     let (top, body) = root.split_vertically(56);
     top.draw(&Text::new(title.to_string(), (14, 8), font(20.0)))?;
     top.draw(&Text::new(
@@ -265,7 +266,7 @@ impl Figure for Trajectories<'_> {
         self.size
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    fn draw(&self, root: &Area) -> DrawResult {
         let d = self.d;
         let body = title_area(
             root,
@@ -464,7 +465,7 @@ impl Figure for TimePanels {
         (TS_W, 56 + PANEL_H * self.panels.len() as u32)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    fn draw(&self, root: &Area) -> DrawResult {
         let body = title_area(root, &self.title, &self.subtitle)?;
         let rows = body.split_evenly((self.panels.len(), 1));
         for (p, area) in self.panels.iter().zip(rows) {

@@ -13,10 +13,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::canvas::{self, DrawResult, Figure, Mark, colour, font, padded_range, steering_colour};
+use super::canvas::{
+    self, Area, DrawResult, Figure, Mark, colour, font, padded_range, steering_colour,
+};
 use super::data::{RunInfo, SegmentRow};
 use crate::AnalysisError;
 use crate::aggregate::{Z95, pool, wilson};
@@ -123,7 +124,7 @@ impl Figure for XyErr {
         (W, H)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    fn draw(&self, root: &Area) -> DrawResult {
         let (top, body) = root.split_vertically(56);
         top.draw(&Text::new(self.title.clone(), (14, 8), font(20.0)))?;
         top.draw(&Text::new(
@@ -168,7 +169,7 @@ impl Figure for XyErr {
         let fmt = move |v: &f64| -> String {
             let on_int = (v - v.round()).abs() < 1e-6;
             if !cats.is_empty() {
-                if on_int && *v >= 0.0 {
+                if on_int && v.round() >= 0.0 {
                     cats.get(v.round() as usize).cloned().unwrap_or_default()
                 } else {
                     String::new()
@@ -190,8 +191,10 @@ impl Figure for XyErr {
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, y0..y1)?;
         let mut mesh = chart.configure_mesh();
-        if integer {
-            // At most two ticks per unit, so every integer gets one: see the formatter.
+        // At most two ticks per unit, so every integer gets one: see the formatter.
+        if !self.categories.is_empty() {
+            mesh.x_labels(2 * self.categories.len() + 1);
+        } else if integer {
             mesh.x_labels(2 * (x1 - x0).ceil() as usize + 2);
         }
         if !self.categories.is_empty() {
