@@ -300,8 +300,12 @@ fn sigkill_at_random_moments_then_resume_gives_the_uninterrupted_dataset() {
     let d = tmp("kill");
     let sweep = slow_sweep(&d);
     let reference = d.join("reference");
+    let t0 = std::time::Instant::now();
     let o = formation(&["sweep", s(&sweep), "--out", s(&reference), "--quiet"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // Kill moments are fractions of the uninterrupted sweep's own wall time (2–10 % each), so
+    // that 8 attempts never finish the work whatever the machine's speed or load.
+    let ref_ms = t0.elapsed().as_millis() as u64;
 
     let out = d.join("killed");
     let mut x = std::time::SystemTime::now()
@@ -316,7 +320,7 @@ fn sigkill_at_random_moments_then_resume_gives_the_uninterrupted_dataset() {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
-        let delay = Duration::from_millis(20 + x % 300);
+        let delay = Duration::from_millis(ref_ms * (2 + x % 9) / 100 + 5);
         let mut child = bin()
             .args(["sweep", s(&sweep), "--out", s(&out), "--resume", "--quiet"])
             .args(["--batch-runs", "3", "--jobs", "2"])
