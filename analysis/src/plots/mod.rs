@@ -101,6 +101,7 @@ pub fn write_all(dir: &Path, out: &Path, prefix: &str) -> Result<PlotSet, Analys
 
     let with_series = data::series_run_ids(dir)?;
     let reps = representative_runs(&runs, &with_series);
+    let n_reps = reps.len();
     if !reps.is_empty() {
         let ids: Vec<&str> = reps.iter().map(|r| r.run_id.as_str()).collect();
         let series = data::load_series(dir, &ids)?;
@@ -145,7 +146,7 @@ pub fn write_all(dir: &Path, out: &Path, prefix: &str) -> Result<PlotSet, Analys
                 run::estimates(&d, out, &format!("{stem}-estimates"))?,
             );
         }
-        if with_series.len() > set.plots.len() {
+        if with_series.len() > n_reps {
             set.notes.push(format!(
                 "{} runs have series; per-run plots show the first run (lowest seed) of each \
                  (scenario, steering) combination.",
