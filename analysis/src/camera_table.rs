@@ -65,8 +65,7 @@ fn f64_col<'a>(b: &'a RecordBatch, name: &'static str) -> Result<&'a Float64Arra
 /// Reads the rows of `measurements` batches.
 pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasurement>, TableError> {
     let mut out = Vec::new();
-    // Per-position statistics are per run (the same pose in two seeds is two bench
-    // measurements): the pose key carries the run's index. Only the camera's rows count.
+    // Poses are keyed per run (`measurements::run_keyed_pose`); only the camera's rows count.
     let mut runs: Vec<String> = Vec::new();
     for b in batches {
         let run = b
@@ -102,16 +101,8 @@ pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasuremen
             if sensor.value(k) != "camera" {
                 continue;
             }
-            let r = match runs.iter().position(|x| x == run.value(k)) {
-                Some(r) => r,
-                None => {
-                    runs.push(run.value(k).to_string());
-                    runs.len() - 1
-                }
-            } as i64;
-            let p = pose.value(k);
             out.push(CameraMeasurement {
-                pose: if p < 0 { -1 - r } else { r * 1_000_000 + p },
+                pose: crate::measurements::run_keyed_pose(&mut runs, run.value(k), pose.value(k)),
                 t_s: t.value(k),
                 detected: det.value(k),
                 true_range_m: tr.value(k),

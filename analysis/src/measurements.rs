@@ -11,6 +11,24 @@ use crate::load;
 use crate::report::Section;
 use crate::tables::{Align, Table};
 
+/// Pose key that keeps runs apart: per-position statistics are per run (the same pose in two
+/// seeds is two bench measurements). `runs` collects run ids in order of first appearance;
+/// static poses map to `run·10⁶ + pose`, the moving marker (pose < 0) to `−1 − run`.
+pub(crate) fn run_keyed_pose(runs: &mut Vec<String>, run: &str, pose: i64) -> i64 {
+    let r = match runs.iter().position(|x| x == run) {
+        Some(k) => k,
+        None => {
+            runs.push(run.to_string());
+            runs.len() - 1
+        }
+    } as i64;
+    if pose < 0 {
+        -1 - r
+    } else {
+        r * 1_000_000 + pose
+    }
+}
+
 fn f64s<'a>(
     b: &'a RecordBatch,
     name: &str,
@@ -27,8 +45,7 @@ fn f64s<'a>(
 /// Every measurement row of `dir` whose `sensor` column equals `sensor`.
 pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError> {
     let mut out = Vec::new();
-    // Per-pose statistics are per run (a pose of seed 0 and the same pose of seed 1 are two
-    // positions of the table, as two bench measurements would be): the pose key carries the run.
+    // Poses are keyed per run (see `run_keyed_pose`).
     let mut runs: Vec<String> = Vec::new();
     for path in load::table_files(dir, "measurements")? {
         for b in load::read_batches(&path)? {
@@ -75,20 +92,8 @@ pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError
                 if sens.value(i) != sensor {
                     continue;
                 }
-                let r = match runs.iter().position(|x| x == run.value(i)) {
-                    Some(k) => k,
-                    None => {
-                        runs.push(run.value(i).to_string());
-                        runs.len() - 1
-                    }
-                };
-                let p = pose.value(i);
                 out.push(MeasRow {
-                    pose: if p < 0 {
-                        -1 - (r as i64)
-                    } else {
-                        (r as i64) * 1_000_000 + p
-                    },
+                    pose: run_keyed_pose(&mut runs, run.value(i), pose.value(i)),
                     t_s: t.value(i),
                     detected: det.value(i),
                     true_range_m: tr.value(i),

@@ -67,6 +67,34 @@ pub fn update<const N: usize, const M: usize>(
     update_innov(x, p, h, &innov, r, gate)
 }
 
+/// The gain of an update: `K = P Hᵀ S⁻¹`, with `P Hᵀ` and the NIS `νᵀ S⁻¹ ν`; `Err` when `S` is
+/// singular or the innovation is gated out.
+#[inline]
+#[allow(clippy::type_complexity)]
+fn gain<const N: usize, const M: usize>(
+    p: &SMatrix<f64, N, N>,
+    h: &SMatrix<f64, M, N>,
+    innov: &SVector<f64, M>,
+    r: &SMatrix<f64, M, M>,
+    gate: Option<f64>,
+) -> Result<(SMatrix<f64, N, M>, SMatrix<f64, N, M>, f64), UpdateOutcome> {
+    let pht: SMatrix<f64, N, M> = *p * h.transpose();
+    let s = h * pht + r;
+    let Some(s_inv) = s.try_inverse() else {
+        return Err(UpdateOutcome::Singular);
+    };
+    let nis = (innov.transpose() * s_inv * innov)[(0, 0)];
+    if !nis.is_finite() {
+        return Err(UpdateOutcome::Singular);
+    }
+    if let Some(g) = gate
+        && nis > g
+    {
+        return Err(UpdateOutcome::Rejected { nis });
+    }
+    Ok((pht * s_inv, pht, nis))
+}
+
 /// (E)KF update from a given innovation `ν = z − h(x̂)` and Jacobian `H = ∂h/∂x`: the caller
 /// computes `ν` so that it can wrap angles or use a nonlinear `h`. Covariance in the symmetric
 /// form `P ← P − K S Kᵀ` (equal to Joseph's form for the optimal gain), then symmetrised.
@@ -79,21 +107,10 @@ pub fn update_innov<const N: usize, const M: usize>(
     r: &SMatrix<f64, M, M>,
     gate: Option<f64>,
 ) -> UpdateOutcome {
-    let pht: SMatrix<f64, N, M> = *p * h.transpose();
-    let s = h * pht + r;
-    let Some(s_inv) = s.try_inverse() else {
-        return UpdateOutcome::Singular;
+    let (k, pht, nis) = match gain(p, h, innov, r, gate) {
+        Ok(g) => g,
+        Err(out) => return out,
     };
-    let nis = (innov.transpose() * s_inv * innov)[(0, 0)];
-    if !nis.is_finite() {
-        return UpdateOutcome::Singular;
-    }
-    if let Some(g) = gate
-        && nis > g
-    {
-        return UpdateOutcome::Rejected { nis };
-    }
-    let k = pht * s_inv;
     *x += k * innov;
     // K S Kᵀ = K (P Hᵀ)ᵀ for the optimal gain.
     *p -= k * pht.transpose();
@@ -111,21 +128,10 @@ pub fn update_innov_joseph<const N: usize, const M: usize>(
     r: &SMatrix<f64, M, M>,
     gate: Option<f64>,
 ) -> UpdateOutcome {
-    let pht: SMatrix<f64, N, M> = *p * h.transpose();
-    let s = h * pht + r;
-    let Some(s_inv) = s.try_inverse() else {
-        return UpdateOutcome::Singular;
+    let (k, _, nis) = match gain(p, h, innov, r, gate) {
+        Ok(g) => g,
+        Err(out) => return out,
     };
-    let nis = (innov.transpose() * s_inv * innov)[(0, 0)];
-    if !nis.is_finite() {
-        return UpdateOutcome::Singular;
-    }
-    if let Some(g) = gate
-        && nis > g
-    {
-        return UpdateOutcome::Rejected { nis };
-    }
-    let k = pht * s_inv;
     *x += k * innov;
     let ikh = SMatrix::<f64, N, N>::identity() - k * h;
     *p = ikh * *p * ikh.transpose() + k * r * k.transpose();
