@@ -13,6 +13,7 @@ pub mod measurements;
 pub mod plots;
 pub mod report;
 pub mod tables;
+pub mod thesis;
 
 /// Reading a dataset or writing a report failed. Every variant names the path.
 #[derive(Debug, thiserror::Error)]

@@ -8,7 +8,9 @@ use std::fmt;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_array::{
+    Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
+};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::AnalysisError;
@@ -93,6 +95,24 @@ pub struct Run {
     pub m1_samples: i64,
     /// Broke and did not recover.
     pub m2_fail: bool,
+    /// The formation broke at some point (MODEL §9).
+    pub broke: bool,
+    /// Scenario name (`scenario` column).
+    pub scenario: String,
+    /// `leader_follower` or `virtual_structure`.
+    pub steering: String,
+    /// Formation size.
+    pub n_uav: i64,
+    /// ψ_b bias magnitude [deg].
+    pub psi_b_deg: f64,
+    /// Replicate seed.
+    pub seed: u64,
+    /// UAV–UAV and UAV–obstacle contacts.
+    pub collisions: i64,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+    /// Wall-clock seconds.
+    pub wall_time_s: f64,
 }
 
 /// A dataset's `runs` table.
@@ -248,6 +268,15 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
             let m1std = col::<Float64Array>(&b, "m1_std_m", f)?;
             let m1n = col::<Int64Array>(&b, "m1_samples", f)?;
             let m2 = col::<BooleanArray>(&b, "m2_fail", f)?;
+            let broke = col::<BooleanArray>(&b, "broke", f)?;
+            let scenario = col::<StringArray>(&b, "scenario", f)?;
+            let steering = col::<StringArray>(&b, "steering", f)?;
+            let n_uav = col::<Int64Array>(&b, "n_uav", f)?;
+            let psi_b = col::<Float64Array>(&b, "psi_b_deg", f)?;
+            let seed = col::<UInt64Array>(&b, "seed", f)?;
+            let collisions = col::<Int64Array>(&b, "collisions", f)?;
+            let sim_time = col::<Float64Array>(&b, "sim_time_s", f)?;
+            let wall_time = col::<Float64Array>(&b, "wall_time_s", f)?;
             let cells: Vec<Option<&dyn Array>> = keys
                 .iter()
                 .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
@@ -274,6 +303,15 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
                     m1_std_m: m1std.value(i),
                     m1_samples: m1n.value(i),
                     m2_fail: m2.value(i),
+                    broke: broke.value(i),
+                    scenario: scenario.value(i).to_string(),
+                    steering: steering.value(i).to_string(),
+                    n_uav: n_uav.value(i),
+                    psi_b_deg: psi_b.value(i),
+                    seed: seed.value(i),
+                    collisions: collisions.value(i),
+                    sim_time_s: sim_time.value(i),
+                    wall_time_s: wall_time.value(i),
                 });
             }
         }

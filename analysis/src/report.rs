@@ -41,6 +41,7 @@ pub type SectionFn = fn(&Path) -> Result<Option<Section>, AnalysisError>;
 /// characterisation) and `segments` go here.
 pub const SECTIONS: &[SectionFn] = &[
     runs_section,
+    segments_section,
     crate::measurements::ir_section,
     crate::measurements::camera_section,
 ];
@@ -187,6 +188,125 @@ fn cells_section(runs: &load::Runs, stats: &[CellStats]) -> Section {
     }
 }
 
+/// M1 per course segment and cell, from `segments` (Fig 7.20c): per (cell, segment) the mean ±
+/// std over runs of the segment's time-mean M1, the mean of its maxima, and the share of runs
+/// whose formation broke inside it.
+pub fn segments_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
+    if load::table_files(dir, "segments")?.is_empty() {
+        return Ok(None);
+    }
+    let segs = crate::plots::data::load_segments(dir)?;
+    if segs.is_empty() {
+        return Ok(None);
+    }
+    let runs = load::load_runs(dir)?;
+    let cell_of: std::collections::HashMap<&str, &Vec<load::Value>> = runs
+        .rows
+        .iter()
+        .filter(|r| r.status == "ok")
+        .map(|r| (r.run_id.as_str(), &r.cell))
+        .collect();
+    // Segment order: by mean entry time over the runs (the course order), then name.
+    let mut first: std::collections::BTreeMap<&str, (f64, usize)> = Default::default();
+    for s in &segs {
+        let e = first.entry(s.segment.as_str()).or_insert((0.0, 0));
+        e.0 += s.t_enter_s;
+        e.1 += 1;
+    }
+    let mut order: Vec<(&str, f64)> = first.iter().map(|(k, v)| (*k, v.0 / v.1 as f64)).collect();
+    order.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(b.0)));
+    let rank: std::collections::HashMap<&str, usize> = order
+        .iter()
+        .enumerate()
+        .map(|(i, (k, _))| (*k, i))
+        .collect();
+    type Acc = Vec<(f64, f64, bool)>;
+    let mut acc: std::collections::BTreeMap<(Vec<load::Value>, usize, &str), Acc> =
+        Default::default();
+    for s in &segs {
+        let Some(cell) = cell_of.get(s.run_id.as_str()) else {
+            continue;
+        };
+        acc.entry((
+            (*cell).clone(),
+            rank[s.segment.as_str()],
+            s.segment.as_str(),
+        ))
+        .or_default()
+        .push((s.m1_mean_m, s.m1_max_m, s.broke));
+    }
+    let mut headers: Vec<String> = runs.swept.clone();
+    headers.extend(
+        [
+            "segment",
+            "runs",
+            "M1 mean ± std [m]",
+            "M1 max mean [m]",
+            "broke in it [%]",
+        ]
+        .map(String::from),
+    );
+    let mut csv_headers: Vec<String> = runs.swept.clone();
+    csv_headers.extend(
+        [
+            "segment",
+            "runs",
+            "m1_mean_m",
+            "m1_std_m",
+            "m1_max_mean_m",
+            "broke_pct",
+        ]
+        .map(String::from),
+    );
+    let mut align = vec![Align::Right; headers.len()];
+    align[runs.swept.len()] = Align::Left;
+    let mut table = Table {
+        headers,
+        align,
+        csv_headers,
+        ..Default::default()
+    };
+    for ((cell, _, seg), v) in &acc {
+        let means: Vec<f64> = v.iter().map(|x| x.0).filter(|x| x.is_finite()).collect();
+        let n = means.len() as f64;
+        let m = means.iter().sum::<f64>() / n;
+        let sd = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        let mx = v.iter().map(|x| x.1).filter(|x| x.is_finite()).sum::<f64>() / n;
+        let broke = 100.0 * v.iter().filter(|x| x.2).count() as f64 / v.len() as f64;
+        let c: Vec<String> = cell.iter().map(|x| x.to_string()).collect();
+        let mut r = c.clone();
+        r.extend([
+            seg.to_string(),
+            v.len().to_string(),
+            format!("{} ± {}", num(m, 3), num(sd, 3)),
+            num(mx, 3),
+            num(broke, 1),
+        ]);
+        table.rows.push(r);
+        let mut cr = c;
+        cr.extend([
+            seg.to_string(),
+            v.len().to_string(),
+            raw(m),
+            raw(sd),
+            raw(mx),
+            raw(broke),
+        ]);
+        table.csv_rows.push(cr);
+    }
+    Ok(Some(Section {
+        title: "M1 per course segment (Fig 7.20c)".into(),
+        slug: "m1_by_segment".into(),
+        table,
+        notes: vec![
+            "Per cell and segment, in course order: mean ± std over the ok runs of the \
+             segment's time-mean M1; 'broke in it' = runs whose formation broke inside the \
+             segment (MODEL §9)."
+                .into(),
+        ],
+    }))
+}
+
 impl Report {
     /// Terminal text.
     pub fn to_text(&self) -> String {
@@ -242,6 +362,34 @@ impl Report {
     }
 }
 
+/// The thesis comparison as Markdown ("" when empty).
+pub fn comparison_markdown(comparison: &[Section]) -> String {
+    if comparison.is_empty() {
+        return String::new();
+    }
+    let mut out = String::from("# Thesis comparison\n");
+    for s in comparison {
+        out.push_str(&format!("\n## {}\n\n{}\n", s.title, s.table.to_markdown()));
+        for n in &s.notes {
+            out.push_str(&format!("{n}\n\n"));
+        }
+    }
+    out.push('\n');
+    out
+}
+
+/// The thesis comparison as terminal text.
+pub fn comparison_text(comparison: &[Section]) -> String {
+    let mut out = String::new();
+    for s in comparison {
+        out.push_str(&format!("\n{}\n\n{}", s.title, s.table.to_text()));
+        for n in &s.notes {
+            out.push_str(&format!("{n}\n"));
+        }
+    }
+    out
+}
+
 /// Writes `report.md` with every report, one CSV per section and the figures each dataset
 /// supports (PNG + SVG, see [`crate::plots::write_all`]) into `out`. With several datasets the
 /// file names start with `<i>-<dataset>-`. Returns the files.
@@ -252,6 +400,17 @@ pub fn write(reports: &[Report], out: &Path) -> Result<Vec<PathBuf>, AnalysisErr
 /// [`write`], drawing the figures only when `plots` is true.
 pub fn write_with(
     reports: &[Report],
+    out: &Path,
+    plots: bool,
+) -> Result<Vec<PathBuf>, AnalysisError> {
+    write_report(reports, &[], out, plots)
+}
+
+/// [`write_with`], with `comparison` (the thesis comparison, [`crate::thesis::sections`])
+/// rendered first in `report.md` and written as `thesis-<slug>.csv`.
+pub fn write_report(
+    reports: &[Report],
+    comparison: &[Section],
     out: &Path,
     plots: bool,
 ) -> Result<Vec<PathBuf>, AnalysisError> {
@@ -304,12 +463,20 @@ pub fn write_with(
             files.push(p);
         }
     }
-    let md: String = reports
-        .iter()
-        .zip(&sets)
-        .map(|(r, s)| r.to_markdown_with(s.as_ref()))
-        .collect::<Vec<_>>()
-        .join("\n");
+    for s in comparison {
+        let p = out.join(format!("thesis-{}.csv", s.slug));
+        std::fs::write(&p, s.table.to_csv()).map_err(io(&p))?;
+        files.push(p);
+    }
+    let mut md = comparison_markdown(comparison);
+    md.push_str(
+        &reports
+            .iter()
+            .zip(&sets)
+            .map(|(r, s)| r.to_markdown_with(s.as_ref()))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
     let p = out.join("report.md");
     std::fs::write(&p, md).map_err(io(&p))?;
     files.insert(0, p);

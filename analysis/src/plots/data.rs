@@ -186,6 +186,8 @@ pub struct Sample {
     pub x: f64,
     /// True position [m].
     pub y: f64,
+    /// True height [m].
+    pub z: f64,
     /// True yaw [deg].
     pub yaw_deg: f64,
     /// Instantaneous M1 [m].
@@ -212,6 +214,7 @@ impl Sample {
     const NAN: Sample = Sample {
         x: f64::NAN,
         y: f64::NAN,
+        z: f64::NAN,
         yaw_deg: f64::NAN,
         m1: f64::NAN,
         aperture: f64::NAN,
@@ -240,6 +243,7 @@ const SERIES_COLUMNS: &[&str] = &[
     "uav",
     "x_m",
     "y_m",
+    "z_m",
     "yaw_deg",
     "m1_m",
     "aperture_deg",
@@ -274,16 +278,17 @@ pub fn load_series(dir: &Path, run_ids: &[&str]) -> Result<HashMap<String, Serie
                 let s = Sample {
                     x: v[0],
                     y: v[1],
-                    yaw_deg: v[2],
-                    m1: v[3],
-                    aperture: v[4],
-                    aperture_des: v[5],
-                    bearing_j: v[6],
-                    bearing_k: v[7],
-                    est_fx: v[8],
-                    ext_cx: v[9],
-                    ext_cy: v[10],
-                    ext_heading: v[11],
+                    z: v[2],
+                    yaw_deg: v[3],
+                    m1: v[4],
+                    aperture: v[5],
+                    aperture_des: v[6],
+                    bearing_j: v[7],
+                    bearing_k: v[8],
+                    est_fx: v[9],
+                    ext_cx: v[10],
+                    ext_cy: v[11],
+                    ext_heading: v[12],
                 };
                 let ts = t.value(i);
                 let key = (ts * 1e6).round() as i64;
@@ -330,6 +335,8 @@ pub struct SegmentRow {
     pub m1_max_m: f64,
     /// Time mean of the instantaneous M1 inside the segment [m].
     pub m1_mean_m: f64,
+    /// The formation broke inside the segment.
+    pub broke: bool,
 }
 
 /// Reads `DIR/segments/` (empty when the table is absent).
@@ -342,6 +349,7 @@ pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
             let t = req::<Float64Array>(&b, "t_enter_s", &f)?;
             let max = req::<Float64Array>(&b, "m1_max_m", &f)?;
             let mean = req::<Float64Array>(&b, "m1_mean_m", &f)?;
+            let broke = req::<BooleanArray>(&b, "broke", &f)?;
             for i in 0..b.num_rows() {
                 out.push(SegmentRow {
                     run_id: id.value(i).to_string(),
@@ -349,6 +357,7 @@ pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
                     t_enter_s: t.value(i),
                     m1_max_m: max.value(i),
                     m1_mean_m: mean.value(i),
+                    broke: broke.value(i),
                 });
             }
         }

@@ -4,6 +4,8 @@
 //! the figures the datasets support (PNG + SVG: trajectories, range errors, bearings, estimates
 //! from `series`; the Fig 7.20 panels from `runs` and `segments`), listed in `report.md`.
 //! Nothing is written without `--out` (a dataset directory may be shared or read-only).
+//! `--compare-thesis` adds the thesis's claims beside ours ([`analysis::thesis`]): the Fig 7.20
+//! orderings and M2 for the §7.2.4 datasets, the §7.3 flight figures for the reference runs.
 
 use std::path::PathBuf;
 
@@ -30,13 +32,6 @@ pub struct ReportArgs {
 
 /// Runs `formation report`.
 pub fn run(a: ReportArgs) -> Result<u8, CliError> {
-    if a.compare_thesis {
-        return Err(CliError::Usage(
-            "--compare-thesis is not implemented yet (it comes with the robustness-study \
-             report)"
-                .into(),
-        ));
-    }
     let mut reports = Vec::new();
     for d in &a.dirs {
         if !d.is_dir() {
@@ -56,14 +51,20 @@ pub fn run(a: ReportArgs) -> Result<u8, CliError> {
             Err(e) => return Err(CliError::Runner(e.to_string())),
         }
     }
+    let comparison = if a.compare_thesis {
+        analysis::thesis::sections(&a.dirs).map_err(|e| CliError::Runner(e.to_string()))?
+    } else {
+        Vec::new()
+    };
     let text = reports
         .iter()
         .map(|r| r.to_text())
         .collect::<Vec<_>>()
         .join("\n");
     print!("{text}");
+    print!("{}", analysis::report::comparison_text(&comparison));
     if let Some(out) = &a.out {
-        match analysis::report::write_with(&reports, out, !a.no_plots) {
+        match analysis::report::write_report(&reports, &comparison, out, !a.no_plots) {
             Ok(files) => {
                 for f in files {
                     eprintln!("wrote {}", f.display());

@@ -1,24 +1,331 @@
-//! `formation reproduce [--quick] [--out DIR]`: the flags are final; it needs `sweep` and
-//! `report` and comes after them.
+//! `formation reproduce [--quick] [--out DIR] [--jobs N]`: every thesis experiment this tool
+//! reproduces, as bundled sweeps run one after the other into `DIR/<sweep name>/`, then one
+//! report (`DIR/report/report.md`) that opens with the thesis comparison
+//! ([`analysis::thesis`]: each claim beside our figure, with a verdict) and goes on with every
+//! dataset's own tables and plots.
+//!
+//! The studies ([`STUDIES`]): Fig 7.20a/b (Scenario 1) and 7.20c (Scenario 2), one traced run
+//! per mode of each for the Fig 7.19b/c trajectory plots, Tables 7.1 (camera) and 7.2 (IR), and
+//! the §7.3 two-UAV set-ups as reference points. `--quick` runs the same pipeline on a reduced
+//! plan ([`Study::quick`]: fewer seeds and cells) — minutes, not the statistics; the reduced
+//! sweep definitions are written to `DIR/sweeps/` so that what ran is on disk.
+//!
+//! Each sweep runs with `--resume`, so an interrupted `reproduce` continues where it stopped.
+//! The wall time of every study and of the whole is printed and written to the report.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use clap::Args;
 
-use super::CliError;
+use super::sweep::SweepArgs;
+use super::{CliError, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK};
+use analysis::report::Section;
+use analysis::tables::{Align, Table};
 
 /// Arguments of `formation reproduce`.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
-    /// Fewer seeds and shorter runs: the pipeline in minutes, not the statistics.
+    /// Fewer seeds and cells: the pipeline in minutes, not the statistics.
     #[arg(long)]
     pub quick: bool,
-    /// Output root.
+    /// Output root [default: results/reproduce, or results/reproduce-quick].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Parallel runs [default: all cores, or SLURM_CPUS_PER_TASK].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Tables only, no plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
-/// Runs `formation reproduce` (not implemented yet: exit 2).
-pub fn run(_a: ReproduceArgs) -> Result<u8, CliError> {
-    Err(CliError::NotImplemented("reproduce"))
+/// One study: a bundled sweep and how `--quick` reduces it.
+#[derive(Clone, Copy, Debug)]
+pub struct Study {
+    /// Sweep file name in `sweeps/` (without `.toml`).
+    pub sweep: &'static str,
+    /// What it reproduces.
+    pub what: &'static str,
+    /// `--quick`: seeds, and axes replaced (dotted key, TOML array).
+    pub quick: (u64, &'static [(&'static str, &'static str)]),
+}
+
+/// The studies, in run order. The quick plan keeps what the regression tests need to be
+/// meaningful (both modes; ψ_b 0 and 10°; small, middle and the largest N; enough Scenario 2
+/// seeds for the LF failures to show).
+pub const STUDIES: &[Study] = &[
+    Study {
+        sweep: "fig7_20_scenario1",
+        what: "Fig 7.20a/b: Scenario 1, M1 per N × ψ_b × mode",
+        quick: (
+            2,
+            &[
+                ("formation.n_uav", "[2, 4, 6]"),
+                ("uncertainty.psi_b_deg", "[0.0, 10.0]"),
+            ],
+        ),
+    },
+    Study {
+        sweep: "fig7_20_scenario2",
+        what: "Fig 7.20c and M2: Scenario 2, cluttered course",
+        quick: (4, &[]),
+    },
+    Study {
+        sweep: "fig7_19b_trajectories",
+        what: "Fig 7.19b: Scenario 1 trajectories (one traced run per mode)",
+        quick: (1, &[]),
+    },
+    Study {
+        sweep: "fig7_19c_trajectories",
+        what: "Fig 7.19c: Scenario 2 trajectories (one traced run per mode)",
+        quick: (1, &[]),
+    },
+    Study {
+        sweep: "table7_1_camera",
+        what: "Table 7.1, Figs 7.5/7.6: camera characterisation",
+        quick: (1, &[]),
+    },
+    Study {
+        sweep: "table7_2_ir",
+        what: "Table 7.2: IR characterisation",
+        quick: (1, &[]),
+    },
+    Study {
+        sweep: "s73_reference_lf_camera",
+        what: "§7.3.1 reference: 2-UAV LF with the camera (flights)",
+        quick: (1, &[]),
+    },
+    Study {
+        sweep: "s73_reference_vs_ir",
+        what: "§7.3.3 reference: 2-UAV VS with IR (flights)",
+        quick: (1, &[]),
+    },
+];
+
+/// `sweeps/` next to the sources the binary was built from, else under the current directory.
+fn sweeps_dir() -> Result<PathBuf, CliError> {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for d in [
+        manifest.parent().unwrap_or(manifest).join("sweeps"),
+        PathBuf::from("sweeps"),
+    ] {
+        if d.join("fig7_20_scenario1.toml").is_file() {
+            return Ok(d);
+        }
+    }
+    Err(CliError::Usage(
+        "cannot find the bundled sweeps (sweeps/fig7_20_scenario1.toml): run from the \
+         repository root"
+            .into(),
+    ))
+}
+
+/// The quick variant of `study`'s sweep file, written under `dir`: seeds and axes replaced,
+/// the scenario path made absolute. Returns its path.
+fn quick_sweep(src: &Path, study: &Study, dir: &Path) -> Result<PathBuf, CliError> {
+    let text = std::fs::read_to_string(src)
+        .map_err(|e| CliError::Usage(format!("{}: {e}", src.display())))?;
+    let mut t: toml::Table =
+        toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", src.display())))?;
+    let (seeds, axes) = study.quick;
+    t.insert("seeds".into(), toml::Value::Integer(seeds as i64));
+    if let Some(toml::Value::String(s)) = t.get("scenario").cloned() {
+        let abs = src.parent().unwrap_or(Path::new(".")).join(s);
+        let abs = abs.canonicalize().unwrap_or(abs);
+        t.insert(
+            "scenario".into(),
+            toml::Value::String(abs.to_string_lossy().into_owned()),
+        );
+    }
+    if !axes.is_empty() {
+        let table = t
+            .entry("axes")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(ax) = table {
+            for (k, v) in axes {
+                let parsed: toml::Table = toml::from_str(&format!("v = {v}"))
+                    .map_err(|e| CliError::Usage(format!("quick axis {k}: {e}")))?;
+                ax.insert((*k).to_string(), parsed["v"].clone());
+            }
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(|e| CliError::Usage(format!("{}: {e}", dir.display())))?;
+    let out = dir.join(format!("{}.toml", study.sweep));
+    let body = format!(
+        "# `formation reproduce --quick`: {} reduced from {} (seeds and axes replaced).\n{}",
+        study.sweep,
+        src.display(),
+        toml::to_string(&t).map_err(|e| CliError::Usage(e.to_string()))?
+    );
+    std::fs::write(&out, body).map_err(|e| CliError::Usage(format!("{}: {e}", out.display())))?;
+    Ok(out)
+}
+
+/// What one study took.
+struct Timing {
+    study: Study,
+    dir: PathBuf,
+    code: u8,
+    wall_s: f64,
+    runs: usize,
+    sim_s: f64,
+    run_wall_s: f64,
+}
+
+fn timing_section(t: &[Timing], total_s: f64, jobs: usize, quick: bool) -> Section {
+    let mut table = Table {
+        headers: [
+            "study",
+            "reproduces",
+            "runs",
+            "wall [s]",
+            "simulated [s]",
+            "CPU-side run time [s]",
+            "exit",
+        ]
+        .map(String::from)
+        .to_vec(),
+        align: vec![
+            Align::Left,
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+        ],
+        ..Default::default()
+    };
+    for x in t {
+        table.rows.push(vec![
+            x.study.sweep.into(),
+            x.study.what.into(),
+            x.runs.to_string(),
+            format!("{:.1}", x.wall_s),
+            format!("{:.0}", x.sim_s),
+            format!("{:.1}", x.run_wall_s),
+            x.code.to_string(),
+        ]);
+    }
+    let f720: f64 = t
+        .iter()
+        .filter(|x| x.study.sweep.starts_with("fig7_20"))
+        .map(|x| x.wall_s)
+        .sum();
+    Section {
+        title: "Reproduction wall time".into(),
+        slug: "reproduce_timing".into(),
+        table,
+        notes: vec![format!(
+            "{} plan, {jobs} parallel runs on {} logical cores; total {:.1} s, of which the Fig \
+             7.20 sweeps {:.1} s (only runs not already in the output directory are timed).",
+            if quick { "quick" } else { "full" },
+            std::thread::available_parallelism().map_or(0, |n| n.get()),
+            total_s,
+            f720
+        )],
+    }
+}
+
+/// Runs `formation reproduce`.
+pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
+    let clock = Instant::now();
+    let sweeps = sweeps_dir()?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("results").join(if a.quick {
+            "reproduce-quick"
+        } else {
+            "reproduce"
+        })
+    });
+    let jobs =
+        super::sweep::resolve_jobs(a.jobs, |k| std::env::var(k).ok()).map_err(CliError::Usage)?;
+    // Validate every sweep before running any, so a broken definition costs nothing.
+    let mut files = Vec::new();
+    for s in STUDIES {
+        let src = sweeps.join(format!("{}.toml", s.sweep));
+        let file = if a.quick {
+            quick_sweep(&src, s, &out.join("sweeps"))?
+        } else {
+            src
+        };
+        crate::sweep::plan::SweepPlan::load(&file, &[])?;
+        files.push(file);
+    }
+    let mut timings = Vec::new();
+    let mut worst = EXIT_OK;
+    for (s, file) in STUDIES.iter().zip(files) {
+        let dir = out.join(s.sweep);
+        if !a.quiet {
+            eprintln!("== {} — {}", s.sweep, s.what);
+        }
+        let t0 = Instant::now();
+        let code = super::sweep::run(SweepArgs {
+            sweep: file,
+            out: Some(dir.clone()),
+            jobs: Some(jobs),
+            shard: None,
+            shards: None,
+            resume: true,
+            retry_failed: false,
+            force: false,
+            dry_run: false,
+            finalize: false,
+            quiet: a.quiet,
+            sets: Vec::new(),
+            batch_runs: 64,
+            batch_seconds: 5.0,
+        })?;
+        let wall_s = t0.elapsed().as_secs_f64();
+        let (runs, sim_s, run_wall_s) = match analysis::load::load_runs(&dir) {
+            Ok(r) => (
+                r.rows.len(),
+                r.rows.iter().map(|x| x.sim_time_s).sum(),
+                r.rows.iter().map(|x| x.wall_time_s).sum(),
+            ),
+            Err(_) => (0, 0.0, 0.0),
+        };
+        if !a.quiet {
+            eprintln!("   {runs} runs, {wall_s:.1} s wall");
+        }
+        timings.push(Timing {
+            study: *s,
+            dir,
+            code,
+            wall_s,
+            runs,
+            sim_s,
+            run_wall_s,
+        });
+        if code == EXIT_INTERRUPTED {
+            return Ok(EXIT_INTERRUPTED);
+        }
+        worst = worst.max(code);
+    }
+    let total_s = clock.elapsed().as_secs_f64();
+    let dirs: Vec<PathBuf> = timings.iter().map(|t| t.dir.clone()).collect();
+    let mut comparison =
+        analysis::thesis::sections(&dirs).map_err(|e| CliError::Runner(e.to_string()))?;
+    comparison.push(timing_section(&timings, total_s, jobs, a.quick));
+    let mut reports = Vec::new();
+    for d in &dirs {
+        match analysis::report::build(d) {
+            Ok(r) => reports.push(r),
+            Err(e) => eprintln!("warning: no report for {}: {e}", d.display()),
+        }
+    }
+    print!("{}", analysis::report::comparison_text(&comparison));
+    let report_dir = out.join("report");
+    match analysis::report::write_report(&reports, &comparison, &report_dir, !a.no_plots) {
+        Ok(_) => eprintln!("wrote {}", report_dir.join("report.md").display()),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(EXIT_FAILED);
+        }
+    }
+    Ok(worst)
 }

@@ -1,0 +1,184 @@
+//! The §7.2.4 robustness and scalability study (issue 7, thesis L10307–10539, MODEL §9 item 4)
+//! on a reduced sweep: the orderings Fig 7.20 shows, so that a change that breaks formation
+//! integrity fails CI. The full sweeps (`sweeps/fig7_20_scenario{1,2}.toml`) and the report
+//! beside the thesis come from `formation reproduce`; these tests run the same scenarios, fewer
+//! seeds and cells.
+//!
+//! Every bound is stated once, in [`bounds`], with why it is what it is.
+
+use std::sync::OnceLock;
+
+use engine::config::ScenarioConfig;
+use experiments::record::RunRow;
+use experiments::runner::{RunOptions, run_scenario};
+use rayon::prelude::*;
+
+/// The bounds of this file.
+mod bounds {
+    /// Scenario 1 cells: every N of Fig 7.20a, the two ψ_b of the issue (0° and the ±10° of
+    /// Scenario 2).
+    pub const S1_N: [usize; 5] = [2, 3, 4, 5, 6];
+    /// ψ_b values [deg].
+    pub const S1_PSI_DEG: [f64; 2] = [0.0, 10.0];
+    /// Seeds per Scenario 1 cell and mode. Cells differing only in ψ_b or mode see the same
+    /// noise (CONTRACT "Determinism": streams from the seed), so the comparisons are paired and
+    /// two seeds already separate orderings that hold by a margin.
+    pub const S1_SEEDS: u64 = 2;
+    /// VS must beat LF in a cell by at least this factor of LF's M1 (mean over seeds of the
+    /// pooled instantaneous M1): the thesis calls VS's advantage clear "regardless of the number
+    /// of UAVs or the uncertainty profile" (L10503); 10 % keeps a tie or noise from passing.
+    pub const S1_VS_MARGIN: f64 = 0.10;
+    /// Scenario 2 seeds per mode: M2 is a proportion, and the assertion is an ordering plus
+    /// M2(LF) > 0; the thesis's 41.5 % LF failures make ≥ 1 failure in 6 runs likely
+    /// (1 − 0.585⁶ = 96 %) even if our model were as good as the thesis's.
+    pub const S2_SEEDS: u64 = 6;
+}
+
+fn load(name: &str, sets: &[String]) -> ScenarioConfig {
+    experiments::scenario::load_scenario(
+        std::path::Path::new(&format!("../experiments/scenarios/{name}.toml")),
+        sets,
+    )
+    .unwrap()
+    .0
+}
+
+fn run(cfg: &ScenarioConfig, seed: u64) -> RunRow {
+    let rec = run_scenario(cfg, seed, &RunOptions::default());
+    let row = rec.run.expect("a formation run writes a runs row");
+    assert_eq!(
+        row.status.as_str(),
+        "ok",
+        "{} seed {seed}: {:?}",
+        cfg.name,
+        row.error
+    );
+    row
+}
+
+/// (N, ψ_b, mode, seed) → the run's row, for the reduced Scenario 1 sweep (computed once for
+/// the tests that share it).
+fn scenario1() -> &'static Vec<(usize, f64, &'static str, RunRow)> {
+    static RUNS: OnceLock<Vec<(usize, f64, &'static str, RunRow)>> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let mut plan = Vec::new();
+        for n in bounds::S1_N {
+            for psi in bounds::S1_PSI_DEG {
+                for mode in ["leader_follower", "virtual_structure"] {
+                    for seed in 0..bounds::S1_SEEDS {
+                        plan.push((n, psi, mode, seed));
+                    }
+                }
+            }
+        }
+        plan.par_iter()
+            .map(|&(n, psi, mode, seed)| {
+                let cfg = load(
+                    "s724_scenario1",
+                    &[
+                        format!("formation.n_uav={n}"),
+                        format!("uncertainty.psi_b_deg={psi}"),
+                        format!("steering.mode={mode}"),
+                    ],
+                );
+                (n, psi, mode, run(&cfg, seed))
+            })
+            .collect()
+    })
+}
+
+fn mean_m1(n: usize, psi: f64, mode: &str) -> f64 {
+    let v: Vec<f64> = scenario1()
+        .iter()
+        .filter(|r| r.0 == n && r.1 == psi && r.2 == mode)
+        .map(|r| r.3.m1_mean_m)
+        .collect();
+    assert!(!v.is_empty());
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn scenario1_virtual_structure_keeps_lower_m1_than_leader_follower_for_every_n() {
+    let mut report = Vec::new();
+    for n in bounds::S1_N {
+        for psi in bounds::S1_PSI_DEG {
+            let lf = mean_m1(n, psi, "leader_follower");
+            let vs = mean_m1(n, psi, "virtual_structure");
+            report.push(format!("N={n} ψ_b={psi}: LF {lf:.3} m, VS {vs:.3} m"));
+            assert!(
+                vs < (1.0 - bounds::S1_VS_MARGIN) * lf,
+                "Fig 7.20a: VS must keep M1 clearly below LF at N={n}, ψ_b={psi}°: \
+                 VS {vs:.3} m vs LF {lf:.3} m\n{}",
+                report.join("\n")
+            );
+        }
+    }
+    eprintln!("{}", report.join("\n"));
+}
+
+#[test]
+fn scenario1_psi_b_of_10_degrees_degrades_integrity_in_both_modes() {
+    // Fig 7.20b: M1 grows with the uncertainty ψ_b. The runs of one seed differ only in ψ_b,
+    // so the difference is the bias's own effect; averaged over N per mode.
+    for mode in ["leader_follower", "virtual_structure"] {
+        let avg = |psi: f64| {
+            bounds::S1_N
+                .iter()
+                .map(|&n| mean_m1(n, psi, mode))
+                .sum::<f64>()
+                / bounds::S1_N.len() as f64
+        };
+        let (m0, m10) = (avg(0.0), avg(10.0));
+        eprintln!("{mode}: M1 at ψ_b 0° {m0:.4} m, at 10° {m10:.4} m");
+        assert!(
+            m10 > m0,
+            "{mode}: M1 at ψ_b = 10° ({m10:.4} m) must exceed M1 at 0° ({m0:.4} m)"
+        );
+    }
+}
+
+#[test]
+fn scenario1_grows_harder_with_formation_size_for_leader_follower() {
+    // L10477: LF's disadvantage grows with the number of sensing hops from the leader, so its
+    // M1 at N = 6 (three hop groups) exceeds N = 2 (one); averaged over ψ_b.
+    let avg = |n: usize| {
+        bounds::S1_PSI_DEG
+            .iter()
+            .map(|&p| mean_m1(n, p, "leader_follower"))
+            .sum::<f64>()
+            / 2.0
+    };
+    let (m2, m6) = (avg(2), avg(6));
+    assert!(m6 > m2, "LF M1 at N=6 ({m6:.3}) must exceed N=2 ({m2:.3})");
+}
+
+#[test]
+fn scenario2_virtual_structure_fails_no_more_often_than_leader_follower() {
+    let plan: Vec<(&str, u64)> = ["leader_follower", "virtual_structure"]
+        .iter()
+        .flat_map(|&m| (0..bounds::S2_SEEDS).map(move |s| (m, s)))
+        .collect();
+    let rows: Vec<(&str, RunRow)> = plan
+        .par_iter()
+        .map(|&(mode, seed)| {
+            let cfg = load("s724_scenario2", &[format!("steering.mode={mode}")]);
+            (mode, run(&cfg, seed))
+        })
+        .collect();
+    let fails = |mode: &str| rows.iter().filter(|r| r.0 == mode && r.1.m2_fail).count();
+    let (lf, vs) = (fails("leader_follower"), fails("virtual_structure"));
+    eprintln!(
+        "Scenario 2 M2: LF {lf}/{n}, VS {vs}/{n}",
+        n = bounds::S2_SEEDS
+    );
+    // A comparison of two zeros proves nothing: LF must fail at least once.
+    assert!(
+        lf > 0,
+        "Scenario 2: LF never failed in {} runs",
+        bounds::S2_SEEDS
+    );
+    assert!(
+        vs <= lf,
+        "§7.2.4: M2(VS) = {vs} must not exceed M2(LF) = {lf} (thesis 25 % vs 41.5 %)"
+    );
+}
