@@ -770,6 +770,9 @@ pub struct ControlConfig {
     pub k_alpha: f64,
     /// K⊥ of Eq 5.21: `zero` (the thesis) or `proof`.
     pub k_perp: crate::control::aperture::KPerp,
+    /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which had
+    /// none (L11704); off by default and in the thesis comparison.
+    pub avoidance: crate::control::avoidance::AvoidanceParams,
 }
 
 impl Default for ControlConfig {
@@ -785,6 +788,7 @@ impl Default for ControlConfig {
             fov_constraints: false,
             k_alpha: 2.0,
             k_perp: crate::control::aperture::KPerp::Zero,
+            avoidance: Default::default(),
         }
     }
 }

@@ -182,3 +182,37 @@ fn scenario2_virtual_structure_fails_no_more_often_than_leader_follower() {
         "§7.2.4: M2(VS) = {vs} must not exceed M2(LF) = {lf} (thesis 25 % vs 41.5 %)"
     );
 }
+
+#[test]
+fn scenario2_avoidance_option_reduces_obstacle_contacts() {
+    // Beyond the thesis (L11704: no avoidance): the proximity-sensor term of
+    // `control::avoidance` must cut the UAV–obstacle contacts of the virtual structure on the
+    // cluttered course; it stays off in the thesis comparison.
+    let plan: Vec<(bool, u64)> = [false, true]
+        .iter()
+        .flat_map(|&on| (0..2).map(move |s| (on, s)))
+        .collect();
+    let rows: Vec<(bool, RunRow)> = plan
+        .par_iter()
+        .map(|&(on, seed)| {
+            let cfg = load(
+                "s724_scenario2",
+                &[
+                    "steering.mode=virtual_structure".to_string(),
+                    format!("control.avoidance.enabled={on}"),
+                ],
+            );
+            (on, run(&cfg, seed))
+        })
+        .collect();
+    let contacts = |on: bool| -> i64 {
+        rows.iter()
+            .filter(|r| r.0 == on)
+            .map(|r| r.1.collisions)
+            .sum()
+    };
+    let (off, on) = (contacts(false), contacts(true));
+    eprintln!("Scenario 2 VS contacts: without avoidance {off}, with {on}");
+    assert!(off > 0, "the course must bring the formation into contact");
+    assert!(on < off, "avoidance: {on} contacts vs {off} without");
+}

@@ -5,5 +5,6 @@
 //! Eqs 5.30–5.32 with Algorithm 2, teleoperator, command link, hierarchical leader-follower).
 
 pub mod aperture;
+pub mod avoidance;
 pub mod formation;
 pub mod steering;

@@ -25,6 +25,7 @@ use crate::config::{
     BiasMode, Command, Condition, Driver, ScenarioConfig, SensorKind, StartKind, SteeringMode,
 };
 use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
+use crate::control::avoidance::repulsion;
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
@@ -960,6 +961,20 @@ impl Simulation {
                     };
                     fc.yaw_rate = (fc.yaw_rate + yaw_ff)
                         .clamp(-self.gains.yaw_rate_max, self.gains.yaw_rate_max);
+                    // Optional proximity-sensor avoidance (beyond the thesis, off by default;
+                    // `control::avoidance`): part of the formation controller's output, so ψ_b
+                    // rotates it too.
+                    if self.cfg.control.avoidance.enabled {
+                        let a = repulsion(
+                            &self.cfg.control.avoidance,
+                            &self.world,
+                            &st.pos_w,
+                            yaw(&st.q_wb),
+                            self.cfg.course.body_radius_m,
+                        );
+                        fc.accel_l.x += a.x;
+                        fc.accel_l.y += a.y;
+                    }
                     // ψ_b (MODEL §1): the desired horizontal acceleration reaches the low-level
                     // controller rotated by the UAV's constant calibration bias.
                     let ah = rot2(v.psi_b, &Vector2::new(fc.accel_l.x, fc.accel_l.y));

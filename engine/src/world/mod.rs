@@ -165,6 +165,41 @@ pub enum Footprint {
     },
 }
 
+/// Signed distance from the floor point `p` to the footprint of `s` (negative inside) and the
+/// outward normal at the closest point.
+fn surface(s: &Shape, p: &Vector2<f64>) -> (f64, Vector2<f64>) {
+    match *s {
+        Shape::Circle { c, r } => {
+            let d = p - c;
+            let l = d.norm();
+            let n = if l > 1e-12 {
+                d / l
+            } else {
+                Vector2::new(1.0, 0.0)
+            };
+            (l - r, n)
+        }
+        Shape::Rect { c, ax, ay, hx, hy } => {
+            let d = p - c;
+            let (u, v) = (d.dot(&ax), d.dot(&ay));
+            let (qu, qv) = (u.clamp(-hx, hx), v.clamp(-hy, hy));
+            if u.abs() <= hx && v.abs() <= hy {
+                // Inside: leave through the nearest face.
+                let (du, dv) = (hx - u.abs(), hy - v.abs());
+                if du < dv {
+                    (-du, ax * u.signum())
+                } else {
+                    (-dv, ay * v.signum())
+                }
+            } else {
+                let e = d - (ax * qu + ay * qv);
+                let l = e.norm();
+                (l, e / l.max(1e-12))
+            }
+        }
+    }
+}
+
 /// The static world of a run.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct World {
@@ -290,38 +325,7 @@ impl World {
             if pos.z - radius > *h {
                 continue;
             }
-            let p = pos.xy();
-            // Closest point on the shape's footprint and the outward normal.
-            let (dist, n) = match *s {
-                Shape::Circle { c, r } => {
-                    let d = p - c;
-                    let l = d.norm();
-                    let n = if l > 1e-12 {
-                        d / l
-                    } else {
-                        Vector2::new(1.0, 0.0)
-                    };
-                    (l - r, n)
-                }
-                Shape::Rect { c, ax, ay, hx, hy } => {
-                    let d = p - c;
-                    let (u, v) = (d.dot(&ax), d.dot(&ay));
-                    let (qu, qv) = (u.clamp(-hx, hx), v.clamp(-hy, hy));
-                    if u.abs() <= hx && v.abs() <= hy {
-                        // Inside: leave through the nearest face.
-                        let (du, dv) = (hx - u.abs(), hy - v.abs());
-                        if du < dv {
-                            (-du, ax * u.signum())
-                        } else {
-                            (-dv, ay * v.signum())
-                        }
-                    } else {
-                        let e = d - (ax * qu + ay * qv);
-                        let l = e.norm();
-                        (l, e / l.max(1e-12))
-                    }
-                }
-            };
+            let (dist, n) = surface(s, &pos.xy());
             if dist < radius {
                 let push = radius - dist;
                 pos.x += n.x * push;
@@ -335,6 +339,28 @@ impl World {
             }
         }
         touched
+    }
+
+    /// Calls `f(clearance, outward normal)` for every obstacle whose surface is within `range`
+    /// of the body sphere of `radius` at `pos` (clearance = distance from the footprint minus
+    /// `radius`, negative in contact), skipping obstacles lower than the body: what a ring of
+    /// short-range proximity sensors measures (`control::avoidance`).
+    pub fn proximity(
+        &self,
+        pos: &Vector3<f64>,
+        radius: f64,
+        range: f64,
+        mut f: impl FnMut(f64, Vector2<f64>),
+    ) {
+        for (s, h) in &self.shapes {
+            if pos.z - radius > *h {
+                continue;
+            }
+            let (dist, n) = surface(s, &pos.xy());
+            if dist - radius < range {
+                f(dist - radius, n);
+            }
+        }
     }
 
     /// The named segment containing the floor point `p`, if any (first match in file order).
