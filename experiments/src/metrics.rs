@@ -46,6 +46,12 @@ pub struct MetricsAccumulator {
     obstacle_contacts: u64,
     /// Per course segment: (first entry, last exit, M1 max, M1 sum, samples, broke inside).
     segments: Vec<SegmentAcc>,
+    /// Sum over samples of the fraction of directed designed edges detectable in truth.
+    in_view_sum: f64,
+    /// Samples in which the detectable designed edges connect every UAV.
+    connected_samples: u64,
+    /// Union–find parents for the connectivity check (reused: no allocation per sample).
+    uf: Vec<usize>,
 }
 
 /// Running metrics of one course segment (all visits pooled).
@@ -98,6 +104,11 @@ pub struct MetricsSummary {
     pub time_to_break_s: Option<f64>,
     /// Contact onsets: UAV–UAV and UAV–obstacle.
     pub collisions: u64,
+    /// Time mean of the fraction of directed designed sensing edges detectable in truth
+    /// (range, FOV, occlusion) — an extra beyond the thesis's M1/M2 (issue 7 item 4).
+    pub edges_in_view_frac: f64,
+    /// Fraction of the time the detectable designed edges (either direction) connect every UAV.
+    pub sensing_connected_frac: f64,
 }
 
 impl MetricsAccumulator {
@@ -148,6 +159,9 @@ impl MetricsAccumulator {
                     broke: false,
                 })
                 .collect(),
+            in_view_sum: 0.0,
+            connected_samples: 0,
+            uf: (0..n).collect(),
         }
     }
 
@@ -205,9 +219,16 @@ impl MetricsAccumulator {
         }
         // Break / recover from the sensor's geometric detectability in truth.
         let mut whole = true;
+        let mut in_view = 0usize;
+        for p in self.uf.iter_mut().enumerate() {
+            *p.1 = p.0;
+        }
         for e in &mut self.directed {
             if sim.detectable(e.0, e.1) {
                 e.2 = None;
+                in_view += 1;
+                let (a, b) = (find(&mut self.uf, e.0), find(&mut self.uf, e.1));
+                self.uf[a] = b;
             } else {
                 whole = false;
                 let since = *e.2.get_or_insert(t);
@@ -215,6 +236,13 @@ impl MetricsAccumulator {
                     self.broke_at = Some(t);
                 }
             }
+        }
+        if !self.directed.is_empty() {
+            self.in_view_sum += in_view as f64 / self.directed.len() as f64;
+        }
+        let root = find(&mut self.uf, 0);
+        if (1..n).all(|i| find(&mut self.uf, i) == root) {
+            self.connected_samples += 1;
         }
         for i in 0..n {
             let any = sim.spec().neighbours[i]
@@ -304,8 +332,27 @@ impl MetricsAccumulator {
             m1_samples: self.n_samples,
             broke,
             recovered,
+            edges_in_view_frac: if self.n_samples > 0 && !self.directed.is_empty() {
+                self.in_view_sum / self.n_samples as f64
+            } else {
+                f64::NAN
+            },
+            sensing_connected_frac: if self.n_samples > 0 {
+                self.connected_samples as f64 / self.n_samples as f64
+            } else {
+                f64::NAN
+            },
             time_to_break_s: self.broke_at,
             collisions: self.collisions + self.obstacle_contacts,
         }
     }
+}
+
+/// Union–find root with path halving.
+fn find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
 }

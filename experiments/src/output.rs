@@ -246,6 +246,8 @@ pub const RUN_COLUMNS: &[&str] = &[
     "recovered",
     "m2_fail",
     "time_to_break_s",
+    "edges_in_view_frac",
+    "sensing_connected_frac",
     "collisions",
     "sim_time_s",
     "wall_time_s",
@@ -344,6 +346,14 @@ pub fn runs_batch(
     c.bool("recovered", rows.iter().map(|r| r.recovered));
     c.bool("m2_fail", rows.iter().map(|r| r.m2_fail));
     c.opt_f64("time_to_break_s", rows.iter().map(|r| r.time_to_break_s));
+    c.opt_f64(
+        "edges_in_view_frac",
+        rows.iter().map(|r| r.edges_in_view_frac),
+    );
+    c.opt_f64(
+        "sensing_connected_frac",
+        rows.iter().map(|r| r.sensing_connected_frac),
+    );
     c.i64("collisions", rows.iter().map(|r| r.collisions));
     c.f64("sim_time_s", rows.iter().map(|r| r.sim_time_s));
     c.f64("wall_time_s", rows.iter().map(|r| r.wall_time_s));
@@ -907,6 +917,7 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
         f64c("m1_final_m")?,
         f64c("m1_std_m")?,
     );
+    let (inview, conn) = (f64c("edges_in_view_frac")?, f64c("sensing_connected_frac")?);
     let (ttb, sim, wall, rate) = (
         f64c("time_to_break_s")?,
         f64c("sim_time_s")?,
@@ -980,6 +991,8 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
             recovered: rec.value(i),
             m2_fail: m2.value(i),
             time_to_break_s: opt_f(ttb),
+            edges_in_view_frac: opt_f(inview),
+            sensing_connected_frac: opt_f(conn),
             collisions: collisions.value(i),
             sim_time_s: sim.value(i),
             wall_time_s: wall.value(i),
@@ -1019,6 +1032,8 @@ mod tests {
             recovered: false,
             m2_fail: false,
             time_to_break_s: None,
+            edges_in_view_frac: Some(0.75),
+            sensing_connected_frac: None,
             collisions: 0,
             sim_time_s: 10.0,
             wall_time_s: 0.1,

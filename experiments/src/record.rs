@@ -65,6 +65,11 @@ pub struct RunRow {
     pub m2_fail: bool,
     /// Time of the first break [s], if any.
     pub time_to_break_s: Option<f64>,
+    /// Time mean of the fraction of designed sensing edges detectable in truth (null without
+    /// formation metrics).
+    pub edges_in_view_frac: Option<f64>,
+    /// Fraction of the time the detectable designed graph was connected (null likewise).
+    pub sensing_connected_frac: Option<f64>,
     /// UAV–UAV and UAV–obstacle contacts (onsets).
     pub collisions: i64,
     /// Simulated seconds.

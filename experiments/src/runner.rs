@@ -48,6 +48,8 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             recovered: false,
             time_to_break_s: None,
             collisions: 0,
+            edges_in_view_frac: f64::NAN,
+            sensing_connected_frac: f64::NAN,
         };
         return Ok(Outcome {
             metrics: nan,
@@ -210,6 +212,8 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         recovered: false,
         m2_fail: false,
         time_to_break_s: None,
+        edges_in_view_frac: None,
+        sensing_connected_frac: None,
         collisions: 0,
         sim_time_s: 0.0,
         wall_time_s,
@@ -235,6 +239,14 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.recovered = m.recovered;
             row.m2_fail = m.broke && !m.recovered;
             row.time_to_break_s = m.time_to_break_s;
+            row.edges_in_view_frac = m
+                .edges_in_view_frac
+                .is_finite()
+                .then_some(m.edges_in_view_frac);
+            row.sensing_connected_frac = m
+                .sensing_connected_frac
+                .is_finite()
+                .then_some(m.sensing_connected_frac);
             row.collisions = m.collisions as i64;
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;

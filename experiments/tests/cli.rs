@@ -365,8 +365,52 @@ fn bad_usage_exits_2() {
 }
 
 #[test]
-fn not_yet_implemented_commands_exit_2() {
-    let o = formation(&["reproduce", "--quick"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("not implemented"), "{}", stderr(&o));
+fn reproduce_quick_writes_one_report_with_the_thesis_claims_beside_ours() {
+    // The whole pipeline on the reduced plan: every bundled study runs, the report opens with
+    // the comparison table and carries a verdict for the §7.2.4 claims and the §7.3 references.
+    let out = tmp("reproduce");
+    let o = formation(&[
+        "reproduce",
+        "--quick",
+        "--no-plots",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.code() == Some(0),
+        "exit {:?}: {}",
+        o.status.code(),
+        stderr(&o)
+    );
+    let md = std::fs::read_to_string(out.join("report/report.md")).unwrap();
+    assert!(
+        md.starts_with("# Thesis comparison"),
+        "{}",
+        &md[..200.min(md.len())]
+    );
+    for needle in [
+        "VS has lower M1 than LF for every N and ψ_b",
+        "M2 of VS vs LF",
+        "VS 25 %, LF 41.5 %",
+        "2-UAV LF, camera, 1.5 m (flights)",
+        "2-UAV VS, IR, 2.26 m (flights)",
+        "Reproduction wall time",
+        "Table 7.2 analogue",
+    ] {
+        assert!(md.contains(needle), "report.md lacks `{needle}`");
+    }
+    assert!(!md.contains("no data"), "a study produced no data:\n{md}");
+    // The reduced sweep definitions that ran are on disk, and a second call resumes (runs
+    // nothing new, same report).
+    assert!(out.join("sweeps/fig7_20_scenario1.toml").is_file());
+    let again = formation(&[
+        "reproduce",
+        "--quick",
+        "--no-plots",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
 }
