@@ -684,6 +684,13 @@ pub struct RandomPointsConfig {
     pub speed_mps: f64,
     /// Hover after each point [s] (for the formation to re-converge).
     pub pause_s: f64,
+    /// Leader-follower: fly the leader to each point in closed loop, watching it (default), or
+    /// send timed constant-velocity segments sized for a free leader (`false`; the formation
+    /// then covers ≈ 1/N of each leg, see `PointsTeleop`). The virtual structure always uses the
+    /// timed segments.
+    pub closed_loop: bool,
+    /// Closed loop: a point is reached within this distance of the leader [m] [chosen: 0.1 m].
+    pub tol_m: f64,
 }
 
 impl Default for RandomPointsConfig {
@@ -693,6 +700,8 @@ impl Default for RandomPointsConfig {
             half_extent_m: 2.0,
             speed_mps: 0.5,
             pause_s: 8.0,
+            closed_loop: true,
+            tol_m: 0.1,
         }
     }
 }
@@ -976,6 +985,11 @@ pub enum Condition {
     /// Every UAV OPERATING and the true M1 below `metrics.converged_m1_m` for
     /// `metrics.converged_hold_s`.
     Converged,
+    /// Every UAV tracks every one of its designed neighbours (§7.2.1, L9860: the formation
+    /// algorithm starts only once every UAV observes all its neighbours). With the camera the
+    /// ID of a neighbour takes a few of its pulse periods to decode (up to ≈ 2 s for the 750 ms
+    /// period of UAV 3), so a fixed start time can begin with a neighbour still untracked.
+    AllTracked,
 }
 
 /// One command of the scenario's script. Events fire in file order: each at the first time

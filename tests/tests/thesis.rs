@@ -416,55 +416,274 @@ fn all_pairs_error(sim: &Simulation) -> f64 {
     m
 }
 
-/// Mean of the all-pairs error over the last `window_s` of the run.
-fn final_shape_error(cfg: &ScenarioConfig, seed: u64, window_s: f64) -> f64 {
+/// True-geometry FOV figures of UAV i with its two designed neighbours (Fig 7.16): |α − α_d| and
+/// the offset of the pair's bisector from the sensor direction β_s = 0, both [deg].
+fn aperture_figures(sim: &Simulation, i: usize) -> (f64, f64) {
+    let s = sim.states();
+    let spec = sim.spec();
+    let (j, k) = (spec.neighbours[i][0], spec.neighbours[i][1]);
+    let psi = engine::math::yaw(&s[i].q_wb);
+    let b = |j: usize| {
+        let d = s[j].pos_w - s[i].pos_w;
+        engine::math::wrap_pi(d.y.atan2(d.x) - psi)
+    };
+    let (bj, bk) = (b(j), b(k));
+    let alpha = engine::math::wrap_pi(bj - bk).abs();
+    let alpha_d = engine::control::aperture::desired_aperture(spec, i, j, k);
+    (
+        (alpha - alpha_d).abs().to_degrees(),
+        (0.5 * (bj + bk)).abs().to_degrees(),
+    )
+}
+
+/// One §7.2.1/§7.2.2 run (leader to random points, `PointsTeleop`), summarised.
+#[derive(Debug, Default)]
+struct FovRun {
+    /// Time mean of the whole-square error from the end of the first leader move on [m].
+    square_err_after_first_move: f64,
+    /// Mean over the completed pauses of the whole-square error at their ends [m] (0 if none).
+    square_err_pauses: f64,
+    /// Max of M1 (designed edges) over the run after `formation` [m].
+    m1_max: f64,
+    /// `neighbour_lost` events whose neighbour was out of the true FOV/range at that instant.
+    lost_out_of_view: usize,
+    /// All `neighbour_lost` events.
+    lost: usize,
+    /// Followers that the lost-leader trigger sent to WAITING and that are in WAITING at the end.
+    waiting_at_end: Vec<usize>,
+    /// Per completed pause after a leader move: (mean M1 [m], mean worst |α − α_d| [deg], mean
+    /// worst bisector offset [deg], mean whole-square error [m]) over the last 2 s of the pause.
+    pauses: Vec<(f64, f64, f64, f64)>,
+    /// Leader moves completed (`point_reached` events).
+    moves: usize,
+}
+
+fn fov_run(cfg: &ScenarioConfig, seed: u64) -> FovRun {
+    use engine::autopilot::FlightMode;
+    let pause = cfg.steering.random_points.pause_s;
     let mut sim = Simulation::new(cfg, seed).unwrap();
-    let (mut sum, mut n) = (0.0, 0);
+    let mut r = FovRun::default();
+    let (mut sq_sum, mut sq_n) = (0.0, 0usize);
+    let mut seen = 0;
+    let mut reached_at: Vec<f64> = Vec::new();
+    // Accumulators for the window [t_r + pause − 2, t_r + pause) of the current pause.
+    let mut acc = (0.0, 0.0, 0.0, 0.0, 0usize);
     while !sim.finished() {
         sim.step().unwrap();
-        if sim.t_s() > cfg.sim.duration_s - window_s {
-            sum += all_pairs_error(&sim);
-            n += 1;
+        let t = sim.t_s();
+        for e in &sim.events()[seen..] {
+            if let Some(j) = e.what.strip_prefix("neighbour_lost ") {
+                let j: usize = j.parse().unwrap();
+                r.lost += 1;
+                if !sim.detectable(e.uav, j) {
+                    r.lost_out_of_view += 1;
+                }
+            }
+            if e.what.starts_with("point_reached") {
+                reached_at.push(e.t_s);
+                acc = (0.0, 0.0, 0.0, 0.0, 0);
+            }
+        }
+        seen = sim.events().len();
+        if sim.events().iter().any(|e| e.what == "formation") {
+            r.m1_max = r.m1_max.max(sim.true_m1());
+        }
+        if let Some(&t0) = reached_at.first() {
+            if t > t0 {
+                sq_sum += all_pairs_error(&sim);
+                sq_n += 1;
+            }
+        }
+        if let Some(&tr) = reached_at.last() {
+            let (w0, w1) = (tr + pause - 2.0, tr + pause);
+            if t >= w0 && t < w1 {
+                let (mut a, mut b): (f64, f64) = (0.0, 0.0);
+                for i in 0..sim.states().len() {
+                    let (da, db) = aperture_figures(&sim, i);
+                    a = a.max(da);
+                    b = b.max(db);
+                }
+                acc = (
+                    acc.0 + sim.true_m1(),
+                    acc.1 + a,
+                    acc.2 + b,
+                    acc.3 + all_pairs_error(&sim),
+                    acc.4 + 1,
+                );
+            }
+            // The pause is complete once its window is (the last sample is one period before w1).
+            if t >= w1 - sim.dt_ctrl() - 1e-9 && acc.4 > 0 {
+                let n = acc.4 as f64;
+                r.pauses.push((acc.0 / n, acc.1 / n, acc.2 / n, acc.3 / n));
+                acc = (0.0, 0.0, 0.0, 0.0, 0);
+            }
         }
     }
-    sum / n as f64
+    r.moves = reached_at.len();
+    r.square_err_pauses = r.pauses.iter().map(|p| p.3).sum::<f64>() / r.pauses.len().max(1) as f64;
+    r.square_err_after_first_move = sq_sum / sq_n.max(1) as f64;
+    r.waiting_at_end = (0..sim.states().len())
+        .filter(|&i| {
+            sim.vehicles()[i].fsm.mode() == FlightMode::Waiting
+                && sim
+                    .events()
+                    .iter()
+                    .any(|e| e.uav == i && e.what == "leader_lost")
+        })
+        .collect();
+    r
 }
 
 #[test]
-fn s721_baseline_shape_does_not_reconverge_and_s722_aperture_control_does() {
-    // Documented bounds (90° FOV, Fig 7.13a graph, leader to random points at 0.5 m/s): over the
-    // last 10 s, the whole square's worst range error stays above 12 cm without aperture control
-    // and falls below 10 cm with it, on every seed.
-    for seed in 0..3 {
-        let base = final_shape_error(&load("s721_baseline_camera", &[]), seed, 10.0);
-        let fov = final_shape_error(&load("s722_fov_camera", &[]), seed, 10.0);
-        assert!(
-            base > 0.12,
-            "seed {seed}: baseline shape error {base:.3} m converged"
+fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_followers_wait() {
+    // §7.2.1 (L9890–9912): with the baseline law (4.11–4.13), the Fig 7.13a graph (not rigid) and
+    // the simulated 90° camera, range errors never converge after the leader first moves, the
+    // FOV constraints are broken, neighbours are lost, and the lost-leader trigger (§6.1.1) makes
+    // the followers hover. Ten seeds; the engine's own events and state machine are checked.
+    let cfg = load("s721_baseline_camera", &[]);
+    let fov = load("s722_fov_camera", &[]);
+    let seeds = 0..10u64;
+    let (mut lost_seeds, mut wait_seeds, mut all_wait_seeds) = (0, 0, 0);
+    for seed in seeds.clone() {
+        let r = fov_run(&cfg, seed);
+        let c = fov_run(&fov, seed);
+        eprintln!(
+            "s721 seed {seed}: square err after move 1 {:.3} m, at pause ends {:.3} m (s722: \
+             {:.3} m), lost {} ({} out of view), waiting at end {:?}, moves {}, M1 max {:.2}",
+            r.square_err_after_first_move,
+            r.square_err_pauses,
+            c.square_err_pauses,
+            r.lost,
+            r.lost_out_of_view,
+            r.waiting_at_end,
+            r.moves,
+            r.m1_max
         );
         assert!(
-            fov < 0.10,
-            "seed {seed}: aperture-controlled shape error {fov:.3} m"
+            r.moves >= 1,
+            "seed {seed}: the leader never completed a move"
         );
-        // K⊥ from the proof stays stable on the same case (bounded: under 20 % of the edge), but in
-        // the full loop it does not recover the shape within the run as K⊥ = 0 does (its slowest
-        // mode decays ≈ 4× slower already in the point-mass analysis of control::aperture).
-        let proof = final_shape_error(
-            &load("s722_fov_camera", &["control.k_perp=proof"]),
-            seed,
-            10.0,
+        // Bound [documented]: the whole square's error, time-averaged from the end of the first
+        // move, stays above 10 cm (6.7 % of the edge): the flex of the designed 4-cycle is never
+        // undone. The same seed with aperture control, at its pause ends, must be below half of
+        // it, so the bound tests the graph/law and not the camera noise.
+        assert!(
+            r.square_err_after_first_move > 0.10,
+            "seed {seed}: the baseline square re-converged ({:.3} m)",
+            r.square_err_after_first_move
+        );
+        // At the ends of the leader's pauses the aperture-controlled square is back in shape
+        // (see the s722 test), so compare there.
+        assert!(
+            c.square_err_pauses < 0.5 * r.square_err_after_first_move,
+            "seed {seed}: aperture control {:.3} m vs baseline {:.3} m",
+            c.square_err_pauses,
+            r.square_err_after_first_move
+        );
+        lost_seeds += usize::from(r.lost_out_of_view > 0);
+        wait_seeds += usize::from(!r.waiting_at_end.is_empty());
+        all_wait_seeds += usize::from(r.waiting_at_end.len() == 3);
+    }
+    eprintln!(
+        "s721: neighbours left the view on {lost_seeds}/10 seeds, followers WAITING at the end on \
+         {wait_seeds}/10, all three on {all_wait_seeds}/10"
+    );
+    // Bounds [documented, measured 9/10 and 8/10 when written]: a neighbour leaves the true
+    // FOV/range on at least 8 of 10 seeds, and at least one follower ends in WAITING through the
+    // lost-leader trigger on at least 7 of 10. Not every seed breaks within the run: how fast the
+    // flex of the non-rigid graph grows depends on the random leader moves (model result, see
+    // the issue report).
+    assert!(
+        lost_seeds >= 8,
+        "neighbours left the FOV on {lost_seeds}/10 seeds"
+    );
+    assert!(
+        wait_seeds >= 7,
+        "followers ended in WAITING on {wait_seeds}/10 seeds"
+    );
+}
+
+#[test]
+fn s722_aperture_control_with_the_camera_reconverges_after_every_leader_move() {
+    // §7.2.2 (L9955–10050): with Eqs 5.20–5.21 the same experiment converges after each leader
+    // move, the apertures reach their desired values (Fig 7.16b) and the bearings end symmetric
+    // about the sensor direction (Fig 7.16a); no neighbour leaves the FOV.
+    let cfg = load("s722_fov_camera", &[]);
+    for seed in 0..6u64 {
+        let r = fov_run(&cfg, seed);
+        eprintln!(
+            "s722 seed {seed}: moves {}, M1 max {:.2}, lost {}, pauses (M1 m, |α−α_d|°, bisector°) {:?}",
+            r.moves,
+            r.m1_max,
+            r.lost,
+            r.pauses
+                .iter()
+                .map(|p| format!("({:.3}, {:.1}, {:.1}, {:.3})", p.0, p.1, p.2, p.3))
+                .collect::<Vec<_>>()
         );
         assert!(
-            proof < 0.3,
-            "seed {seed}: K⊥ = proof shape error {proof:.3} m"
+            !r.pauses.is_empty(),
+            "seed {seed}: no leader move completed with its pause"
         );
+        assert_eq!(r.lost, 0, "seed {seed}: a neighbour was lost");
+        assert!(r.waiting_at_end.is_empty(), "seed {seed}: a follower waits");
+        for (k, &(m1, da, db, _)) in r.pauses.iter().enumerate() {
+            // Bounds [documented]: over the last 2 s of each 10 s pause, M1 < 10 cm (6.7 % of the
+            // edge; the camera's range noise at 1.5–2.1 m is ≈ 8–11 cm σ longitudinal, filtered),
+            // |α − α_d| < 6° and the bisector within 4° of β_s (camera bearing noise ≈ 1°, the
+            // remaining error is the tail of the re-convergence), against a FOV half-width of 45°.
+            assert!(m1 < 0.10, "seed {seed} pause {k}: M1 {m1:.3} m");
+            assert!(da < 6.0, "seed {seed} pause {k}: |α − α_d| {da:.1}°");
+            assert!(db < 4.0, "seed {seed} pause {k}: bisector {db:.1}° off β_s");
+        }
     }
 }
 
-/// (M1 time mean after the steer command, goals reached, worst centre-estimate error [m]).
-fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64) {
+#[test]
+fn s722_k_perp_from_the_proof_is_stable_with_the_camera() {
+    // K⊥ of Proposition 1 (L7200, k side restored; control::aperture) instead of the thesis's
+    // K⊥ = 0. Documented outcome: stable (bounded M1, no neighbour lost, no WAITING), but it
+    // moves the UAVs sideways along r_c⊥ as well: the transients during a leader move are
+    // larger (M1 max 0.44–0.55 m vs 0.30–0.50 m) and the square does not re-converge within the
+    // pauses. In the point-mass analysis of control::aperture (small perturbations, no noise) it
+    // does converge, ≈ 4× slower than K⊥ = 0; from the larger post-move distortions with the
+    // camera it settles far slower still (not diagnosed further; see the issue report).
+    let cfg = load("s722_fov_camera", &["control.k_perp=proof"]);
+    let zero = load("s722_fov_camera", &[]);
+    for seed in 0..4u64 {
+        let r = fov_run(&cfg, seed);
+        let z = fov_run(&zero, seed);
+        eprintln!(
+            "K⊥=proof seed {seed}: moves {}, M1 max {:.2} (K⊥=0: {:.2}), lost {}, pauses {:?}",
+            r.moves,
+            r.m1_max,
+            z.m1_max,
+            r.lost,
+            r.pauses
+                .iter()
+                .map(|p| format!("({:.3}, {:.1}, {:.1}, {:.3})", p.0, p.1, p.2, p.3))
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(r.lost, 0, "seed {seed}: a neighbour was lost");
+        assert!(r.waiting_at_end.is_empty());
+        // Bounded: M1 < 0.8 m (half the edge) throughout.
+        assert!(r.m1_max < 0.8, "seed {seed}: M1 max {:.2}", r.m1_max);
+        assert!(!r.pauses.is_empty(), "seed {seed}: no completed move");
+        // It does not re-converge within the pauses as K⊥ = 0 does (pause-end M1 up to 0.32 m and
+        // |α − α_d| up to 13° when written; with 30 s pauses still 0.22 m): the bound here is
+        // boundedness, M1 < 0.4 m at every pause end, not convergence.
+        for (k, &(m1, _, _, _)) in r.pauses.iter().enumerate() {
+            assert!(m1 < 0.4, "seed {seed} pause {k}: M1 {m1:.3} m");
+        }
+    }
+}
+
+/// (M1 time mean after the steer command, goals reached, worst centre-estimate error [m],
+/// (worst, mean) |heading-estimate error| while translating [deg]).
+fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64, (f64, f64)) {
     let mut sim = Simulation::new(cfg, seed).unwrap();
     let (mut sum, mut n, mut est_err) = (0.0, 0, 0.0f64);
+    let (mut h_max, mut h_sum, mut h_n) = (0.0f64, 0.0, 0usize);
     while !sim.finished() {
         sim.step().unwrap();
         if sim.events().iter().any(|e| e.what == "steer") {
@@ -476,8 +695,24 @@ fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64) {
                     .iter()
                     .fold(nalgebra::Vector3::zeros(), |a, s| a + s.pos_w)
                     / sim.states().len() as f64;
-                let (ce, _, _) = sim.external_estimate().unwrap();
+                let (ce, _, he) = sim.external_estimate().unwrap();
                 est_err = est_err.max((ce - c).xy().norm());
+                // True formation heading: the rotation that best maps the desired positions (F)
+                // onto the true ones about their centroids (2-D Procrustes).
+                let spec = sim.spec();
+                let (mut sc, mut cc) = (0.0, 0.0);
+                for (i, st) in sim.states().iter().enumerate() {
+                    let (p, q) = (spec.pos_f[i], (st.pos_w - c).xy());
+                    sc += p.x * q.y - p.y * q.x;
+                    cc += p.dot(&q);
+                }
+                let ext = sim.external().unwrap();
+                if ext.mode() == engine::control::steering::external::SteerMode::Translate {
+                    let e = engine::math::wrap_pi(he - sc.atan2(cc)).abs().to_degrees();
+                    h_max = h_max.max(e);
+                    h_sum += e;
+                    h_n += 1;
+                }
             }
         }
     }
@@ -485,14 +720,16 @@ fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64) {
         sum / n.max(1) as f64,
         sim.external().map_or(0, |e| e.goal_index()),
         est_err,
+        (h_max, h_sum / h_n.max(1) as f64),
     )
 }
 
 #[test]
 fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
     for seed in 0..3 {
-        let (vs, goals, est) = steer_run(&load("s723_virtual_structure_ir", &[]), seed);
-        let (lf, _, _) = steer_run(
+        let (vs, goals, est, (h_max, h_mean)) =
+            steer_run(&load("s723_virtual_structure_ir", &[]), seed);
+        let (lf, _, _, _) = steer_run(
             &load(
                 "s723_virtual_structure_ir",
                 &[
@@ -502,6 +739,10 @@ fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
             ),
             seed,
         );
+        eprintln!(
+            "s723 seed {seed}: M1 mean VS {vs:.3} m, LF {lf:.3} m; goals {goals}; centre est err \
+             max {est:.3} m; heading est err while translating max {h_max:.1}° mean {h_mean:.1}°"
+        );
         assert!(
             vs < 0.7 * lf,
             "seed {seed}: VS M1 mean {vs:.3} vs LF {lf:.3}"
@@ -509,6 +750,16 @@ fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
         assert!(goals >= 3, "seed {seed}: VS reached {goals} goals");
         // The external system measures the exact mean position (L10136): its KF follows it.
         assert!(est < 0.1, "seed {seed}: centre estimate off by {est:.3} m");
+        // Heading (Eq 5.32 + 1 s low-pass) against the true formation heading (Procrustes fit),
+        // while translating. Bound [documented, NOT a thesis-level result]: mean < 15°, worst
+        // < 30° (measured with the IR system when written: means 4.5–13.4°, worst 8–23°; Fig 7.18
+        // shows a closer track). 5.32 attributes any angle between the formation's velocity and
+        // the command to the heading, so every transient of the UAVs' velocity response reads
+        // as heading error; not diagnosed further (issue report).
+        assert!(
+            h_mean < 15.0 && h_max < 30.0,
+            "seed {seed}: heading estimate error mean {h_mean:.1}°, max {h_max:.1}°"
+        );
     }
 }
 
@@ -524,7 +775,7 @@ fn virtual_structure_with_a_lossy_link_degrades_gracefully() {
             .unwrap();
         assert_eq!(r.status.as_str(), "ok");
         assert!(!r.broke, "seed {seed}: the link alone broke the formation");
-        let (_, goals, _) = steer_run(&cfg, seed);
+        let (_, goals, _, _) = steer_run(&cfg, seed);
         assert!(
             goals >= 1,
             "seed {seed}: the formation stopped following the commands"

@@ -163,10 +163,21 @@ pub fn largest_aperture_pair(nbrs: &[NeighbourEstimate]) -> Option<(usize, usize
 
 /// Eq 5.20 (MODEL sign): `ω_z,d = k_ψ (bisector(β_ij, β_ik) − β_s)` for the largest-aperture
 /// pair, wrapped to (−π, π]; the bisector is the direction of `r_ij + r_ik`, equal to
-/// ½(β_ij + β_ik) away from the ±π seam. With a single usable neighbour (the other lost, §6.1.1)
-/// it is kept in the middle of the FOV, `k_ψ (β_ij − β_s)`, the safest way to keep it tracked
-/// [chosen]; with none, 0. Not saturated (the caller's yaw-rate limit applies).
-pub fn fov_yaw_rate(p: &ApertureParams, kpsi: f64, nbrs: &[NeighbourEstimate]) -> f64 {
+/// ½(β_ij + β_ik) away from the ±π seam. 5.20 needs a pair; with a single usable neighbour (the
+/// others lost, §6.1.1) the UAV falls back to the bearing law 4.11 on that neighbour,
+/// `k_ψ (β_ij − β_ij,d)` [chosen]: it holds the neighbour where the desired geometry puts it, so
+/// a lost neighbour whose position is right is back at *its* desired bearing, inside the FOV,
+/// and is re-acquired. (Centring the single neighbour instead — `k_ψ (β_ij − β_s)` — parks a
+/// lost neighbour α_d away from the sensor direction: for the Fig 7.13a square α_d = 45° = θ_h/2,
+/// exactly the FOV edge, and with the camera it was never re-acquired.) With none, 0. Not
+/// saturated (the caller's yaw-rate limit applies).
+pub fn fov_yaw_rate(
+    p: &ApertureParams,
+    kpsi: f64,
+    spec: &FormationSpec,
+    i: usize,
+    nbrs: &[NeighbourEstimate],
+) -> f64 {
     let centre = if let Some((a, b, _)) = largest_aperture_pair(nbrs) {
         let s = nbrs[a].rel_pos_l.xy().normalize() + nbrs[b].rel_pos_l.xy().normalize();
         if s.norm_squared() < 1e-18 {
@@ -182,7 +193,10 @@ pub fn fov_yaw_rate(p: &ApertureParams, kpsi: f64, nbrs: &[NeighbourEstimate]) -
         .iter()
         .find(|nb| nb.rel_pos_l.xy().norm_squared() > 1e-12)
     {
-        nb.rel_pos_l.y.atan2(nb.rel_pos_l.x)
+        // 4.11 on the one neighbour: the sensor direction goes where it would be if that
+        // neighbour sat at its desired bearing.
+        let beta = nb.rel_pos_l.y.atan2(nb.rel_pos_l.x);
+        return kpsi * wrap_pi(beta - spec.desired_bearing(i, nb.id));
     } else {
         return 0.0;
     };
@@ -270,7 +284,7 @@ pub fn fov_law(
     if n > g.a_max {
         a_h *= g.a_max / n;
     }
-    let w = fov_yaw_rate(p, g.kpsi, nbrs).clamp(-g.yaw_rate_max, g.yaw_rate_max);
+    let w = fov_yaw_rate(p, g.kpsi, spec, i, nbrs).clamp(-g.yaw_rate_max, g.yaw_rate_max);
     (
         FormationCommand {
             accel_l: Vector3::new(a_h.x, a_h.y, base.accel_l.z),
@@ -355,21 +369,29 @@ mod tests {
             let (s, c) = deg.to_radians().sin_cos();
             nb(id, 1.5 * c, 1.5 * s, 0.5)
         };
-        let w = fov_yaw_rate(&p, 1.0, &[d(40.0, 1), d(10.0, 2)]);
+        let sq = fig713_square();
+        let w = fov_yaw_rate(&p, 1.0, &sq, 0, &[d(40.0, 1), d(10.0, 2)]);
         assert!((w - 25f64.to_radians()).abs() < 1e-12, "{w}");
-        let w = fov_yaw_rate(&p, 1.0, &[d(-40.0, 1), d(-10.0, 2)]);
+        let w = fov_yaw_rate(&p, 1.0, &sq, 0, &[d(-40.0, 1), d(-10.0, 2)]);
         assert!(w < 0.0);
         // Symmetric pair: no command. Seam: pair behind at ±170° with a rear sensor (β_s = π).
-        assert!(fov_yaw_rate(&p, 1.0, &[d(22.5, 1), d(-22.5, 2)]).abs() < 1e-12);
+        assert!(fov_yaw_rate(&p, 1.0, &sq, 0, &[d(22.5, 1), d(-22.5, 2)]).abs() < 1e-12);
         let rear = ApertureParams {
             sensor_dir_deg: 180.0,
             ..p.clone()
         };
-        let w = fov_yaw_rate(&rear, 1.0, &[d(170.0, 1), d(-160.0, 2)]);
+        let w = fov_yaw_rate(&rear, 1.0, &sq, 0, &[d(170.0, 1), d(-160.0, 2)]);
         assert!((w - 5f64.to_radians()).abs() < 1e-12, "{w}");
-        // One neighbour left: it is centred.
-        assert!((fov_yaw_rate(&p, 2.0, &[d(20.0, 1)]) - 2.0 * 20f64.to_radians()).abs() < 1e-12);
-        assert_eq!(fov_yaw_rate(&p, 1.0, &[]), 0.0);
+        // One neighbour left: 4.11 holds it at its desired bearing (UAV 0 of the square sees its
+        // side neighbour 1 at −22.5° and the diagonal 2 at +22.5°), not in the FOV centre.
+        let b1 = sq.desired_bearing(0, 1);
+        assert!((b1 + 22.5f64.to_radians()).abs() < 1e-12);
+        assert!(
+            (fov_yaw_rate(&p, 2.0, &sq, 0, &[d(20.0, 1)]) - 2.0 * (20f64.to_radians() - b1)).abs()
+                < 1e-12
+        );
+        assert!(fov_yaw_rate(&p, 2.0, &sq, 0, &[d(-22.5, 1)]).abs() < 1e-12);
+        assert_eq!(fov_yaw_rate(&p, 1.0, &sq, 0, &[]), 0.0);
         // Closed loop: integrating ψ under the law centres a static pair.
         let (mut psi, dt) = (0.0f64, 0.025);
         let world = [Vector2::new(1.0, 1.2), Vector2::new(1.6, 0.1)];
@@ -382,7 +404,7 @@ mod tests {
                     nb(id, l.x, l.y, 0.5)
                 })
                 .collect();
-            psi += fov_yaw_rate(&p, 1.0, &nbrs) * dt;
+            psi += fov_yaw_rate(&p, 1.0, &sq, 0, &nbrs) * dt;
         }
         let b: Vec<f64> = world
             .iter()

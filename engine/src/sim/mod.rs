@@ -28,7 +28,9 @@ use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
-use crate::control::steering::external::{CommandLink, ExternalSystem, Teleop, noisy_centre};
+use crate::control::steering::external::{
+    CommandLink, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre,
+};
 use crate::control::steering::leader_follower::{apply_hierarchical_weights, hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
@@ -167,6 +169,8 @@ pub struct Simulation {
     external: Option<ExternalSystem>,
     /// Steering: the teleoperator script (driver = teleop | random_points).
     teleop: Option<Teleop>,
+    /// Steering: the closed-loop random-points teleoperator (leader-follower).
+    points: Option<PointsTeleop>,
     /// Command links: one per UAV (virtual structure) or the leader's (leader-follower).
     links_vs: Vec<CommandLink<VsCommand>>,
     link_leader: CommandLink<(Vector3<f64>, f64)>,
@@ -282,6 +286,7 @@ impl Simulation {
                     inbox: Vec::with_capacity(4 * n),
                     nbr_buf: Vec::with_capacity(n),
                     leader_lost: false,
+                    upstream_seen: false,
                     formation_on: false,
                     has_operated: false,
                     was_tracked: vec![false; spec.neighbours[i].len()],
@@ -305,14 +310,14 @@ impl Simulation {
         let lf = cfg.steering.mode == SteeringMode::LeaderFollower;
         let upstream: Vec<Vec<usize>> = (0..n)
             .map(|i| {
+                // MODEL §8 / issue 6 scope 2: with or without the §7.2.4 hierarchy, a follower's
+                // "leader" for the lost-leader trigger is its upstream group, its designed
+                // neighbours one hop nearer the leader (the leader itself for its neighbours).
+                // Without this a UAV two hops away (UAV 4 of Fig 7.13a) could never trigger.
                 if !lf || i == spec.leader {
                     Vec::new()
-                } else if cfg.steering.hierarchy {
-                    upstream(&spec, &groups, i)
-                } else if spec.is_neighbour(i, spec.leader) {
-                    vec![spec.leader]
                 } else {
-                    Vec::new()
+                    upstream(&spec, &groups, i)
                 }
             })
             .collect();
@@ -344,6 +349,7 @@ impl Simulation {
             }
             _ => None,
         };
+        let mut points = None;
         let teleop = match st.driver {
             Driver::Teleop => {
                 let leader_script = lf && !st.leader_full_script && !st.teleop_leader.is_empty();
@@ -355,17 +361,20 @@ impl Simulation {
             }
             Driver::RandomPoints => {
                 let r = &st.random_points;
-                Some(
-                    Teleop::random_points(
-                        &mut world,
-                        r.n,
-                        r.half_extent_m,
-                        r.speed_mps,
-                        0.0,
-                        r.pause_s,
-                    )
-                    .0,
-                )
+                let (tp, pts) = Teleop::random_points(
+                    &mut world,
+                    r.n,
+                    r.half_extent_m,
+                    r.speed_mps,
+                    0.0,
+                    r.pause_s,
+                );
+                if lf && r.closed_loop {
+                    points = Some(PointsTeleop::new(pts, r.speed_mps, r.pause_s, r.tol_m));
+                    None
+                } else {
+                    Some(tp)
+                }
             }
             _ => None,
         };
@@ -395,6 +404,7 @@ impl Simulation {
             steer_t0: None,
             external,
             teleop,
+            points,
             links_vs: (0..n)
                 .map(|_| CommandLink::new(&cfg.steering.link))
                 .collect(),
@@ -491,6 +501,16 @@ impl Simulation {
         t - since >= m.converged_hold_s - 1e-9
     }
 
+    /// Whether every UAV has an active track of every one of its designed neighbours (the
+    /// `all_tracked` timeline condition: the operator reads it over telemetry; §7.2.1, L9860:
+    /// "the proposed algorithm would only run after all UAVs" could observe all their neighbours).
+    pub fn all_tracked(&self) -> bool {
+        self.vehicles
+            .iter()
+            .zip(&self.spec.neighbours)
+            .all(|(v, nb)| nb.iter().all(|&j| v.tracker.is_tracked(j)))
+    }
+
     /// The instantaneous M1 of the true states: max over designed edges of |e_ij − e_ij,d|.
     pub fn true_m1(&self) -> f64 {
         let s = &self.states;
@@ -514,6 +534,11 @@ impl Simulation {
                 match c {
                     Condition::Converged => {
                         if !self.converged_for(t) {
+                            return;
+                        }
+                    }
+                    Condition::AllTracked => {
+                        if !self.all_tracked() {
                             return;
                         }
                     }
@@ -734,6 +759,22 @@ impl Simulation {
                             .as_mut()
                             .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), dt))
                     }
+                    Driver::RandomPoints if self.points.is_some() => {
+                        let s = &self.states[l];
+                        let pt = self.points.as_mut().unwrap();
+                        let (v, ev) = pt.command(t, s.pos_w.xy(), yaw(&s.q_wb));
+                        if let Some(e) = ev {
+                            self.events.push(SimEvent {
+                                t_s: t,
+                                uav: l,
+                                what: match e {
+                                    PointsEvent::Reached(k) => format!("point_reached {k}"),
+                                    PointsEvent::Leaving(k) => format!("point_leaving {k}"),
+                                },
+                            });
+                        }
+                        Some((v, 0.0))
+                    }
                     Driver::Teleop | Driver::RandomPoints => self.teleop.as_ref().map(|tp| {
                         let (v, w) = tp.command(tr);
                         (Vector3::new(v.x, v.y, 0.0), w)
@@ -827,7 +868,12 @@ impl Simulation {
             }
             if lf && !self.upstream[i].is_empty() {
                 let tracked = self.upstream[i].iter().any(|&j| v.tracker.is_tracked(j));
-                if !tracked && !v.leader_lost && v.fsm.mode() == FlightMode::Operating {
+                // A leader is *lost* only after it has been tracked: a camera still decoding a
+                // neighbour's ID at `operate` is not a loss (it would send the UAV to WAITING
+                // before the formation even starts).
+                let was = v.upstream_seen;
+                v.upstream_seen |= tracked;
+                if was && !tracked && !v.leader_lost && v.fsm.mode() == FlightMode::Operating {
                     v.leader_lost = true;
                     v.fsm.command(FlightCommand::LeaderLost, t);
                     self.events.push(SimEvent {

@@ -63,6 +63,8 @@ pub struct Vehicle {
     pub z_cmd_m: f64,
     /// Whether the lost-leader trigger currently holds this UAV in WAITING.
     pub leader_lost: bool,
+    /// Whether some UAV of its upstream group has been tracked (the trigger fires on a loss).
+    pub upstream_seen: bool,
     /// Relative measurements delivered to the tracker (for `rate_hz`).
     pub delivered: u64,
     /// Held thrust noise of the four propellers.

@@ -617,6 +617,97 @@ impl Teleop {
     }
 }
 
+/// "Leader to random points at 0.5 m/s" (§7.2.1, L9806–9812) as a teleoperator who watches the
+/// leader (as the LF external system does, MODEL §8): it commands `speed` towards the current
+/// point, in the leader's flying frame, until the leader is within `tol_m` of it, hovers
+/// `pause_s`, and goes on to the next; after the last point it commands zero. The points are
+/// relative to the leader's position when steering starts, in the world frame.
+///
+/// Why closed loop: in leader-follower every follower tracks v_d = 0 and the leader's own
+/// consensus terms pull it back, so a commanded 0.5 m/s moves the formation at ≈ 0.5/N m/s
+/// (tested in `tests/thesis.rs`). Timed segments sized for a free leader therefore move it only
+/// ≈ 1/N of the way: with the Fig 7.13a square the leader drifted ≈ 0.5 m per "move" and never
+/// reached its random positions, which the thesis's leader did (Fig 7.13b).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointsTeleop {
+    points: Vec<Vector2<f64>>,
+    speed: f64,
+    pause_s: f64,
+    tol_m: f64,
+    origin: Option<Vector2<f64>>,
+    idx: usize,
+    pause_until: Option<f64>,
+}
+
+/// What [`PointsTeleop::command`] did this step (for the event log).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointsEvent {
+    /// The leader reached point k (0-based) and hovers.
+    Reached(usize),
+    /// The leader leaves for point k.
+    Leaving(usize),
+}
+
+impl PointsTeleop {
+    /// Points relative to the start (e.g. from [`Teleop::random_points`]).
+    pub fn new(points: Vec<Vector2<f64>>, speed_mps: f64, pause_s: f64, tol_m: f64) -> Self {
+        Self {
+            points,
+            speed: speed_mps,
+            pause_s,
+            tol_m,
+            origin: None,
+            idx: 0,
+            pause_until: None,
+        }
+    }
+
+    /// One step at `t_s` from the watched leader position (W) and heading: returns the `vgoto`
+    /// velocity in the leader's flying frame (z = 0) and an event when a point is reached or
+    /// left.
+    pub fn command(
+        &mut self,
+        t_s: f64,
+        leader_pos_w: Vector2<f64>,
+        leader_yaw: f64,
+    ) -> (Vector3<f64>, Option<PointsEvent>) {
+        let first = self.origin.is_none();
+        let o = *self.origin.get_or_insert(leader_pos_w);
+        let mut ev = (first && !self.points.is_empty()).then_some(PointsEvent::Leaving(0));
+        if let Some(tu) = self.pause_until {
+            if t_s + 1e-9 < tu {
+                return (Vector3::zeros(), None);
+            }
+            self.pause_until = None;
+            self.idx += 1;
+            if self.idx < self.points.len() {
+                ev = Some(PointsEvent::Leaving(self.idx));
+            }
+        }
+        let Some(p) = self.points.get(self.idx) else {
+            return (Vector3::zeros(), ev);
+        };
+        let d = o + p - leader_pos_w;
+        let dist = d.norm();
+        if dist < self.tol_m {
+            self.pause_until = Some(t_s + self.pause_s);
+            return (Vector3::zeros(), Some(PointsEvent::Reached(self.idx)));
+        }
+        let v = rot2(-leader_yaw, &(d / dist * self.speed));
+        (Vector3::new(v.x, v.y, 0.0), ev)
+    }
+
+    /// Points reached so far.
+    pub fn reached(&self) -> usize {
+        self.idx + usize::from(self.pause_until.is_some())
+    }
+
+    /// The points (relative to the start).
+    pub fn points(&self) -> &[Vector2<f64>] {
+        &self.points
+    }
+}
+
 /// Command link model (MODEL §8: perfect in the thesis's simulation; loss and latency as an
 /// extension). The receiver holds the last command for `hold_s`, then stops (the thesis's
 /// "worst case scenario is the formation stopping in place", L10280).
