@@ -224,6 +224,11 @@ fn col<'a, A: Array + 'static>(
         })
 }
 
+fn opt<'a, A: Array + 'static>(b: &'a RecordBatch, name: &str) -> Option<&'a A> {
+    b.column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<A>())
+}
+
 fn value_at(c: &dyn Array, i: usize) -> Value {
     if c.is_null(i) {
         return Value::Null;
@@ -268,15 +273,17 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
             let m1std = col::<Float64Array>(&b, "m1_std_m", f)?;
             let m1n = col::<Int64Array>(&b, "m1_samples", f)?;
             let m2 = col::<BooleanArray>(&b, "m2_fail", f)?;
-            let broke = col::<BooleanArray>(&b, "broke", f)?;
-            let scenario = col::<StringArray>(&b, "scenario", f)?;
-            let steering = col::<StringArray>(&b, "steering", f)?;
-            let n_uav = col::<Int64Array>(&b, "n_uav", f)?;
-            let psi_b = col::<Float64Array>(&b, "psi_b_deg", f)?;
-            let seed = col::<UInt64Array>(&b, "seed", f)?;
-            let collisions = col::<Int64Array>(&b, "collisions", f)?;
-            let sim_time = col::<Float64Array>(&b, "sim_time_s", f)?;
-            let wall_time = col::<Float64Array>(&b, "wall_time_s", f)?;
+            // Identity and bookkeeping columns: optional, so a reduced or older table (only the
+            // aggregates' columns) still loads; a missing one reads as its neutral value.
+            let broke = opt::<BooleanArray>(&b, "broke");
+            let scenario = opt::<StringArray>(&b, "scenario");
+            let steering = opt::<StringArray>(&b, "steering");
+            let n_uav = opt::<Int64Array>(&b, "n_uav");
+            let psi_b = opt::<Float64Array>(&b, "psi_b_deg");
+            let seed = opt::<UInt64Array>(&b, "seed");
+            let collisions = opt::<Int64Array>(&b, "collisions");
+            let sim_time = opt::<Float64Array>(&b, "sim_time_s");
+            let wall_time = opt::<Float64Array>(&b, "wall_time_s");
             let cells: Vec<Option<&dyn Array>> = keys
                 .iter()
                 .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
@@ -303,15 +310,15 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
                     m1_std_m: m1std.value(i),
                     m1_samples: m1n.value(i),
                     m2_fail: m2.value(i),
-                    broke: broke.value(i),
-                    scenario: scenario.value(i).to_string(),
-                    steering: steering.value(i).to_string(),
-                    n_uav: n_uav.value(i),
-                    psi_b_deg: psi_b.value(i),
-                    seed: seed.value(i),
-                    collisions: collisions.value(i),
-                    sim_time_s: sim_time.value(i),
-                    wall_time_s: wall_time.value(i),
+                    broke: broke.is_some_and(|c| c.value(i)),
+                    scenario: scenario.map_or(String::new(), |c| c.value(i).to_string()),
+                    steering: steering.map_or(String::new(), |c| c.value(i).to_string()),
+                    n_uav: n_uav.map_or(0, |c| c.value(i)),
+                    psi_b_deg: psi_b.map_or(f64::NAN, |c| c.value(i)),
+                    seed: seed.map_or(0, |c| c.value(i)),
+                    collisions: collisions.map_or(0, |c| c.value(i)),
+                    sim_time_s: sim_time.map_or(f64::NAN, |c| c.value(i)),
+                    wall_time_s: wall_time.map_or(f64::NAN, |c| c.value(i)),
                 });
             }
         }
