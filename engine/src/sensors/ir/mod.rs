@@ -324,8 +324,24 @@ struct Scratch {
     in_range: Vec<usize>,
     occluders: Vec<usize>,
     samples: Vec<RssSample>,
-    order: Vec<u16>,
+    keys: Vec<u128>,
     sel: Vec<u16>,
+    /// The observer's station points in the world frame (one report).
+    ps_w: Vec<Vector3<f64>>,
+    /// The same points in the current neighbour's body frame B_j (one pair).
+    ps_j: Vec<Vector3<f64>>,
+}
+
+/// What the RSS generation reads of one true receiver, packed in one cache line (the full
+/// [`geometry::Receiver`] carries its whole gain curve, ~350 bytes, which is only needed for
+/// the few receivers that clear the energy cut).
+#[derive(Clone, Copy, Debug)]
+struct RxFast {
+    pos_b: Vector3<f64>,
+    heading_b: Vector3<f64>,
+    f: rss::Absorption,
+    /// See `IrSensor::rx`.
+    e_skip: f64,
 }
 
 /// The IR sensor of a run (all observers).
@@ -350,11 +366,12 @@ pub struct IrSensor {
     /// Per observer: neighbour slots (capacity + 2, allocated once).
     slots: Vec<Vec<PairState>>,
     world: World,
-    /// Receiver indices of each true station (so a ray's receivers are visited directly).
+    /// Indices of the *live* true receivers of each station (a ray's receivers are visited
+    /// directly; a dead receiver measures nothing, so it is not visited at all).
     station_rx: Vec<Vec<u8>>,
-    /// Per true receiver: the energy below which its RSS cannot clear the threshold even with
-    /// +6σ of noise (g is not evaluated below it).
-    e_skip: Vec<f64>,
+    /// Per true receiver: position, heading, f, and the energy below which its RSS cannot clear
+    /// the threshold even with +6σ of noise (g is not evaluated below it).
+    rx: Vec<RxFast>,
     scratch: Scratch,
     stats: IrStats,
 }
@@ -414,25 +431,32 @@ impl IrSensor {
             station_rx: (0..truth.stations.len())
                 .map(|s| {
                     (0..truth.receivers.len())
-                        .filter(|&n| truth.receivers[n].station == s)
+                        .filter(|&n| truth.receivers[n].station == s && truth.receivers[n].alive)
                         .map(|n| n as u8)
                         .collect()
                 })
                 .collect(),
-            e_skip: truth
+            rx: truth
                 .receivers
                 .iter()
                 .map(|r| {
                     let thr = cfg.detection_threshold * (1.0 - 6.0 * cfg.rss_noise_frac).max(0.5);
-                    r.model.g.inverse(thr / r.rss_factor)
+                    RxFast {
+                        pos_b: r.pos_b,
+                        heading_b: r.heading_b,
+                        f: r.model.f,
+                        e_skip: r.model.g.inverse(thr / r.rss_factor),
+                    }
                 })
                 .collect(),
             scratch: Scratch {
                 in_range: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
                 samples: Vec::with_capacity(nb * truth.receivers.len()),
-                order: Vec::with_capacity(nb * truth.receivers.len()),
+                keys: Vec::with_capacity(nb * truth.receivers.len()),
                 sel: Vec::with_capacity(nb * truth.receivers.len()),
+                ps_w: Vec::with_capacity(truth.stations.len()),
+                ps_j: Vec::with_capacity(truth.stations.len()),
             },
             stats: IrStats::default(),
             truth,
@@ -488,16 +512,19 @@ impl IrSensor {
     }
 
     /// Whether the ray from beacon position `pb` (B_i) of marker j to station point `ps` (B_i)
-    /// is blocked by i's or j's body, another UAV or an obstacle. `xb_j` is the beacon in B_j.
+    /// is blocked by i's or j's body, another UAV or an obstacle. `beacon` is the beacon in B_j;
+    /// `ps_w` and `ps_j` are the station point in the world frame and in B_j
+    /// ([`Self::station_points`]), which depend on the station only, not on the beacon.
     #[allow(clippy::too_many_arguments)]
     fn blocked(
         &self,
         states: &[QuadState],
         i: usize,
-        j: usize,
         occluders: &[usize],
         pb: &Vector3<f64>,
         ps: &Vector3<f64>,
+        ps_w: &Vector3<f64>,
+        ps_j: &Vector3<f64>,
         station_facing: f64,
         beacon: &geometry::Beacon,
     ) -> bool {
@@ -508,13 +535,11 @@ impl IrSensor {
         {
             return true;
         }
-        let (si, sj) = (&states[i], &states[j]);
+        let si = &states[i];
         // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
-        let ps_w = si.pos_w + si.q_wb * ps;
-        let ps_j = sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w));
         let dir = ps_j - beacon.pos_b;
         if dir.x * beacon.heading_b.x + dir.y * beacon.heading_b.y < 0.0
-            && self.shape.blocks(&beacon.pos_b, &ps_j)
+            && self.shape.blocks(&beacon.pos_b, ps_j)
         {
             return true;
         }
@@ -530,7 +555,24 @@ impl IrSensor {
                 return true;
             }
         }
-        !self.world.is_empty() && self.world.blocked(&pb_w, &ps_w)
+        !self.world.is_empty() && self.world.blocked(&pb_w, ps_w)
+    }
+
+    /// Station point `ps` (B_i) in the world frame and in B_j, for [`Self::blocked`].
+    #[inline]
+    fn station_points(
+        si: &QuadState,
+        sj: &QuadState,
+        ps: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let ps_w = si.pos_w + si.q_wb * ps;
+        (ps_w, Self::station_in_j(sj, &ps_w))
+    }
+
+    /// World point `ps_w` in B_j.
+    #[inline]
+    fn station_in_j(sj: &QuadState, ps_w: &Vector3<f64>) -> Vector3<f64> {
+        sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w))
     }
 
     /// Beacon positions and headings of marker j in B_i.
@@ -594,10 +636,21 @@ impl IrSensor {
         for (m, b) in self.truth.beacons.iter().enumerate() {
             let (pb, hb) = self.beacons_in_i(si, sj, m);
             for (s, st) in self.truth.stations.iter().enumerate() {
-                if self.los
-                    && self.blocked(states, i, j, occluders, &pb, &st.centre_b, st.facing, b)
-                {
-                    continue;
+                if self.los {
+                    let (ps_w, ps_j) = Self::station_points(si, sj, &st.centre_b);
+                    if self.blocked(
+                        states,
+                        i,
+                        occluders,
+                        &pb,
+                        &st.centre_b,
+                        &ps_w,
+                        &ps_j,
+                        st.facing,
+                        b,
+                    ) {
+                        continue;
+                    }
                 }
                 let aniso = self.anisotropy(&hb, &(st.centre_b - pb));
                 for &n in &self.station_rx[s] {
@@ -709,19 +762,44 @@ impl RelativeSensor for IrSensor {
         let q_lb = UnitQuaternion::from_euler_angles(phi, theta, 0.0);
         let rotor_on = si.rotor_omega.iter().any(|w| *w > ROTOR_SPINNING_RADS);
         let nb = self.truth.beacons.len();
+        // The station points in the world frame are the same for every neighbour of the report.
+        let mut ps_w = std::mem::take(&mut self.scratch.ps_w);
+        let mut ps_j = std::mem::take(&mut self.scratch.ps_j);
+        ps_w.clear();
+        if self.los {
+            ps_w.extend(
+                self.truth
+                    .stations
+                    .iter()
+                    .map(|st| si.pos_w + si.q_wb * st.centre_b),
+            );
+        }
         for &j in &in_range {
             let sj = states[j];
             self.collect_occluders(states, i, j);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
             samples.clear();
+            // ... and in B_j they are the same for all of j's beacons.
+            ps_j.clear();
+            ps_j.extend(ps_w.iter().map(|p| Self::station_in_j(&sj, p)));
             let mut strongest = [0.0f64; 8];
             for m in 0..nb {
                 let b = self.truth.beacons[m];
                 let (pb, hb) = self.beacons_in_i(&si, &sj, m);
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
-                        && self.blocked(states, i, j, &occluders, &pb, &st.centre_b, st.facing, &b)
+                        && self.blocked(
+                            states,
+                            i,
+                            &occluders,
+                            &pb,
+                            &st.centre_b,
+                            &ps_w[s],
+                            &ps_j[s],
+                            st.facing,
+                            &b,
+                        )
                     {
                         self.stats.blocked_rays += 1;
                         continue;
@@ -735,20 +813,18 @@ impl RelativeSensor for IrSensor {
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
                     for &n in &self.station_rx[s] {
-                        let r = &self.truth.receivers[n as usize];
-                        if !r.alive {
-                            continue;
-                        }
+                        let r = &self.rx[n as usize];
                         let d = pb - r.pos_b;
                         let c = r.heading_b.dot(&d);
                         if c <= 0.0 {
                             continue; // facing away
                         }
                         let inv_d2 = 1.0 / d.norm_squared();
-                        let e = gain * r.model.f.f(c * inv_d2.sqrt()) * inv_d2;
-                        if e < self.e_skip[n as usize] {
+                        let e = gain * r.f.f(c * inv_d2.sqrt()) * inv_d2;
+                        if e < r.e_skip {
                             continue; // cannot clear the threshold even with +6σ of noise
                         }
+                        let r = &self.truth.receivers[n as usize];
                         let rss = r.rss_factor * r.model.g.g(e);
                         strongest[m] = strongest[m].max(rss);
                         let n0: f64 = StandardNormal.sample(rng);
@@ -874,7 +950,7 @@ impl RelativeSensor for IrSensor {
                             cos_max,
                         )
                     },
-                    &mut self.scratch.order,
+                    &mut self.scratch.keys,
                     &mut self.scratch.sel,
                 );
                 let (fused, beacons_used) = ekf.update_all(
@@ -914,6 +990,8 @@ impl RelativeSensor for IrSensor {
             self.scratch.occluders = occluders;
         }
         self.scratch.in_range = in_range;
+        self.scratch.ps_w = ps_w;
+        self.scratch.ps_j = ps_j;
     }
 }
 

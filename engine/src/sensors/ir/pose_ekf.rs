@@ -130,59 +130,69 @@ pub const MAX_PER_BEACON: usize = 16;
 /// Largest number of beacons per marker.
 pub const MAX_BEACONS: usize = 8;
 
+/// Sort key of sample `k`: ascending keys are the selection's order — larger RSS first, ties
+/// broken by (beacon, receiver), then by index (never needed for distinct pairs). The RSS enters
+/// through the IEEE-754 total-order map of its bits (monotonic in the value for every finite
+/// RSS), so a key comparison is two integer compares instead of a float compare, a tie test and
+/// four indexed loads.
+#[inline]
+fn sort_key(s: &RssSample, k: usize) -> u128 {
+    let bits = s.rss.to_bits();
+    let ordered = if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
+    };
+    ((!ordered as u128) << 64)
+        | ((s.beacon as u128) << 32)
+        | ((s.receiver as u128) << 16)
+        | (k as u128 & 0xffff)
+}
+
 /// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
-/// `s`'s incidence under the current estimate is within the cut-off ([`PoseEkf::within_incidence`]); `order` is scratch (reused, no allocation once grown);
-/// the chosen sample indices are written to `out`, beacon by beacon, largest RSS first. Ties in
-/// RSS are broken by (beacon, receiver), so the result never depends on the input order.
+/// `s`'s incidence under the current estimate is within the cut-off
+/// ([`PoseEkf::within_incidence`]); `keys` is scratch (reused, no allocation once grown); the
+/// chosen sample indices are written to `out` in global order, largest RSS first. Ties in RSS
+/// are broken by (beacon, receiver), so the result never depends on the input order.
+///
+/// Cost: the samples are sorted once (by [`sort_key`]); one pass in that order then keeps the
+/// first `per_beacon` of each beacon within the incidence cut — which is both the per-beacon
+/// "six largest" rule and, as they come out, the global fusing order — and compacts the others,
+/// still in order, as the candidates of the completion step.
 pub fn select(
     samples: &[RssSample],
     geom: &IrGeometry,
     cfg: &EstimatorConfig,
     within_incidence: impl Fn(&RssSample) -> bool,
-    order: &mut Vec<u16>,
+    keys: &mut Vec<u128>,
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    let before = |a: u16, b: u16| {
-        let (sa, sb) = (&samples[a as usize], &samples[b as usize]);
-        sa.rss > sb.rss || (sa.rss == sb.rss && (sa.beacon, sa.receiver) < (sb.beacon, sb.receiver))
-    };
+    keys.clear();
+    keys.extend(samples.iter().enumerate().map(|(k, s)| sort_key(s, k)));
+    keys.sort_unstable();
     let keep = cfg.per_beacon.min(MAX_PER_BEACON);
-    // Per beacon, the `keep` largest RSS within the incidence cut (insertion into a short list).
-    let mut top = [[0u16; MAX_PER_BEACON]; MAX_BEACONS];
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
-    for (k, s) in samples.iter().enumerate() {
+    // Kept samples go to `out`; the others are compacted to the front of `keys`, in order.
+    let mut rest = 0;
+    for r in 0..keys.len() {
+        let key = keys[r];
+        let k = (key & 0xffff) as usize;
+        let s = &samples[k];
         let b = s.beacon as usize % MAX_BEACONS;
         seen |= 1 << b;
-        if keep == 0 || !within_incidence(s) {
-            continue;
-        }
-        let (list, n) = (&mut top[b], &mut n_top[b]);
-        let k = k as u16;
-        if *n == keep && !before(k, list[keep - 1]) {
-            continue;
-        }
-        let mut p = (*n).min(keep - 1);
-        while p > 0 && before(k, list[p - 1]) {
-            list[p] = list[p - 1];
-            p -= 1;
-        }
-        list[p] = k;
-        *n = (*n + 1).min(keep);
-    }
-    for b in 0..MAX_BEACONS {
-        out.extend_from_slice(&top[b][..n_top[b]]);
-    }
-    // Fuse in global RSS order, interleaving the beacons: sequential scalar updates from one
-    // beacon only would first pull ψ_ij wherever that beacon alone explains its RSS.
-    out.sort_unstable_by(|&a, &b| {
-        if before(a, b) {
-            std::cmp::Ordering::Less
+        if keep > 0 && n_top[b] < keep && within_incidence(s) {
+            n_top[b] += 1;
+            out.push(k as u16);
         } else {
-            std::cmp::Ordering::Greater
+            keys[rest] = key;
+            rest += 1;
         }
-    });
+    }
+    keys.truncate(rest);
+    // `out` is in global RSS order, interleaving the beacons: sequential scalar updates from one
+    // beacon only would first pull ψ_ij wherever that beacon alone explains its RSS.
     if seen.count_ones() < 2 {
         return;
     }
@@ -195,25 +205,12 @@ pub fn select(
         );
     }
     let need = cfg.independent_headings.min(3);
-    if span.n >= need {
-        return;
-    }
     // Rare: complete the headings with the largest unused RSS, in global order.
-    order.clear();
-    order.extend((0..samples.len() as u16).filter(|k| !out.contains(k)));
-    order.sort_unstable_by(|&a, &b| {
-        if before(a, b) {
-            std::cmp::Ordering::Less
-        } else if before(b, a) {
-            std::cmp::Ordering::Greater
-        } else {
-            std::cmp::Ordering::Equal
-        }
-    });
-    for &k in order.iter() {
+    for &key in keys.iter() {
         if span.n >= need {
             break;
         }
+        let k = (key & 0xffff) as u16;
         let h = &geom.receivers[samples[k as usize].receiver as usize].heading_b;
         if span.add(h, tol) {
             out.push(k);
