@@ -155,10 +155,9 @@ fn sort_key(s: &RssSample, k: usize) -> u128 {
 /// chosen sample indices are written to `out` in global order, largest RSS first. Ties in RSS
 /// are broken by (beacon, receiver), so the result never depends on the input order.
 ///
-/// Cost: the samples are sorted once (by [`sort_key`]); one pass in that order then keeps the
-/// first `per_beacon` of each beacon within the incidence cut — which is both the per-beacon
-/// "six largest" rule and, as they come out, the global fusing order — and compacts the others,
-/// still in order, as the candidates of the completion step.
+/// Cost: one pass keeps each beacon's `per_beacon` largest within the cut by insertion into a
+/// short sorted list of [`sort_key`]s; the lists are then merged into the global order. Only
+/// the rare completion step sorts the remaining samples.
 pub fn select(
     samples: &[RssSample],
     geom: &IrGeometry,
@@ -168,31 +167,50 @@ pub fn select(
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    keys.clear();
-    keys.extend(samples.iter().enumerate().map(|(k, s)| sort_key(s, k)));
-    keys.sort_unstable();
     let keep = cfg.per_beacon.min(MAX_PER_BEACON);
+    // Beacon b's list is keys[b * keep .. b * keep + n_top[b]] (entries past n_top are stale).
+    if keys.len() < MAX_BEACONS * keep {
+        keys.resize(MAX_BEACONS * keep, 0);
+    }
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
-    // Kept samples go to `out`; the others are compacted to the front of `keys`, in order.
-    let mut rest = 0;
-    for r in 0..keys.len() {
-        let key = keys[r];
-        let k = (key & 0xffff) as usize;
-        let s = &samples[k];
+    for (k, s) in samples.iter().enumerate() {
         let b = s.beacon as usize % MAX_BEACONS;
         seen |= 1 << b;
-        if keep > 0 && n_top[b] < keep && within_incidence(s) {
-            n_top[b] += 1;
-            out.push(k as u16);
-        } else {
-            keys[rest] = key;
-            rest += 1;
+        if keep == 0 || !within_incidence(s) {
+            continue;
         }
+        let key = sort_key(s, k);
+        let (list, n) = (&mut keys[b * keep..(b + 1) * keep], &mut n_top[b]);
+        if *n == keep && key >= list[keep - 1] {
+            continue;
+        }
+        let mut p = (*n).min(keep - 1);
+        while p > 0 && key < list[p - 1] {
+            list[p] = list[p - 1];
+            p -= 1;
+        }
+        list[p] = key;
+        *n = (*n + 1).min(keep);
     }
-    keys.truncate(rest);
-    // `out` is in global RSS order, interleaving the beacons: sequential scalar updates from one
-    // beacon only would first pull ψ_ij wherever that beacon alone explains its RSS.
+    // Fuse in global RSS order, interleaving the beacons (a merge of the sorted lists):
+    // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
+    // alone explains its RSS.
+    let mut head = [0usize; MAX_BEACONS];
+    loop {
+        let mut best: Option<(u128, usize)> = None;
+        for b in 0..MAX_BEACONS {
+            if head[b] < n_top[b] {
+                let key = keys[b * keep + head[b]];
+                if best.is_none_or(|(k0, _)| key < k0) {
+                    best = Some((key, b));
+                }
+            }
+        }
+        let Some((key, b)) = best else { break };
+        head[b] += 1;
+        out.push((key & 0xffff) as u16);
+    }
     if seen.count_ones() < 2 {
         return;
     }
@@ -205,7 +223,19 @@ pub fn select(
         );
     }
     let need = cfg.independent_headings.min(3);
+    if span.n >= need {
+        return;
+    }
     // Rare: complete the headings with the largest unused RSS, in global order.
+    keys.clear();
+    keys.extend(
+        samples
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !out.contains(&(*k as u16)))
+            .map(|(k, s)| sort_key(s, k)),
+    );
+    keys.sort_unstable();
     for &key in keys.iter() {
         if span.n >= need {
             break;
@@ -340,12 +370,32 @@ impl PoseEkf {
         sn: f64,
         cs: f64,
     ) -> Option<(f64, Vector4<f64>)> {
-        let b = &geom.beacons[s.beacon as usize];
-        let r = &geom.receivers[s.receiver as usize];
-        let xb = &b.pos_b;
+        let (pb, dpb_dpsi) = self.beacon_pos_sc(&geom.beacons[s.beacon as usize].pos_b, sn, cs);
+        Self::predict_rss_at(geom, s, &pb, &dpb_dpsi)
+    }
+
+    /// Beacon `xb` (marker frame) in B_i under the estimate (Eq 5.13), and its derivative in ψ,
+    /// with `sin ψ`, `cos ψ` given.
+    #[inline]
+    fn beacon_pos_sc(&self, xb: &Vector3<f64>, sn: f64, cs: f64) -> (Vector3<f64>, Vector3<f64>) {
         let rot = Vector3::new(cs * xb.x - sn * xb.y, sn * xb.x + cs * xb.y, xb.z);
         let dpb_dpsi = Vector3::new(-sn * xb.x - cs * xb.y, cs * xb.x - sn * xb.y, 0.0);
-        let pb = Vector3::new(self.x[0], self.x[1], self.x[2]) + rot;
+        (
+            Vector3::new(self.x[0], self.x[1], self.x[2]) + rot,
+            dpb_dpsi,
+        )
+    }
+
+    /// [`Self::predict_rss`] for the beacon at `pb` (B_i) with `∂pb/∂ψ = dpb_dpsi`.
+    #[inline]
+    fn predict_rss_at(
+        geom: &IrGeometry,
+        s: &RssSample,
+        pb: &Vector3<f64>,
+        dpb_dpsi: &Vector3<f64>,
+    ) -> Option<(f64, Vector4<f64>)> {
+        let b = &geom.beacons[s.beacon as usize];
+        let r = &geom.receivers[s.receiver as usize];
         let d = pb - r.pos_b;
         let d2 = d.norm_squared().max(1e-6);
         let inv_dn = 1.0 / d2.sqrt();
@@ -365,7 +415,7 @@ impl PoseEkf {
         let dc = (r.heading_b - d * (c * inv_dn)) * inv_dn;
         let de = (dc * (dfv * inv_d2) - d * (2.0 * fv * inv_d2 * inv_d2)) * b.gain;
         let k = r.rss_factor * dg;
-        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(&dpb_dpsi) * k);
+        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(dpb_dpsi) * k);
         Some((r.rss_factor * gv, h))
     }
 
@@ -434,10 +484,17 @@ impl PoseEkf {
             let Some(mut info) = self.p.try_inverse() else {
                 return (0, 0);
             };
+            // One linearisation point for the whole report: each beacon's position and its
+            // ψ-derivative are computed once, not once per RSS.
+            let mut at = [(Vector3::zeros(), Vector3::zeros()); MAX_BEACONS];
+            for (a, b) in at.iter_mut().zip(&geom.beacons) {
+                *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
+            }
             let mut b = Vector4::zeros();
             for &q in sel {
                 let s = &samples[q as usize];
-                if let Some((h_x, h)) = self.predict_rss_sc(geom, s, sn, cs) {
+                let (pb, dpb) = &at[s.beacon as usize];
+                if let Some((h_x, h)) = Self::predict_rss_at(geom, s, pb, dpb) {
                     let sigma = noise_frac * s.rss.max(1e-9);
                     let w = 1.0 / (sigma * sigma);
                     info += h * (h.transpose() * w);
