@@ -306,6 +306,8 @@ pub struct IrStats {
     pub blocked_rays: u64,
     /// Beacon-station rays through the receiving UAV's rotor discs.
     pub rotor_rays: u64,
+    /// RSS samples above the detection threshold (before the ID mapping).
+    pub samples: u64,
 }
 
 /// One neighbour slot of an observer: the marker's EKF and its beacons' ID decoders.
@@ -372,12 +374,41 @@ pub struct IrSensor {
     /// Per true receiver: position, heading, f, and the energy below which its RSS cannot clear
     /// the threshold even with +6σ of noise (g is not evaluated below it).
     rx: Vec<RxFast>,
+    /// Per true station: the own-body clearance factor of [`Self::blocked`] (∞ = none).
+    own_clear: Vec<f64>,
     scratch: Scratch,
     stats: IrStats,
 }
 
 /// Spinning rotors below this speed do not interfere [rad/s].
 const ROTOR_SPINNING_RADS: f64 = 10.0;
+
+/// Own-body clearance of station `st`: a ray from the station centre `c` that leaves towards
+/// the body's side (down from a station facing up) with horizontal run `h` and drop `|v_z|`
+/// cannot touch the body or the arms when `h² > k v_z²`, with
+/// `k = max(((bound_r + ρ) / (z_c − z_hi))², ((body_r + ρ) / (z_c − body_r))²)` (ρ = |c_xy|, z
+/// measured towards the facing side, z_hi the top of the arm slab): such a ray reaches the
+/// arm slab more than `bound_r` and the height `body_r` more than `body_r` horizontally from
+/// the body axis, so it stays outside both the arms' bounding cylinder and the body sphere —
+/// exactly the cases where [`QuadShape::blocks`] returns false. It only skips that test (the
+/// answer is the same); a 1e-6 relative margin keeps rays at the boundary on the exact test.
+/// ∞ (never shallow) when the station does not stand clear of the body on its facing side.
+fn own_clearance(shape: &QuadShape, st: &geometry::Station) -> f64 {
+    let (z, top) = if st.facing > 0.0 {
+        (st.centre_b.z, shape.arm_slab.1)
+    } else if st.facing < 0.0 {
+        (-st.centre_b.z, -shape.arm_slab.0)
+    } else {
+        return f64::INFINITY;
+    };
+    let rho = st.centre_b.xy().norm();
+    if !(z > top && z > shape.body_r) {
+        return f64::INFINITY;
+    }
+    let k_arms = ((shape.bound_r + rho) / (z - top)).powi(2);
+    let k_body = ((shape.body_r + rho) / (z - shape.body_r)).powi(2);
+    k_arms.max(k_body) * (1.0 + 1e-6)
+}
 
 impl IrSensor {
     /// From the scenario's `sensor.ir`, the common range cap `sensor.max_range_m`, the physics
@@ -411,8 +442,14 @@ impl IrSensor {
             used: false,
         };
         let n_slots = capacity.min(n_uav.saturating_sub(1)) + 2;
+        let shape = QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b());
         Self {
-            shape: QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b()),
+            own_clear: truth
+                .stations
+                .iter()
+                .map(|st| own_clearance(&shape, st))
+                .collect(),
+            shape,
             threshold: cfg.detection_threshold,
             noise_frac: cfg.rss_noise_frac,
             prop_decay: cfg.propeller_decay_max,
@@ -522,18 +559,22 @@ impl IrSensor {
         i: usize,
         occluders: &[usize],
         pb: &Vector3<f64>,
-        ps: &Vector3<f64>,
+        station: usize,
         ps_w: &Vector3<f64>,
         ps_j: &Vector3<f64>,
-        station_facing: f64,
         beacon: &geometry::Beacon,
     ) -> bool {
+        let st = &self.truth.stations[station];
+        let ps = &st.centre_b;
         // Own body: all of it lies on the other side of a station from where it faces, so a
-        // ray arriving from the facing side cannot touch it.
-        if ((pb.z - ps.z) * station_facing < 0.0 || station_facing == 0.0)
-            && self.shape.blocks(pb, ps)
-        {
-            return true;
+        // ray arriving from the facing side cannot touch it; nor can a ray arriving from the
+        // other side at a shallow slope (`own_clearance`: one comparison, no division).
+        if (pb.z - ps.z) * st.facing < 0.0 || st.facing == 0.0 {
+            let v = pb - ps;
+            let shallow = v.x * v.x + v.y * v.y > self.own_clear[station] * (v.z * v.z);
+            if !shallow && self.shape.blocks(pb, ps) {
+                return true;
+            }
         }
         let si = &states[i];
         // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
@@ -638,17 +679,7 @@ impl IrSensor {
             for (s, st) in self.truth.stations.iter().enumerate() {
                 if self.los {
                     let (ps_w, ps_j) = Self::station_points(si, sj, &st.centre_b);
-                    if self.blocked(
-                        states,
-                        i,
-                        occluders,
-                        &pb,
-                        &st.centre_b,
-                        &ps_w,
-                        &ps_j,
-                        st.facing,
-                        b,
-                    ) {
+                    if self.blocked(states, i, occluders, &pb, s, &ps_w, &ps_j, b) {
                         continue;
                     }
                 }
@@ -789,17 +820,7 @@ impl RelativeSensor for IrSensor {
                 let (pb, hb) = self.beacons_in_i(&si, &sj, m);
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
-                        && self.blocked(
-                            states,
-                            i,
-                            &occluders,
-                            &pb,
-                            &st.centre_b,
-                            &ps_w[s],
-                            &ps_j[s],
-                            st.facing,
-                            &b,
-                        )
+                        && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], &b)
                     {
                         self.stats.blocked_rays += 1;
                         continue;
@@ -839,6 +860,7 @@ impl RelativeSensor for IrSensor {
                     }
                 }
             }
+            self.stats.samples += samples.len() as u64;
             // Neighbour slot: the existing one, else a free one, else the stalest.
             let slots = &mut self.slots[i];
             let k = match slots.iter().position(|s| s.used && s.target == j) {
