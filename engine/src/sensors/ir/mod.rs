@@ -23,7 +23,10 @@
 //! line of sight and propeller interference (the receivers of a station lie within 5 cm of its
 //! centre, ≪ the ≥ 0.5 m ranges, so one ray per station stands for its receivers [chosen]),
 //! noise only for RSS near or above the threshold, and ≤ ~24 scalar EKF updates. No allocation
-//! after construction.
+//! after construction. Measured on the 6-UAV `s724_scenario1` run (≈ 41 RSS above the threshold
+//! and ≈ 18 fused per observer–neighbour report): what remains is linear in those samples — the
+//! receiver loop with its noise draws, the selection's incidence test under the estimate, and the
+//! EKF's linearisation — plus the beacon–station rays' shape tests.
 
 pub mod calibration;
 pub mod channel;
