@@ -196,12 +196,10 @@ pub fn select(
     // Fuse in global RSS order, interleaving the beacons (a merge of the sorted lists):
     // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
     // alone explains its RSS.
-    // Only the beacons up to the highest one seen can hold a list.
-    let n_beacons = (u32::BITS - seen.leading_zeros()) as usize;
     let mut head = [0usize; MAX_BEACONS];
     loop {
         let mut best: Option<(u128, usize)> = None;
-        for b in 0..n_beacons {
+        for b in 0..MAX_BEACONS {
             if head[b] < n_top[b] {
                 let key = keys[b * keep + head[b]];
                 if best.is_none_or(|(k0, _)| key < k0) {
