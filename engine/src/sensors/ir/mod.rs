@@ -23,7 +23,10 @@
 //! line of sight and propeller interference (the receivers of a station lie within 5 cm of its
 //! centre, ≪ the ≥ 0.5 m ranges, so one ray per station stands for its receivers [chosen]),
 //! noise only for RSS near or above the threshold, and ≤ ~24 scalar EKF updates. No allocation
-//! after construction.
+//! after construction. Measured on the 6-UAV `s724_scenario1` run (≈ 41 RSS above the threshold
+//! and ≈ 18 fused per observer–neighbour report): what remains is linear in those samples — the
+//! receiver loop with its noise draws, the selection's incidence test under the estimate, and the
+//! EKF's linearisation — plus the beacon–station rays' shape tests.
 
 pub mod calibration;
 pub mod channel;
@@ -306,6 +309,8 @@ pub struct IrStats {
     pub blocked_rays: u64,
     /// Beacon-station rays through the receiving UAV's rotor discs.
     pub rotor_rays: u64,
+    /// RSS samples above the detection threshold (before the ID mapping).
+    pub samples: u64,
 }
 
 /// One neighbour slot of an observer: the marker's EKF and its beacons' ID decoders.
@@ -324,8 +329,24 @@ struct Scratch {
     in_range: Vec<usize>,
     occluders: Vec<usize>,
     samples: Vec<RssSample>,
-    order: Vec<u16>,
+    keys: Vec<u128>,
     sel: Vec<u16>,
+    /// The observer's station points in the world frame (one report).
+    ps_w: Vec<Vector3<f64>>,
+    /// The same points in the current neighbour's body frame B_j (one pair).
+    ps_j: Vec<Vector3<f64>>,
+}
+
+/// What the RSS generation reads of one true receiver, packed in one cache line (the full
+/// [`geometry::Receiver`] carries its whole gain curve, ~350 bytes, which is only needed for
+/// the few receivers that clear the energy cut).
+#[derive(Clone, Copy, Debug)]
+struct RxFast {
+    pos_b: Vector3<f64>,
+    heading_b: Vector3<f64>,
+    f: rss::Absorption,
+    /// See `IrSensor::rx`.
+    e_skip: f64,
 }
 
 /// The IR sensor of a run (all observers).
@@ -350,17 +371,47 @@ pub struct IrSensor {
     /// Per observer: neighbour slots (capacity + 2, allocated once).
     slots: Vec<Vec<PairState>>,
     world: World,
-    /// Receiver indices of each true station (so a ray's receivers are visited directly).
+    /// Indices of the *live* true receivers of each station (a ray's receivers are visited
+    /// directly; a dead receiver measures nothing, so it is not visited at all).
     station_rx: Vec<Vec<u8>>,
-    /// Per true receiver: the energy below which its RSS cannot clear the threshold even with
-    /// +6σ of noise (g is not evaluated below it).
-    e_skip: Vec<f64>,
+    /// Per true receiver: position, heading, f, and the energy below which its RSS cannot clear
+    /// the threshold even with +6σ of noise (g is not evaluated below it).
+    rx: Vec<RxFast>,
+    /// Per true station: the own-body clearance factor of [`Self::blocked`] (∞ = none).
+    own_clear: Vec<f64>,
     scratch: Scratch,
     stats: IrStats,
 }
 
 /// Spinning rotors below this speed do not interfere [rad/s].
 const ROTOR_SPINNING_RADS: f64 = 10.0;
+
+/// Own-body clearance of station `st`: a ray from the station centre `c` that leaves towards
+/// the body's side (down from a station facing up) with horizontal run `h` and drop `|v_z|`
+/// cannot touch the body or the arms when `h² > k v_z²`, with
+/// `k = max(((bound_r + ρ) / (z_c − z_hi))², ((body_r + ρ) / (z_c − body_r))²)` (ρ = |c_xy|, z
+/// measured towards the facing side, z_hi the top of the arm slab): such a ray reaches the
+/// arm slab more than `bound_r` and the height `body_r` more than `body_r` horizontally from
+/// the body axis, so it stays outside both the arms' bounding cylinder and the body sphere —
+/// exactly the cases where [`QuadShape::blocks`] returns false. It only skips that test (the
+/// answer is the same); a 1e-6 relative margin keeps rays at the boundary on the exact test.
+/// ∞ (never shallow) when the station does not stand clear of the body on its facing side.
+fn own_clearance(shape: &QuadShape, st: &geometry::Station) -> f64 {
+    let (z, top) = if st.facing > 0.0 {
+        (st.centre_b.z, shape.arm_slab.1)
+    } else if st.facing < 0.0 {
+        (-st.centre_b.z, -shape.arm_slab.0)
+    } else {
+        return f64::INFINITY;
+    };
+    let rho = st.centre_b.xy().norm();
+    if !(z > top && z > shape.body_r) {
+        return f64::INFINITY;
+    }
+    let k_arms = ((shape.bound_r + rho) / (z - top)).powi(2);
+    let k_body = ((shape.body_r + rho) / (z - shape.body_r)).powi(2);
+    k_arms.max(k_body) * (1.0 + 1e-6)
+}
 
 impl IrSensor {
     /// From the scenario's `sensor.ir`, the common range cap `sensor.max_range_m`, the physics
@@ -394,8 +445,14 @@ impl IrSensor {
             used: false,
         };
         let n_slots = capacity.min(n_uav.saturating_sub(1)) + 2;
+        let shape = QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b());
         Self {
-            shape: QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b()),
+            own_clear: truth
+                .stations
+                .iter()
+                .map(|st| own_clearance(&shape, st))
+                .collect(),
+            shape,
             threshold: cfg.detection_threshold,
             noise_frac: cfg.rss_noise_frac,
             prop_decay: cfg.propeller_decay_max,
@@ -414,25 +471,32 @@ impl IrSensor {
             station_rx: (0..truth.stations.len())
                 .map(|s| {
                     (0..truth.receivers.len())
-                        .filter(|&n| truth.receivers[n].station == s)
+                        .filter(|&n| truth.receivers[n].station == s && truth.receivers[n].alive)
                         .map(|n| n as u8)
                         .collect()
                 })
                 .collect(),
-            e_skip: truth
+            rx: truth
                 .receivers
                 .iter()
                 .map(|r| {
                     let thr = cfg.detection_threshold * (1.0 - 6.0 * cfg.rss_noise_frac).max(0.5);
-                    r.model.g.inverse(thr / r.rss_factor)
+                    RxFast {
+                        pos_b: r.pos_b,
+                        heading_b: r.heading_b,
+                        f: r.model.f,
+                        e_skip: r.model.g.inverse(thr / r.rss_factor),
+                    }
                 })
                 .collect(),
             scratch: Scratch {
                 in_range: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
                 samples: Vec::with_capacity(nb * truth.receivers.len()),
-                order: Vec::with_capacity(nb * truth.receivers.len()),
+                keys: Vec::with_capacity(nb * truth.receivers.len()),
                 sel: Vec::with_capacity(nb * truth.receivers.len()),
+                ps_w: Vec::with_capacity(truth.stations.len()),
+                ps_j: Vec::with_capacity(truth.stations.len()),
             },
             stats: IrStats::default(),
             truth,
@@ -488,33 +552,38 @@ impl IrSensor {
     }
 
     /// Whether the ray from beacon position `pb` (B_i) of marker j to station point `ps` (B_i)
-    /// is blocked by i's or j's body, another UAV or an obstacle. `xb_j` is the beacon in B_j.
+    /// is blocked by i's or j's body, another UAV or an obstacle. `beacon` is the beacon in B_j;
+    /// `ps_w` and `ps_j` are the station point in the world frame and in B_j
+    /// ([`Self::station_points`]), which depend on the station only, not on the beacon.
     #[allow(clippy::too_many_arguments)]
     fn blocked(
         &self,
         states: &[QuadState],
         i: usize,
-        j: usize,
         occluders: &[usize],
         pb: &Vector3<f64>,
-        ps: &Vector3<f64>,
-        station_facing: f64,
+        station: usize,
+        ps_w: &Vector3<f64>,
+        ps_j: &Vector3<f64>,
         beacon: &geometry::Beacon,
     ) -> bool {
+        let st = &self.truth.stations[station];
+        let ps = &st.centre_b;
         // Own body: all of it lies on the other side of a station from where it faces, so a
-        // ray arriving from the facing side cannot touch it.
-        if ((pb.z - ps.z) * station_facing < 0.0 || station_facing == 0.0)
-            && self.shape.blocks(pb, ps)
-        {
-            return true;
+        // ray arriving from the facing side cannot touch it; nor can a ray arriving from the
+        // other side at a shallow slope (`own_clearance`: one comparison, no division).
+        if (pb.z - ps.z) * st.facing < 0.0 || st.facing == 0.0 {
+            let v = pb - ps;
+            let shallow = v.x * v.x + v.y * v.y > self.own_clear[station] * (v.z * v.z);
+            if !shallow && self.shape.blocks(pb, ps) {
+                return true;
+            }
         }
-        let (si, sj) = (&states[i], &states[j]);
+        let si = &states[i];
         // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
-        let ps_w = si.pos_w + si.q_wb * ps;
-        let ps_j = sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w));
         let dir = ps_j - beacon.pos_b;
         if dir.x * beacon.heading_b.x + dir.y * beacon.heading_b.y < 0.0
-            && self.shape.blocks(&beacon.pos_b, &ps_j)
+            && self.shape.blocks(&beacon.pos_b, ps_j)
         {
             return true;
         }
@@ -530,7 +599,24 @@ impl IrSensor {
                 return true;
             }
         }
-        !self.world.is_empty() && self.world.blocked(&pb_w, &ps_w)
+        !self.world.is_empty() && self.world.blocked(&pb_w, ps_w)
+    }
+
+    /// Station point `ps` (B_i) in the world frame and in B_j, for [`Self::blocked`].
+    #[inline]
+    fn station_points(
+        si: &QuadState,
+        sj: &QuadState,
+        ps: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let ps_w = si.pos_w + si.q_wb * ps;
+        (ps_w, Self::station_in_j(sj, &ps_w))
+    }
+
+    /// World point `ps_w` in B_j.
+    #[inline]
+    fn station_in_j(sj: &QuadState, ps_w: &Vector3<f64>) -> Vector3<f64> {
+        sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w))
     }
 
     /// Beacon positions and headings of marker j in B_i.
@@ -594,10 +680,11 @@ impl IrSensor {
         for (m, b) in self.truth.beacons.iter().enumerate() {
             let (pb, hb) = self.beacons_in_i(si, sj, m);
             for (s, st) in self.truth.stations.iter().enumerate() {
-                if self.los
-                    && self.blocked(states, i, j, occluders, &pb, &st.centre_b, st.facing, b)
-                {
-                    continue;
+                if self.los {
+                    let (ps_w, ps_j) = Self::station_points(si, sj, &st.centre_b);
+                    if self.blocked(states, i, occluders, &pb, s, &ps_w, &ps_j, b) {
+                        continue;
+                    }
                 }
                 let aniso = self.anisotropy(&hb, &(st.centre_b - pb));
                 for &n in &self.station_rx[s] {
@@ -709,19 +796,34 @@ impl RelativeSensor for IrSensor {
         let q_lb = UnitQuaternion::from_euler_angles(phi, theta, 0.0);
         let rotor_on = si.rotor_omega.iter().any(|w| *w > ROTOR_SPINNING_RADS);
         let nb = self.truth.beacons.len();
+        // The station points in the world frame are the same for every neighbour of the report.
+        let mut ps_w = std::mem::take(&mut self.scratch.ps_w);
+        let mut ps_j = std::mem::take(&mut self.scratch.ps_j);
+        ps_w.clear();
+        if self.los {
+            ps_w.extend(
+                self.truth
+                    .stations
+                    .iter()
+                    .map(|st| si.pos_w + si.q_wb * st.centre_b),
+            );
+        }
         for &j in &in_range {
             let sj = states[j];
             self.collect_occluders(states, i, j);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
             samples.clear();
+            // ... and in B_j they are the same for all of j's beacons.
+            ps_j.clear();
+            ps_j.extend(ps_w.iter().map(|p| Self::station_in_j(&sj, p)));
             let mut strongest = [0.0f64; 8];
             for m in 0..nb {
                 let b = self.truth.beacons[m];
                 let (pb, hb) = self.beacons_in_i(&si, &sj, m);
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
-                        && self.blocked(states, i, j, &occluders, &pb, &st.centre_b, st.facing, &b)
+                        && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], &b)
                     {
                         self.stats.blocked_rays += 1;
                         continue;
@@ -735,20 +837,18 @@ impl RelativeSensor for IrSensor {
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
                     for &n in &self.station_rx[s] {
-                        let r = &self.truth.receivers[n as usize];
-                        if !r.alive {
-                            continue;
-                        }
+                        let r = &self.rx[n as usize];
                         let d = pb - r.pos_b;
                         let c = r.heading_b.dot(&d);
                         if c <= 0.0 {
                             continue; // facing away
                         }
                         let inv_d2 = 1.0 / d.norm_squared();
-                        let e = gain * r.model.f.f(c * inv_d2.sqrt()) * inv_d2;
-                        if e < self.e_skip[n as usize] {
+                        let e = gain * r.f.f(c * inv_d2.sqrt()) * inv_d2;
+                        if e < r.e_skip {
                             continue; // cannot clear the threshold even with +6σ of noise
                         }
+                        let r = &self.truth.receivers[n as usize];
                         let rss = r.rss_factor * r.model.g.g(e);
                         strongest[m] = strongest[m].max(rss);
                         let n0: f64 = StandardNormal.sample(rng);
@@ -763,6 +863,7 @@ impl RelativeSensor for IrSensor {
                     }
                 }
             }
+            self.stats.samples += samples.len() as u64;
             // Neighbour slot: the existing one, else a free one, else the stalest.
             let slots = &mut self.slots[i];
             let k = match slots.iter().position(|s| s.used && s.target == j) {
@@ -874,7 +975,7 @@ impl RelativeSensor for IrSensor {
                             cos_max,
                         )
                     },
-                    &mut self.scratch.order,
+                    &mut self.scratch.keys,
                     &mut self.scratch.sel,
                 );
                 let (fused, beacons_used) = ekf.update_all(
@@ -914,6 +1015,8 @@ impl RelativeSensor for IrSensor {
             self.scratch.occluders = occluders;
         }
         self.scratch.in_range = in_range;
+        self.scratch.ps_w = ps_w;
+        self.scratch.ps_j = ps_j;
     }
 }
 

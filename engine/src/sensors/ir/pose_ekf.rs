@@ -130,26 +130,48 @@ pub const MAX_PER_BEACON: usize = 16;
 /// Largest number of beacons per marker.
 pub const MAX_BEACONS: usize = 8;
 
+/// Sort key of sample `k`: ascending keys are the selection's order — larger RSS first, ties
+/// broken by (beacon, receiver), then by index (never needed for distinct pairs). The RSS enters
+/// through the IEEE-754 total-order map of its bits (monotonic in the value for every finite
+/// RSS), so a key comparison is two integer compares instead of a float compare, a tie test and
+/// four indexed loads.
+#[inline]
+fn sort_key(s: &RssSample, k: usize) -> u128 {
+    let bits = s.rss.to_bits();
+    let ordered = if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
+    };
+    ((!ordered as u128) << 64)
+        | ((s.beacon as u128) << 32)
+        | ((s.receiver as u128) << 16)
+        | (k as u128 & 0xffff)
+}
+
 /// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
-/// `s`'s incidence under the current estimate is within the cut-off ([`PoseEkf::within_incidence`]); `order` is scratch (reused, no allocation once grown);
-/// the chosen sample indices are written to `out`, beacon by beacon, largest RSS first. Ties in
-/// RSS are broken by (beacon, receiver), so the result never depends on the input order.
+/// `s`'s incidence under the current estimate is within the cut-off
+/// ([`PoseEkf::within_incidence`]); `keys` is scratch (reused, no allocation once grown); the
+/// chosen sample indices are written to `out` in global order, largest RSS first. Ties in RSS
+/// are broken by (beacon, receiver), so the result never depends on the input order.
+///
+/// Cost: one pass keeps each beacon's `per_beacon` largest within the cut by insertion into a
+/// short sorted list of [`sort_key`]s; the lists are then merged into the global order. Only
+/// the rare completion step sorts the remaining samples.
 pub fn select(
     samples: &[RssSample],
     geom: &IrGeometry,
     cfg: &EstimatorConfig,
     within_incidence: impl Fn(&RssSample) -> bool,
-    order: &mut Vec<u16>,
+    keys: &mut Vec<u128>,
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    let before = |a: u16, b: u16| {
-        let (sa, sb) = (&samples[a as usize], &samples[b as usize]);
-        sa.rss > sb.rss || (sa.rss == sb.rss && (sa.beacon, sa.receiver) < (sb.beacon, sb.receiver))
-    };
     let keep = cfg.per_beacon.min(MAX_PER_BEACON);
-    // Per beacon, the `keep` largest RSS within the incidence cut (insertion into a short list).
-    let mut top = [[0u16; MAX_PER_BEACON]; MAX_BEACONS];
+    // Beacon b's list is keys[b * keep .. b * keep + n_top[b]] (entries past n_top are stale).
+    if keys.len() < MAX_BEACONS * keep {
+        keys.resize(MAX_BEACONS * keep, 0);
+    }
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
@@ -158,31 +180,37 @@ pub fn select(
         if keep == 0 || !within_incidence(s) {
             continue;
         }
-        let (list, n) = (&mut top[b], &mut n_top[b]);
-        let k = k as u16;
-        if *n == keep && !before(k, list[keep - 1]) {
+        let key = sort_key(s, k);
+        let (list, n) = (&mut keys[b * keep..(b + 1) * keep], &mut n_top[b]);
+        if *n == keep && key >= list[keep - 1] {
             continue;
         }
         let mut p = (*n).min(keep - 1);
-        while p > 0 && before(k, list[p - 1]) {
+        while p > 0 && key < list[p - 1] {
             list[p] = list[p - 1];
             p -= 1;
         }
-        list[p] = k;
+        list[p] = key;
         *n = (*n + 1).min(keep);
     }
-    for b in 0..MAX_BEACONS {
-        out.extend_from_slice(&top[b][..n_top[b]]);
-    }
-    // Fuse in global RSS order, interleaving the beacons: sequential scalar updates from one
-    // beacon only would first pull ψ_ij wherever that beacon alone explains its RSS.
-    out.sort_unstable_by(|&a, &b| {
-        if before(a, b) {
-            std::cmp::Ordering::Less
-        } else {
-            std::cmp::Ordering::Greater
+    // Fuse in global RSS order, interleaving the beacons (a merge of the sorted lists):
+    // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
+    // alone explains its RSS.
+    let mut head = [0usize; MAX_BEACONS];
+    loop {
+        let mut best: Option<(u128, usize)> = None;
+        for b in 0..MAX_BEACONS {
+            if head[b] < n_top[b] {
+                let key = keys[b * keep + head[b]];
+                if best.is_none_or(|(k0, _)| key < k0) {
+                    best = Some((key, b));
+                }
+            }
         }
-    });
+        let Some((key, b)) = best else { break };
+        head[b] += 1;
+        out.push((key & 0xffff) as u16);
+    }
     if seen.count_ones() < 2 {
         return;
     }
@@ -199,21 +227,20 @@ pub fn select(
         return;
     }
     // Rare: complete the headings with the largest unused RSS, in global order.
-    order.clear();
-    order.extend((0..samples.len() as u16).filter(|k| !out.contains(k)));
-    order.sort_unstable_by(|&a, &b| {
-        if before(a, b) {
-            std::cmp::Ordering::Less
-        } else if before(b, a) {
-            std::cmp::Ordering::Greater
-        } else {
-            std::cmp::Ordering::Equal
-        }
-    });
-    for &k in order.iter() {
+    keys.clear();
+    keys.extend(
+        samples
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !out.contains(&(*k as u16)))
+            .map(|(k, s)| sort_key(s, k)),
+    );
+    keys.sort_unstable();
+    for &key in keys.iter() {
         if span.n >= need {
             break;
         }
+        let k = (key & 0xffff) as u16;
         let h = &geom.receivers[samples[k as usize].receiver as usize].heading_b;
         if span.add(h, tol) {
             out.push(k);
@@ -343,12 +370,32 @@ impl PoseEkf {
         sn: f64,
         cs: f64,
     ) -> Option<(f64, Vector4<f64>)> {
-        let b = &geom.beacons[s.beacon as usize];
-        let r = &geom.receivers[s.receiver as usize];
-        let xb = &b.pos_b;
+        let (pb, dpb_dpsi) = self.beacon_pos_sc(&geom.beacons[s.beacon as usize].pos_b, sn, cs);
+        Self::predict_rss_at(geom, s, &pb, &dpb_dpsi)
+    }
+
+    /// Beacon `xb` (marker frame) in B_i under the estimate (Eq 5.13), and its derivative in ψ,
+    /// with `sin ψ`, `cos ψ` given.
+    #[inline]
+    fn beacon_pos_sc(&self, xb: &Vector3<f64>, sn: f64, cs: f64) -> (Vector3<f64>, Vector3<f64>) {
         let rot = Vector3::new(cs * xb.x - sn * xb.y, sn * xb.x + cs * xb.y, xb.z);
         let dpb_dpsi = Vector3::new(-sn * xb.x - cs * xb.y, cs * xb.x - sn * xb.y, 0.0);
-        let pb = Vector3::new(self.x[0], self.x[1], self.x[2]) + rot;
+        (
+            Vector3::new(self.x[0], self.x[1], self.x[2]) + rot,
+            dpb_dpsi,
+        )
+    }
+
+    /// [`Self::predict_rss`] for the beacon at `pb` (B_i) with `∂pb/∂ψ = dpb_dpsi`.
+    #[inline]
+    fn predict_rss_at(
+        geom: &IrGeometry,
+        s: &RssSample,
+        pb: &Vector3<f64>,
+        dpb_dpsi: &Vector3<f64>,
+    ) -> Option<(f64, Vector4<f64>)> {
+        let b = &geom.beacons[s.beacon as usize];
+        let r = &geom.receivers[s.receiver as usize];
         let d = pb - r.pos_b;
         let d2 = d.norm_squared().max(1e-6);
         let inv_dn = 1.0 / d2.sqrt();
@@ -368,7 +415,7 @@ impl PoseEkf {
         let dc = (r.heading_b - d * (c * inv_dn)) * inv_dn;
         let de = (dc * (dfv * inv_d2) - d * (2.0 * fv * inv_d2 * inv_d2)) * b.gain;
         let k = r.rss_factor * dg;
-        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(&dpb_dpsi) * k);
+        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(dpb_dpsi) * k);
         Some((r.rss_factor * gv, h))
     }
 
@@ -437,10 +484,17 @@ impl PoseEkf {
             let Some(mut info) = self.p.try_inverse() else {
                 return (0, 0);
             };
+            // One linearisation point for the whole report: each beacon's position and its
+            // ψ-derivative are computed once, not once per RSS.
+            let mut at = [(Vector3::zeros(), Vector3::zeros()); MAX_BEACONS];
+            for (a, b) in at.iter_mut().zip(&geom.beacons) {
+                *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
+            }
             let mut b = Vector4::zeros();
             for &q in sel {
                 let s = &samples[q as usize];
-                if let Some((h_x, h)) = self.predict_rss_sc(geom, s, sn, cs) {
+                let (pb, dpb) = &at[s.beacon as usize];
+                if let Some((h_x, h)) = Self::predict_rss_at(geom, s, pb, dpb) {
                     let sigma = noise_frac * s.rss.max(1e-9);
                     let w = 1.0 / (sigma * sigma);
                     info += h * (h.transpose() * w);
