@@ -756,9 +756,15 @@ impl Simulation {
                 let cmd = match st.driver {
                     Driver::External => {
                         let s = &self.states[l];
+                        let c = self
+                            .states
+                            .iter()
+                            .fold(Vector3::zeros(), |a, s| a + s.pos_w)
+                            / n as f64;
+                        let meas = noisy_centre(&st.external, &c, &mut self.rng_ext);
                         self.external
                             .as_mut()
-                            .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), dt))
+                            .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), Some(meas), dt))
                     }
                     Driver::RandomPoints if self.points.is_some() => {
                         let s = &self.states[l];

@@ -131,6 +131,13 @@ pub struct ExternalParams {
     /// default: the thesis's LF leader could not rotate the formation (L10506), so LF goals are
     /// positions only.
     pub leader_goal_heading: bool,
+    /// Leader-follower variant: the teleoperator waits for the formation [m] (0 = never). When
+    /// the leader is further than this from its slot relative to the observed formation centre
+    /// (|x_leader − x̂_F − R(ψ̂_f) x_f,leader|), it is flown back towards that slot instead of
+    /// on to the goal — what the §7.3.1 operators did ("the leader stopping to let the
+    /// follower catch up") and what anyone watching a formation fall apart would do. It uses
+    /// only what the external system sees (the centre and the leader's pose).
+    pub leader_wait_m: f64,
 }
 
 impl Default for ExternalParams {
@@ -154,6 +161,7 @@ impl Default for ExternalParams {
             goal_tol_m: 0.1,
             goal_tol_deg: 5.0,
             leader_goal_heading: false,
+            leader_wait_m: 0.0,
         }
     }
 }
@@ -437,11 +445,25 @@ impl ExternalSystem {
         _t_s: f64,
         leader_pos_w: Vector3<f64>,
         leader_yaw: f64,
+        centre_w: Option<Vector3<f64>>,
         dt: f64,
     ) -> (Vector3<f64>, f64) {
         self.est.predict(dt, 0.0);
         self.est.update(&leader_pos_w);
-        let psi_f = wrap_pi(leader_yaw - self.leader_yaw_f);
+        // The formation heading as the watcher sees it: the direction from the observed centre to
+        // the leader against the leader's desired offset in F. The leader's own yaw is not the
+        // formation's: with aperture control (Eq 5.20) the front UAV turns its sensor towards its
+        // neighbours, i.e. backwards, and reading its yaw as ψ_f put the whole formation 2|x_f,l|
+        // off the course. The yaw is the fallback when the offset or the separation is too short
+        // to give a direction (a leader at the centre).
+        let from_yaw = wrap_pi(leader_yaw - self.leader_yaw_f);
+        let psi_f = match centre_w {
+            Some(c) if self.leader_pos_f.norm() > 0.3 && (leader_pos_w - c).xy().norm() > 0.3 => {
+                let d = (leader_pos_w - c).xy();
+                wrap_pi(d.y.atan2(d.x) - self.leader_pos_f.y.atan2(self.leader_pos_f.x))
+            }
+            _ => from_yaw,
+        };
         self.est.set_heading(psi_f);
         let Some(goal) = self.goal() else {
             self.mode = SteerMode::Waiting;
@@ -474,11 +496,29 @@ impl ExternalSystem {
             return (Vector3::zeros(), w);
         }
         self.mode = SteerMode::Translate;
+        // The waiting teleoperator (`leader_wait_m` = W): with the leader a distance `lag`
+        // ahead of its slot relative to the observed centre, the goal command is scaled by
+        // 1 − lag/W (the operator slows down as the formation falls behind), and beyond W the
+        // leader is flown back towards its slot.
+        let (err_w, scale) = match centre_w {
+            Some(c) if self.p.leader_wait_m > 0.0 => {
+                let slot = c.xy() + rot2(psi_f, &self.leader_pos_f);
+                let lag = slot - leader_pos_w.xy();
+                let w = self.p.leader_wait_m;
+                if lag.norm() > w {
+                    (lag, 1.0)
+                } else {
+                    (err_w, 1.0 - lag.norm() / w)
+                }
+            }
+            _ => (err_w, 1.0),
+        };
         let mut u = rot2(-leader_yaw, &err_w) * self.p.k_v;
         let n = u.norm();
         if n > self.p.v_max_mps {
             u *= self.p.v_max_mps / n;
         }
+        u *= scale;
         (Vector3::new(u.x, u.y, 0.0), 0.0)
     }
 
@@ -812,11 +852,12 @@ mod tests {
     use super::*;
     use crate::rng::{ChaCha8Rng, world_stream};
     use rand::SeedableRng;
+    use std::f64::consts::PI;
 
     /// The §7.2.3 goal sequence g0…g4 [chosen; Fig 7.17 gives no numbers]: a tour of a 4 m × 3 m
     /// area with heading changes of up to 180°, back to the start.
     fn goals() -> Vec<Goal> {
-        use std::f64::consts::{FRAC_PI_2, PI};
+        use std::f64::consts::FRAC_PI_2;
         vec![
             Goal::new(2.0, 0.0, 0.0),
             Goal::new(2.0, 2.0, FRAC_PI_2),
@@ -1184,6 +1225,59 @@ mod tests {
     }
 
     #[test]
+    fn leader_variant_reads_the_formation_heading_from_the_centre_not_the_leaders_yaw() {
+        // A leader facing backwards (yaw π, as aperture control turns the front UAV towards its
+        // neighbours) at offset (1, 0) in F from a centre at the origin: the formation heading
+        // is 0, so the leader goal for the centre goal (5, 0) is (6, 0) and the command points
+        // +x in W, i.e. −x in the backwards-facing leader's flying frame.
+        let p = ExternalParams::default();
+        let goals = vec![Goal {
+            x: 5.0,
+            y: 0.0,
+            heading_deg: 0.0,
+        }];
+        let mut ext = ExternalSystem::new_leader(&p, goals.clone(), Vector2::new(1.0, 0.0), 0.0);
+        let (v, _) = ext.step_leader(
+            0.0,
+            Vector3::new(1.0, 0.0, 1.0),
+            PI,
+            Some(Vector3::new(0.0, 0.0, 1.0)),
+            0.025,
+        );
+        assert!(v.x < -0.1 && v.y.abs() < 1e-6, "{v:?}");
+        assert!(ext.estimate().2.abs() < 1e-9);
+        // Without the centre the yaw is all it has: ψ̂_f = π and the goal lies behind the leader.
+        let mut blind = ExternalSystem::new_leader(&p, goals, Vector2::new(1.0, 0.0), 0.0);
+        let _ = blind.step_leader(0.0, Vector3::new(1.0, 0.0, 1.0), PI, None, 0.025);
+        assert!((blind.estimate().2.abs() - PI).abs() < 1e-9);
+    }
+
+    #[test]
+    fn waiting_teleoperator_slows_then_returns_the_leader_to_its_slot() {
+        let p = ExternalParams {
+            leader_wait_m: 1.0,
+            ..Default::default()
+        };
+        let goals = vec![Goal {
+            x: 20.0,
+            y: 0.0,
+            heading_deg: 0.0,
+        }];
+        let off = Vector2::new(1.0, 0.0);
+        let centre = Some(Vector3::new(0.0, 0.0, 1.0));
+        let speed = |leader_x: f64| {
+            let mut e = ExternalSystem::new_leader(&p, goals.clone(), off, 0.0);
+            e.step_leader(0.0, Vector3::new(leader_x, 0.0, 1.0), 0.0, centre, 0.025)
+                .0
+        };
+        // In its slot: full speed on to the goal; 0.5 m ahead: half; 1.5 m ahead: back.
+        let (v0, v1, v2) = (speed(1.0), speed(1.5), speed(2.5));
+        assert!((v0.x - p.v_max_mps).abs() < 1e-9, "{v0:?}");
+        assert!((v1.x - 0.5 * p.v_max_mps).abs() < 1e-9, "{v1:?}");
+        assert!(v2.x < 0.0, "{v2:?}");
+    }
+
+    #[test]
     fn leader_variant_drives_the_leader_to_the_centre_goal() {
         // The leader (desired offset (0.75, 0) in F, heading 0 in F) is an integrator of its
         // vgoto velocity; with a fixed formation heading 0.3 rad it must bring the implied centre
@@ -1198,7 +1292,7 @@ mod tests {
         let mut x = rot2(yaw, &off);
         let (dt, mut t) = (0.025, 0.0);
         while t < 300.0 && !ext.finished() {
-            let (v_l, w) = ext.step_leader(t, Vector3::new(x.x, x.y, 1.0), yaw, dt);
+            let (v_l, w) = ext.step_leader(t, Vector3::new(x.x, x.y, 1.0), yaw, None, dt);
             assert_eq!(w, 0.0);
             assert!(v_l.xy().norm() <= 0.5 + 1e-12);
             x += rot2(yaw, &v_l.xy()) * dt;
@@ -1213,7 +1307,7 @@ mod tests {
             ..Default::default()
         };
         let mut ext = ExternalSystem::new_leader(&p, vec![Goal::new(0.0, 0.0, 1.0)], off, 0.0);
-        let (v, w) = ext.step_leader(0.0, Vector3::new(0.75, 0.0, 1.0), 0.0, dt);
+        let (v, w) = ext.step_leader(0.0, Vector3::new(0.75, 0.0, 1.0), 0.0, None, dt);
         assert!(w > 0.0 && v.norm() == 0.0);
     }
 }
