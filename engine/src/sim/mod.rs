@@ -30,14 +30,14 @@ use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
 use crate::control::steering::external::{
-    CommandLink, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre,
+    CommandLink, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre, watched_heading,
 };
 use crate::control::steering::leader_follower::{apply_hierarchical_weights, hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
-use crate::math::{rot2, tilt_fast, yaw};
+use crate::math::{rot2, tilt_fast, wrap_pi, yaw};
 use crate::rng::ChaCha8Rng;
 use crate::rng::{Purpose, stream, world_stream};
 use crate::sensors::camera::CameraSystem;
@@ -782,9 +782,28 @@ impl Simulation {
                         }
                         Some((v, 0.0))
                     }
+                    // The script is written in the formation frame ("away from the formation",
+                    // L10506); the teleoperator, watching the formation and the leader, turns it
+                    // into the leader's flying frame: v_l = R(ψ̂_f − ψ_l) v_F. (Reading it as the
+                    // leader's own frame sent the leader *into* the formation: with aperture
+                    // control the front UAV faces its neighbours, backwards.)
                     Driver::Teleop | Driver::RandomPoints => self.teleop.as_ref().map(|tp| {
                         let (v, w) = tp.command(tr);
-                        (Vector3::new(v.x, v.y, 0.0), w)
+                        let s = &self.states[l];
+                        let c = self
+                            .states
+                            .iter()
+                            .fold(Vector2::zeros(), |a, s| a + s.pos_w.xy())
+                            / n as f64;
+                        let psi_l = yaw(&s.q_wb);
+                        let psi_f = watched_heading(
+                            Some(c),
+                            s.pos_w.xy(),
+                            self.spec.pos_f[l],
+                            wrap_pi(psi_l - self.spec.yaw_f[l]),
+                        );
+                        let v_l = rot2(psi_f - psi_l, &v);
+                        (Vector3::new(v_l.x, v_l.y, 0.0), w)
                     }),
                     Driver::Timeline => None,
                 };

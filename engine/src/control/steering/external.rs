@@ -176,6 +176,26 @@ impl ExternalParams {
     }
 }
 
+/// The formation heading ψ_f as a watcher of a leader-follower formation sees it: the direction
+/// from the formation centre `centre_w` to the leader against the leader's desired offset
+/// `leader_pos_f` in F. Not the leader's yaw: with aperture control (Eq 5.20) the front UAV turns
+/// its sensor towards its neighbours, i.e. backwards. `fallback` (the yaw-based reading) when the
+/// centre is unknown or the offset / separation is too short (< 0.3 m) to give a direction.
+pub fn watched_heading(
+    centre_w: Option<Vector2<f64>>,
+    leader_w: Vector2<f64>,
+    leader_pos_f: Vector2<f64>,
+    fallback: f64,
+) -> f64 {
+    match centre_w {
+        Some(c) if leader_pos_f.norm() > 0.3 && (leader_w - c).norm() > 0.3 => {
+            let d = leader_w - c;
+            wrap_pi(d.y.atan2(d.x) - leader_pos_f.y.atan2(leader_pos_f.x))
+        }
+        _ => fallback,
+    }
+}
+
 /// The centre measurement as the scenario would generate it: truth plus isotropic Gaussian noise
 /// of σ = `p.meas_sigma_m` from the passed rng (none drawn when σ = 0).
 pub fn noisy_centre<R: Rng + ?Sized>(
@@ -456,14 +476,12 @@ impl ExternalSystem {
         // neighbours, i.e. backwards, and reading its yaw as ψ_f put the whole formation 2|x_f,l|
         // off the course. The yaw is the fallback when the offset or the separation is too short
         // to give a direction (a leader at the centre).
-        let from_yaw = wrap_pi(leader_yaw - self.leader_yaw_f);
-        let psi_f = match centre_w {
-            Some(c) if self.leader_pos_f.norm() > 0.3 && (leader_pos_w - c).xy().norm() > 0.3 => {
-                let d = (leader_pos_w - c).xy();
-                wrap_pi(d.y.atan2(d.x) - self.leader_pos_f.y.atan2(self.leader_pos_f.x))
-            }
-            _ => from_yaw,
-        };
+        let psi_f = watched_heading(
+            centre_w.map(|c| c.xy()),
+            leader_pos_w.xy(),
+            self.leader_pos_f,
+            wrap_pi(leader_yaw - self.leader_yaw_f),
+        );
         self.est.set_heading(psi_f);
         let Some(goal) = self.goal() else {
             self.mode = SteerMode::Waiting;
