@@ -1,9 +1,13 @@
 //! Sensor characterisation runs (§7.1.1 camera, §7.1.2 IR; Tables 7.1 and 7.2): a static observer
 //! (UAV 0, level, yaw 0, at `height_m`) measures a target (UAV 1) placed at exact poses — a grid of
 //! range × bearing × elevation × attitude held for `dwell_s` each — or moving on a circle while it
-//! turns, as on the thesis's test benches. Every capture opportunity becomes one row of the
+//! turns, as on the thesis's test benches. Every frame the sensor processed becomes one row of the
 //! `measurements` table: truth vs measurement in the observer's flying frame, or `detected =
-//! false` when the sensor delivered nothing for the target (a wrong ID counts as not detected).
+//! false` when the sensor delivered nothing for the target (a wrong ID, or an ID not decoded yet,
+//! counts as not detected). The camera is offered a capture on its 5 ms schedule grid but
+//! processes a frame only every 50–60 ms (its processing time, L8850); the offers it declines are
+//! not rows, so a camera run has 17–20 rows per second. The ideal and IR sensors capture at
+//! every offer, and every offer is a row.
 //!
 //! The harness is sensor-agnostic: it drives whatever [`SensorSystem`] the scenario selects
 //! through the [`RelativeSensor`] trait, so the ideal, IR and camera systems are measured the same
@@ -30,9 +34,18 @@ fn spherical(x: &Vector3<f64>) -> (f64, f64, f64) {
     )
 }
 
+/// Frames processed so far by the camera's observer 0; `None` for the other sensors (which
+/// measure at every capture offer).
+fn camera_frames(sensor: &SensorSystem) -> Option<u64> {
+    match sensor {
+        SensorSystem::Camera(cam) => Some(cam.frames(0)),
+        _ => None,
+    }
+}
+
 /// What a characterisation run produced.
 pub struct Characterization {
-    /// One row per capture opportunity.
+    /// One row per frame the sensor processed (camera) or capture (ideal, IR).
     pub rows: Vec<MeasurementRow>,
     /// Detections per second of sensing time [Hz].
     pub rate_hz: f64,
@@ -129,9 +142,17 @@ pub fn characterize(
             if k_global % ctrl_every == 0 {
                 tracker.predict(dt * ctrl_every as f64, &Vector3::zeros(), 0.0, t);
             }
+            let mut processed = false;
             if k % period == 0 {
                 out.clear();
+                let frames_before = camera_frames(&sensor);
                 sensor.measure(&states, 0, &[1], t, &mut rng, &mut out);
+                // A capture offer the camera declined (still processing the last frame) is no
+                // measurement attempt: no row.
+                processed = frames_before.is_none() || camera_frames(&sensor) != frames_before;
+                debug_assert!(processed || out.is_empty());
+            }
+            if processed {
                 let rel_true =
                     world_to_flying(yaw(&observer.q_wb), &(target.pos_w - observer.pos_w));
                 let (tr, tb, te) = spherical(&rel_true);

@@ -275,6 +275,11 @@ fn moving_marker_runs_record_velocity_errors() {
             "sim.duration_s=16.0",
         ]);
         let (rows, rate) = char_rows(&cfg, 0);
+        // One row per processed frame, not per 5 ms capture offer (200/s): with one marker in
+        // view the camera processes 20 frames/s (L8850; 41.2 + 8.8 ms per frame), and the first
+        // frames before the marker is extracted take 41.2 ms, so 16 s give 320–325 rows.
+        let per_s = rows.len() as f64 / 16.0;
+        assert!((19.5..20.6).contains(&per_s), "{cov}: {per_s:.2} rows/s");
         let e = mean_velocity_error(&rows);
         eprintln!("moving marker at 3 m, {cov}: {rate:.1} deliveries/s, mean |Δv| {e:.3} m/s");
         assert!(rate > 10.0, "{cov}: rate {rate}");

@@ -59,6 +59,22 @@ pub struct TrackerParams {
     /// Compensate the measurement delay (observer yaw since capture and relative motion).
     /// [chosen] `true`; `false` fuses measurements as if current, like the thesis.
     pub compensate_delay: bool,
+    /// Lost mode (§5.1.1.2, L4605): a track dropped by the timeout is remembered this much longer
+    /// [s], and a measurement without an ID ([`UNIDENTIFIED`](crate::sensors::UNIDENTIFIED)) close to it re-acquires it; the
+    /// track then keeps accepting ID-less measurements until one with its ID arrives ("the
+    /// situation returns to normal as soon the ID initialization is finalized"). 0 disables it.
+    /// [chosen] 3.0 s: the camera forgets a marker 1 s after losing it and then needs ≈ 2–3.5 s
+    /// to decode its ID again (> 5 pulse intervals, L4440); without the lost mode a neighbour
+    /// that left the FOV for ≈ 1 s is missing for 3–4.5 s. Over 3 s a neighbour that holds its
+    /// formation slot stays near its last relative position, which is what a remembered track
+    /// assumes (it turns with the own yaw but is not coasted with a velocity estimate that has
+    /// gone stale).
+    pub lost_mode_s: f64,
+    /// "Sufficiently close" (L4605): an ID-less measurement re-acquires or updates a lost track
+    /// only within this distance of the track's estimate [m], and only if no other track is as
+    /// close. [chosen] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
+    /// its slot is never taken for another.
+    pub lost_gate_m: f64,
 }
 
 impl Default for TrackerParams {
@@ -71,6 +87,8 @@ impl Default for TrackerParams {
             init_yaw_std_deg: 180.0,
             gate_chi2: None,
             compensate_delay: true,
+            lost_mode_s: 3.0,
+            lost_gate_m: 0.5,
         }
     }
 }
@@ -95,6 +113,9 @@ pub struct Track {
     pub n_updates: u32,
     /// False for a never-seen or dropped neighbour.
     pub active: bool,
+    /// In lost mode (§5.1.1.2, L4605): dropped but remembered (inactive), or re-acquired from
+    /// measurements without an ID and not yet confirmed by one with it (active).
+    pub lost_mode: bool,
 }
 
 impl Track {
@@ -104,6 +125,7 @@ impl Track {
         last_update_s: f64::NEG_INFINITY,
         n_updates: 0,
         active: false,
+        lost_mode: false,
     };
 
     /// Estimated relative position `x_ij` in L_i [m].
@@ -236,6 +258,10 @@ pub struct NeighbourTracker {
     /// IDs of the active tracks: predict visits only these, so its cost scales with the
     /// neighbours in range rather than with the formation size.
     active_ids: Vec<usize>,
+    /// IDs of the dropped tracks still remembered in lost mode.
+    lost_ids: Vec<usize>,
+    lost_mode_s: f64,
+    lost_gate_m: f64,
     q_a: f64,
     q_psi: f64,
     timeout_s: f64,
@@ -259,6 +285,9 @@ impl NeighbourTracker {
         Self {
             tracks: vec![Track::EMPTY; n_ids],
             active_ids: Vec::with_capacity(n_ids),
+            lost_ids: Vec::with_capacity(n_ids),
+            lost_mode_s: p.lost_mode_s,
+            lost_gate_m: p.lost_gate_m,
             q_a: p.rel_accel_std_mps2.powi(2),
             q_psi: p.rel_yaw_rate_std_dps.to_radians().powi(2),
             timeout_s: p.timeout_s,
@@ -280,7 +309,9 @@ impl NeighbourTracker {
     /// plus the rotation by the own yaw rate: `ẋ_ij = v_ij − Ω × x_ij`,
     /// `v̇_ij = −a_i − Ω × v_ij`, `ψ_ij ← ψ_ij − ψ̇_i Δt`. Exact for constant ψ̇_i over the step:
     /// integrate in the start frame, then re-express in the end frame (rotation by −ψ̇_i Δt).
-    /// Also drops tracks without a measurement for longer than the timeout (`active = false`).
+    /// Also drops tracks without a measurement for longer than the timeout (`active = false`);
+    /// with the lost mode they are remembered (held in place, turned by the own yaw) until
+    /// `lost_mode_s` later.
     pub fn predict(&mut self, dt: f64, ego_accel_l: &Vector3<f64>, yaw_rate: f64, t_s: f64) {
         let dpsi = yaw_rate * dt;
         let dpsi_xv = self.omega_sign * dpsi;
@@ -305,7 +336,11 @@ impl NeighbourTracker {
             let tr = &mut self.tracks[self.active_ids[k]];
             if t_s - tr.last_update_s > timeout {
                 tr.active = false;
-                self.active_ids.swap_remove(k);
+                let id = self.active_ids.swap_remove(k);
+                tr.lost_mode = self.lost_mode_s > 0.0;
+                if tr.lost_mode {
+                    self.lost_ids.push(id);
+                }
                 continue;
             }
             k += 1;
@@ -323,6 +358,22 @@ impl NeighbourTracker {
                 wrap_pi(tr.x[IPSI] - dpsi),
             ]);
             predict_cov_cv_rot(&mut tr.p, dt, c, s, &qn);
+        }
+        let forget = timeout + self.lost_mode_s;
+        let mut k = 0;
+        while k < self.lost_ids.len() {
+            let tr = &mut self.tracks[self.lost_ids[k]];
+            if t_s - tr.last_update_s > forget {
+                tr.lost_mode = false;
+                self.lost_ids.swap_remove(k);
+                continue;
+            }
+            k += 1;
+            // Held in place in the world's horizontal directions: only the own yaw turns it.
+            let xh = rot2(-dpsi_xv, &tr.rel_pos_l().xy());
+            tr.x[IX] = xh.x;
+            tr.x[IX + 1] = xh.y;
+            tr.x[IPSI] = wrap_pi(tr.x[IPSI] - dpsi);
         }
 
         self.psi_cum += dpsi;
@@ -351,12 +402,26 @@ impl NeighbourTracker {
 
     /// Eq 4.5 update of track `m.target` with the measured position (and ψ_ij when given),
     /// using the sensor's covariance. A dropped or never-seen track is (re-)initialised from
-    /// the measurement. Returns true if the measurement was used (false: unknown ID, gated
-    /// out, or numerically singular).
+    /// the measurement. A measurement without an ID goes to the lost mode (see
+    /// [`TrackerParams::lost_mode_s`]). Returns true if the measurement was used (false: unknown
+    /// ID, no lost track close to an ID-less measurement, gated out, or numerically singular).
     pub fn update(&mut self, m: &RelMeasurement, t_s: f64) -> bool {
-        let Some(was_active) = self.tracks.get(m.target).map(|t| t.active) else {
+        if !m.is_identified() {
+            return self.update_lost(m, t_s);
+        }
+        if m.target >= self.tracks.len() {
             return false;
-        };
+        }
+        self.fuse(m.target, m, t_s, false)
+    }
+
+    /// Delay `d` and the capture-time measurement turned into the current frame: position,
+    /// covariance and ψ_ij.
+    fn to_now(
+        &self,
+        m: &RelMeasurement,
+        t_s: f64,
+    ) -> (f64, Vector3<f64>, Matrix3<f64>, Option<f64>) {
         let (d, dpsi) = if self.compensate_delay {
             let d = (t_s - m.t_capture_s).max(0.0);
             (d, self.psi_cum - self.psi_at(m.t_capture_s))
@@ -366,11 +431,49 @@ impl NeighbourTracker {
         // Capture frame → current frame.
         let (s, c) = (-dpsi).sin_cos();
         let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-        let z = rot * m.rel_pos_l;
-        let r = rot * m.cov_pos_l * rot.transpose();
-        let yaw_meas = m.rel_yaw.map(|y| wrap_pi(y - dpsi));
+        (
+            d,
+            rot * m.rel_pos_l,
+            rot * m.cov_pos_l * rot.transpose(),
+            m.rel_yaw.map(|y| wrap_pi(y - dpsi)),
+        )
+    }
 
-        let tr = &mut self.tracks[m.target];
+    /// Lost mode (§5.1.1.2, L4605): an ID-less measurement updates (active) or re-acquires
+    /// (remembered) the one lost-mode track within `lost_gate_m` of it, provided no other track,
+    /// lost or not, is within the gate too (then it may be either, and is not used).
+    fn update_lost(&mut self, m: &RelMeasurement, t_s: f64) -> bool {
+        if self.lost_mode_s <= 0.0 {
+            return false;
+        }
+        let (d, z, _, _) = self.to_now(m, t_s);
+        let mut hit = None;
+        let mut n_hits = 0;
+        for &id in self.active_ids.iter().chain(self.lost_ids.iter()) {
+            let tr = &self.tracks[id];
+            // Where the track expects the capture (a remembered track holds still).
+            let expected = if tr.active {
+                tr.rel_pos_l() - tr.rel_vel_l() * d
+            } else {
+                tr.rel_pos_l()
+            };
+            if (z - expected).norm() <= self.lost_gate_m {
+                n_hits += 1;
+                hit = Some(id);
+            }
+        }
+        match hit {
+            Some(id) if n_hits == 1 && self.tracks[id].lost_mode => self.fuse(id, m, t_s, true),
+            _ => false,
+        }
+    }
+
+    /// Fuses `m` into track `id` (initialising it if inactive); `lost` = the measurement came
+    /// without an ID, so the track stays in lost mode; with an ID it leaves it.
+    fn fuse(&mut self, id: usize, m: &RelMeasurement, t_s: f64, lost: bool) -> bool {
+        let was_active = self.tracks[id].active;
+        let (d, z, r, yaw_meas) = self.to_now(m, t_s);
+        let tr = &mut self.tracks[id];
         if !was_active {
             let mut x = SVector::<f64, 7>::zeros();
             let mut p = SMatrix::<f64, 7, 7>::zeros();
@@ -394,8 +497,10 @@ impl NeighbourTracker {
                 last_update_s: t_s,
                 n_updates: 1,
                 active: true,
+                lost_mode: lost,
             };
-            self.active_ids.push(m.target);
+            self.active_ids.push(id);
+            self.lost_ids.retain(|&a| a != id);
             return true;
         }
 
@@ -412,6 +517,7 @@ impl NeighbourTracker {
         }
         tr.last_update_s = t_s;
         tr.n_updates += 1;
+        tr.lost_mode &= lost;
         true
     }
 
@@ -443,7 +549,9 @@ impl NeighbourTracker {
     pub fn drop_track(&mut self, id: usize) {
         if let Some(t) = self.tracks.get_mut(id) {
             t.active = false;
+            t.lost_mode = false;
             self.active_ids.retain(|&a| a != id);
+            self.lost_ids.retain(|&a| a != id);
         }
     }
 
@@ -771,5 +879,109 @@ mod tests {
         );
         assert!(comp.pos_rms < 0.07, "compensated RMS {}", comp.pos_rms);
         assert!(raw.pos_rms > 2.0 * comp.pos_rms);
+    }
+
+    /// Lost mode (§5.1.1.2, L4605): a neighbour that left the detection area is dropped after
+    /// the timeout but remembered; an ID-less measurement near where it was (turned by the own
+    /// yaw since) re-acquires it, later ID-less ones keep it, and one with its ID ends the lost
+    /// mode. Far, ambiguous, too late or disabled: not used.
+    #[test]
+    fn lost_mode_reacquires_a_dropped_neighbour_from_id_less_measurements() {
+        use crate::sensors::UNIDENTIFIED;
+        let p = TrackerParams::default();
+        let mut tr = NeighbourTracker::new(&p, 4);
+        let mut rng = stream(23, 0, Purpose::RelativeSensor);
+        // The observer yaws at 20 °/s throughout; neighbour 2 holds still in the world.
+        let yaw_rate = 20f64.to_radians();
+        let p2 = Vector3::new(1.5, 0.5, 0.0);
+        let truth = |t: f64| world_to_flying(yaw_rate * t, &p2);
+        let mut k = 0;
+        let step = |tr: &mut NeighbourTracker, k: &mut usize| {
+            *k += 1;
+            tr.predict(DT, &Vector3::zeros(), yaw_rate, *k as f64 * DT);
+            *k as f64 * DT
+        };
+        for _ in 0..120 {
+            let t = step(&mut tr, &mut k);
+            tr.update(&ideal(2, t, truth(t), None, &mut rng), t);
+        }
+        assert!(tr.is_tracked(2) && !tr.get(2).unwrap().lost_mode);
+        // 2 s out of view: dropped for the laws after the 0.5 s timeout, remembered in lost mode.
+        let t_last = k as f64 * DT;
+        while (k as f64 * DT) < t_last + 2.0 {
+            step(&mut tr, &mut k);
+        }
+        assert!(!tr.is_tracked(2) && tr.tracks[2].lost_mode);
+        // The held estimate turned with the own yaw (40° in 2 s: 1.1 m of arc at 1.58 m, more
+        // than the 0.5 m gate), so it is where the neighbour now appears.
+        let t = k as f64 * DT;
+        // Bound: the track coasts 0.5 s on its velocity estimate before the drop (σ_v of a
+        // 3 cm / 40 Hz track ≈ 0.1 m/s → ≈ 5 cm); 0.15 m keeps a re-detection well inside the gate.
+        let e_held = (tr.tracks[2].rel_pos_l() - truth(t)).norm();
+        eprintln!("lost mode: held estimate off by {e_held:.3} m after 2 s");
+        assert!(e_held < 0.15, "held estimate off by {e_held:.3} m");
+        // An ID-less measurement 1 m away is nobody's; one at the neighbour re-acquires it.
+        let far = ideal(
+            UNIDENTIFIED,
+            t,
+            truth(t) + Vector3::new(0.0, 0.0, 1.0),
+            None,
+            &mut rng,
+        );
+        assert!(!tr.update(&far, t) && !tr.is_tracked(2));
+        assert!(tr.update(&ideal(UNIDENTIFIED, t, truth(t), None, &mut rng), t));
+        assert!(tr.is_tracked(2) && tr.get(2).unwrap().lost_mode);
+        // While the ID decodes (3 s), ID-less measurements keep the track alive and accurate.
+        for _ in 0..120 {
+            let t = step(&mut tr, &mut k);
+            assert!(tr.update(&ideal(UNIDENTIFIED, t, truth(t), None, &mut rng), t));
+        }
+        let t = k as f64 * DT;
+        assert!((tr.get(2).unwrap().rel_pos_l() - truth(t)).norm() < 0.1);
+        // The ID arrives: back to normal; ID-less measurements near an identified track are
+        // another slot's view of it and are not used.
+        assert!(tr.update(&ideal(2, t, truth(t), None, &mut rng), t));
+        assert!(!tr.get(2).unwrap().lost_mode);
+        let n = tr.get(2).unwrap().n_updates;
+        assert!(!tr.update(&ideal(UNIDENTIFIED, t, truth(t), None, &mut rng), t));
+        assert_eq!(tr.get(2).unwrap().n_updates, n);
+
+        // Two neighbours lost 0.4 m apart: a measurement within the gate of both is ambiguous.
+        let mut tr = NeighbourTracker::new(&p, 4);
+        let (a, b) = (Vector3::new(2.0, 0.0, 0.0), Vector3::new(2.0, 0.4, 0.0));
+        tr.update(&ideal(1, 0.0, a, None, &mut rng), 0.0);
+        tr.update(&ideal(3, 0.0, b, None, &mut rng), 0.0);
+        for k in 1..=40 {
+            tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+        }
+        let t = 40.0 * DT;
+        assert!(!tr.is_tracked(1) && !tr.is_tracked(3));
+        let mid = RelMeasurement {
+            rel_pos_l: 0.5 * (a + b),
+            ..ideal(UNIDENTIFIED, t, a, None, &mut rng)
+        };
+        assert!(!tr.update(&mid, t));
+        // Beyond the lost-mode time it is forgotten.
+        let mut k = 40;
+        while (k as f64 * DT) < p.timeout_s + p.lost_mode_s + 0.1 {
+            k += 1;
+            tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+        }
+        let t = k as f64 * DT;
+        assert!(!tr.tracks[1].lost_mode);
+        assert!(!tr.update(&ideal(UNIDENTIFIED, t, a, None, &mut rng), t));
+
+        // Disabled (lost_mode_s = 0): ID-less measurements are never used.
+        let off = TrackerParams {
+            lost_mode_s: 0.0,
+            ..TrackerParams::default()
+        };
+        let mut tr = NeighbourTracker::new(&off, 4);
+        tr.update(&ideal(1, 0.0, a, None, &mut rng), 0.0);
+        for k in 1..=40 {
+            tr.predict(DT, &Vector3::zeros(), 0.0, k as f64 * DT);
+        }
+        assert!(!tr.tracks[1].lost_mode);
+        assert!(!tr.update(&ideal(UNIDENTIFIED, 1.0, a, None, &mut rng), 1.0));
     }
 }

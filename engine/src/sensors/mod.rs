@@ -6,6 +6,20 @@ use nalgebra::{Matrix3, Vector3};
 
 pub mod self_sensors;
 
+/// `RelMeasurement::target` of a measurement without an ID: the camera extracts a marker's pose
+/// from its first frame but needs > 5 pulse intervals (≈ 2–3.5 s) for its ID (L4440). Such
+/// measurements never reach the laws directly; the neighbour tracker's lost mode (§5.1.1.2,
+/// L4605) accepts them for a track it lost, when they fall close to that track's estimate.
+pub const UNIDENTIFIED: usize = usize::MAX;
+
+impl RelMeasurement {
+    /// True when the measurement carries a neighbour ID.
+    #[inline]
+    pub fn is_identified(&self) -> bool {
+        self.target != UNIDENTIFIED
+    }
+}
+
 /// One relative measurement of neighbour `target` taken by an observer, expressed in the
 /// observer's flying frame L at capture time (Eq 4.5's `x^{L_i}_{o,ij}`, `ψ_{o,ij}`).
 ///
@@ -14,7 +28,8 @@ pub mod self_sensors;
 /// relative motion since capture.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RelMeasurement {
-    /// Neighbour ID (index into the tracker; both sensors deliver IDs).
+    /// Neighbour ID (index into the tracker), or [`UNIDENTIFIED`] for a camera marker whose pulse
+    /// ID is still being decoded (§5.1.1.2 lost mode, L4605).
     pub target: usize,
     /// Time at which the measurement was captured [s].
     pub t_capture_s: f64,

@@ -279,7 +279,11 @@ impl Simulation {
                     vgoto_yaw_rate: 0.0,
                     psi_b,
                     ahrs_bias,
-                    inbox: Vec::with_capacity(4 * n),
+                    // 150 ms of deliveries (three camera frames) of every neighbour, plus the
+                    // ID-less markers a camera may report (≤ MAX_SLOTS per frame).
+                    inbox: Vec::with_capacity(
+                        4 * n + 3 * crate::sensors::camera::extraction::MAX_SLOTS,
+                    ),
                     nbr_buf: Vec::with_capacity(n),
                     leader_lost: false,
                     formation_on: false,
@@ -609,7 +613,9 @@ impl Simulation {
             );
             for m in &self.meas_buf {
                 // Only designed neighbours are tracked: the laws ignore everyone else (MODEL §7).
-                if self.spec.is_neighbour(i, m.target) {
+                // ID-less camera measurements go to the tracker's lost mode, which can only
+                // attach them to a (designed) neighbour's lost track.
+                if !m.is_identified() || self.spec.is_neighbour(i, m.target) {
                     v.inbox.push(*m);
                 }
             }
@@ -803,8 +809,12 @@ impl Simulation {
             while k < v.inbox.len() {
                 if v.inbox[k].t_capture_s + delay <= t + 1e-9 {
                     let meas = v.inbox.remove(k);
-                    v.tracker.update(&meas, t);
-                    v.delivered += 1;
+                    let used = v.tracker.update(&meas, t);
+                    // The delivery rate counts identified measurements, and ID-less ones only
+                    // when the lost mode used them.
+                    if used || meas.is_identified() {
+                        v.delivered += 1;
+                    }
                 } else {
                     k += 1;
                 }

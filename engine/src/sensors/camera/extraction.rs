@@ -54,6 +54,9 @@ const PERMS: [[usize; 4]; 24] = {
     out
 };
 
+/// The three associations fed to P3P when association `k` is the check (index = the check).
+const TRIPLES: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+
 /// Thresholds and geometry of the extraction.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExtractParams {
@@ -374,12 +377,7 @@ impl Extractor {
                 if n_assoc == 3 && assoc[miss] != usize::MAX {
                     continue;
                 }
-                let tri: [usize; 3] = match miss {
-                    0 => [1, 2, 3],
-                    1 => [0, 2, 3],
-                    2 => [0, 1, 3],
-                    _ => [0, 1, 2],
-                };
+                let tri = TRIPLES[miss];
                 if let Some(h) = self.three_blob(
                     p,
                     &tri,
@@ -490,8 +488,14 @@ impl Extractor {
         best
     }
 
-    /// The best P3P hypothesis for blobs `blobs[k]` ↔ beacons `perm[k]`: P3P on the first three,
-    /// the solution chosen by the fourth's reprojection error.
+    /// The best P3P hypothesis for blobs `blobs[k]` ↔ beacons `perm[k]`: P3P on three of the four
+    /// associations, the solution chosen by the remaining one's reprojection error, over the four
+    /// choices of the three (L4370: "three of the associations are fed into the P3P algorithm
+    /// … the other associations are used to select the right solution"). Any single triple is
+    /// ill-conditioned in attitude when its plane faces the camera (the tilt is then a
+    /// second-order effect of foreshortening): b1–b3 do so when the marker is pitched 20° and
+    /// seen from 8° above, where P3P on them alone gave ψ_ij errors of 14° at 1 m with 0.25 px
+    /// noise. The triple whose solution best predicts the fourth beacon is the well-conditioned one.
     fn best_of_assignment(
         &mut self,
         p: &ExtractParams,
@@ -499,35 +503,32 @@ impl Extractor {
         blobs: &[usize; 4],
         perm: &[usize; 4],
     ) -> Option<Hypothesis> {
-        let pts = [
-            p.layout.beacons_b[perm[0]],
-            p.layout.beacons_b[perm[1]],
-            p.layout.beacons_b[perm[2]],
-        ];
-        let f = [
-            self.bearings[blobs[0]],
-            self.bearings[blobs[1]],
-            self.bearings[blobs[2]],
-        ];
-        self.p3p_calls += 1;
-        let sols = p3p::solve(&pts, &f).ok()?;
-        let check = img.blue[blobs[3]].px;
         let mut best: Option<Hypothesis> = None;
-        for s in sols.as_slice() {
-            if !plausible(s, &self.up_c, p.cos_max_tilt) {
-                continue;
-            }
-            let Some(q) = p.intr.project(&s.apply(&p.layout.beacons_b[perm[3]])) else {
+        for miss in (0..4).rev() {
+            let tri = TRIPLES[miss];
+            let pts = tri.map(|k| p.layout.beacons_b[perm[k]]);
+            let f = tri.map(|k| self.bearings[blobs[k]]);
+            self.p3p_calls += 1;
+            let Ok(sols) = p3p::solve(&pts, &f) else {
                 continue;
             };
-            let e = (q - check).norm();
-            if best.is_none_or(|h| e < h.err_px) {
-                best = Some(Hypothesis {
-                    pose: *s,
-                    err_px: e,
-                    blobs: *blobs,
-                    n: 4,
-                });
+            let check = img.blue[blobs[miss]].px;
+            for s in sols.as_slice() {
+                if !plausible(s, &self.up_c, p.cos_max_tilt) {
+                    continue;
+                }
+                let Some(q) = p.intr.project(&s.apply(&p.layout.beacons_b[perm[miss]])) else {
+                    continue;
+                };
+                let e = (q - check).norm();
+                if best.is_none_or(|h| e < h.err_px) {
+                    best = Some(Hypothesis {
+                        pose: *s,
+                        err_px: e,
+                        blobs: *blobs,
+                        n: 4,
+                    });
+                }
             }
         }
         best

@@ -8,9 +8,10 @@
 //! range limits, lost detections, wrong associations and ID delays come out of the algorithm
 //! rather than from a statistical shortcut. Each marker with a decoded ID yields a
 //! [`RelMeasurement`] in the observer's flying frame with the longitudinal–transversal
-//! covariance of Eqs 5.5–5.8 ([`covariance`]); markers whose ID is unknown, or decodes to no UAV of
-//! the formation, yield nothing (the measurement's `target` comes from the decoded ID, never from
-//! the truth).
+//! covariance of Eqs 5.5–5.8 ([`covariance`]); markers whose ID decodes to no UAV of the formation
+//! yield nothing, and markers whose ID is still being decoded yield measurements marked
+//! [`UNIDENTIFIED`](super::UNIDENTIFIED), which only the tracker's lost mode may use (§5.1.1.2,
+//! L4605). The measurement's `target` comes from the decoded ID, never from the truth.
 //!
 //! **Timing** (L8850): a frame is captured when the previous one has been processed; processing
 //! takes `frame_base_ms + frame_per_marker_ms · (markers extracted)`, which with the defaults gives
@@ -355,9 +356,14 @@ impl CameraSystem {
                 r_lj,
                 n_blobs: slot.n_blobs,
             });
-            // Only markers with a decoded ID of another UAV reach the tracker.
-            let Some(j) = target.filter(|&j| j != i) else {
-                continue;
+            // Markers with a decoded ID of another UAV reach the tracker under that ID; markers
+            // whose ID is still being decoded reach it as UNIDENTIFIED, for the tracker's lost
+            // mode only (§5.1.1.2, L4605); a marker decoded as the observer itself or as no UAV
+            // of the formation is a false positive the ID check filtered out (L4445).
+            let j = match (target, slot.decoder.mean_interval_s()) {
+                (Some(j), _) if j != i => j,
+                (None, None) => super::UNIDENTIFIED,
+                _ => continue,
             };
             let cov_c = p.cov.camera_frame(&x_c);
             let cov_pos_l = r_lc * cov_c * r_lc.transpose();

@@ -59,9 +59,14 @@ fn a_marker_in_view_is_measured_with_its_decoded_id_only() {
     while t < 8.0 {
         out.clear();
         cam.process_frame(&states, 0, &[1], t, &mut rng, &mut out);
-        // Extracted from the first frame on, but without an ID nothing is delivered.
+        // Extracted from the first frame on; until its ID is decoded the marker is delivered as
+        // UNIDENTIFIED only (for the tracker's lost mode), then under its ID only.
         assert_eq!(cam.last_detections(0).len(), 1, "t = {t}");
-        if let Some(m) = out.first() {
+        assert_eq!(out.len(), 1, "t = {t}");
+        if first.is_none() && !out[0].is_identified() {
+            assert!((out[0].rel_pos_l - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.15);
+        }
+        if let Some(m) = out.iter().find(|m| m.is_identified()) {
             first.get_or_insert(t);
             assert_eq!(m.target, 1);
             assert!((m.rel_pos_l - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.15);
@@ -165,7 +170,12 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
     let mut cam = system(&cfg, 3);
     assert!(!cam.detectable(&states, 0, 1));
     let out = run_frames(&mut cam, &states, 6.0, 0.05, &mut rng);
-    assert!(out.iter().all(|m| m.target != 1));
+    // Nothing of UAV 1, neither under its ID nor without an ID: what is measured is the
+    // occluding UAV 2's own marker, 1.5 m ahead.
+    assert!(
+        out.iter()
+            .all(|m| m.target != 1 && (m.rel_pos_l.x - 1.5).abs() < 0.3)
+    );
     assert!(
         cam.last_detections(0)
             .iter()
@@ -243,7 +253,7 @@ fn ids_are_recovered_for_five_markers() {
     while t < 14.0 {
         out.clear();
         cam.process_frame(&states, 0, &cands, t, &mut rng, &mut out);
-        for m in &out {
+        for m in out.iter().filter(|m| m.is_identified()) {
             // The ID decides the target: check it against the geometry.
             let truth = world_to_flying(0.0, &(states[m.target].pos_w - states[0].pos_w));
             assert!(
@@ -462,8 +472,13 @@ fn no_allocation_per_frame() {
         cam.process_frame(&states, 0, &[1, 2], k as f64 * 0.06, &mut rng, &mut out);
     }
     assert_eq!(caps(&cam), before);
-    // Clutter does not create markers with IDs: only the two real ones are delivered.
-    assert!(out.iter().all(|m| m.target == 1 || m.target == 2));
+    // Clutter does not create markers with IDs: only the two real ones are delivered with one
+    // (a false marker can only come without an ID, for the lost mode to gate).
+    assert!(
+        out.iter()
+            .all(|m| m.target == 1 || m.target == 2 || !m.is_identified())
+    );
+    assert!(out.iter().any(|m| m.target == 1) && out.iter().any(|m| m.target == 2));
 }
 
 /// The covariance is the camera ellipse rotated into the flying frame: the long axis points
@@ -710,4 +725,87 @@ fn fig_7_5_ellipse_versus_spherical_velocity_errors() {
         (l_e - l_s).abs() < 0.15 * l_s,
         "longitudinal: ellipse {l_e:.3} vs spherical {l_s:.3}"
     );
+}
+
+/// Time at which observer 0's tracker tracks UAV 1 again after UAV 1 left the FOV for 2 s
+/// (6–8 s) and came back to where it was; and whether the track was still in lost mode then.
+fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
+    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerParams};
+    let mut cam = system(&real_cfg(), 2);
+    let tp = TrackerParams {
+        lost_mode_s,
+        ..TrackerParams::default()
+    };
+    let mut tr = NeighbourTracker::new(&tp, 2);
+    let mut rng = stream(13, 0, Purpose::RelativeSensor);
+    let obs = at(0.0, 0.0, 1.0, 0.0);
+    let mut pending: Vec<RelMeasurement> = Vec::with_capacity(64);
+    let mut out = Vec::with_capacity(8);
+    let mut back: Option<(f64, bool)> = None;
+    let mut lost_cleared = f64::NAN;
+    let dt = 0.005;
+    for k in 0..(14.0 / dt) as usize {
+        let t = k as f64 * dt;
+        // In view, then beside the observer (90° bearing, outside the ±36° FOV), then back.
+        let tgt = if (6.0..8.0).contains(&t) {
+            at(0.0, 2.0, 1.0, -std::f64::consts::FRAC_PI_2)
+        } else {
+            at(2.0, 0.0, 1.0, std::f64::consts::PI)
+        };
+        let states = [obs, tgt];
+        if k % 5 == 0 {
+            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
+        }
+        out.clear();
+        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
+        pending.extend(out.iter().copied());
+        pending.retain(|m| {
+            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
+                tr.update(m, t);
+                false
+            } else {
+                true
+            }
+        });
+        if t > 7.0 && t < 8.0 {
+            assert!(
+                !tr.is_tracked(1),
+                "still tracked at {t:.3} s while out of view"
+            );
+        }
+        if t >= 8.0 && back.is_none() {
+            if let Some(x) = tr.get(1) {
+                assert!((x.rel_pos_l() - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.2);
+                back = Some((t, x.lost_mode));
+            }
+        }
+        if back.is_some() && lost_cleared.is_nan() && tr.get(1).is_some_and(|x| !x.lost_mode) {
+            lost_cleared = t;
+        }
+    }
+    let (t, lost) = back.expect("re-acquired");
+    (t, lost, lost_cleared)
+}
+
+/// Lost mode (§5.1.1.2, L4605) end to end: a neighbour that left the FOV long enough for the
+/// camera to forget its marker (1 s) is tracked again within the first delivered frame of its
+/// return (≤ 8 s + one 50 ms frame + 150 ms delay + one 25 ms tracker step), from ID-less
+/// measurements, and leaves the lost mode when its ID is decoded again (UAV 1 pulses every
+/// 450 ms: > 5 intervals, ≥ 2.25 s). Without the lost mode it waits for the ID.
+#[test]
+fn lost_mode_bridges_the_id_decoding_after_a_neighbour_re_enters_the_fov() {
+    let (t_on, lost_on, cleared) = reacquisition_time(3.0);
+    let (t_off, lost_off, _) = reacquisition_time(0.0);
+    eprintln!(
+        "re-acquired at {t_on:.3} s with the lost mode (ID back at {cleared:.3} s), {t_off:.3} s without"
+    );
+    assert!(
+        t_on < 8.0 + 0.05 + 0.15 + 0.025 + 1e-6 && lost_on,
+        "{t_on} {lost_on}"
+    );
+    assert!(
+        cleared > 8.0 + 2.25 && cleared < 14.0,
+        "lost mode ended at {cleared}"
+    );
+    assert!(t_off > 8.0 + 2.25 && !lost_off, "{t_off}");
 }
