@@ -809,3 +809,40 @@ fn lost_mode_bridges_the_id_decoding_after_a_neighbour_re_enters_the_fov() {
     );
     assert!(t_off > 8.0 + 2.25 && !lost_off, "{t_off}");
 }
+
+/// The pose that set the worst attitude error of s711 before P3P tried every beacon triple: the
+/// marker pitched 20° (nose down) and seen from 8° above, where the plane of b1–b3 faces the
+/// camera and its tilt is a second-order effect of foreshortening. With P3P on b1–b3 only (b4 the
+/// check) ψ_ij had a mean error of 6–7° and a 99.7 % quantile of 14° at 1 and 2 m with 0.25 px
+/// noise; choosing the triple by the remaining beacon brings the quantile under the thesis's
+/// 12° (L8808) and the mean under 4°.
+#[test]
+fn attitude_of_a_pitched_marker_seen_from_above() {
+    let cfg = real_cfg();
+    let mut rng = stream(14, 0, Purpose::RelativeSensor);
+    let mut out = Vec::new();
+    for r in [1.0, 2.0] {
+        let e = (-8f64).to_radians();
+        let obs = at(0.0, 0.0, 1.0, 0.0);
+        let mut tgt = at(r * e.cos(), 0.0, 1.0 + r * e.sin(), 0.0);
+        tgt.q_wb = UnitQuaternion::from_euler_angles(0.0, 20f64.to_radians(), std::f64::consts::PI);
+        let states = vec![obs, tgt];
+        let mut cam = system(&cfg, 2);
+        let mut ey = Vec::new();
+        for k in 0..600 {
+            cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+            for d in cam.last_detections(0) {
+                let y = d.r_lj[(1, 0)].atan2(d.r_lj[(0, 0)]);
+                ey.push(wrap_pi(y - std::f64::consts::PI).to_degrees());
+            }
+        }
+        assert!(ey.len() > 590, "{r} m: detected in {} frames", ey.len());
+        let q = quantile_abs(&ey, 0.997);
+        let mean = ey.iter().map(|x| x.abs()).sum::<f64>() / ey.len() as f64;
+        eprintln!("pitched marker at {r} m: ψ_ij error q99.7 {q:.2}°, mean {mean:.2}°");
+        assert!(
+            q < 12.0 && mean < 4.0,
+            "{r} m: q99.7 {q:.2}°, mean {mean:.2}°"
+        );
+    }
+}
