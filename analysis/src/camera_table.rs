@@ -11,7 +11,19 @@
 //! (f = 220 px, l = 0.28 m) and the literature system of [29] (752×480, f ≈ 517 px, l = 0.22 m).
 //!
 //! The ψ_ij error stands in for the thesis's axis-angle attitude error: the measurements table
-//! carries the relative yaw only.
+//! carries the relative yaw only (the axis-angle error of the same detections is larger: 16.5°
+//! q99.7 over 3,000 frames of the worst pose — 2.5 m, seen from 8° above, marker pitched 20° —
+//! where ψ_ij gives 10°, above the thesis's 12° (L8808); the engine test
+//! `angle_and_attitude_errors_meet_table_7_1` bounds it on a grid without that pose).
+//!
+//! **Fig 7.6 cannot match the thesis in both of its statements.** With its own parameters
+//! (f = 220 px, l = 0.28 m, δp = 2.5 px) Eq 5.6 predicts 0.365 m at 3 m and 0.497 m at 3.5 m,
+//! while Table 7.1 and Fig 7.4a report < 0.20 m and ≈ 0.28 m there (0.55× and 0.56× the
+//! prediction); the prose (L8965) says the measured values are *larger* than predicted. The
+//! simulation follows the table: with the 0.25 px pixel-noise σ of `sensor.camera` the measured
+//! maxima are 0.155 m and 0.216 m (0.43× Eq 5.6, 0.77× the thesis's figures; growth 3 → 3.5 m
+//! 1.39, Eq 5.6's e² gives 1.36). σ = 0.31 px meets 0.28 m at 3.5 m (0.284 m) but breaks the
+//! < 0.20 m bound at 3 m (0.210 m): the thesis's two figures grow faster than e².
 
 use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch};
 
@@ -251,6 +263,16 @@ pub struct Table71 {
     pub delay_s: f64,
     /// Farthest nominal position with deliveries [m] (thesis: 3.5 m, reliably 4 m).
     pub max_range_m: f64,
+    /// Mean |Δrange| over the detections of the positions of `range_max_m` [m].
+    pub range_mean_m: f64,
+    /// Mean ‖Δx‖ over the detections of the positions of `pos_max_m` [m].
+    pub pos_mean_m: f64,
+    /// Mean |Δbearing| over the detections of the positions of `bearing_max_deg` [deg].
+    pub bearing_mean_deg: f64,
+    /// Mean |Δelevation| over the detections of the positions of `elevation_max_deg` [deg].
+    pub elevation_mean_deg: f64,
+    /// Mean |Δψ_ij| over the detections of the positions of `attitude_max_deg` [deg].
+    pub attitude_mean_deg: f64,
 }
 
 fn max_of(it: impl Iterator<Item = f64>) -> f64 {
@@ -258,10 +280,27 @@ fn max_of(it: impl Iterator<Item = f64>) -> f64 {
         .fold(f64::NAN, |m, x| if m.is_nan() { x } else { m.max(x) })
 }
 
+/// Mean over the detections of the positions selected (per-position means weighted by their
+/// detections).
+fn pooled_mean<'a>(
+    it: impl Iterator<Item = &'a PositionStats>,
+    f: fn(&PositionStats) -> f64,
+) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for s in it.filter(|s| f(s).is_finite()) {
+        sum += f(s) * s.n_detected as f64;
+        n += s.n_detected;
+    }
+    if n > 0 { sum / n as f64 } else { f64::NAN }
+}
+
 /// Table 7.1 from per-position statistics.
 pub fn table_7_1(stats: &[PositionStats]) -> Table71 {
     let det = || stats.iter().filter(|s| s.n_detected > 0);
     let near = 3.0 + 1e-6;
+    let nominal_near = || det().filter(move |s| s.nominal && s.range_m <= near);
+    let all_near = || det().filter(move |s| s.range_m <= near);
+    let rotated = || det().filter(|s| s.range_m <= 2.5 + 1e-6);
     let detected_rates: Vec<f64> = det().map(|s| s.rate_hz).filter(|r| *r > 0.0).collect();
     Table71 {
         range_max_m: max_of(
@@ -293,6 +332,11 @@ pub fn table_7_1(stats: &[PositionStats]) -> Table71 {
         rate_hz: detected_rates.iter().sum::<f64>() / detected_rates.len().max(1) as f64,
         delay_s: det().map(|s| s.latency_s).sum::<f64>() / det().count().max(1) as f64,
         max_range_m: max_of(det().filter(|s| s.nominal).map(|s| s.range_m)),
+        range_mean_m: pooled_mean(nominal_near(), |s| s.range.mean),
+        pos_mean_m: pooled_mean(nominal_near(), |s| s.pos.mean),
+        bearing_mean_deg: pooled_mean(all_near(), |s| s.bearing.mean),
+        elevation_mean_deg: pooled_mean(all_near(), |s| s.elevation.mean),
+        attitude_mean_deg: pooled_mean(rotated(), |s| s.rel_yaw.mean),
     }
 }
 
@@ -349,9 +393,9 @@ pub fn mean_velocity_error(rows: &[CameraMeasurement]) -> f64 {
 /// Text rendering of Table 7.1 beside the thesis's column, and of Fig 7.6.
 pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
     let mut s = String::new();
-    s.push_str("Table 7.1 (camera, 320x240)        this run     thesis\n");
+    s.push_str("Table 7.1 (camera, 320x240)        this run (mean)        thesis\n");
     let row = |s: &mut String, name: &str, v: String, th: &str| {
-        s.push_str(&format!("  {name:<32} {v:>10}   {th}\n"));
+        s.push_str(&format!("  {name:<34} {v:>20}   {th}\n"));
     };
     row(
         &mut s,
@@ -362,7 +406,7 @@ pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
     row(
         &mut s,
         "range (q99.7, <= 3 m)",
-        format!("{:.3} m", t.range_max_m),
+        format!("{:.3} m ({:.3})", t.range_max_m, t.range_mean_m),
         "< 0.20 m",
     );
     row(
@@ -374,25 +418,28 @@ pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
     row(
         &mut s,
         "|dx| (q99.7, <= 3 m)",
-        format!("{:.3} m", t.pos_max_m),
+        format!("{:.3} m ({:.3})", t.pos_max_m, t.pos_mean_m),
         "",
     );
     row(
         &mut s,
         "bearing (q99.7)",
-        format!("{:.2} deg", t.bearing_max_deg),
+        format!("{:.2} deg ({:.2})", t.bearing_max_deg, t.bearing_mean_deg),
         "< 5 deg",
     );
     row(
         &mut s,
         "elevation (q99.7)",
-        format!("{:.2} deg", t.elevation_max_deg),
+        format!(
+            "{:.2} deg ({:.2})",
+            t.elevation_max_deg, t.elevation_mean_deg
+        ),
         "< 2 deg",
     );
     row(
         &mut s,
         "attitude (psi_ij, q99.7, <= 2.5 m)",
-        format!("{:.2} deg", t.attitude_max_deg),
+        format!("{:.2} deg ({:.2})", t.attitude_max_deg, t.attitude_mean_deg),
         "< 15 deg",
     );
     row(
@@ -461,6 +508,11 @@ mod tests {
         let t = table_7_1(&st);
         assert!((t.range_max_far_m - 0.2).abs() < 1e-12 && t.range_max_m <= 0.06 + 1e-12);
         assert!((t.delay_s - 0.15).abs() < 1e-12 && t.max_range_m == 3.5);
+        // Means pooled over the detections of the positions ≤ 3 m (position 0).
+        assert!((t.range_mean_m - st[0].range.mean).abs() < 1e-12);
+        assert!(
+            (t.bearing_mean_deg - 1.0).abs() < 1e-12 && (t.attitude_mean_deg - 3.0).abs() < 1e-12
+        );
         let fig = fig_7_6(&st, 220.0, 0.28, 2.5);
         assert_eq!(fig.len(), 2);
         assert!(

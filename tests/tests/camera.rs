@@ -190,7 +190,9 @@ fn table_7_1_bounds_from_the_measurements_table() {
         let ch = cfg.characterization.as_mut().unwrap();
         ch.ranges_m = vec![1.5, 2.5];
         ch.bearings_deg = vec![-30.0, 30.0];
-        ch.elevations_deg = vec![8.0];
+        // Both heights: the camera looking down (−8°) at a pitched marker set the worst
+        // attitude error (19° with P3P on one beacon triple only, MODEL §5 / extraction.rs).
+        ch.elevations_deg = vec![-8.0, 8.0];
         ch.target_yaw_deg = vec![140.0, 220.0];
         ch.target_pitch_deg = vec![0.0, 20.0];
         ch.dwell_s = 6.0;
