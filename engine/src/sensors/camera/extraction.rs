@@ -4,15 +4,18 @@
 //! 1. **Tracked markers first** (the "Saved Markers" of Fig 5.2): each marker seen recently has a
 //!    predicted pose (last pose, its camera-frame velocity and the observer's gyro rotation since).
 //!    Its beacons' predicted pixels are associated with the nearest unused blobs; with four
-//!    associations P3P runs on three and the fourth must reproject within σc4; with three (a
+//!    associations P3P runs on three and the fourth must reproject within σc4 (each of the four
+//!    triples is tried and the one whose remaining beacon reprojects best wins, see
+//!    `best_of_assignment`: one fixed triple is ill-conditioned in attitude where its plane
+//!    faces the camera); with three (a
 //!    beacon merged, occluded or outside the image) the missing beacon's new projection must
 //!    agree with its prediction — "validated by an additional beacon projection from the
 //!    previous image". If the prediction fails, the blobs inside the marker's ROI (the predicted
 //!    marker extent plus a margin) are searched combinatorially.
 //! 2. **New markers**: every 4-blob set of the remaining blobs, pruned by h1 (std of the pairwise
 //!    blob distances over the mean pixel count, σc2) and h2 (std of the pixel counts, σc3);
-//!    every one of the 24 beacon associations goes through P3P on three blobs, the solution is
-//!    chosen by the fourth and rejected above σc4. The best set is accepted, its blobs
+//!    every one of the 24 beacon associations goes through P3P on three blobs (each triple), the
+//!    solution is chosen by the remaining one and rejected above σc4. The best set is accepted, its blobs
 //!    consumed, and the search repeats.
 //! 3. **ID**: for every marker found, a red blob of at least σc5 pixels near the predicted ID
 //!    beacon marks the pulse as lit; the pulse-interval histogram ([`super::id`]) decodes the ID.
