@@ -190,7 +190,9 @@ fn table_7_1_bounds_from_the_measurements_table() {
         let ch = cfg.characterization.as_mut().unwrap();
         ch.ranges_m = vec![1.5, 2.5];
         ch.bearings_deg = vec![-30.0, 30.0];
-        ch.elevations_deg = vec![8.0];
+        // Both heights: the camera looking down (−8°) at a pitched marker set the worst
+        // attitude error (19° with P3P on one beacon triple only, MODEL §5 / extraction.rs).
+        ch.elevations_deg = vec![-8.0, 8.0];
         ch.target_yaw_deg = vec![140.0, 220.0];
         ch.target_pitch_deg = vec![0.0, 20.0];
         ch.dwell_s = 6.0;
@@ -275,6 +277,11 @@ fn moving_marker_runs_record_velocity_errors() {
             "sim.duration_s=16.0",
         ]);
         let (rows, rate) = char_rows(&cfg, 0);
+        // One row per processed frame, not per 5 ms capture offer (200/s): with one marker in
+        // view the camera processes 20 frames/s (L8850; 41.2 + 8.8 ms per frame), and the first
+        // frames before the marker is extracted take 41.2 ms, so 16 s give 320–325 rows.
+        let per_s = rows.len() as f64 / 16.0;
+        assert!((19.5..20.6).contains(&per_s), "{cov}: {per_s:.2} rows/s");
         let e = mean_velocity_error(&rows);
         eprintln!("moving marker at 3 m, {cov}: {rate:.1} deliveries/s, mean |Δv| {e:.3} m/s");
         assert!(rate > 10.0, "{cov}: rate {rate}");
