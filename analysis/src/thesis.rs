@@ -515,24 +515,23 @@ fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
     }
 }
 
-/// Per-segment statistics of one mode: segment → (mean over runs of the segment's M1 mean, std
-/// over runs, mean of the segment's M1 max, runs).
-fn seg_stats(
-    runs: &[Run],
-    segs: &[data::SegmentRow],
-    mode: &str,
-) -> BTreeMap<String, (f64, f64, f64, usize)> {
+/// Per-segment statistics of one mode: (mean over runs of the segment's M1 mean, std over runs,
+/// mean of the segment's M1 max, runs, runs that broke inside it).
+type SegStat = (f64, f64, f64, usize, usize);
+
+/// Per-segment statistics of one mode, by segment name.
+fn seg_stats(runs: &[Run], segs: &[data::SegmentRow], mode: &str) -> BTreeMap<String, SegStat> {
     let ids: std::collections::HashSet<&str> = runs
         .iter()
         .filter(|r| r.steering == mode && r.status == "ok")
         .map(|r| r.run_id.as_str())
         .collect();
-    let mut acc: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    let mut acc: BTreeMap<String, Vec<(f64, f64, bool)>> = BTreeMap::new();
     for s in segs.iter().filter(|s| ids.contains(s.run_id.as_str())) {
         if s.m1_mean_m.is_finite() {
             acc.entry(s.segment.clone())
                 .or_default()
-                .push((s.m1_mean_m, s.m1_max_m));
+                .push((s.m1_mean_m, s.m1_max_m, s.broke));
         }
     }
     acc.into_iter()
@@ -541,7 +540,8 @@ fn seg_stats(
             let m = v.iter().map(|x| x.0).sum::<f64>() / n;
             let sd = (v.iter().map(|x| (x.0 - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
             let mx = v.iter().map(|x| x.1).sum::<f64>() / n;
-            (k, (m, sd, mx, v.len()))
+            let broke = v.iter().filter(|x| x.2).count();
+            (k, (m, sd, mx, v.len(), broke))
         })
         .collect()
 }
@@ -624,30 +624,39 @@ fn s2_claims_and_table(
         note: "segment M1 = mean over runs of the time mean inside the segment".into(),
     });
     // "During the bottleneck periods both approaches performed worst since the formation had to
-    // be distorted" (L10532): the bottleneck against each mode's undisturbed flight, the `start`
-    // segment. (Against the mean over segments LF's broken curve2/clutter would dominate.)
-    if let (Some(b), Some(st)) = (
-        names.iter().find(|k| k.contains("bottleneck")),
-        names.iter().find(|k| k.as_str() == "start"),
-    ) {
-        let ok = sl[*b].0 > sl[*st].0 && sv[*b].0 > sv[*st].0;
+    // be distorted" (L10532): among the segments where the formation is still whole (no run
+    // broke inside), the bottleneck is the most distorted, in both modes. Segments with breaks
+    // carry the metres-large M1 of broken formations (and `start` also holds the end of the
+    // round trip), which is not distortion.
+    if let Some(b) = names.iter().find(|k| k.contains("bottleneck")) {
+        let whole_max = |m: &BTreeMap<String, SegStat>| {
+            names
+                .iter()
+                .filter(|k| *k != b && m[**k].4 == 0)
+                .map(|k| m[*k].0)
+                .fold(f64::NAN, f64::max)
+        };
+        let (wl, wv) = (whole_max(&sl), whole_max(&sv));
+        let ok = sl[*b].0 > wl && sv[*b].0 > wv;
         out.push(Claim {
             source: "Fig 7.20c, L10532".into(),
-            claim: format!("Scenario 2 ({label}): both modes are distorted in the bottleneck"),
+            claim: format!("Scenario 2 ({label}): both modes are most distorted in the bottleneck"),
             thesis: "both bad".into(),
             ours: format!(
-                "bottleneck vs start: LF {} vs {}, VS {} vs {} m",
+                "bottleneck vs worst intact segment: LF {} vs {}, VS {} vs {} m",
                 f(sl[*b].0, 3),
-                f(sl[*st].0, 3),
+                f(wl, 3),
                 f(sv[*b].0, 3),
-                f(sv[*st].0, 3)
+                f(wv, 3)
             ),
             verdict: if ok {
                 Verdict::Reproduced
+            } else if wl.is_nan() || wv.is_nan() {
+                Verdict::NoData
             } else {
                 Verdict::Differs
             },
-            note: "segment M1 against the undisturbed start segment".into(),
+            note: "intact = no run broke inside the segment".into(),
         });
     }
     let headers = [
@@ -780,19 +789,7 @@ fn slug(label: &str) -> String {
 /// own reports (their sections print the thesis's bounds beside ours).
 pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
     let found = gather(dirs)?;
-    let mut claims = Vec::new();
-    let mut detail = Vec::new();
-    for (label, runs) in &found.s1 {
-        let cells = s1_cells(runs);
-        s1_claims(label, &cells, &mut claims);
-        detail.push(s1_table(label, &cells));
-    }
-    for (label, runs, segs) in &found.s2 {
-        if let Some(s) = s2_claims_and_table(label, runs, segs, &mut claims) {
-            detail.push(s);
-        }
-    }
-    ref_claims(&found.refs, &mut claims);
+    let (mut claims, detail) = evaluate(&found);
     if found.s1.is_empty() {
         claims.push(no_data(
             "Fig 7.20a/b",
@@ -837,6 +834,24 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
     Ok(out)
 }
 
+/// Every claim the datasets support, and the per-cell / per-segment tables behind them.
+fn evaluate(found: &Found) -> (Vec<Claim>, Vec<Section>) {
+    let mut claims = Vec::new();
+    let mut detail = Vec::new();
+    for (label, runs) in &found.s1 {
+        let cells = s1_cells(runs);
+        s1_claims(label, &cells, &mut claims);
+        detail.push(s1_table(label, &cells));
+    }
+    for (label, runs, segs) in &found.s2 {
+        if let Some(s) = s2_claims_and_table(label, runs, segs, &mut claims) {
+            detail.push(s);
+        }
+    }
+    ref_claims(&found.refs, &mut claims);
+    (claims, detail)
+}
+
 fn no_data(source: &str, claim: &str) -> Claim {
     Claim {
         source: source.into(),
@@ -848,18 +863,9 @@ fn no_data(source: &str, claim: &str) -> Claim {
     }
 }
 
-/// The claims only (for tests and scripts).
+/// The claims only (for tests and scripts): the first section's rows, typed.
 pub fn claims(dirs: &[PathBuf]) -> Result<Vec<Claim>, AnalysisError> {
-    let found = gather(dirs)?;
-    let mut claims = Vec::new();
-    for (label, runs) in &found.s1 {
-        s1_claims(label, &s1_cells(runs), &mut claims);
-    }
-    for (label, runs, segs) in &found.s2 {
-        s2_claims_and_table(label, runs, segs, &mut claims);
-    }
-    ref_claims(&found.refs, &mut claims);
-    Ok(claims)
+    Ok(evaluate(&gather(dirs)?).0)
 }
 
 /// The §7.3 statistics of `dir` for `scenario` (public for tests).

@@ -369,14 +369,15 @@ fn reproduce_quick_writes_one_report_with_the_thesis_claims_beside_ours() {
     // The whole pipeline on the reduced plan: every bundled study runs, the report opens with
     // the comparison table and carries a verdict for the §7.2.4 claims and the §7.3 references.
     let out = tmp("reproduce");
-    let o = formation(&[
+    let args = [
         "reproduce",
         "--quick",
         "--no-plots",
         "--quiet",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ];
+    let o = formation(&args);
     assert!(
         o.status.code() == Some(0),
         "exit {:?}: {}",
@@ -404,13 +405,6 @@ fn reproduce_quick_writes_one_report_with_the_thesis_claims_beside_ours() {
     // The reduced sweep definitions that ran are on disk, and a second call resumes (runs
     // nothing new, same report).
     assert!(out.join("sweeps/fig7_20_scenario1.toml").is_file());
-    let again = formation(&[
-        "reproduce",
-        "--quick",
-        "--no-plots",
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let again = formation(&args);
     assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
 }

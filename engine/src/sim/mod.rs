@@ -724,17 +724,19 @@ impl Simulation {
         let h = self.spec.height_m;
         let st = &self.cfg.steering;
         let rel_t = self.steer_t0.map(|t0| t - t0);
+        // The true formation centre: what the external system measures (plus its noise) and what
+        // a teleoperator watching sees.
+        let centre = self
+            .states
+            .iter()
+            .fold(Vector3::zeros(), |a, s| a + s.pos_w)
+            / n as f64;
         match st.mode {
             SteeringMode::VirtualStructure => {
                 let fg = self.fgoto;
                 let cmd = match (rel_t, st.driver) {
                     (Some(_), Driver::External) => {
-                        let c = self
-                            .states
-                            .iter()
-                            .fold(Vector3::zeros(), |a, s| a + s.pos_w)
-                            / n as f64;
-                        let meas = noisy_centre(&st.external, &c, &mut self.rng_ext);
+                        let meas = noisy_centre(&st.external, &centre, &mut self.rng_ext);
                         self.external.as_mut().map(|e| e.step(t, Some(meas), dt))
                     }
                     (Some(tr), Driver::Teleop | Driver::RandomPoints) => {
@@ -762,12 +764,7 @@ impl Simulation {
                 let cmd = match st.driver {
                     Driver::External => {
                         let s = &self.states[l];
-                        let c = self
-                            .states
-                            .iter()
-                            .fold(Vector3::zeros(), |a, s| a + s.pos_w)
-                            / n as f64;
-                        let meas = noisy_centre(&st.external, &c, &mut self.rng_ext);
+                        let meas = noisy_centre(&st.external, &centre, &mut self.rng_ext);
                         self.external
                             .as_mut()
                             .map(|e| e.step_leader(t, s.pos_w, yaw(&s.q_wb), Some(meas), dt))
@@ -796,14 +793,9 @@ impl Simulation {
                     Driver::Teleop | Driver::RandomPoints => self.teleop.as_ref().map(|tp| {
                         let (v, w) = tp.command(tr);
                         let s = &self.states[l];
-                        let c = self
-                            .states
-                            .iter()
-                            .fold(Vector2::zeros(), |a, s| a + s.pos_w.xy())
-                            / n as f64;
                         let psi_l = yaw(&s.q_wb);
                         let psi_f = watched_heading(
-                            Some(c),
+                            Some(centre.xy()),
                             s.pos_w.xy(),
                             self.spec.pos_f[l],
                             wrap_pi(psi_l - self.spec.yaw_f[l]),
