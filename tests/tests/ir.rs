@@ -186,3 +186,36 @@ fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
     let det4 = at4.iter().map(|p| p.detected_frac).sum::<f64>() / at4.len() as f64;
     assert!(det4 > 0.9, "detected at 4 m: {det4:.2}");
 }
+
+#[test]
+fn static_dwells_rarely_start_in_the_mirrored_attitude_minimum() {
+    // The Fig 5.15 initialisation guesses ψ_ij from "the strongest beacon faces the observer";
+    // on the 90°-symmetric marker a wrong guess is a mirrored minimum the EKF keeps for the whole
+    // dwell. With each quarter-turn refined on the first report and the best kept, the full
+    // bundled grid (1728 dwells) has almost none: the bound is 1 % of dwells (the Fig 5.15 guess
+    // alone gave 5 %, 265 of 5184 dwells over 3 seeds; the quarter-turn choice 6 of 5184).
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../experiments/scenarios/s712_ir_characterization.toml");
+    let (cfg, _) =
+        experiments::scenario::load_scenario(&path, &["characterization.mode=static".into()])
+            .expect("scenario loads");
+    let c = experiments::characterize::characterize(&cfg, 0, "mirror").unwrap();
+    let mut first: std::collections::BTreeMap<i64, f64> = Default::default();
+    for r in c.rows.iter().filter(|r| r.detected) {
+        if let Some(e) = r.err_rel_yaw_deg {
+            first.entry(r.pose).or_insert(e);
+        }
+    }
+    let flipped = first.values().filter(|&&e| e > 45.0).count();
+    eprintln!("dwells {} starting > 45° off: {flipped}", first.len());
+    assert!(
+        first.len() > 1500,
+        "dwells with an attitude: {}",
+        first.len()
+    );
+    assert!(
+        (flipped as f64) < 0.01 * first.len() as f64,
+        "{flipped} of {} dwells start > 45° off",
+        first.len()
+    );
+}

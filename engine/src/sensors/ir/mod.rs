@@ -45,6 +45,11 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, Span};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
+
+/// Passes of the young filter over the first report for each ψ_ij hypothesis at
+/// initialisation [chosen: 3 — the position settles within a couple of passes (Fig 5.15:
+/// "converge … with just a couple of additional" measurements)].
+const INIT_REFINE_PASSES: usize = 3;
 use rss::RssModel;
 use serde::{Deserialize, Serialize};
 
@@ -956,6 +961,58 @@ impl RelativeSensor for IrSensor {
                         .copied()
                         .expect("non-empty");
                     ekf.initialise(&self.belief, &best, t_s);
+                    // Fig 5.15 guesses ψ_ij from "the strongest beacon faces the observer"; on
+                    // the 90°-symmetric marker a wrong guess is a mirrored minimum the EKF keeps
+                    // (whole static dwells 180° off). Each quarter-turn about the strongest
+                    // beacon is refined on this report with the young filter's RSS-by-RSS
+                    // updates, and the one that explains the report best is kept (its state
+                    // only: the covariance restarts at the Fig 5.15 P = I).
+                    let base = *ekf;
+                    let mut best_x = base.x;
+                    let mut best_cost = f64::INFINITY;
+                    for q in 0..4 {
+                        let mut c = base;
+                        c.x = base.turned_about_beacon(
+                            &self.belief,
+                            best.beacon,
+                            std::f64::consts::FRAC_PI_2 * q as f64,
+                        );
+                        for _ in 0..INIT_REFINE_PASSES {
+                            let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
+                            c.beacon_positions(&self.belief, &mut pbs);
+                            let cos_max = self.est.max_incidence_deg.to_radians().cos();
+                            let belief = &self.belief;
+                            pose_ekf::select(
+                                &samples,
+                                belief,
+                                &self.est,
+                                |s| {
+                                    PoseEkf::within_incidence(
+                                        belief,
+                                        s.receiver as usize,
+                                        &pbs[s.beacon as usize],
+                                        cos_max,
+                                    )
+                                },
+                                &mut self.scratch.keys,
+                                &mut self.scratch.sel,
+                            );
+                            c.update_all(
+                                &self.belief,
+                                &samples,
+                                &self.scratch.sel,
+                                self.est.rss_noise_frac,
+                                self.est.relinearize_reports,
+                            );
+                        }
+                        let cost = c.residual(&self.belief, &samples, &self.scratch.sel)
+                            / self.scratch.sel.len().max(1) as f64;
+                        if c.x.iter().all(|v| v.is_finite()) && cost < best_cost {
+                            best_cost = cost;
+                            best_x = c.x;
+                        }
+                    }
+                    ekf.x = best_x;
                 } else {
                     ekf.predict(&self.est, t_s);
                 }

@@ -342,6 +342,34 @@ impl PoseEkf {
         self.initialised = true;
     }
 
+    /// The state turned by `dpsi` about beacon `beacon` (which keeps its position): the other
+    /// hypotheses of the 90°-symmetric marker at initialisation.
+    pub fn turned_about_beacon(&self, geom: &IrGeometry, beacon: u8, dpsi: f64) -> Vector4<f64> {
+        let xb = geom.beacons[beacon as usize].pos_b;
+        let (sn, cs) = self.x[3].sin_cos();
+        let (pb, _) = self.beacon_pos_sc(&xb, sn, cs);
+        let psi = wrap_pi(self.x[3] + dpsi);
+        let (s_, c_) = psi.sin_cos();
+        let rot = Vector3::new(c_ * xb.x - s_ * xb.y, s_ * xb.x + c_ * xb.y, xb.z);
+        let c = pb - rot;
+        Vector4::new(c.x, c.y, c.z, psi)
+    }
+
+    /// Sum of squared relative RSS residuals of the samples `sel` at the current state (a
+    /// sample predicted unseeable counts 1).
+    pub fn residual(&self, geom: &IrGeometry, samples: &[RssSample], sel: &[u16]) -> f64 {
+        let (sn, cs) = self.x[3].sin_cos();
+        sel.iter()
+            .map(|&q| {
+                let s = &samples[q as usize];
+                match self.predict_rss_sc(geom, s, sn, cs) {
+                    Some((h, _)) => ((s.rss - h) / s.rss.max(1e-12)).powi(2),
+                    None => 1.0,
+                }
+            })
+            .sum()
+    }
+
     /// Eq 5.14 random-walk prediction to `t_s`.
     pub fn predict(&mut self, cfg: &EstimatorConfig, t_s: f64) {
         let dt = (t_s - self.last_update_s).max(0.0);
