@@ -328,6 +328,43 @@ struct PairState {
     used: bool,
 }
 
+/// One report's pose extraction on `ekf` (MODEL §6, thesis L5805–5850): the selection rules at
+/// the current estimate, then the Eq 5.15 updates. Returns (RSS fused, mask of beacons used).
+fn select_and_update(
+    ekf: &mut PoseEkf,
+    belief: &IrGeometry,
+    est: &EstimatorConfig,
+    samples: &[RssSample],
+    keys: &mut Vec<u128>,
+    sel: &mut Vec<u16>,
+) -> (u32, u32) {
+    let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
+    ekf.beacon_positions(belief, &mut pbs);
+    let cos_max = est.max_incidence_deg.to_radians().cos();
+    pose_ekf::select(
+        samples,
+        belief,
+        est,
+        |s| {
+            PoseEkf::within_incidence(
+                belief,
+                s.receiver as usize,
+                &pbs[s.beacon as usize],
+                cos_max,
+            )
+        },
+        keys,
+        sel,
+    );
+    ekf.update_all(
+        belief,
+        samples,
+        sel,
+        est.rss_noise_frac,
+        est.relinearize_reports,
+    )
+}
+
 /// Scratch of one report (reused).
 #[derive(Clone, Debug, Default)]
 struct Scratch {
@@ -978,31 +1015,13 @@ impl RelativeSensor for IrSensor {
                             std::f64::consts::FRAC_PI_2 * q as f64,
                         );
                         for _ in 0..INIT_REFINE_PASSES {
-                            let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
-                            c.beacon_positions(&self.belief, &mut pbs);
-                            let cos_max = self.est.max_incidence_deg.to_radians().cos();
-                            let belief = &self.belief;
-                            pose_ekf::select(
-                                &samples,
-                                belief,
+                            select_and_update(
+                                &mut c,
+                                &self.belief,
                                 &self.est,
-                                |s| {
-                                    PoseEkf::within_incidence(
-                                        belief,
-                                        s.receiver as usize,
-                                        &pbs[s.beacon as usize],
-                                        cos_max,
-                                    )
-                                },
+                                &samples,
                                 &mut self.scratch.keys,
                                 &mut self.scratch.sel,
-                            );
-                            c.update_all(
-                                &self.belief,
-                                &samples,
-                                &self.scratch.sel,
-                                self.est.rss_noise_frac,
-                                self.est.relinearize_reports,
                             );
                         }
                         let cost = c.residual(&self.belief, &samples, &self.scratch.sel)
@@ -1016,31 +1035,13 @@ impl RelativeSensor for IrSensor {
                 } else {
                     ekf.predict(&self.est, t_s);
                 }
-                let belief = &self.belief;
-                let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
-                ekf.beacon_positions(belief, &mut pbs);
-                let cos_max = self.est.max_incidence_deg.to_radians().cos();
-                pose_ekf::select(
-                    &samples,
-                    belief,
+                let (fused, beacons_used) = select_and_update(
+                    ekf,
+                    &self.belief,
                     &self.est,
-                    |s| {
-                        PoseEkf::within_incidence(
-                            belief,
-                            s.receiver as usize,
-                            &pbs[s.beacon as usize],
-                            cos_max,
-                        )
-                    },
+                    &samples,
                     &mut self.scratch.keys,
                     &mut self.scratch.sel,
-                );
-                let (fused, beacons_used) = ekf.update_all(
-                    belief,
-                    &samples,
-                    &self.scratch.sel,
-                    self.est.rss_noise_frac,
-                    self.est.relinearize_reports,
                 );
                 self.stats.fused += fused as u64;
                 ekf.last_update_s = t_s;
