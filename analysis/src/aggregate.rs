@@ -63,6 +63,56 @@ pub fn pool(parts: &[(i64, f64, f64)]) -> (f64, f64, i64) {
     (mean, var.sqrt(), n)
 }
 
+/// Mean and sample std of `v` (std over `max(n − 1, 1)`; NaN mean for no values).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    (m, sd)
+}
+
+/// One course segment over a set of runs' `segments` rows (Fig 7.20c): the mean ± std over the
+/// runs that entered it of the segment's time-mean M1, the mean of its maxima, and the breaks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentStats {
+    /// Rows (runs), visited or not.
+    pub rows: usize,
+    /// Runs whose formation centre entered the segment (a finite M1 mean).
+    pub visited: usize,
+    /// Mean over the visiting runs of the segment's time-mean M1 [m].
+    pub m1_mean_m: f64,
+    /// Its std over those runs [m].
+    pub m1_std_m: f64,
+    /// Mean over the visiting runs of the segment's M1 maximum [m].
+    pub m1_max_mean_m: f64,
+    /// Runs whose formation broke inside the segment.
+    pub broke: usize,
+}
+
+impl SegmentStats {
+    /// From the rows of one segment (one per run).
+    pub fn of<'a>(rows: impl IntoIterator<Item = &'a crate::plots::data::SegmentRow>) -> Self {
+        let (mut means, mut max_sum, mut n_rows, mut broke) = (Vec::new(), 0.0, 0, 0);
+        for r in rows {
+            n_rows += 1;
+            broke += usize::from(r.broke);
+            if r.m1_mean_m.is_finite() {
+                means.push(r.m1_mean_m);
+                max_sum += r.m1_max_m;
+            }
+        }
+        let (m, sd) = mean_std(&means);
+        Self {
+            rows: n_rows,
+            visited: means.len(),
+            m1_mean_m: m,
+            m1_std_m: sd,
+            m1_max_mean_m: max_sum / means.len() as f64,
+            broke,
+        }
+    }
+}
+
 /// Wilson score interval of `k` successes in `n` trials, as fractions.
 pub fn wilson(k: u64, n: u64, z: f64) -> (f64, f64) {
     if n == 0 {

@@ -211,7 +211,8 @@ pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
         .collect()
 }
 
-fn col<'a, A: Array + 'static>(
+/// Column `name` of `b` as `A`, or a format error naming `path`.
+pub(crate) fn col<'a, A: Array + 'static>(
     b: &'a RecordBatch,
     name: &str,
     path: &Path,

@@ -220,7 +220,7 @@ pub fn segments_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
         .enumerate()
         .map(|(i, (k, _))| (*k, i))
         .collect();
-    type Acc = Vec<(f64, f64, bool)>;
+    type Acc<'a> = Vec<&'a crate::plots::data::SegmentRow>;
     let mut acc: std::collections::BTreeMap<(Vec<load::Value>, usize, &str), Acc> =
         Default::default();
     for s in &segs {
@@ -233,7 +233,7 @@ pub fn segments_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
             s.segment.as_str(),
         ))
         .or_default()
-        .push((s.m1_mean_m, s.m1_max_m, s.broke));
+        .push(s);
     }
     let mut headers: Vec<String> = runs.swept.clone();
     headers.extend(
@@ -267,12 +267,9 @@ pub fn segments_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
         ..Default::default()
     };
     for ((cell, _, seg), v) in &acc {
-        let means: Vec<f64> = v.iter().map(|x| x.0).filter(|x| x.is_finite()).collect();
-        let n = means.len() as f64;
-        let m = means.iter().sum::<f64>() / n;
-        let sd = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-        let mx = v.iter().map(|x| x.1).filter(|x| x.is_finite()).sum::<f64>() / n;
-        let broke = 100.0 * v.iter().filter(|x| x.2).count() as f64 / v.len() as f64;
+        let st = aggregate::SegmentStats::of(v.iter().copied());
+        let (m, sd, mx) = (st.m1_mean_m, st.m1_std_m, st.m1_max_mean_m);
+        let broke = 100.0 * st.broke as f64 / st.rows as f64;
         let c: Vec<String> = cell.iter().map(|x| x.to_string()).collect();
         let mut r = c.clone();
         r.extend([

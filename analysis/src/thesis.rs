@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::AnalysisError;
-use crate::aggregate::{self, Z95};
+use crate::aggregate::{self, SegmentStats as SegStat, Z95};
 use crate::load::{self, Run, Runs, Value};
 use crate::plots::data;
 use crate::report::Section;
@@ -217,14 +217,8 @@ fn ref_stats(dir: &Path, scenario: &str, converged_m: f64) -> Result<RefStats, A
             }
         }
     }
-    let ms = |v: &[f64]| {
-        let n = v.len() as f64;
-        let m = v.iter().sum::<f64>() / n;
-        let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-        (m, s)
-    };
-    let (rm, rs) = ms(&dr);
-    let (em, es) = ms(&el);
+    let (rm, rs) = aggregate::mean_std(&dr);
+    let (em, es) = aggregate::mean_std(&el);
     Ok(RefStats {
         runs,
         samples: dr.len(),
@@ -515,34 +509,21 @@ fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
     }
 }
 
-/// Per-segment statistics of one mode: (mean over runs of the segment's M1 mean, std over runs,
-/// mean of the segment's M1 max, runs, runs that broke inside it).
-type SegStat = (f64, f64, f64, usize, usize);
-
-/// Per-segment statistics of one mode, by segment name.
+/// Per-segment statistics of one mode's ok runs, by segment name (segments no run entered are
+/// left out).
 fn seg_stats(runs: &[Run], segs: &[data::SegmentRow], mode: &str) -> BTreeMap<String, SegStat> {
     let ids: std::collections::HashSet<&str> = runs
         .iter()
         .filter(|r| r.steering == mode && r.status == "ok")
         .map(|r| r.run_id.as_str())
         .collect();
-    let mut acc: BTreeMap<String, Vec<(f64, f64, bool)>> = BTreeMap::new();
+    let mut acc: BTreeMap<String, Vec<&data::SegmentRow>> = BTreeMap::new();
     for s in segs.iter().filter(|s| ids.contains(s.run_id.as_str())) {
-        if s.m1_mean_m.is_finite() {
-            acc.entry(s.segment.clone())
-                .or_default()
-                .push((s.m1_mean_m, s.m1_max_m, s.broke));
-        }
+        acc.entry(s.segment.clone()).or_default().push(s);
     }
     acc.into_iter()
-        .map(|(k, v)| {
-            let n = v.len() as f64;
-            let m = v.iter().map(|x| x.0).sum::<f64>() / n;
-            let sd = (v.iter().map(|x| (x.0 - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-            let mx = v.iter().map(|x| x.1).sum::<f64>() / n;
-            let broke = v.iter().filter(|x| x.2).count();
-            (k, (m, sd, mx, v.len(), broke))
-        })
+        .map(|(k, v)| (k, SegStat::of(v)))
+        .filter(|(_, st)| st.visited > 0)
         .collect()
 }
 
@@ -584,7 +565,10 @@ fn s2_claims_and_table(
         return None;
     }
     let names: Vec<&String> = sl.keys().filter(|k| sv.contains_key(*k)).collect();
-    let holds = names.iter().filter(|k| sv[**k].0 < sl[**k].0).count();
+    let holds = names
+        .iter()
+        .filter(|k| sv[**k].m1_mean_m < sl[**k].m1_mean_m)
+        .count();
     out.push(Claim {
         source: "Fig 7.20c, L10515".into(),
         claim: format!("Scenario 2 ({label}): VS has lower M1 than LF on every segment"),
@@ -599,14 +583,14 @@ fn s2_claims_and_table(
         },
         note: names
             .iter()
-            .filter(|k| sv[**k].0 >= sl[**k].0)
+            .filter(|k| sv[**k].m1_mean_m >= sl[**k].m1_mean_m)
             .map(|k| format!("VS ≥ LF in {k}"))
             .collect::<Vec<_>>()
             .join(", "),
     });
     // "when passing through curve2 and the clutter, the leader-follower approach performs
     // worst" (L10517): LF's two worst segments.
-    let mut ranked: Vec<(&String, f64)> = sl.iter().map(|(k, v)| (k, v.0)).collect();
+    let mut ranked: Vec<(&String, f64)> = sl.iter().map(|(k, v)| (k, v.m1_mean_m)).collect();
     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
     let top2: Vec<&str> = ranked.iter().take(2).map(|x| x.0.as_str()).collect();
     let has = |n: &str| top2.iter().any(|t| t.contains(n));
@@ -632,21 +616,21 @@ fn s2_claims_and_table(
         let whole_max = |m: &BTreeMap<String, SegStat>| {
             names
                 .iter()
-                .filter(|k| *k != b && m[**k].4 == 0)
-                .map(|k| m[*k].0)
+                .filter(|k| *k != b && m[**k].broke == 0)
+                .map(|k| m[*k].m1_mean_m)
                 .fold(f64::NAN, f64::max)
         };
         let (wl, wv) = (whole_max(&sl), whole_max(&sv));
-        let ok = sl[*b].0 > wl && sv[*b].0 > wv;
+        let ok = sl[*b].m1_mean_m > wl && sv[*b].m1_mean_m > wv;
         out.push(Claim {
             source: "Fig 7.20c, L10532".into(),
             claim: format!("Scenario 2 ({label}): both modes are most distorted in the bottleneck"),
             thesis: "both bad".into(),
             ours: format!(
                 "bottleneck vs worst intact segment: LF {} vs {}, VS {} vs {} m",
-                f(sl[*b].0, 3),
+                f(sl[*b].m1_mean_m, 3),
                 f(wl, 3),
-                f(sv[*b].0, 3),
+                f(sv[*b].m1_mean_m, 3),
                 f(wv, 3)
             ),
             verdict: if ok {
@@ -695,23 +679,23 @@ fn s2_claims_and_table(
         let (l, v) = (sl[*k], sv[*k]);
         t.rows.push(vec![
             (*k).clone(),
-            pm(l.0, l.1),
-            pm(v.0, v.1),
-            (v.0 < l.0).to_string(),
-            f(l.2, 3),
-            f(v.2, 3),
-            format!("{}/{}", l.3, v.3),
+            pm(l.m1_mean_m, l.m1_std_m),
+            pm(v.m1_mean_m, v.m1_std_m),
+            (v.m1_mean_m < l.m1_mean_m).to_string(),
+            f(l.m1_max_mean_m, 3),
+            f(v.m1_max_mean_m, 3),
+            format!("{}/{}", l.visited, v.visited),
         ]);
         t.csv_rows.push(vec![
             (*k).clone(),
-            format!("{:?}", l.0),
-            format!("{:?}", l.1),
-            format!("{:?}", v.0),
-            format!("{:?}", v.1),
-            format!("{:?}", l.2),
-            format!("{:?}", v.2),
-            l.3.to_string(),
-            v.3.to_string(),
+            format!("{:?}", l.m1_mean_m),
+            format!("{:?}", l.m1_std_m),
+            format!("{:?}", v.m1_mean_m),
+            format!("{:?}", v.m1_std_m),
+            format!("{:?}", l.m1_max_mean_m),
+            format!("{:?}", v.m1_max_mean_m),
+            l.visited.to_string(),
+            v.visited.to_string(),
         ]);
     }
     Some(Section {

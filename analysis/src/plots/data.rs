@@ -54,20 +54,7 @@ pub fn read_columns(path: &Path, columns: &[&str]) -> Result<Vec<RecordBatch>, A
         .map_err(|e| fmt_err(path, e.to_string()))
 }
 
-fn req<'a, A: Array + 'static>(
-    b: &'a RecordBatch,
-    name: &str,
-    path: &Path,
-) -> Result<&'a A, AnalysisError> {
-    b.column_by_name(name)
-        .and_then(|c| c.as_any().downcast_ref::<A>())
-        .ok_or_else(|| {
-            fmt_err(
-                path,
-                format!("column `{name}` is missing or of an unexpected type"),
-            )
-        })
-}
+use crate::load::col as req;
 
 /// A float64 column, or NaN when absent (or null).
 fn f64_or_nan<'a>(b: &'a RecordBatch, name: &str) -> impl Fn(usize) -> f64 + 'a {
