@@ -5,7 +5,7 @@
 
 pub mod geom;
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix4, UnitQuaternion, Vector2, Vector3};
 
 /// Wraps an angle to (−π, π].
 #[inline]
@@ -96,6 +96,62 @@ pub fn tilt_fast(q_wb: &UnitQuaternion<f64>) -> (f64, f64) {
     (phi, theta)
 }
 
+/// Inverse of a symmetric positive-definite 4×4 matrix through its Cholesky factor,
+/// `M⁻¹ = L⁻ᵀ L⁻¹` — the IR pose EKF's information-form update (`pose_ekf`) needs two per
+/// report; this is about a third of the work of a general cofactor inverse, reads only the
+/// upper triangle, returns an exactly symmetric result, and fails (`None`) precisely when `M`
+/// is not numerically positive definite (a covariance that has lost definiteness).
+#[inline]
+pub fn inv_spd4(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
+    // L (lower) stored row-major in `l`, with the reciprocal diagonal in `d`.
+    let mut l = [[0.0f64; 4]; 4];
+    let mut d = [0.0f64; 4];
+    for j in 0..4 {
+        let mut s = m[(j, j)];
+        for k in 0..j {
+            s -= l[j][k] * l[j][k];
+        }
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        let ljj = s.sqrt();
+        l[j][j] = ljj;
+        d[j] = 1.0 / ljj;
+        for i in j + 1..4 {
+            let mut s = m[(j, i)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s * d[j];
+        }
+    }
+    // W = L⁻¹ (lower), by forward substitution column by column.
+    let mut w = [[0.0f64; 4]; 4];
+    for c in 0..4 {
+        w[c][c] = d[c];
+        for r in c + 1..4 {
+            let mut s = 0.0;
+            for k in c..r {
+                s -= l[r][k] * w[k][c];
+            }
+            w[r][c] = s * d[r];
+        }
+    }
+    // M⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w[k][i] w[k][j].
+    let mut out = Matrix4::zeros();
+    for i in 0..4 {
+        for j in i..4 {
+            let mut s = 0.0;
+            for row in w.iter().skip(j) {
+                s += row[i] * row[j];
+            }
+            out[(i, j)] = s;
+            out[(j, i)] = s;
+        }
+    }
+    Some(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,6 +186,25 @@ mod tests {
         ] {
             assert!((atan2_fast(y, x) - f64::atan2(y, x)).abs() < 2e-5);
         }
+    }
+
+    #[test]
+    fn spd4_inverse_matches_the_general_inverse_and_rejects_indefinite() {
+        let a = Matrix4::new(
+            1.0, 0.2, -0.3, 0.1, //
+            0.0, 2.0, 0.5, -0.2, //
+            0.3, 0.1, 1.5, 0.4, //
+            -0.1, 0.0, 0.2, 0.7,
+        );
+        let m = a * a.transpose() + Matrix4::identity() * 0.1;
+        let inv = inv_spd4(&m).expect("SPD");
+        let reference = m.try_inverse().unwrap();
+        assert!((inv - reference).norm() < 1e-12 * reference.norm());
+        assert_eq!(inv, inv.transpose());
+        let mut bad = m;
+        bad[(2, 2)] = -1.0;
+        assert!(inv_spd4(&bad).is_none());
+        assert!(inv_spd4(&Matrix4::zeros()).is_none());
     }
 
     #[test]

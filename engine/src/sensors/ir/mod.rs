@@ -379,16 +379,75 @@ struct Scratch {
     ps_j: Vec<Vector3<f64>>,
 }
 
-/// What the RSS generation reads of one true receiver, packed in one cache line (the full
-/// [`geometry::Receiver`] carries its whole gain curve, ~350 bytes, which is only needed for
-/// the few receivers that clear the energy cut).
-#[derive(Clone, Copy, Debug)]
-struct RxFast {
-    pos_b: Vector3<f64>,
-    heading_b: Vector3<f64>,
-    f: rss::Absorption,
-    /// See `IrSensor::rx`.
-    e_skip: f64,
+/// Lanes of one [`RxLanes`] block.
+const LANES: usize = 4;
+
+/// What the RSS generation reads of up to [`LANES`] live true receivers of one station, laid
+/// out by component (the full [`geometry::Receiver`] carries its whole gain curve, ~350 bytes,
+/// only needed for the receivers that clear the energy cut). The Eq 5.11 energy of a beacon at
+/// all lanes is one straight-line block of arithmetic with no branch, which the compiler turns
+/// into packed divisions and square roots: the division and the two roots per receiver were
+/// the longest dependency chain of a report. Unused lanes have a zero heading (energy 0, never
+/// a sample).
+#[derive(Clone, Copy, Debug, Default)]
+struct RxLanes {
+    px: [f64; LANES],
+    py: [f64; LANES],
+    pz: [f64; LANES],
+    hx: [f64; LANES],
+    hy: [f64; LANES],
+    hz: [f64; LANES],
+    alpha: [f64; LANES],
+    beta: [f64; LANES],
+    /// See `IrSensor::lanes`.
+    e_skip: [f64; LANES],
+    /// True receiver index of each lane.
+    rx: [u8; LANES],
+}
+
+impl RxLanes {
+    /// The blocks of station `s`'s live receivers of `truth`, for thresholds at `thr` (RSS).
+    fn of_station(truth: &IrGeometry, s: usize, thr: f64) -> Vec<Self> {
+        let live: Vec<usize> = (0..truth.receivers.len())
+            .filter(|&n| truth.receivers[n].station == s && truth.receivers[n].alive)
+            .collect();
+        live.chunks(LANES)
+            .map(|chunk| {
+                let mut l = Self {
+                    e_skip: [f64::INFINITY; LANES],
+                    ..Self::default()
+                };
+                for (k, &n) in chunk.iter().enumerate() {
+                    let r = &truth.receivers[n];
+                    (l.px[k], l.py[k], l.pz[k]) = (r.pos_b.x, r.pos_b.y, r.pos_b.z);
+                    (l.hx[k], l.hy[k], l.hz[k]) = (r.heading_b.x, r.heading_b.y, r.heading_b.z);
+                    (l.alpha[k], l.beta[k]) = (r.model.f.alpha, r.model.f.beta);
+                    l.e_skip[k] = r.model.g.inverse(thr / r.rss_factor);
+                    l.rx[k] = n as u8;
+                }
+                l
+            })
+            .collect()
+    }
+
+    /// Eq 5.11's energy `C f(cos θ) / d²` of a beacon of gain `gain` at `pb` (B_i) on every
+    /// lane, and `h·d` (> 0 when the receiver faces the beacon). `f(c) = max(α c + β √c, 0)`,
+    /// zero from behind, as [`rss::Absorption::f`].
+    #[inline(always)]
+    fn energy(&self, pb: &Vector3<f64>, gain: f64) -> ([f64; LANES], [f64; LANES]) {
+        let mut e = [0.0; LANES];
+        let mut hd = [0.0; LANES];
+        for k in 0..LANES {
+            let (dx, dy, dz) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
+            let c = self.hx[k] * dx + self.hy[k] * dy + self.hz[k] * dz;
+            let inv_d2 = 1.0 / (dx * dx + dy * dy + dz * dz);
+            let cn = c.max(0.0) * inv_d2.sqrt();
+            let f = (self.alpha[k] * cn + self.beta[k] * cn.sqrt()).max(0.0);
+            e[k] = gain * f * inv_d2;
+            hd[k] = c;
+        }
+        (e, hd)
+    }
 }
 
 /// The IR sensor of a run (all observers).
@@ -416,9 +475,10 @@ pub struct IrSensor {
     /// Indices of the *live* true receivers of each station (a ray's receivers are visited
     /// directly; a dead receiver measures nothing, so it is not visited at all).
     station_rx: Vec<Vec<u8>>,
-    /// Per true receiver: position, heading, f, and the energy below which its RSS cannot clear
-    /// the threshold even with +6σ of noise (g is not evaluated below it).
-    rx: Vec<RxFast>,
+    /// Per true station: its live receivers' position, heading, f, and the energy below which
+    /// their RSS cannot clear the threshold even with +6σ of noise (g is not evaluated below
+    /// it), in blocks of [`LANES`].
+    lanes: Vec<Vec<RxLanes>>,
     /// Per true station: the own-body clearance factor of [`Self::blocked`] (∞ = none).
     own_clear: Vec<f64>,
     scratch: Scratch,
@@ -518,19 +578,12 @@ impl IrSensor {
                         .collect()
                 })
                 .collect(),
-            rx: truth
-                .receivers
-                .iter()
-                .map(|r| {
-                    let thr = cfg.detection_threshold * (1.0 - 6.0 * cfg.rss_noise_frac).max(0.5);
-                    RxFast {
-                        pos_b: r.pos_b,
-                        heading_b: r.heading_b,
-                        f: r.model.f,
-                        e_skip: r.model.g.inverse(thr / r.rss_factor),
-                    }
-                })
-                .collect(),
+            lanes: {
+                let thr = cfg.detection_threshold * (1.0 - 6.0 * cfg.rss_noise_frac).max(0.5);
+                (0..truth.stations.len())
+                    .map(|s| RxLanes::of_station(&truth, s, thr))
+                    .collect()
+            },
             scratch: Scratch {
                 in_range: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
@@ -860,9 +913,12 @@ impl RelativeSensor for IrSensor {
             ps_j.clear();
             ps_j.extend(ps_w.iter().map(|p| Self::station_in_j(&sj, p)));
             let mut strongest = [0.0f64; 8];
+            // Marker j's frame in B_i, once per pair: p_i = R_ij p_j + t_ij.
+            let r_ij = (si.q_wb.inverse() * sj.q_wb).to_rotation_matrix();
+            let t_ij = si.q_wb.inverse_transform_vector(&(sj.pos_w - si.pos_w));
             for m in 0..nb {
-                let b = self.truth.beacons[m];
-                let (pb, hb) = self.beacons_in_i(&si, &sj, m);
+                let b = &self.truth.beacons[m];
+                let (pb, hb) = (r_ij * b.pos_b + t_ij, r_ij * b.heading_b);
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
                         && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], &b)
@@ -878,29 +934,26 @@ impl RelativeSensor for IrSensor {
                         self.stats.rotor_rays += 1;
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
-                    for &n in &self.station_rx[s] {
-                        let r = &self.rx[n as usize];
-                        let d = pb - r.pos_b;
-                        let c = r.heading_b.dot(&d);
-                        if c <= 0.0 {
-                            continue; // facing away
-                        }
-                        let inv_d2 = 1.0 / d.norm_squared();
-                        let e = gain * r.f.f(c * inv_d2.sqrt()) * inv_d2;
-                        if e < r.e_skip {
-                            continue; // cannot clear the threshold even with +6σ of noise
-                        }
-                        let r = &self.truth.receivers[n as usize];
-                        let rss = r.rss_factor * r.model.g.g(e);
-                        strongest[m] = strongest[m].max(rss);
-                        let n0: f64 = StandardNormal.sample(rng);
-                        let meas = rss * (1.0 + self.noise_frac * n0);
-                        if meas >= self.threshold {
-                            samples.push(RssSample {
-                                beacon: m as u8,
-                                receiver: n,
-                                rss: meas,
-                            });
+                    for lanes in &self.lanes[s] {
+                        let (es, hds) = lanes.energy(&pb, gain);
+                        for k in 0..LANES {
+                            // Facing away, or cannot clear the threshold even with +6σ of noise.
+                            if hds[k] <= 0.0 || es[k] < lanes.e_skip[k] {
+                                continue;
+                            }
+                            let (e, n) = (es[k], lanes.rx[k]);
+                            let r = &self.truth.receivers[n as usize];
+                            let rss = r.rss_factor * r.model.g.g(e);
+                            strongest[m] = strongest[m].max(rss);
+                            let n0: f64 = StandardNormal.sample(rng);
+                            let meas = rss * (1.0 + self.noise_frac * n0);
+                            if meas >= self.threshold {
+                                samples.push(RssSample {
+                                    beacon: m as u8,
+                                    receiver: n,
+                                    rss: meas,
+                                });
+                            }
                         }
                     }
                 }

@@ -21,7 +21,7 @@
 //! faces the observer; P = I.
 
 use super::geometry::IrGeometry;
-use crate::math::wrap_pi;
+use crate::math::{inv_spd4, wrap_pi};
 use nalgebra::{Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -129,6 +129,8 @@ impl Span {
 pub const MAX_PER_BEACON: usize = 16;
 /// Largest number of beacons per marker.
 pub const MAX_BEACONS: usize = 8;
+/// RSS predicted together by the information-form update ([`PoseEkf::predict_lanes`]).
+const PREDICT_LANES: usize = 4;
 
 /// Sort key of sample `k`: ascending keys are the selection's order — larger RSS first, ties
 /// broken by (beacon, receiver), then by index (never needed for distinct pairs). The RSS enters
@@ -168,49 +170,43 @@ pub fn select(
 ) {
     out.clear();
     let keep = cfg.per_beacon.min(MAX_PER_BEACON);
-    // Beacon b's list is keys[b * keep .. b * keep + n_top[b]] (entries past n_top are stale).
-    if keys.len() < MAX_BEACONS * keep {
-        keys.resize(MAX_BEACONS * keep, 0);
-    }
+    // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale).
+    let mut lists = [[0u128; MAX_PER_BEACON]; MAX_BEACONS];
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
         let b = s.beacon as usize % MAX_BEACONS;
         seen |= 1 << b;
-        if keep == 0 || !within_incidence(s) {
+        if keep == 0 {
             continue;
         }
         let key = sort_key(s, k);
-        let (list, n) = (&mut keys[b * keep..(b + 1) * keep], &mut n_top[b]);
-        if *n == keep && key >= list[keep - 1] {
+        let (list, n) = (&mut lists[b], n_top[b]);
+        // A sample enters iff it is within the cut and beats the beacon's current last; the
+        // cheap key test goes first (most samples of a report fail it).
+        if (n == keep && key >= list[keep - 1]) || !within_incidence(s) {
             continue;
         }
-        let mut p = (*n).min(keep - 1);
+        let mut p = n.min(keep - 1);
         while p > 0 && key < list[p - 1] {
             list[p] = list[p - 1];
             p -= 1;
         }
         list[p] = key;
-        *n = (*n + 1).min(keep);
+        n_top[b] = (n + 1).min(keep);
     }
-    // Fuse in global RSS order, interleaving the beacons (a merge of the sorted lists):
+    // Fuse in global RSS order, interleaving the beacons (the kept keys sorted together):
     // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
     // alone explains its RSS.
-    let mut head = [0usize; MAX_BEACONS];
-    loop {
-        let mut best: Option<(u128, usize)> = None;
-        for b in 0..MAX_BEACONS {
-            if head[b] < n_top[b] {
-                let key = keys[b * keep + head[b]];
-                if best.is_none_or(|(k0, _)| key < k0) {
-                    best = Some((key, b));
-                }
-            }
-        }
-        let Some((key, b)) = best else { break };
-        head[b] += 1;
-        out.push((key & 0xffff) as u16);
+    let mut all = [0u128; MAX_BEACONS * MAX_PER_BEACON];
+    let mut n_all = 0;
+    for (list, &n) in lists.iter().zip(&n_top) {
+        all[n_all..n_all + n].copy_from_slice(&list[..n]);
+        n_all += n;
     }
+    let all = &mut all[..n_all];
+    all.sort_unstable();
+    out.extend(all.iter().map(|&key| (key & 0xffff) as u16));
     if seen.count_ones() < 2 {
         return;
     }
@@ -422,29 +418,66 @@ impl PoseEkf {
         pb: &Vector3<f64>,
         dpb_dpsi: &Vector3<f64>,
     ) -> Option<(f64, Vector4<f64>)> {
-        let b = &geom.beacons[s.beacon as usize];
-        let r = &geom.receivers[s.receiver as usize];
-        let d = pb - r.pos_b;
-        let d2 = d.norm_squared().max(1e-6);
-        let inv_dn = 1.0 / d2.sqrt();
-        let inv_d2 = inv_dn * inv_dn;
-        let c = r.heading_b.dot(&d) * inv_dn;
-        if c <= 0.02 {
-            return None;
+        let (hx, h, ok) = Self::predict_lanes::<1>(geom, [s], [(pb, dpb_dpsi)]);
+        ok[0].then_some((hx[0], h[0]))
+    }
+
+    /// Eq 5.15's prediction and `∂h/∂x` for `N` samples at once, each with its beacon's
+    /// position and ψ-derivative in B_i; lane k is valid when the estimate puts the beacon in
+    /// front of the receiver (`c > 0.02`; the model says nothing behind it). Everything up to
+    /// the energy and its gradient is the same straight-line arithmetic on every lane, which
+    /// the compiler packs (its two divisions and two square roots per RSS were the longest
+    /// chain of the information-form update); g and g' are then read per lane.
+    #[inline(always)]
+    fn predict_lanes<const N: usize>(
+        geom: &IrGeometry,
+        s: [&RssSample; N],
+        at: [(&Vector3<f64>, &Vector3<f64>); N],
+    ) -> ([f64; N], [Vector4<f64>; N], [bool; N]) {
+        let (mut d, mut hd, mut alpha, mut beta, mut gain) =
+            ([[0.0; N]; 3], [[0.0; N]; 3], [0.0; N], [0.0; N], [0.0; N]);
+        for k in 0..N {
+            let r = &geom.receivers[s[k].receiver as usize];
+            let pb = at[k].0;
+            for a in 0..3 {
+                d[a][k] = pb[a] - r.pos_b[a];
+                hd[a][k] = r.heading_b[a];
+            }
+            (alpha[k], beta[k]) = (r.model.f.alpha, r.model.f.beta);
+            gain[k] = geom.beacons[s[k].beacon as usize].gain;
         }
-        // f and f' share √c (one square root, one division).
-        let f = &r.model.f;
-        let sc = c.sqrt();
-        let fv = (f.alpha * c + f.beta * sc).max(0.0);
-        let dfv = f.alpha + 0.5 * f.beta / sc.max(0.0316);
-        let e = b.gain * fv * inv_d2;
-        let (gv, dg) = r.model.g.g_dg(e);
-        // ∂c/∂pb = (h − c u) / |d|, ∂(1/d²)/∂pb = −2 d / d⁴.
-        let dc = (r.heading_b - d * (c * inv_dn)) * inv_dn;
-        let de = (dc * (dfv * inv_d2) - d * (2.0 * fv * inv_d2 * inv_d2)) * b.gain;
-        let k = r.rss_factor * dg;
-        let h = Vector4::new(de.x * k, de.y * k, de.z * k, de.dot(dpb_dpsi) * k);
-        Some((r.rss_factor * gv, h))
+        let (mut c, mut e, mut de) = ([0.0; N], [0.0; N], [[0.0; N]; 3]);
+        for k in 0..N {
+            let d2 = (d[0][k] * d[0][k] + d[1][k] * d[1][k] + d[2][k] * d[2][k]).max(1e-6);
+            let inv_dn = 1.0 / d2.sqrt();
+            let inv_d2 = inv_dn * inv_dn;
+            c[k] = (hd[0][k] * d[0][k] + hd[1][k] * d[1][k] + hd[2][k] * d[2][k]) * inv_dn;
+            // f and f' share √c (clamped where the lane is invalid, to stay finite).
+            let cc = c[k].max(0.02);
+            let sc = cc.sqrt();
+            let fv = (alpha[k] * cc + beta[k] * sc).max(0.0);
+            let dfv = alpha[k] + 0.5 * beta[k] / sc.max(0.0316);
+            e[k] = gain[k] * fv * inv_d2;
+            // ∂c/∂pb = (h − c u) / |d|, ∂(1/d²)/∂pb = −2 d / d⁴.
+            for a in 0..3 {
+                let dc = (hd[a][k] - d[a][k] * (cc * inv_dn)) * inv_dn;
+                de[a][k] = (dc * (dfv * inv_d2) - d[a][k] * (2.0 * fv * inv_d2 * inv_d2)) * gain[k];
+            }
+        }
+        let mut hx = [0.0; N];
+        let mut h = [Vector4::zeros(); N];
+        let mut ok = [false; N];
+        for k in 0..N {
+            let r = &geom.receivers[s[k].receiver as usize];
+            let (gv, dg) = r.model.g.g_dg(e[k]);
+            let g = r.rss_factor * dg;
+            let dpb = at[k].1;
+            let dpsi = de[0][k] * dpb.x + de[1][k] * dpb.y + de[2][k] * dpb.z;
+            h[k] = Vector4::new(de[0][k] * g, de[1][k] * g, de[2][k] * g, dpsi * g);
+            hx[k] = r.rss_factor * gv;
+            ok[k] = c[k] > 0.02;
+        }
+        (hx, h, ok)
     }
 
     /// Eq 5.15 scalar update with one RSS; returns whether it was fused.
@@ -509,7 +542,7 @@ impl PoseEkf {
         let (mut fused, mut mask) = (0, 0u32);
         if self.reports >= relinearize_reports {
             let (sn, cs) = self.x[3].sin_cos();
-            let Some(mut info) = self.p.try_inverse() else {
+            let Some(mut info) = inv_spd4(&self.p) else {
                 return (0, 0);
             };
             // One linearisation point for the whole report: each beacon's position and its
@@ -519,14 +552,31 @@ impl PoseEkf {
                 *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
             }
             let mut b = Vector4::zeros();
-            for &q in sel {
-                let s = &samples[q as usize];
-                let (pb, dpb) = &at[s.beacon as usize];
-                if let Some((h_x, h)) = Self::predict_rss_at(geom, s, pb, dpb) {
+            for chunk in sel.chunks(PREDICT_LANES) {
+                // A short last chunk repeats its first sample in the unused lanes (ignored).
+                let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
+                    &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]
+                });
+                let ats = ss.map(|s| {
+                    let (pb, dpb) = &at[s.beacon as usize];
+                    (pb, dpb)
+                });
+                let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
+                for k in 0..chunk.len() {
+                    if !oks[k] {
+                        continue;
+                    }
+                    let (s, h) = (ss[k], hs[k]);
                     let sigma = noise_frac * s.rss.max(1e-9);
                     let w = 1.0 / (sigma * sigma);
-                    info += h * (h.transpose() * w);
-                    b += h * (w * (s.rss - h_x));
+                    // h hᵀ / r on the upper triangle (mirrored once below).
+                    let hw = h * w;
+                    for c in 0..4 {
+                        for r in 0..=c {
+                            info[(r, c)] += hw[r] * h[c];
+                        }
+                    }
+                    b += hw * (s.rss - hxs[k]);
                     fused += 1;
                     mask |= 1 << s.beacon;
                 }
@@ -534,10 +584,11 @@ impl PoseEkf {
             if fused == 0 {
                 return (0, 0);
             }
-            let Some(p) = info.try_inverse() else {
+            // inv_spd4 reads the upper triangle and returns an exactly symmetric inverse.
+            let Some(p) = inv_spd4(&info) else {
                 return (0, 0);
             };
-            self.p = 0.5 * (p + p.transpose());
+            self.p = p;
             self.x += self.p * b;
         } else {
             let (mut sn, mut cs) = self.x[3].sin_cos();
