@@ -430,6 +430,17 @@ impl RxLanes {
             .collect()
     }
 
+    /// Whether any lane's receiver faces a beacon at `pb` (`h·d > 0`, as [`Self::energy`]).
+    #[inline(always)]
+    fn any_facing(&self, pb: &Vector3<f64>) -> bool {
+        let mut any = false;
+        for k in 0..LANES {
+            let (dx, dy, dz) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
+            any |= self.hx[k] * dx + self.hy[k] * dy + self.hz[k] * dz > 0.0;
+        }
+        any
+    }
+
     /// Eq 5.11's energy `C f(cos θ) / d²` of a beacon of gain `gain` at `pb` (B_i) on every
     /// lane, and `h·d` (> 0 when the receiver faces the beacon). `f(c) = max(α c + β √c, 0)`,
     /// zero from behind, as [`rss::Absorption::f`].
@@ -935,6 +946,11 @@ impl RelativeSensor for IrSensor {
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
                     for lanes in &self.lanes[s] {
+                        // A block facing away as a whole (about a third of them: two sections
+                        // of the eight) costs no division or root.
+                        if !lanes.any_facing(&pb) {
+                            continue;
+                        }
                         let (es, hds) = lanes.energy(&pb, gain);
                         for k in 0..LANES {
                             // Facing away, or cannot clear the threshold even with +6σ of noise.

@@ -170,8 +170,13 @@ pub fn select(
 ) {
     out.clear();
     let keep = cfg.per_beacon.min(MAX_PER_BEACON);
-    // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale).
-    let mut lists = [[0u128; MAX_PER_BEACON]; MAX_BEACONS];
+    // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale;
+    // the scratch is not cleared).
+    // The scratch holds the lists, then as much room again for their union.
+    if keys.len() < 2 * MAX_BEACONS * MAX_PER_BEACON {
+        keys.resize(2 * MAX_BEACONS * MAX_PER_BEACON, 0);
+    }
+    let lists = keys.as_chunks_mut::<MAX_PER_BEACON>().0;
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
@@ -198,7 +203,8 @@ pub fn select(
     // Fuse in global RSS order, interleaving the beacons (the kept keys sorted together):
     // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
     // alone explains its RSS.
-    let mut all = [0u128; MAX_BEACONS * MAX_PER_BEACON];
+    let (lists, all) = lists.split_at_mut(MAX_BEACONS);
+    let all = all.as_flattened_mut();
     let mut n_all = 0;
     for (list, &n) in lists.iter().zip(&n_top) {
         all[n_all..n_all + n].copy_from_slice(&list[..n]);
