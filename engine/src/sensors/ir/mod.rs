@@ -430,34 +430,29 @@ impl RxLanes {
             .collect()
     }
 
-    /// Whether any lane's receiver faces a beacon at `pb` (`h·d > 0`, as [`Self::energy`]).
-    #[inline(always)]
-    fn any_facing(&self, pb: &Vector3<f64>) -> bool {
-        let mut any = false;
-        for k in 0..LANES {
-            let (dx, dy, dz) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
-            any |= self.hx[k] * dx + self.hy[k] * dy + self.hz[k] * dz > 0.0;
-        }
-        any
-    }
-
     /// Eq 5.11's energy `C f(cos θ) / d²` of a beacon of gain `gain` at `pb` (B_i) on every
     /// lane, and `h·d` (> 0 when the receiver faces the beacon). `f(c) = max(α c + β √c, 0)`,
-    /// zero from behind, as [`rss::Absorption::f`].
+    /// zero from behind, as [`rss::Absorption::f`]. `None` when no lane faces the beacon (about
+    /// a third of the blocks: two sections of the eight), before any division or root.
     #[inline(always)]
-    fn energy(&self, pb: &Vector3<f64>, gain: f64) -> ([f64; LANES], [f64; LANES]) {
-        let mut e = [0.0; LANES];
-        let mut hd = [0.0; LANES];
+    fn energy(&self, pb: &Vector3<f64>, gain: f64) -> Option<([f64; LANES], [f64; LANES])> {
+        let (mut dx, mut dy, mut dz, mut hd) =
+            ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
         for k in 0..LANES {
-            let (dx, dy, dz) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
-            let c = self.hx[k] * dx + self.hy[k] * dy + self.hz[k] * dz;
-            let inv_d2 = 1.0 / (dx * dx + dy * dy + dz * dz);
-            let cn = c.max(0.0) * inv_d2.sqrt();
+            (dx[k], dy[k], dz[k]) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
+            hd[k] = self.hx[k] * dx[k] + self.hy[k] * dy[k] + self.hz[k] * dz[k];
+        }
+        if hd.iter().fold(f64::NEG_INFINITY, |m, &c| m.max(c)) <= 0.0 {
+            return None;
+        }
+        let mut e = [0.0; LANES];
+        for k in 0..LANES {
+            let inv_d2 = 1.0 / (dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k]);
+            let cn = hd[k].max(0.0) * inv_d2.sqrt();
             let f = (self.alpha[k] * cn + self.beta[k] * cn.sqrt()).max(0.0);
             e[k] = gain * f * inv_d2;
-            hd[k] = c;
         }
-        (e, hd)
+        Some((e, hd))
     }
 }
 
@@ -946,12 +941,9 @@ impl RelativeSensor for IrSensor {
                         gain *= 1.0 - self.prop_decay * rng.random::<f64>();
                     }
                     for lanes in &self.lanes[s] {
-                        // A block facing away as a whole (about a third of them: two sections
-                        // of the eight) costs no division or root.
-                        if !lanes.any_facing(&pb) {
+                        let Some((es, hds)) = lanes.energy(&pb, gain) else {
                             continue;
-                        }
-                        let (es, hds) = lanes.energy(&pb, gain);
+                        };
                         for k in 0..LANES {
                             // Facing away, or cannot clear the threshold even with +6σ of noise.
                             if hds[k] <= 0.0 || es[k] < lanes.e_skip[k] {
