@@ -188,12 +188,13 @@ fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
 }
 
 #[test]
-fn static_dwells_rarely_start_in_the_mirrored_attitude_minimum() {
+fn static_dwells_do_not_start_in_the_mirrored_attitude_minimum() {
     // The Fig 5.15 initialisation guesses ψ_ij from "the strongest beacon faces the observer";
     // on the 90°-symmetric marker a wrong guess is a mirrored minimum the EKF keeps for the whole
-    // dwell. With each quarter-turn refined on the first report and the best kept, the full
-    // bundled grid (1728 dwells) has almost none: the bound is 1 % of dwells (the Fig 5.15 guess
-    // alone gave 5 %, 265 of 5184 dwells over 3 seeds; the quarter-turn choice 6 of 5184).
+    // dwell. Each quarter-turn is fitted to the first report by the iterated update and the best
+    // fit kept: none of the full bundled grid's 1728 dwells starts flipped (the Fig 5.15 guess
+    // alone gave 5 %, 265 of 5184 dwells over 3 seeds; each quarter-turn refined by three
+    // sequential passes 5 of 5184; the iterated fit 0 of 5184).
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../experiments/scenarios/s712_ir_characterization.toml");
     let (cfg, _) =
@@ -206,16 +207,16 @@ fn static_dwells_rarely_start_in_the_mirrored_attitude_minimum() {
             first.entry(r.pose).or_insert(e);
         }
     }
-    let flipped = first.values().filter(|&&e| e > 45.0).count();
-    eprintln!("dwells {} starting > 45° off: {flipped}", first.len());
-    assert!(
-        first.len() > 1500,
-        "dwells with an attitude: {}",
-        first.len()
+    let flipped: Vec<_> = first.iter().filter(|(_, e)| **e > 45.0).collect();
+    eprintln!(
+        "dwells {} starting > 45° off: {}",
+        first.len(),
+        flipped.len()
     );
+    let dwells: std::collections::BTreeSet<i64> = c.rows.iter().map(|r| r.pose).collect();
+    assert_eq!(first.len(), dwells.len(), "every dwell outputs an attitude");
     assert!(
-        (flipped as f64) < 0.01 * first.len() as f64,
-        "{flipped} of {} dwells start > 45° off",
-        first.len()
+        flipped.is_empty(),
+        "dwells (pose, first |Δψ| [deg]) starting > 45° off: {flipped:?}"
     );
 }

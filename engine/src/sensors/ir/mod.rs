@@ -46,10 +46,10 @@ use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, Span};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-/// Passes of the young filter over the first report for each ψ_ij hypothesis at
-/// initialisation [chosen: 3 — the position settles within a couple of passes (Fig 5.15:
-/// "converge … with just a couple of additional" measurements)].
-const INIT_REFINE_PASSES: usize = 3;
+/// Largest number of Gauss–Newton iterates of the iterated update that fits the first report
+/// under each ψ_ij hypothesis at initialisation ([`PoseEkf::iterated_update`]). [chosen] 20:
+/// from the Fig 5.15 guess the fit converges in well under that; the cap only bounds the work.
+const INIT_MAX_ITERATIONS: usize = 20;
 use rss::RssModel;
 use serde::{Deserialize, Serialize};
 
@@ -338,24 +338,7 @@ fn select_and_update(
     keys: &mut Vec<u128>,
     sel: &mut Vec<u16>,
 ) -> (u32, u32) {
-    let mut pbs = [Vector3::zeros(); pose_ekf::MAX_BEACONS];
-    ekf.beacon_positions(belief, &mut pbs);
-    let cos_max = est.max_incidence_deg.to_radians().cos();
-    pose_ekf::select(
-        samples,
-        belief,
-        est,
-        |s| {
-            PoseEkf::within_incidence(
-                belief,
-                s.receiver as usize,
-                &pbs[s.beacon as usize],
-                cos_max,
-            )
-        },
-        keys,
-        sel,
-    );
+    ekf.select_at(belief, est, samples, keys, sel);
     ekf.update_all(
         belief,
         samples,
@@ -363,6 +346,50 @@ fn select_and_update(
         est.rss_noise_frac,
         est.relinearize_reports,
     )
+}
+
+/// Fig 5.15's initialisation on the first report after `ekf.initialise` placed the marker from
+/// its strongest RSS (of beacon `beacon`). Fig 5.15 guesses ψ_ij from "the strongest beacon
+/// faces the observer"; on the 90°-symmetric marker a wrong guess is a mirrored minimum the EKF
+/// keeps (whole static dwells 180° off). Each quarter-turn about the strongest beacon is a
+/// hypothesis; each is fitted to the whole report by the iterated update from the Fig 5.15 prior
+/// P = I, and the one whose fit explains the report best (lowest mean squared relative RSS
+/// residual; at the 2.6 m, 15° pose where the guess had failed, the mirrored fit leaves 12 %
+/// r.m.s., the right one 1.6 %, as the 2 % noise) becomes the filter, with its IEKF posterior
+/// covariance: the report is fused once, not again. Only the sensor's own RSS enter. Falls back
+/// to Fig 5.15's guess with one ordinary update if no fit converges. Returns (RSS fused, mask of
+/// beacons used).
+fn start_from_quarter_turns(
+    ekf: &mut PoseEkf,
+    belief: &IrGeometry,
+    est: &EstimatorConfig,
+    samples: &[RssSample],
+    beacon: u8,
+    keys: &mut Vec<u128>,
+    sel: &mut Vec<u16>,
+) -> (u32, u32) {
+    let base = *ekf;
+    let mut best: Option<(f64, PoseEkf, (u32, u32))> = None;
+    for q in 0..4 {
+        let mut c = base;
+        c.x = base.turned_about_beacon(belief, beacon, std::f64::consts::FRAC_PI_2 * q as f64);
+        let used = c.iterated_update(belief, est, samples, INIT_MAX_ITERATIONS, keys, sel);
+        if used.0 == 0 {
+            continue;
+        }
+        let cost = c.residual(belief, samples, sel) / sel.len().max(1) as f64;
+        if best.is_none_or(|b| cost < b.0) {
+            best = Some((cost, c, used));
+        }
+    }
+    match best {
+        Some((_, c, used)) => {
+            ekf.x = c.x;
+            ekf.p = c.p;
+            used
+        }
+        None => select_and_update(ekf, belief, est, samples, keys, sel),
+    }
 }
 
 /// Scratch of one report (reused).
@@ -991,58 +1018,34 @@ impl RelativeSensor for IrSensor {
             if !samples.is_empty() {
                 sl.last_seen_s = t_s;
                 let ekf = &mut sl.ekf;
-                if !ekf.initialised || t_s - ekf.last_update_s > self.est.reinit_after_s {
-                    let best = samples
-                        .iter()
-                        .max_by(|a, b| a.rss.total_cmp(&b.rss))
-                        .copied()
-                        .expect("non-empty");
-                    ekf.initialise(&self.belief, &best, t_s);
-                    // Fig 5.15 guesses ψ_ij from "the strongest beacon faces the observer"; on
-                    // the 90°-symmetric marker a wrong guess is a mirrored minimum the EKF keeps
-                    // (whole static dwells 180° off). Each quarter-turn about the strongest
-                    // beacon is refined on this report with the young filter's RSS-by-RSS
-                    // updates, and the one that explains the report best is kept (its state
-                    // only: the covariance restarts at the Fig 5.15 P = I).
-                    let base = *ekf;
-                    let mut best_x = base.x;
-                    let mut best_cost = f64::INFINITY;
-                    for q in 0..4 {
-                        let mut c = base;
-                        c.x = base.turned_about_beacon(
+                let (fused, beacons_used) =
+                    if !ekf.initialised || t_s - ekf.last_update_s > self.est.reinit_after_s {
+                        let best = samples
+                            .iter()
+                            .max_by(|a, b| a.rss.total_cmp(&b.rss))
+                            .copied()
+                            .expect("non-empty");
+                        ekf.initialise(&self.belief, &best, t_s);
+                        start_from_quarter_turns(
+                            ekf,
                             &self.belief,
+                            &self.est,
+                            &samples,
                             best.beacon,
-                            std::f64::consts::FRAC_PI_2 * q as f64,
-                        );
-                        for _ in 0..INIT_REFINE_PASSES {
-                            select_and_update(
-                                &mut c,
-                                &self.belief,
-                                &self.est,
-                                &samples,
-                                &mut self.scratch.keys,
-                                &mut self.scratch.sel,
-                            );
-                        }
-                        let cost = c.residual(&self.belief, &samples, &self.scratch.sel)
-                            / self.scratch.sel.len().max(1) as f64;
-                        if c.x.iter().all(|v| v.is_finite()) && cost < best_cost {
-                            best_cost = cost;
-                            best_x = c.x;
-                        }
-                    }
-                    ekf.x = best_x;
-                } else {
-                    ekf.predict(&self.est, t_s);
-                }
-                let (fused, beacons_used) = select_and_update(
-                    ekf,
-                    &self.belief,
-                    &self.est,
-                    &samples,
-                    &mut self.scratch.keys,
-                    &mut self.scratch.sel,
-                );
+                            &mut self.scratch.keys,
+                            &mut self.scratch.sel,
+                        )
+                    } else {
+                        ekf.predict(&self.est, t_s);
+                        select_and_update(
+                            ekf,
+                            &self.belief,
+                            &self.est,
+                            &samples,
+                            &mut self.scratch.keys,
+                            &mut self.scratch.sel,
+                        )
+                    };
                 self.stats.fused += fused as u64;
                 ekf.last_update_s = t_s;
                 ekf.reports += 1;

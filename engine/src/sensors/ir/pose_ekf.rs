@@ -18,7 +18,9 @@
 //!
 //! Initialisation (Fig 5.15): from the strongest RSS, the beacon is put on that receiver's
 //! heading at the range that inverts the model at zero incidence, with ψ_ij such that the beacon
-//! faces the observer; P = I.
+//! faces the observer; P = I. The sensor (`IrSensor::measure`) turns that guess into four
+//! quarter-turn hypotheses, fits each to the first report with [`PoseEkf::iterated_update`] and
+//! keeps the best fit.
 
 use super::geometry::IrGeometry;
 use crate::math::wrap_pi;
@@ -370,6 +372,143 @@ impl PoseEkf {
             .sum()
     }
 
+    /// The selection of L5805–5850 ([`select`]) at the current estimate: the chosen sample
+    /// indices into `sel` (`keys` is scratch).
+    pub fn select_at(
+        &self,
+        geom: &IrGeometry,
+        cfg: &EstimatorConfig,
+        samples: &[RssSample],
+        keys: &mut Vec<u128>,
+        sel: &mut Vec<u16>,
+    ) {
+        let mut pbs = [Vector3::zeros(); MAX_BEACONS];
+        self.beacon_positions(geom, &mut pbs);
+        let cos_max = cfg.max_incidence_deg.to_radians().cos();
+        select(
+            samples,
+            geom,
+            cfg,
+            |s| Self::within_incidence(geom, s.receiver as usize, &pbs[s.beacon as usize], cos_max),
+            keys,
+            sel,
+        );
+    }
+
+    /// The Eq 5.15 measurement term of the samples `sel` at the current estimate, whitened by
+    /// σ = `noise_frac` × RSS: `Σ h hᵀ / σ²`, `Σ h ν / σ²`, `Σ ν² / σ²` (a sample the estimate
+    /// puts behind its receiver counts a relative residual of 1, as in [`Self::residual`]),
+    /// the number of samples modelled and the mask of their beacons.
+    fn report_normal_equations(
+        &self,
+        geom: &IrGeometry,
+        samples: &[RssSample],
+        sel: &[u16],
+        noise_frac: f64,
+    ) -> (Matrix4<f64>, Vector4<f64>, f64, u32, u32) {
+        let (sn, cs) = self.x[3].sin_cos();
+        let (mut a, mut b, mut cost) = (Matrix4::zeros(), Vector4::zeros(), 0.0);
+        let (mut n, mut mask) = (0u32, 0u32);
+        for &q in sel {
+            let s = &samples[q as usize];
+            let inv_sigma = 1.0 / (noise_frac * s.rss.max(1e-9));
+            match self.predict_rss_sc(geom, s, sn, cs) {
+                Some((h_x, h)) => {
+                    let hw = h * inv_sigma;
+                    let nu = (s.rss - h_x) * inv_sigma;
+                    a += hw * hw.transpose();
+                    b += hw * nu;
+                    cost += nu * nu;
+                    n += 1;
+                    mask |= 1 << s.beacon;
+                }
+                None => cost += (1.0 / noise_frac).powi(2),
+            }
+        }
+        (a, b, cost, n, mask)
+    }
+
+    /// The iterated EKF update (IEKF) of one report from the prior `(x, P)` held by the filter:
+    /// Gauss–Newton on the MAP cost `Σ ((z − h(x)) / σ)² + (x − x₀)ᵀ P₀⁻¹ (x − x₀)` of the
+    /// report's selected RSS (Eq 5.15 with σ = 2 % of the RSS, L9250), relinearising all of them
+    /// at each iterate and redoing the selection (L5805–5850) there, with Levenberg–Marquardt
+    /// damping: a step is kept only when the cost falls. For the Fig 5.15 start, whose position
+    /// can be tens of centimetres off: the one-RSS-at-a-time updates of [`Self::update_all`]
+    /// from P = I fuse the largest RSS first at full gain, and that sample alone can swing ψ_ij
+    /// into the other basin of the 90°-symmetric marker (observed: a start at the true ψ_ij,
+    /// 0.6 m low, turned to the mirror, 175° off); the whole-report step does not depend on the
+    /// order. On return `x` is the MAP estimate and `P = (P₀⁻¹ + Σ h hᵀ / σ²)⁻¹` at it, the
+    /// IEKF posterior (the report counts once); `sel` holds the selection there. Returns the
+    /// number of RSS modelled and the mask of their beacons; `(0, 0)` with the state unchanged
+    /// when the prior is singular or no step converges to a finite estimate.
+    pub fn iterated_update(
+        &mut self,
+        geom: &IrGeometry,
+        cfg: &EstimatorConfig,
+        samples: &[RssSample],
+        max_iterations: usize,
+        keys: &mut Vec<u128>,
+        sel: &mut Vec<u16>,
+    ) -> (u32, u32) {
+        let x0 = self.x;
+        let Some(p0_inv) = self.p.try_inverse() else {
+            return (0, 0);
+        };
+        let nf = cfg.rss_noise_frac;
+        let prior = |x: &Vector4<f64>| {
+            let mut d = x - x0;
+            d[3] = wrap_pi(d[3]);
+            (d, d.dot(&(p0_inv * d)))
+        };
+        self.select_at(geom, cfg, samples, keys, sel);
+        let (mut a, mut b, mut cd, mut n, mut mask) =
+            self.report_normal_equations(geom, samples, sel, nf);
+        let mut lambda = 1e-3;
+        for _ in 0..max_iterations {
+            let (d, cp) = prior(&self.x);
+            let cost = cd + cp;
+            let h = a + p0_inv;
+            let g = b - p0_inv * d;
+            // Levenberg–Marquardt: damp along the diagonal until a step lowers the cost.
+            let mut step = None;
+            while lambda < 1e8 {
+                let mut hd = h;
+                for k in 0..4 {
+                    hd[(k, k)] *= 1.0 + lambda;
+                }
+                let Some(dx) = hd.cholesky().map(|c| c.solve(&g)) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let mut trial = *self;
+                trial.x += dx;
+                trial.x[3] = wrap_pi(trial.x[3]);
+                let (_, _, cd_t, _, _) = trial.report_normal_equations(geom, samples, sel, nf);
+                let c_t = cd_t + prior(&trial.x).1;
+                if c_t.is_finite() && trial.x.iter().all(|v| v.is_finite()) && c_t < cost {
+                    lambda = (lambda * 0.1).max(1e-9);
+                    step = Some((trial.x, dx));
+                    break;
+                }
+                lambda *= 10.0;
+            }
+            let Some((x, dx)) = step else { break };
+            self.x = x;
+            self.select_at(geom, cfg, samples, keys, sel);
+            (a, b, cd, n, mask) = self.report_normal_equations(geom, samples, sel, nf);
+            // Converged: the step is below 0.1 mm and 0.01°.
+            if dx.fixed_rows::<3>(0).norm() < 1e-4 && dx[3].abs() < 1.7e-4 {
+                break;
+            }
+        }
+        let Some(p) = (a + p0_inv).try_inverse() else {
+            self.x = x0;
+            return (0, 0);
+        };
+        self.p = 0.5 * (p + p.transpose());
+        (n, mask)
+    }
+
     /// Eq 5.14 random-walk prediction to `t_s`.
     pub fn predict(&mut self, cfg: &EstimatorConfig, t_s: f64) {
         let dt = (t_s - self.last_update_s).max(0.0);
@@ -684,6 +823,73 @@ mod tests {
         }
         println!(
             "EKF after 60 noise-free reports: worst position error {:.2e} m, yaw {:.2e}°",
+            worst.0, worst.1
+        );
+    }
+
+    #[test]
+    fn the_best_quarter_turn_fitted_by_the_iterated_update_is_the_truth() {
+        // The initialisation of IrSensor::measure on noise-free RSS: the Fig 5.15 guess turned
+        // by each quarter-turn about the strongest beacon, each fitted to the report by the
+        // iterated update, the lowest residual kept — with all beacons seen, and with the one
+        // farthest from the observer hidden (by the marker's own body in the sensor).
+        let g = geom();
+        let cfg = EstimatorConfig::default();
+        let (mut keys, mut sel) = (Vec::new(), Vec::new());
+        let mut worst: (f64, f64) = (0.0, 0.0);
+        for (k, &r) in [0.8, 1.5, 2.6, 3.0].iter().enumerate() {
+            for b in 0..8 {
+                let beta = (b as f64 * 45.0 + 10.0 * k as f64).to_radians();
+                let el = ((b % 4) as f64 * 15.0).to_radians();
+                let psi = wrap_pi((b as f64 * 73.0 - 150.0 + 40.0 * k as f64).to_radians());
+                let truth = Vector4::new(
+                    r * el.cos() * beta.cos(),
+                    r * el.cos() * beta.sin(),
+                    r * el.sin(),
+                    psi,
+                );
+                for hide_far in [false, true] {
+                    let mut samples = synth(&g, &truth, 200.0);
+                    if hide_far {
+                        let far = (0..g.beacons.len())
+                            .max_by(|&a, &b| {
+                                let d = |m: usize| beacon_pos(&truth, &g.beacons[m].pos_b).0.norm();
+                                d(a).total_cmp(&d(b))
+                            })
+                            .unwrap() as u8;
+                        samples.retain(|s| s.beacon != far);
+                    }
+                    let s0 = strongest(&samples);
+                    let mut base = PoseEkf::default();
+                    base.initialise(&g, &s0, 0.0);
+                    let mut best: Option<(f64, Vector4<f64>)> = None;
+                    for q in 0..4 {
+                        let mut c = base;
+                        c.x = base.turned_about_beacon(
+                            &g,
+                            s0.beacon,
+                            std::f64::consts::FRAC_PI_2 * q as f64,
+                        );
+                        let (n, _) = c.iterated_update(&g, &cfg, &samples, 20, &mut keys, &mut sel);
+                        assert!(n > 0 && c.p.iter().all(|v| v.is_finite()));
+                        let cost = c.residual(&g, &samples, &sel) / sel.len() as f64;
+                        if best.is_none_or(|b| cost < b.0) {
+                            best = Some((cost, c.x));
+                        }
+                    }
+                    let x = best.unwrap().1;
+                    let ep = (x - truth).fixed_rows::<3>(0).norm();
+                    let ey = wrap_pi(x[3] - truth[3]).abs().to_degrees();
+                    worst = (worst.0.max(ep), worst.1.max(ey));
+                    assert!(
+                        ep < 0.01 && ey < 1.0,
+                        "truth {truth:?}, far beacon hidden {hide_far}: {ep:.4} m, {ey:.2}°"
+                    );
+                }
+            }
+        }
+        println!(
+            "best quarter-turn fit: worst position error {:.2e} m, yaw {:.2e}°",
             worst.0, worst.1
         );
     }
