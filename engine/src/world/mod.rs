@@ -200,10 +200,29 @@ fn surface(s: &Shape, p: &Vector2<f64>) -> (f64, Vector2<f64>) {
     }
 }
 
+/// Floor-plan bounding box of a shape, `[x_min, y_min, x_max, y_max]`.
+fn bounds(s: &Shape) -> [f64; 4] {
+    match *s {
+        Shape::Circle { c, r } => [c.x - r, c.y - r, c.x + r, c.y + r],
+        Shape::Rect { c, ax, ay, hx, hy } => {
+            let (ex, ey) = (
+                (ax.x * hx).abs() + (ay.x * hy).abs(),
+                (ax.y * hx).abs() + (ay.y * hy).abs(),
+            );
+            [c.x - ex, c.y - ey, c.x + ex, c.y + ey]
+        }
+    }
+}
+
 /// The static world of a run.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct World {
     shapes: Vec<(Shape, f64)>,
+    /// Per shape, its floor-plan bounding box and height `[x_min, y_min, x_max, y_max, h]`:
+    /// every query first rejects the shapes whose box its own box (or sphere) misses — four
+    /// comparisons instead of the exact test, which the clutter course otherwise ran for every
+    /// obstacle on every IR ray and every physics step (a quarter of a Scenario 2 run).
+    boxes: Vec<[f64; 5]>,
     segments: Vec<SegmentRegion>,
 }
 
@@ -264,11 +283,42 @@ impl World {
                     )
                 }
             })
+            .collect::<Vec<_>>();
+        let boxes = shapes
+            .iter()
+            .map(|(s, h)| {
+                let b = bounds(s);
+                [b[0], b[1], b[2], b[3], *h]
+            })
             .collect();
         Self {
             shapes,
+            boxes,
             segments: segments.to_vec(),
         }
+    }
+
+    /// Shapes whose bounding box meets the box `[lo, hi]` grown by `margin` (floor plan) and
+    /// whose top is not below `z_min`.
+    #[inline]
+    fn near(
+        &self,
+        lo: (f64, f64),
+        hi: (f64, f64),
+        z_min: f64,
+        margin: f64,
+    ) -> impl Iterator<Item = &(Shape, f64)> {
+        self.shapes
+            .iter()
+            .zip(&self.boxes)
+            .filter(move |(_, b)| {
+                lo.0 - margin <= b[2]
+                    && hi.0 + margin >= b[0]
+                    && lo.1 - margin <= b[3]
+                    && hi.1 + margin >= b[1]
+                    && z_min <= b[4]
+            })
+            .map(|(s, _)| s)
     }
 
     /// The world of a scenario's course for `seed`: its obstacles plus its clutter.
@@ -308,7 +358,13 @@ impl World {
     /// Whether the straight segment a→b is blocked by an obstacle (line of sight, §5.1:
     /// occlusions of the relative sensing by clutter).
     pub fn blocked(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
-        self.shapes.iter().any(|(s, h)| segment_hits(s, *h, a, b))
+        self.near(
+            (a.x.min(b.x), a.y.min(b.y)),
+            (a.x.max(b.x), a.y.max(b.y)),
+            a.z.min(b.z),
+            0.0,
+        )
+        .any(|(s, h)| segment_hits(s, *h, a, b))
     }
 
     /// Pushes a body sphere of `radius` at `pos` out of every obstacle it penetrates and removes
@@ -321,10 +377,8 @@ impl World {
         radius: f64,
     ) -> bool {
         let mut touched = false;
-        for (s, h) in &self.shapes {
-            if pos.z - radius > *h {
-                continue;
-            }
+        let p = (pos.x, pos.y);
+        for (s, _) in self.near(p, p, pos.z - radius, radius) {
             let (dist, n) = surface(s, &pos.xy());
             if dist < radius {
                 let push = radius - dist;
@@ -352,10 +406,8 @@ impl World {
         range: f64,
         mut f: impl FnMut(f64, Vector2<f64>),
     ) {
-        for (s, h) in &self.shapes {
-            if pos.z - radius > *h {
-                continue;
-            }
+        let p = (pos.x, pos.y);
+        for (s, _) in self.near(p, p, pos.z - radius, radius + range) {
             let (dist, n) = surface(s, &pos.xy());
             if dist - radius < range {
                 f(dist - radius, n);
