@@ -160,7 +160,7 @@ fn sort_key(s: &RssSample, k: usize) -> u128 {
 /// are broken by (beacon, receiver), so the result never depends on the input order.
 ///
 /// Cost: one pass keeps each beacon's `per_beacon` largest within the cut by insertion into a
-/// short sorted list of [`sort_key`]s; the lists are then merged into the global order. Only
+/// short sorted list of [`sort_key`]s; the kept keys are then sorted together. Only
 /// the rare completion step sorts the remaining samples.
 pub fn select(
     samples: &[RssSample],
