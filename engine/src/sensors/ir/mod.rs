@@ -901,7 +901,7 @@ impl RelativeSensor for IrSensor {
         out: &mut Vec<RelMeasurement>,
     ) {
         self.stats.reports += 1;
-        let si = states[i];
+        let si = &states[i];
         let r2 = self.max_range_m * self.max_range_m;
         let mut in_range = std::mem::take(&mut self.scratch.in_range);
         in_range.clear();
@@ -937,7 +937,7 @@ impl RelativeSensor for IrSensor {
             );
         }
         for &j in &in_range {
-            let sj = states[j];
+            let sj = &states[j];
             self.collect_occluders(states, i, j);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
