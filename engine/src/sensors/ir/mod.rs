@@ -335,7 +335,7 @@ fn select_and_update(
     belief: &IrGeometry,
     est: &EstimatorConfig,
     samples: &[RssSample],
-    keys: &mut Vec<u128>,
+    keys: &mut Vec<pose_ekf::SortKey>,
     sel: &mut Vec<u16>,
 ) -> (u32, u32) {
     ekf.select_at(belief, est, samples, keys, sel);
@@ -365,7 +365,7 @@ fn start_from_quarter_turns(
     est: &EstimatorConfig,
     samples: &[RssSample],
     beacon: u8,
-    keys: &mut Vec<u128>,
+    keys: &mut Vec<pose_ekf::SortKey>,
     sel: &mut Vec<u16>,
 ) -> (u32, u32) {
     let base = *ekf;
@@ -398,7 +398,7 @@ struct Scratch {
     in_range: Vec<usize>,
     occluders: Vec<usize>,
     samples: Vec<RssSample>,
-    keys: Vec<u128>,
+    keys: Vec<pose_ekf::SortKey>,
     sel: Vec<u16>,
     /// The observer's station points in the world frame (one report).
     ps_w: Vec<Vector3<f64>>,

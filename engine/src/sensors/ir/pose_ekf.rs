@@ -134,23 +134,40 @@ pub const MAX_BEACONS: usize = 8;
 /// RSS predicted together by the information-form update ([`PoseEkf::predict_lanes`]).
 const PREDICT_LANES: usize = 4;
 
+/// Selection scratch key ([`sort_key`]).
+pub type SortKey = u64;
+
+/// Bits of a [`SortKey`] below the RSS: beacon (3), receiver (8), sample index (11).
+const KEY_TIE_BITS: u32 = 22;
+
 /// Sort key of sample `k`: ascending keys are the selection's order — larger RSS first, ties
-/// broken by (beacon, receiver), then by index (never needed for distinct pairs). The RSS enters
-/// through the IEEE-754 total-order map of its bits (monotonic in the value for every finite
-/// RSS), so a key comparison is two integer compares instead of a float compare, a tie test and
-/// four indexed loads.
+/// broken by (beacon, receiver), then by index (needed only when a wrong beacon ID gives two
+/// samples the same pair). The RSS enters through the IEEE-754 total-order map of its bits
+/// (monotonic in the value for every finite RSS), of which the top 42 bits are kept (sign,
+/// exponent and 30 bits of mantissa: a relative resolution of 1e-9, where the RSS noise is
+/// 2 %), so that the key fits one 64-bit word: the insertions and the final sort of every
+/// report compare one integer. RSS closer than that count as tied and fall to (beacon,
+/// receiver), so the order still never depends on the input order. At most 2048 samples
+/// (8 beacons × 256 receivers).
 #[inline]
-fn sort_key(s: &RssSample, k: usize) -> u128 {
+fn sort_key(s: &RssSample, k: usize) -> SortKey {
     let bits = s.rss.to_bits();
     let ordered = if bits >> 63 == 1 {
         !bits
     } else {
         bits | (1 << 63)
     };
-    ((!ordered as u128) << 64)
-        | ((s.beacon as u128) << 32)
-        | ((s.receiver as u128) << 16)
-        | (k as u128 & 0xffff)
+    debug_assert!(k < 1 << 11 && (s.beacon as usize) < MAX_BEACONS);
+    (!ordered & !((1 << KEY_TIE_BITS) - 1))
+        | ((s.beacon as u64 & 0x7) << 19)
+        | ((s.receiver as u64) << 11)
+        | (k as u64 & 0x7ff)
+}
+
+/// Sample index of a [`sort_key`].
+#[inline]
+fn key_index(key: SortKey) -> u16 {
+    (key & 0x7ff) as u16
 }
 
 /// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
@@ -167,7 +184,7 @@ pub fn select(
     geom: &IrGeometry,
     cfg: &EstimatorConfig,
     within_incidence: impl Fn(&RssSample) -> bool,
-    keys: &mut Vec<u128>,
+    keys: &mut Vec<SortKey>,
     out: &mut Vec<u16>,
 ) {
     out.clear();
@@ -214,7 +231,7 @@ pub fn select(
     }
     let all = &mut all[..n_all];
     all.sort_unstable();
-    out.extend(all.iter().map(|&key| (key & 0xffff) as u16));
+    out.extend(all.iter().map(|&key| key_index(key)));
     if seen.count_ones() < 2 {
         return;
     }
@@ -244,7 +261,7 @@ pub fn select(
         if span.n >= need {
             break;
         }
-        let k = (key & 0xffff) as u16;
+        let k = key_index(key);
         let h = &geom.receivers[samples[k as usize].receiver as usize].heading_b;
         if span.add(h, tol) {
             out.push(k);
@@ -381,7 +398,7 @@ impl PoseEkf {
         geom: &IrGeometry,
         cfg: &EstimatorConfig,
         samples: &[RssSample],
-        keys: &mut Vec<u128>,
+        keys: &mut Vec<SortKey>,
         sel: &mut Vec<u16>,
     ) {
         let mut pbs = [Vector3::zeros(); MAX_BEACONS];
@@ -449,7 +466,7 @@ impl PoseEkf {
         cfg: &EstimatorConfig,
         samples: &[RssSample],
         max_iterations: usize,
-        keys: &mut Vec<u128>,
+        keys: &mut Vec<SortKey>,
         sel: &mut Vec<u16>,
     ) -> (u32, u32) {
         let x0 = self.x;
