@@ -287,6 +287,16 @@ mod tests {
             }
         }
         assert!((normal_cdf(1.0) - 0.841_344_7).abs() < 1e-6);
+        // The sensor skips Φ below −7.5σ as "no miss" (p ≤ 1e-12 to the decoder): Φ is below
+        // that bound there and decreasing.
+        let mut x = -7.5;
+        while x > -40.0 {
+            assert!(
+                normal_cdf(x) < 1e-13 && normal_cdf(x) >= normal_cdf(x - 0.01),
+                "{x}"
+            );
+            x -= 0.01;
+        }
     }
 
     fn run(p_miss: f64, p_false: f64, reports: usize, seed: u64) -> Vec<Option<usize>> {

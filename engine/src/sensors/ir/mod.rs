@@ -1036,10 +1036,15 @@ impl RelativeSensor for IrSensor {
                         map[m] = detected.then_some(m as u8);
                         continue;
                     }
+                    let z = (self.threshold - s) / (self.noise_frac * s).max(1e-12);
+                    // Below −7.5σ, Φ < 1e-13: the decoder treats every p ≤ 1e-12 as 0 (no miss
+                    // drawn), so the exponential is not evaluated for the usual strong beacon.
                     let p_miss = if s <= 0.0 {
                         1.0
+                    } else if z < -7.5 {
+                        0.0
                     } else {
-                        normal_cdf((self.threshold - s) / (self.noise_frac * s).max(1e-12))
+                        normal_cdf(z)
                     };
                     let id = sl.ids[m].report(
                         self.book,

@@ -133,6 +133,19 @@ pub const MAX_PER_BEACON: usize = 16;
 pub const MAX_BEACONS: usize = 8;
 /// RSS predicted together by the information-form update ([`PoseEkf::predict_lanes`]).
 const PREDICT_LANES: usize = 4;
+/// (row, column) of the upper triangle of a 4×4 matrix, column by column.
+const UPPER4: [(usize, usize); 10] = [
+    (0, 0),
+    (0, 1),
+    (1, 1),
+    (0, 2),
+    (1, 2),
+    (2, 2),
+    (0, 3),
+    (1, 3),
+    (2, 3),
+    (3, 3),
+];
 
 /// Selection scratch key ([`sort_key`]).
 pub type SortKey = u64;
@@ -714,6 +727,8 @@ impl PoseEkf {
                 *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
             }
             let mut b = Vector4::zeros();
+            // The upper triangle of the information matrix, accumulated outside the matrix.
+            let mut upper = UPPER4.map(|(r, c)| info[(r, c)]);
             for chunk in sel.chunks(PREDICT_LANES) {
                 // A short last chunk repeats its first sample in the unused lanes (ignored).
                 let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
@@ -731,12 +746,10 @@ impl PoseEkf {
                     let (s, h) = (ss[k], hs[k]);
                     let sigma = noise_frac * s.rss.max(1e-9);
                     let w = 1.0 / (sigma * sigma);
-                    // h hᵀ / r on the upper triangle (mirrored once below).
+                    // h hᵀ / r on the upper triangle (mirrored once below), in registers.
                     let hw = h * w;
-                    for c in 0..4 {
-                        for r in 0..=c {
-                            info[(r, c)] += hw[r] * h[c];
-                        }
+                    for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
+                        *u += hw[r] * h[c];
                     }
                     b += hw * (s.rss - hxs[k]);
                     fused += 1;
@@ -745,6 +758,9 @@ impl PoseEkf {
             }
             if fused == 0 {
                 return (0, 0);
+            }
+            for (&u, &(r, c)) in upper.iter().zip(&UPPER4) {
+                info[(r, c)] = u;
             }
             // inv_spd4 reads the upper triangle and returns an exactly symmetric inverse.
             let Some(p) = inv_spd4(&info) else {
