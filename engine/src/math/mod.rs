@@ -96,6 +96,16 @@ pub fn tilt_fast(q_wb: &UnitQuaternion<f64>) -> (f64, f64) {
     (phi, theta)
 }
 
+/// `max(a, b)` as one compare-and-select (`maxsd` on x86): `a` when `a > b`, else `b`, so
+/// `b` when either is NaN — the same as `f64::max` whenever `b` (the bound) is not NaN, but
+/// without its NaN fix-up sequence (`f64::max` must return the non-NaN operand whichever it
+/// is), which was about 1 k instructions per IR pair-report in the Eq 5.11 energy lanes and
+/// the clamps of the RSS model. The two differ only in which zero `max(−0, +0)` returns.
+#[inline(always)]
+pub fn fmax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
 /// Inverse of a symmetric positive-definite 4×4 matrix through its Cholesky factor,
 /// `M⁻¹ = L⁻ᵀ L⁻¹` — the IR pose EKF's information-form update (`pose_ekf`) needs two per
 /// report; this is about a third of the work of a general cofactor inverse, reads only the
@@ -155,6 +165,26 @@ pub fn inv_spd4(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fmax_is_f64_max_for_a_non_nan_bound() {
+        let xs = [
+            -3.5,
+            -0.0,
+            0.0,
+            1e-300,
+            2.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for &a in &xs {
+            for &b in xs.iter().filter(|b| !b.is_nan()) {
+                let (f, m) = (fmax(a, b), a.max(b));
+                assert!(f == m || (f == 0.0 && m == 0.0), "{a} {b}: {f} vs {m}");
+            }
+        }
+    }
 
     #[test]
     fn flying_frame_round_trip_and_sign() {

@@ -37,6 +37,7 @@ pub mod rss;
 
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
+use crate::math::fmax;
 use crate::world::World;
 use channel::ChannelConfig;
 use geometry::{GeometryConfig, IrGeometry, QuadShape, seg_point_dist2};
@@ -469,14 +470,14 @@ impl RxLanes {
             (dx[k], dy[k], dz[k]) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
             hd[k] = self.hx[k] * dx[k] + self.hy[k] * dy[k] + self.hz[k] * dz[k];
         }
-        if hd.iter().fold(f64::NEG_INFINITY, |m, &c| m.max(c)) <= 0.0 {
+        if hd.iter().fold(f64::NEG_INFINITY, |m, &c| fmax(c, m)) <= 0.0 {
             return None;
         }
         let mut e = [0.0; LANES];
         for k in 0..LANES {
             let inv_d2 = 1.0 / (dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k]);
-            let cn = hd[k].max(0.0) * inv_d2.sqrt();
-            let f = (self.alpha[k] * cn + self.beta[k] * cn.sqrt()).max(0.0);
+            let cn = fmax(hd[k], 0.0) * inv_d2.sqrt();
+            let f = fmax(self.alpha[k] * cn + self.beta[k] * cn.sqrt(), 0.0);
             e[k] = gain * f * inv_d2;
         }
         Some((e, hd))
@@ -979,7 +980,7 @@ impl RelativeSensor for IrSensor {
                             let (e, n) = (es[k], lanes.rx[k]);
                             let r = &self.truth.receivers[n as usize];
                             let rss = r.rss_factor * r.model.g.g(e);
-                            strongest[m] = strongest[m].max(rss);
+                            strongest[m] = fmax(rss, strongest[m]);
                             let n0: f64 = StandardNormal.sample(rng);
                             let meas = rss * (1.0 + self.noise_frac * n0);
                             if meas >= self.threshold {

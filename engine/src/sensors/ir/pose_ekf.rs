@@ -23,7 +23,7 @@
 //! keeps the best fit.
 
 use super::geometry::IrGeometry;
-use crate::math::{inv_spd4, wrap_pi};
+use crate::math::{fmax, inv_spd4, wrap_pi};
 use nalgebra::{Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -623,15 +623,18 @@ impl PoseEkf {
         }
         let (mut c, mut e, mut de) = ([0.0; N], [0.0; N], [[0.0; N]; 3]);
         for k in 0..N {
-            let d2 = (d[0][k] * d[0][k] + d[1][k] * d[1][k] + d[2][k] * d[2][k]).max(1e-6);
+            let d2 = fmax(
+                d[0][k] * d[0][k] + d[1][k] * d[1][k] + d[2][k] * d[2][k],
+                1e-6,
+            );
             let inv_dn = 1.0 / d2.sqrt();
             let inv_d2 = inv_dn * inv_dn;
             c[k] = (hd[0][k] * d[0][k] + hd[1][k] * d[1][k] + hd[2][k] * d[2][k]) * inv_dn;
             // f and f' share √c (clamped where the lane is invalid, to stay finite).
-            let cc = c[k].max(0.02);
+            let cc = fmax(c[k], 0.02);
             let sc = cc.sqrt();
-            let fv = (alpha[k] * cc + beta[k] * sc).max(0.0);
-            let dfv = alpha[k] + 0.5 * beta[k] / sc.max(0.0316);
+            let fv = fmax(alpha[k] * cc + beta[k] * sc, 0.0);
+            let dfv = alpha[k] + 0.5 * beta[k] / fmax(sc, 0.0316);
             e[k] = gain[k] * fv * inv_d2;
             // ∂c/∂pb = (h − c u) / |d|, ∂(1/d²)/∂pb = −2 d / d⁴.
             for a in 0..3 {
@@ -744,7 +747,7 @@ impl PoseEkf {
                         continue;
                     }
                     let (s, h) = (ss[k], hs[k]);
-                    let sigma = noise_frac * s.rss.max(1e-9);
+                    let sigma = noise_frac * fmax(s.rss, 1e-9);
                     let w = 1.0 / (sigma * sigma);
                     // h hᵀ / r on the upper triangle (mirrored once below), in registers.
                     let hw = h * w;

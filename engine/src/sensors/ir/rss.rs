@@ -12,6 +12,7 @@
 //! ([`GainCurve::segment_coeffs`]). For fixed knots, g is linear in `(g(0), s_0 … s_K)`, which is
 //! what makes Algorithm 1's `optimize_g` a linear least-squares problem (calibration.rs).
 
+use crate::math::fmax;
 use serde::{Deserialize, Serialize};
 
 /// The receiver's absorption function `f(c) = α c + β √c` of the incidence cosine (Eq 5.11).
@@ -45,7 +46,7 @@ impl Absorption {
         if c <= 0.0 {
             return 0.0;
         }
-        (self.alpha * c + self.beta * c.sqrt()).max(0.0)
+        fmax(self.alpha * c + self.beta * c.sqrt(), 0.0)
     }
 
     /// `f'(c)`; the √c term's derivative is evaluated at `max(c, 1e-3)` so that it stays finite
@@ -190,7 +191,7 @@ impl GainCurve {
     /// `g(E)` (E < 0 is clamped to 0: no light).
     #[inline]
     pub fn g(&self, e: f64) -> f64 {
-        let e = e.max(0.0);
+        let e = fmax(e, 0.0);
         let k = self.segment(e);
         let t = e - self.knots[k];
         self.values[k] + t * (self.slopes[k] + self.curv(k) * t)
@@ -199,7 +200,7 @@ impl GainCurve {
     /// `g'(E)`.
     #[inline]
     pub fn dg(&self, e: f64) -> f64 {
-        let e = e.max(0.0);
+        let e = fmax(e, 0.0);
         let k = self.segment(e);
         self.slopes[k] + 2.0 * self.curv(k) * (e - self.knots[k])
     }
@@ -207,7 +208,7 @@ impl GainCurve {
     /// `(g(E), g'(E))` in one segment search.
     #[inline]
     pub fn g_dg(&self, e: f64) -> (f64, f64) {
-        let e = e.max(0.0);
+        let e = fmax(e, 0.0);
         let k = self.segment(e);
         let t = e - self.knots[k];
         let c = self.curv(k);
@@ -254,7 +255,7 @@ impl GainCurve {
         debug_assert_eq!(out.len(), n + 1);
         out.iter_mut().for_each(|w| *w = 0.0);
         out[0] = 1.0;
-        let e = e.max(0.0);
+        let e = fmax(e, 0.0);
         // Full segments below e contribute h (s_k + s_{k+1}) / 2; the partial one t s_k +
         // t² (s_{k+1} − s_k) / (2h); beyond the last knot, t s_K.
         for k in 0..n {
