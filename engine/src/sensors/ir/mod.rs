@@ -1074,13 +1074,21 @@ impl RelativeSensor for IrSensor {
                     }
                 }
             }
-            samples.retain_mut(|s| match map[s.beacon as usize] {
-                Some(b) => {
-                    s.beacon = b;
-                    true
-                }
-                None => false,
-            });
+            // Usually every beacon with samples decoded as itself: nothing to relabel or drop.
+            let mut present = 0u32;
+            for s in samples.iter() {
+                present |= 1 << s.beacon;
+            }
+            let relabel = (0..nb).any(|m| present >> m & 1 == 1 && map[m] != Some(m as u8));
+            if relabel {
+                samples.retain_mut(|s| match map[s.beacon as usize] {
+                    Some(b) => {
+                        s.beacon = b;
+                        true
+                    }
+                    None => false,
+                });
+            }
             let sl = &mut self.slots[i][k];
             if !samples.is_empty() {
                 sl.last_seen_s = t_s;
