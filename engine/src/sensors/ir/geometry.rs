@@ -410,6 +410,46 @@ pub fn seg_point_dist2(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> 
 /// Squared distance between segments `[p1, q1]` and `[p2, q2]`.
 pub use crate::math::geom::segment_segment_dist2 as seg_seg_dist2;
 
+/// The horizontal directions from a fixed point (a beacon at an arm tip) along which a ray
+/// can reach a quadrotor's body or arms: a ray whose horizontal direction lies outside it misses
+/// them, so [`QuadShape::blocks`] returns false for every segment starting at that point.
+///
+/// The projection onto the arm plane only shortens distances, so a ray whose projection stays
+/// farther than `body_r` from the axis and farther than `arm_r` from every projected arm misses
+/// the 3-D shapes. Those projections are the body disc and the arm capsules, each the convex
+/// hull of two discs; from a point outside them they subtend the angular hull of the discs'
+/// tangent cones, one interval narrower than a half-plane (about 92° from an arm tip of the
+/// default frame, against the 180° of the outward-heading test). The radii are inflated by
+/// [`Self::MARGIN`] so that rays at the boundary stay on the exact test; `blocks` measures
+/// distances between actual points of the two segments, which are never below the true
+/// distance by more than rounding. [`Self::ALL`] (never clears) when the point is inside a
+/// shape or the shapes fill more than a half-plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadowCone {
+    /// Normal of the cone's clockwise edge, pointing into the cone.
+    n_lo: [f64; 2],
+    /// Normal of the counter-clockwise edge, pointing into the cone.
+    n_hi: [f64; 2],
+}
+
+impl ShadowCone {
+    /// The cone of every direction: never clears a ray.
+    pub const ALL: Self = Self {
+        n_lo: [0.0; 2],
+        n_hi: [0.0; 2],
+    };
+    /// Relative inflation of the radii.
+    pub const MARGIN: f64 = 1e-6;
+
+    /// Whether a ray from the cone's point along `d` certainly misses the shapes (a segment
+    /// with a vertical projection is never cleared).
+    #[inline]
+    pub fn clears(&self, d: &Vector3<f64>) -> bool {
+        self.n_lo[0] * d.x + self.n_lo[1] * d.y < 0.0
+            || self.n_hi[0] * d.x + self.n_hi[1] * d.y < 0.0
+    }
+}
+
 /// The shapes of one quadrotor in its body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuadShape {
@@ -451,6 +491,14 @@ impl QuadShape {
     /// Whether the segment `[a, b]` (body frame) passes through the body or an arm.
     #[inline]
     pub fn blocks(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        self.blocks_from_arm(a, b, 0)
+    }
+
+    /// [`Self::blocks`], testing the arms from arm `first` on: a ray from the tip of arm `m`
+    /// that reaches the arm test is nearly always stopped by that arm, so that one goes first
+    /// (the answer does not depend on the order).
+    #[inline]
+    pub fn blocks_from_arm(&self, a: &Vector3<f64>, b: &Vector3<f64>, first: usize) -> bool {
         let o = Vector3::zeros();
         let d2 = seg_point_dist2(a, b, &o);
         if d2 > self.bound_r * self.bound_r {
@@ -491,7 +539,56 @@ impl QuadShape {
             return false;
         }
         let r2 = self.arm_r * self.arm_r;
-        self.hubs.iter().any(|h| seg_seg_dist2(a, b, &o, h) < r2)
+        (0..4).any(|k| seg_seg_dist2(a, b, &o, &self.hubs[(first + k) % 4]) < r2)
+    }
+
+    /// The cone of horizontal directions along which a ray from `apex` (body frame, outside
+    /// the body and the arms) can reach them; see [`ShadowCone`].
+    pub fn shadow_cone(&self, apex: &Vector3<f64>) -> ShadowCone {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let (ax, ay) = (apex.x, apex.y);
+        if !(ax.hypot(ay) > 0.0) {
+            return ShadowCone::ALL;
+        }
+        let inflate = 1.0 + ShadowCone::MARGIN;
+        let (body_r, arm_r) = (self.body_r * inflate, self.arm_r * inflate);
+        // The apex must stand outside the projected arm capsules (the body disc is one of the
+        // discs below).
+        let apex2 = Vector3::new(ax, ay, 0.0);
+        for h in &self.hubs {
+            let h2 = Vector3::new(h.x, h.y, 0.0);
+            if seg_point_dist2(&Vector3::zeros(), &h2, &apex2) <= arm_r * arm_r {
+                return ShadowCone::ALL;
+            }
+        }
+        // Angles are measured from the direction to the body axis, which lies inside the body
+        // disc: the shapes' projection is connected and contains it, so the discs' intervals
+        // join into one without wrapping.
+        let theta0 = (-ay).atan2(-ax);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let discs = std::iter::once((0.0, 0.0, body_r.max(arm_r)))
+            .chain(self.hubs.iter().map(|h| (h.x, h.y, arm_r)));
+        for (cx, cy, r) in discs {
+            let (vx, vy) = (cx - ax, cy - ay);
+            let l = vx.hypot(vy);
+            if !(l > r) {
+                return ShadowCone::ALL;
+            }
+            let mut th = vy.atan2(vx) - theta0;
+            th -= 2.0 * PI * (th / (2.0 * PI)).round();
+            let g = (r / l).asin();
+            lo = lo.min(th - g);
+            hi = hi.max(th + g);
+        }
+        if !(lo > -FRAC_PI_2 && hi < FRAC_PI_2) {
+            return ShadowCone::ALL;
+        }
+        let (s_lo, c_lo) = (theta0 + lo).sin_cos();
+        let (s_hi, c_hi) = (theta0 + hi).sin_cos();
+        ShadowCone {
+            n_lo: [-s_lo, c_lo],
+            n_hi: [s_hi, -c_hi],
+        }
     }
 
     /// Whether the segment `[a, b]` (body frame) crosses one of the rotor discs.
@@ -571,6 +668,93 @@ mod tests {
             (el_t.to_degrees() - 55.0).abs() < 1e-9,
             "mis-mounted at 55°"
         );
+    }
+
+    #[test]
+    fn shadow_cone_clears_only_rays_that_blocks_lets_through() {
+        let shape = QuadShape::new(
+            &BodyShape::default(),
+            [
+                [0.17, 0.0, 0.0],
+                [0.0, -0.17, 0.0],
+                [-0.17, 0.0, 0.0],
+                [0.0, 0.17, 0.0],
+            ],
+        );
+        // A small xorshift keeps the test independent of the rand API.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let g = default_geometry();
+        // Apexes: the arm-tip beacons, and points beside, above and just outside the arms.
+        let mut apexes: Vec<Vector3<f64>> = g.beacons.iter().map(|b| b.pos_b).collect();
+        apexes.extend([
+            Vector3::new(0.12, 0.1, 0.0),
+            Vector3::new(0.3, -0.05, 0.02),
+            Vector3::new(0.0, 0.183, 0.0),
+        ]);
+        let (mut cleared, mut inward, mut blocked, mut free) = (0, 0, 0, 0);
+        for a in &apexes {
+            let cone = shape.shadow_cone(a);
+            assert_ne!(cone, ShadowCone::ALL, "apex {a:?} has a cone");
+            for _ in 0..20_000 {
+                // Far stations (nearly level, as in a formation) and short rays of any slope.
+                let (az, el, r) = if uniform() < 0.7 {
+                    (
+                        2.0 * std::f64::consts::PI * uniform(),
+                        0.1 * (uniform() - 0.5),
+                        1.5 + 2.0 * uniform(),
+                    )
+                } else {
+                    (
+                        2.0 * std::f64::consts::PI * uniform(),
+                        std::f64::consts::PI * (uniform() - 0.5),
+                        0.4 * uniform(),
+                    )
+                };
+                let b = a + heading(az, el) * r;
+                let d = b - a;
+                let hit = shape.blocks(a, &b);
+                if cone.clears(&d) {
+                    assert!(!hit, "cleared ray {a:?} → {b:?} is blocked");
+                    cleared += 1;
+                    if d.xy().dot(&a.xy()) < 0.0 {
+                        inward += 1;
+                    }
+                } else if hit {
+                    blocked += 1;
+                } else {
+                    free += 1;
+                }
+                assert_eq!(hit, shape.blocks_from_arm(a, &b, (az * 7.0) as usize % 4));
+            }
+        }
+        assert!(
+            cleared > 50_000 && inward > 10_000,
+            "{cleared} cleared, {inward} inward"
+        );
+        assert!(
+            blocked > 10_000 && free > 1_000,
+            "{blocked} blocked, {free} free"
+        );
+        // The default beacon's cone: inward ±46°, not the half-plane.
+        let cone = shape.shadow_cone(&g.beacons[0].pos_b);
+        assert!(cone.clears(&Vector3::new(-1.0, 1.1, 0.0)));
+        assert!(!cone.clears(&Vector3::new(-1.0, 0.9, 0.0)));
+        assert!(
+            !cone.clears(&Vector3::new(0.0, 0.0, -1.0)),
+            "vertical rays stay exact"
+        );
+        // No cone from inside the shapes.
+        assert_eq!(
+            shape.shadow_cone(&Vector3::new(0.1, 0.005, 0.0)),
+            ShadowCone::ALL
+        );
+        assert_eq!(shape.shadow_cone(&Vector3::zeros()), ShadowCone::ALL);
     }
 
     #[test]

@@ -39,7 +39,7 @@ use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
 use crate::world::World;
 use channel::ChannelConfig;
-use geometry::{GeometryConfig, IrGeometry, QuadShape, seg_point_dist2};
+use geometry::{GeometryConfig, IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
 use ids::{CodeBook, IdDecoder, normal_cdf};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, Span};
@@ -514,6 +514,9 @@ pub struct IrSensor {
     lanes: Vec<Vec<RxLanes>>,
     /// Per true station: the own-body clearance factor of [`Self::blocked`] (∞ = none).
     own_clear: Vec<f64>,
+    /// Per true beacon: the directions in which a ray from it can meet its own UAV's body or
+    /// arms ([`Self::blocked`]'s target test).
+    target_cone: Vec<ShadowCone>,
     scratch: Scratch,
     stats: IrStats,
 }
@@ -586,6 +589,11 @@ impl IrSensor {
                 .stations
                 .iter()
                 .map(|st| own_clearance(&shape, st))
+                .collect(),
+            target_cone: truth
+                .beacons
+                .iter()
+                .map(|b| shape.shadow_cone(&b.pos_b))
                 .collect(),
             shape,
             threshold: cfg.detection_threshold,
@@ -680,7 +688,7 @@ impl IrSensor {
     }
 
     /// Whether the ray from beacon position `pb` (B_i) of marker j to station point `ps` (B_i)
-    /// is blocked by i's or j's body, another UAV or an obstacle. `beacon` is the beacon in B_j;
+    /// is blocked by i's or j's body, another UAV or an obstacle. `m` is the beacon (of the truth);
     /// `ps_w` and `ps_j` are the station point in the world frame and in B_j
     /// ([`Self::station_points`]), which depend on the station only, not on the beacon.
     #[allow(clippy::too_many_arguments)]
@@ -693,7 +701,7 @@ impl IrSensor {
         station: usize,
         ps_w: &Vector3<f64>,
         ps_j: &Vector3<f64>,
-        beacon: &geometry::Beacon,
+        m: usize,
     ) -> bool {
         let st = &self.truth.stations[station];
         let ps = &st.centre_b;
@@ -708,10 +716,14 @@ impl IrSensor {
             }
         }
         let si = &states[i];
-        // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it.
+        // Target's body, in B_j: a ray leaving outward from the arm tip cannot re-enter it,
+        // nor can one leaving outside the beacon's shadow cone (about half of the inward ones);
+        // the rest meet the beacon's own arm first when they meet an arm.
+        let beacon = &self.truth.beacons[m];
         let dir = ps_j - beacon.pos_b;
         if dir.x * beacon.heading_b.x + dir.y * beacon.heading_b.y < 0.0
-            && self.shape.blocks(&beacon.pos_b, ps_j)
+            && !self.target_cone[m].clears(&dir)
+            && self.shape.blocks_from_arm(&beacon.pos_b, ps_j, m % 4)
         {
             return true;
         }
@@ -720,14 +732,29 @@ impl IrSensor {
         }
         let pb_w = si.pos_w + si.q_wb * pb;
         for &k in occluders {
-            let sk = &states[k];
-            let a = sk.q_wb.inverse_transform_vector(&(pb_w - sk.pos_w));
-            let b = sk.q_wb.inverse_transform_vector(&(ps_w - sk.pos_w));
-            if self.shape.blocks(&a, &b) {
+            if self.occluder_blocks(&states[k], &pb_w, ps_w) {
                 return true;
             }
         }
         !self.world.is_empty() && self.world.blocked(&pb_w, ps_w)
+    }
+
+    /// Whether UAV `sk`'s body or arms block the ray `[pb_w, ps_w]` (world frame).
+    ///
+    /// Its shapes lie within `bound_r` of its centre, and a distance does not change with the
+    /// frame: a ray passing farther than that in the world frame is rejected by
+    /// [`QuadShape::blocks`]' first test in B_k, so neither point is rotated into B_k (most
+    /// rays pass an occluder candidate at a distance). The 1e-6 relative margin covers the
+    /// rounding of the two frames.
+    #[inline]
+    fn occluder_blocks(&self, sk: &QuadState, pb_w: &Vector3<f64>, ps_w: &Vector3<f64>) -> bool {
+        let reach2 = self.shape.bound_r * self.shape.bound_r * (1.0 + 1e-6);
+        if seg_point_dist2(pb_w, ps_w, &sk.pos_w) > reach2 {
+            return false;
+        }
+        let a = sk.q_wb.inverse_transform_vector(&(pb_w - sk.pos_w));
+        let b = sk.q_wb.inverse_transform_vector(&(ps_w - sk.pos_w));
+        self.shape.blocks(&a, &b)
     }
 
     /// Station point `ps` (B_i) in the world frame and in B_j, for [`Self::blocked`].
@@ -810,7 +837,7 @@ impl IrSensor {
             for (s, st) in self.truth.stations.iter().enumerate() {
                 if self.los {
                     let (ps_w, ps_j) = Self::station_points(si, sj, &st.centre_b);
-                    if self.blocked(states, i, occluders, &pb, s, &ps_w, &ps_j, b) {
+                    if self.blocked(states, i, occluders, &pb, s, &ps_w, &ps_j, m) {
                         continue;
                     }
                 }
@@ -954,7 +981,7 @@ impl RelativeSensor for IrSensor {
                 let (pb, hb) = (r_ij * b.pos_b + t_ij, r_ij * b.heading_b);
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
-                        && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], &b)
+                        && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], m)
                     {
                         self.stats.blocked_rays += 1;
                         continue;
@@ -1177,6 +1204,42 @@ mod tests {
             all.extend(out.iter().map(|m| (k, *m)));
         }
         all
+    }
+
+    #[test]
+    fn occluder_prefilter_agrees_with_the_body_frame_test() {
+        let s = sensor(&IrConfig::default(), 3, 10.0);
+        let mut rng = stream(11, 0, Purpose::RelativeSensor);
+        let (mut near, mut hit, mut far) = (0, 0, 0);
+        for _ in 0..50_000 {
+            // An occluder tilted up to ~20° at a random place of a course, and a ray from a
+            // point about 1.5 m away passing it at up to 0.4 m.
+            let mut u = || rng.random::<f64>() - 0.5;
+            let pos = Vector3::new(40.0 * u(), 40.0 * u(), 5.0 + 4.0 * u());
+            let q = UnitQuaternion::from_euler_angles(0.7 * u(), 0.7 * u(), 7.0 * u());
+            let mut sk = QuadState::at_rest(pos, 0.0);
+            sk.q_wb = q;
+            let dir = Vector3::new(u(), u(), 0.3 * u()).normalize();
+            let side = Vector3::new(u(), u(), u()) * 0.8;
+            let pb_w = pos - dir * (0.3 + 1.5 * (u() + 0.5)) + side;
+            let ps_w = pos + dir * (0.3 + 1.5 * (u() + 0.5)) + side * (u() + 0.5);
+            let a = q.inverse_transform_vector(&(pb_w - pos));
+            let b = q.inverse_transform_vector(&(ps_w - pos));
+            let exact = s.shape.blocks(&a, &b);
+            assert_eq!(s.occluder_blocks(&sk, &pb_w, &ps_w), exact);
+            let d2 = seg_point_dist2(&pb_w, &ps_w, &pos);
+            if d2 > s.shape.bound_r * s.shape.bound_r * (1.0 + 1e-6) {
+                far += 1;
+            } else if exact {
+                hit += 1;
+            } else {
+                near += 1;
+            }
+        }
+        assert!(
+            far > 10_000 && hit > 1_000 && near > 1_000,
+            "{far} far, {hit} hit, {near} near"
+        );
     }
 
     #[test]
