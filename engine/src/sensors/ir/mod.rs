@@ -517,6 +517,10 @@ pub struct IrSensor {
     /// Per true beacon: the directions in which a ray from it can meet its own UAV's body or
     /// arms ([`Self::blocked`]'s target test).
     target_cone: Vec<ShadowCone>,
+    /// [`Self::geometric_detect`]'s incidence cut (cosine) and collinearity tolerance (sine),
+    /// fixed by the estimator configuration: two libm calls per metrics query otherwise.
+    detect_cos_max: f64,
+    detect_sin_tol: f64,
     scratch: Scratch,
     stats: IrStats,
 }
@@ -608,6 +612,8 @@ impl IrSensor {
             max_range_m: phys.min(max_range_cap_m),
             ids: cfg.ids.clone(),
             book: CodeBook::default_book(),
+            detect_cos_max: cfg.estimator.max_incidence_deg.to_radians().cos(),
+            detect_sin_tol: cfg.estimator.collinear_tol_deg.to_radians().sin(),
             est: cfg.estimator.clone(),
             slots: vec![vec![slot; n_slots]; n_uav],
             world: World::default(),
@@ -828,8 +834,7 @@ impl IrSensor {
         occluders: &[usize],
     ) -> bool {
         let (si, sj) = (&states[i], &states[j]);
-        let cos_max = self.est.max_incidence_deg.to_radians().cos();
-        let tol = self.est.collinear_tol_deg.to_radians().sin();
+        let (cos_max, tol) = (self.detect_cos_max, self.detect_sin_tol);
         let mut span = Span::default();
         let mut count = 0;
         for (m, b) in self.truth.beacons.iter().enumerate() {
