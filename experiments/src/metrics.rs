@@ -52,6 +52,13 @@ pub struct MetricsAccumulator {
     connected_samples: u64,
     /// Union–find parents for the connectivity check (reused: no allocation per sample).
     uf: Vec<usize>,
+    /// Per UAV: the range of `directed` holding its outgoing designed edges (`directed` is
+    /// built UAV by UAV in `spec.neighbours` order, so each UAV's edges are contiguous).
+    out_edges: Vec<std::ops::Range<usize>>,
+    /// Per directed edge: detectable at the current sample. The sensor's `detectable` is a
+    /// pure function of the true states, so the edge pass fills it once and the isolation pass
+    /// reads it instead of asking the sensor again for the same (i, j).
+    detect: Vec<bool>,
 }
 
 /// Running metrics of one course segment (all visits pooled).
@@ -120,12 +127,19 @@ impl MetricsAccumulator {
             .edges()
             .map(|(i, j)| (i, j, spec.desired_range(i, j)))
             .collect();
-        let directed = spec
+        let directed: Vec<(usize, usize, Option<f64>)> = spec
             .neighbours
             .iter()
             .enumerate()
             .flat_map(|(i, nb)| nb.iter().map(move |&j| (i, j, None)))
             .collect();
+        let mut out_edges = Vec::with_capacity(spec.neighbours.len());
+        let mut start = 0;
+        for nb in &spec.neighbours {
+            out_edges.push(start..start + nb.len());
+            start += nb.len();
+        }
+        let detect = vec![false; directed.len()];
         let n = spec.n();
         Self {
             t_rec_s: m.t_rec_s,
@@ -162,6 +176,8 @@ impl MetricsAccumulator {
             in_view_sum: 0.0,
             connected_samples: 0,
             uf: (0..n).collect(),
+            out_edges,
+            detect,
         }
     }
 
@@ -223,8 +239,9 @@ impl MetricsAccumulator {
         for p in self.uf.iter_mut().enumerate() {
             *p.1 = p.0;
         }
-        for e in &mut self.directed {
-            if sim.detectable(e.0, e.1) {
+        for (e, det) in self.directed.iter_mut().zip(self.detect.iter_mut()) {
+            *det = sim.detectable(e.0, e.1);
+            if *det {
                 e.2 = None;
                 in_view += 1;
                 let (a, b) = (find(&mut self.uf, e.0), find(&mut self.uf, e.1));
@@ -245,9 +262,8 @@ impl MetricsAccumulator {
             self.connected_samples += 1;
         }
         for i in 0..n {
-            let any = sim.spec().neighbours[i]
-                .iter()
-                .any(|&j| sim.detectable(i, j));
+            // Some designed neighbour of i detectable: the edge pass's results for i's edges.
+            let any = self.detect[self.out_edges[i].clone()].iter().any(|&d| d);
             if any {
                 self.isolated_since[i] = None;
             } else {

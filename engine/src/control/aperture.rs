@@ -178,7 +178,20 @@ pub fn fov_yaw_rate(
     i: usize,
     nbrs: &[NeighbourEstimate],
 ) -> f64 {
-    let centre = if let Some((a, b, _)) = largest_aperture_pair(nbrs) {
+    fov_yaw_rate_for(p, kpsi, spec, i, nbrs, largest_aperture_pair(nbrs))
+}
+
+/// [`fov_yaw_rate`] with the largest-aperture pair of `nbrs` already found (`fov_law` needs it
+/// for 5.21 too and finds it once).
+fn fov_yaw_rate_for(
+    p: &ApertureParams,
+    kpsi: f64,
+    spec: &FormationSpec,
+    i: usize,
+    nbrs: &[NeighbourEstimate],
+    pair: Option<(usize, usize, f64)>,
+) -> f64 {
+    let centre = if let Some((a, b, _)) = pair {
         let s = nbrs[a].rel_pos_l.xy().normalize() + nbrs[b].rel_pos_l.xy().normalize();
         if s.norm_squared() < 1e-18 {
             // Exactly opposite neighbours (α = π): no FOV can hold both; take the CCW side's
@@ -218,7 +231,18 @@ pub fn aperture_accel(
     i: usize,
     nbrs: &[NeighbourEstimate],
 ) -> ApertureTerm {
-    let Some((a, b, alpha)) = largest_aperture_pair(nbrs) else {
+    aperture_accel_for(p, spec, i, nbrs, largest_aperture_pair(nbrs))
+}
+
+/// [`aperture_accel`] with the largest-aperture pair of `nbrs` already found.
+fn aperture_accel_for(
+    p: &ApertureParams,
+    spec: &FormationSpec,
+    i: usize,
+    nbrs: &[NeighbourEstimate],
+    pair: Option<(usize, usize, f64)>,
+) -> ApertureTerm {
+    let Some((a, b, alpha)) = pair else {
         return ApertureTerm::default();
     };
     let (j, k) = (nbrs[a].id, nbrs[b].id);
@@ -278,13 +302,15 @@ pub fn fov_law(
         ..*g
     };
     let base = baseline_law(&g_open, spec, i, own, nbrs, v_d_l, z_d);
-    let term = aperture_accel(p, spec, i, nbrs);
+    // 5.20 and 5.21 act on the same largest-aperture pair: found once for both.
+    let pair = largest_aperture_pair(nbrs);
+    let term = aperture_accel_for(p, spec, i, nbrs, pair);
     let mut a_h = base.accel_l.xy() + term.accel_l;
     let n = a_h.norm();
     if n > g.a_max {
         a_h *= g.a_max / n;
     }
-    let w = fov_yaw_rate(p, g.kpsi, spec, i, nbrs).clamp(-g.yaw_rate_max, g.yaw_rate_max);
+    let w = fov_yaw_rate_for(p, g.kpsi, spec, i, nbrs, pair).clamp(-g.yaw_rate_max, g.yaw_rate_max);
     (
         FormationCommand {
             accel_l: Vector3::new(a_h.x, a_h.y, base.accel_l.z),

@@ -80,6 +80,80 @@ pub fn thrust_accel_l(thrust_per_mass: f64, phi: f64, theta: f64, g: f64) -> Vec
     )
 }
 
+/// Non-zero pattern of the Eq 4.2 transition `F = Rot(−Δψ)·A` on `[z, v (3), f (3)]`: row `i`
+/// has entries in the columns `SELF_F_COLS[i][..SELF_F_LEN[i]]`, in increasing column order.
+const SELF_F_COLS: [[usize; 4]; 7] = [
+    [IZ, IV + 2, IF + 2, 0],
+    [IV, IV + 1, IF, IF + 1],
+    [IV, IV + 1, IF, IF + 1],
+    [IV + 2, IF + 2, 0, 0],
+    [IF, IF + 1, 0, 0],
+    [IF, IF + 1, 0, 0],
+    [IF + 2, 0, 0, 0],
+];
+const SELF_F_LEN: [usize; 7] = [3, 4, 4, 2, 2, 2, 1];
+
+/// The non-zero entries of `F = Rot(−Δψ)·A` (A: Eq 4.2's integrator chains z ← v_z ← f_z and
+/// v_h ← f_h; Rot: the x-y rotation of v and f with `c = cos(−Δψ)`, `s = sin(−Δψ)`), row by row
+/// in the order of [`SELF_F_COLS`].
+struct SelfF {
+    v: [[f64; 4]; 7],
+}
+
+impl SelfF {
+    /// Each entry is the value the dense product `Rot · A` gives: one non-zero product plus
+    /// exact zeros. `x + 0.0` reproduces the dense sum's `+0` for an `s` of either zero sign.
+    #[inline]
+    fn new(dt: f64, c: f64, s: f64) -> Self {
+        let dt2 = dt * dt;
+        Self {
+            v: [
+                [1.0, dt, 0.5 * dt2, 0.0],
+                [c, -s + 0.0, c * dt, -s * dt + 0.0],
+                [s + 0.0, c, s * dt + 0.0, c * dt],
+                [1.0, dt, 0.0, 0.0],
+                [c, -s + 0.0, 0.0, 0.0],
+                [s + 0.0, c, 0.0, 0.0],
+                [1.0, 0.0, 0.0, 0.0],
+            ],
+        }
+    }
+}
+
+/// `P ← F P Fᵀ + Q`, symmetrised: [`kalman::predict_cov`] with the products restricted to F's
+/// non-zero entries (18 of 49), about a fifth of the flops of the two dense 7×7 products. Every
+/// entry is the dense product's sum over k in the same increasing order with only the exact
+/// `0·P` terms left out, so it has the dense product's value; only an entry that is exactly
+/// zero can differ, in the sign of the zero (the z-chain/horizontal cross-covariances, zero by
+/// structure, which only ever multiply into other zeros and are not output).
+#[inline]
+fn predict_cov_sparse(p: &mut SMatrix<f64, 7, 7>, f: &SelfF, q: &SMatrix<f64, 7, 7>) {
+    // F P.
+    let mut fp = SMatrix::<f64, 7, 7>::zeros();
+    for i in 0..7 {
+        let (cols, vals) = (&SELF_F_COLS[i], &f.v[i]);
+        for j in 0..7 {
+            let mut acc = vals[0] * p[(cols[0], j)];
+            for m in 1..SELF_F_LEN[i] {
+                acc += vals[m] * p[(cols[m], j)];
+            }
+            fp[(i, j)] = acc;
+        }
+    }
+    // (F P) Fᵀ + Q.
+    for j in 0..7 {
+        let (cols, vals) = (&SELF_F_COLS[j], &f.v[j]);
+        for i in 0..7 {
+            let mut acc = fp[(i, cols[0])] * vals[0];
+            for m in 1..SELF_F_LEN[j] {
+                acc += fp[(i, cols[m])] * vals[m];
+            }
+            p[(i, j)] = acc + q[(i, j)];
+        }
+    }
+    kalman::symmetrize(p);
+}
+
 /// The Eqs 4.2–4.3 filter for one vehicle.
 #[derive(Clone, Debug)]
 pub struct SelfStateEstimator {
@@ -152,22 +226,9 @@ impl SelfStateEstimator {
         x[IF] = f_h.x;
         x[IF + 1] = f_h.y;
 
-        // F = Rot(−Δψ)·A.
+        // F = Rot(−Δψ)·A, kept as its non-zero entries (see `predict_cov_sparse`).
         let (s, c) = (-dpsi).sin_cos();
-        let mut a = SMatrix::<f64, 7, 7>::identity();
-        a[(IZ, IV + 2)] = dt;
-        a[(IZ, IF + 2)] = 0.5 * dt2;
-        for k in 0..3 {
-            a[(IV + k, IF + k)] = dt;
-        }
-        let mut rot = SMatrix::<f64, 7, 7>::identity();
-        for base in [IV, IF] {
-            rot[(base, base)] = c;
-            rot[(base, base + 1)] = -s;
-            rot[(base + 1, base)] = s;
-            rot[(base + 1, base + 1)] = c;
-        }
-        let f = rot * a;
+        let f = SelfF::new(dt, c, s);
 
         // Exact discretisation of the continuous white noises: w_a on v and w_f on f through
         // the integrator chains (z, v_z, f_z) and (v_h, f_h). Q is isotropic in x-y, so the
@@ -193,7 +254,7 @@ impl SelfStateEstimator {
         q[(fz, z)] = q[(z, fz)];
         q[(fz, vz)] = q[(vz, fz)];
 
-        kalman::predict_cov(&mut self.p, &f, &q);
+        predict_cov_sparse(&mut self.p, &f, &q);
         self.since_height_s += dt;
         self.since_flow_s += dt;
     }
