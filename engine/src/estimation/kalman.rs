@@ -193,8 +193,17 @@ pub fn update_component<const N: usize>(
     }
     let k = ph / s;
     *x += k * innov;
-    *p -= k * ph.transpose();
-    symmetrize(p);
+    // P ← P − K Phᵀ, then symmetrised: one pass over the pairs instead of forming the N×N
+    // outer product and averaging it with its transpose afterwards. Each entry is the same
+    // expression as `P − K Phᵀ` followed by [`symmetrize`] (a pair is read before it is written).
+    for b in 0..N {
+        for a in 0..b {
+            let m = 0.5 * ((p[(a, b)] - k[a] * ph[b]) + (p[(b, a)] - k[b] * ph[a]));
+            p[(a, b)] = m;
+            p[(b, a)] = m;
+        }
+        p[(b, b)] -= k[b] * ph[b];
+    }
     UpdateOutcome::Applied { nis }
 }
 

@@ -214,6 +214,7 @@ fn update_pos_delayed(
     innov: &Vector3<f64>,
     r: &Matrix3<f64>,
     gate: Option<f64>,
+    psi_free: bool,
 ) -> kalman::UpdateOutcome {
     use kalman::UpdateOutcome;
     let pht: SMatrix<f64, 7, 3> =
@@ -234,16 +235,55 @@ fn update_pos_delayed(
     }
     *x += pht * si_nu;
     let k = pht * s_inv;
-    // P −= K phtᵀ, upper triangle then mirrored (the result is symmetric).
-    for j in 0..7 {
-        for i in 0..=j {
-            let v = p[(i, j)]
-                - (k[(i, 0)] * pht[(j, 0)] + k[(i, 1)] * pht[(j, 1)] + k[(i, 2)] * pht[(j, 2)]);
+    // With ψ_ij uncorrelated (`psi_free`, see [`psi_decoupled`]) its row of `pht` is zero, so the
+    // ψ column of P would only have zeros subtracted: it is left as it is.
+    let n_cols = if psi_free { IPSI } else { 7 };
+    // P −= K phtᵀ, upper triangle then mirrored (the result is symmetric). Each column is
+    // computed whole (a fixed-length loop the compiler turns into vector operations, with the
+    // same per-entry arithmetic) and only its upper part is kept: the entries below the
+    // diagonal may already hold mirrored values and are discarded. The mirror writes only
+    // touch entries below the diagonal, so every kept entry reads the original P.
+    for j in 0..n_cols {
+        let (a0, a1, a2) = (pht[(j, 0)], pht[(j, 1)], pht[(j, 2)]);
+        let mut col = [0.0; 7];
+        for (i, v) in col.iter_mut().enumerate() {
+            *v = p[(i, j)] - (k[(i, 0)] * a0 + k[(i, 1)] * a1 + k[(i, 2)] * a2);
+        }
+        for (i, &v) in col.iter().enumerate().take(j + 1) {
             p[(i, j)] = v;
             p[(j, i)] = v;
         }
     }
     UpdateOutcome::Applied { nis }
+}
+
+/// True when ψ_ij is uncorrelated with position and velocity in `p` (its off-diagonal column
+/// is exactly zero). It always is: a track starts with a block-diagonal P, the prediction
+/// (`predict_cov_cv_rot`) and the position update (`H = [I, −d·I, 0]`) never couple ψ_ij, and
+/// the ψ_ij update only changes `P_ψψ`. It is still checked at run time so that a future
+/// coupling falls back to the full updates instead of silently dropping terms.
+#[inline]
+fn psi_decoupled(p: &SMatrix<f64, 7, 7>) -> bool {
+    (0..IPSI).all(|a| p[(a, IPSI)] == 0.0)
+}
+
+/// The ψ_ij update of Eq 4.5 (`H = e_ψ`, variance `r`) for a `psi_decoupled`, exactly
+/// symmetric P: [`kalman::update_component`] reduced to what it changes. Its gain is zero
+/// outside ψ, so `P − K Phᵀ` subtracts zeros from every other entry and the symmetrisation
+/// averages two equal values: those entries keep their value (an exactly-zero entry could at
+/// most change the sign of its zero) and are not touched. The state gets the same
+/// `x += K ν` as the full update (the zero gains included, for the same bits).
+#[inline]
+fn update_yaw_decoupled(x: &mut SVector<f64, 7>, p: &mut SMatrix<f64, 7, 7>, innov: f64, r: f64) {
+    let ph = p[(IPSI, IPSI)];
+    let s = ph + r;
+    if !(s > 0.0 && s.is_finite()) {
+        return;
+    }
+    for a in 0..7 {
+        x[a] += p[(a, IPSI)] / s * innov;
+    }
+    p[(IPSI, IPSI)] -= ph / s * ph;
 }
 
 /// Length of the own-yaw history used for delay compensation: 32 steps = 0.8 s at 40 Hz,
@@ -277,6 +317,11 @@ pub struct NeighbourTracker {
     hist_len: usize,
     /// +1 normally; −1 flips the Ω term (test-only control that the sign test can fail).
     omega_sign: f64,
+    /// The last capture time turned into the current frame and its `(dpsi, sin(−dpsi),
+    /// cos(−dpsi))`: the measurements of one capture (every neighbour seen in it) arrive
+    /// together and share the yaw change, so the history look-up and the sin/cos are done once
+    /// per capture. Only `predict` moves the history; it clears this (NaN never matches).
+    now_cache: (f64, f64, f64, f64),
 }
 
 impl NeighbourTracker {
@@ -300,6 +345,7 @@ impl NeighbourTracker {
             hist_head: 0,
             hist_len: 0,
             omega_sign: 1.0,
+            now_cache: (f64::NAN, 0.0, 0.0, 1.0),
         }
     }
 
@@ -377,6 +423,7 @@ impl NeighbourTracker {
         }
 
         self.psi_cum += dpsi;
+        self.now_cache.0 = f64::NAN;
         self.hist[self.hist_head] = (t_s, self.psi_cum);
         self.hist_head = (self.hist_head + 1) % HISTORY;
         self.hist_len = (self.hist_len + 1).min(HISTORY);
@@ -418,18 +465,26 @@ impl NeighbourTracker {
     /// Delay `d` and the capture-time measurement turned into the current frame: position,
     /// covariance and ψ_ij.
     fn to_now(
-        &self,
+        &mut self,
         m: &RelMeasurement,
         t_s: f64,
     ) -> (f64, Vector3<f64>, Matrix3<f64>, Option<f64>) {
-        let (d, dpsi) = if self.compensate_delay {
+        let (d, dpsi, s, c) = if self.compensate_delay {
             let d = (t_s - m.t_capture_s).max(0.0);
-            (d, self.psi_cum - self.psi_at(m.t_capture_s))
+            let (t_cap, dpsi, s, c) = self.now_cache;
+            if t_cap == m.t_capture_s {
+                (d, dpsi, s, c)
+            } else {
+                let dpsi = self.psi_cum - self.psi_at(m.t_capture_s);
+                // Capture frame → current frame.
+                let (s, c) = (-dpsi).sin_cos();
+                self.now_cache = (m.t_capture_s, dpsi, s, c);
+                (d, dpsi, s, c)
+            }
         } else {
-            (0.0, 0.0)
+            let (s, c) = (-0.0f64).sin_cos();
+            (0.0, 0.0, s, c)
         };
-        // Capture frame → current frame.
-        let (s, c) = (-dpsi).sin_cos();
         let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         (
             d,
@@ -506,13 +561,19 @@ impl NeighbourTracker {
 
         // z = x_now − d·v_now + η (relative motion over the delay, constant-velocity model).
         let innov = z - (tr.rel_pos_l() - tr.rel_vel_l() * d);
-        let out = update_pos_delayed(&mut tr.x, &mut tr.p, d, &innov, &r, self.gate);
+        let psi_free = psi_decoupled(&tr.p);
+        let out = update_pos_delayed(&mut tr.x, &mut tr.p, d, &innov, &r, self.gate, psi_free);
         if !out.applied() {
             return false;
         }
         if let Some(y) = yaw_meas {
             let innov = wrap_pi(y - tr.x[IPSI]);
-            kalman::update_component(&mut tr.x, &mut tr.p, IPSI, innov, m.var_rel_yaw, None);
+            // The position update just mirrored P, so it is exactly symmetric here.
+            if psi_free {
+                update_yaw_decoupled(&mut tr.x, &mut tr.p, innov, m.var_rel_yaw);
+            } else {
+                kalman::update_component(&mut tr.x, &mut tr.p, IPSI, innov, m.var_rel_yaw, None);
+            }
             tr.x[IPSI] = wrap_pi(tr.x[IPSI]);
         }
         tr.last_update_s = t_s;
@@ -661,7 +722,7 @@ mod tests {
         let (mut xa, mut pa) = (x0, p0);
         let (mut xb, mut pb) = (x0, p0);
         let oa = kalman::update_innov(&mut xa, &mut pa, &h, &nu, &r, None);
-        let ob = update_pos_delayed(&mut xb, &mut pb, d, &nu, &r, None);
+        let ob = update_pos_delayed(&mut xb, &mut pb, d, &nu, &r, None, false);
         assert!((xa - xb).norm() < 1e-12 && (pa - pb).abs().max() < 1e-12);
         match (oa, ob) {
             (
@@ -672,6 +733,31 @@ mod tests {
             }
             _ => panic!("not applied"),
         }
+    }
+
+    /// The reduced updates for an uncorrelated ψ_ij give the full updates' bits.
+    #[test]
+    fn decoupled_psi_updates_match_full_updates_bitwise() {
+        let l = SMatrix::<f64, 7, 7>::from_fn(|i, j| ((i * 7 + j) as f64 * 0.43).sin());
+        let mut p0 = l * l.transpose() + SMatrix::<f64, 7, 7>::identity();
+        for a in 0..IPSI {
+            p0[(a, IPSI)] = 0.0;
+            p0[(IPSI, a)] = 0.0;
+        }
+        kalman::symmetrize(&mut p0);
+        assert!(psi_decoupled(&p0));
+        let x0 = SVector::<f64, 7>::from_fn(|i, _| 0.3 - i as f64 * 0.1);
+        let r = Matrix3::new(0.02, 0.005, 0.0, 0.005, 0.03, 0.001, 0.0, 0.001, 0.01);
+        let nu = Vector3::new(0.1, -0.2, 0.05);
+        let (mut xa, mut pa) = (x0, p0);
+        let (mut xb, mut pb) = (x0, p0);
+        update_pos_delayed(&mut xa, &mut pa, 0.12, &nu, &r, None, false);
+        update_pos_delayed(&mut xb, &mut pb, 0.12, &nu, &r, None, true);
+        assert_eq!((xa, pa), (xb, pb));
+        kalman::update_component(&mut xa, &mut pa, IPSI, 0.07, 0.003, None);
+        update_yaw_decoupled(&mut xb, &mut pb, 0.07, 0.003);
+        assert_eq!((xa, pa), (xb, pb));
+        assert!(psi_decoupled(&pb));
     }
 
     #[test]
