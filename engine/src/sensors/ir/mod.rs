@@ -43,7 +43,7 @@ use channel::ChannelConfig;
 use geometry::{GeometryConfig, IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
 use ids::{CodeBook, IdDecoder, normal_cdf};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, Span};
+use pose_ekf::{EstimatorConfig, PoseEkf, RssSample, SelectionRule, Span};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
@@ -335,11 +335,12 @@ fn select_and_update(
     ekf: &mut PoseEkf,
     belief: &IrGeometry,
     est: &EstimatorConfig,
+    rule: &SelectionRule,
     samples: &[RssSample],
     keys: &mut Vec<pose_ekf::SortKey>,
     sel: &mut Vec<u16>,
 ) -> (u32, u32) {
-    ekf.select_at(belief, est, samples, keys, sel);
+    ekf.select_at(belief, rule, samples, keys, sel);
     ekf.update_all(
         belief,
         samples,
@@ -389,7 +390,15 @@ fn start_from_quarter_turns(
             ekf.p = c.p;
             used
         }
-        None => select_and_update(ekf, belief, est, samples, keys, sel),
+        None => select_and_update(
+            ekf,
+            belief,
+            est,
+            &SelectionRule::new(est),
+            samples,
+            keys,
+            sel,
+        ),
     }
 }
 
@@ -503,6 +512,8 @@ pub struct IrSensor {
     ids: IdConfig,
     book: &'static CodeBook,
     est: EstimatorConfig,
+    /// `est`'s selection numbers.
+    rule: SelectionRule,
     /// Per observer: neighbour slots (capacity + 2, allocated once).
     slots: Vec<Vec<PairState>>,
     world: World,
@@ -616,6 +627,7 @@ impl IrSensor {
             detect_cos_max: cfg.estimator.max_incidence_deg.to_radians().cos(),
             detect_sin_tol: cfg.estimator.collinear_tol_deg.to_radians().sin(),
             est: cfg.estimator.clone(),
+            rule: SelectionRule::new(&cfg.estimator),
             slots: vec![vec![slot; n_slots]; n_uav],
             world: World::default(),
             station_rx: (0..truth.stations.len())
@@ -1148,6 +1160,7 @@ impl RelativeSensor for IrSensor {
                             ekf,
                             &self.belief,
                             &self.est,
+                            &self.rule,
                             &samples,
                             &mut self.scratch.keys,
                             &mut self.scratch.sel,

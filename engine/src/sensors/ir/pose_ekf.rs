@@ -183,6 +183,33 @@ fn key_index(key: SortKey) -> u16 {
     (key & 0x7ff) as u16
 }
 
+/// The numbers of the L5805–5850 selection (from [`EstimatorConfig`]), with the cut-off's
+/// cosine and the collinearity tolerance's sine worked out once: two libm calls per report
+/// otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelectionRule {
+    /// RSS kept per beacon (at most [`MAX_PER_BEACON`]).
+    pub keep: usize,
+    /// Cosine of the largest incidence angle.
+    pub cos_max: f64,
+    /// Sine of the collinearity tolerance between receiver headings.
+    pub sin_tol: f64,
+    /// Independent receiver headings to reach (at most 3).
+    pub need: usize,
+}
+
+impl SelectionRule {
+    /// The rule of `cfg`.
+    pub fn new(cfg: &EstimatorConfig) -> Self {
+        Self {
+            keep: cfg.per_beacon.min(MAX_PER_BEACON),
+            cos_max: cfg.max_incidence_deg.to_radians().cos(),
+            sin_tol: cfg.collinear_tol_deg.to_radians().sin(),
+            need: cfg.independent_headings.min(3),
+        }
+    }
+}
+
 /// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
 /// `s`'s incidence under the current estimate is within the cut-off
 /// ([`PoseEkf::within_incidence`]); `keys` is scratch (reused, no allocation once grown); the
@@ -195,13 +222,13 @@ fn key_index(key: SortKey) -> u16 {
 pub fn select(
     samples: &[RssSample],
     geom: &IrGeometry,
-    cfg: &EstimatorConfig,
+    rule: &SelectionRule,
     within_incidence: impl Fn(&RssSample) -> bool,
     keys: &mut Vec<SortKey>,
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    let keep = cfg.per_beacon.min(MAX_PER_BEACON);
+    let keep = rule.keep;
     // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale;
     // the scratch is not cleared).
     // The scratch holds the lists, then as much room again for their union.
@@ -248,15 +275,17 @@ pub fn select(
     if seen.count_ones() < 2 {
         return;
     }
-    let tol = cfg.collinear_tol_deg.to_radians().sin();
+    let (tol, need) = (rule.sin_tol, rule.need);
     let mut span = Span::default();
     for &k in out.iter() {
+        if span.n >= need {
+            break;
+        }
         span.add(
             &geom.receivers[samples[k as usize].receiver as usize].heading_b,
             tol,
         );
     }
-    let need = cfg.independent_headings.min(3);
     if span.n >= need {
         return;
     }
@@ -409,18 +438,18 @@ impl PoseEkf {
     pub fn select_at(
         &self,
         geom: &IrGeometry,
-        cfg: &EstimatorConfig,
+        rule: &SelectionRule,
         samples: &[RssSample],
         keys: &mut Vec<SortKey>,
         sel: &mut Vec<u16>,
     ) {
         let mut pbs = [Vector3::zeros(); MAX_BEACONS];
         self.beacon_positions(geom, &mut pbs);
-        let cos_max = cfg.max_incidence_deg.to_radians().cos();
+        let cos_max = rule.cos_max;
         select(
             samples,
             geom,
-            cfg,
+            rule,
             |s| Self::within_incidence(geom, s.receiver as usize, &pbs[s.beacon as usize], cos_max),
             keys,
             sel,
@@ -487,12 +516,13 @@ impl PoseEkf {
             return (0, 0);
         };
         let nf = cfg.rss_noise_frac;
+        let rule = SelectionRule::new(cfg);
         let prior = |x: &Vector4<f64>| {
             let mut d = x - x0;
             d[3] = wrap_pi(d[3]);
             (d, d.dot(&(p0_inv * d)))
         };
-        self.select_at(geom, cfg, samples, keys, sel);
+        self.select_at(geom, &rule, samples, keys, sel);
         let (mut a, mut b, mut cd, mut n, mut mask) =
             self.report_normal_equations(geom, samples, sel, nf);
         let mut lambda = 1e-3;
@@ -526,7 +556,7 @@ impl PoseEkf {
             }
             let Some((x, dx)) = step else { break };
             self.x = x;
-            self.select_at(geom, cfg, samples, keys, sel);
+            self.select_at(geom, &rule, samples, keys, sel);
             (a, b, cd, n, mask) = self.report_normal_equations(geom, samples, sel, nf);
             // Converged: the step is below 0.1 mm and 0.01°.
             if dx.fixed_rows::<3>(0).norm() < 1e-4 && dx[3].abs() < 1.7e-4 {
@@ -891,7 +921,7 @@ mod tests {
                 select(
                     &samples,
                     &g,
-                    &cfg,
+                    &SelectionRule::new(&cfg),
                     |s| e.cos_incidence(&g, s) >= cm,
                     &mut order,
                     &mut sel,
@@ -1006,11 +1036,25 @@ mod tests {
         ];
         let (mut o, mut out) = (Vec::new(), Vec::new());
         // Receiver 2's incidence is 75°: dropped even though its RSS is large.
-        select(&s, &g, &cfg, |x| x.receiver != 2, &mut o, &mut out);
+        select(
+            &s,
+            &g,
+            &SelectionRule::new(&cfg),
+            |x| x.receiver != 2,
+            &mut o,
+            &mut out,
+        );
         assert!(!out.contains(&1));
         assert!(out.contains(&0) && out.contains(&2));
         // At 70° it is kept.
-        select(&s, &g, &cfg, |_| true, &mut o, &mut out);
+        select(
+            &s,
+            &g,
+            &SelectionRule::new(&cfg),
+            |_| true,
+            &mut o,
+            &mut out,
+        );
         assert!(out.contains(&1));
     }
 
@@ -1029,7 +1073,14 @@ mod tests {
         s.push(sample(1, 4, 300.0));
         s.push(sample(1, 5, 250.0));
         let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(&s, &g, &cfg, |_| true, &mut o, &mut out);
+        select(
+            &s,
+            &g,
+            &SelectionRule::new(&cfg),
+            |_| true,
+            &mut o,
+            &mut out,
+        );
         let b0: Vec<u16> = out
             .iter()
             .copied()
@@ -1056,7 +1107,14 @@ mod tests {
         ];
         let horizontal = |x: &RssSample| x.receiver % 2 == 0;
         let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(&s, &g, &cfg, horizontal, &mut o, &mut out);
+        select(
+            &s,
+            &g,
+            &SelectionRule::new(&cfg),
+            horizontal,
+            &mut o,
+            &mut out,
+        );
         // The largest non-coplanar one (receiver 1) is added, and only it.
         assert!(out.contains(&3), "{out:?}");
         assert!(
@@ -1070,7 +1128,7 @@ mod tests {
         select(
             &no_up,
             &g,
-            &cfg,
+            &SelectionRule::new(&cfg),
             |x| x.receiver != 6 && horizontal(x),
             &mut o,
             &mut out,
@@ -1089,11 +1147,25 @@ mod tests {
         ];
         let horizontal = |x: &RssSample| x.receiver % 2 == 0;
         let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(&s, &g, &cfg, horizontal, &mut o, &mut out);
+        select(
+            &s,
+            &g,
+            &SelectionRule::new(&cfg),
+            horizontal,
+            &mut o,
+            &mut out,
+        );
         assert_eq!(out, vec![0, 1], "no extra selection with one beacon");
         // With a second beacon seen, the same receiver 1 would be added.
         let s2 = [s[0], s[1], s[2], sample(3, 4, 450.0)];
-        select(&s2, &g, &cfg, horizontal, &mut o, &mut out);
+        select(
+            &s2,
+            &g,
+            &SelectionRule::new(&cfg),
+            horizontal,
+            &mut o,
+            &mut out,
+        );
         assert!(out.contains(&2));
     }
 }
