@@ -340,13 +340,17 @@ fn select_and_update(
     keys: &mut Vec<pose_ekf::SortKey>,
     sel: &mut Vec<u16>,
 ) -> (u32, u32) {
-    ekf.select_at(belief, rule, samples, keys, sel);
-    ekf.update_all(
+    // Selection and update linearise at the same predicted estimate: one table of beacon
+    // positions (one sin_cos) serves both.
+    let at = ekf.beacons_at(belief);
+    ekf.select_with(belief, rule, samples, &at, keys, sel);
+    ekf.update_all_at(
         belief,
         samples,
         sel,
         est.rss_noise_frac,
         est.relinearize_reports,
+        &at,
     )
 }
 

@@ -22,7 +22,7 @@
 //! quarter-turn hypotheses, fits each to the first report with [`PoseEkf::iterated_update`] and
 //! keeps the best fit.
 
-use super::geometry::IrGeometry;
+use super::geometry::{IrGeometry, Receiver};
 use crate::math::{fmax, inv_spd4, wrap_pi};
 use nalgebra::{Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
@@ -146,6 +146,10 @@ const UPPER4: [(usize, usize); 10] = [
     (2, 3),
     (3, 3),
 ];
+
+/// Each beacon's position in B_i and its derivative in ψ at one estimate
+/// ([`PoseEkf::beacons_at`]); entries past the marker's beacons are zero.
+pub type BeaconsAt = [(Vector3<f64>, Vector3<f64>); MAX_BEACONS];
 
 /// Selection scratch key ([`sort_key`]).
 pub type SortKey = u64;
@@ -368,6 +372,20 @@ impl PoseEkf {
         }
     }
 
+    /// Every beacon's position in B_i under the current estimate (Eq 5.13) and its derivative
+    /// in ψ, from one `sin_cos`: the linearisation point of a whole report. The selection's
+    /// incidence test and the information-form update read the same table (the prediction
+    /// does not move `x`, so one per report serves both); the positions are bit for bit those
+    /// of [`Self::beacon_positions`] (the same products, the sum in the other operand order).
+    pub fn beacons_at(&self, geom: &IrGeometry) -> BeaconsAt {
+        let (sn, cs) = self.x[3].sin_cos();
+        let mut at = [(Vector3::zeros(), Vector3::zeros()); MAX_BEACONS];
+        for (a, b) in at.iter_mut().zip(&geom.beacons) {
+            *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
+        }
+        at
+    }
+
     /// Whether a beacon at `pb` (B_i) reaches receiver `n` within the incidence cut-off whose
     /// cosine is `cos_max` (> 0): `h·d ≥ cos_max |d|`, squared to avoid a root and a division.
     #[inline]
@@ -443,14 +461,28 @@ impl PoseEkf {
         keys: &mut Vec<SortKey>,
         sel: &mut Vec<u16>,
     ) {
-        let mut pbs = [Vector3::zeros(); MAX_BEACONS];
-        self.beacon_positions(geom, &mut pbs);
+        self.select_with(geom, rule, samples, &self.beacons_at(geom), keys, sel);
+    }
+
+    /// [`Self::select_at`] with the beacons' positions under the current estimate given
+    /// ([`Self::beacons_at`]).
+    pub fn select_with(
+        &self,
+        geom: &IrGeometry,
+        rule: &SelectionRule,
+        samples: &[RssSample],
+        at: &BeaconsAt,
+        keys: &mut Vec<SortKey>,
+        sel: &mut Vec<u16>,
+    ) {
         let cos_max = rule.cos_max;
         select(
             samples,
             geom,
             rule,
-            |s| Self::within_incidence(geom, s.receiver as usize, &pbs[s.beacon as usize], cos_max),
+            |s| {
+                Self::within_incidence(geom, s.receiver as usize, &at[s.beacon as usize].0, cos_max)
+            },
             keys,
             sel,
         );
@@ -641,8 +673,11 @@ impl PoseEkf {
     ) -> ([f64; N], [Vector4<f64>; N], [bool; N]) {
         let (mut d, mut hd, mut alpha, mut beta, mut gain) =
             ([[0.0; N]; 3], [[0.0; N]; 3], [0.0; N], [0.0; N], [0.0; N]);
+        // Each lane's receiver is looked up once (a 350-byte stride: one multiply and bounds
+        // check per lookup) and read again for g below.
+        let rs: [&Receiver; N] = std::array::from_fn(|k| &geom.receivers[s[k].receiver as usize]);
         for k in 0..N {
-            let r = &geom.receivers[s[k].receiver as usize];
+            let r = rs[k];
             let pb = at[k].0;
             for a in 0..3 {
                 d[a][k] = pb[a] - r.pos_b[a];
@@ -676,7 +711,7 @@ impl PoseEkf {
         let mut h = [Vector4::zeros(); N];
         let mut ok = [false; N];
         for k in 0..N {
-            let r = &geom.receivers[s[k].receiver as usize];
+            let r = rs[k];
             let (gv, dg) = r.model.g.g_dg(e[k]);
             let g = r.rss_factor * dg;
             let dpb = at[k].1;
@@ -747,21 +782,36 @@ impl PoseEkf {
         noise_frac: f64,
         relinearize_reports: u32,
     ) -> (u32, u32) {
+        let at = self.beacons_at(geom);
+        self.update_all_at(geom, samples, sel, noise_frac, relinearize_reports, &at)
+    }
+
+    /// [`Self::update_all`] with the beacons' positions under the current estimate given
+    /// ([`Self::beacons_at`], shared with the selection of the same report).
+    pub fn update_all_at(
+        &mut self,
+        geom: &IrGeometry,
+        samples: &[RssSample],
+        sel: &[u16],
+        noise_frac: f64,
+        relinearize_reports: u32,
+        at: &BeaconsAt,
+    ) -> (u32, u32) {
         let (mut fused, mut mask) = (0, 0u32);
         if self.reports >= relinearize_reports {
-            let (sn, cs) = self.x[3].sin_cos();
             let Some(mut info) = inv_spd4(&self.p) else {
                 return (0, 0);
             };
-            // One linearisation point for the whole report: each beacon's position and its
-            // ψ-derivative are computed once, not once per RSS.
-            let mut at = [(Vector3::zeros(), Vector3::zeros()); MAX_BEACONS];
-            for (a, b) in at.iter_mut().zip(&geom.beacons) {
-                *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
-            }
+            // One linearisation point for the whole report (`at`): each beacon's position and
+            // its ψ-derivative are computed once, not once per RSS.
             let mut b = Vector4::zeros();
             // The upper triangle of the information matrix, accumulated outside the matrix.
-            let mut upper = UPPER4.map(|(r, c)| info[(r, c)]);
+            // (A loop over the constant index table unrolls to ten loads; `UPPER4.map` was an
+            // out-of-line call with a bounds check per entry.)
+            let mut upper = [0.0; 10];
+            for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
+                *u = info[(r, c)];
+            }
             for chunk in sel.chunks(PREDICT_LANES) {
                 // A short last chunk repeats its first sample in the unused lanes (ignored).
                 let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
@@ -812,7 +862,13 @@ impl PoseEkf {
                 }
             }
         }
-        self.x[3] = wrap_pi(self.x[3]);
+        // wrap_pi is the identity on (−π, π] (its fmod is exact, and returns its argument
+        // below 2π), and the step of one report almost never leaves it: the libm call only
+        // when it does.
+        let psi = self.x[3];
+        if !(psi > -std::f64::consts::PI && psi <= std::f64::consts::PI) {
+            self.x[3] = wrap_pi(psi);
+        }
         (fused, mask)
     }
 
