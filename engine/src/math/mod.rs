@@ -121,7 +121,9 @@ pub fn inv_spd4(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
         for k in 0..j {
             s -= l[j][k] * l[j][k];
         }
-        if !(s > 0.0 && s.is_finite()) {
+        // 0 < s < ∞ is "positive and finite" (NaN fails both) in two compares; `is_finite`
+        // is an integer classification of the bits, ~20 instructions per pivot here.
+        if !(s > 0.0 && s < f64::INFINITY) {
             return None;
         }
         let ljj = s.sqrt();
