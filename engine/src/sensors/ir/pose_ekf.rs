@@ -147,9 +147,10 @@ const UPPER4: [(usize, usize); 10] = [
     (3, 3),
 ];
 
-/// Each beacon's position in B_i and its derivative in ψ at one estimate
-/// ([`PoseEkf::beacons_at`]); entries past the marker's beacons are zero.
-pub type BeaconsAt = [(Vector3<f64>, Vector3<f64>); MAX_BEACONS];
+/// Each beacon's position in B_i, its derivative in ψ at one estimate
+/// ([`PoseEkf::beacons_at`]) and its gain `C_b` (Eq 5.11), so that the update's lanes read one
+/// table indexed by beacon; entries past the marker's beacons are zero.
+pub type BeaconsAt = [(Vector3<f64>, Vector3<f64>, f64); MAX_BEACONS];
 
 /// Selection scratch key ([`sort_key`]).
 pub type SortKey = u64;
@@ -379,9 +380,10 @@ impl PoseEkf {
     /// of [`Self::beacon_positions`] (the same products, the sum in the other operand order).
     pub fn beacons_at(&self, geom: &IrGeometry) -> BeaconsAt {
         let (sn, cs) = self.x[3].sin_cos();
-        let mut at = [(Vector3::zeros(), Vector3::zeros()); MAX_BEACONS];
+        let mut at = [(Vector3::zeros(), Vector3::zeros(), 0.0); MAX_BEACONS];
         for (a, b) in at.iter_mut().zip(&geom.beacons) {
-            *a = self.beacon_pos_sc(&b.pos_b, sn, cs);
+            let (pb, dpb) = self.beacon_pos_sc(&b.pos_b, sn, cs);
+            *a = (pb, dpb, b.gain);
         }
         at
     }
@@ -632,7 +634,8 @@ impl PoseEkf {
         cs: f64,
     ) -> Option<(f64, Vector4<f64>)> {
         let (pb, dpb_dpsi) = self.beacon_pos_sc(&geom.beacons[s.beacon as usize].pos_b, sn, cs);
-        Self::predict_rss_at(geom, s, &pb, &dpb_dpsi)
+        let gain = geom.beacons[s.beacon as usize].gain;
+        Self::predict_rss_at(geom, s, &pb, &dpb_dpsi, gain)
     }
 
     /// Beacon `xb` (marker frame) in B_i under the estimate (Eq 5.13), and its derivative in ψ,
@@ -654,8 +657,9 @@ impl PoseEkf {
         s: &RssSample,
         pb: &Vector3<f64>,
         dpb_dpsi: &Vector3<f64>,
+        gain: f64,
     ) -> Option<(f64, Vector4<f64>)> {
-        let (hx, h, ok) = Self::predict_lanes::<1>(geom, [s], [(pb, dpb_dpsi)]);
+        let (hx, h, ok) = Self::predict_lanes::<1>(geom, [s], [(pb, dpb_dpsi, gain)]);
         ok[0].then_some((hx[0], h[0]))
     }
 
@@ -669,7 +673,7 @@ impl PoseEkf {
     fn predict_lanes<const N: usize>(
         geom: &IrGeometry,
         s: [&RssSample; N],
-        at: [(&Vector3<f64>, &Vector3<f64>); N],
+        at: [(&Vector3<f64>, &Vector3<f64>, f64); N],
     ) -> ([f64; N], [Vector4<f64>; N], [bool; N]) {
         let (mut d, mut hd, mut alpha, mut beta, mut gain) =
             ([[0.0; N]; 3], [[0.0; N]; 3], [0.0; N], [0.0; N], [0.0; N]);
@@ -684,7 +688,7 @@ impl PoseEkf {
                 hd[a][k] = r.heading_b[a];
             }
             (alpha[k], beta[k]) = (r.model.f.alpha, r.model.f.beta);
-            gain[k] = geom.beacons[s[k].beacon as usize].gain;
+            gain[k] = at[k].2;
         }
         let (mut c, mut e, mut de) = ([0.0; N], [0.0; N], [[0.0; N]; 3]);
         for k in 0..N {
@@ -817,9 +821,12 @@ impl PoseEkf {
                 let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
                     &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]
                 });
+                // Beacon indices are below MAX_BEACONS (the table's length, a power of two; the
+                // selection indexes its lists the same way): the mask replaces a bounds check.
                 let ats = ss.map(|s| {
-                    let (pb, dpb) = &at[s.beacon as usize];
-                    (pb, dpb)
+                    debug_assert!((s.beacon as usize) < MAX_BEACONS);
+                    let (pb, dpb, gain) = &at[s.beacon as usize % MAX_BEACONS];
+                    (pb, dpb, *gain)
                 });
                 let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
                 for k in 0..chunk.len() {
