@@ -479,7 +479,8 @@ impl RxLanes {
             (dx[k], dy[k], dz[k]) = (pb.x - self.px[k], pb.y - self.py[k], pb.z - self.pz[k]);
             hd[k] = self.hx[k] * dx[k] + self.hy[k] * dy[k] + self.hz[k] * dz[k];
         }
-        if hd.iter().fold(f64::NEG_INFINITY, |m, &c| fmax(c, m)) <= 0.0 {
+        // "No lane faces the beacon" as one packed comparison, not a max-reduction.
+        if !hd.iter().fold(false, |any, &c| any | (c > 0.0)) {
             return None;
         }
         let mut e = [0.0; LANES];

@@ -165,11 +165,9 @@ const KEY_TIE_BITS: u32 = 22;
 #[inline]
 fn sort_key(s: &RssSample, k: usize) -> SortKey {
     let bits = s.rss.to_bits();
-    let ordered = if bits >> 63 == 1 {
-        !bits
-    } else {
-        bits | (1 << 63)
-    };
+    // The total-order map (negative: all bits flipped; positive: sign bit set) as one XOR with
+    // the sign smeared over the word, with no branch on the sign.
+    let ordered = bits ^ (((bits as i64 >> 63) as u64) | (1 << 63));
     debug_assert!(k < 1 << 11 && (s.beacon as usize) < MAX_BEACONS);
     (!ordered & !((1 << KEY_TIE_BITS) - 1))
         | ((s.beacon as u64 & 0x7) << 19)
@@ -228,14 +226,20 @@ pub fn select(
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    let keep = rule.keep;
+    // (Bounded here too, so that the list indices below need no bounds checks.)
+    let keep = rule.keep.min(MAX_PER_BEACON);
     // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale;
     // the scratch is not cleared).
     // The scratch holds the lists, then as much room again for their union.
     if keys.len() < 2 * MAX_BEACONS * MAX_PER_BEACON {
         keys.resize(2 * MAX_BEACONS * MAX_PER_BEACON, 0);
     }
-    let lists = keys.as_chunks_mut::<MAX_PER_BEACON>().0;
+    let lists: &mut [[SortKey; MAX_PER_BEACON]; 2 * MAX_BEACONS] = (&mut keys
+        [..2 * MAX_BEACONS * MAX_PER_BEACON])
+        .as_chunks_mut::<MAX_PER_BEACON>()
+        .0
+        .try_into()
+        .expect("sized above");
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
