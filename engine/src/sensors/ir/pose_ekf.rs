@@ -268,13 +268,27 @@ pub fn select(
     // alone explains its RSS.
     let (lists, all) = lists.split_at_mut(MAX_BEACONS);
     let all = all.as_flattened_mut();
+    // Each list is already ascending, so the union is built by merging the lists one after
+    // another into it from the back (the classic in-place merge into a buffer with room at its
+    // end): each merge stops once the new list is placed, and the keys are distinct (they hold
+    // the sample index), so the result is exactly the sorted union — about half the work of
+    // sorting the ~20 keys afresh.
     let mut n_all = 0;
     for (list, &n) in lists.iter().zip(&n_top) {
-        all[n_all..n_all + n].copy_from_slice(&list[..n]);
+        let (mut i, mut j) = (n_all, n);
+        while j > 0 {
+            let b = list[j - 1];
+            if i > 0 && all[i - 1] > b {
+                all[i + j - 1] = all[i - 1];
+                i -= 1;
+            } else {
+                all[i + j - 1] = b;
+                j -= 1;
+            }
+        }
         n_all += n;
     }
-    let all = &mut all[..n_all];
-    all.sort_unstable();
+    let all = &all[..n_all];
     out.extend(all.iter().map(|&key| key_index(key)));
     if seen.count_ones() < 2 {
         return;
