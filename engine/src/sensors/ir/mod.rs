@@ -992,12 +992,16 @@ impl RelativeSensor for IrSensor {
             ps_j.clear();
             ps_j.extend(ps_w.iter().map(|p| Self::station_in_j(&sj, p)));
             let mut strongest = [0.0f64; 8];
+            // Beacons with at least one sample (bit m), noted as each beacon's receivers are
+            // done rather than by a pass over the samples.
+            let mut present = 0u32;
             // Marker j's frame in B_i, once per pair: p_i = R_ij p_j + t_ij.
             let r_ij = (si.q_wb.inverse() * sj.q_wb).to_rotation_matrix();
             let t_ij = si.q_wb.inverse_transform_vector(&(sj.pos_w - si.pos_w));
             for m in 0..nb {
                 let b = &self.truth.beacons[m];
                 let (pb, hb) = (r_ij * b.pos_b + t_ij, r_ij * b.heading_b);
+                let n_before = samples.len();
                 for (s, st) in self.truth.stations.iter().enumerate() {
                     if self.los
                         && self.blocked(states, i, &occluders, &pb, s, &ps_w[s], &ps_j[s], m)
@@ -1038,6 +1042,7 @@ impl RelativeSensor for IrSensor {
                         }
                     }
                 }
+                present |= ((samples.len() > n_before) as u32) << m;
             }
             self.stats.samples += samples.len() as u64;
             // Neighbour slot: the existing one, else a free one, else the stalest.
@@ -1120,10 +1125,6 @@ impl RelativeSensor for IrSensor {
                 }
             }
             // Usually every beacon with samples decoded as itself: nothing to relabel or drop.
-            let mut present = 0u32;
-            for s in samples.iter() {
-                present |= 1 << s.beacon;
-            }
             let relabel = (0..nb).any(|m| present >> m & 1 == 1 && map[m] != Some(m as u8));
             if relabel {
                 samples.retain_mut(|s| match map[s.beacon as usize] {
