@@ -170,11 +170,9 @@ const KEY_TIE_BITS: u32 = 22;
 #[inline]
 fn sort_key(s: &RssSample, k: usize) -> SortKey {
     let bits = s.rss.to_bits();
-    let ordered = if bits >> 63 == 1 {
-        !bits
-    } else {
-        bits | (1 << 63)
-    };
+    // The total-order map (negative: all bits flipped; positive: sign bit set) as one XOR with
+    // the sign smeared over the word, with no branch on the sign.
+    let ordered = bits ^ (((bits as i64 >> 63) as u64) | (1 << 63));
     debug_assert!(k < 1 << 11 && (s.beacon as usize) < MAX_BEACONS);
     (!ordered & !((1 << KEY_TIE_BITS) - 1))
         | ((s.beacon as u64 & 0x7) << 19)
@@ -233,14 +231,20 @@ pub fn select(
     out: &mut Vec<u16>,
 ) {
     out.clear();
-    let keep = rule.keep;
+    // (Bounded here too, so that the list indices below need no bounds checks.)
+    let keep = rule.keep.min(MAX_PER_BEACON);
     // Beacon b's list is lists[b][..n_top[b]], ascending keys (entries past n_top are stale;
     // the scratch is not cleared).
     // The scratch holds the lists, then as much room again for their union.
     if keys.len() < 2 * MAX_BEACONS * MAX_PER_BEACON {
         keys.resize(2 * MAX_BEACONS * MAX_PER_BEACON, 0);
     }
-    let lists = keys.as_chunks_mut::<MAX_PER_BEACON>().0;
+    let lists: &mut [[SortKey; MAX_PER_BEACON]; 2 * MAX_BEACONS] = (&mut keys
+        [..2 * MAX_BEACONS * MAX_PER_BEACON])
+        .as_chunks_mut::<MAX_PER_BEACON>()
+        .0
+        .try_into()
+        .expect("sized above");
     let mut n_top = [0usize; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
@@ -269,13 +273,27 @@ pub fn select(
     // alone explains its RSS.
     let (lists, all) = lists.split_at_mut(MAX_BEACONS);
     let all = all.as_flattened_mut();
+    // Each list is already ascending, so the union is built by merging the lists one after
+    // another into it from the back (the classic in-place merge into a buffer with room at its
+    // end): each merge stops once the new list is placed, and the keys are distinct (they hold
+    // the sample index), so the result is exactly the sorted union — about half the work of
+    // sorting the ~20 keys afresh.
     let mut n_all = 0;
     for (list, &n) in lists.iter().zip(&n_top) {
-        all[n_all..n_all + n].copy_from_slice(&list[..n]);
+        let (mut i, mut j) = (n_all, n);
+        while j > 0 {
+            let b = list[j - 1];
+            if i > 0 && all[i - 1] > b {
+                all[i + j - 1] = all[i - 1];
+                i -= 1;
+            } else {
+                all[i + j - 1] = b;
+                j -= 1;
+            }
+        }
         n_all += n;
     }
-    let all = &mut all[..n_all];
-    all.sort_unstable();
+    let all = &all[..n_all];
     out.extend(all.iter().map(|&key| key_index(key)));
     if seen.count_ones() < 2 {
         return;
