@@ -670,9 +670,9 @@ mod tests {
         );
     }
 
-    #[test]
-    fn shadow_cone_clears_only_rays_that_blocks_lets_through() {
-        let shape = QuadShape::new(
+    /// The default body on the default "+" platform (arms of 0.17 m along ±x, ±y).
+    fn plus_shape() -> QuadShape {
+        QuadShape::new(
             &BodyShape::default(),
             [
                 [0.17, 0.0, 0.0],
@@ -680,7 +680,12 @@ mod tests {
                 [-0.17, 0.0, 0.0],
                 [0.0, 0.17, 0.0],
             ],
-        );
+        )
+    }
+
+    #[test]
+    fn shadow_cone_clears_only_rays_that_blocks_lets_through() {
+        let shape = plus_shape();
         // A small xorshift keeps the test independent of the rand API.
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
         let mut uniform = move || {
@@ -759,15 +764,7 @@ mod tests {
 
     #[test]
     fn body_arms_and_rotor_discs_block_and_interfere() {
-        let shape = QuadShape::new(
-            &BodyShape::default(),
-            [
-                [0.17, 0.0, 0.0],
-                [0.0, -0.17, 0.0],
-                [-0.17, 0.0, 0.0],
-                [0.0, 0.17, 0.0],
-            ],
-        );
+        let shape = plus_shape();
         let top = Vector3::new(0.0, 0.0, 0.07);
         // Level neighbour: free line of sight, no propeller in the ray.
         let far = Vector3::new(2.0, 0.3, 0.0);
