@@ -380,22 +380,10 @@ impl PoseEkf {
         r.heading_b.dot(&d) / d.norm().max(1e-9)
     }
 
-    /// Beacon positions in B_i under the current estimate (Eq 5.13), for the selection's
-    /// incidence test without one `sin_cos` per sample.
-    pub fn beacon_positions(&self, geom: &IrGeometry, out: &mut [Vector3<f64>; MAX_BEACONS]) {
-        let (s, c) = self.x[3].sin_cos();
-        let t = Vector3::new(self.x[0], self.x[1], self.x[2]);
-        for (o, b) in out.iter_mut().zip(&geom.beacons) {
-            let xb = b.pos_b;
-            *o = t + Vector3::new(c * xb.x - s * xb.y, s * xb.x + c * xb.y, xb.z);
-        }
-    }
-
     /// Every beacon's position in B_i under the current estimate (Eq 5.13) and its derivative
     /// in ψ, from one `sin_cos`: the linearisation point of a whole report. The selection's
     /// incidence test and the information-form update read the same table (the prediction
-    /// does not move `x`, so one per report serves both); the positions are bit for bit those
-    /// of [`Self::beacon_positions`] (the same products, the sum in the other operand order).
+    /// does not move `x`, so one per report serves both).
     pub fn beacons_at(&self, geom: &IrGeometry) -> BeaconsAt {
         let (sn, cs) = self.x[3].sin_cos();
         let mut at = [(Vector3::zeros(), Vector3::zeros(), 0.0); MAX_BEACONS];
