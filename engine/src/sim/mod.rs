@@ -218,7 +218,10 @@ impl Simulation {
                     &cfg.vehicle,
                     n,
                 )
-                .with_world(World::for_course(&cfg.course, seed)),
+                .with_world(World::for_course(&cfg.course, seed))
+                // Only designed neighbours' poses are tracked (`capture`): the others'
+                // pose extraction would be discarded.
+                .with_consumers(spec.neighbours.clone()),
             )),
             SensorKind::Camera => SensorSystem::Camera(Box::new(
                 CameraSystem::new(

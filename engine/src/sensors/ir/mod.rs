@@ -540,6 +540,9 @@ pub struct IrSensor {
     detect_sin_tol: f64,
     scratch: Scratch,
     stats: IrStats,
+    /// Per observer: the sorted targets whose poses are used ([`Self::with_consumers`]); empty
+    /// = every target.
+    consumers: Vec<Vec<usize>>,
 }
 
 /// Spinning rotors below this speed do not interfere [rad/s].
@@ -659,9 +662,27 @@ impl IrSensor {
                 ps_j: Vec::with_capacity(truth.stations.len()),
             },
             stats: IrStats::default(),
+            consumers: Vec::new(),
             truth,
             belief,
         }
+    }
+
+    /// Declares that observer `i` uses only the poses of `consumers[i]` (sorted; the simulation
+    /// tracks designed neighbours only, MODEL §7). The channel is unchanged: every marker in
+    /// range still takes a slot, still occludes and is still received and decoded; only the
+    /// pose extraction (selection, Eq 5.15 updates, output) of a marker whose pose nobody
+    /// reads is skipped, so the outputs that are used do not change at all.
+    pub fn with_consumers(mut self, consumers: Vec<Vec<usize>>) -> Self {
+        self.consumers = consumers;
+        self
+    }
+
+    /// Whether observer `i` uses `j`'s pose.
+    fn consumed(&self, i: usize, j: usize) -> bool {
+        self.consumers
+            .get(i)
+            .is_none_or(|c| c.binary_search(&j).is_ok())
     }
 
     /// The geometry that generates the RSS.
@@ -1139,9 +1160,12 @@ impl RelativeSensor for IrSensor {
                     None => false,
                 });
             }
+            let consumed = self.consumed(i, j);
             let sl = &mut self.slots[i][k];
             if !samples.is_empty() {
                 sl.last_seen_s = t_s;
+            }
+            if consumed && !samples.is_empty() {
                 let ekf = &mut sl.ekf;
                 let (fused, beacons_used) =
                     if !ekf.initialised || t_s - ekf.last_update_s > self.est.reinit_after_s {
@@ -1337,6 +1361,47 @@ mod tests {
         assert_eq!(seen, vec![1, 2, 3, 4, 5, 6], "six neighbours, lowest IDs");
         assert!(!s.detectable(&states, 0, 8) && s.detectable(&states, 0, 6));
         assert!(s.stats().over_capacity > 0);
+    }
+
+    #[test]
+    fn skipping_unused_poses_leaves_the_used_ones_unchanged() {
+        let qp = QuadrotorParams::default();
+        let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
+        for k in 0..4 {
+            let a = 0.3 + k as f64 * 90f64.to_radians();
+            let r = 1.4 + 0.4 * k as f64;
+            states.push(hover(
+                Vector3::new(r * a.cos(), r * a.sin(), 1.0 + 0.1 * k as f64),
+                0.5 * k as f64,
+                &qp,
+            ));
+        }
+        let mut all = sensor(&IrConfig::default(), states.len(), 4.0);
+        let mut some = sensor(&IrConfig::default(), states.len(), 4.0).with_consumers(vec![
+            vec![1, 3],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+        ]);
+        let (a, b) = (run(&mut all, &states, 30), run(&mut some, &states, 30));
+        let used: Vec<_> = a
+            .iter()
+            .filter(|(_, m)| m.target == 1 || m.target == 3)
+            .copied()
+            .collect();
+        assert!(used.len() > 40, "{}", used.len());
+        assert_eq!(
+            b, used,
+            "the used markers' outputs, bit for bit, and no others"
+        );
+        let (sa, sb) = (all.stats(), some.stats());
+        // The channel is the same: every marker is still received and decoded.
+        assert_eq!(sa.samples, sb.samples);
+        assert!(
+            sb.fused < sa.fused && sb.outputs < sa.outputs,
+            "{sa:?} {sb:?}"
+        );
     }
 
     #[test]
