@@ -28,6 +28,8 @@ pub enum Purpose {
     Steering = 7,
     /// Clutter placement of the course (world-level; vehicle index ignored).
     Clutter = 8,
+    /// IR noise of one (observer, marker) pair at one report (`sensors::ir`, [`pair_report`]).
+    IrPair = 9,
 }
 
 /// Vehicle index used for streams that belong to the world rather than to a UAV.
@@ -42,6 +44,25 @@ pub fn stream(seed: u64, vehicle: u32, purpose: Purpose) -> ChaCha8Rng {
     key[8..16].copy_from_slice(b"formatn1");
     let mut rng = ChaCha8Rng::from_seed(key);
     rng.set_stream(((vehicle as u64) << 32) | purpose as u64);
+    rng
+}
+
+/// Words of a [`pair_report`] stream reserved for one report: 2²⁰ (4 MiB), far more than a
+/// report draws (one normal per received RSS, a few uniforms per beacon ID), so consecutive
+/// reports never overlap. ChaCha's 2⁶⁸-word period leaves 2⁴⁸ reports (10⁵ years at 83 Hz).
+const REPORT_WORDS_LOG2: u32 = 20;
+
+/// The stream of observer `i`'s view of marker `j` at report `report`, positioned at the start
+/// of that report's window: its numbers are a pure function of (seed, i, j, report), so they do
+/// not depend on which other markers are in view, used, or evicted from a slot, nor on what
+/// earlier reports drew. `keyed` is `stream(seed, 0, Purpose::IrPair)` (cloned: the key set-up
+/// is done once per run). `i, j < 2¹⁶`.
+pub fn pair_report(keyed: &ChaCha8Rng, i: usize, j: usize, report: u64) -> ChaCha8Rng {
+    debug_assert!(i < 1 << 16 && j < 1 << 16);
+    let vehicle = ((i as u64) << 16) | j as u64;
+    let mut rng = keyed.clone();
+    rng.set_stream((vehicle << 32) | Purpose::IrPair as u64);
+    rng.set_word_pos(u128::from(report) << REPORT_WORDS_LOG2);
     rng
 }
 

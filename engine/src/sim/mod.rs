@@ -221,7 +221,8 @@ impl Simulation {
                 .with_world(World::for_course(&cfg.course, seed))
                 // Only designed neighbours' poses are tracked (`capture`): the others'
                 // pose extraction would be discarded.
-                .with_consumers(spec.neighbours.clone()),
+                .with_consumers(spec.neighbours.clone())
+                .with_seed(seed),
             )),
             SensorKind::Camera => SensorSystem::Camera(Box::new(
                 CameraSystem::new(

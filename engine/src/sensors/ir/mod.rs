@@ -38,6 +38,7 @@ pub mod rss;
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
 use crate::math::fmax;
+use crate::rng::{ChaCha8Rng, Purpose, pair_report, stream};
 use crate::world::World;
 use channel::ChannelConfig;
 use geometry::{GeometryConfig, IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
@@ -543,6 +544,8 @@ pub struct IrSensor {
     /// Per observer: the sorted targets whose poses are used ([`Self::with_consumers`]); empty
     /// = every target.
     consumers: Vec<Vec<usize>>,
+    /// The run's keyed IR noise stream ([`crate::rng::pair_report`], [`Self::with_seed`]).
+    noise: ChaCha8Rng,
 }
 
 /// Spinning rotors below this speed do not interfere [rad/s].
@@ -663,6 +666,7 @@ impl IrSensor {
             },
             stats: IrStats::default(),
             consumers: Vec::new(),
+            noise: stream(0, 0, Purpose::IrPair),
             truth,
             belief,
         }
@@ -670,11 +674,22 @@ impl IrSensor {
 
     /// Declares that observer `i` uses only the poses of `consumers[i]` (sorted; the simulation
     /// tracks designed neighbours only, MODEL §7). The channel is unchanged: every marker in
-    /// range still takes a slot, still occludes and is still received and decoded; only the
-    /// pose extraction (selection, Eq 5.15 updates, output) of a marker whose pose nobody
-    /// reads is skipped, so the outputs that are used do not change at all.
+    /// range still takes a slot and still occludes; a marker whose pose nobody reads is not
+    /// received, decoded or fused at all. Each pair draws its noise from its own stream
+    /// ([`Self::with_seed`]), so the outputs that are used do not change at all.
     pub fn with_consumers(mut self, consumers: Vec<Vec<usize>>) -> Self {
         self.consumers = consumers;
+        self
+    }
+
+    /// Seeds the noise: every RSS noise, rotor-decay and beacon-ID draw of observer i's view of
+    /// marker j at report r comes from [`crate::rng::pair_report`]`(seed, i, j, r)`, not from
+    /// the stream passed to `measure` (which the IR sensor does not use). A pair's noise is then
+    /// independent of every other pair's: of which markers are in view or used, of slot
+    /// evictions, of the order the pairs are visited in (common random numbers across runs
+    /// that differ elsewhere).
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.noise = stream(seed, 0, Purpose::IrPair);
         self
     }
 
@@ -968,7 +983,7 @@ impl RelativeSensor for IrSensor {
         i: usize,
         candidates: &[usize],
         t_s: f64,
-        rng: &mut R,
+        _rng: &mut R,
         out: &mut Vec<RelMeasurement>,
     ) {
         self.stats.reports += 1;
@@ -1008,6 +1023,13 @@ impl RelativeSensor for IrSensor {
             );
         }
         for &j in &in_range {
+            // A marker whose pose nobody uses still holds its slot (`in_range`) and still
+            // occludes (`collect_occluders` looks at every UAV); nothing else of it matters.
+            if !self.consumed(i, j) {
+                continue;
+            }
+            let mut pair_rng = pair_report(&self.noise, i, j, report_idx);
+            let rng = &mut pair_rng;
             let sj = &states[j];
             self.collect_occluders(states, i, j);
             let occluders = std::mem::take(&mut self.scratch.occluders);
@@ -1364,7 +1386,7 @@ mod tests {
     }
 
     #[test]
-    fn skipping_unused_poses_leaves_the_used_ones_unchanged() {
+    fn unused_markers_are_skipped_without_changing_the_used_ones() {
         let qp = QuadrotorParams::default();
         let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
         for k in 0..4 {
@@ -1395,11 +1417,11 @@ mod tests {
             b, used,
             "the used markers' outputs, bit for bit, and no others"
         );
+        // The unused markers are not received at all (each pair has its own noise stream, so
+        // skipping them shifts no one else's numbers).
         let (sa, sb) = (all.stats(), some.stats());
-        // The channel is the same: every marker is still received and decoded.
-        assert_eq!(sa.samples, sb.samples);
         assert!(
-            sb.fused < sa.fused && sb.outputs < sa.outputs,
+            sb.samples < sa.samples && sb.fused < sa.fused,
             "{sa:?} {sb:?}"
         );
     }
