@@ -1182,12 +1182,9 @@ impl RelativeSensor for IrSensor {
                     None => false,
                 });
             }
-            let consumed = self.consumed(i, j);
             let sl = &mut self.slots[i][k];
             if !samples.is_empty() {
                 sl.last_seen_s = t_s;
-            }
-            if consumed && !samples.is_empty() {
                 let ekf = &mut sl.ekf;
                 let (fused, beacons_used) =
                     if !ekf.initialised || t_s - ekf.last_update_s > self.est.reinit_after_s {
