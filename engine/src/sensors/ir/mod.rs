@@ -514,6 +514,11 @@ pub struct IrSensor {
     capacity: usize,
     period_steps: u64,
     report_period_s: f64,
+    /// Time between two captures, `period_steps` physics steps: a capture's index
+    /// `t / capture_period_s` numbers its noise window ([`crate::rng::pair_report`]). (The
+    /// report period itself can be shorter than the capture period when the physics rate is
+    /// coarse, and two captures would then share a window.)
+    capture_period_s: f64,
     max_range_m: f64,
     ids: IdConfig,
     book: &'static CodeBook,
@@ -631,6 +636,7 @@ impl IrSensor {
             capacity,
             period_steps: cfg.channel.period_steps(physics_hz),
             report_period_s: cfg.channel.report_period_s(),
+            capture_period_s: cfg.channel.period_steps(physics_hz) as f64 / physics_hz as f64,
             channel: cfg.channel.clone(),
             max_range_m: phys.min(max_range_cap_m),
             ids: cfg.ids.clone(),
@@ -691,6 +697,11 @@ impl IrSensor {
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.noise = stream(seed, 0, Purpose::IrPair);
         self
+    }
+
+    /// The index of the capture at `t_s` (captures are `capture_period_s` apart).
+    fn capture_index(&self, t_s: f64) -> u64 {
+        (t_s / self.capture_period_s).round() as u64
     }
 
     /// Whether observer `i` uses `j`'s pose.
@@ -1004,6 +1015,7 @@ impl RelativeSensor for IrSensor {
         }
         // Emitter bit position of this report in every beacon's 24-bit sequence (global time).
         let report_idx = (t_s / self.report_period_s).round() as u64;
+        let capture_idx = self.capture_index(t_s);
         let n_bits = self.channel.periods_per_report;
         let tx_pos = ((report_idx * n_bits as u64) % ids::SEQ_BITS as u64) as u32;
         let (phi, theta, _) = si.q_wb.euler_angles();
@@ -1028,7 +1040,7 @@ impl RelativeSensor for IrSensor {
             if !self.consumed(i, j) {
                 continue;
             }
-            let mut pair_rng = pair_report(&self.noise, i, j, report_idx);
+            let mut pair_rng = pair_report(&self.noise, i, j, capture_idx);
             let rng = &mut pair_rng;
             let sj = &states[j];
             self.collect_occluders(states, i, j);
@@ -1421,6 +1433,27 @@ mod tests {
             sb.samples < sa.samples && sb.fused < sa.fused,
             "{sa:?} {sb:?}"
         );
+    }
+
+    #[test]
+    fn every_capture_has_its_own_noise_window_at_any_physics_rate() {
+        // At 200 Hz a capture every 2 steps (10 ms) is faster than the 12 ms report period:
+        // numbering by the report period would give captures 9 and 10 the same window.
+        for hz in [200, 400, 1000] {
+            let s = IrSensor::new(
+                &IrConfig::default(),
+                4.0,
+                hz,
+                &QuadrotorParams::default(),
+                2,
+            );
+            let dt = s.period_steps() as f64 / hz as f64;
+            let idx: Vec<u64> = (0..2000).map(|k| s.capture_index(k as f64 * dt)).collect();
+            assert!(
+                idx.iter().enumerate().all(|(k, &c)| c == k as u64),
+                "{hz} Hz"
+            );
+        }
     }
 
     #[test]
