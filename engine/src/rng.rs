@@ -58,12 +58,22 @@ const REPORT_WORDS_LOG2: u32 = 20;
 /// earlier reports drew. `keyed` is `stream(seed, 0, Purpose::IrPair)` (cloned: the key set-up
 /// is done once per run). `i, j < 2¹⁶`.
 pub fn pair_report(keyed: &ChaCha8Rng, i: usize, j: usize, report: u64) -> ChaCha8Rng {
+    let mut rng = keyed.clone();
+    seek_pair_report(&mut rng, i, j, report);
+    rng
+}
+
+/// [`pair_report`] in place: moves a stream of the run's key to the window of (i, j, report)
+/// (the ChaCha output depends only on the key, the stream and the position, not on what the
+/// stream drew before), without copying its buffer.
+pub fn seek_pair_report(rng: &mut ChaCha8Rng, i: usize, j: usize, report: u64) {
     debug_assert!(i < 1 << 16 && j < 1 << 16);
     let vehicle = ((i as u64) << 16) | j as u64;
-    let mut rng = keyed.clone();
-    rng.set_stream((vehicle << 32) | Purpose::IrPair as u64);
+    // Position first: a window starts on a block boundary, so this only marks the buffer
+    // spent, and `set_stream` on a spent buffer only sets the nonce (on a partly used one it
+    // would regenerate the block at the old position, to be thrown away).
     rng.set_word_pos(u128::from(report) << REPORT_WORDS_LOG2);
-    rng
+    rng.set_stream((vehicle << 32) | Purpose::IrPair as u64);
 }
 
 /// The world stream of a run.
@@ -75,6 +85,28 @@ pub fn world_stream(seed: u64) -> ChaCha8Rng {
 mod tests {
     use super::*;
     use rand::Rng;
+
+    #[test]
+    fn a_pair_report_window_does_not_depend_on_the_stream_history() {
+        let keyed = stream(3, 0, Purpose::IrPair);
+        let fresh: Vec<u64> = {
+            let mut r = pair_report(&keyed, 2, 5, 77);
+            (0..40).map(|_| r.next_u64()).collect()
+        };
+        // The same window reached from a stream that has drawn elsewhere (another pair, a
+        // partly used buffer) gives the same numbers; a neighbouring window does not.
+        let mut used = pair_report(&keyed, 1, 4, 9);
+        for _ in 0..13 {
+            used.next_u64();
+        }
+        seek_pair_report(&mut used, 2, 5, 77);
+        let again: Vec<u64> = (0..40).map(|_| used.next_u64()).collect();
+        assert_eq!(fresh, again);
+        let mut next = pair_report(&keyed, 2, 5, 78);
+        assert_ne!(fresh[0], next.next_u64());
+        let mut other = pair_report(&keyed, 5, 2, 77);
+        assert_ne!(fresh[0], other.next_u64());
+    }
 
     #[test]
     fn streams_are_reproducible_and_distinct() {

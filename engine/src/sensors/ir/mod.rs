@@ -38,7 +38,7 @@ pub mod rss;
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
 use crate::math::fmax;
-use crate::rng::{ChaCha8Rng, Purpose, pair_report, stream};
+use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
 use crate::world::World;
 use channel::ChannelConfig;
 use geometry::{GeometryConfig, IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
@@ -549,8 +549,9 @@ pub struct IrSensor {
     /// Per observer: the sorted targets whose poses are used ([`Self::with_consumers`]); empty
     /// = every target.
     consumers: Vec<Vec<usize>>,
-    /// The run's keyed IR noise stream ([`crate::rng::pair_report`], [`Self::with_seed`]).
-    noise: ChaCha8Rng,
+    /// The run's keyed IR noise stream, moved to each pair's window in turn
+    /// ([`crate::rng::pair_report`], [`Self::with_seed`]; `None` only inside `measure`).
+    noise: Option<ChaCha8Rng>,
 }
 
 /// Spinning rotors below this speed do not interfere [rad/s].
@@ -672,7 +673,7 @@ impl IrSensor {
             },
             stats: IrStats::default(),
             consumers: Vec::new(),
-            noise: stream(0, 0, Purpose::IrPair),
+            noise: Some(stream(0, 0, Purpose::IrPair)),
             truth,
             belief,
         }
@@ -695,7 +696,7 @@ impl IrSensor {
     /// evictions, of the order the pairs are visited in (common random numbers across runs
     /// that differ elsewhere).
     pub fn with_seed(mut self, seed: u64) -> Self {
-        self.noise = stream(seed, 0, Purpose::IrPair);
+        self.noise = Some(stream(seed, 0, Purpose::IrPair));
         self
     }
 
@@ -1016,6 +1017,10 @@ impl RelativeSensor for IrSensor {
         // Emitter bit position of this report in every beacon's 24-bit sequence (global time).
         let report_idx = (t_s / self.report_period_s).round() as u64;
         let capture_idx = self.capture_index(t_s);
+        let mut noise = self
+            .noise
+            .take()
+            .expect("the noise stream is back after each report");
         let n_bits = self.channel.periods_per_report;
         let tx_pos = ((report_idx * n_bits as u64) % ids::SEQ_BITS as u64) as u32;
         let (phi, theta, _) = si.q_wb.euler_angles();
@@ -1040,8 +1045,8 @@ impl RelativeSensor for IrSensor {
             if !self.consumed(i, j) {
                 continue;
             }
-            let mut pair_rng = pair_report(&self.noise, i, j, capture_idx);
-            let rng = &mut pair_rng;
+            seek_pair_report(&mut noise, i, j, capture_idx);
+            let rng = &mut noise;
             let sj = &states[j];
             self.collect_occluders(states, i, j);
             let occluders = std::mem::take(&mut self.scratch.occluders);
@@ -1256,6 +1261,7 @@ impl RelativeSensor for IrSensor {
             self.scratch.samples = samples;
             self.scratch.occluders = occluders;
         }
+        self.noise = Some(noise);
         self.scratch.in_range = in_range;
         self.scratch.ps_w = ps_w;
         self.scratch.ps_j = ps_j;
