@@ -246,16 +246,30 @@ fn update_pos_delayed(
     *x += pht * si_nu;
     let k = pht * s_inv;
     // With ψ_ij uncorrelated (`psi_free`, see [`psi_decoupled`]) its row of `pht` is zero, so the
-    // ψ column of P would only have zeros subtracted: it is left as it is.
-    let n_cols = if psi_free { IPSI } else { 7 };
-    // P −= K phtᵀ, upper triangle then mirrored (the result is symmetric). Each column is
-    // computed whole (a fixed-length loop the compiler turns into vector operations, with the
-    // same per-entry arithmetic) and only its upper part is kept: the entries below the
-    // diagonal may already hold mirrored values and are discarded. The mirror writes only
-    // touch entries below the diagonal, so every kept entry reads the original P.
-    for j in 0..n_cols {
+    // ψ column of P would only have zeros subtracted: it is left as it is; its row lies below
+    // the diagonal of every other column, where nothing is kept, so it is not computed either.
+    if psi_free {
+        sub_gain_outer::<IPSI>(p, &k, &pht);
+    } else {
+        sub_gain_outer::<7>(p, &k, &pht);
+    }
+    UpdateOutcome::Applied { nis }
+}
+
+/// `P −= K phtᵀ` on the leading `N × N` block, upper triangle then mirrored (the result is
+/// symmetric). Each column is computed over its `N` rows (a fixed-length loop the compiler
+/// turns into vector operations, with the same per-entry arithmetic) and only its upper part is
+/// kept: the entries below the diagonal may already hold mirrored values and are discarded. The
+/// mirror writes only touch entries below the diagonal, so every kept entry reads the original P.
+#[inline(always)]
+fn sub_gain_outer<const N: usize>(
+    p: &mut SMatrix<f64, 7, 7>,
+    k: &SMatrix<f64, 7, 3>,
+    pht: &SMatrix<f64, 7, 3>,
+) {
+    for j in 0..N {
         let (a0, a1, a2) = (pht[(j, 0)], pht[(j, 1)], pht[(j, 2)]);
-        let mut col = [0.0; 7];
+        let mut col = [0.0; N];
         for (i, v) in col.iter_mut().enumerate() {
             *v = p[(i, j)] - (k[(i, 0)] * a0 + k[(i, 1)] * a1 + k[(i, 2)] * a2);
         }
@@ -264,7 +278,6 @@ fn update_pos_delayed(
             p[(j, i)] = v;
         }
     }
-    UpdateOutcome::Applied { nis }
 }
 
 /// True when ψ_ij is uncorrelated with position and velocity in `p` (its off-diagonal column
@@ -294,6 +307,38 @@ fn update_yaw_decoupled(x: &mut SVector<f64, 7>, p: &mut SMatrix<f64, 7, 7>, inn
         x[a] += p[(a, IPSI)] / s * innov;
     }
     p[(IPSI, IPSI)] -= ph / s * ph;
+}
+
+/// `Rot v` for `Rot = [[c, −s, 0], [s, c, 0], [0, 0, 1]]` (the capture frame → current frame
+/// turn of [`NeighbourTracker::to_now`]), over Rot's non-zero entries only. Each entry is the
+/// dense product's sum in the same order with the exact `0·v` terms left out, so it has the
+/// dense value; only an entry that is exactly zero could differ, in the sign of the zero.
+#[inline]
+fn rot_z_vec(c: f64, s: f64, v: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+}
+
+/// `Rot R Rotᵀ` for the `Rot` of [`rot_z_vec`], as the dense `(Rot R) Rotᵀ` without its `0·x`
+/// and `1·x` terms (same values, see there): `T = Rot R` turns rows 0 and 1, then `T Rotᵀ`
+/// turns columns 0 and 1; row and column 2 pass through.
+#[inline]
+fn rot_z_cov(c: f64, s: f64, r: &Matrix3<f64>) -> Matrix3<f64> {
+    let t = |j: usize| {
+        (
+            c * r[(0, j)] - s * r[(1, j)],
+            s * r[(0, j)] + c * r[(1, j)],
+            r[(2, j)],
+        )
+    };
+    let (t0, t1, t2) = (t(0), t(1), t(2));
+    // Rows of T: (tk.0 = T_0k, tk.1 = T_1k, tk.2 = T_2k) hold column k.
+    let row = |i0: f64, i1: f64, i2: f64| [i0 * c - i1 * s, i0 * s + i1 * c, i2];
+    let u0 = row(t0.0, t1.0, t2.0);
+    let u1 = row(t0.1, t1.1, t2.1);
+    let u2 = row(t0.2, t1.2, t2.2);
+    Matrix3::new(
+        u0[0], u0[1], u0[2], u1[0], u1[1], u1[2], u2[0], u2[1], u2[2],
+    )
 }
 
 /// Length of the own-yaw history used for delay compensation: 32 steps = 0.8 s at 40 Hz,
@@ -495,11 +540,10 @@ impl NeighbourTracker {
             let (s, c) = (-0.0f64).sin_cos();
             (0.0, 0.0, s, c)
         };
-        let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         (
             d,
-            rot * m.rel_pos_l,
-            rot * m.cov_pos_l * rot.transpose(),
+            rot_z_vec(c, s, &m.rel_pos_l),
+            rot_z_cov(c, s, &m.cov_pos_l),
             m.rel_yaw.map(|y| wrap_pi_fast(y - dpsi)),
         )
     }
@@ -729,6 +773,20 @@ mod tests {
         ]);
         for a in cases {
             assert_eq!(wrap_pi_fast(a).to_bits(), wrap_pi(a).to_bits(), "{a}");
+        }
+    }
+
+    /// The written-out frame turn of `to_now` gives the dense products' bits.
+    #[test]
+    fn structured_frame_turn_matches_dense_bitwise() {
+        for k in 0..50 {
+            let (s, c) = (-(k as f64 * 0.37 - 9.0)).sin_cos();
+            let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+            let l = Matrix3::from_fn(|i, j| ((i * 3 + j + k) as f64 * 0.71).sin());
+            let r = l * l.transpose() + Matrix3::identity() * 1e-3;
+            let v = Vector3::from_fn(|i, _| ((i + 3 * k) as f64 * 1.3).cos());
+            assert_eq!(rot_z_vec(c, s, &v), rot * v);
+            assert_eq!(rot_z_cov(c, s, &r), rot * r * rot.transpose());
         }
     }
 
