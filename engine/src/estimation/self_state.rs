@@ -126,8 +126,13 @@ impl SelfF {
 /// `0·P` terms left out, so it has the dense product's value; only an entry that is exactly
 /// zero can differ, in the sign of the zero (the z-chain/horizontal cross-covariances, zero by
 /// structure, which only ever multiply into other zeros and are not output).
+///
+/// Q is passed as its non-zero entries `(row, column, value)` (17 of 49). The dense sum's
+/// `acc + q` becomes `(acc + 0.0) + q` for those and `acc + 0.0` for the others: `acc + 0.0`
+/// is `acc` except that it turns a −0 into +0, exactly as adding the dense Q's +0 did, and
+/// then adding a `q` ≥ +0 gives `acc + q` again, so every entry keeps the dense bits.
 #[inline]
-fn predict_cov_sparse(p: &mut SMatrix<f64, 7, 7>, f: &SelfF, q: &SMatrix<f64, 7, 7>) {
+fn predict_cov_sparse(p: &mut SMatrix<f64, 7, 7>, f: &SelfF, q: &[(usize, usize, f64)]) {
     // F P.
     let mut fp = SMatrix::<f64, 7, 7>::zeros();
     for i in 0..7 {
@@ -148,8 +153,11 @@ fn predict_cov_sparse(p: &mut SMatrix<f64, 7, 7>, f: &SelfF, q: &SMatrix<f64, 7,
             for m in 1..SELF_F_LEN[j] {
                 acc += fp[(i, cols[m])] * vals[m];
             }
-            p[(i, j)] = acc + q[(i, j)];
+            p[(i, j)] = acc + 0.0;
         }
+    }
+    for &(i, j, v) in q {
+        p[(i, j)] += v;
     }
     kalman::symmetrize(p);
 }
@@ -234,25 +242,36 @@ impl SelfStateEstimator {
         // the integrator chains (z, v_z, f_z) and (v_h, f_h). Q is isotropic in x-y, so the
         // rotation leaves it unchanged.
         let (qa, qf) = (self.q_a, self.q_f);
-        let mut q = SMatrix::<f64, 7, 7>::zeros();
         let dt4 = dt2 * dt2;
         let dt5 = dt4 * dt;
-        for k in 0..2 {
-            q[(IV + k, IV + k)] = qa * dt + qf * dt3 / 3.0;
-            q[(IV + k, IF + k)] = qf * dt2 / 2.0;
-            q[(IF + k, IV + k)] = qf * dt2 / 2.0;
-            q[(IF + k, IF + k)] = qf * dt;
-        }
+        let (h_vv, h_vf, h_ff) = (qa * dt + qf * dt3 / 3.0, qf * dt2 / 2.0, qf * dt);
         let (z, vz, fz) = (IZ, IV + 2, IF + 2);
-        q[(z, z)] = qa * dt3 / 3.0 + qf * dt5 / 20.0;
-        q[(z, vz)] = qa * dt2 / 2.0 + qf * dt4 / 8.0;
-        q[(z, fz)] = qf * dt3 / 6.0;
-        q[(vz, vz)] = qa * dt + qf * dt3 / 3.0;
-        q[(vz, fz)] = qf * dt2 / 2.0;
-        q[(fz, fz)] = qf * dt;
-        q[(vz, z)] = q[(z, vz)];
-        q[(fz, z)] = q[(z, fz)];
-        q[(fz, vz)] = q[(vz, fz)];
+        let (q_zz, q_zv, q_zf) = (
+            qa * dt3 / 3.0 + qf * dt5 / 20.0,
+            qa * dt2 / 2.0 + qf * dt4 / 8.0,
+            qf * dt3 / 6.0,
+        );
+        let (q_vv, q_vf, q_ff) = (qa * dt + qf * dt3 / 3.0, qf * dt2 / 2.0, qf * dt);
+        // The non-zero entries of Q (see `predict_cov_sparse`).
+        let q = [
+            (IV, IV, h_vv),
+            (IV, IF, h_vf),
+            (IF, IV, h_vf),
+            (IF, IF, h_ff),
+            (IV + 1, IV + 1, h_vv),
+            (IV + 1, IF + 1, h_vf),
+            (IF + 1, IV + 1, h_vf),
+            (IF + 1, IF + 1, h_ff),
+            (z, z, q_zz),
+            (z, vz, q_zv),
+            (z, fz, q_zf),
+            (vz, vz, q_vv),
+            (vz, fz, q_vf),
+            (fz, fz, q_ff),
+            (vz, z, q_zv),
+            (fz, z, q_zf),
+            (fz, vz, q_vf),
+        ];
 
         predict_cov_sparse(&mut self.p, &f, &q);
         self.since_height_s += dt;
