@@ -300,14 +300,25 @@ pub fn select(
     }
     let (tol, need) = (rule.sin_tol, rule.need);
     let mut span = Span::default();
+    // The strongest RSS of a report come from few receivers (all beacons light the ones facing
+    // the marker), so most headings tested here repeat one the span has just refused: a refused
+    // receiver is skipped until the span grows, since the same heading against the same span
+    // is the same arithmetic and is refused again (the result is unchanged, bit for bit).
+    let mut refused = [0u64; 4];
     for &k in out.iter() {
         if span.n >= need {
             break;
         }
-        span.add(
-            &geom.receivers[samples[k as usize].receiver as usize].heading_b,
-            tol,
-        );
+        let n = samples[k as usize].receiver as usize;
+        let (word, bit) = (n >> 6, 1u64 << (n & 63));
+        if refused[word] & bit != 0 {
+            continue;
+        }
+        if span.add(&geom.receivers[n].heading_b, tol) {
+            refused = [0; 4];
+        } else {
+            refused[word] |= bit;
+        }
     }
     if span.n >= need {
         return;
