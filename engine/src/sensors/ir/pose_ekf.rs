@@ -246,6 +246,9 @@ pub fn select(
         .try_into()
         .expect("sized above");
     let mut n_top = [0usize; MAX_BEACONS];
+    // The key a sample of beacon b must beat: its list's last once the list is full, else
+    // `SortKey::MAX` (above every key: the top bit of a finite RSS's key is clear).
+    let mut bar = [SortKey::MAX; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
         let b = s.beacon as usize % MAX_BEACONS;
@@ -254,19 +257,24 @@ pub fn select(
             continue;
         }
         let key = sort_key(s, k);
-        let (list, n) = (&mut lists[b], n_top[b]);
-        // A sample enters iff it is within the cut and beats the beacon's current last; the
-        // cheap key test goes first (most samples of a report fail it).
-        if (n == keep && key >= list[keep - 1]) || !within_incidence(s) {
+        // A sample enters iff it beats the beacon's bar and is within the cut; the cheap key
+        // test goes first (about a quarter of a report's samples fail it).
+        if key >= bar[b] || !within_incidence(s) {
             continue;
         }
+        let (list, n) = (&mut lists[b], n_top[b]);
         let mut p = n.min(keep - 1);
         while p > 0 && key < list[p - 1] {
             list[p] = list[p - 1];
             p -= 1;
         }
         list[p] = key;
-        n_top[b] = (n + 1).min(keep);
+        if n + 1 >= keep {
+            n_top[b] = keep;
+            bar[b] = list[keep - 1];
+        } else {
+            n_top[b] = n + 1;
+        }
     }
     // Fuse in global RSS order, interleaving the beacons (the kept keys sorted together):
     // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
@@ -500,7 +508,9 @@ impl PoseEkf {
             geom,
             rule,
             |s| {
-                Self::within_incidence(geom, s.receiver as usize, &at[s.beacon as usize].0, cos_max)
+                // (Masked like the selection's lists: beacon indices are below MAX_BEACONS.)
+                let pb = &at[s.beacon as usize % MAX_BEACONS].0;
+                Self::within_incidence(geom, s.receiver as usize, pb, cos_max)
             },
             keys,
             sel,
