@@ -754,6 +754,52 @@ impl PoseEkf {
         (hx, h, ok)
     }
 
+    /// One chunk of the information-form update of [`Self::update_all_at`]: the RSS `chunk`
+    /// (at most `N` indices into `samples`) predicted together in `N` lanes at the beacons
+    /// `at`, and each valid one's `h hᵀ / r` added to the upper triangle `upper` and `h ν / r`
+    /// to `b`, in the order of `chunk`; `fused` and `mask` count them and their beacons.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn fuse_lanes<const N: usize>(
+        geom: &IrGeometry,
+        samples: &[RssSample],
+        chunk: &[u16],
+        at: &BeaconsAt,
+        noise_frac: f64,
+        upper: &mut [f64; 10],
+        b: &mut Vector4<f64>,
+        fused: &mut u32,
+        mask: &mut u32,
+    ) {
+        // A short chunk repeats its first sample in the unused lanes (ignored).
+        let ss: [&RssSample; N] =
+            std::array::from_fn(|k| &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]);
+        // Beacon indices are below MAX_BEACONS (the table's length, a power of two; the
+        // selection indexes its lists the same way): the mask replaces a bounds check.
+        let ats = ss.map(|s| {
+            debug_assert!((s.beacon as usize) < MAX_BEACONS);
+            let (pb, dpb, gain) = &at[s.beacon as usize % MAX_BEACONS];
+            (pb, dpb, *gain)
+        });
+        let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
+        for k in 0..chunk.len().min(N) {
+            if !oks[k] {
+                continue;
+            }
+            let (s, h) = (ss[k], hs[k]);
+            let sigma = noise_frac * fmax(s.rss, 1e-9);
+            let w = 1.0 / (sigma * sigma);
+            // h hᵀ / r on the upper triangle (mirrored once by the caller), in registers.
+            let hw = h * w;
+            for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
+                *u += hw[r] * h[c];
+            }
+            *b += hw * (s.rss - hxs[k]);
+            *fused += 1;
+            *mask |= 1 << s.beacon;
+        }
+    }
+
     /// Eq 5.15 scalar update with one RSS; returns whether it was fused.
     #[inline]
     pub fn update(&mut self, geom: &IrGeometry, s: &RssSample, noise_frac: f64) -> bool {
@@ -843,35 +889,23 @@ impl PoseEkf {
             for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
                 *u = info[(r, c)];
             }
-            for chunk in sel.chunks(PREDICT_LANES) {
-                // A short last chunk repeats its first sample in the unused lanes (ignored).
-                let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
-                    &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]
-                });
-                // Beacon indices are below MAX_BEACONS (the table's length, a power of two; the
-                // selection indexes its lists the same way): the mask replaces a bounds check.
-                let ats = ss.map(|s| {
-                    debug_assert!((s.beacon as usize) < MAX_BEACONS);
-                    let (pb, dpb, gain) = &at[s.beacon as usize % MAX_BEACONS];
-                    (pb, dpb, *gain)
-                });
-                let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
-                for k in 0..chunk.len() {
-                    if !oks[k] {
-                        continue;
-                    }
-                    let (s, h) = (ss[k], hs[k]);
-                    let sigma = noise_frac * fmax(s.rss, 1e-9);
-                    let w = 1.0 / (sigma * sigma);
-                    // h hᵀ / r on the upper triangle (mirrored once below), in registers.
-                    let hw = h * w;
-                    for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
-                        *u += hw[r] * h[c];
-                    }
-                    b += hw * (s.rss - hxs[k]);
-                    fused += 1;
-                    mask |= 1 << s.beacon;
-                }
+            let mut chunks = sel.chunks_exact(PREDICT_LANES);
+            for chunk in &mut chunks {
+                Self::fuse_lanes::<PREDICT_LANES>(
+                    geom, samples, chunk, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                );
+            }
+            // The short last chunk: one or two RSS take the two-lane prediction (one packed
+            // pair, about half the arithmetic of four lanes), three the four-lane one. Each lane
+            // is the same arithmetic whatever the width, so the result does not depend on it.
+            match chunks.remainder() {
+                [] => {}
+                rest @ ([_] | [_, _]) => Self::fuse_lanes::<2>(
+                    geom, samples, rest, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                ),
+                rest => Self::fuse_lanes::<PREDICT_LANES>(
+                    geom, samples, rest, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                ),
             }
             if fused == 0 {
                 return (0, 0);
