@@ -288,6 +288,10 @@ pub fn select(
     // sorting the ~20 keys afresh.
     let mut n_all = 0;
     for (list, &n) in lists.iter().zip(&n_top) {
+        // (n ≤ keep ≤ MAX_PER_BEACON, and the union fits: said once, so that the merge's
+        // indices need no checks.)
+        let n = n.min(MAX_PER_BEACON);
+        assert!(n_all + n <= all.len());
         let (mut i, mut j) = (n_all, n);
         while j > 0 {
             let b = list[j - 1];
