@@ -263,7 +263,9 @@ pub fn select(
             continue;
         }
         let (list, n) = (&mut lists[b], n_top[b]);
-        let mut p = n.min(keep - 1);
+        // (keep ≤ MAX_PER_BEACON: the second bound repeats it so that the shifts need no
+        // bounds checks.)
+        let mut p = n.min(keep - 1).min(MAX_PER_BEACON - 1);
         while p > 0 && key < list[p - 1] {
             list[p] = list[p - 1];
             p -= 1;
