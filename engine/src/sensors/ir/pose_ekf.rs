@@ -246,6 +246,9 @@ pub fn select(
         .try_into()
         .expect("sized above");
     let mut n_top = [0usize; MAX_BEACONS];
+    // The key a sample of beacon b must beat: its list's last once the list is full, else
+    // `SortKey::MAX` (above every key: the top bit of a finite RSS's key is clear).
+    let mut bar = [SortKey::MAX; MAX_BEACONS];
     let mut seen = 0u32;
     for (k, s) in samples.iter().enumerate() {
         let b = s.beacon as usize % MAX_BEACONS;
@@ -254,19 +257,26 @@ pub fn select(
             continue;
         }
         let key = sort_key(s, k);
-        let (list, n) = (&mut lists[b], n_top[b]);
-        // A sample enters iff it is within the cut and beats the beacon's current last; the
-        // cheap key test goes first (most samples of a report fail it).
-        if (n == keep && key >= list[keep - 1]) || !within_incidence(s) {
+        // A sample enters iff it beats the beacon's bar and is within the cut; the cheap key
+        // test goes first (about a quarter of a report's samples fail it).
+        if key >= bar[b] || !within_incidence(s) {
             continue;
         }
-        let mut p = n.min(keep - 1);
+        let (list, n) = (&mut lists[b], n_top[b]);
+        // (keep ≤ MAX_PER_BEACON: the second bound repeats it so that the shifts need no
+        // bounds checks.)
+        let mut p = n.min(keep - 1).min(MAX_PER_BEACON - 1);
         while p > 0 && key < list[p - 1] {
             list[p] = list[p - 1];
             p -= 1;
         }
         list[p] = key;
-        n_top[b] = (n + 1).min(keep);
+        if n + 1 >= keep {
+            n_top[b] = keep;
+            bar[b] = list[keep - 1];
+        } else {
+            n_top[b] = n + 1;
+        }
     }
     // Fuse in global RSS order, interleaving the beacons (the kept keys sorted together):
     // sequential scalar updates from one beacon only would first pull ψ_ij wherever that beacon
@@ -280,6 +290,10 @@ pub fn select(
     // sorting the ~20 keys afresh.
     let mut n_all = 0;
     for (list, &n) in lists.iter().zip(&n_top) {
+        // (n ≤ keep ≤ MAX_PER_BEACON, and the union fits: said once, so that the merge's
+        // indices need no checks.)
+        let n = n.min(MAX_PER_BEACON);
+        assert!(n_all + n <= all.len());
         let (mut i, mut j) = (n_all, n);
         while j > 0 {
             let b = list[j - 1];
@@ -300,14 +314,25 @@ pub fn select(
     }
     let (tol, need) = (rule.sin_tol, rule.need);
     let mut span = Span::default();
+    // The strongest RSS of a report come from few receivers (all beacons light the ones facing
+    // the marker), so most headings tested here repeat one the span has just refused: a refused
+    // receiver is skipped until the span grows, since the same heading against the same span
+    // is the same arithmetic and is refused again (the result is unchanged, bit for bit).
+    let mut refused = [0u64; 4];
     for &k in out.iter() {
         if span.n >= need {
             break;
         }
-        span.add(
-            &geom.receivers[samples[k as usize].receiver as usize].heading_b,
-            tol,
-        );
+        let n = samples[k as usize].receiver as usize;
+        let (word, bit) = (n >> 6, 1u64 << (n & 63));
+        if refused[word] & bit != 0 {
+            continue;
+        }
+        if span.add(&geom.receivers[n].heading_b, tol) {
+            refused = [0; 4];
+        } else {
+            refused[word] |= bit;
+        }
     }
     if span.n >= need {
         return;
@@ -489,7 +514,9 @@ impl PoseEkf {
             geom,
             rule,
             |s| {
-                Self::within_incidence(geom, s.receiver as usize, &at[s.beacon as usize].0, cos_max)
+                // (Masked like the selection's lists: beacon indices are below MAX_BEACONS.)
+                let pb = &at[s.beacon as usize % MAX_BEACONS].0;
+                Self::within_incidence(geom, s.receiver as usize, pb, cos_max)
             },
             keys,
             sel,
@@ -733,6 +760,52 @@ impl PoseEkf {
         (hx, h, ok)
     }
 
+    /// One chunk of the information-form update of [`Self::update_all_at`]: the RSS `chunk`
+    /// (at most `N` indices into `samples`) predicted together in `N` lanes at the beacons
+    /// `at`, and each valid one's `h hᵀ / r` added to the upper triangle `upper` and `h ν / r`
+    /// to `b`, in the order of `chunk`; `fused` and `mask` count them and their beacons.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn fuse_lanes<const N: usize>(
+        geom: &IrGeometry,
+        samples: &[RssSample],
+        chunk: &[u16],
+        at: &BeaconsAt,
+        noise_frac: f64,
+        upper: &mut [f64; 10],
+        b: &mut Vector4<f64>,
+        fused: &mut u32,
+        mask: &mut u32,
+    ) {
+        // A short chunk repeats its first sample in the unused lanes (ignored).
+        let ss: [&RssSample; N] =
+            std::array::from_fn(|k| &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]);
+        // Beacon indices are below MAX_BEACONS (the table's length, a power of two; the
+        // selection indexes its lists the same way): the mask replaces a bounds check.
+        let ats = ss.map(|s| {
+            debug_assert!((s.beacon as usize) < MAX_BEACONS);
+            let (pb, dpb, gain) = &at[s.beacon as usize % MAX_BEACONS];
+            (pb, dpb, *gain)
+        });
+        let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
+        for k in 0..chunk.len().min(N) {
+            if !oks[k] {
+                continue;
+            }
+            let (s, h) = (ss[k], hs[k]);
+            let sigma = noise_frac * fmax(s.rss, 1e-9);
+            let w = 1.0 / (sigma * sigma);
+            // h hᵀ / r on the upper triangle (mirrored once by the caller), in registers.
+            let hw = h * w;
+            for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
+                *u += hw[r] * h[c];
+            }
+            *b += hw * (s.rss - hxs[k]);
+            *fused += 1;
+            *mask |= 1 << s.beacon;
+        }
+    }
+
     /// Eq 5.15 scalar update with one RSS; returns whether it was fused.
     #[inline]
     pub fn update(&mut self, geom: &IrGeometry, s: &RssSample, noise_frac: f64) -> bool {
@@ -822,35 +895,23 @@ impl PoseEkf {
             for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
                 *u = info[(r, c)];
             }
-            for chunk in sel.chunks(PREDICT_LANES) {
-                // A short last chunk repeats its first sample in the unused lanes (ignored).
-                let ss: [&RssSample; PREDICT_LANES] = std::array::from_fn(|k| {
-                    &samples[chunk[if k < chunk.len() { k } else { 0 }] as usize]
-                });
-                // Beacon indices are below MAX_BEACONS (the table's length, a power of two; the
-                // selection indexes its lists the same way): the mask replaces a bounds check.
-                let ats = ss.map(|s| {
-                    debug_assert!((s.beacon as usize) < MAX_BEACONS);
-                    let (pb, dpb, gain) = &at[s.beacon as usize % MAX_BEACONS];
-                    (pb, dpb, *gain)
-                });
-                let (hxs, hs, oks) = Self::predict_lanes(geom, ss, ats);
-                for k in 0..chunk.len() {
-                    if !oks[k] {
-                        continue;
-                    }
-                    let (s, h) = (ss[k], hs[k]);
-                    let sigma = noise_frac * fmax(s.rss, 1e-9);
-                    let w = 1.0 / (sigma * sigma);
-                    // h hᵀ / r on the upper triangle (mirrored once below), in registers.
-                    let hw = h * w;
-                    for (u, &(r, c)) in upper.iter_mut().zip(&UPPER4) {
-                        *u += hw[r] * h[c];
-                    }
-                    b += hw * (s.rss - hxs[k]);
-                    fused += 1;
-                    mask |= 1 << s.beacon;
-                }
+            let mut chunks = sel.chunks_exact(PREDICT_LANES);
+            for chunk in &mut chunks {
+                Self::fuse_lanes::<PREDICT_LANES>(
+                    geom, samples, chunk, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                );
+            }
+            // The short last chunk: one or two RSS take the two-lane prediction (one packed
+            // pair, about half the arithmetic of four lanes), three the four-lane one. Each lane
+            // is the same arithmetic whatever the width, so the result does not depend on it.
+            match chunks.remainder() {
+                [] => {}
+                rest @ ([_] | [_, _]) => Self::fuse_lanes::<2>(
+                    geom, samples, rest, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                ),
+                rest => Self::fuse_lanes::<PREDICT_LANES>(
+                    geom, samples, rest, at, noise_frac, &mut upper, &mut b, &mut fused, &mut mask,
+                ),
             }
             if fused == 0 {
                 return (0, 0);
