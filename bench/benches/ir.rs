@@ -3,7 +3,7 @@
 //! full IR sensing (simulated seconds per wall second). Seeded, deterministic.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use engine::config::{ScenarioConfig, SensorKind, StartKind};
+use engine::config::{GraphKind, ScenarioConfig, SensorKind, Shape, StartKind};
 use engine::dynamics::{QuadState, QuadrotorParams};
 use engine::rng::{Purpose, stream};
 use engine::sensors::RelativeSensor;
@@ -63,28 +63,42 @@ fn benches(c: &mut Criterion) {
     }
     g.finish();
 
-    let mut g = c.benchmark_group("formation_6_ir");
-    g.sample_size(10);
-    let mut cfg = ScenarioConfig::default();
-    cfg.formation.n_uav = 6;
-    cfg.formation.start = StartKind::Formation;
-    cfg.sensor.kind = SensorKind::Ir;
-    cfg.sim.duration_s = 1.0e6;
-    let mut sim = Simulation::new(&cfg, 0).expect("valid");
-    while sim.t_s() < 8.0 {
-        sim.step().expect("no divergence");
+    // Two 6-UAV IR formations: the default complete graph (every UAV uses every other's pose)
+    // and the §7.2.4 lattice (`s724_scenario*.toml`: nearest-neighbour edges, so the second
+    // neighbours' poses are not extracted).
+    let mut complete = ScenarioConfig::default();
+    complete.formation.n_uav = 6;
+    complete.formation.start = StartKind::Formation;
+    complete.sensor.kind = SensorKind::Ir;
+    complete.sim.duration_s = 1.0e6;
+    let mut lattice = complete.clone();
+    lattice.formation.shape = Shape::Lattice;
+    lattice.formation.edge_m = 1.7;
+    lattice.formation.graph = GraphKind::Nearest;
+    lattice.control.fov_constraints = true;
+    for (name, cfg) in [
+        ("formation_6_ir", complete),
+        ("formation_6_ir_lattice", lattice),
+    ] {
+        let mut g = c.benchmark_group(name);
+        g.sample_size(10);
+        let mut sim = Simulation::new(&cfg, 0).expect("valid");
+        while sim.t_s() < 8.0 {
+            sim.step().expect("no divergence");
+        }
+        // One simulated second per iteration: the criterion time is the inverse real-time
+        // factor.
+        g.throughput(Throughput::Elements(1));
+        g.bench_function("one_simulated_second", |b| {
+            b.iter(|| {
+                let t_end = sim.t_s() + 1.0;
+                while sim.t_s() < t_end - 1e-9 {
+                    sim.step().expect("no divergence");
+                }
+            })
+        });
+        g.finish();
     }
-    // One simulated second per iteration: the criterion time is the inverse real-time factor.
-    g.throughput(Throughput::Elements(1));
-    g.bench_function("one_simulated_second", |b| {
-        b.iter(|| {
-            let t_end = sim.t_s() + 1.0;
-            while sim.t_s() < t_end - 1e-9 {
-                sim.step().expect("no divergence");
-            }
-        })
-    });
-    g.finish();
 }
 
 criterion_group!(ir, benches);
