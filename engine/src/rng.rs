@@ -28,7 +28,7 @@ pub enum Purpose {
     Steering = 7,
     /// Clutter placement of the course (world-level; vehicle index ignored).
     Clutter = 8,
-    /// IR noise of one (observer, marker) pair at one report (`sensors::ir`, [`pair_report`]).
+    /// IR noise of one (observer, marker) pair at one report (`sensors::ir`, [`seek_pair_report`]).
     IrPair = 9,
 }
 
@@ -47,25 +47,16 @@ pub fn stream(seed: u64, vehicle: u32, purpose: Purpose) -> ChaCha8Rng {
     rng
 }
 
-/// Words of a [`pair_report`] stream reserved for one report: 2²⁰ (4 MiB), far more than a
-/// report draws (one normal per received RSS, a few uniforms per beacon ID), so consecutive
+/// Words of a [`seek_pair_report`] window reserved for one report: 2²⁰ (4 MiB), far more than
+/// a report draws (one normal per received RSS, a few uniforms per beacon ID), so consecutive
 /// reports never overlap. ChaCha's 2⁶⁸-word period leaves 2⁴⁸ reports (10⁵ years at 83 Hz).
 const REPORT_WORDS_LOG2: u32 = 20;
 
-/// The stream of observer `i`'s view of marker `j` at report `report`, positioned at the start
-/// of that report's window: its numbers are a pure function of (seed, i, j, report), so they do
-/// not depend on which other markers are in view, used, or evicted from a slot, nor on what
-/// earlier reports drew. `keyed` is `stream(seed, 0, Purpose::IrPair)` (cloned: the key set-up
-/// is done once per run). `i, j < 2¹⁶`.
-pub fn pair_report(keyed: &ChaCha8Rng, i: usize, j: usize, report: u64) -> ChaCha8Rng {
-    let mut rng = keyed.clone();
-    seek_pair_report(&mut rng, i, j, report);
-    rng
-}
-
-/// [`pair_report`] in place: moves a stream of the run's key to the window of (i, j, report)
-/// (the ChaCha output depends only on the key, the stream and the position, not on what the
-/// stream drew before), without copying its buffer.
+/// Moves `rng`, a stream keyed by the run's seed (`stream(seed, _, Purpose::IrPair)`), to the
+/// start of the window of observer `i`'s view of marker `j` at report `report`. ChaCha's output
+/// depends only on the key, the stream id and the position, so the numbers drawn from there are
+/// a pure function of (seed, i, j, report): they do not depend on which other markers are in
+/// view, used, or evicted from a slot, nor on what the stream drew before. `i, j < 2¹⁶`.
 pub fn seek_pair_report(rng: &mut ChaCha8Rng, i: usize, j: usize, report: u64) {
     debug_assert!(i < 1 << 16 && j < 1 << 16);
     let vehicle = ((i as u64) << 16) | j as u64;
@@ -89,22 +80,27 @@ mod tests {
     #[test]
     fn a_pair_report_window_does_not_depend_on_the_stream_history() {
         let keyed = stream(3, 0, Purpose::IrPair);
+        let window = |i, j, r| {
+            let mut rng = keyed.clone();
+            seek_pair_report(&mut rng, i, j, r);
+            rng
+        };
         let fresh: Vec<u64> = {
-            let mut r = pair_report(&keyed, 2, 5, 77);
+            let mut r = window(2, 5, 77);
             (0..40).map(|_| r.next_u64()).collect()
         };
         // The same window reached from a stream that has drawn elsewhere (another pair, a
         // partly used buffer) gives the same numbers; a neighbouring window does not.
-        let mut used = pair_report(&keyed, 1, 4, 9);
+        let mut used = window(1, 4, 9);
         for _ in 0..13 {
             used.next_u64();
         }
         seek_pair_report(&mut used, 2, 5, 77);
         let again: Vec<u64> = (0..40).map(|_| used.next_u64()).collect();
         assert_eq!(fresh, again);
-        let mut next = pair_report(&keyed, 2, 5, 78);
+        let mut next = window(2, 5, 78);
         assert_ne!(fresh[0], next.next_u64());
-        let mut other = pair_report(&keyed, 5, 2, 77);
+        let mut other = window(5, 2, 77);
         assert_ne!(fresh[0], other.next_u64());
     }
 

@@ -515,7 +515,7 @@ pub struct IrSensor {
     period_steps: u64,
     report_period_s: f64,
     /// Time between two captures, `period_steps` physics steps: a capture's index
-    /// `t / capture_period_s` numbers its noise window ([`crate::rng::pair_report`]). (The
+    /// `t / capture_period_s` numbers its noise window ([`crate::rng::seek_pair_report`]). (The
     /// report period itself can be shorter than the capture period when the physics rate is
     /// coarse, and two captures would then share a window.)
     capture_period_s: f64,
@@ -550,7 +550,7 @@ pub struct IrSensor {
     /// = every target.
     consumers: Vec<Vec<usize>>,
     /// The run's keyed IR noise stream, moved to each pair's window in turn
-    /// ([`crate::rng::pair_report`], [`Self::with_seed`]; `None` only inside `measure`).
+    /// ([`crate::rng::seek_pair_report`], [`Self::with_seed`]; `None` only inside `measure`).
     noise: Option<ChaCha8Rng>,
 }
 
@@ -690,8 +690,9 @@ impl IrSensor {
     }
 
     /// Seeds the noise: every RSS noise, rotor-decay and beacon-ID draw of observer i's view of
-    /// marker j at report r comes from [`crate::rng::pair_report`]`(seed, i, j, r)`, not from
-    /// the stream passed to `measure` (which the IR sensor does not use). A pair's noise is then
+    /// marker j at capture r comes from the window [`crate::rng::seek_pair_report`]`(i, j, r)`
+    /// of the run's IR stream, not from the stream passed to `measure` (which the IR sensor
+    /// does not use). A pair's noise is then
     /// independent of every other pair's: of which markers are in view or used, of slot
     /// evictions, of the order the pairs are visited in (common random numbers across runs
     /// that differ elsewhere).
