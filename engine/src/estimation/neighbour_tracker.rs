@@ -153,16 +153,6 @@ impl Track {
     }
 }
 
-/// [`wrap_pi`] with a fast path for an angle already in (−π, π]: there `a % 2π` is `a` itself
-/// (|a| < 2π) and neither correction applies, so `wrap_pi` returns `a` unchanged; the fast path
-/// returns it without the `fmod` call. Every ψ_ij wrap here (predict, `to_now`, the update) is
-/// of an angle at most a step's change away from the interval, so the fast path is the rule.
-#[inline]
-fn wrap_pi_fast(a: f64) -> f64 {
-    use std::f64::consts::PI;
-    if a > -PI && a <= PI { a } else { wrap_pi(a) }
-}
-
 /// Discretised process noise of one prediction step (isotropic per axis).
 struct CvNoise {
     xx: f64,
@@ -456,7 +446,7 @@ impl NeighbourTracker {
                 vh.x,
                 vh.y,
                 v.z,
-                wrap_pi_fast(tr.x[IPSI] - dpsi),
+                wrap_pi(tr.x[IPSI] - dpsi),
             ]);
             predict_cov_cv_rot(&mut tr.p, dt, c, s, &qn);
         }
@@ -474,7 +464,7 @@ impl NeighbourTracker {
             let xh = rot2(-dpsi_xv, &tr.rel_pos_l().xy());
             tr.x[IX] = xh.x;
             tr.x[IX + 1] = xh.y;
-            tr.x[IPSI] = wrap_pi_fast(tr.x[IPSI] - dpsi);
+            tr.x[IPSI] = wrap_pi(tr.x[IPSI] - dpsi);
         }
 
         self.psi_cum += dpsi;
@@ -544,7 +534,7 @@ impl NeighbourTracker {
             d,
             rot_z_vec(c, s, &m.rel_pos_l),
             rot_z_cov(c, s, &m.cov_pos_l),
-            m.rel_yaw.map(|y| wrap_pi_fast(y - dpsi)),
+            m.rel_yaw.map(|y| wrap_pi(y - dpsi)),
         )
     }
 
@@ -621,14 +611,14 @@ impl NeighbourTracker {
             return false;
         }
         if let Some(y) = yaw_meas {
-            let innov = wrap_pi_fast(y - tr.x[IPSI]);
+            let innov = wrap_pi(y - tr.x[IPSI]);
             // The position update just mirrored P, so it is exactly symmetric here.
             if psi_free {
                 update_yaw_decoupled(&mut tr.x, &mut tr.p, innov, m.var_rel_yaw);
             } else {
                 kalman::update_component(&mut tr.x, &mut tr.p, IPSI, innov, m.var_rel_yaw, None);
             }
-            tr.x[IPSI] = wrap_pi_fast(tr.x[IPSI]);
+            tr.x[IPSI] = wrap_pi(tr.x[IPSI]);
         }
         tr.last_update_s = t_s;
         tr.n_updates += 1;
@@ -757,22 +747,6 @@ mod tests {
             pos_max: emax,
             vel_rms: (sv / n).sqrt(),
             prior_rms: (sp / n).sqrt(),
-        }
-    }
-
-    #[test]
-    fn wrap_pi_fast_matches_wrap_pi_bitwise() {
-        use std::f64::consts::PI;
-        let mut cases = vec![0.0, -0.0, PI, -PI, 3.2, -3.2, 7.0, -7.0, 1e-300, f64::NAN];
-        cases.extend((-400..=400).map(|k| k as f64 * 0.0173));
-        cases.extend([
-            PI.next_up(),
-            (-PI).next_up(),
-            PI.next_down(),
-            (-PI).next_down(),
-        ]);
-        for a in cases {
-            assert_eq!(wrap_pi_fast(a).to_bits(), wrap_pi(a).to_bits(), "{a}");
         }
     }
 

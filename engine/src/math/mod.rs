@@ -8,8 +8,15 @@ pub mod geom;
 use nalgebra::{Matrix4, UnitQuaternion, Vector2, Vector3};
 
 /// Wraps an angle to (−π, π].
+///
+/// An angle already inside is returned as it is, without the `fmod` (a libm call): there
+/// `a % 2π` is `a` itself (|a| < 2π) and neither correction applies, so the answer is the same
+/// bits. Nearly every caller (filters' ψ after one step) wraps an angle that is already inside.
 #[inline]
 pub fn wrap_pi(a: f64) -> f64 {
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        return a;
+    }
     let two_pi = std::f64::consts::TAU;
     let mut x = a % two_pi;
     if x > std::f64::consts::PI {
@@ -167,6 +174,32 @@ pub fn inv_spd4(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The in-range fast path of `wrap_pi` gives exactly the bits of the fmod form.
+    #[test]
+    fn wrap_pi_fast_path_matches_the_fmod_form_bitwise() {
+        use std::f64::consts::{PI, TAU};
+        let slow = |a: f64| {
+            let mut x = a % TAU;
+            if x > PI {
+                x -= TAU;
+            } else if x <= -PI {
+                x += TAU;
+            }
+            x
+        };
+        let mut cases = vec![0.0, -0.0, PI, -PI, 3.2, -3.2, 7.0, -7.0, 1e-300, f64::NAN];
+        cases.extend((-400..=400).map(|k| k as f64 * 0.0173));
+        cases.extend([
+            PI.next_up(),
+            (-PI).next_up(),
+            PI.next_down(),
+            (-PI).next_down(),
+        ]);
+        for a in cases {
+            assert_eq!(wrap_pi(a).to_bits(), slow(a).to_bits(), "{a}");
+        }
+    }
 
     #[test]
     fn fmax_is_f64_max_for_a_non_nan_bound() {

@@ -936,13 +936,7 @@ impl PoseEkf {
                 }
             }
         }
-        // wrap_pi is the identity on (−π, π] (its fmod is exact, and returns its argument
-        // below 2π), and the step of one report almost never leaves it: the libm call only
-        // when it does.
-        let psi = self.x[3];
-        if !(psi > -std::f64::consts::PI && psi <= std::f64::consts::PI) {
-            self.x[3] = wrap_pi(psi);
-        }
+        self.x[3] = wrap_pi(self.x[3]);
         (fused, mask)
     }
 
