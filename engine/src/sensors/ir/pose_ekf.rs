@@ -958,6 +958,18 @@ mod tests {
         IrGeometry::design(&GeometryConfig::default(), 0.17, &RssModel::default())
     }
 
+    /// The selection of `s` under `cfg`'s rule, with `within` standing in for the incidence test.
+    fn selected(
+        s: &[RssSample],
+        g: &IrGeometry,
+        cfg: &EstimatorConfig,
+        within: impl Fn(&RssSample) -> bool,
+    ) -> Vec<u16> {
+        let (mut keys, mut out) = (Vec::new(), Vec::new());
+        select(s, g, &SelectionRule::new(cfg), within, &mut keys, &mut out);
+        out
+    }
+
     /// Noise-free RSS of a marker at `x` (B_i) for every beacon/receiver pair that faces it and
     /// clears `threshold` (no occlusion model here: the EKF is tested on its own).
     fn synth(g: &IrGeometry, x: &Vector4<f64>, threshold: f64) -> Vec<RssSample> {
@@ -1158,27 +1170,12 @@ mod tests {
             sample(0, 2, 800.0),
             sample(1, 4, 700.0),
         ];
-        let (mut o, mut out) = (Vec::new(), Vec::new());
         // Receiver 2's incidence is 75°: dropped even though its RSS is large.
-        select(
-            &s,
-            &g,
-            &SelectionRule::new(&cfg),
-            |x| x.receiver != 2,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s, &g, &cfg, |x| x.receiver != 2);
         assert!(!out.contains(&1));
         assert!(out.contains(&0) && out.contains(&2));
         // At 70° it is kept.
-        select(
-            &s,
-            &g,
-            &SelectionRule::new(&cfg),
-            |_| true,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s, &g, &cfg, |_| true);
         assert!(out.contains(&1));
     }
 
@@ -1196,15 +1193,7 @@ mod tests {
             .collect();
         s.push(sample(1, 4, 300.0));
         s.push(sample(1, 5, 250.0));
-        let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(
-            &s,
-            &g,
-            &SelectionRule::new(&cfg),
-            |_| true,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s, &g, &cfg, |_| true);
         let b0: Vec<u16> = out
             .iter()
             .copied()
@@ -1230,15 +1219,7 @@ mod tests {
             sample(0, 6, 200.0),
         ];
         let horizontal = |x: &RssSample| x.receiver % 2 == 0;
-        let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(
-            &s,
-            &g,
-            &SelectionRule::new(&cfg),
-            horizontal,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s, &g, &cfg, horizontal);
         // The largest non-coplanar one (receiver 1) is added, and only it.
         assert!(out.contains(&3), "{out:?}");
         assert!(
@@ -1249,14 +1230,7 @@ mod tests {
         let mut no_up = s.to_vec();
         no_up.remove(3);
         no_up.remove(3);
-        select(
-            &no_up,
-            &g,
-            &SelectionRule::new(&cfg),
-            |x| x.receiver != 6 && horizontal(x),
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&no_up, &g, &cfg, |x| x.receiver != 6 && horizontal(x));
         assert!(!out.contains(&3), "coplanar heading not added: {out:?}");
     }
 
@@ -1270,26 +1244,11 @@ mod tests {
             sample(2, 1, 500.0),
         ];
         let horizontal = |x: &RssSample| x.receiver % 2 == 0;
-        let (mut o, mut out) = (Vec::new(), Vec::new());
-        select(
-            &s,
-            &g,
-            &SelectionRule::new(&cfg),
-            horizontal,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s, &g, &cfg, horizontal);
         assert_eq!(out, vec![0, 1], "no extra selection with one beacon");
         // With a second beacon seen, the same receiver 1 would be added.
         let s2 = [s[0], s[1], s[2], sample(3, 4, 450.0)];
-        select(
-            &s2,
-            &g,
-            &SelectionRule::new(&cfg),
-            horizontal,
-            &mut o,
-            &mut out,
-        );
+        let out = selected(&s2, &g, &cfg, horizontal);
         assert!(out.contains(&2));
     }
 }
