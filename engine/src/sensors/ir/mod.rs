@@ -27,6 +27,16 @@
 //! and ≈ 18 fused per observer–neighbour report): what remains is linear in those samples — the
 //! receiver loop with its noise draws, the selection's incidence test under the estimate, and the
 //! EKF's linearisation — plus the beacon–station rays' shape tests.
+//!
+//! Where the time goes (callgrind, 20 s of that run, v0.2.0: 834 M instructions for 29 970
+//! observer–neighbour reports whose pose is used, i.e. ≈ 27.8 k per report all in): RSS
+//! generation with its noise ≈ 8.6 k (RNG ≈ 1.7 k of it), the selection ≈ 4.6 k, the Eq 5.15
+//! update ≈ 5.2 k, line of sight ≈ 1.3 k, the ID decoders ≈ 0.4 k, and the rest of the
+//! simulation (physics, control, tracker, metrics) ≈ 6.9 k. The 2 GHz reference core already
+//! runs this at ≈ 2.9 instructions per cycle (six times those instructions for the 120 s run in
+//! 0.87 s; the VM has no hardware counters), so only fewer instructions make it faster: the
+//! 200× real-time target for six UAVs (1.2 M vehicle-steps/s) needs ≈ 19 k per report, and no
+//! stage alone holds the difference.
 
 pub mod calibration;
 pub mod channel;
