@@ -27,6 +27,8 @@ fn benches(c: &mut Criterion) {
     let qp = QuadrotorParams::default();
     let ap = Autopilot::new(&AutopilotParams::default(), &qp);
     let f0 = Vector3::zeros();
+    // The simulation's own path: the parameters' quotients computed once per run.
+    let sc = dynamics::StepConsts::new(&qp, DT);
     let hover = [qp.hover_omega_rads(); 4];
     let cmd = AttitudeCommand {
         thrust_n: qp.hover_thrust_n(),
@@ -45,7 +47,7 @@ fn benches(c: &mut Criterion) {
         g.bench_function("physics_step", |b| {
             b.iter(|| {
                 let f = noise.factors(t, &mut rng);
-                dynamics::step(&qp, &mut s, black_box(&hover), &f, &f0, DT);
+                dynamics::step_with(&qp, &sc, &mut s, black_box(&hover), &f, &f0, DT);
                 t += DT;
                 // Keep the state bounded over millions of iterations.
                 if t > 1.0 {
@@ -65,7 +67,7 @@ fn benches(c: &mut Criterion) {
                 let (phi, theta) = roll_pitch(&s);
                 let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
                 let f = noise.factors(t, &mut rng);
-                dynamics::step(&qp, &mut s, &w, &f, &f0, DT);
+                dynamics::step_with(&qp, &sc, &mut s, &w, &f, &f0, DT);
                 t += DT;
                 if t > 1.0 {
                     s = hover_state(&qp, 0);
@@ -91,7 +93,7 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 for ((s, n), r) in states.iter_mut().zip(&mut noises).zip(&mut rngs) {
                     let f = n.factors(t, r);
-                    dynamics::step(&qp, s, black_box(&hover), &f, &f0, DT);
+                    dynamics::step_with(&qp, &sc, s, black_box(&hover), &f, &f0, DT);
                 }
                 t += DT;
                 if t > 1.0 {
@@ -109,7 +111,7 @@ fn benches(c: &mut Criterion) {
                     let (phi, theta) = roll_pitch(s);
                     let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
                     let f = n.factors(t, r);
-                    dynamics::step(&qp, s, &w, &f, &f0, DT);
+                    dynamics::step_with(&qp, &sc, s, &w, &f, &f0, DT);
                 }
                 t += DT;
                 if t > 1.0 {

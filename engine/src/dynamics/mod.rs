@@ -8,5 +8,5 @@ mod state;
 
 pub use params::QuadrotorParams;
 pub use propellers::{PropellerNoise, body_wrench, rotor_thrusts};
-pub use rigid_body::step;
+pub use rigid_body::{StepConsts, step, step_with};
 pub use state::QuadState;

@@ -54,8 +54,58 @@ pub fn step(
     f_ext_w: &Vector3<f64>,
     dt: f64,
 ) {
+    step_with(
+        p,
+        &StepConsts::new(p, dt),
+        s,
+        omega_cmd,
+        thrust_factor,
+        f_ext_w,
+        dt,
+    );
+}
+
+/// The quotients [`step`] takes of the parameters and the step length, for [`step_with`]: six
+/// divisions per vehicle-step otherwise, on the step's dependency chain. Computed by the same
+/// operations on the same operands, so [`step_with`] gives [`step`]'s result bit for bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepConsts {
+    /// Motor lag factor of the backward Euler step, `Δt / (τ + Δt)`.
+    alpha: f64,
+    /// `1 / m` [1/kg].
+    inv_m: f64,
+    /// `m g` [N].
+    weight: f64,
+    /// `J⁻¹` (diagonal) [1/(kg m²)].
+    inv_j: Vector3<f64>,
+}
+
+impl StepConsts {
+    /// The constants of `p` for steps of `dt` [s].
+    pub fn new(p: &QuadrotorParams, dt: f64) -> Self {
+        let j = &p.inertia_kgm2;
+        Self {
+            alpha: dt / (p.motor_time_constant_s + dt),
+            inv_m: 1.0 / p.mass_kg,
+            weight: p.mass_kg * p.gravity_mps2,
+            inv_j: Vector3::new(1.0 / j[0], 1.0 / j[1], 1.0 / j[2]),
+        }
+    }
+}
+
+/// [`step`] with its constants computed once ([`StepConsts::new`] of the same `p` and `dt`).
+#[inline]
+pub fn step_with(
+    p: &QuadrotorParams,
+    c: &StepConsts,
+    s: &mut QuadState,
+    omega_cmd: &[f64; 4],
+    thrust_factor: &[f64; 4],
+    f_ext_w: &Vector3<f64>,
+    dt: f64,
+) {
     // Motor lag, backward Euler of `τ ω̇ = ω_cmd − ω` (stable for any dt, no exp).
-    let alpha = dt / (p.motor_time_constant_s + dt);
+    let alpha = c.alpha;
     let h_old = rotor_momentum(p, &s.rotor_omega);
     for (w, cmd) in s.rotor_omega.iter_mut().zip(omega_cmd) {
         *w += alpha * (cmd.clamp(p.omega_min_rads, p.omega_max_rads) - *w);
@@ -78,9 +128,7 @@ pub fn step(
         2.0 * (qy * qz - qw * qx),
         1.0 - 2.0 * (qx * qx + qy * qy),
     );
-    let m = p.mass_kg;
-    let inv_m = 1.0 / m;
-    let weight = m * p.gravity_mps2;
+    let (inv_m, weight) = (c.inv_m, c.weight);
     // Every force but gravity and ground reaction.
     let mut f_w = ez_w * thrust - s.vel_w * p.linear_drag_ns_per_m + f_ext_w;
 
@@ -130,7 +178,7 @@ pub fn step(
     // dq ∝ (1, w' Δt/2) is left unnormalised: q ⊗ dq is normalised once, and L_b is rotated by
     // dq⁻¹ with dq's own norm, so both see exactly the same rotation.
     let j = &p.inertia_kgm2;
-    let inv_j = Vector3::new(1.0 / j[0], 1.0 / j[1], 1.0 / j[2]);
+    let inv_j = c.inv_j;
     let l_b = Vector3::new(j[0] * w.x, j[1] * w.y, j[2] * w.z) + torque_b * dt;
     let h = l_b.component_mul(&inv_j) * (0.5 * dt);
     let q_new = *s.q_wb.quaternion() * Quaternion::new(1.0, h.x, h.y, h.z);

@@ -65,6 +65,7 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
         yaw_rate_d: 0.0,
     };
     let dt = 1e-3;
+    let consts = dynamics::StepConsts::new(&qp, dt);
     let zero = Vector3::zeros();
     let start = Instant::now();
     let mut steps: u64 = 0;
@@ -77,7 +78,7 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
                 let (phi, theta) = tilt_fast(&st.q_wb);
                 let omega = ap.inner_step(&cmd, phi, theta, &st.omega_b);
                 let f = noise[i].factors(t, &mut rngs[i]);
-                dynamics::step(&qp, st, &omega, &f, &zero, dt);
+                dynamics::step_with(&qp, &consts, st, &omega, &f, &zero, dt);
             }
             steps += 1;
         }

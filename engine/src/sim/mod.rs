@@ -142,6 +142,8 @@ pub struct Simulation {
     spec: FormationSpec,
     gains: FormationGains,
     quad: QuadrotorParams,
+    /// `quad`'s quotients for steps of `dt_phys` (neither changes during a run).
+    step_consts: dynamics::StepConsts,
     states: Vec<QuadState>,
     motors_off: Vec<bool>,
     vehicles: Vec<Vehicle>,
@@ -391,6 +393,7 @@ impl Simulation {
             gains: FormationGains::from_config(&cfg.control),
             cfg: cfg.clone(),
             spec,
+            step_consts: dynamics::StepConsts::new(&quad, dt_phys),
             quad,
             motors_off: vec![true; n],
             states,
@@ -693,7 +696,15 @@ impl Simulation {
                     )
                 };
                 let f = v.prop_noise.factors(tk, &mut v.rng_thrust);
-                dynamics::step(&self.quad, st, &omega, &f, &zero, self.dt_phys);
+                dynamics::step_with(
+                    &self.quad,
+                    &self.step_consts,
+                    st,
+                    &omega,
+                    &f,
+                    &zero,
+                    self.dt_phys,
+                );
                 if !self.world.is_empty() {
                     let c = self.world.resolve_contact(
                         &mut st.pos_w,
