@@ -47,7 +47,7 @@ fn benches(c: &mut Criterion) {
         g.bench_function("physics_step", |b| {
             b.iter(|| {
                 let f = noise.factors(t, &mut rng);
-                dynamics::step_with(&qp, &sc, &mut s, black_box(&hover), &f, &f0, DT);
+                dynamics::step_with(&qp, &sc, &mut s, black_box(&hover), &f, &f0);
                 t += DT;
                 // Keep the state bounded over millions of iterations.
                 if t > 1.0 {
@@ -67,7 +67,7 @@ fn benches(c: &mut Criterion) {
                 let (phi, theta) = roll_pitch(&s);
                 let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
                 let f = noise.factors(t, &mut rng);
-                dynamics::step_with(&qp, &sc, &mut s, &w, &f, &f0, DT);
+                dynamics::step_with(&qp, &sc, &mut s, &w, &f, &f0);
                 t += DT;
                 if t > 1.0 {
                     s = hover_state(&qp, 0);
@@ -93,7 +93,7 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 for ((s, n), r) in states.iter_mut().zip(&mut noises).zip(&mut rngs) {
                     let f = n.factors(t, r);
-                    dynamics::step_with(&qp, &sc, s, black_box(&hover), &f, &f0, DT);
+                    dynamics::step_with(&qp, &sc, s, black_box(&hover), &f, &f0);
                 }
                 t += DT;
                 if t > 1.0 {
@@ -111,7 +111,7 @@ fn benches(c: &mut Criterion) {
                     let (phi, theta) = roll_pitch(s);
                     let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
                     let f = n.factors(t, r);
-                    dynamics::step_with(&qp, &sc, s, &w, &f, &f0, DT);
+                    dynamics::step_with(&qp, &sc, s, &w, &f, &f0);
                 }
                 t += DT;
                 if t > 1.0 {

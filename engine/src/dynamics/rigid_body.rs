@@ -61,15 +61,16 @@ pub fn step(
         omega_cmd,
         thrust_factor,
         f_ext_w,
-        dt,
     );
 }
 
-/// The quotients [`step`] takes of the parameters and the step length, for [`step_with`]: six
+/// The step length and what [`step`] derives from it and the parameters, for [`step_with`]: five
 /// divisions per vehicle-step otherwise, on the step's dependency chain. Computed by the same
 /// operations on the same operands, so [`step_with`] gives [`step`]'s result bit for bit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepConsts {
+    /// Step length Δt [s].
+    dt: f64,
     /// Motor lag factor of the backward Euler step, `Δt / (τ + Δt)`.
     alpha: f64,
     /// `1 / m` [1/kg].
@@ -85,6 +86,7 @@ impl StepConsts {
     pub fn new(p: &QuadrotorParams, dt: f64) -> Self {
         let j = &p.inertia_kgm2;
         Self {
+            dt,
             alpha: dt / (p.motor_time_constant_s + dt),
             inv_m: 1.0 / p.mass_kg,
             weight: p.mass_kg * p.gravity_mps2,
@@ -93,7 +95,7 @@ impl StepConsts {
     }
 }
 
-/// [`step`] with its constants computed once ([`StepConsts::new`] of the same `p` and `dt`).
+/// [`step`] by `c.dt` with its constants computed once (`c` = [`StepConsts::new`] of `p`).
 #[inline]
 pub fn step_with(
     p: &QuadrotorParams,
@@ -102,8 +104,8 @@ pub fn step_with(
     omega_cmd: &[f64; 4],
     thrust_factor: &[f64; 4],
     f_ext_w: &Vector3<f64>,
-    dt: f64,
 ) {
+    let dt = c.dt;
     // Motor lag, backward Euler of `τ ω̇ = ω_cmd − ω` (stable for any dt, no exp).
     let alpha = c.alpha;
     let h_old = rotor_momentum(p, &s.rotor_omega);

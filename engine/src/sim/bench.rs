@@ -78,7 +78,7 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
                 let (phi, theta) = tilt_fast(&st.q_wb);
                 let omega = ap.inner_step(&cmd, phi, theta, &st.omega_b);
                 let f = noise[i].factors(t, &mut rngs[i]);
-                dynamics::step_with(&qp, &consts, st, &omega, &f, &zero, dt);
+                dynamics::step_with(&qp, &consts, st, &omega, &f, &zero);
             }
             steps += 1;
         }

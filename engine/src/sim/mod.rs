@@ -696,15 +696,7 @@ impl Simulation {
                     )
                 };
                 let f = v.prop_noise.factors(tk, &mut v.rng_thrust);
-                dynamics::step_with(
-                    &self.quad,
-                    &self.step_consts,
-                    st,
-                    &omega,
-                    &f,
-                    &zero,
-                    self.dt_phys,
-                );
+                dynamics::step_with(&self.quad, &self.step_consts, st, &omega, &f, &zero);
                 if !self.world.is_empty() {
                     let c = self.world.resolve_contact(
                         &mut st.pos_w,
