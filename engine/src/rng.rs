@@ -28,7 +28,8 @@ pub enum Purpose {
     Steering = 7,
     /// Clutter placement of the course (world-level; vehicle index ignored).
     Clutter = 8,
-    /// IR noise of one (observer, marker) pair at one report (`sensors::ir`, [`seek_pair_report`]).
+    /// IR noise of one (observer, marker) pair at one capture (`sensors::ir`,
+    /// [`seek_pair_report`]).
     IrPair = 9,
 }
 
@@ -47,23 +48,25 @@ pub fn stream(seed: u64, vehicle: u32, purpose: Purpose) -> ChaCha8Rng {
     rng
 }
 
-/// Words of a [`seek_pair_report`] window reserved for one report: 2²⁰ (4 MiB), far more than
-/// a report draws (one normal per received RSS, a few uniforms per beacon ID), so consecutive
-/// reports never overlap. ChaCha's 2⁶⁸-word period leaves 2⁴⁸ reports (10⁵ years at 83 Hz).
-const REPORT_WORDS_LOG2: u32 = 20;
+/// Words of a [`seek_pair_report`] window reserved for one capture: 2²⁰ (4 MiB), far more than
+/// a pair's report draws (one normal per received RSS, a few uniforms per beacon ID), so
+/// consecutive captures never overlap. ChaCha's 2⁶⁸-word period leaves 2⁴⁸ captures (10⁵ years
+/// at 83 Hz).
+const CAPTURE_WORDS_LOG2: u32 = 20;
 
 /// Moves `rng`, a stream keyed by the run's seed (`stream(seed, _, Purpose::IrPair)`), to the
-/// start of the window of observer `i`'s view of marker `j` at report `report`. ChaCha's output
-/// depends only on the key, the stream id and the position, so the numbers drawn from there are
-/// a pure function of (seed, i, j, report): they do not depend on which other markers are in
-/// view, used, or evicted from a slot, nor on what the stream drew before. `i, j < 2¹⁶`.
-pub fn seek_pair_report(rng: &mut ChaCha8Rng, i: usize, j: usize, report: u64) {
+/// start of the window of observer `i`'s view of marker `j` at capture `capture`. ChaCha's
+/// output depends only on the key, the stream id and the position, so the numbers drawn from
+/// there are a pure function of (seed, i, j, capture): they do not depend on which other
+/// markers are in view, used, or evicted from a slot, nor on what the stream drew before.
+/// `i, j < 2¹⁶`.
+pub fn seek_pair_report(rng: &mut ChaCha8Rng, i: usize, j: usize, capture: u64) {
     debug_assert!(i < 1 << 16 && j < 1 << 16);
     let vehicle = ((i as u64) << 16) | j as u64;
     // Position first: a window starts on a block boundary, so this only marks the buffer
     // spent, and `set_stream` on a spent buffer only sets the nonce (on a partly used one it
     // would regenerate the block at the old position, to be thrown away).
-    rng.set_word_pos(u128::from(report) << REPORT_WORDS_LOG2);
+    rng.set_word_pos(u128::from(capture) << CAPTURE_WORDS_LOG2);
     rng.set_stream((vehicle << 32) | Purpose::IrPair as u64);
 }
 
