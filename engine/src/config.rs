@@ -4,6 +4,7 @@
 //!
 //! This module only describes and validates values; reading files is the `experiments` crate's job.
 
+pub use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 
 /// A fully resolved scenario.
@@ -1065,18 +1066,6 @@ pub struct DebugConfig {
     pub nan_at_s: Option<f64>,
 }
 
-/// One problem found by [`ScenarioConfig::validate`]: the dotted key, what was expected and what
-/// was found. The `experiments` crate maps the key back to a file position.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ConfigIssue {
-    /// Dotted key, e.g. `sim.physics_hz`.
-    pub key: String,
-    /// What a valid value looks like.
-    pub expected: String,
-    /// The offending value, rendered.
-    pub found: String,
-}
-
 /// Largest formation the engine accepts. The tracker keeps one dense slot per UAV id (≈ 0.5 kB),
 /// so memory grows as N²: 256 UAVs need ≈ 30 MB of tracks, which is the sensible ceiling until
 /// tracks are keyed sparsely.
@@ -1087,11 +1076,7 @@ impl ScenarioConfig {
     pub fn validate(&self) -> Result<(), Vec<ConfigIssue>> {
         let mut v = Vec::new();
         let mut bad = |key: &str, expected: &str, found: String| {
-            v.push(ConfigIssue {
-                key: key.into(),
-                expected: expected.into(),
-                found,
-            })
+            v.push(ConfigIssue::new(key, expected, found))
         };
         let s = &self.sim;
         if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
@@ -1196,8 +1181,9 @@ impl ScenarioConfig {
         match se.kind {
             SensorKind::Ideal | SensorKind::Camera => {}
             SensorKind::Ir => {
-                for (key, expected, found) in se.ir.issues() {
-                    bad(&key, &expected, found);
+                for i in se.ir.issues() {
+                    let i = i.under("sensor.ir");
+                    bad(&i.key, &i.expected, i.found);
                 }
             }
         }

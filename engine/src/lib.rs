@@ -10,6 +10,7 @@ pub mod config;
 pub mod control;
 pub mod dynamics;
 pub mod estimation;
+pub mod issue;
 pub mod math;
 pub mod rng;
 pub mod sensors;

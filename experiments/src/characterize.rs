@@ -15,6 +15,7 @@
 //! carries the tracker's relative-velocity error (Fig 7.5, Fig 7.11).
 
 use crate::record::MeasurementRow;
+use engine::config::ConfigIssue;
 use engine::config::{CharacterizationConfig, CharacterizationMode, ScenarioConfig};
 use engine::dynamics::QuadState;
 use engine::estimation::NeighbourTracker;
@@ -71,10 +72,13 @@ pub fn characterize(
     seed: u64,
     run_id: &str,
 ) -> Result<Characterization, SimError> {
-    let ch: &CharacterizationConfig = cfg
-        .characterization
-        .as_ref()
-        .ok_or_else(|| SimError::Config("no [characterization] section".into()))?;
+    let ch: &CharacterizationConfig = cfg.characterization.as_ref().ok_or_else(|| {
+        SimError::Config(vec![ConfigIssue::new(
+            "characterization",
+            "a [characterization] section",
+            "none",
+        )])
+    })?;
     // The sensor is built exactly as a formation run builds it.
     let new_sensor = || -> Result<SensorSystem, SimError> {
         Ok(Simulation::new(cfg, seed)?.sensor_mut().clone())

@@ -37,6 +37,7 @@ use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, i
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
+use crate::issue::ConfigIssue;
 use crate::math::{rot2, tilt_fast, wrap_pi, yaw};
 use crate::rng::ChaCha8Rng;
 use crate::rng::{Purpose, stream, world_stream};
@@ -119,9 +120,17 @@ pub enum SimError {
         /// When [s].
         t_s: f64,
     },
-    /// The configuration cannot be simulated.
-    #[error("invalid scenario: {0}")]
-    Config(String),
+    /// The configuration cannot be simulated: every issue found, each naming its dotted key.
+    #[error("invalid scenario: {}", join_issues(.0))]
+    Config(Vec<ConfigIssue>),
+}
+
+/// The issues of [`SimError::Config`], one after another.
+fn join_issues(v: &[ConfigIssue]) -> String {
+    v.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// A logged discrete event (mode changes, safety triggers, timeline commands).
@@ -192,14 +201,7 @@ impl Simulation {
     /// Builds the run: places the UAVs on the ground (world stream), draws their ψ_b, and sets up
     /// every onboard stack. The config must have passed [`ScenarioConfig::validate`].
     pub fn new(cfg: &ScenarioConfig, seed: u64) -> Result<Self, SimError> {
-        cfg.validate().map_err(|v| {
-            SimError::Config(
-                v.iter()
-                    .map(|i| format!("{}: expected {}, found {}", i.key, i.expected, i.found))
-                    .collect::<Vec<_>>()
-                    .join("; "),
-            )
-        })?;
+        cfg.validate().map_err(SimError::Config)?;
         let n = cfg.formation.n_uav;
         let spec = FormationSpec::from_config(&cfg.formation);
         let quad = cfg.vehicle.clone();

@@ -47,6 +47,7 @@ pub mod rss;
 
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorParams};
+use crate::issue::ConfigIssue;
 use crate::math::fmax;
 use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
 use crate::world::World;
@@ -145,11 +146,12 @@ impl Default for IrConfig {
 }
 
 impl IrConfig {
-    /// Semantic checks: (dotted key below `sensor.ir`, expected, found).
-    pub fn issues(&self) -> Vec<(String, String, String)> {
+    /// Semantic checks, keyed by the dotted key below `sensor.ir` (the caller places them
+    /// under the section with [`ConfigIssue::under`]).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut v = Vec::new();
         let mut bad = |k: &str, e: &str, f: String| {
-            v.push((format!("sensor.ir.{k}"), e.to_string(), f));
+            v.push(ConfigIssue::new(k, e, f));
         };
         let pos = |x: f64| x.is_finite() && x > 0.0;
         let frac = |x: f64| x.is_finite() && (0.0..=1.0).contains(&x);
@@ -1553,7 +1555,11 @@ mod tests {
             receiver: 99,
             ..Default::default()
         });
-        let keys: Vec<String> = c.issues().into_iter().map(|x| x.0).collect();
+        let keys: Vec<String> = c
+            .issues()
+            .into_iter()
+            .map(|x| x.under("sensor.ir").key)
+            .collect();
         assert!(keys.contains(&"sensor.ir.detection_threshold".to_string()));
         assert!(keys.contains(&"sensor.ir.geometry.faults[0].receiver".to_string()));
         assert!(IrConfig::default().issues().is_empty());

@@ -12,6 +12,7 @@
 //! ([`GainCurve::segment_coeffs`]). For fixed knots, g is linear in `(g(0), s_0 … s_K)`, which is
 //! what makes Algorithm 1's `optimize_g` a linear least-squares problem (calibration.rs).
 
+use crate::issue::ConfigIssue;
 use crate::math::fmax;
 use serde::{Deserialize, Serialize};
 
@@ -90,8 +91,8 @@ pub struct GainCurveSpec {
 }
 
 impl TryFrom<GainCurveSpec> for GainCurve {
-    type Error = String;
-    fn try_from(s: GainCurveSpec) -> Result<Self, String> {
+    type Error = ConfigIssue;
+    fn try_from(s: GainCurveSpec) -> Result<Self, ConfigIssue> {
         GainCurve::new(s.offset, &s.knots, &s.slopes)
     }
 }
@@ -125,19 +126,36 @@ impl Default for GainCurve {
 
 impl GainCurve {
     /// A curve from `g(0)`, the knots (0 first, increasing) and the positive slopes at them.
-    pub fn new(offset: f64, knots: &[f64], slopes: &[f64]) -> Result<Self, String> {
+    ///
+    /// Errors name the offending field of [`GainCurveSpec`] (`knots`, `slopes` or `offset`).
+    pub fn new(offset: f64, knots: &[f64], slopes: &[f64]) -> Result<Self, ConfigIssue> {
         if knots.is_empty() || knots.len() != slopes.len() || knots.len() > MAX_KNOTS {
-            return Err(format!(
-                "knots ({}) and slopes ({}) must be of equal length, 1..={MAX_KNOTS}",
-                knots.len(),
-                slopes.len()
+            return Err(ConfigIssue::new(
+                "knots",
+                format!("knots and slopes of equal length, 1..={MAX_KNOTS}"),
+                format!("{} knots and {} slopes", knots.len(), slopes.len()),
             ));
         }
         if knots[0] != 0.0 || knots.windows(2).any(|w| !(w[1] > w[0])) {
-            return Err("knots must start at 0 and increase strictly".into());
+            return Err(ConfigIssue::new(
+                "knots",
+                "knots starting at 0 and increasing strictly",
+                format!("{knots:?}"),
+            ));
         }
-        if slopes.iter().any(|s| !(s.is_finite() && *s > 0.0)) || !offset.is_finite() {
-            return Err("slopes must be finite and > 0 (g injective), offset finite".into());
+        if !offset.is_finite() {
+            return Err(ConfigIssue::new(
+                "offset",
+                "a finite g(0)",
+                offset.to_string(),
+            ));
+        }
+        if slopes.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(ConfigIssue::new(
+                "slopes",
+                "slopes finite and > 0 (g injective)",
+                format!("{slopes:?}"),
+            ));
         }
         let n = knots.len();
         let mut g = Self {
