@@ -33,22 +33,12 @@
 //!
 //! These functions are pure and allocation-free: the simulation calls them at 40 Hz per UAV.
 
+use super::config::KPerp;
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
 use crate::math::wrap_pi;
 use nalgebra::{Vector2, Vector3};
-
-/// Which K⊥ the aperture term 5.21 uses.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KPerp {
-    /// K⊥ = 0, as the thesis ran it (L7215: "for simplicity ... this work considers K⊥ = 0").
-    #[default]
-    Zero,
-    /// K⊥ from Proposition 1 (L7200, orientation of the k side restored; module docs).
-    Proof,
-}
 
 /// Parameters of the FOV / aperture control (Eqs 5.20–5.21).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -323,7 +313,8 @@ pub fn fov_law(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{ControlConfig, FormationConfig};
+    use crate::control::config::ControlConfig;
+    use crate::control::formation::FormationConfig;
     use crate::math::{rot2, world_to_flying};
     use std::f64::consts::{FRAC_PI_4, PI};
 

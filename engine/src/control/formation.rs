@@ -12,11 +12,134 @@
 //!
 //! The laws take only what UAV i has on board: its own estimates and its tracked neighbours'
 //! relative states in its flying frame L_i. Only designed neighbours enter (MODEL §7).
+//!
+//! The `[formation]` section ([`FormationConfig`]: size, shape, graph, headings, start placement)
+//! lives here, beside the [`FormationSpec`] built from it.
 
-use crate::config::{ControlConfig, FormationConfig, GraphKind, HeadingRule, Shape};
+use super::config::ControlConfig;
 use crate::math::wrap_pi;
 use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+
+/// Named formation shapes (desired positions in the formation frame).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// UAVs on a line along the formation y axis, `edge_m` apart.
+    Line,
+    /// Equilateral triangle of side `edge_m` (N = 3 only).
+    Triangle,
+    /// Square of side `edge_m` (N = 4 only).
+    Square,
+    /// Regular N-gon of side `edge_m` (any N ≥ 2).
+    Polygon,
+    /// The §7.2.4 formations (Fig 7.19a, not given numerically; our reading): an arrowhead on a
+    /// triangular lattice of spacing `edge_m`, filled row by row from the front (row r has r
+    /// places; within a row, centre-out, left before right). Rows are the hop groups L(k); with
+    /// `graph = "nearest"` the designed edges are the lattice neighbours, so every N ≥ 3 is
+    /// triangulated (rigid) and, beyond 3, not complete. Any N works.
+    Lattice,
+}
+
+impl Shape {
+    /// The only N this shape admits, if it fixes one.
+    pub fn fixed_n(self) -> Option<usize> {
+        match self {
+            Shape::Triangle => Some(3),
+            Shape::Square => Some(4),
+            Shape::Line | Shape::Polygon | Shape::Lattice => None,
+        }
+    }
+}
+
+/// Which designed sensing/control graph (G_S = G_F) the shape uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraphKind {
+    /// Every pair is an edge.
+    Complete,
+    /// Each UAV senses its two polygon neighbours (a path for `line`).
+    Ring,
+    /// Pairs whose desired distance is at most 1.01 × `edge_m` (lattice neighbours; the ring
+    /// for a polygon, the path for a line).
+    Nearest,
+    /// The edges listed in `formation.edges`.
+    Custom,
+}
+
+/// How the desired headings ψ_fi,d are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingRule {
+    /// Every UAV faces the formation's x axis.
+    Forward,
+    /// Every UAV faces the bisector of its designed neighbours' desired bearings, centring a
+    /// limited-FOV sensor on them (§7.2.1: "headings centring the camera").
+    CentreNeighbours,
+}
+
+/// How the UAVs are placed on the ground at t = 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// At the desired positions (from the formation frame at the origin).
+    Formation,
+    /// Desired positions plus a uniform random offset of up to `start_spread_m` per axis and a
+    /// random heading offset of up to `start_yaw_spread_deg` (from the world stream).
+    Random,
+}
+
+/// Desired geometry (MODEL §7) and start placement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FormationConfig {
+    /// Number of UAVs.
+    pub n_uav: usize,
+    /// Shape of the desired geometry.
+    pub shape: Shape,
+    /// Side length / neighbour distance [m].
+    pub edge_m: f64,
+    /// Formation height [m] (MODEL §9: 1 m).
+    pub height_m: f64,
+    /// Designed graph.
+    pub graph: GraphKind,
+    /// Edges (0-based pairs) for `graph = "custom"`.
+    pub edges: Vec<[usize; 2]>,
+    /// Desired headings.
+    pub heading: HeadingRule,
+    /// Index of the leader (leader-follower steering).
+    pub leader: usize,
+    /// Start placement.
+    pub start: StartKind,
+    /// Horizontal spread of random starts [m].
+    pub start_spread_m: f64,
+    /// Heading spread of random starts [deg].
+    pub start_yaw_spread_deg: f64,
+}
+
+impl Default for FormationConfig {
+    fn default() -> Self {
+        Self {
+            n_uav: 4,
+            shape: Shape::Polygon,
+            edge_m: 1.5,
+            height_m: 1.0,
+            graph: GraphKind::Complete,
+            edges: Vec::new(),
+            heading: HeadingRule::Forward,
+            leader: 0,
+            start: StartKind::Random,
+            start_spread_m: 0.3,
+            start_yaw_spread_deg: 20.0,
+        }
+    }
+}
+
+/// Largest formation the engine accepts. The tracker keeps one dense slot per UAV id (≈ 0.5 kB),
+/// so memory grows as N²: 256 UAVs need ≈ 30 MB of tracks, which is the sensible ceiling until
+/// tracks are keyed sparsely.
+pub const MAX_UAV: usize = 256;
 
 /// Desired geometry in the formation frame F and the designed graph (G_S = G_F here).
 #[derive(Clone, Debug, PartialEq)]

@@ -6,5 +6,6 @@
 
 pub mod aperture;
 pub mod avoidance;
+pub mod config;
 pub mod formation;
 pub mod steering;

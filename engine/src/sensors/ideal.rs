@@ -8,13 +8,47 @@
 //! Cartesian coordinates, so the tracker weighs range and angle errors correctly.
 
 use super::{RelMeasurement, RelativeSensor};
-use crate::config::IdealSensorConfig;
 use crate::dynamics::QuadState;
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::world::World;
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// The `ideal` relative sensor: truth plus Gaussian noise in spherical coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdealSensorConfig {
+    /// Measurement rate per neighbour [Hz] [chosen: 40 Hz, the stack rate].
+    pub rate_hz: f64,
+    /// Delivery delay [s] [chosen: 0].
+    pub delay_s: f64,
+    /// Range noise σ [m] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
+    pub range_std_m: f64,
+    /// Bearing noise σ [deg] [chosen: 1°].
+    pub bearing_std_deg: f64,
+    /// Elevation noise σ [deg] [chosen: 1°].
+    pub elevation_std_deg: f64,
+    /// Relative-yaw noise σ [deg] [chosen: 3°].
+    pub rel_yaw_std_deg: f64,
+    /// Horizontal field of view centred on the body x axis [deg]; none = 360°.
+    pub hfov_deg: Option<f64>,
+}
+
+impl Default for IdealSensorConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 40.0,
+            delay_s: 0.0,
+            range_std_m: 0.03,
+            bearing_std_deg: 1.0,
+            elevation_std_deg: 1.0,
+            rel_yaw_std_deg: 3.0,
+            hfov_deg: None,
+        }
+    }
+}
 
 /// Ideal sensor parameters resolved to SI units.
 #[derive(Clone, Debug, PartialEq)]

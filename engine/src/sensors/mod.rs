@@ -44,6 +44,7 @@ pub struct RelMeasurement {
 }
 
 pub mod camera;
+pub mod config;
 pub mod ideal;
 pub mod ir;
 

@@ -5,6 +5,8 @@
 //! Obstacles stand on the floor and are `height_m` tall. Walls are solid, as Webots' rigid bodies
 //! were [chosen, MODEL §9]: a UAV whose body sphere touches one is pushed back onto the surface
 //! and keeps only its tangential velocity, so it slides along; contacts are counted.
+//!
+//! The `[course]` section ([`CourseConfig`]) is defined here with the obstacles it lists.
 
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -84,6 +86,35 @@ pub struct ClutterConfig {
     pub height_m: f64,
     /// Minimum gap between cylinders [m].
     pub min_gap_m: f64,
+}
+
+/// The arena: a label, static obstacles, and named course segments (MODEL §9 item 4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CourseConfig {
+    /// The course's name (`empty`, `cluttered`, …): the `course` column.
+    pub kind: String,
+    /// Obstacles (`[[course.obstacles]]` with `kind = "cylinder" | "box" | "wall"`).
+    pub obstacles: Vec<Obstacle>,
+    /// Named segments (`[[course.segments]]`, a floor polygon each) for the `segments` table.
+    pub segments: Vec<SegmentRegion>,
+    /// Randomly placed clutter (cylinders drawn from the run's seed), added to `obstacles`.
+    pub clutter: Option<ClutterConfig>,
+    /// Radius of the UAV's body sphere for contacts with obstacles [m] [chosen: 0.25 m, the arm
+    /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
+    pub body_radius_m: f64,
+}
+
+impl Default for CourseConfig {
+    fn default() -> Self {
+        Self {
+            kind: "empty".into(),
+            obstacles: Vec::new(),
+            segments: Vec::new(),
+            clutter: None,
+            body_radius_m: 0.25,
+        }
+    }
 }
 
 impl Default for ClutterConfig {
@@ -322,7 +353,7 @@ impl World {
     }
 
     /// The world of a scenario's course for `seed`: its obstacles plus its clutter.
-    pub fn for_course(course: &crate::config::CourseConfig, seed: u64) -> Self {
+    pub fn for_course(course: &CourseConfig, seed: u64) -> Self {
         let mut obstacles = course.obstacles.clone();
         if let Some(c) = &course.clutter {
             let mut rng = crate::rng::stream(seed, crate::rng::WORLD, crate::rng::Purpose::Clutter);

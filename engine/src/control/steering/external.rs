@@ -1051,7 +1051,7 @@ mod tests {
         // broadcast command (exact neighbour measurements); the external system sees only their
         // mean. Printed (rotation ×4/3) and Exact centres both reach g0…g4: the rotation sign of
         // `virtual_structure` and Algorithm 2 agree.
-        use crate::config::FormationConfig;
+        use crate::control::formation::FormationConfig;
         use crate::control::formation::{FormationSpec, NeighbourEstimate};
         use crate::control::steering::virtual_structure::{CentreEstimate, interpret};
         use crate::math::world_to_flying;

@@ -102,7 +102,7 @@ pub fn upstream(spec: &FormationSpec, groups: &[usize], i: usize) -> Vec<usize> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{FormationConfig, GraphKind};
+    use crate::control::formation::{FormationConfig, GraphKind};
     use nalgebra::{Vector2, Vector3};
 
     fn ring(n: usize) -> FormationSpec {

@@ -8,6 +8,9 @@
 //! - [`leader_follower`]: hop groups L(k), hierarchical weights and upstream leaders (§7.2.4,
 //!   MODEL §8).
 //!
+//! The `[steering]` section ([`SteeringConfig`]: mode, driver and each driver's parameters) is
+//! defined here, above the three modules it configures.
+//!
 //! Sign convention for rotation: a positive u_wfz (and a positive yaw rate) turns
 //! counter-clockwise seen from above, i.e. right-handed about F_z = W_z = up.
 
@@ -16,3 +19,116 @@ pub mod leader_follower;
 pub mod virtual_structure;
 
 pub use virtual_structure::{CentreEstimate, VsCommand, interpret};
+
+use serde::{Deserialize, Serialize};
+
+/// Steering mode (§5.2.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SteeringMode {
+    /// A leader receives `vgoto` commands, the followers keep the geometry.
+    LeaderFollower,
+    /// A broadcast formation-frame command interpreted by every UAV (Eqs 5.25–5.29).
+    VirtualStructure,
+}
+
+/// Who sends the steering commands (§5.2.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// Only the timeline's `vgoto` / `fgoto` commands.
+    Timeline,
+    /// The external system: Algorithm 2 through `steering.goals` (for leader-follower it steers
+    /// the leader, observing its position and heading as a teleoperator would).
+    External,
+    /// A scripted teleoperator: `steering.teleop` segments (times relative to the `steer`
+    /// command), velocities in the commanded frame (the leader's flying frame for
+    /// leader-follower, the formation frame for the virtual structure).
+    Teleop,
+    /// The leader (or the formation) to `random_points.n` random points at `speed_mps`, drawn
+    /// from the world stream (§7.2.1/7.2.2).
+    RandomPoints,
+}
+
+/// "Random points" driver parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RandomPointsConfig {
+    /// Number of points.
+    pub n: usize,
+    /// Points uniform in [−h, h]² around the start [m].
+    pub half_extent_m: f64,
+    /// Speed [m/s] (0.5 in §7.2.1/7.2.2, L9810).
+    pub speed_mps: f64,
+    /// Hover after each point [s] (for the formation to re-converge).
+    pub pause_s: f64,
+    /// Leader-follower: fly the leader to each point in closed loop, watching it (default), or
+    /// send timed constant-velocity segments sized for a free leader (`false`; the formation
+    /// then covers ≈ 1/N of each leg, see `PointsTeleop`). The virtual structure always uses the
+    /// timed segments.
+    pub closed_loop: bool,
+    /// Closed loop: a point is reached within this distance of the leader [m] [chosen: 0.1 m].
+    pub tol_m: f64,
+}
+
+impl Default for RandomPointsConfig {
+    fn default() -> Self {
+        Self {
+            n: 4,
+            half_extent_m: 2.0,
+            speed_mps: 0.5,
+            pause_s: 8.0,
+            closed_loop: true,
+            tol_m: 0.1,
+        }
+    }
+}
+
+/// Steering configuration (§5.2.2, MODEL §8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SteeringConfig {
+    /// Steering mode.
+    pub mode: SteeringMode,
+    /// Hierarchical leader-follower of §7.2.4 (hop groups from the front = `formation.leader`).
+    pub hierarchy: bool,
+    /// Who sends the commands; it starts at the timeline's `steer` command.
+    pub driver: Driver,
+    /// Goals of the external system (Algorithm 2).
+    pub goals: Vec<external::Goal>,
+    /// External system parameters (KF 5.30–5.31, heading 5.32, Algorithm 2).
+    pub external: external::ExternalParams,
+    /// Teleoperator script.
+    pub teleop: Vec<external::TeleopSegment>,
+    /// Teleoperator script for leader-follower, when it must differ (§7.2.4: the LF leader could
+    /// only move away from the formation and not rotate it, L10506). Empty: `teleop` is used.
+    pub teleop_leader: Vec<external::TeleopSegment>,
+    /// Fly `teleop` (the full script) in leader-follower too, ignoring `teleop_leader`: the
+    /// stricter comparison.
+    pub leader_full_script: bool,
+    /// Random-points driver.
+    pub random_points: RandomPointsConfig,
+    /// Command link (perfect by default, as in the thesis).
+    pub link: external::Link,
+    /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
+    /// 5.27/5.29, or `exact`: measured neighbour + its known offset).
+    pub centre_estimate: CentreEstimate,
+}
+
+impl Default for SteeringConfig {
+    fn default() -> Self {
+        Self {
+            mode: SteeringMode::LeaderFollower,
+            hierarchy: false,
+            driver: Driver::Timeline,
+            goals: Vec::new(),
+            external: Default::default(),
+            teleop: Vec::new(),
+            teleop_leader: Vec::new(),
+            leader_full_script: false,
+            random_points: RandomPointsConfig::default(),
+            link: Default::default(),
+            centre_estimate: Default::default(),
+        }
+    }
+}

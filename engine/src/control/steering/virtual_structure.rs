@@ -176,7 +176,7 @@ pub fn interpret(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{FormationConfig, GraphKind};
+    use crate::control::formation::{FormationConfig, GraphKind};
     use crate::math::{world_to_flying, wrap_pi};
     use nalgebra::Vector3;
 

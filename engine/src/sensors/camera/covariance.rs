@@ -8,7 +8,7 @@
 //! the range** through σ_long = 0.15 m and σ_trans = 0.03 m at 3 m (L8835); that fit is what is
 //! implemented (MODEL §5). The spherical (0.15 m)² model is the baseline of Fig 7.5.
 
-use crate::config::CameraCovariance;
+use super::config::CameraCovariance;
 use nalgebra::{Matrix3, Vector3};
 
 /// Eq 5.6 without the cosine: the maximum range error [m] at range `e_m` of a marker of

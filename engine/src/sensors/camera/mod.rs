@@ -24,6 +24,7 @@
 //! vehicle model is not visible behind the sensor trait).
 
 pub mod blobs;
+pub mod config;
 pub mod covariance;
 pub mod extraction;
 pub mod id;
@@ -32,11 +33,11 @@ pub mod p3p;
 pub mod projection;
 
 use super::{RelMeasurement, RelativeSensor};
-use crate::config::CameraConfig;
 use crate::dynamics::QuadState;
 use crate::math::euler;
 use crate::world::World;
 use blobs::{CameraPose, Image, ImageModel};
+use config::CameraConfig;
 use covariance::CovarianceParams;
 use extraction::{ExtractParams, Extractor, pruning_metrics};
 use id::IdCode;

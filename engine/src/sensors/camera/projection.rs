@@ -102,7 +102,7 @@ impl Intrinsics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::focal_from_hfov;
+    use crate::sensors::camera::config::focal_from_hfov;
 
     #[test]
     fn eq_5_4_signs_and_eq_5_9_round_trip() {

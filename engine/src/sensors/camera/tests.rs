@@ -1,8 +1,8 @@
 //! Pipeline tests of the camera system (§5.1.1, §7.1.1): detection limits (FOV, merge range,
 //! occlusion), ID decoding, accuracy against Table 7.1, Eq 5.6 scaling, timing, covariance frame.
 
+use super::config::{CameraConfig, CameraCovariance, CameraPreset};
 use super::*;
-use crate::config::{CameraConfig, CameraCovariance, CameraPreset};
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, stream};
 
