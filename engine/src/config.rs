@@ -109,6 +109,48 @@ impl Default for SimConfig {
     }
 }
 
+impl SimConfig {
+    /// Semantic checks of the section, keys relative to it.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 1.0e6) {
+            bad(
+                "duration_s",
+                "a duration in seconds, > 0 and ≤ 1e6",
+                self.duration_s.to_string(),
+            );
+        }
+        if self.control_hz == 0 || self.control_hz > 1000 {
+            bad(
+                "control_hz",
+                "an integer rate in 1..=1000 Hz",
+                self.control_hz.to_string(),
+            );
+        }
+        if self.physics_hz < 100 || self.physics_hz > 100_000 {
+            bad(
+                "physics_hz",
+                "an integer rate in 100..=100000 Hz",
+                self.physics_hz.to_string(),
+            );
+        } else if self.control_hz != 0 && !self.physics_hz.is_multiple_of(self.control_hz) {
+            bad(
+                "physics_hz",
+                &format!(
+                    "an integer multiple of sim.control_hz = {}",
+                    self.control_hz
+                ),
+                self.physics_hz.to_string(),
+            );
+        }
+        if !(self.trace_hz.is_finite() && self.trace_hz > 0.0) {
+            bad("trace_hz", "a rate > 0 Hz", self.trace_hz.to_string());
+        }
+        out
+    }
+}
+
 /// How the per-UAV ψ_b is drawn from its magnitude (MODEL §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -151,6 +193,37 @@ impl Default for UncertaintyConfig {
     }
 }
 
+impl UncertaintyConfig {
+    /// Semantic checks of the section, keys relative to it.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if !(self.psi_b_deg.is_finite() && self.psi_b_deg >= 0.0 && self.psi_b_deg <= 90.0) {
+            bad(
+                "psi_b_deg",
+                "a bias magnitude in 0..=90 degrees",
+                self.psi_b_deg.to_string(),
+            );
+        }
+        if !(self.thrust_noise.is_finite() && self.thrust_noise >= 0.0 && self.thrust_noise <= 0.5)
+        {
+            bad(
+                "thrust_noise",
+                "a fraction of the thrust in 0..=0.5",
+                self.thrust_noise.to_string(),
+            );
+        }
+        if !(self.thrust_noise_hold_s.is_finite() && self.thrust_noise_hold_s > 0.0) {
+            bad(
+                "thrust_noise_hold_s",
+                "a hold period > 0 s",
+                self.thrust_noise_hold_s.to_string(),
+            );
+        }
+        out
+    }
+}
+
 /// Metric definitions (MODEL §9).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -177,6 +250,21 @@ impl Default for MetricsConfig {
             converged_m1_m: 0.1,
             converged_hold_s: 2.0,
         }
+    }
+}
+
+impl MetricsConfig {
+    /// Semantic checks of the section, keys relative to it.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        if !(self.t_rec_s.is_finite() && self.t_rec_s > 0.0) {
+            out.push(ConfigIssue::new(
+                "t_rec_s",
+                "a time > 0 s",
+                self.t_rec_s.to_string(),
+            ));
+        }
+        out
     }
 }
 
@@ -254,6 +342,53 @@ impl Default for CharacterizationConfig {
 }
 
 impl CharacterizationConfig {
+    /// Semantic checks of the section, keys relative to it. That the formation has the two UAVs
+    /// the set-up needs is a check of the root, which sees both sections.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if self.ranges_m.iter().any(|r| !(r.is_finite() && *r > 0.05)) || self.ranges_m.is_empty() {
+            bad(
+                "ranges_m",
+                "a non-empty list of ranges > 0.05 m",
+                format!("{:?}", self.ranges_m),
+            );
+        }
+        for (k, l) in [
+            ("bearings_deg", &self.bearings_deg),
+            ("elevations_deg", &self.elevations_deg),
+            ("target_yaw_deg", &self.target_yaw_deg),
+            ("target_roll_deg", &self.target_roll_deg),
+            ("target_pitch_deg", &self.target_pitch_deg),
+        ] {
+            if l.is_empty() || l.iter().any(|x| !x.is_finite()) {
+                bad(
+                    k,
+                    "a non-empty list of finite angles in degrees",
+                    format!("{l:?}"),
+                );
+            }
+        }
+        if self.elevations_deg.iter().any(|e| e.abs() > 89.0) {
+            bad(
+                "elevations_deg",
+                "elevations within ±89°",
+                format!("{:?}", self.elevations_deg),
+            );
+        }
+        if !(self.dwell_s.is_finite() && self.dwell_s > 0.0) {
+            bad("dwell_s", "a time > 0 s", self.dwell_s.to_string());
+        }
+        if !(self.moving_range_m.is_finite() && self.moving_range_m > 0.05) {
+            bad(
+                "moving_range_m",
+                "a radius > 0.05 m",
+                self.moving_range_m.to_string(),
+            );
+        }
+        out
+    }
+
     /// The static poses, in a fixed order: (range, bearing, elevation, yaw, roll, pitch) with
     /// angles in degrees.
     pub fn poses(&self) -> Vec<[f64; 6]> {
@@ -386,269 +521,42 @@ pub struct DebugConfig {
 }
 
 impl ScenarioConfig {
-    /// Semantic checks that the type system cannot express. Returns every issue found.
+    /// Semantic checks that the type system cannot express. Returns every issue found: each
+    /// section's own checks, in the order of the sections, then the checks that need two
+    /// sections at once.
     pub fn validate(&self) -> Result<(), Vec<ConfigIssue>> {
-        let mut v = Vec::new();
+        let sections = [
+            ("sim", self.sim.issues()),
+            ("formation", self.formation.issues()),
+            ("sensor", self.sensor.issues()),
+            ("uncertainty", self.uncertainty.issues()),
+            ("course", self.course.issues()),
+            ("metrics", self.metrics.issues()),
+            (
+                "characterization",
+                self.characterization
+                    .as_ref()
+                    .map_or_else(Vec::new, CharacterizationConfig::issues),
+            ),
+        ];
+        let mut v: Vec<ConfigIssue> = sections
+            .into_iter()
+            .flat_map(|(prefix, issues)| issues.into_iter().map(move |i| i.under(prefix)))
+            .collect();
+        let n_uav = self.formation.n_uav;
+        // Cross-section: the characterisation set-up (§7.1) is an observer and a target, so it
+        // constrains `formation.n_uav`, which only the root sees together with it.
+        if self.characterization.is_some() && n_uav != 2 {
+            v.push(ConfigIssue::new(
+                "formation.n_uav",
+                "2 in a characterisation scenario (an observer and a target)",
+                n_uav.to_string(),
+            ));
+        }
+        // The timeline's checks stay here: its `uav` indices are bounded by `formation.n_uav`.
         let mut bad = |key: &str, expected: &str, found: String| {
             v.push(ConfigIssue::new(key, expected, found))
         };
-        let s = &self.sim;
-        if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 1.0e6) {
-            bad(
-                "sim.duration_s",
-                "a duration in seconds, > 0 and ≤ 1e6",
-                s.duration_s.to_string(),
-            );
-        }
-        if s.control_hz == 0 || s.control_hz > 1000 {
-            bad(
-                "sim.control_hz",
-                "an integer rate in 1..=1000 Hz",
-                s.control_hz.to_string(),
-            );
-        }
-        if s.physics_hz < 100 || s.physics_hz > 100_000 {
-            bad(
-                "sim.physics_hz",
-                "an integer rate in 100..=100000 Hz",
-                s.physics_hz.to_string(),
-            );
-        } else if s.control_hz != 0 && s.physics_hz % s.control_hz != 0 {
-            bad(
-                "sim.physics_hz",
-                &format!("an integer multiple of sim.control_hz = {}", s.control_hz),
-                s.physics_hz.to_string(),
-            );
-        }
-        if !(s.trace_hz.is_finite() && s.trace_hz > 0.0) {
-            bad("sim.trace_hz", "a rate > 0 Hz", s.trace_hz.to_string());
-        }
-        let f = &self.formation;
-        if f.n_uav < 1 || f.n_uav > MAX_UAV {
-            bad(
-                "formation.n_uav",
-                &format!("an integer in 1..={MAX_UAV}"),
-                f.n_uav.to_string(),
-            );
-        } else if let Some(n) = f.shape.fixed_n() {
-            if n != f.n_uav {
-                bad(
-                    "formation.n_uav",
-                    &format!("{n}, the only size of formation.shape = \"{:?}\" (use \"polygon\" for other sizes)", f.shape)
-                        .to_lowercase(),
-                    f.n_uav.to_string(),
-                );
-            }
-        }
-        for e in &f.edges {
-            if e[0] >= f.n_uav || e[1] >= f.n_uav || e[0] == e[1] {
-                bad(
-                    "formation.edges",
-                    "pairs of distinct UAV indices below formation.n_uav",
-                    format!("{e:?}"),
-                );
-            }
-        }
-        if f.graph == GraphKind::Custom && f.edges.is_empty() {
-            bad(
-                "formation.edges",
-                "a non-empty list of pairs when formation.graph = \"custom\"",
-                "[]".into(),
-            );
-        }
-        if f.leader >= f.n_uav.max(1) {
-            bad(
-                "formation.leader",
-                "an index below formation.n_uav",
-                f.leader.to_string(),
-            );
-        }
-        if !(f.edge_m.is_finite() && f.edge_m > 0.2 && f.edge_m < 100.0) {
-            bad(
-                "formation.edge_m",
-                "a distance in metres, 0.2 < edge < 100",
-                f.edge_m.to_string(),
-            );
-        }
-        if !(f.height_m.is_finite() && f.height_m > 0.2 && f.height_m < 50.0) {
-            bad(
-                "formation.height_m",
-                "a height in metres, 0.2 < h < 50",
-                f.height_m.to_string(),
-            );
-        }
-        if !(f.start_spread_m.is_finite() && f.start_spread_m >= 0.0) {
-            bad(
-                "formation.start_spread_m",
-                "a distance ≥ 0",
-                f.start_spread_m.to_string(),
-            );
-        }
-        let se = &self.sensor;
-        if !(se.max_range_m.is_finite() && se.max_range_m > 0.0) {
-            bad(
-                "sensor.max_range_m",
-                "a range > 0 m",
-                se.max_range_m.to_string(),
-            );
-        }
-        match se.kind {
-            SensorKind::Ideal | SensorKind::Camera => {}
-            SensorKind::Ir => {
-                for i in se.ir.issues() {
-                    let i = i.under("sensor.ir");
-                    bad(&i.key, &i.expected, i.found);
-                }
-            }
-        }
-        se.camera.validate_into(&mut bad);
-        let id = &se.ideal;
-        if !(id.rate_hz.is_finite() && id.rate_hz > 0.0) {
-            bad(
-                "sensor.ideal.rate_hz",
-                "a rate > 0 Hz",
-                id.rate_hz.to_string(),
-            );
-        }
-        if !(id.delay_s.is_finite() && id.delay_s >= 0.0 && id.delay_s <= 2.0) {
-            bad(
-                "sensor.ideal.delay_s",
-                "a delay in 0..=2 s",
-                id.delay_s.to_string(),
-            );
-        }
-        for (k, x) in [
-            ("sensor.ideal.range_std_m", id.range_std_m),
-            ("sensor.ideal.bearing_std_deg", id.bearing_std_deg),
-            ("sensor.ideal.elevation_std_deg", id.elevation_std_deg),
-            ("sensor.ideal.rel_yaw_std_deg", id.rel_yaw_std_deg),
-        ] {
-            if !(x.is_finite() && x >= 0.0) {
-                bad(k, "a standard deviation ≥ 0", x.to_string());
-            }
-        }
-        if let Some(h) = id.hfov_deg {
-            if !(h.is_finite() && h > 0.0 && h <= 360.0) {
-                bad(
-                    "sensor.ideal.hfov_deg",
-                    "an angle in (0, 360] degrees",
-                    h.to_string(),
-                );
-            }
-        }
-        let u = &self.uncertainty;
-        if !(u.psi_b_deg.is_finite() && u.psi_b_deg >= 0.0 && u.psi_b_deg <= 90.0) {
-            bad(
-                "uncertainty.psi_b_deg",
-                "a bias magnitude in 0..=90 degrees",
-                u.psi_b_deg.to_string(),
-            );
-        }
-        if !(u.thrust_noise.is_finite() && u.thrust_noise >= 0.0 && u.thrust_noise <= 0.5) {
-            bad(
-                "uncertainty.thrust_noise",
-                "a fraction of the thrust in 0..=0.5",
-                u.thrust_noise.to_string(),
-            );
-        }
-        if !(u.thrust_noise_hold_s.is_finite() && u.thrust_noise_hold_s > 0.0) {
-            bad(
-                "uncertainty.thrust_noise_hold_s",
-                "a hold period > 0 s",
-                u.thrust_noise_hold_s.to_string(),
-            );
-        }
-        for (k, seg) in self.course.segments.iter().enumerate() {
-            if seg.polygon.len() < 3 {
-                bad(
-                    &format!("course.segments[{k}].polygon"),
-                    "at least 3 vertices",
-                    format!("{:?}", seg.polygon),
-                );
-            }
-        }
-        if let Some(c) = &self.course.clutter {
-            if !(c.region[2] > c.region[0] && c.region[3] > c.region[1]) {
-                bad(
-                    "course.clutter.region",
-                    "[x_min, y_min, x_max, y_max] with max > min",
-                    format!("{:?}", c.region),
-                );
-            }
-            if !(c.radius_m > 0.0 && c.radius_m.is_finite()) || c.count > 10_000 {
-                bad(
-                    "course.clutter",
-                    "radius_m > 0 and count ≤ 10000",
-                    format!("radius {} count {}", c.radius_m, c.count),
-                );
-            }
-        }
-        if !(self.course.body_radius_m.is_finite() && self.course.body_radius_m > 0.0) {
-            bad(
-                "course.body_radius_m",
-                "a radius > 0 m",
-                self.course.body_radius_m.to_string(),
-            );
-        }
-        if !(self.metrics.t_rec_s.is_finite() && self.metrics.t_rec_s > 0.0) {
-            bad(
-                "metrics.t_rec_s",
-                "a time > 0 s",
-                self.metrics.t_rec_s.to_string(),
-            );
-        }
-        if let Some(c) = &self.characterization {
-            if c.ranges_m.iter().any(|r| !(r.is_finite() && *r > 0.05)) || c.ranges_m.is_empty() {
-                bad(
-                    "characterization.ranges_m",
-                    "a non-empty list of ranges > 0.05 m",
-                    format!("{:?}", c.ranges_m),
-                );
-            }
-            for (k, l) in [
-                ("characterization.bearings_deg", &c.bearings_deg),
-                ("characterization.elevations_deg", &c.elevations_deg),
-                ("characterization.target_yaw_deg", &c.target_yaw_deg),
-                ("characterization.target_roll_deg", &c.target_roll_deg),
-                ("characterization.target_pitch_deg", &c.target_pitch_deg),
-            ] {
-                if l.is_empty() || l.iter().any(|x| !x.is_finite()) {
-                    bad(
-                        k,
-                        "a non-empty list of finite angles in degrees",
-                        format!("{l:?}"),
-                    );
-                }
-            }
-            if c.elevations_deg.iter().any(|e| e.abs() > 89.0) {
-                bad(
-                    "characterization.elevations_deg",
-                    "elevations within ±89°",
-                    format!("{:?}", c.elevations_deg),
-                );
-            }
-            if !(c.dwell_s.is_finite() && c.dwell_s > 0.0) {
-                bad(
-                    "characterization.dwell_s",
-                    "a time > 0 s",
-                    c.dwell_s.to_string(),
-                );
-            }
-            if !(c.moving_range_m.is_finite() && c.moving_range_m > 0.05) {
-                bad(
-                    "characterization.moving_range_m",
-                    "a radius > 0.05 m",
-                    c.moving_range_m.to_string(),
-                );
-            }
-            if f.n_uav != 2 {
-                bad(
-                    "formation.n_uav",
-                    "2 in a characterisation scenario (an observer and a target)",
-                    f.n_uav.to_string(),
-                );
-            }
-        }
         for (k, e) in self.timeline.iter().enumerate() {
             if !(e.t_s.is_finite() && e.t_s >= 0.0) {
                 bad(
@@ -658,7 +566,7 @@ impl ScenarioConfig {
                 );
             }
             if let Some(u) = e.uav {
-                if u >= f.n_uav {
+                if u >= n_uav {
                     bad(
                         &format!("timeline[{k}].uav"),
                         "a UAV index below formation.n_uav",
@@ -675,5 +583,49 @@ impl ScenarioConfig {
             }
         }
         if v.is_empty() { Ok(()) } else { Err(v) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert_eq!(ScenarioConfig::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn section_issues_are_placed_under_their_section_in_section_order() {
+        let mut c = ScenarioConfig::default();
+        c.sim.trace_hz = 0.0;
+        c.formation.edge_m = 0.0;
+        c.sensor.camera.k1 = 5.0;
+        c.sensor.ideal.rate_hz = 0.0;
+        c.course.body_radius_m = 0.0;
+        c.characterization = Some(CharacterizationConfig {
+            dwell_s: 0.0,
+            ..Default::default()
+        });
+        c.timeline[0].t_s = -1.0;
+        let keys: Vec<String> = c
+            .validate()
+            .unwrap_err()
+            .into_iter()
+            .map(|i| i.key)
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "sim.trace_hz",
+                "formation.edge_m",
+                "sensor.camera.k1",
+                "sensor.ideal.rate_hz",
+                "course.body_radius_m",
+                "characterization.dwell_s",
+                "formation.n_uav",
+                "timeline[0].t_s",
+            ]
+        );
     }
 }

@@ -17,6 +17,7 @@
 //! lives here, beside the [`FormationSpec`] built from it.
 
 use super::config::ControlConfig;
+use crate::issue::ConfigIssue;
 use crate::math::wrap_pi;
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -140,6 +141,78 @@ impl Default for FormationConfig {
 /// so memory grows as N²: 256 UAVs need ≈ 30 MB of tracks, which is the sensible ceiling until
 /// tracks are keyed sparsely.
 pub const MAX_UAV: usize = 256;
+
+impl FormationConfig {
+    /// Semantic checks of the section, keys relative to it (`n_uav`; the root places them
+    /// under `formation`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if self.n_uav < 1 || self.n_uav > MAX_UAV {
+            bad(
+                "n_uav",
+                &format!("an integer in 1..={MAX_UAV}"),
+                self.n_uav.to_string(),
+            );
+        } else if let Some(n) = self.shape.fixed_n()
+            && n != self.n_uav
+        {
+            let shape = format!("{:?}", self.shape).to_lowercase();
+            bad(
+                "n_uav",
+                &format!(
+                    "{n}, the only size of formation.shape = \"{shape}\" (use \"polygon\" for other sizes)"
+                ),
+                self.n_uav.to_string(),
+            );
+        }
+        for e in &self.edges {
+            if e[0] >= self.n_uav || e[1] >= self.n_uav || e[0] == e[1] {
+                bad(
+                    "edges",
+                    "pairs of distinct UAV indices below formation.n_uav",
+                    format!("{e:?}"),
+                );
+            }
+        }
+        if self.graph == GraphKind::Custom && self.edges.is_empty() {
+            bad(
+                "edges",
+                "a non-empty list of pairs when formation.graph = \"custom\"",
+                "[]".into(),
+            );
+        }
+        if self.leader >= self.n_uav.max(1) {
+            bad(
+                "leader",
+                "an index below formation.n_uav",
+                self.leader.to_string(),
+            );
+        }
+        if !(self.edge_m.is_finite() && self.edge_m > 0.2 && self.edge_m < 100.0) {
+            bad(
+                "edge_m",
+                "a distance in metres, 0.2 < edge < 100",
+                self.edge_m.to_string(),
+            );
+        }
+        if !(self.height_m.is_finite() && self.height_m > 0.2 && self.height_m < 50.0) {
+            bad(
+                "height_m",
+                "a height in metres, 0.2 < h < 50",
+                self.height_m.to_string(),
+            );
+        }
+        if !(self.start_spread_m.is_finite() && self.start_spread_m >= 0.0) {
+            bad(
+                "start_spread_m",
+                "a distance ≥ 0",
+                self.start_spread_m.to_string(),
+            );
+        }
+        out
+    }
+}
 
 /// Desired geometry in the formation frame F and the designed graph (G_S = G_F here).
 #[derive(Clone, Debug, PartialEq)]

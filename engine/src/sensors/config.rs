@@ -6,6 +6,7 @@
 use super::camera::config::CameraConfig;
 use super::ideal::IdealSensorConfig;
 use super::ir::IrConfig;
+use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 
 /// Which relative sensor the UAVs carry.
@@ -45,5 +46,28 @@ impl Default for SensorConfig {
             camera: CameraConfig::default(),
             ir: Default::default(),
         }
+    }
+}
+
+impl SensorConfig {
+    /// Semantic checks of the section and its subsections, keys relative to it (`max_range_m`,
+    /// `camera.width_px`; the root places them under `sensor`). The IR subsection is checked
+    /// only when `kind = "ir"` (its checks design the receiver geometry); the camera and ideal
+    /// subsections whatever the kind.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
+            out.push(ConfigIssue::new(
+                "max_range_m",
+                "a range > 0 m",
+                self.max_range_m.to_string(),
+            ));
+        }
+        if self.kind == SensorKind::Ir {
+            out.extend(self.ir.issues().into_iter().map(|i| i.under("ir")));
+        }
+        out.extend(self.camera.issues().into_iter().map(|i| i.under("camera")));
+        out.extend(self.ideal.issues().into_iter().map(|i| i.under("ideal")));
+        out
     }
 }

@@ -9,6 +9,7 @@
 
 use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
+use crate::issue::ConfigIssue;
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::world::World;
 use nalgebra::{Matrix3, Vector3};
@@ -47,6 +48,37 @@ impl Default for IdealSensorConfig {
             rel_yaw_std_deg: 3.0,
             hfov_deg: None,
         }
+    }
+}
+
+impl IdealSensorConfig {
+    /// Semantic checks of the section, keys relative to it (`rate_hz`; the composing level
+    /// places them under `sensor.ideal`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            bad("rate_hz", "a rate > 0 Hz", self.rate_hz.to_string());
+        }
+        if !(self.delay_s.is_finite() && self.delay_s >= 0.0 && self.delay_s <= 2.0) {
+            bad("delay_s", "a delay in 0..=2 s", self.delay_s.to_string());
+        }
+        for (k, x) in [
+            ("range_std_m", self.range_std_m),
+            ("bearing_std_deg", self.bearing_std_deg),
+            ("elevation_std_deg", self.elevation_std_deg),
+            ("rel_yaw_std_deg", self.rel_yaw_std_deg),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                bad(k, "a standard deviation ≥ 0", x.to_string());
+            }
+        }
+        if let Some(h) = self.hfov_deg
+            && !(h.is_finite() && h > 0.0 && h <= 360.0)
+        {
+            bad("hfov_deg", "an angle in (0, 360] degrees", h.to_string());
+        }
+        out
     }
 }
 

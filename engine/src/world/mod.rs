@@ -8,6 +8,7 @@
 //!
 //! The `[course]` section ([`CourseConfig`]) is defined here with the obstacles it lists.
 
+use crate::issue::ConfigIssue;
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +115,48 @@ impl Default for CourseConfig {
             clutter: None,
             body_radius_m: 0.25,
         }
+    }
+}
+
+impl CourseConfig {
+    /// Semantic checks of the section, keys relative to it (`segments[0].polygon`; the root
+    /// places them under `course`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        for (k, seg) in self.segments.iter().enumerate() {
+            if seg.polygon.len() < 3 {
+                bad(
+                    &format!("segments[{k}].polygon"),
+                    "at least 3 vertices",
+                    format!("{:?}", seg.polygon),
+                );
+            }
+        }
+        if let Some(c) = &self.clutter {
+            if !(c.region[2] > c.region[0] && c.region[3] > c.region[1]) {
+                bad(
+                    "clutter.region",
+                    "[x_min, y_min, x_max, y_max] with max > min",
+                    format!("{:?}", c.region),
+                );
+            }
+            if !(c.radius_m > 0.0 && c.radius_m.is_finite()) || c.count > 10_000 {
+                bad(
+                    "clutter",
+                    "radius_m > 0 and count ≤ 10000",
+                    format!("radius {} count {}", c.radius_m, c.count),
+                );
+            }
+        }
+        if !(self.body_radius_m.is_finite() && self.body_radius_m > 0.0) {
+            bad(
+                "body_radius_m",
+                "a radius > 0 m",
+                self.body_radius_m.to_string(),
+            );
+        }
+        out
     }
 }
 

@@ -2,6 +2,7 @@
 //! pruning thresholds, covariance model, timing and ID code, with their checks. The system
 //! resolves it into [`CameraParams`](super::CameraParams).
 
+use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 
 /// Which camera a `sensor.camera` section starts from (MODEL §5). Explicit `focal_px` or
@@ -200,32 +201,30 @@ impl CameraConfig {
             .to_degrees()
     }
 
-    /// Semantic checks of the `sensor.camera` section (reported through `bad(key, expected, found)`).
-    pub(crate) fn validate_into(&self, bad: &mut impl FnMut(&str, &str, String)) {
-        let k = |s: &str| format!("sensor.camera.{s}");
+    /// Semantic checks of the section, keys relative to it (`width_px`, not
+    /// `sensor.camera.width_px`; the composing level places them).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
         for (key, v) in [("width_px", self.width_px), ("height_px", self.height_px)] {
             if !(16..=8192).contains(&v) {
-                bad(&k(key), "an image size in 16..=8192 px", v.to_string());
+                bad(key, "an image size in 16..=8192 px", v.to_string());
             }
         }
-        if let Some(h) = self.hfov_deg {
-            if !(h.is_finite() && h > 1.0 && h < 170.0) {
-                bad(
-                    &k("hfov_deg"),
-                    "an angle in (1, 170) degrees",
-                    h.to_string(),
-                );
-            }
+        if let Some(h) = self.hfov_deg
+            && !(h.is_finite() && h > 1.0 && h < 170.0)
+        {
+            bad("hfov_deg", "an angle in (1, 170) degrees", h.to_string());
         }
         if let Some(f) = self.focal_px {
             if !(f.is_finite() && f > 1.0) {
-                bad(&k("focal_px"), "a focal length > 1 px", f.to_string());
+                bad("focal_px", "a focal length > 1 px", f.to_string());
             } else if let Some(h) = self.hfov_deg {
                 // Eq 5.9 ties the two: a config that gives both must give a consistent pair.
                 let f_h = focal_from_hfov(self.width_px, h);
                 if h.is_finite() && h > 1.0 && h < 170.0 && ((f - f_h) / f).abs() > 0.01 {
                     bad(
-                        &k("focal_px"),
+                        "focal_px",
                         &format!(
                             "a focal length consistent with hfov_deg = {h} by Eq 5.9 \
                              (f = width/(2 tan(hfov/2)) = {f_h:.1} px), or only one of the two"
@@ -237,7 +236,7 @@ impl CameraConfig {
         }
         for (key, v) in [("k1", self.k1), ("k2", self.k2)] {
             if !(v.is_finite() && v.abs() <= 1.0) {
-                bad(&k(key), "a distortion coefficient in −1..=1", v.to_string());
+                bad(key, "a distortion coefficient in −1..=1", v.to_string());
             }
         }
         let pos = [
@@ -261,7 +260,7 @@ impl CameraConfig {
         ];
         for (key, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                bad(&k(key), "a value > 0", v.to_string());
+                bad(key, "a value > 0", v.to_string());
             }
         }
         let nonneg = [
@@ -275,48 +274,49 @@ impl CameraConfig {
         ];
         for (key, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
-                bad(&k(key), "a value ≥ 0", v.to_string());
+                bad(key, "a value ≥ 0", v.to_string());
             }
         }
         if self.pixel_noise_std_px > 0.0 && self.pixel_noise_px < 0.5 * self.pixel_noise_std_px {
             bad(
-                &k("pixel_noise_px"),
+                "pixel_noise_px",
                 "a bound ≥ half of pixel_noise_std_px (the truncated Gaussian is redrawn until inside)",
                 self.pixel_noise_px.to_string(),
             );
         }
         if self.delay_ms > 2000.0 {
             bad(
-                &k("delay_ms"),
+                "delay_ms",
                 "a delay in 0..=2000 ms",
                 self.delay_ms.to_string(),
             );
         }
         if self.false_blobs_per_frame > 8.0 {
             bad(
-                &k("false_blobs_per_frame"),
+                "false_blobs_per_frame",
                 "a mean in 0..=8 blobs per frame",
                 self.false_blobs_per_frame.to_string(),
             );
         }
         if self.id_on_ms >= self.id_base_period_ms {
             bad(
-                &k("id_on_ms"),
+                "id_on_ms",
                 "an on-time shorter than id_base_period_ms",
                 self.id_on_ms.to_string(),
             );
         }
         for (key, v) in [("sigma_c2", self.sigma_c2), ("sigma_c3", self.sigma_c3)] {
-            if let Some(x) = v {
-                if !(x.is_finite() && x > 0.0) {
-                    bad(&k(key), "a threshold > 0", x.to_string());
-                }
+            if let Some(x) = v
+                && !(x.is_finite() && x > 0.0)
+            {
+                bad(key, "a threshold > 0", x.to_string());
             }
         }
-        if let Some(h) = self.mount_height_m {
-            if !(h.is_finite() && (0.0..=0.5).contains(&h)) {
-                bad(&k("mount_height_m"), "a height in 0..=0.5 m", h.to_string());
-            }
+        if let Some(h) = self.mount_height_m
+            && !(h.is_finite() && (0.0..=0.5).contains(&h))
+        {
+            bad("mount_height_m", "a height in 0..=0.5 m", h.to_string());
         }
+        out
     }
 }
