@@ -154,6 +154,7 @@ impl SweepPlan {
                     found,
                     expected: Some(expected.to_string()),
                     suggestion: None,
+                    help: None,
                 }
             };
         let mut errors = Vec::new();
@@ -189,6 +190,7 @@ impl SweepPlan {
                         "an existing scenario file; the path is relative to the sweep file".into(),
                     ),
                     suggestion: None,
+                    help: None,
                 }]));
             }
             Err(e) => return Err(e),
@@ -421,14 +423,7 @@ impl SweepPlan {
                                 .value_position(&i.key)
                                 .or_else(|| scenario_src.key_position(&i.key)),
                         });
-                    let d = Diagnostic {
-                        origin,
-                        key: Some(i.key.clone()),
-                        problem: "invalid value for".into(),
-                        found: Some(i.found.clone()),
-                        expected: Some(i.expected.clone()),
-                        suggestion: None,
-                    };
+                    let d = Diagnostic::from_issue(origin, &i);
                     if !errors.contains(&d) {
                         errors.push(d);
                     }
@@ -592,6 +587,7 @@ fn invalid(mut errors: Vec<Diagnostic>) -> ConfigError {
             found: None,
             expected: None,
             suggestion: None,
+            help: None,
         });
     }
     ConfigError::Invalid(errors)
