@@ -8,13 +8,79 @@
 //! Cartesian coordinates, so the tracker weighs range and angle errors correctly.
 
 use super::{RelMeasurement, RelativeSensor};
-use crate::config::IdealSensorConfig;
 use crate::dynamics::QuadState;
+use crate::issue::ConfigIssue;
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::world::World;
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// The `ideal` relative sensor: truth plus Gaussian noise in spherical coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdealSensorConfig {
+    /// Measurement rate per neighbour [Hz] [chosen: 40 Hz, the stack rate].
+    pub rate_hz: f64,
+    /// Delivery delay [s] [chosen: 0].
+    pub delay_s: f64,
+    /// Range noise σ [m] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
+    pub range_std_m: f64,
+    /// Bearing noise σ [deg] [chosen: 1°].
+    pub bearing_std_deg: f64,
+    /// Elevation noise σ [deg] [chosen: 1°].
+    pub elevation_std_deg: f64,
+    /// Relative-yaw noise σ [deg] [chosen: 3°].
+    pub rel_yaw_std_deg: f64,
+    /// Horizontal field of view centred on the body x axis [deg]; none = 360°.
+    pub hfov_deg: Option<f64>,
+}
+
+impl Default for IdealSensorConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 40.0,
+            delay_s: 0.0,
+            range_std_m: 0.03,
+            bearing_std_deg: 1.0,
+            elevation_std_deg: 1.0,
+            rel_yaw_std_deg: 3.0,
+            hfov_deg: None,
+        }
+    }
+}
+
+impl IdealSensorConfig {
+    /// Semantic checks of the section, keys relative to it (`rate_hz`; the composing level
+    /// places them under `sensor.ideal`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out = Vec::new();
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            bad("rate_hz", "a rate > 0 Hz", self.rate_hz.to_string());
+        }
+        if !(self.delay_s.is_finite() && self.delay_s >= 0.0 && self.delay_s <= 2.0) {
+            bad("delay_s", "a delay in 0..=2 s", self.delay_s.to_string());
+        }
+        for (k, x) in [
+            ("range_std_m", self.range_std_m),
+            ("bearing_std_deg", self.bearing_std_deg),
+            ("elevation_std_deg", self.elevation_std_deg),
+            ("rel_yaw_std_deg", self.rel_yaw_std_deg),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                bad(k, "a standard deviation ≥ 0", x.to_string());
+            }
+        }
+        if let Some(h) = self.hfov_deg
+            && !(h.is_finite() && h > 0.0 && h <= 360.0)
+        {
+            bad("hfov_deg", "an angle in (0, 360] degrees", h.to_string());
+        }
+        out
+    }
+}
 
 /// Ideal sensor parameters resolved to SI units.
 #[derive(Clone, Debug, PartialEq)]
