@@ -1,0 +1,263 @@
+//! The steering layer at run time (§5.2.2): the driver that produces the formation's motion
+//! command — the script's `fgoto`/`vgoto` alone, the external system (Algorithm 2), a scripted
+//! teleoperator or the closed-loop random-points teleoperator — and the command link(s) that carry
+//! it to the UAVs: one per UAV for the virtual structure's broadcast, the leader's for
+//! leader-follower.
+//!
+//! The drivers stand outside the formation: the external system sees the true formation centre
+//! plus its measurement noise (and, for leader-follower, the leader's pose, as a teleoperator
+//! watching would). Nothing here reaches a UAV except through its link.
+
+use super::SimEvent;
+use super::vehicle::Vehicle;
+use crate::config::{Driver, SteeringConfig, SteeringMode};
+use crate::control::formation::FormationSpec;
+use crate::control::steering::external::{
+    CommandLink, ExternalParams, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre,
+    watched_heading,
+};
+use crate::control::steering::virtual_structure::VsCommand;
+use crate::dynamics::QuadState;
+use crate::math::{rot2, wrap_pi, yaw};
+use crate::rng::{ChaCha8Rng, Purpose, WORLD, stream};
+use nalgebra::Vector3;
+
+/// Who produces the formation's motion command (`steering.driver`).
+#[derive(Clone, Debug)]
+pub(super) enum SteeringDriver {
+    /// `timeline`: only the script's `fgoto` (virtual structure) and `vgoto` commands steer.
+    Timeline,
+    /// The external system watching the formation (Algorithm 2).
+    External(Box<ExternalDriver>),
+    /// A scripted teleoperator (`teleop`, or `random_points` open loop).
+    Script(Teleop),
+    /// The closed-loop random-points teleoperator (leader-follower with `closed_loop`).
+    Points(PointsTeleop),
+}
+
+/// The external system with what it needs to measure the formation centre.
+#[derive(Clone, Debug)]
+pub(super) struct ExternalDriver {
+    /// Its estimator and switching law.
+    system: ExternalSystem,
+    /// Its parameters (the centre measurement's noise).
+    params: ExternalParams,
+    /// The centre-measurement noise stream.
+    rng: ChaCha8Rng,
+}
+
+/// The leader-follower command link: the leader's `vgoto` (velocity in its flying frame, yaw
+/// rate) with its loss stream.
+#[derive(Clone, Debug)]
+struct LeaderLink {
+    leader: usize,
+    link: CommandLink<(Vector3<f64>, f64)>,
+    rng: ChaCha8Rng,
+}
+
+/// The command link(s) from the driver to the UAVs (`steering.mode`), each with its loss stream.
+#[derive(Clone, Debug)]
+enum Links {
+    /// Virtual structure: the formation command (u_vfx, u_vfy, u_zf, u_wfz) to every UAV.
+    Broadcast(Vec<(CommandLink<VsCommand>, ChaCha8Rng)>),
+    /// Leader-follower: the leader's `vgoto`.
+    Leader(Box<LeaderLink>),
+}
+
+/// The steering layer of one run.
+#[derive(Clone, Debug)]
+pub(super) struct Steering {
+    driver: SteeringDriver,
+    links: Links,
+    /// When the driver started (the `steer` command).
+    started_s: Option<f64>,
+    /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
+    fgoto: [f64; 4],
+}
+
+impl Steering {
+    /// The driver and links of `st` for `spec`'s `n` UAVs; a random-points script draws its
+    /// points from `world` (the world stream, after the start positions).
+    pub(super) fn new(
+        st: &SteeringConfig,
+        spec: &FormationSpec,
+        n: usize,
+        seed: u64,
+        world: &mut ChaCha8Rng,
+    ) -> Self {
+        let lf = st.mode == SteeringMode::LeaderFollower;
+        let l = spec.leader;
+        let driver = match st.driver {
+            Driver::Timeline => SteeringDriver::Timeline,
+            Driver::External => SteeringDriver::External(Box::new(ExternalDriver {
+                system: if lf {
+                    ExternalSystem::new_leader(
+                        &st.external,
+                        st.goals.clone(),
+                        spec.pos_f[l],
+                        spec.yaw_f[l],
+                    )
+                } else {
+                    ExternalSystem::new(&st.external, st.goals.clone())
+                },
+                params: st.external.clone(),
+                rng: stream(seed, WORLD, Purpose::Steering),
+            })),
+            Driver::Teleop => {
+                let leader_script = lf && !st.leader_full_script && !st.teleop_leader.is_empty();
+                SteeringDriver::Script(Teleop::new(if leader_script {
+                    st.teleop_leader.clone()
+                } else {
+                    st.teleop.clone()
+                }))
+            }
+            Driver::RandomPoints => {
+                let r = &st.random_points;
+                let (tp, pts) =
+                    Teleop::random_points(world, r.n, r.half_extent_m, r.speed_mps, 0.0, r.pause_s);
+                if lf && r.closed_loop {
+                    SteeringDriver::Points(PointsTeleop::new(pts, r.speed_mps, r.pause_s, r.tol_m))
+                } else {
+                    SteeringDriver::Script(tp)
+                }
+            }
+        };
+        let link_rng = |i: usize| stream(seed, i as u32, Purpose::Steering);
+        let links = if lf {
+            Links::Leader(Box::new(LeaderLink {
+                leader: l,
+                link: CommandLink::new(&st.link),
+                rng: link_rng(l),
+            }))
+        } else {
+            Links::Broadcast(
+                (0..n)
+                    .map(|i| (CommandLink::new(&st.link), link_rng(i)))
+                    .collect(),
+            )
+        };
+        Self {
+            driver,
+            links,
+            started_s: None,
+            fgoto: [0.0, 0.0, spec.height_m, 0.0],
+        }
+    }
+
+    /// The `steer` command: the driver starts at `t`.
+    pub(super) fn start(&mut self, t: f64) {
+        self.started_s = Some(t);
+    }
+
+    /// The `fgoto` command (and `formation_config`'s reset): the broadcast formation motion
+    /// command (u_vfx, u_vfy, u_zf, u_wfz).
+    pub(super) fn set_fgoto(&mut self, u: [f64; 4]) {
+        self.fgoto = u;
+    }
+
+    /// The external system, when it drives.
+    pub(super) fn external(&self) -> Option<&ExternalSystem> {
+        match &self.driver {
+            SteeringDriver::External(ext) => Some(&ext.system),
+            _ => None,
+        }
+    }
+
+    /// One control period at `t`: the driver's command through the link(s) into the UAVs'
+    /// `vs_cmd` (virtual structure) or the leader's `vgoto` (leader-follower, once started).
+    pub(super) fn steer(
+        &mut self,
+        t: f64,
+        dt: f64,
+        states: &[QuadState],
+        spec: &FormationSpec,
+        vehicles: &mut [Vehicle],
+        events: &mut Vec<SimEvent>,
+    ) {
+        let rel_t = self.started_s.map(|t0| t - t0);
+        let fg = self.fgoto;
+        match &mut self.links {
+            Links::Broadcast(links) => {
+                let cmd = match (rel_t, &mut self.driver) {
+                    (Some(_), SteeringDriver::External(ext)) => {
+                        let meas = noisy_centre(&ext.params, &true_centre(states), &mut ext.rng);
+                        Some(ext.system.step(t, Some(meas), dt))
+                    }
+                    (Some(tr), SteeringDriver::Script(tp)) => {
+                        Some(tp.vs_command(tr, spec.height_m))
+                    }
+                    _ => None,
+                }
+                .unwrap_or(VsCommand {
+                    u_vfx: fg[0],
+                    u_vfy: fg[1],
+                    u_zf: fg[2],
+                    u_wfz: fg[3],
+                });
+                for ((link, rng), v) in links.iter_mut().zip(vehicles.iter_mut()) {
+                    link.send(t, cmd, rng);
+                    // A dead link holds the formation in place (the thesis's worst case, L10280).
+                    v.vs_cmd = link.receive(t).unwrap_or(VsCommand::hold(fg[2]));
+                }
+            }
+            Links::Leader(ll) => {
+                let Some(tr) = rel_t else { return };
+                let l = ll.leader;
+                let s = &states[l];
+                let cmd = match &mut self.driver {
+                    SteeringDriver::External(ext) => {
+                        let meas = noisy_centre(&ext.params, &true_centre(states), &mut ext.rng);
+                        Some(
+                            ext.system
+                                .step_leader(t, s.pos_w, yaw(&s.q_wb), Some(meas), dt),
+                        )
+                    }
+                    SteeringDriver::Points(pt) => {
+                        let (v, ev) = pt.command(t, s.pos_w.xy(), yaw(&s.q_wb));
+                        if let Some(e) = ev {
+                            events.push(SimEvent {
+                                t_s: t,
+                                uav: l,
+                                what: match e {
+                                    PointsEvent::Reached(k) => format!("point_reached {k}"),
+                                    PointsEvent::Leaving(k) => format!("point_leaving {k}"),
+                                },
+                            });
+                        }
+                        Some((v, 0.0))
+                    }
+                    // The script is written in the formation frame ("away from the formation",
+                    // L10506); the teleoperator, watching the formation and the leader, turns it
+                    // into the leader's flying frame: v_l = R(ψ̂_f − ψ_l) v_F. (Reading it as the
+                    // leader's own frame sent the leader *into* the formation: with aperture
+                    // control the front UAV faces its neighbours, backwards.)
+                    SteeringDriver::Script(tp) => {
+                        let (v, w) = tp.command(tr);
+                        let psi_l = yaw(&s.q_wb);
+                        let psi_f = watched_heading(
+                            Some(true_centre(states).xy()),
+                            s.pos_w.xy(),
+                            spec.pos_f[l],
+                            wrap_pi(psi_l - spec.yaw_f[l]),
+                        );
+                        let v_l = rot2(psi_f - psi_l, &v);
+                        Some((Vector3::new(v_l.x, v_l.y, 0.0), w))
+                    }
+                    SteeringDriver::Timeline => None,
+                };
+                if let Some(c) = cmd {
+                    ll.link.send(t, c, &mut ll.rng);
+                    let (v, w) = ll.link.receive(t).unwrap_or((Vector3::zeros(), 0.0));
+                    vehicles[l].vgoto_l = v;
+                    vehicles[l].vgoto_yaw_rate = w;
+                }
+            }
+        }
+    }
+}
+
+/// The true formation centre: what the external system measures (plus its noise) and what a
+/// teleoperator watching sees.
+fn true_centre(states: &[QuadState]) -> Vector3<f64> {
+    states.iter().fold(Vector3::zeros(), |a, s| a + s.pos_w) / states.len() as f64
+}

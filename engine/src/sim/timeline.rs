@@ -1,0 +1,254 @@
+//! The command timeline (§6.1.1's operator): the script's types — [`Command`], [`Condition`],
+//! [`TimelineEvent`], [`default_timeline`] — and, at run time, the cursor that fires each event
+//! when it is due and applies it to the UAVs' state machines and to the steering layer.
+//!
+//! Conditions are the operator's decision, taken from what the experimenter sees (the truth); their
+//! outcome reaches the UAVs only as commands.
+
+use super::{SimEvent, Simulation, all_operating, all_tracked, true_m1};
+use crate::autopilot::FlightCommand;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// A command of the §6.1.1 command set (thesis L8050–8110).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Command {
+    /// Load the geometry and reset the motion command: zero velocity, the formation height.
+    FormationConfig,
+    /// DOWN → HOME: take off to the formation height and hover.
+    Takeoff,
+    /// HOME/WAITING → OPERATING: the low-level controller takes the formation controller's
+    /// outputs (own velocity and height tracking, Eqs 4.12–4.13).
+    Operate,
+    /// Start the formation control algorithms (the consensus terms of Eqs 4.9–4.11).
+    Formation,
+    /// Velocity (and optionally height) command in the UAV's flying frame (default: the leader).
+    Vgoto,
+    /// Formation motion command (u_vfx, u_vfy, u_zf, u_wfz) broadcast to every UAV (§5.2.2):
+    /// `v_mps[0..2]` are u_vfx, u_vfy, `z_m` is u_zf, `yaw_rate_dps` is u_wfz.
+    Fgoto,
+    /// Formation controller off, hover in WAITING.
+    Stop,
+    /// Land and switch the motors off.
+    Land,
+    /// Start the steering driver (`steering.driver`).
+    Steer,
+}
+
+/// A condition a timeline event waits for (the operator's decision, taken from what the
+/// experimenter sees — the truth — never fed to the UAVs' controllers).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Condition {
+    /// Every UAV OPERATING and the true M1 below `metrics.converged_m1_m` for
+    /// `metrics.converged_hold_s`.
+    Converged,
+    /// Every UAV tracks every one of its designed neighbours (§7.2.1, L9860: the formation
+    /// algorithm starts only once every UAV observes all its neighbours). With the camera the
+    /// ID of a neighbour takes a few of its pulse periods to decode (up to ≈ 2 s for the 750 ms
+    /// period of UAV 3), so a fixed start time can begin with a neighbour still untracked.
+    AllTracked,
+}
+
+/// One command of the scenario's script. Events fire in file order: each at the first time
+/// that is ≥ `t_s`, ≥ the previous event's firing time + `delay_s`, and at which its `when`
+/// condition (if any) holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimelineEvent {
+    /// Earliest time [s].
+    #[serde(default)]
+    pub t_s: f64,
+    /// Wait after the previous event fired [s].
+    #[serde(default)]
+    pub delay_s: f64,
+    /// Condition to wait for.
+    #[serde(default)]
+    pub when: Option<Condition>,
+    /// What.
+    pub command: Command,
+    /// Which UAV; none = every UAV (for `vgoto`: the leader).
+    #[serde(default)]
+    pub uav: Option<usize>,
+    /// `vgoto` velocity in the UAV's flying frame, or `fgoto` (u_vfx, u_vfy, ·) [m/s].
+    #[serde(default)]
+    pub v_mps: [f64; 3],
+    /// `vgoto` / `fgoto` yaw rate [deg/s].
+    #[serde(default)]
+    pub yaw_rate_dps: f64,
+    /// `vgoto` / `fgoto` height [m]; none keeps the current one.
+    #[serde(default)]
+    pub z_m: Option<f64>,
+}
+
+impl TimelineEvent {
+    /// An event at `t_s` with no arguments.
+    pub fn at(t_s: f64, command: Command) -> Self {
+        Self {
+            t_s,
+            delay_s: 0.0,
+            when: None,
+            command,
+            uav: None,
+            v_mps: [0.0; 3],
+            yaw_rate_dps: 0.0,
+            z_m: None,
+        }
+    }
+}
+
+/// The §6.1.1 start-up: take off at t = 0; at 3 s, as the climb to the 1 m HOME height ends,
+/// operate and start the formation algorithms (starting before the hover has drifted keeps
+/// random starts inside the 3 m sensing range).
+pub fn default_timeline() -> Vec<TimelineEvent> {
+    vec![
+        TimelineEvent::at(0.0, Command::FormationConfig),
+        TimelineEvent::at(0.0, Command::Takeoff),
+        TimelineEvent::at(3.0, Command::Operate),
+        TimelineEvent::at(3.0, Command::Formation),
+    ]
+}
+
+/// The script at run time: the next event to fire, when the last one fired, and the clock of the
+/// `converged` condition.
+#[derive(Clone, Debug)]
+pub(super) struct Timeline {
+    script: Vec<TimelineEvent>,
+    next: usize,
+    last_fired_s: f64,
+    /// Since when `converged` has held without a break (reset when an event fires).
+    converged_since: Option<f64>,
+    /// `metrics.converged_hold_s`: how long `converged` must hold [s].
+    converged_hold_s: f64,
+}
+
+impl Timeline {
+    /// The cursor at the start of `script`.
+    pub(super) fn new(script: Vec<TimelineEvent>, converged_hold_s: f64) -> Self {
+        Self {
+            script,
+            next: 0,
+            last_fired_s: 0.0,
+            converged_since: None,
+            converged_hold_s,
+        }
+    }
+
+    /// The next event if it is due at `t` (its time and delay have passed and its condition
+    /// holds), marking it fired; `holds_now(c)` says whether `c` holds at this instant, and is
+    /// asked only when an event waits for `c`. The convergence clock runs whenever the next event
+    /// waits for it.
+    pub(super) fn next_due(
+        &mut self,
+        t: f64,
+        holds_now: impl FnOnce(Condition) -> bool,
+    ) -> Option<&TimelineEvent> {
+        let ev = self.script.get(self.next)?;
+        if t + 1e-9 < ev.t_s || t + 1e-9 < self.last_fired_s + ev.delay_s {
+            return None;
+        }
+        let holds = match ev.when {
+            None => true,
+            Some(c @ Condition::Converged) => {
+                let now = holds_now(c);
+                self.converged_long_enough(now, t)
+            }
+            Some(c @ Condition::AllTracked) => holds_now(c),
+        };
+        if !holds {
+            return None;
+        }
+        self.next += 1;
+        self.last_fired_s = t;
+        self.converged_since = None;
+        Some(&self.script[self.next - 1])
+    }
+
+    /// Whether `converged` (holding `now`) has held without a break for `converged_hold_s`;
+    /// a break restarts the clock.
+    fn converged_long_enough(&mut self, now: bool, t: f64) -> bool {
+        if !now {
+            self.converged_since = None;
+            return false;
+        }
+        let since = *self.converged_since.get_or_insert(t);
+        t - since >= self.converged_hold_s - 1e-9
+    }
+}
+
+impl Simulation {
+    /// Fires the due timeline events, in script order.
+    pub(super) fn apply_timeline(&mut self, t: f64) {
+        let m1_max = self.cfg.metrics.converged_m1_m;
+        loop {
+            let (vehicles, states, spec) = (&self.vehicles, &self.states, &self.spec);
+            let due = self.timeline.next_due(t, |c| match c {
+                Condition::Converged => all_operating(vehicles) && true_m1(states, spec) < m1_max,
+                Condition::AllTracked => all_tracked(vehicles, spec),
+            });
+            let Some(ev) = due.cloned() else { return };
+            self.fire(&ev, t);
+        }
+    }
+
+    /// Applies one fired event: formation-wide commands to the steering layer, the others to
+    /// their target UAVs (`uav`, or every UAV; `vgoto`'s default is the leader), each logged.
+    fn fire(&mut self, ev: &TimelineEvent, t: f64) {
+        let h = self.spec.height_m;
+        let targets: Vec<usize> = match (ev.command, ev.uav) {
+            (_, Some(u)) => vec![u],
+            (Command::Vgoto, None) => vec![self.spec.leader],
+            (_, None) => (0..self.vehicles.len()).collect(),
+        };
+        match ev.command {
+            Command::Fgoto => self.steering.set_fgoto([
+                ev.v_mps[0],
+                ev.v_mps[1],
+                ev.z_m.unwrap_or(h),
+                ev.yaw_rate_dps.to_radians(),
+            ]),
+            Command::Steer => self.steering.start(t),
+            Command::FormationConfig => self.steering.set_fgoto([0.0, 0.0, h, 0.0]),
+            _ => {}
+        }
+        for u in targets {
+            let v = &mut self.vehicles[u];
+            match ev.command {
+                Command::FormationConfig => {
+                    v.vgoto_l = Vector3::zeros();
+                    v.vgoto_yaw_rate = 0.0;
+                    v.z_cmd_m = h;
+                }
+                Command::Takeoff => {
+                    v.fsm.command(FlightCommand::Takeoff, t);
+                }
+                Command::Operate => {
+                    v.fsm.command(FlightCommand::Operate, t);
+                }
+                Command::Formation => v.formation_on = true,
+                Command::Stop => {
+                    v.formation_on = false;
+                    v.fsm.command(FlightCommand::Stop, t);
+                }
+                Command::Land => {
+                    v.formation_on = false;
+                    v.fsm.command(FlightCommand::Land, t);
+                }
+                Command::Vgoto => {
+                    v.vgoto_l = Vector3::from(ev.v_mps);
+                    v.vgoto_yaw_rate = ev.yaw_rate_dps.to_radians();
+                    if let Some(z) = ev.z_m {
+                        v.z_cmd_m = z;
+                    }
+                }
+                Command::Fgoto | Command::Steer => {}
+            }
+            self.events.push(SimEvent {
+                t_s: t,
+                uav: u,
+                what: format!("{:?}", ev.command).to_lowercase(),
+            });
+        }
+    }
+}
