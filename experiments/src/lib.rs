@@ -2,6 +2,7 @@
 //! `formation` command line.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod characterize;
 pub mod cli;
 pub mod manifest;

@@ -21,7 +21,6 @@
 //! cannot change results. All randomness comes from per-(seed, vehicle, purpose) streams.
 //! Construction is in `build`; test-only fault injection in `faults`, outside the step's work.
 
-pub mod bench;
 mod build;
 mod faults;
 mod sensing;

@@ -4,8 +4,7 @@
 use clap::Args;
 
 use super::{CliError, EXIT_OK, EXIT_USAGE};
-// TODO(lead): replace with `use engine::sim::bench;` and delete `bench_shim.rs`.
-use engine::sim::bench;
+use crate::bench;
 
 /// Arguments of `formation bench`.
 #[derive(Debug, Args)]

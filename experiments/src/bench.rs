@@ -1,13 +1,15 @@
 //! Throughput measurement behind `formation bench`: vehicle-steps per second per core for
 //! (a) N hovering vehicles under attitude control at 1 kHz with no sensing — the workload other
 //! simulators publish — and (b) the full onboard stack with the ideal sensor.
+//!
+//! The wall-clock timing lives here, outside the engine (which does no I/O and reads no clock).
 
-use super::Simulation;
-use crate::autopilot::{AttitudeCommand, Autopilot};
-use crate::config::{GraphKind, ScenarioConfig, StartKind};
-use crate::dynamics::{self, PropellerNoise, QuadState};
-use crate::math::tilt_fast;
-use crate::rng::{Purpose, stream};
+use engine::autopilot::{AttitudeCommand, Autopilot};
+use engine::config::{GraphKind, ScenarioConfig, StartKind};
+use engine::dynamics::{self, PropellerNoise, QuadState};
+use engine::math::tilt_fast;
+use engine::rng::{Purpose, stream};
+use engine::sim::Simulation;
 use nalgebra::Vector3;
 use std::time::Instant;
 
@@ -44,6 +46,7 @@ pub fn run(kind: BenchKind, n: usize, seconds: f64) -> BenchResult {
     }
 }
 
+/// Workload (a): dynamics, attitude loop, mixer and held thrust noise only.
 fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     let cfg = ScenarioConfig::default();
     let qp = cfg.vehicle.clone();
@@ -95,6 +98,7 @@ fn attitude_only(n: usize, seconds: f64) -> BenchResult {
     }
 }
 
+/// Workload (b): [`Simulation::step`] in formation flight, after take-off.
 fn full_stack(n: usize, seconds: f64) -> BenchResult {
     let mut cfg = ScenarioConfig::default();
     cfg.formation.n_uav = n;
