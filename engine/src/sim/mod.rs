@@ -217,11 +217,12 @@ impl Simulation {
         if let Some(f) = &self.faults {
             f.inject(t, &mut self.states);
         }
+        // 1: `self.states` is the snapshot until `fly_period`.
         self.apply_timeline(t);
+        self.steer(t);
         if self.physics_step.is_multiple_of(self.sensor.period_steps()) {
             self.capture(t);
         }
-        self.steer(t);
         self.onboard(t);
         self.fly_period();
         self.check_bounded()
@@ -239,8 +240,8 @@ impl Simulation {
         );
     }
 
-    /// Steps 3–5 for every UAV: its self sensors sample the snapshot, then its onboard pipeline
-    /// (estimators, controllers) sets the attitude command the auto-pilot holds.
+    /// Steps 3 (self sensors) to 5 for every UAV: its self sensors sample the snapshot, then its
+    /// onboard pipeline (estimators, controllers) sets the attitude command the auto-pilot holds.
     fn onboard(&mut self, t: f64) {
         let cfg = &self.cfg;
         let sensing = SelfSensing {
