@@ -252,3 +252,46 @@ impl Simulation {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fired(tl: &mut Timeline, t: f64, holds: bool) -> Option<Command> {
+        tl.next_due(t, |_| holds).map(|e| e.command)
+    }
+
+    #[test]
+    fn events_fire_in_order_after_their_time_and_delay() {
+        let mut tl = Timeline::new(
+            vec![
+                TimelineEvent::at(1.0, Command::Takeoff),
+                TimelineEvent {
+                    delay_s: 2.0,
+                    ..TimelineEvent::at(0.0, Command::Operate)
+                },
+            ],
+            0.0,
+        );
+        assert_eq!(fired(&mut tl, 0.5, true), None);
+        assert_eq!(fired(&mut tl, 1.0, true), Some(Command::Takeoff));
+        assert_eq!(fired(&mut tl, 2.5, true), None);
+        assert_eq!(fired(&mut tl, 3.0, true), Some(Command::Operate));
+        assert_eq!(fired(&mut tl, 10.0, true), None);
+    }
+
+    #[test]
+    fn converged_must_hold_without_a_break() {
+        let ev = TimelineEvent {
+            when: Some(Condition::Converged),
+            ..TimelineEvent::at(0.0, Command::Stop)
+        };
+        let mut tl = Timeline::new(vec![ev], 1.0);
+        assert_eq!(fired(&mut tl, 0.0, true), None);
+        assert_eq!(fired(&mut tl, 0.5, false), None);
+        // The break restarted the clock at 0.6 s.
+        assert_eq!(fired(&mut tl, 0.6, true), None);
+        assert_eq!(fired(&mut tl, 1.5, true), None);
+        assert_eq!(fired(&mut tl, 1.6, true), Some(Command::Stop));
+    }
+}
