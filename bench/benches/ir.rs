@@ -7,7 +7,7 @@ use engine::config::{GraphKind, ScenarioConfig, SensorKind, Shape, StartKind};
 use engine::dynamics::{QuadState, QuadrotorParams};
 use engine::rng::{Purpose, stream};
 use engine::sensors::RelativeSensor;
-use engine::sensors::ir::{IrConfig, IrSensor};
+use engine::sensors::ir::{IrSensor, config::IrConfig};
 use engine::sim::Simulation;
 use nalgebra::Vector3;
 use std::hint::black_box;

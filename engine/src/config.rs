@@ -237,7 +237,7 @@ pub struct SensorConfig {
     /// Camera parameters (§5.1.1).
     pub camera: CameraConfig,
     /// IR system parameters (§5.1.2).
-    pub ir: crate::sensors::ir::IrConfig,
+    pub ir: crate::sensors::ir::config::IrConfig,
 }
 
 impl Default for SensorConfig {

@@ -11,6 +11,11 @@
 //! the fit. Each segment is also available in the thesis's form `α_s + β_s E + γ_s E²`
 //! ([`GainCurve::segment_coeffs`]). For fixed knots, g is linear in `(g(0), s_0 … s_K)`, which is
 //! what makes Algorithm 1's `optimize_g` a linear least-squares problem (calibration.rs).
+//!
+//! The sensor evaluates Eq 5.11 for a station's receivers four at a time (`lanes.rs`); a
+//! report's measurements are [`RssSample`]s.
+
+pub(super) mod lanes;
 
 use crate::issue::ConfigIssue;
 use crate::math::fmax;
@@ -333,6 +338,18 @@ impl RssModel {
         let e = self.g.inverse(rss).max(1e-9);
         (gain * self.f.f(c) / e).sqrt()
     }
+}
+
+/// One RSS measurement of beacon `beacon` at receiver `receiver` (indices into the believed
+/// geometry), above the detection threshold and with a known beacon ID.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RssSample {
+    /// Beacon index in the marker.
+    pub beacon: u8,
+    /// Receiver index.
+    pub receiver: u8,
+    /// Measured RSS.
+    pub rss: f64,
 }
 
 #[cfg(test)]
