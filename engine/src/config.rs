@@ -722,17 +722,17 @@ pub struct SteeringConfig {
     /// External system parameters (KF 5.30–5.31, heading 5.32, Algorithm 2).
     pub external: crate::control::steering::external::ExternalParams,
     /// Teleoperator script.
-    pub teleop: Vec<crate::control::steering::external::TeleopSegment>,
+    pub teleop: Vec<crate::control::steering::external::teleop::TeleopSegment>,
     /// Teleoperator script for leader-follower, when it must differ (§7.2.4: the LF leader could
     /// only move away from the formation and not rotate it, L10506). Empty: `teleop` is used.
-    pub teleop_leader: Vec<crate::control::steering::external::TeleopSegment>,
+    pub teleop_leader: Vec<crate::control::steering::external::teleop::TeleopSegment>,
     /// Fly `teleop` (the full script) in leader-follower too, ignoring `teleop_leader`: the
     /// stricter comparison.
     pub leader_full_script: bool,
     /// Random-points driver.
     pub random_points: RandomPointsConfig,
     /// Command link (perfect by default, as in the thesis).
-    pub link: crate::control::steering::external::Link,
+    pub link: crate::control::steering::external::link::Link,
     /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
     /// 5.27/5.29, or `exact`: measured neighbour + its known offset).
     pub centre_estimate: crate::control::steering::CentreEstimate,

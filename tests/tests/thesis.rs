@@ -707,7 +707,9 @@ fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64, (f64, f64)) {
                     cc += p.dot(&q);
                 }
                 let ext = sim.external().unwrap();
-                if ext.mode() == engine::control::steering::external::SteerMode::Translate {
+                if ext.mode()
+                    == engine::control::steering::external::algorithm2::SteerMode::Translate
+                {
                     let e = engine::math::wrap_pi(he - sc.atan2(cc)).abs().to_degrees();
                     h_max = h_max.max(e);
                     h_sum += e;

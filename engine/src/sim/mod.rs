@@ -29,9 +29,10 @@ use crate::control::avoidance::repulsion;
 use crate::control::formation::{
     FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
 };
-use crate::control::steering::external::{
-    CommandLink, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre, watched_heading,
-};
+use crate::control::steering::external::ExternalSystem;
+use crate::control::steering::external::estimator::{noisy_centre, watched_heading};
+use crate::control::steering::external::link::CommandLink;
+use crate::control::steering::external::teleop::{PointsEvent, PointsTeleop, Teleop};
 use crate::control::steering::leader_follower::{apply_hierarchical_weights, hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
 use crate::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
