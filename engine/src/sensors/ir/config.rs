@@ -320,8 +320,10 @@ mod tests {
 
     #[test]
     fn config_issues_name_the_key() {
-        let mut c = IrConfig::default();
-        c.detection_threshold = -1.0;
+        let mut c = IrConfig {
+            detection_threshold: -1.0,
+            ..Default::default()
+        };
         c.geometry.faults.push(geometry::ReceiverFault {
             receiver: 99,
             ..Default::default()
