@@ -159,7 +159,7 @@ pub struct IrSensor {
     station_rx: Vec<Vec<u8>>,
     /// Per true station: its live receivers' position, heading, f, and the energy below which
     /// their RSS cannot clear the threshold even with +6σ of noise (g is not evaluated below
-    /// it), in blocks of [`LANES`].
+    /// it), in blocks of [`LANES`](rss::lanes::LANES).
     lanes: Vec<Vec<RxLanes>>,
     /// Per true station: the own-body clearance factor of [`Self::blocked`] (∞ = none).
     own_clear: Vec<f64>,

@@ -1,4 +1,4 @@
-//! The stages of one IR report of one observer ([`IrSensor::measure`], MODEL §6), in their
+//! The stages of one IR report of one observer (`IrSensor::measure`, MODEL §6), in their
 //! order: the markers in range and within the slot capacity (Eq 5.19's channel), then per
 //! neighbour the RSS of its beacons at the observer's receivers (Eqs 5.11–5.12, thesis
 //! §5.1.2.2), its neighbour slot, its beacon IDs (Appendix B) and its pose extraction (the
