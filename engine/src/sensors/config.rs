@@ -5,7 +5,7 @@
 
 use super::camera::config::CameraConfig;
 use super::ideal::IdealSensorConfig;
-use super::ir::IrConfig;
+use super::ir::config::IrConfig;
 use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 

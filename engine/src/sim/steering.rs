@@ -11,10 +11,10 @@
 use super::SimEvent;
 use super::vehicle::Vehicle;
 use crate::control::formation::FormationSpec;
-use crate::control::steering::external::{
-    CommandLink, ExternalParams, ExternalSystem, PointsEvent, PointsTeleop, Teleop, noisy_centre,
-    watched_heading,
-};
+use crate::control::steering::external::estimator::{noisy_centre, watched_heading};
+use crate::control::steering::external::link::CommandLink;
+use crate::control::steering::external::teleop::{PointsEvent, PointsTeleop, Teleop};
+use crate::control::steering::external::{ExternalParams, ExternalSystem};
 use crate::control::steering::virtual_structure::VsCommand;
 use crate::control::steering::{Driver, SteeringConfig, SteeringMode};
 use crate::dynamics::QuadState;
