@@ -12,6 +12,7 @@ pub mod load;
 pub mod measurements;
 pub mod plots;
 pub mod report;
+pub mod schema;
 pub mod tables;
 pub mod thesis;
 

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use crate::manifest::{ShardInfo, ShardSummary, SweepCounts, SweepManifest};
-use crate::output::{self, OutputError, RUN_COLUMNS, SweptType, Table};
+use crate::output::{self, OutputError, SweptType, Table};
 
 /// Why a sweep cannot use its DIR, or could not write it.
 #[derive(Debug, thiserror::Error)]
@@ -244,7 +244,7 @@ fn check_resumable(
         let theirs: Vec<(String, String)> = schema
             .fields()
             .iter()
-            .filter(|f| !RUN_COLUMNS.contains(&f.name().as_str()))
+            .filter(|f| !analysis::schema::runs::is_fixed(f.name()))
             .map(|f| (f.name().clone(), f.data_type().to_string()))
             .collect();
         let ours: Vec<(String, String)> = swept

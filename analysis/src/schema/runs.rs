@@ -1,0 +1,77 @@
+//! The `runs` table: one row per run. What the run is ([`HEAD`]), then one column per swept key
+//! (named by the dotted key, typed as swept), then what it produced and how it ran ([`RESULT`]).
+
+use arrow_schema::{DataType, Field};
+
+use super::{Column, columns};
+
+columns! {
+    /// The columns before the swept ones: the run's identity and set-up.
+    HEAD = [
+        RUN_ID: "run_id", Utf8, required =>
+            "stable id: the first 16 hex digits of SHA-256 over the canonical resolved scenario and the seed";
+        SWEEP: "sweep", Utf8, required =>
+            "sweep name (the scenario name for `formation run`)";
+        SCENARIO: "scenario", Utf8, required => "scenario name";
+        SEED: "seed", UInt64, required => "replicate seed";
+        N_UAV: "n_uav", Int64, required => "formation size";
+        PSI_B_DEG: "psi_b_deg", Float64, required => "ψ_b bias magnitude [deg]";
+        STEERING: "steering", Utf8, required => "`leader_follower` or `virtual_structure`";
+        SENSOR: "sensor", Utf8, required => "`ideal`, `ir` or `camera`";
+        FOV_CONTROL: "fov_control", Boolean, required =>
+            "aperture control (Eqs 5.20–5.21) on";
+        COURSE: "course", Utf8, required => "course kind (`empty`, `cluttered`, …)";
+    ]
+}
+
+columns! {
+    /// The columns after the swept ones: the run's metrics and bookkeeping.
+    RESULT = [
+        M1_MAX_M: "m1_max_m", Float64, required =>
+            "M1: maximum over time and designed pairs of |e_ij − e_ij,d| [m]";
+        M1_MEAN_M: "m1_mean_m", Float64, required => "time mean of the instantaneous M1 [m]";
+        M1_FINAL_M: "m1_final_m", Float64, required =>
+            "instantaneous M1 averaged over the last 2 s of the run [m]";
+        M1_STD_M: "m1_std_m", Float64, required =>
+            "standard deviation of the instantaneous M1 over the run [m] (for pooling runs)";
+        M1_SAMPLES: "m1_samples", Int64, required =>
+            "number of M1 samples behind the mean and std (for pooling runs)";
+        BROKE: "broke", Boolean, required => "the formation broke (MODEL §9)";
+        RECOVERED: "recovered", Boolean, required =>
+            "it broke and was whole again by the end";
+        M2_FAIL: "m2_fail", Boolean, required =>
+            "broke and did not recover (M2 is the share of such runs)";
+        TIME_TO_BREAK_S: "time_to_break_s", Float64, nullable =>
+            "time of the first break [s]; null when it never broke";
+        EDGES_IN_VIEW_FRAC: "edges_in_view_frac", Float64, nullable =>
+            "time mean of the fraction of designed sensing edges detectable in truth; null without formation metrics";
+        SENSING_CONNECTED_FRAC: "sensing_connected_frac", Float64, nullable =>
+            "fraction of the time the detectable designed graph was connected; null without formation metrics";
+        COLLISIONS: "collisions", Int64, required =>
+            "UAV–UAV and UAV–obstacle contacts (onsets)";
+        SIM_TIME_S: "sim_time_s", Float64, required => "simulated seconds";
+        WALL_TIME_S: "wall_time_s", Float64, required => "wall-clock seconds";
+        RATE_HZ: "rate_hz", Float64, required =>
+            "mean delivered relative-measurement rate per observed neighbour [Hz]";
+        STATUS: "status", Utf8, required => "`ok`, `diverged` or `panicked`";
+        ERROR: "error", Utf8, nullable => "what went wrong when status ≠ ok";
+        ENGINE_VERSION: "engine_version", Utf8, required => "version of the engine that ran it";
+        CONFIG_TOML: "config_toml", Utf8, required =>
+            "the fully resolved scenario as TOML, enough to re-run this row exactly";
+    ]
+}
+
+/// Every fixed column, in file order (the swept columns go between the two parts).
+pub fn fixed() -> impl Iterator<Item = &'static Column> {
+    HEAD.iter().chain(RESULT)
+}
+
+/// Whether `name` is a fixed column (anything else in a `runs` file is a swept column).
+pub fn is_fixed(name: &str) -> bool {
+    fixed().any(|c| c.name == name)
+}
+
+/// The field of a swept column: named by its dotted key, typed as swept, never null.
+pub fn swept_field(key: &str, data_type: DataType) -> Field {
+    Field::new(key, data_type, false)
+}
