@@ -91,7 +91,7 @@ pub struct SegmentStats {
 
 impl SegmentStats {
     /// From the rows of one segment (one per run).
-    pub fn of<'a>(rows: impl IntoIterator<Item = &'a crate::plots::data::SegmentRow>) -> Self {
+    pub fn of<'a>(rows: impl IntoIterator<Item = &'a crate::load::SegmentRow>) -> Self {
         let (mut means, mut max_sum, mut n_rows, mut broke) = (Vec::new(), 0.0, 0, 0);
         for r in rows {
             n_rows += 1;

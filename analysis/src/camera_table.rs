@@ -25,7 +25,10 @@
 //! 1.39, Eq 5.6's e² gives 1.36). σ = 0.31 px meets 0.28 m at 3.5 m (0.284 m) but breaks the
 //! < 0.20 m bound at 3 m (0.210 m): the thesis's two figures grow faster than e².
 
-use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch};
+use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+
+use crate::load;
+use crate::schema::{Column, measurements as mc};
 
 /// The columns of one `measurements` row this module reads.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,53 +71,40 @@ pub enum TableError {
     Column(&'static str),
 }
 
-fn f64_col<'a>(b: &'a RecordBatch, name: &'static str) -> Result<&'a Float64Array, TableError> {
-    b.column_by_name(name)
-        .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
-        .ok_or(TableError::Column(name))
+fn get<'a, A: Array + 'static>(b: &'a RecordBatch, c: &Column) -> Result<&'a A, TableError> {
+    load::opt::<A>(b, c).ok_or(TableError::Column(c.name))
 }
 
 /// Reads the rows of `measurements` batches.
 pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasurement>, TableError> {
     let mut out = Vec::new();
-    // Poses are keyed per run (`measurements::run_keyed_pose`); only the camera's rows count.
+    // Poses are keyed per run (`load::run_keyed_pose`); only the camera's rows count.
     let mut runs: Vec<String> = Vec::new();
     for b in batches {
-        let run = b
-            .column_by_name("run_id")
-            .and_then(|c| c.as_any().downcast_ref::<arrow_array::StringArray>())
-            .ok_or(TableError::Column("run_id"))?;
-        let sensor = b
-            .column_by_name("sensor")
-            .and_then(|c| c.as_any().downcast_ref::<arrow_array::StringArray>())
-            .ok_or(TableError::Column("sensor"))?;
-        let pose = b
-            .column_by_name("pose")
-            .and_then(|c| c.as_any().downcast_ref::<Int64Array>())
-            .ok_or(TableError::Column("pose"))?;
-        let det = b
-            .column_by_name("detected")
-            .and_then(|c| c.as_any().downcast_ref::<BooleanArray>())
-            .ok_or(TableError::Column("detected"))?;
-        let t = f64_col(b, "t_s")?;
-        let tr = f64_col(b, "true_range_m")?;
-        let ty = f64_col(b, "true_rel_yaw_deg")?;
-        let ro = f64_col(b, "target_roll_deg")?;
-        let pi = f64_col(b, "target_pitch_deg")?;
-        let er = f64_col(b, "err_range_m")?;
-        let ep = f64_col(b, "err_pos_m")?;
-        let eb = f64_col(b, "err_bearing_deg")?;
-        let ee = f64_col(b, "err_elevation_deg")?;
-        let ey = f64_col(b, "err_rel_yaw_deg")?;
-        let ev = f64_col(b, "err_vel_mps")?;
-        let la = f64_col(b, "latency_s")?;
+        let run = get::<StringArray>(b, &mc::RUN_ID)?;
+        let sensor = get::<StringArray>(b, &mc::SENSOR)?;
+        let pose = get::<Int64Array>(b, &mc::POSE)?;
+        let det = get::<BooleanArray>(b, &mc::DETECTED)?;
+        let f64_col = |c| get::<Float64Array>(b, c);
+        let t = f64_col(&mc::T_S)?;
+        let tr = f64_col(&mc::TRUE_RANGE_M)?;
+        let ty = f64_col(&mc::TRUE_REL_YAW_DEG)?;
+        let ro = f64_col(&mc::TARGET_ROLL_DEG)?;
+        let pi = f64_col(&mc::TARGET_PITCH_DEG)?;
+        let er = f64_col(&mc::ERR_RANGE_M)?;
+        let ep = f64_col(&mc::ERR_POS_M)?;
+        let eb = f64_col(&mc::ERR_BEARING_DEG)?;
+        let ee = f64_col(&mc::ERR_ELEVATION_DEG)?;
+        let ey = f64_col(&mc::ERR_REL_YAW_DEG)?;
+        let ev = f64_col(&mc::ERR_VEL_MPS)?;
+        let la = f64_col(&mc::LATENCY_S)?;
         let opt = |a: &Float64Array, k: usize| (!a.is_null(k)).then(|| a.value(k));
         for k in 0..b.num_rows() {
             if sensor.value(k) != "camera" {
                 continue;
             }
             out.push(CameraMeasurement {
-                pose: crate::measurements::run_keyed_pose(&mut runs, run.value(k), pose.value(k)),
+                pose: load::run_keyed_pose(&mut runs, run.value(k), pose.value(k)),
                 t_s: t.value(k),
                 detected: det.value(k),
                 true_range_m: tr.value(k),

@@ -16,6 +16,13 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
+use std::path::Path;
+
+use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, StringArray};
+
+use crate::AnalysisError;
+use crate::load;
+use crate::schema::{Table, measurements as mc};
 
 /// The columns of a `measurements` row this table needs (CONTRACT.md names).
 #[derive(Clone, Debug, PartialEq)]
@@ -46,6 +53,62 @@ pub struct MeasRow {
     pub err_vel_mps: Option<f64>,
     /// Capture-to-delivery latency [s].
     pub latency_s: f64,
+}
+
+/// Every measurement row of `dir` whose `sensor` column equals `sensor`.
+pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError> {
+    let mut out = Vec::new();
+    // Poses are keyed per run (see `load::run_keyed_pose`).
+    let mut runs: Vec<String> = Vec::new();
+    for path in load::table_files(dir, Table::Measurements)? {
+        for b in load::read_batches(&path)? {
+            let f64s = |c| load::col::<Float64Array>(&b, c, &path);
+            let sens = load::col::<StringArray>(&b, &mc::SENSOR, &path)?;
+            let pose = load::col::<Int64Array>(&b, &mc::POSE, &path)?;
+            let det = load::col::<BooleanArray>(&b, &mc::DETECTED, &path)?;
+            let (t, tr, tb, te) = (
+                f64s(&mc::T_S)?,
+                f64s(&mc::TRUE_RANGE_M)?,
+                f64s(&mc::TRUE_BEARING_DEG)?,
+                f64s(&mc::TRUE_ELEVATION_DEG)?,
+            );
+            let (er, eb, ee) = (
+                f64s(&mc::ERR_RANGE_M)?,
+                f64s(&mc::ERR_BEARING_DEG)?,
+                f64s(&mc::ERR_ELEVATION_DEG)?,
+            );
+            let (ey, ep, ev, lat) = (
+                f64s(&mc::ERR_REL_YAW_DEG)?,
+                f64s(&mc::ERR_POS_M)?,
+                f64s(&mc::ERR_VEL_MPS)?,
+                f64s(&mc::LATENCY_S)?,
+            );
+            let opt =
+                |a: &Float64Array, i: usize| if a.is_null(i) { None } else { Some(a.value(i)) };
+            let run = load::col::<StringArray>(&b, &mc::RUN_ID, &path)?;
+            for i in 0..b.num_rows() {
+                if sens.value(i) != sensor {
+                    continue;
+                }
+                out.push(MeasRow {
+                    pose: load::run_keyed_pose(&mut runs, run.value(i), pose.value(i)),
+                    t_s: t.value(i),
+                    detected: det.value(i),
+                    true_range_m: tr.value(i),
+                    true_bearing_deg: tb.value(i),
+                    true_elevation_deg: te.value(i),
+                    err_range_m: er.value(i),
+                    err_bearing_deg: eb.value(i),
+                    err_elevation_deg: ee.value(i),
+                    err_rel_yaw_deg: opt(ey, i),
+                    err_pos_m: ep.value(i),
+                    err_vel_mps: opt(ev, i),
+                    latency_s: lat.value(i),
+                });
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Mean and 99.7 % quantile of a set of absolute errors.

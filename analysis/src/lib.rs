@@ -3,13 +3,17 @@
 //! reports. It reads the files only, never the `experiments` crate, so notebooks and this crate
 //! read the same thing; the plots use the engine's own configuration types to read a run's
 //! resolved scenario (`config_toml`: desired geometry, obstacles, goals), not its simulation.
+//!
+//! Data flows one way: [`schema`] names the columns; [`load`] (and [`plots::data`] for what only
+//! the figures need) reads the tables into rows; [`aggregate`], [`camera_table`] and
+//! [`ir_table`] turn rows into statistics; [`report`], [`plots`] and [`thesis`] present them.
+//! No module imports one of a later stage.
 #![warn(missing_docs)]
 
 pub mod aggregate;
 pub mod camera_table;
 pub mod ir_table;
 pub mod load;
-pub mod measurements;
 pub mod plots;
 pub mod report;
 pub mod schema;

@@ -1,6 +1,9 @@
-//! Loading a dataset's `runs` table (CONTRACT.md "Output dataset") into memory: the columns the
-//! aggregates need, the swept columns that define a cell, and one row per `run_id` (a repeated id
-//! is counted and dropped, so a damaged dataset cannot be double counted).
+//! Loading a dataset's tables (CONTRACT.md "Output dataset") into memory, the first stage of
+//! every report: the files of a table, their batches, and typed access to the columns defined in
+//! [`crate::schema`]; the `runs` rows with the columns the aggregates need, the swept columns that
+//! define a cell, and one row per `run_id` (a repeated id is counted and dropped, so a damaged
+//! dataset cannot be double counted); the `segments` rows; and the per-run keying of the
+//! characterisation poses of `measurements`.
 
 use std::cmp::Ordering;
 use std::collections::HashSet;
@@ -11,9 +14,11 @@ use std::path::{Path, PathBuf};
 use arrow_array::{
     Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
 };
+use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::AnalysisError;
+use crate::schema::{Column, Table, runs as rc, segments as sc};
 
 /// A swept value, ordered numerically where it is a number.
 #[derive(Clone, Debug, PartialEq)]
@@ -131,8 +136,8 @@ pub struct Runs {
 }
 
 /// The final (non-hidden) Parquet files of `DIR/<table>/`, sorted; empty when there are none.
-pub fn table_files(dir: &Path, table: &str) -> Result<Vec<PathBuf>, AnalysisError> {
-    let d = dir.join(table);
+pub fn table_files(dir: &Path, table: Table) -> Result<Vec<PathBuf>, AnalysisError> {
+    let d = dir.join(table.dir_name());
     let entries = match std::fs::read_dir(&d) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -169,6 +174,39 @@ pub fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, AnalysisError> {
     reader
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| fmt(e.to_string()))
+}
+
+fn fmt_err(path: &Path, message: impl Into<String>) -> AnalysisError {
+    AnalysisError::Format {
+        path: path.to_owned(),
+        message: message.into(),
+    }
+}
+
+/// The batches of one Parquet file, reading only those of `columns` that it has.
+pub fn read_columns(path: &Path, columns: &[&Column]) -> Result<Vec<RecordBatch>, AnalysisError> {
+    let file = File::open(path).map_err(|source| AnalysisError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let b =
+        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| fmt_err(path, e.to_string()))?;
+    let idx: Vec<usize> = b
+        .schema()
+        .fields()
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| columns.iter().any(|c| c.name == f.name()))
+        .map(|(i, _)| i)
+        .collect();
+    let mask = ProjectionMask::roots(b.parquet_schema(), idx);
+    let reader = b
+        .with_projection(mask)
+        .build()
+        .map_err(|e| fmt_err(path, e.to_string()))?;
+    reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| fmt_err(path, e.to_string()))
 }
 
 /// The swept keys of a dataset: the `axes` of its manifest (`manifest.json`, else any shard's
@@ -211,23 +249,22 @@ pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
         .collect()
 }
 
-/// Column `name` of `b` as `A`, or a format error naming `path`.
+/// Column `c` of `b` as `A`, or a format error naming `path`.
 pub(crate) fn col<'a, A: Array + 'static>(
     b: &'a RecordBatch,
-    name: &str,
+    c: &Column,
     path: &Path,
 ) -> Result<&'a A, AnalysisError> {
-    b.column_by_name(name)
-        .and_then(|c| c.as_any().downcast_ref::<A>())
-        .ok_or_else(|| AnalysisError::Format {
-            path: path.to_owned(),
-            message: format!("column `{name}` is missing or of an unexpected type"),
-        })
+    opt(b, c).ok_or_else(|| AnalysisError::Format {
+        path: path.to_owned(),
+        message: format!("column `{}` is missing or of an unexpected type", c.name),
+    })
 }
 
-fn opt<'a, A: Array + 'static>(b: &'a RecordBatch, name: &str) -> Option<&'a A> {
-    b.column_by_name(name)
-        .and_then(|c| c.as_any().downcast_ref::<A>())
+/// Column `c` of `b` as `A`, if it is there with that type.
+pub(crate) fn opt<'a, A: Array + 'static>(b: &'a RecordBatch, c: &Column) -> Option<&'a A> {
+    b.column_by_name(c.name)
+        .and_then(|a| a.as_any().downcast_ref::<A>())
 }
 
 fn value_at(c: &dyn Array, i: usize) -> Value {
@@ -250,7 +287,7 @@ fn value_at(c: &dyn Array, i: usize) -> Value {
 
 /// Loads `DIR/runs/*.parquet`.
 pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
-    let files = table_files(dir, "runs")?;
+    let files = table_files(dir, Table::Runs)?;
     if files.is_empty() {
         return Err(AnalysisError::NotADataset(dir.to_owned()));
     }
@@ -266,25 +303,25 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
             let keys = swept
                 .get_or_insert_with(|| swept_keys(dir, &columns))
                 .clone();
-            let ids = col::<StringArray>(&b, "run_id", f)?;
-            let status = col::<StringArray>(&b, "status", f)?;
-            let sweep = col::<StringArray>(&b, "sweep", f)?;
-            let m1max = col::<Float64Array>(&b, "m1_max_m", f)?;
-            let m1mean = col::<Float64Array>(&b, "m1_mean_m", f)?;
-            let m1std = col::<Float64Array>(&b, "m1_std_m", f)?;
-            let m1n = col::<Int64Array>(&b, "m1_samples", f)?;
-            let m2 = col::<BooleanArray>(&b, "m2_fail", f)?;
+            let ids = col::<StringArray>(&b, &rc::RUN_ID, f)?;
+            let status = col::<StringArray>(&b, &rc::STATUS, f)?;
+            let sweep = col::<StringArray>(&b, &rc::SWEEP, f)?;
+            let m1max = col::<Float64Array>(&b, &rc::M1_MAX_M, f)?;
+            let m1mean = col::<Float64Array>(&b, &rc::M1_MEAN_M, f)?;
+            let m1std = col::<Float64Array>(&b, &rc::M1_STD_M, f)?;
+            let m1n = col::<Int64Array>(&b, &rc::M1_SAMPLES, f)?;
+            let m2 = col::<BooleanArray>(&b, &rc::M2_FAIL, f)?;
             // Identity and bookkeeping columns: optional, so a reduced or older table (only the
             // aggregates' columns) still loads; a missing one reads as its neutral value.
-            let broke = opt::<BooleanArray>(&b, "broke");
-            let scenario = opt::<StringArray>(&b, "scenario");
-            let steering = opt::<StringArray>(&b, "steering");
-            let n_uav = opt::<Int64Array>(&b, "n_uav");
-            let psi_b = opt::<Float64Array>(&b, "psi_b_deg");
-            let seed = opt::<UInt64Array>(&b, "seed");
-            let collisions = opt::<Int64Array>(&b, "collisions");
-            let sim_time = opt::<Float64Array>(&b, "sim_time_s");
-            let wall_time = opt::<Float64Array>(&b, "wall_time_s");
+            let broke = opt::<BooleanArray>(&b, &rc::BROKE);
+            let scenario = opt::<StringArray>(&b, &rc::SCENARIO);
+            let steering = opt::<StringArray>(&b, &rc::STEERING);
+            let n_uav = opt::<Int64Array>(&b, &rc::N_UAV);
+            let psi_b = opt::<Float64Array>(&b, &rc::PSI_B_DEG);
+            let seed = opt::<UInt64Array>(&b, &rc::SEED);
+            let collisions = opt::<Int64Array>(&b, &rc::COLLISIONS);
+            let sim_time = opt::<Float64Array>(&b, &rc::SIM_TIME_S);
+            let wall_time = opt::<Float64Array>(&b, &rc::WALL_TIME_S);
             let cells: Vec<Option<&dyn Array>> = keys
                 .iter()
                 .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
@@ -331,4 +368,65 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
         rows,
         duplicates,
     })
+}
+
+/// One `segments` row, with the columns the report and the plots use.
+#[derive(Clone, Debug)]
+pub struct SegmentRow {
+    /// Run id.
+    pub run_id: String,
+    /// Segment name.
+    pub segment: String,
+    /// Entry time [s].
+    pub t_enter_s: f64,
+    /// M1 maximum inside the segment [m].
+    pub m1_max_m: f64,
+    /// Time mean of the instantaneous M1 inside the segment [m].
+    pub m1_mean_m: f64,
+    /// The formation broke inside the segment.
+    pub broke: bool,
+}
+
+/// Reads `DIR/segments/` (empty when the table is absent).
+pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
+    let mut out = Vec::new();
+    for f in table_files(dir, Table::Segments)? {
+        for b in read_batches(&f)? {
+            let id = col::<StringArray>(&b, &sc::RUN_ID, &f)?;
+            let seg = col::<StringArray>(&b, &sc::SEGMENT, &f)?;
+            let t = col::<Float64Array>(&b, &sc::T_ENTER_S, &f)?;
+            let max = col::<Float64Array>(&b, &sc::M1_MAX_M, &f)?;
+            let mean = col::<Float64Array>(&b, &sc::M1_MEAN_M, &f)?;
+            let broke = col::<BooleanArray>(&b, &sc::BROKE, &f)?;
+            for i in 0..b.num_rows() {
+                out.push(SegmentRow {
+                    run_id: id.value(i).to_string(),
+                    segment: seg.value(i).to_string(),
+                    t_enter_s: t.value(i),
+                    m1_max_m: max.value(i),
+                    m1_mean_m: mean.value(i),
+                    broke: broke.value(i),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Pose key that keeps runs apart in `measurements`: per-position statistics are per run (the
+/// same pose in two seeds is two bench measurements). `runs` collects run ids in order of first
+/// appearance; static poses map to `run·10⁶ + pose`, the moving marker (pose < 0) to `−1 − run`.
+pub(crate) fn run_keyed_pose(runs: &mut Vec<String>, run: &str, pose: i64) -> i64 {
+    let r = match runs.iter().position(|x| x == run) {
+        Some(k) => k,
+        None => {
+            runs.push(run.to_string());
+            runs.len() - 1
+        }
+    } as i64;
+    if pose < 0 {
+        -1 - r
+    } else {
+        r * 1_000_000 + pose
+    }
 }

@@ -1,11 +1,10 @@
 //! What the plots read: the `runs` rows with their identity columns and resolved scenario
 //! (`config_toml`, deserialised into the engine's `ScenarioConfig` so the desired formation
 //! geometry, the obstacles — clutter included, placed from the run's seed — and the goals are
-//! exactly the engine's), one run's `series` arranged by time × UAV, and the `segments` rows.
-//! Columns that an older dataset lacks read as NaN.
+//! exactly the engine's), and one run's `series` arranged by time × UAV (the `segments` rows come
+//! from [`crate::load`]). Columns that an older dataset lacks read as NaN.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::fs::File;
 use std::path::Path;
 
 use arrow_array::{
@@ -15,51 +14,17 @@ use engine::config::{CourseConfig, FormationConfig, SensorConfig};
 use engine::control::formation::FormationSpec;
 use engine::control::steering::external::Goal;
 use engine::world::{Footprint, World};
-use parquet::arrow::ProjectionMask;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::AnalysisError;
 use crate::load::table_files;
+use crate::schema::{Column, Table, runs as rc, series as tc};
 
-fn fmt_err(path: &Path, message: impl Into<String>) -> AnalysisError {
-    AnalysisError::Format {
-        path: path.to_owned(),
-        message: message.into(),
-    }
-}
-
-/// The batches of one Parquet file, reading only those of `columns` that it has.
-pub fn read_columns(path: &Path, columns: &[&str]) -> Result<Vec<RecordBatch>, AnalysisError> {
-    let file = File::open(path).map_err(|source| AnalysisError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    let b =
-        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| fmt_err(path, e.to_string()))?;
-    let idx: Vec<usize> = b
-        .schema()
-        .fields()
-        .iter()
-        .enumerate()
-        .filter(|(_, f)| columns.contains(&f.name().as_str()))
-        .map(|(i, _)| i)
-        .collect();
-    let mask = ProjectionMask::roots(b.parquet_schema(), idx);
-    let reader = b
-        .with_projection(mask)
-        .build()
-        .map_err(|e| fmt_err(path, e.to_string()))?;
-    reader
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| fmt_err(path, e.to_string()))
-}
-
-use crate::load::col as req;
+use crate::load::{col as req, read_columns};
 
 /// A float64 column, or NaN when absent (or null).
-fn f64_or_nan<'a>(b: &'a RecordBatch, name: &str) -> impl Fn(usize) -> f64 + 'a {
+fn f64_or_nan<'a>(b: &'a RecordBatch, c: &Column) -> impl Fn(usize) -> f64 + 'a {
     let c = b
-        .column_by_name(name)
+        .column_by_name(c.name)
         .and_then(|c| c.as_any().downcast_ref::<Float64Array>());
     move |i| match c {
         Some(a) if !a.is_null(i) => a.value(i),
@@ -102,7 +67,7 @@ pub struct RunInfo {
 
 /// Reads every `runs` row (first occurrence of each run id), in file order.
 pub fn load_run_infos(dir: &Path) -> Result<Vec<RunInfo>, AnalysisError> {
-    let files = table_files(dir, "runs")?;
+    let files = table_files(dir, Table::Runs)?;
     if files.is_empty() {
         return Err(AnalysisError::NotADataset(dir.to_owned()));
     }
@@ -110,20 +75,20 @@ pub fn load_run_infos(dir: &Path) -> Result<Vec<RunInfo>, AnalysisError> {
     let mut seen = HashSet::new();
     for f in &files {
         for b in crate::load::read_batches(f)? {
-            let id = req::<StringArray>(&b, "run_id", f)?;
-            let scenario = req::<StringArray>(&b, "scenario", f)?;
-            let seed = req::<UInt64Array>(&b, "seed", f)?;
-            let n = req::<Int64Array>(&b, "n_uav", f)?;
-            let psi = req::<Float64Array>(&b, "psi_b_deg", f)?;
-            let steering = req::<StringArray>(&b, "steering", f)?;
-            let course = req::<StringArray>(&b, "course", f)?;
-            let status = req::<StringArray>(&b, "status", f)?;
-            let mean = req::<Float64Array>(&b, "m1_mean_m", f)?;
-            let std = req::<Float64Array>(&b, "m1_std_m", f)?;
-            let samples = req::<Int64Array>(&b, "m1_samples", f)?;
-            let max = req::<Float64Array>(&b, "m1_max_m", f)?;
-            let m2 = req::<BooleanArray>(&b, "m2_fail", f)?;
-            let cfg = req::<StringArray>(&b, "config_toml", f)?;
+            let id = req::<StringArray>(&b, &rc::RUN_ID, f)?;
+            let scenario = req::<StringArray>(&b, &rc::SCENARIO, f)?;
+            let seed = req::<UInt64Array>(&b, &rc::SEED, f)?;
+            let n = req::<Int64Array>(&b, &rc::N_UAV, f)?;
+            let psi = req::<Float64Array>(&b, &rc::PSI_B_DEG, f)?;
+            let steering = req::<StringArray>(&b, &rc::STEERING, f)?;
+            let course = req::<StringArray>(&b, &rc::COURSE, f)?;
+            let status = req::<StringArray>(&b, &rc::STATUS, f)?;
+            let mean = req::<Float64Array>(&b, &rc::M1_MEAN_M, f)?;
+            let std = req::<Float64Array>(&b, &rc::M1_STD_M, f)?;
+            let samples = req::<Int64Array>(&b, &rc::M1_SAMPLES, f)?;
+            let max = req::<Float64Array>(&b, &rc::M1_MAX_M, f)?;
+            let m2 = req::<BooleanArray>(&b, &rc::M2_FAIL, f)?;
+            let cfg = req::<StringArray>(&b, &rc::CONFIG_TOML, f)?;
             for i in 0..b.num_rows() {
                 if !seen.insert(id.value(i).to_string()) {
                     continue;
@@ -153,9 +118,9 @@ pub fn load_run_infos(dir: &Path) -> Result<Vec<RunInfo>, AnalysisError> {
 /// The run ids that have rows in `DIR/series/`.
 pub fn series_run_ids(dir: &Path) -> Result<HashSet<String>, AnalysisError> {
     let mut ids = HashSet::new();
-    for f in table_files(dir, "series")? {
-        for b in read_columns(&f, &["run_id"])? {
-            let c = req::<StringArray>(&b, "run_id", &f)?;
+    for f in table_files(dir, Table::Series)? {
+        for b in read_columns(&f, &[&tc::RUN_ID])? {
+            let c = req::<StringArray>(&b, &tc::RUN_ID, &f)?;
             for i in 0..b.num_rows() {
                 if !ids.contains(c.value(i)) {
                     ids.insert(c.value(i).to_string());
@@ -224,23 +189,24 @@ pub struct Series {
     pub samples: Vec<Vec<Sample>>,
 }
 
-const SERIES_COLUMNS: &[&str] = &[
-    "run_id",
-    "t_s",
-    "uav",
-    "x_m",
-    "y_m",
-    "z_m",
-    "yaw_deg",
-    "m1_m",
-    "aperture_deg",
-    "aperture_des_deg",
-    "bearing_j_deg",
-    "bearing_k_deg",
-    "est_fx_deg",
-    "ext_cx_m",
-    "ext_cy_m",
-    "ext_heading_deg",
+/// The `series` columns the plots read: the keys, then the values of a [`Sample`] in field order.
+const SERIES_COLUMNS: &[&Column] = &[
+    &tc::RUN_ID,
+    &tc::T_S,
+    &tc::UAV,
+    &tc::X_M,
+    &tc::Y_M,
+    &tc::Z_M,
+    &tc::YAW_DEG,
+    &tc::M1_M,
+    &tc::APERTURE_DEG,
+    &tc::APERTURE_DES_DEG,
+    &tc::BEARING_J_DEG,
+    &tc::BEARING_K_DEG,
+    &tc::EST_FX_DEG,
+    &tc::EXT_CX_M,
+    &tc::EXT_CY_M,
+    &tc::EXT_HEADING_DEG,
 ];
 
 /// Loads the series of the given runs (one pass over `DIR/series/`).
@@ -248,11 +214,11 @@ pub fn load_series(dir: &Path, run_ids: &[&str]) -> Result<HashMap<String, Serie
     // run → (time key → (t, uav → sample))
     type Rows = BTreeMap<i64, (f64, BTreeMap<i64, Sample>)>;
     let mut acc: HashMap<&str, Rows> = run_ids.iter().map(|&r| (r, Rows::new())).collect();
-    for f in table_files(dir, "series")? {
+    for f in table_files(dir, Table::Series)? {
         for b in read_columns(&f, SERIES_COLUMNS)? {
-            let id = req::<StringArray>(&b, "run_id", &f)?;
-            let t = req::<Float64Array>(&b, "t_s", &f)?;
-            let uav = req::<Int64Array>(&b, "uav", &f)?;
+            let id = req::<StringArray>(&b, &tc::RUN_ID, &f)?;
+            let t = req::<Float64Array>(&b, &tc::T_S, &f)?;
+            let uav = req::<Int64Array>(&b, &tc::UAV, &f)?;
             let cols: Vec<_> = SERIES_COLUMNS[3..]
                 .iter()
                 .map(|c| f64_or_nan(&b, c))
@@ -305,49 +271,6 @@ pub fn load_series(dir: &Path, run_ids: &[&str]) -> Result<HashMap<String, Serie
             }
         }
         out.insert(id.to_string(), Series { t, samples });
-    }
-    Ok(out)
-}
-
-/// One `segments` row.
-#[derive(Clone, Debug)]
-pub struct SegmentRow {
-    /// Run id.
-    pub run_id: String,
-    /// Segment name.
-    pub segment: String,
-    /// Entry time [s].
-    pub t_enter_s: f64,
-    /// M1 maximum inside the segment [m].
-    pub m1_max_m: f64,
-    /// Time mean of the instantaneous M1 inside the segment [m].
-    pub m1_mean_m: f64,
-    /// The formation broke inside the segment.
-    pub broke: bool,
-}
-
-/// Reads `DIR/segments/` (empty when the table is absent).
-pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
-    let mut out = Vec::new();
-    for f in table_files(dir, "segments")? {
-        for b in crate::load::read_batches(&f)? {
-            let id = req::<StringArray>(&b, "run_id", &f)?;
-            let seg = req::<StringArray>(&b, "segment", &f)?;
-            let t = req::<Float64Array>(&b, "t_enter_s", &f)?;
-            let max = req::<Float64Array>(&b, "m1_max_m", &f)?;
-            let mean = req::<Float64Array>(&b, "m1_mean_m", &f)?;
-            let broke = req::<BooleanArray>(&b, "broke", &f)?;
-            for i in 0..b.num_rows() {
-                out.push(SegmentRow {
-                    run_id: id.value(i).to_string(),
-                    segment: seg.value(i).to_string(),
-                    t_enter_s: t.value(i),
-                    m1_max_m: max.value(i),
-                    m1_mean_m: mean.value(i),
-                    broke: broke.value(i),
-                });
-            }
-        }
     }
     Ok(out)
 }

@@ -174,7 +174,7 @@ pub fn write_all(dir: &Path, out: &Path, prefix: &str) -> Result<PlotSet, Analys
             &format!("{prefix}m1-vs-psi-b"),
         )?,
     );
-    let segments = data::load_segments(dir)?;
+    let segments = crate::load::load_segments(dir)?;
     set.push(
         "M1 per course segment (Fig 7.20c analogue)".into(),
         sweep::segment_bars(&runs, &segments, out, &format!("{prefix}m1-by-segment"))?,

@@ -18,10 +18,10 @@ use plotters::prelude::*;
 use super::canvas::{
     self, Area, DrawResult, Figure, Mark, colour, font, padded_range, steering_colour,
 };
-use super::data::{RunInfo, SegmentRow};
+use super::data::RunInfo;
 use crate::AnalysisError;
 use crate::aggregate::{Z95, pool, wilson};
-use crate::load::Value;
+use crate::load::{SegmentRow, Value};
 
 /// The sweep axis of an M1 panel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

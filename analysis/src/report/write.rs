@@ -1,0 +1,99 @@
+//! Writing reports to disk: `report.md`, one CSV per section, and the figures of each dataset.
+
+use std::path::{Path, PathBuf};
+
+use super::{Report, Section, comparison_markdown};
+use crate::AnalysisError;
+
+/// Writes `report.md` with every report, one CSV per section and the figures each dataset
+/// supports (PNG + SVG, see [`crate::plots::write_all`]) into `out`. With several datasets the
+/// file names start with `<i>-<dataset>-`. Returns the files.
+pub fn write(reports: &[Report], out: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
+    write_with(reports, out, true)
+}
+
+/// [`write`], drawing the figures only when `plots` is true.
+pub fn write_with(
+    reports: &[Report],
+    out: &Path,
+    plots: bool,
+) -> Result<Vec<PathBuf>, AnalysisError> {
+    write_report(reports, &[], out, plots)
+}
+
+/// [`write_with`], with `comparison` (the thesis comparison, [`crate::thesis::sections`])
+/// rendered first in `report.md` and written as `thesis-<slug>.csv`.
+pub fn write_report(
+    reports: &[Report],
+    comparison: &[Section],
+    out: &Path,
+    plots: bool,
+) -> Result<Vec<PathBuf>, AnalysisError> {
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| AnalysisError::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let mut files = Vec::new();
+    let prefix = |i: usize, r: &Report| {
+        if reports.len() == 1 {
+            String::new()
+        } else {
+            let stem = r
+                .dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("dataset{i}"));
+            format!("{i}-{stem}-")
+        }
+    };
+    let mut sets = Vec::new();
+    for (i, r) in reports.iter().enumerate() {
+        if plots {
+            // A dataset the plots cannot read (an older schema) still gets its tables; a file
+            // that cannot be written is an error.
+            let set = match crate::plots::write_all(&r.dir, out, &prefix(i, r)) {
+                Ok(s) => s,
+                Err(e @ (AnalysisError::Format { .. } | AnalysisError::Config { .. })) => {
+                    crate::plots::PlotSet {
+                        plots: Vec::new(),
+                        notes: vec![format!("warning: no plots: {e}")],
+                    }
+                }
+                Err(e) => return Err(e),
+            };
+            for p in &set.plots {
+                files.push(p.png.clone());
+                files.push(p.svg.clone());
+            }
+            sets.push(Some(set));
+        } else {
+            sets.push(None);
+        }
+    }
+    for (i, r) in reports.iter().enumerate() {
+        for s in &r.sections {
+            let p = out.join(format!("{}{}.csv", prefix(i, r), s.slug));
+            std::fs::write(&p, s.table.to_csv()).map_err(io(&p))?;
+            files.push(p);
+        }
+    }
+    for s in comparison {
+        let p = out.join(format!("thesis-{}.csv", s.slug));
+        std::fs::write(&p, s.table.to_csv()).map_err(io(&p))?;
+        files.push(p);
+    }
+    let mut md = comparison_markdown(comparison);
+    md.push_str(
+        &reports
+            .iter()
+            .zip(&sets)
+            .map(|(r, s)| r.to_markdown_with(s.as_ref()))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
+    let p = out.join("report.md");
+    std::fs::write(&p, md).map_err(io(&p))?;
+    files.insert(0, p);
+    Ok(files)
+}

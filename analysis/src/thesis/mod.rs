@@ -1,0 +1,258 @@
+//! `formation report --compare-thesis` and `formation reproduce`: the thesis's claims set beside
+//! what the datasets show, one line per claim with a plain verdict.
+//!
+//! The claims are the ones the thesis states in words or numbers (§7.2.4, L10466–10539; §7.3,
+//! L10750, L10766, L11132; Tables 7.1/7.2 through their own sections). Fig 7.20 is printed only
+//! as bars in the thesis, so its *orderings* are the claims (VS below LF in every cell and every
+//! segment; LF worst in curve2 and the clutter; both bad in the bottleneck) and M2 = 25 % / 41.5 %
+//! its only numbers. The §7.3 flight statistics are reference points, not targets: the thesis
+//! found its simulation's errors smaller than its flights' (L11088).
+//!
+//! Every figure is computed here from the `runs`, `segments` and `series` tables, which hold
+//! ground-truth metrics (MODEL §9); nothing is read from the thesis but the numbers quoted in
+//! [`THESIS`].
+
+use std::path::{Path, PathBuf};
+
+use crate::AnalysisError;
+use crate::aggregate::{self, Z95};
+use crate::load::Run;
+use crate::report::Section;
+use crate::tables::{Align, Table};
+
+mod fig7_20ab;
+mod fig7_20c;
+mod gather;
+mod reference;
+
+use fig7_20ab::{s1_cells, s1_claims, s1_table};
+use fig7_20c::s2_claims_and_table;
+use gather::{Found, gather};
+use reference::{ref_claims, ref_stats};
+
+pub use reference::RefStats;
+
+/// The thesis's numbers that the comparison quotes, with where they are written.
+pub mod thesis_figures {
+    /// Scenario 2 M2, virtual structure [%] (L10536).
+    pub const M2_VS_PCT: f64 = 25.0;
+    /// Scenario 2 M2, leader-follower [%] (L10536).
+    pub const M2_LF_PCT: f64 = 41.5;
+    /// §7.3.1, 2-UAV LF with the camera at 1.5 m: horizontal range error mean [m] (L10750).
+    pub const LF_CAM_RANGE_MEAN_M: f64 = 0.10;
+    /// Same, its standard deviation [m] (L10750).
+    pub const LF_CAM_RANGE_STD_M: f64 = 0.162;
+    /// Same, elevation error mean [deg] (L10766).
+    pub const LF_CAM_ELEV_MEAN_DEG: f64 = 0.0;
+    /// Same, elevation error std [deg] (L10766).
+    pub const LF_CAM_ELEV_STD_DEG: f64 = 4.7;
+    /// §7.3.3, 2-UAV VS with IR at 2.26 m: horizontal range error mean [m] (L11132).
+    pub const VS_IR_RANGE_MEAN_M: f64 = 0.0;
+    /// Same, std [m] (L11132).
+    pub const VS_IR_RANGE_STD_M: f64 = 0.272;
+    /// Same, elevation mean [deg] (L11132).
+    pub const VS_IR_ELEV_MEAN_DEG: f64 = 2.0;
+    /// Same, elevation std [deg] (L11132).
+    pub const VS_IR_ELEV_STD_DEG: f64 = 5.0;
+}
+use thesis_figures as THESIS;
+
+/// Scenario names the comparison recognises (the bundled scenario files' `name`).
+pub const SCENARIO1: &str = "s724_scenario1";
+/// Scenario 2.
+pub const SCENARIO2: &str = "s724_scenario2";
+/// §7.3.1 reference set-up.
+pub const REF_LF_CAMERA: &str = "s731_lf_camera_2uav";
+/// §7.3.3 reference set-up.
+pub const REF_VS_IR: &str = "s733_vs_ir_2uav";
+
+const LF: &str = "leader_follower";
+const VS: &str = "virtual_structure";
+/// How a claim fares.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// The claim holds in our data (and a number lies inside our 95 % interval).
+    Reproduced,
+    /// The ordering holds, the number does not; or the claim holds in most cells, not all.
+    Partly,
+    /// The claim does not hold in our data.
+    Differs,
+    /// A reference point, not a target (§7.3 flights).
+    Reference,
+    /// The datasets given hold nothing to test it.
+    NoData,
+}
+
+impl Verdict {
+    fn label(self) -> &'static str {
+        match self {
+            Verdict::Reproduced => "reproduced",
+            Verdict::Partly => "partly",
+            Verdict::Differs => "DIFFERS",
+            Verdict::Reference => "reference",
+            Verdict::NoData => "no data",
+        }
+    }
+}
+
+/// One claim of the thesis against our figure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Claim {
+    /// Where the thesis makes it.
+    pub source: String,
+    /// The claim in a few words.
+    pub claim: String,
+    /// The thesis's figure.
+    pub thesis: String,
+    /// Ours.
+    pub ours: String,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Why ours differs, or what the figure rests on.
+    pub note: String,
+}
+
+/// Pooled instantaneous M1 of the ok runs: (mean, std, runs).
+pub(super) fn pooled(runs: &[&Run]) -> (f64, f64, usize) {
+    let ok: Vec<&&Run> = runs.iter().filter(|r| r.status == "ok").collect();
+    let parts: Vec<(i64, f64, f64)> = ok
+        .iter()
+        .map(|r| (r.m1_samples, r.m1_mean_m, r.m1_std_m))
+        .collect();
+    let (m, s, _) = aggregate::pool(&parts);
+    (m, s, ok.len())
+}
+
+/// M2 of the ok runs: (failures, ok runs).
+pub(super) fn m2_counts(runs: &[&Run]) -> (u64, u64) {
+    let ok: Vec<&&Run> = runs.iter().filter(|r| r.status == "ok").collect();
+    (
+        ok.iter().filter(|r| r.m2_fail).count() as u64,
+        ok.len() as u64,
+    )
+}
+
+pub(super) fn f(x: f64, d: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.d$}")
+    } else {
+        "-".into()
+    }
+}
+
+pub(super) fn pm(m: f64, s: f64) -> String {
+    format!("{} ± {}", f(m, 3), f(s, 3))
+}
+
+/// `k` of `n` as a percentage with its Wilson 95 % interval.
+pub(super) fn pct(k: u64, n: u64) -> String {
+    if n == 0 {
+        return "-".into();
+    }
+    let (lo, hi) = aggregate::wilson(k, n, Z95);
+    format!(
+        "{:.1} % ({k}/{n}; 95 % CI {:.1}–{:.1})",
+        100.0 * k as f64 / n as f64,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+/// `label` as a file-name stem.
+pub(super) fn slug(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect::<String>()
+        .trim_matches('_')
+        .to_string()
+}
+
+/// The claims table and the per-cell / per-segment tables behind it, for every dataset in
+/// `dirs` that holds a recognised scenario. The Table 7.1/7.2 analogues come with the datasets'
+/// own reports (their sections print the thesis's bounds beside ours).
+pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
+    let found = gather(dirs)?;
+    let (mut claims, detail) = evaluate(&found);
+    if found.s1.is_empty() {
+        claims.push(no_data(
+            "Fig 7.20a/b",
+            "Scenario 1: VS below LF in every cell",
+        ));
+    }
+    if found.s2.is_empty() {
+        claims.push(no_data(
+            "§7.2.4, L10536",
+            "Scenario 2: M2 25 % (VS) vs 41.5 % (LF)",
+        ));
+    }
+    let mut t = Table {
+        headers: ["source", "claim", "thesis", "ours", "verdict", "note"]
+            .map(String::from)
+            .to_vec(),
+        align: vec![Align::Left; 6],
+        ..Default::default()
+    };
+    for c in &claims {
+        t.rows.push(vec![
+            c.source.clone(),
+            c.claim.clone(),
+            c.thesis.clone(),
+            c.ours.clone(),
+            c.verdict.label().into(),
+            c.note.clone(),
+        ]);
+    }
+    let mut out = vec![Section {
+        title: "Thesis comparison — each claim beside our figure".into(),
+        slug: "thesis_claims".into(),
+        table: t,
+        notes: vec![
+            "Verdicts: reproduced = holds (numbers inside our 95 % interval); partly = the \
+             ordering or most cells hold; DIFFERS = it does not hold here; reference = a §7.3 \
+             flight figure, not a target (L11088)."
+                .into(),
+        ],
+    }];
+    out.extend(detail);
+    Ok(out)
+}
+
+/// Every claim the datasets support, and the per-cell / per-segment tables behind them.
+fn evaluate(found: &Found) -> (Vec<Claim>, Vec<Section>) {
+    let mut claims = Vec::new();
+    let mut detail = Vec::new();
+    for (label, runs) in &found.s1 {
+        let cells = s1_cells(runs);
+        s1_claims(label, &cells, &mut claims);
+        detail.push(s1_table(label, &cells));
+    }
+    for (label, runs, segs) in &found.s2 {
+        if let Some(s) = s2_claims_and_table(label, runs, segs, &mut claims) {
+            detail.push(s);
+        }
+    }
+    ref_claims(&found.refs, &mut claims);
+    (claims, detail)
+}
+
+fn no_data(source: &str, claim: &str) -> Claim {
+    Claim {
+        source: source.into(),
+        claim: claim.into(),
+        thesis: "-".into(),
+        ours: "-".into(),
+        verdict: Verdict::NoData,
+        note: "no dataset of this scenario given".into(),
+    }
+}
+
+/// The claims only (for tests and scripts): the first section's rows, typed.
+pub fn claims(dirs: &[PathBuf]) -> Result<Vec<Claim>, AnalysisError> {
+    Ok(evaluate(&gather(dirs)?).0)
+}
+
+/// The §7.3 statistics of `dir` for `scenario` (public for tests).
+pub fn reference_stats(dir: &Path, scenario: &str) -> Result<RefStats, AnalysisError> {
+    ref_stats(dir, scenario, 0.1)
+}
