@@ -1,7 +1,7 @@
 //! `formation report`: a dataset → a report made of sections, one per table the dataset has.
 //! [`SECTIONS`] lists the section builders; each returns `None` when its table is absent, so a
 //! dataset with a `measurements` table gets its sections by adding a builder here, without
-//! touching the others. [`write`] also draws the dataset's figures ([`crate::plots`]) next to
+//! touching the others. [`write()`] also draws the dataset's figures ([`crate::plots`]) next to
 //! the CSVs and lists them in `report.md`.
 
 use std::path::{Path, PathBuf};

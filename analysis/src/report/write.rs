@@ -12,7 +12,7 @@ pub fn write(reports: &[Report], out: &Path) -> Result<Vec<PathBuf>, AnalysisErr
     write_with(reports, out, true)
 }
 
-/// [`write`], drawing the figures only when `plots` is true.
+/// [`write()`], drawing the figures only when `plots` is true.
 pub fn write_with(
     reports: &[Report],
     out: &Path,

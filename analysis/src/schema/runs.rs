@@ -15,7 +15,7 @@ columns! {
         SCENARIO: "scenario", Utf8, required => "scenario name";
         SEED: "seed", UInt64, required => "replicate seed";
         N_UAV: "n_uav", Int64, required => "formation size";
-        PSI_B_DEG: "psi_b_deg", Float64, required => "ψ_b bias magnitude [deg]";
+        PSI_B_DEG: "psi_b_deg", Float64, required => "ψ_b bias magnitude, in deg";
         STEERING: "steering", Utf8, required => "`leader_follower` or `virtual_structure`";
         SENSOR: "sensor", Utf8, required => "`ideal`, `ir` or `camera`";
         FOV_CONTROL: "fov_control", Boolean, required =>
@@ -28,12 +28,12 @@ columns! {
     /// The columns after the swept ones: the run's metrics and bookkeeping.
     RESULT = [
         M1_MAX_M: "m1_max_m", Float64, required =>
-            "M1: maximum over time and designed pairs of |e_ij − e_ij,d| [m]";
-        M1_MEAN_M: "m1_mean_m", Float64, required => "time mean of the instantaneous M1 [m]";
+            "M1: maximum over time and designed pairs of |e_ij − e_ij,d|, in m";
+        M1_MEAN_M: "m1_mean_m", Float64, required => "time mean of the instantaneous M1, in m";
         M1_FINAL_M: "m1_final_m", Float64, required =>
-            "instantaneous M1 averaged over the last 2 s of the run [m]";
+            "instantaneous M1 averaged over the last 2 s of the run, in m";
         M1_STD_M: "m1_std_m", Float64, required =>
-            "standard deviation of the instantaneous M1 over the run [m] (for pooling runs)";
+            "standard deviation of the instantaneous M1 over the run, in m (for pooling runs)";
         M1_SAMPLES: "m1_samples", Int64, required =>
             "number of M1 samples behind the mean and std (for pooling runs)";
         BROKE: "broke", Boolean, required => "the formation broke (MODEL §9)";
@@ -42,7 +42,7 @@ columns! {
         M2_FAIL: "m2_fail", Boolean, required =>
             "broke and did not recover (M2 is the share of such runs)";
         TIME_TO_BREAK_S: "time_to_break_s", Float64, nullable =>
-            "time of the first break [s]; null when it never broke";
+            "time of the first break, in s; null when it never broke";
         EDGES_IN_VIEW_FRAC: "edges_in_view_frac", Float64, nullable =>
             "time mean of the fraction of designed sensing edges detectable in truth; null without formation metrics";
         SENSING_CONNECTED_FRAC: "sensing_connected_frac", Float64, nullable =>
@@ -52,7 +52,7 @@ columns! {
         SIM_TIME_S: "sim_time_s", Float64, required => "simulated seconds";
         WALL_TIME_S: "wall_time_s", Float64, required => "wall-clock seconds";
         RATE_HZ: "rate_hz", Float64, required =>
-            "mean delivered relative-measurement rate per observed neighbour [Hz]";
+            "mean delivered relative-measurement rate per observed neighbour, in Hz";
         STATUS: "status", Utf8, required => "`ok`, `diverged` or `panicked`";
         ERROR: "error", Utf8, nullable => "what went wrong when status ≠ ok";
         ENGINE_VERSION: "engine_version", Utf8, required => "version of the engine that ran it";

@@ -8,11 +8,11 @@ columns! {
     COLUMNS = [
         RUN_ID: "run_id", Utf8, required => "the run";
         SEGMENT: "segment", Utf8, required => "segment name";
-        T_ENTER_S: "t_enter_s", Float64, required => "when the formation centre entered it [s]";
-        T_EXIT_S: "t_exit_s", Float64, required => "when it left [s]";
-        M1_MAX_M: "m1_max_m", Float64, required => "M1 maximum inside the segment [m]";
+        T_ENTER_S: "t_enter_s", Float64, required => "when the formation centre entered it, in s";
+        T_EXIT_S: "t_exit_s", Float64, required => "when it left, in s";
+        M1_MAX_M: "m1_max_m", Float64, required => "M1 maximum inside the segment, in m";
         M1_MEAN_M: "m1_mean_m", Float64, required =>
-            "time mean of the instantaneous M1 inside the segment [m]";
+            "time mean of the instantaneous M1 inside the segment, in m";
         BROKE: "broke", Boolean, required => "the formation broke inside the segment";
     ]
 }

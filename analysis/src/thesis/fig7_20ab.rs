@@ -20,9 +20,12 @@ pub(super) struct S1Cell {
     vs_m2: (u64, u64),
 }
 
+/// One cell's runs: (leader-follower, virtual structure).
+type ByMode<'a> = (Vec<&'a Run>, Vec<&'a Run>);
+
 /// The cells of Scenario 1 runs, by (N, ψ_b).
 pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
-    let mut cells: BTreeMap<(i64, Value), (Vec<&Run>, Vec<&Run>)> = BTreeMap::new();
+    let mut cells: BTreeMap<(i64, Value), ByMode> = BTreeMap::new();
     for r in runs {
         let e = cells
             .entry((r.n_uav, Value::Float(r.psi_b_deg)))

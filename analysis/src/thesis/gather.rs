@@ -83,12 +83,10 @@ pub(super) fn gather(dirs: &[PathBuf]) -> Result<Found, AnalysisError> {
                         .collect();
                     found.s2.push((label(&v), rs, segs));
                 }
-                REF_LF_CAMERA | REF_VS_IR => {
-                    if !found.refs.iter().any(|(s, _)| *s == scenario) {
-                        let st = ref_stats(dir, &scenario, 0.1)?;
-                        if st.samples > 0 {
-                            found.refs.push((scenario.clone(), st));
-                        }
+                REF_LF_CAMERA | REF_VS_IR if !found.refs.iter().any(|(s, _)| *s == scenario) => {
+                    let st = ref_stats(dir, &scenario, 0.1)?;
+                    if st.samples > 0 {
+                        found.refs.push((scenario.clone(), st));
                     }
                 }
                 _ => {}

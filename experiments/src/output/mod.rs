@@ -3,7 +3,7 @@
 //! [`DatasetWriter`], each file atomically, and read back for tests, `--resume` and
 //! `--retry-failed`.
 //!
-//! - [`schema`](self::SweptType): the Arrow schema of each table, built from the column
+//! - `schema`: the Arrow schema of each table, built from the column
 //!   definitions of [`analysis::schema`] (the one place a column is named, typed and documented)
 //!   with the sweep's own columns;
 //! - `batch`: rows → record batches, column by column in the definition's order;
