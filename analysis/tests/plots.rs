@@ -1,14 +1,15 @@
-//! The plots of `analysis::plots` on a tiny hand-made dataset (Parquet written here with the
-//! column names of CONTRACT.md / experiments' output.rs): every figure the dataset supports is
-//! written as a valid PNG and an SVG with the expected number of drawn series, and `report.md`
-//! lists them. The geometry helpers (true heading, range errors) are checked against known
-//! placements.
+//! The plots of `analysis::plots` on a tiny hand-made dataset (Parquet written here with a subset
+//! of the columns of `analysis::schema`, as another tool might write them): every figure the
+//! dataset supports is written as a valid PNG and an SVG with the expected number of drawn series,
+//! and `report.md` lists them. The geometry helpers (true heading, range errors) are checked
+//! against known placements.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use analysis::plots::{self, data};
+use analysis::schema::{Table, runs as rc, segments as sc, series as tc};
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
 };
@@ -131,43 +132,46 @@ fn dataset(dir: &Path) {
     };
     write(
         dir,
-        "runs",
+        Table::Runs.dir_name(),
         vec![
-            ("run_id", strs(&ids)),
-            ("sweep", strs(&vec!["tiny".to_string(); rs.len()])),
-            ("scenario", strs(&vec!["tiny".to_string(); rs.len()])),
+            (rc::RUN_ID.name, strs(&ids)),
+            (rc::SWEEP.name, strs(&vec!["tiny".to_string(); rs.len()])),
+            (rc::SCENARIO.name, strs(&vec!["tiny".to_string(); rs.len()])),
             (
-                "seed",
+                rc::SEED.name,
                 Arc::new(UInt64Array::from(
                     rs.iter().map(|r| r.seed).collect::<Vec<_>>(),
                 )),
             ),
-            ("n_uav", i64s(rs.iter().map(|r| r.n).collect())),
-            ("psi_b_deg", f64s(rs.iter().map(|r| r.psi).collect())),
+            (rc::N_UAV.name, i64s(rs.iter().map(|r| r.n).collect())),
+            (rc::PSI_B_DEG.name, f64s(rs.iter().map(|r| r.psi).collect())),
             (
-                "steering",
+                rc::STEERING.name,
                 strs(
                     &rs.iter()
                         .map(|r| r.steering.to_string())
                         .collect::<Vec<_>>(),
                 ),
             ),
-            ("course", strs(&vec!["tiny".to_string(); rs.len()])),
-            ("m1_max_m", f64s(rs.iter().map(|r| 2.0 * m(r)).collect())),
-            ("m1_mean_m", f64s(rs.iter().map(m).collect())),
-            ("m1_std_m", f64s(vec![0.05; rs.len()])),
-            ("m1_samples", i64s(vec![100; rs.len()])),
+            (rc::COURSE.name, strs(&vec!["tiny".to_string(); rs.len()])),
             (
-                "m2_fail",
+                rc::M1_MAX_M.name,
+                f64s(rs.iter().map(|r| 2.0 * m(r)).collect()),
+            ),
+            (rc::M1_MEAN_M.name, f64s(rs.iter().map(m).collect())),
+            (rc::M1_STD_M.name, f64s(vec![0.05; rs.len()])),
+            (rc::M1_SAMPLES.name, i64s(vec![100; rs.len()])),
+            (
+                rc::M2_FAIL.name,
                 Arc::new(BooleanArray::from(
                     rs.iter()
                         .map(|r| r.steering == "leader_follower" && r.seed == 0)
                         .collect::<Vec<_>>(),
                 )),
             ),
-            ("status", strs(&vec!["ok".to_string(); rs.len()])),
+            (rc::STATUS.name, strs(&vec!["ok".to_string(); rs.len()])),
             (
-                "config_toml",
+                rc::CONFIG_TOML.name,
                 strs(
                     &rs.iter()
                         .map(|r| config(r.n as usize, r.steering))
@@ -192,37 +196,43 @@ fn dataset(dir: &Path) {
     let n_seg = seg.len();
     write(
         dir,
-        "segments",
+        Table::Segments.dir_name(),
         vec![
-            ("run_id", strs(&seg_id)),
-            ("segment", strs(&seg)),
-            ("t_enter_s", f64s(t_in.clone())),
-            ("t_exit_s", f64s(t_in.iter().map(|t| t + 10.0).collect())),
-            ("m1_max_m", f64s(max)),
-            ("m1_mean_m", f64s(mean)),
-            ("broke", Arc::new(BooleanArray::from(vec![false; n_seg]))),
+            (sc::RUN_ID.name, strs(&seg_id)),
+            (sc::SEGMENT.name, strs(&seg)),
+            (sc::T_ENTER_S.name, f64s(t_in.clone())),
+            (
+                sc::T_EXIT_S.name,
+                f64s(t_in.iter().map(|t| t + 10.0).collect()),
+            ),
+            (sc::M1_MAX_M.name, f64s(max)),
+            (sc::M1_MEAN_M.name, f64s(mean)),
+            (
+                sc::BROKE.name,
+                Arc::new(BooleanArray::from(vec![false; n_seg])),
+            ),
         ],
     );
     // Series: the 3-UAV triangle (circumradius 1.7/√3) translating and rotating, a little
     // stretched (×1.1) so every designed pair has a range error of 0.17 m.
     let r0 = 1.7 / 3f64.sqrt() * 1.1;
     let mut c: Vec<(&str, Vec<f64>)> = [
-        "t_s",
-        "x_m",
-        "y_m",
-        "yaw_deg",
-        "m1_m",
-        "aperture_deg",
-        "aperture_des_deg",
-        "bearing_j_deg",
-        "bearing_k_deg",
-        "est_fx_deg",
-        "ext_cx_m",
-        "ext_cy_m",
-        "ext_heading_deg",
+        tc::T_S,
+        tc::X_M,
+        tc::Y_M,
+        tc::YAW_DEG,
+        tc::M1_M,
+        tc::APERTURE_DEG,
+        tc::APERTURE_DES_DEG,
+        tc::BEARING_J_DEG,
+        tc::BEARING_K_DEG,
+        tc::EST_FX_DEG,
+        tc::EXT_CX_M,
+        tc::EXT_CY_M,
+        tc::EXT_HEADING_DEG,
     ]
     .into_iter()
-    .map(|n| (n, Vec::new()))
+    .map(|n| (n.name, Vec::new()))
     .collect();
     let (mut sid, mut uav) = (Vec::new(), Vec::new());
     for steering in ["leader_follower", "virtual_structure"] {
@@ -256,9 +266,10 @@ fn dataset(dir: &Path) {
             }
         }
     }
-    let mut cols: Vec<(&str, ArrayRef)> = vec![("run_id", strs(&sid)), ("uav", i64s(uav))];
+    let mut cols: Vec<(&str, ArrayRef)> =
+        vec![(tc::RUN_ID.name, strs(&sid)), (tc::UAV.name, i64s(uav))];
     cols.extend(c.into_iter().map(|(n, v)| (n, f64s(v))));
-    write(dir, "series", cols);
+    write(dir, Table::Series.dir_name(), cols);
 }
 
 fn check_png(p: &Path) {
