@@ -466,14 +466,14 @@ impl ScenarioConfig {
                     e.t_s.to_string(),
                 );
             }
-            if let Some(u) = e.uav {
-                if u >= n_uav {
-                    bad(
-                        &format!("timeline[{k}].uav"),
-                        "a UAV index below formation.n_uav",
-                        u.to_string(),
-                    );
-                }
+            if let Some(u) = e.uav
+                && u >= n_uav
+            {
+                bad(
+                    &format!("timeline[{k}].uav"),
+                    "a UAV index below formation.n_uav",
+                    u.to_string(),
+                );
             }
             if !e.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
                 bad(

@@ -154,8 +154,10 @@ mod tests {
 
     #[test]
     fn clipping_respects_limits_and_priorities() {
-        let mut qp = QuadrotorParams::default();
-        qp.omega_min_rads = 100.0;
+        let qp = QuadrotorParams {
+            omega_min_rads: 100.0,
+            ..Default::default()
+        };
         let mx = Mixer::new(&qp);
         let in_limits = |w: &[f64; 4]| {
             w.iter()

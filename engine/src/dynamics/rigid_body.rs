@@ -251,8 +251,10 @@ mod tests {
 
     #[test]
     fn roll_torque_gives_roll_rate_and_front_thrust_lifts_the_nose() {
-        let mut p = QuadrotorParams::default();
-        p.motor_time_constant_s = 0.0;
+        let p = QuadrotorParams {
+            motor_time_constant_s: 0.0,
+            ..Default::default()
+        };
         let h = p.hover_omega_rads();
         // More thrust on the left (4) than the right (2): T_x > 0 → roll rate > 0.
         let mut s = hover_state(&p, 5.0);
@@ -295,9 +297,11 @@ mod tests {
 
     #[test]
     fn spin_pattern_yaws_positively() {
-        let mut p = QuadrotorParams::default();
-        p.motor_time_constant_s = 0.0;
-        p.rotor_inertia_kgm2 = 0.0;
+        let p = QuadrotorParams {
+            motor_time_constant_s: 0.0,
+            rotor_inertia_kgm2: 0.0,
+            ..Default::default()
+        };
         let h = p.hover_omega_rads();
         let mut s = hover_state(&p, 5.0);
         // Raising ω2, ω4 against ω1, ω3 at constant thrust (Eq 3.3): T_z > 0.
@@ -335,11 +339,13 @@ mod tests {
 
     #[test]
     fn torque_free_spin_conserves_angular_momentum() {
-        let mut p = QuadrotorParams::default();
-        p.inertia_kgm2 = [0.005, 0.007, 0.012];
-        p.linear_drag_ns_per_m = 0.0;
-        p.rotor_inertia_kgm2 = 0.0;
-        p.drag_coeff = 0.0;
+        let p = QuadrotorParams {
+            inertia_kgm2: [0.005, 0.007, 0.012],
+            linear_drag_ns_per_m: 0.0,
+            rotor_inertia_kgm2: 0.0,
+            drag_coeff: 0.0,
+            ..Default::default()
+        };
         let mut s = airborne(1e6);
         // Mostly about the intermediate axis, perturbed: it tumbles (Dzhanibekov).
         s.omega_b = Vector3::new(0.05, 6.0, 0.05);

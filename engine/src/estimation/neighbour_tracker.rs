@@ -300,7 +300,7 @@ fn update_yaw_decoupled(x: &mut SVector<f64, 7>, p: &mut SMatrix<f64, 7, 7>, inn
 }
 
 /// `Rot v` for `Rot = [[c, −s, 0], [s, c, 0], [0, 0, 1]]` (the capture frame → current frame
-/// turn of [`NeighbourTracker::to_now`]), over Rot's non-zero entries only. Each entry is the
+/// turn of [`NeighbourTracker::measurement_now`]), over Rot's non-zero entries only. Each entry is the
 /// dense product's sum in the same order with the exact `0·v` terms left out, so it has the
 /// dense value; only an entry that is exactly zero could differ, in the sign of the zero.
 #[inline]
@@ -509,7 +509,7 @@ impl NeighbourTracker {
 
     /// Delay `d` and the capture-time measurement turned into the current frame: position,
     /// covariance and ψ_ij.
-    fn to_now(
+    fn measurement_now(
         &mut self,
         m: &RelMeasurement,
         t_s: f64,
@@ -545,7 +545,7 @@ impl NeighbourTracker {
         if self.lost_mode_s <= 0.0 {
             return false;
         }
-        let (d, z, _, _) = self.to_now(m, t_s);
+        let (d, z, _, _) = self.measurement_now(m, t_s);
         let mut hit = None;
         let mut n_hits = 0;
         for &id in self.active_ids.iter().chain(self.lost_ids.iter()) {
@@ -571,7 +571,7 @@ impl NeighbourTracker {
     /// without an ID, so the track stays in lost mode; with an ID it leaves it.
     fn fuse(&mut self, id: usize, m: &RelMeasurement, t_s: f64, lost: bool) -> bool {
         let was_active = self.tracks[id].active;
-        let (d, z, r, yaw_meas) = self.to_now(m, t_s);
+        let (d, z, r, yaw_meas) = self.measurement_now(m, t_s);
         let tr = &mut self.tracks[id];
         if !was_active {
             let mut x = SVector::<f64, 7>::zeros();
@@ -750,7 +750,7 @@ mod tests {
         }
     }
 
-    /// The written-out frame turn of `to_now` gives the dense products' bits.
+    /// The written-out frame turn of `measurement_now` gives the dense products' bits.
     #[test]
     fn structured_frame_turn_matches_dense_bitwise() {
         for k in 0..50 {
@@ -820,8 +820,8 @@ mod tests {
 
     #[test]
     fn structured_covariance_prediction_matches_dense() {
-        let (dt, dpsi) = (0.025, 0.3);
-        let (s, c) = (-dpsi as f64).sin_cos();
+        let (dt, dpsi): (f64, f64) = (0.025, 0.3);
+        let (s, c) = (-dpsi).sin_cos();
         let l = SMatrix::<f64, 7, 7>::from_fn(|i, j| ((i * 7 + j) as f64 * 0.37).sin());
         let p0 = l * l.transpose() + SMatrix::<f64, 7, 7>::identity();
         let qn = CvNoise {

@@ -367,12 +367,11 @@ impl Extractor {
             }
         }
         let n_assoc = assoc.iter().filter(|&&a| a != usize::MAX).count();
-        if n_assoc == 4 {
-            if let Some(h) = self.best_of_assignment(p, img, &assoc, &[0, 1, 2, 3]) {
-                if h.err_px <= p.sigma_c4_px {
-                    return Some(h);
-                }
-            }
+        if n_assoc == 4
+            && let Some(h) = self.best_of_assignment(p, img, &assoc, &[0, 1, 2, 3])
+            && h.err_px <= p.sigma_c4_px
+        {
+            return Some(h);
         }
         if n_assoc >= 3 {
             // Three beacons: the missing (or least consistent) one is checked against its prediction.
@@ -415,10 +414,10 @@ impl Extractor {
                 self.search.push(bi);
             }
         }
-        if self.search.len() >= 4 {
-            if let Some(h) = self.search_sets(p, img, Some(pred)) {
-                return Some(h);
-            }
+        if self.search.len() >= 4
+            && let Some(h) = self.search_sets(p, img, Some(pred))
+        {
+            return Some(h);
         }
         if self.search.len() >= 3 {
             // Any three ROI blobs as any three beacons, validated against the prediction.
@@ -432,10 +431,9 @@ impl Extractor {
                             let tri = [perm[0], perm[1], perm[2]];
                             if let Some(h) =
                                 self.three_blob(p, &tri, &bl, perm[3], &pp[perm[3]], size_px)
+                                && best.is_none_or(|x| h.err_px < x.err_px)
                             {
-                                if best.is_none_or(|x| h.err_px < x.err_px) {
-                                    best = Some(h);
-                                }
+                                best = Some(h);
                             }
                         }
                     }
@@ -576,10 +574,10 @@ impl Extractor {
                             if h.err_px > p.sigma_c4_px {
                                 continue;
                             }
-                            if let Some(pr) = pred {
-                                if (h.pose.t - pr.t).norm() > 0.3f64.max(0.15 * pr.t.norm()) {
-                                    continue;
-                                }
+                            if let Some(pr) = pred
+                                && (h.pose.t - pr.t).norm() > 0.3f64.max(0.15 * pr.t.norm())
+                            {
+                                continue;
                             }
                             if best.is_none_or(|x| h.err_px < x.err_px) {
                                 best = Some(h);

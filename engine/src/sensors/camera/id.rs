@@ -213,7 +213,7 @@ mod tests {
         let mut i = 0u64;
         while t < 30.0 {
             // Every fifth frame the ID blob is lost (occlusion, clutter).
-            let seen = c.lit(k, t) && i % 5 != 0;
+            let seen = c.lit(k, t) && !i.is_multiple_of(5);
             d.observe(t, seen);
             t += 0.0588;
             i += 1;

@@ -375,7 +375,7 @@ mod tests {
         // Real camera: θv = 2 atan(120/220) ≈ 57°; 17 cm arms → z ≈ 6.6 cm.
         let vfov = 2.0 * (120.0f64 / 220.0).atan();
         let z = CameraMount::eq_5_10_height(0.17, vfov);
-        assert!((z - 0.17 * 0.7071 * (120.0 / 220.0)).abs() < 1e-4);
+        assert!((z - 0.17 * std::f64::consts::FRAC_1_SQRT_2 * (120.0 / 220.0)).abs() < 1e-4);
         // The arm tip then lies exactly on the lower FOV edge.
         let tip_fwd = 0.17 * std::f64::consts::FRAC_1_SQRT_2;
         assert!(((z / tip_fwd).atan() - 0.5 * vfov).abs() < 1e-12);

@@ -5,6 +5,7 @@ use super::config::{CameraConfig, CameraCovariance, CameraPreset};
 use super::*;
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, stream};
+use std::f64::consts::FRAC_1_SQRT_2;
 
 fn at(x: f64, y: f64, z: f64, yaw_rad: f64) -> QuadState {
     QuadState::at_rest(Vector3::new(x, y, z), yaw_rad)
@@ -208,7 +209,7 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
     let d = 2.0;
     let below = vec![
         at(0.0, 0.0, 1.0, 0.0),
-        at(d * 0.7071, d * 0.7071, 1.0 - 0.03, -2.3),
+        at(d * FRAC_1_SQRT_2, d * FRAC_1_SQRT_2, 1.0 - 0.03, -2.3),
     ];
     let low = system(&wide, 2);
     let views = low.beacon_views(&below, 0, 1);
@@ -683,14 +684,14 @@ fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
                 true
             }
         });
-        if t > 10.0 {
-            if let Some(track) = tr.get(1) {
-                let e = track.rel_vel_l() - tgt.vel_w;
-                let los = (tgt.pos_w - obs.pos_w).normalize();
-                el += e.dot(&los).abs();
-                et += (e - los * e.dot(&los)).norm();
-                n += 1;
-            }
+        if t > 10.0
+            && let Some(track) = tr.get(1)
+        {
+            let e = track.rel_vel_l() - tgt.vel_w;
+            let los = (tgt.pos_w - obs.pos_w).normalize();
+            el += e.dot(&los).abs();
+            et += (e - los * e.dot(&los)).norm();
+            n += 1;
         }
     }
     assert!(n > 1000, "tracked {n} samples");
@@ -773,11 +774,12 @@ fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
                 "still tracked at {t:.3} s while out of view"
             );
         }
-        if t >= 8.0 && back.is_none() {
-            if let Some(x) = tr.get(1) {
-                assert!((x.rel_pos_l() - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.2);
-                back = Some((t, x.lost_mode));
-            }
+        if t >= 8.0
+            && back.is_none()
+            && let Some(x) = tr.get(1)
+        {
+            assert!((x.rel_pos_l() - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.2);
+            back = Some((t, x.lost_mode));
         }
         if back.is_some() && lost_cleared.is_nan() && tr.get(1).is_some_and(|x| !x.lost_mode) {
             lost_cleared = t;

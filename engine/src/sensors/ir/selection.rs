@@ -141,8 +141,8 @@ pub fn select(
     if keys.len() < 2 * MAX_BEACONS * MAX_PER_BEACON {
         keys.resize(2 * MAX_BEACONS * MAX_PER_BEACON, 0);
     }
-    let lists: &mut [[SortKey; MAX_PER_BEACON]; 2 * MAX_BEACONS] = (&mut keys
-        [..2 * MAX_BEACONS * MAX_PER_BEACON])
+    let lists: &mut [[SortKey; MAX_PER_BEACON]; 2 * MAX_BEACONS] = keys
+        [..2 * MAX_BEACONS * MAX_PER_BEACON]
         .as_chunks_mut::<MAX_PER_BEACON>()
         .0
         .try_into()
@@ -384,7 +384,7 @@ mod tests {
             sample(1, 17, 300.0),
             sample(0, 6, 200.0),
         ];
-        let horizontal = |x: &RssSample| x.receiver % 2 == 0;
+        let horizontal = |x: &RssSample| x.receiver.is_multiple_of(2);
         let out = selected(&s, &g, &cfg, horizontal);
         // The largest non-coplanar one (receiver 1) is added, and only it.
         assert!(out.contains(&3), "{out:?}");
@@ -409,7 +409,7 @@ mod tests {
             sample(2, 2, 800.0),
             sample(2, 1, 500.0),
         ];
-        let horizontal = |x: &RssSample| x.receiver % 2 == 0;
+        let horizontal = |x: &RssSample| x.receiver.is_multiple_of(2);
         let out = selected(&s, &g, &cfg, horizontal);
         assert_eq!(out, vec![0, 1], "no extra selection with one beacon");
         // With a second beacon seen, the same receiver 1 would be added.
