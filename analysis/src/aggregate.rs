@@ -25,13 +25,13 @@ pub struct CellStats {
     pub diverged: u64,
     /// Runs with status `panicked` (or another non-ok status).
     pub panicked: u64,
-    /// Pooled mean of the instantaneous M1 [m] (NaN without samples).
+    /// Pooled mean of the instantaneous M1 \[m\] (NaN without samples).
     pub m1_mean_m: f64,
-    /// Pooled sample std of the instantaneous M1 [m].
+    /// Pooled sample std of the instantaneous M1 \[m\].
     pub m1_std_m: f64,
     /// Instantaneous M1 samples pooled.
     pub m1_samples: i64,
-    /// Mean over runs of the M1 maximum [m].
+    /// Mean over runs of the M1 maximum \[m\].
     pub m1_max_mean_m: f64,
     /// M2: runs that broke and did not recover, in % of the ok runs.
     pub m2_pct: f64,
@@ -79,11 +79,11 @@ pub struct SegmentStats {
     pub rows: usize,
     /// Runs whose formation centre entered the segment (a finite M1 mean).
     pub visited: usize,
-    /// Mean over the visiting runs of the segment's time-mean M1 [m].
+    /// Mean over the visiting runs of the segment's time-mean M1 \[m\].
     pub m1_mean_m: f64,
-    /// Its std over those runs [m].
+    /// Its std over those runs \[m\].
     pub m1_std_m: f64,
-    /// Mean over the visiting runs of the segment's M1 maximum [m].
+    /// Mean over the visiting runs of the segment's M1 maximum \[m\].
     pub m1_max_mean_m: f64,
     /// Runs whose formation broke inside the segment.
     pub broke: usize,

@@ -8,7 +8,7 @@
 //! the nominal attitude (marker facing the camera, L8770), the bearing and elevation errors of all
 //! positions, and the attitude errors of the positions up to 2.5 m (L8800). Fig 7.6 compares the
 //! measured maximum range error per range with Eq 5.6, `δe = e²/(l f) δp`, for this system
-//! (f = 220 px, l = 0.28 m) and the literature system of [29] (752×480, f ≈ 517 px, l = 0.22 m).
+//! (f = 220 px, l = 0.28 m) and the literature system of \[29\] (752×480, f ≈ 517 px, l = 0.22 m).
 //!
 //! The ψ_ij error stands in for the thesis's axis-angle attitude error: the measurements table
 //! carries the relative yaw only (the axis-angle error of the same detections is larger: 16.5°
@@ -35,31 +35,31 @@ use crate::schema::{Column, measurements as mc};
 pub struct CameraMeasurement {
     /// Static pose index (−1 when moving).
     pub pose: i64,
-    /// Capture time [s].
+    /// Capture time \[s\].
     pub t_s: f64,
     /// Delivered for the right target.
     pub detected: bool,
-    /// True range [m].
+    /// True range \[m\].
     pub true_range_m: f64,
-    /// True relative yaw [deg] (180 = facing the camera).
+    /// True relative yaw \[deg\] (180 = facing the camera).
     pub true_rel_yaw_deg: f64,
-    /// Target roll [deg].
+    /// Target roll \[deg\].
     pub target_roll_deg: f64,
-    /// Target pitch [deg].
+    /// Target pitch \[deg\].
     pub target_pitch_deg: f64,
-    /// |Δrange| [m].
+    /// |Δrange| \[m\].
     pub err_range_m: f64,
-    /// ‖Δx‖ [m].
+    /// ‖Δx‖ \[m\].
     pub err_pos_m: f64,
-    /// |Δbearing| [deg].
+    /// |Δbearing| \[deg\].
     pub err_bearing_deg: f64,
-    /// |Δelevation| [deg].
+    /// |Δelevation| \[deg\].
     pub err_elevation_deg: f64,
-    /// |Δψ_ij| [deg].
+    /// |Δψ_ij| \[deg\].
     pub err_rel_yaw_deg: Option<f64>,
     /// Tracker ‖Δv‖ [m/s] (moving runs).
     pub err_vel_mps: Option<f64>,
-    /// Latency [s].
+    /// Latency \[s\].
     pub latency_s: f64,
 }
 
@@ -159,26 +159,26 @@ impl QuantMean {
 pub struct PositionStats {
     /// Pose index.
     pub pose: i64,
-    /// True range [m].
+    /// True range \[m\].
     pub range_m: f64,
     /// Nominal attitude: facing the camera (ψ_ij = 180°), level.
     pub nominal: bool,
     /// Detections.
     pub n_detected: usize,
-    /// |Δrange| [m].
+    /// |Δrange| \[m\].
     pub range: QuantMean,
-    /// ‖Δx‖ [m].
+    /// ‖Δx‖ \[m\].
     pub pos: QuantMean,
-    /// |Δbearing| [deg].
+    /// |Δbearing| \[deg\].
     pub bearing: QuantMean,
-    /// |Δelevation| [deg].
+    /// |Δelevation| \[deg\].
     pub elevation: QuantMean,
-    /// |Δψ_ij| [deg].
+    /// |Δψ_ij| \[deg\].
     pub rel_yaw: QuantMean,
-    /// Delivered rate after the first delivery at this position [Hz] (the ID is decoded anew at
+    /// Delivered rate after the first delivery at this position \[Hz\] (the ID is decoded anew at
     /// every position, as the harness starts each with a fresh sensor).
     pub rate_hz: f64,
-    /// Mean latency of the deliveries [s].
+    /// Mean latency of the deliveries \[s\].
     pub latency_s: f64,
 }
 
@@ -235,33 +235,33 @@ pub fn per_position(rows: &[CameraMeasurement]) -> Vec<PositionStats> {
 /// The Table 7.1 analogue (this system's column).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Table71 {
-    /// Largest 99.7 % |Δrange| over nominal positions up to 3 m [m] (thesis: < 0.20 m).
+    /// Largest 99.7 % |Δrange| over nominal positions up to 3 m \[m\] (thesis: < 0.20 m).
     pub range_max_m: f64,
-    /// Largest 99.7 % |Δrange| at nominal positions beyond 3 m [m] (thesis: ≈ 0.28 m at 3.5 m).
+    /// Largest 99.7 % |Δrange| at nominal positions beyond 3 m \[m\] (thesis: ≈ 0.28 m at 3.5 m).
     pub range_max_far_m: f64,
-    /// Largest 99.7 % ‖Δx‖ over nominal positions up to 3 m [m].
+    /// Largest 99.7 % ‖Δx‖ over nominal positions up to 3 m \[m\].
     pub pos_max_m: f64,
-    /// Largest 99.7 % |Δbearing| over all positions up to 3 m [deg] (thesis: < 5°).
+    /// Largest 99.7 % |Δbearing| over all positions up to 3 m \[deg\] (thesis: < 5°).
     pub bearing_max_deg: f64,
-    /// Largest 99.7 % |Δelevation| over all positions up to 3 m [deg] (thesis: < 2°).
+    /// Largest 99.7 % |Δelevation| over all positions up to 3 m \[deg\] (thesis: < 2°).
     pub elevation_max_deg: f64,
-    /// Largest 99.7 % |Δψ_ij| over positions up to 2.5 m [deg] (thesis: attitude < 15°).
+    /// Largest 99.7 % |Δψ_ij| over positions up to 2.5 m \[deg\] (thesis: attitude < 15°).
     pub attitude_max_deg: f64,
-    /// Mean delivered rate over positions [Hz] (thesis: 17–20 Hz).
+    /// Mean delivered rate over positions \[Hz\] (thesis: 17–20 Hz).
     pub rate_hz: f64,
-    /// Mean latency [s] (thesis: ≈ 150 ms).
+    /// Mean latency \[s\] (thesis: ≈ 150 ms).
     pub delay_s: f64,
-    /// Farthest nominal position with deliveries [m] (thesis: 3.5 m, reliably 4 m).
+    /// Farthest nominal position with deliveries \[m\] (thesis: 3.5 m, reliably 4 m).
     pub max_range_m: f64,
-    /// Mean |Δrange| over the detections of the positions of `range_max_m` [m].
+    /// Mean |Δrange| over the detections of the positions of `range_max_m` \[m\].
     pub range_mean_m: f64,
-    /// Mean ‖Δx‖ over the detections of the positions of `pos_max_m` [m].
+    /// Mean ‖Δx‖ over the detections of the positions of `pos_max_m` \[m\].
     pub pos_mean_m: f64,
-    /// Mean |Δbearing| over the detections of the positions of `bearing_max_deg` [deg].
+    /// Mean |Δbearing| over the detections of the positions of `bearing_max_deg` \[deg\].
     pub bearing_mean_deg: f64,
-    /// Mean |Δelevation| over the detections of the positions of `elevation_max_deg` [deg].
+    /// Mean |Δelevation| over the detections of the positions of `elevation_max_deg` \[deg\].
     pub elevation_mean_deg: f64,
-    /// Mean |Δψ_ij| over the detections of the positions of `attitude_max_deg` [deg].
+    /// Mean |Δψ_ij| over the detections of the positions of `attitude_max_deg` \[deg\].
     pub attitude_mean_deg: f64,
 }
 
@@ -330,7 +330,7 @@ pub fn table_7_1(stats: &[PositionStats]) -> Table71 {
     }
 }
 
-/// Eq 5.6 without the cosine: the maximum range error [m] at range `e_m` for a marker of
+/// Eq 5.6 without the cosine: the maximum range error \[m\] at range `e_m` for a marker of
 /// circumsphere `l_m`, focal length `f_px` and pixel error `dp_px`.
 pub fn eq_5_6(e_m: f64, l_m: f64, f_px: f64, dp_px: f64) -> f64 {
     e_m * e_m / (l_m * f_px) * dp_px
@@ -339,13 +339,13 @@ pub fn eq_5_6(e_m: f64, l_m: f64, f_px: f64, dp_px: f64) -> f64 {
 /// One range of Fig 7.6.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fig76Point {
-    /// Range [m].
+    /// Range \[m\].
     pub range_m: f64,
-    /// Measured maximum (99.7 %) |Δrange| over the nominal positions at this range [m].
+    /// Measured maximum (99.7 %) |Δrange| over the nominal positions at this range \[m\].
     pub measured_m: f64,
-    /// Eq 5.6 for this system [m].
+    /// Eq 5.6 for this system \[m\].
     pub predicted_m: f64,
-    /// Eq 5.6 for the literature system of [29] (f = 2.35 × 220 px, l = 0.22 m, same δp) [m].
+    /// Eq 5.6 for the literature system of \[29\] (f = 2.35 × 220 px, l = 0.22 m, same δp) \[m\].
     pub predicted_literature_m: f64,
 }
 

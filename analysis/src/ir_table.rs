@@ -29,29 +29,29 @@ use crate::schema::{Table, measurements as mc};
 pub struct MeasRow {
     /// Static pose index (−1 in moving mode).
     pub pose: i64,
-    /// Capture time [s].
+    /// Capture time \[s\].
     pub t_s: f64,
     /// Delivered a measurement.
     pub detected: bool,
-    /// Truth [m].
+    /// Truth \[m\].
     pub true_range_m: f64,
-    /// Truth [deg].
+    /// Truth \[deg\].
     pub true_bearing_deg: f64,
-    /// Truth [deg].
+    /// Truth \[deg\].
     pub true_elevation_deg: f64,
-    /// |Δ range| [m].
+    /// |Δ range| \[m\].
     pub err_range_m: f64,
-    /// |Δ bearing| [deg].
+    /// |Δ bearing| \[deg\].
     pub err_bearing_deg: f64,
-    /// |Δ elevation| [deg].
+    /// |Δ elevation| \[deg\].
     pub err_elevation_deg: f64,
-    /// |Δ ψ_ij| [deg], when measured.
+    /// |Δ ψ_ij| \[deg\], when measured.
     pub err_rel_yaw_deg: Option<f64>,
-    /// ‖Δx‖ [m].
+    /// ‖Δx‖ \[m\].
     pub err_pos_m: f64,
     /// Tracker relative-velocity error [m/s] (moving mode).
     pub err_vel_mps: Option<f64>,
-    /// Capture-to-delivery latency [s].
+    /// Capture-to-delivery latency \[s\].
     pub latency_s: f64,
 }
 
@@ -153,27 +153,27 @@ pub fn quantile(v: &mut [f64], q: f64) -> f64 {
 pub struct PoseStats {
     /// Pose index.
     pub pose: i64,
-    /// True range [m].
+    /// True range \[m\].
     pub range_m: f64,
-    /// True bearing [deg] in [0, 360).
+    /// True bearing \[deg\] in [0, 360).
     pub bearing_deg: f64,
-    /// True elevation [deg].
+    /// True elevation \[deg\].
     pub elevation_deg: f64,
     /// Rows after settling.
     pub n: usize,
     /// Fraction detected.
     pub detected_frac: f64,
-    /// Delivered measurements per second after settling [Hz].
+    /// Delivered measurements per second after settling \[Hz\].
     pub rate_hz: f64,
-    /// Range error [m].
+    /// Range error \[m\].
     pub range: ErrStat,
-    /// Bearing error [deg].
+    /// Bearing error \[deg\].
     pub bearing: ErrStat,
-    /// Elevation error [deg].
+    /// Elevation error \[deg\].
     pub elevation: ErrStat,
-    /// Relative-attitude error [deg].
+    /// Relative-attitude error \[deg\].
     pub attitude: ErrStat,
-    /// ‖Δx‖ [m].
+    /// ‖Δx‖ \[m\].
     pub pos: ErrStat,
 }
 
@@ -182,13 +182,13 @@ pub struct PoseStats {
 pub struct IrTable {
     /// Every static position.
     pub poses: Vec<PoseStats>,
-    /// Attitude error of the moving marker (full turn) [deg].
+    /// Attitude error of the moving marker (full turn) \[deg\].
     pub moving_attitude: ErrStat,
-    /// Largest attitude error of the moving marker [deg].
+    /// Largest attitude error of the moving marker \[deg\].
     pub moving_attitude_max_deg: f64,
     /// Tracker relative-velocity error of the moving marker [m/s].
     pub moving_velocity: ErrStat,
-    /// Mean latency of the delivered measurements [s].
+    /// Mean latency of the delivered measurements \[s\].
     pub latency_s: f64,
 }
 
@@ -269,35 +269,35 @@ pub fn in_damaged_zone(bearing_deg: f64) -> bool {
     d.min(360.0 - d) <= 45.0
 }
 
-/// Highest elevation at which bearing and static attitude enter the headline bounds [deg].
+/// Highest elevation at which bearing and static attitude enter the headline bounds \[deg\].
 pub const BEARING_MAX_ELEVATION_DEG: f64 = 30.0;
 
 /// The headline numbers over the static poses with range ≤ `max_range_m`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Summary {
-    /// Worst per-pose 99.7 % range error [m].
+    /// Worst per-pose 99.7 % range error \[m\].
     pub range_q997_m: f64,
     /// Worst per-pose 99.7 % range error relative to the range [-].
     pub range_q997_rel: f64,
-    /// Worst per-pose 99.7 % bearing error outside the damaged zone [deg].
+    /// Worst per-pose 99.7 % bearing error outside the damaged zone \[deg\].
     pub bearing_q997_deg: f64,
-    /// Same inside the damaged zone [deg].
+    /// Same inside the damaged zone \[deg\].
     pub bearing_damaged_q997_deg: f64,
-    /// Worst per-pose 99.7 % bearing error above `BEARING_MAX_ELEVATION_DEG` [deg] (reported).
+    /// Worst per-pose 99.7 % bearing error above `BEARING_MAX_ELEVATION_DEG` \[deg\] (reported).
     pub bearing_steep_q997_deg: f64,
-    /// Worst per-pose 99.7 % elevation error [deg].
+    /// Worst per-pose 99.7 % elevation error \[deg\].
     pub elevation_q997_deg: f64,
-    /// Mean static attitude error [deg].
+    /// Mean static attitude error \[deg\].
     pub attitude_mean_deg: f64,
-    /// Worst per-pose 99.7 % static attitude error [deg].
+    /// Worst per-pose 99.7 % static attitude error \[deg\].
     pub attitude_q997_deg: f64,
-    /// Same above `BEARING_MAX_ELEVATION_DEG` [deg] (reported).
+    /// Same above `BEARING_MAX_ELEVATION_DEG` \[deg\] (reported).
     pub attitude_steep_q997_deg: f64,
-    /// Worst per-pose 99.7 % ‖Δx‖ [m].
+    /// Worst per-pose 99.7 % ‖Δx‖ \[m\].
     pub pos_q997_m: f64,
-    /// Smallest per-pose rate [Hz].
+    /// Smallest per-pose rate \[Hz\].
     pub rate_min_hz: f64,
-    /// Mean per-pose rate [Hz].
+    /// Mean per-pose rate \[Hz\].
     pub rate_mean_hz: f64,
     /// Smallest detected fraction.
     pub detected_min: f64,

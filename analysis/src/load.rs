@@ -90,11 +90,11 @@ pub struct Run {
     pub status: String,
     /// The swept values, in [`Runs::swept`] order.
     pub cell: Vec<Value>,
-    /// M1 maximum [m].
+    /// M1 maximum \[m\].
     pub m1_max_m: f64,
-    /// Time mean of the instantaneous M1 [m].
+    /// Time mean of the instantaneous M1 \[m\].
     pub m1_mean_m: f64,
-    /// Sample std of the instantaneous M1 over the run [m].
+    /// Sample std of the instantaneous M1 over the run \[m\].
     pub m1_std_m: f64,
     /// Samples in the mean and std.
     pub m1_samples: i64,
@@ -108,7 +108,7 @@ pub struct Run {
     pub steering: String,
     /// Formation size.
     pub n_uav: i64,
-    /// ψ_b bias magnitude [deg].
+    /// ψ_b bias magnitude \[deg\].
     pub psi_b_deg: f64,
     /// Replicate seed.
     pub seed: u64,
@@ -377,11 +377,11 @@ pub struct SegmentRow {
     pub run_id: String,
     /// Segment name.
     pub segment: String,
-    /// Entry time [s].
+    /// Entry time \[s\].
     pub t_enter_s: f64,
-    /// M1 maximum inside the segment [m].
+    /// M1 maximum inside the segment \[m\].
     pub m1_max_m: f64,
-    /// Time mean of the instantaneous M1 inside the segment [m].
+    /// Time mean of the instantaneous M1 inside the segment \[m\].
     pub m1_mean_m: f64,
     /// The formation broke inside the segment.
     pub broke: bool,

@@ -89,13 +89,13 @@ impl Default for ScenarioConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub duration_s: f64,
-    /// Physics (integration) rate [Hz]. 1 kHz [chosen]: results change little from 400 Hz up.
+    /// Physics (integration) rate \[Hz\]. 1 kHz \[chosen\]: results change little from 400 Hz up.
     pub physics_hz: u32,
-    /// Onboard stack rate [Hz]; the thesis's stack ran at 40 Hz (L8878).
+    /// Onboard stack rate \[Hz\]; the thesis's stack ran at 40 Hz (L8878).
     pub control_hz: u32,
-    /// Decimation rate of the `series` table [Hz].
+    /// Decimation rate of the `series` table \[Hz\].
     pub trace_hz: f64,
 }
 
@@ -166,16 +166,16 @@ pub enum BiasMode {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct UncertaintyConfig {
-    /// ψ_b bias magnitude [deg] (L8295).
+    /// ψ_b bias magnitude \[deg\] (L8295).
     pub psi_b_deg: f64,
     /// How each UAV's ψ_b is drawn.
     pub psi_b_mode: BiasMode,
     /// Per-propeller thrust noise σ as a fraction of the thrust (thesis 5 %, L8219).
     pub thrust_noise: f64,
-    /// How long each thrust-noise draw is held [s] [chosen: 20 ms], so the disturbance does not
+    /// How long each thrust-noise draw is held \[s\] [chosen: 20 ms], so the disturbance does not
     /// vanish as the physics rate grows.
     pub thrust_noise_hold_s: f64,
-    /// σ of the auto-pilot AHRS's constant roll/pitch bias [deg] [chosen: 0.5°, a calibrated
+    /// σ of the auto-pilot AHRS's constant roll/pitch bias \[deg\] [chosen: 0.5°, a calibrated
     /// commercial AHRS]. The inner attitude loop runs at the physics rate on this AHRS; a bias
     /// rather than white noise keeps that loop cheap and is what the disturbance estimate f of the
     /// self-state KF must absorb.
@@ -229,16 +229,16 @@ impl UncertaintyConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MetricsConfig {
-    /// T_rec [s]: an edge undetectable for longer than this breaks the formation [chosen: 2 s].
+    /// T_rec \[s\]: an edge undetectable for longer than this breaks the formation [chosen: 2 s].
     pub t_rec_s: f64,
-    /// Distance between two UAV centres below which they are in contact [m]
+    /// Distance between two UAV centres below which they are in contact \[m\]
     /// [chosen: two rotor spans, 2·(arm + prop radius) ≈ 0.5 m].
     pub collision_distance_m: f64,
-    /// Metrics start when every UAV is OPERATING, plus this settling time [s].
+    /// Metrics start when every UAV is OPERATING, plus this settling time \[s\].
     pub settle_s: f64,
-    /// The timeline's `converged` condition: true M1 below this [m] [chosen: 0.1 m]...
+    /// The timeline's `converged` condition: true M1 below this \[m\] [chosen: 0.1 m]...
     pub converged_m1_m: f64,
-    /// ... for at least this long [s] [chosen: 2 s].
+    /// ... for at least this long \[s\] [chosen: 2 s].
     pub converged_hold_s: f64,
 }
 
@@ -299,23 +299,23 @@ pub enum CharacterizationMode {
 pub struct CharacterizationConfig {
     /// Static grid or moving target.
     pub mode: CharacterizationMode,
-    /// Observer height [m].
+    /// Observer height \[m\].
     pub height_m: f64,
-    /// Target ranges [m] (3-D distance between the centres).
+    /// Target ranges \[m\] (3-D distance between the centres).
     pub ranges_m: Vec<f64>,
-    /// Target bearings in the observer's frame [deg].
+    /// Target bearings in the observer's frame \[deg\].
     pub bearings_deg: Vec<f64>,
-    /// Target elevations in the observer's frame [deg].
+    /// Target elevations in the observer's frame \[deg\].
     pub elevations_deg: Vec<f64>,
-    /// Target yaw relative to the observer [deg].
+    /// Target yaw relative to the observer \[deg\].
     pub target_yaw_deg: Vec<f64>,
-    /// Target roll [deg] (rotation about its x axis).
+    /// Target roll \[deg\] (rotation about its x axis).
     pub target_roll_deg: Vec<f64>,
-    /// Target pitch [deg] (rotation about its y axis).
+    /// Target pitch \[deg\] (rotation about its y axis).
     pub target_pitch_deg: Vec<f64>,
-    /// Time spent at each static pose [s].
+    /// Time spent at each static pose \[s\].
     pub dwell_s: f64,
-    /// Moving mode: circle radius [m].
+    /// Moving mode: circle radius \[m\].
     pub moving_range_m: f64,
     /// Moving mode: tangential speed [m/s].
     pub moving_speed_mps: f64,
@@ -415,9 +415,9 @@ impl CharacterizationConfig {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DebugConfig {
-    /// Panic when the simulated time passes this [s].
+    /// Panic when the simulated time passes this \[s\].
     pub panic_at_s: Option<f64>,
-    /// Inject a NaN into vehicle 0's state when the simulated time passes this [s].
+    /// Inject a NaN into vehicle 0's state when the simulated time passes this \[s\].
     pub nan_at_s: Option<f64>,
 }
 

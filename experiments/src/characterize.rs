@@ -48,7 +48,7 @@ fn camera_frames(sensor: &SensorSystem) -> Option<u64> {
 pub struct Characterization {
     /// One row per frame the sensor processed (camera) or capture (ideal, IR).
     pub rows: Vec<MeasurementRow>,
-    /// Detections per second of sensing time [Hz].
+    /// Detections per second of sensing time \[Hz\].
     pub rate_hz: f64,
     /// Simulated seconds.
     pub sim_time_s: f64,

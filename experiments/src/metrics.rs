@@ -7,7 +7,7 @@
 //!   pooled as Fig 7.20's mean ± std), and the mean over the last 2 s.
 //! - **Break**: a designed (directed) sensing edge i→j undetectable in truth for longer than
 //!   T_rec, or a UAV with no detectable designed neighbour for longer than T_rec. Applying T_rec to
-//!   the second condition too [chosen] keeps a one-sample occlusion from counting as a break; it
+//!   the second condition too \[chosen\] keeps a one-sample occlusion from counting as a break; it
 //!   then differs from the first only in what it reports.
 //! - **Recovered**: after a break, every designed edge detectable again, continuously, for at
 //!   least T_rec before the end. **m2_fail** = broke ∧ ¬recovered.
@@ -16,7 +16,7 @@
 use engine::sim::Simulation;
 use std::collections::VecDeque;
 
-/// Window of `m1_final_m` [s] (CONTRACT.md: the last 2 s of the run).
+/// Window of `m1_final_m` \[s\] (CONTRACT.md: the last 2 s of the run).
 pub const FINAL_WINDOW_S: f64 = 2.0;
 
 /// Accumulates the metrics of one run, sampled once per control period.
@@ -66,11 +66,11 @@ pub struct MetricsAccumulator {
 pub struct SegmentAcc {
     /// Segment name.
     pub name: String,
-    /// First time the formation centre entered [s].
+    /// First time the formation centre entered \[s\].
     pub t_enter_s: f64,
-    /// Last time it was inside [s].
+    /// Last time it was inside \[s\].
     pub t_exit_s: f64,
-    /// M1 max inside [m].
+    /// M1 max inside \[m\].
     pub m1_max_m: f64,
     m1_sum: f64,
     /// Samples inside.
@@ -80,7 +80,7 @@ pub struct SegmentAcc {
 }
 
 impl SegmentAcc {
-    /// M1 time mean inside [m].
+    /// M1 time mean inside \[m\].
     pub fn m1_mean_m(&self) -> f64 {
         if self.samples > 0 {
             self.m1_sum / self.samples as f64
@@ -93,13 +93,13 @@ impl SegmentAcc {
 /// The metrics of a finished run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MetricsSummary {
-    /// Run maximum of M1 [m].
+    /// Run maximum of M1 \[m\].
     pub m1_max_m: f64,
-    /// Time mean of M1 [m].
+    /// Time mean of M1 \[m\].
     pub m1_mean_m: f64,
-    /// Time std of M1 [m].
+    /// Time std of M1 \[m\].
     pub m1_std_m: f64,
-    /// Mean of M1 over the last 2 s [m].
+    /// Mean of M1 over the last 2 s \[m\].
     pub m1_final_m: f64,
     /// Number of M1 samples.
     pub m1_samples: u64,
@@ -107,7 +107,7 @@ pub struct MetricsSummary {
     pub broke: bool,
     /// Recovered after breaking.
     pub recovered: bool,
-    /// Time of the first break [s].
+    /// Time of the first break \[s\].
     pub time_to_break_s: Option<f64>,
     /// Contact onsets: UAV–UAV and UAV–obstacle.
     pub collisions: u64,
@@ -181,7 +181,7 @@ impl MetricsAccumulator {
         }
     }
 
-    /// Instantaneous M1 of the current true states [m].
+    /// Instantaneous M1 of the current true states \[m\].
     pub fn instantaneous_m1(&self, sim: &Simulation) -> f64 {
         let s = sim.states();
         self.edges

@@ -37,7 +37,7 @@ pub struct RunRow {
     pub seed: u64,
     /// Formation size.
     pub n_uav: i64,
-    /// ψ_b magnitude [deg].
+    /// ψ_b magnitude \[deg\].
     pub psi_b_deg: f64,
     /// `leader_follower` | `virtual_structure`.
     pub steering: String,
@@ -47,13 +47,13 @@ pub struct RunRow {
     pub fov_control: bool,
     /// Course kind.
     pub course: String,
-    /// M1 maximum over the run [m].
+    /// M1 maximum over the run \[m\].
     pub m1_max_m: f64,
-    /// Time mean of the instantaneous M1 [m].
+    /// Time mean of the instantaneous M1 \[m\].
     pub m1_mean_m: f64,
-    /// Instantaneous M1 averaged over the last 2 s [m].
+    /// Instantaneous M1 averaged over the last 2 s \[m\].
     pub m1_final_m: f64,
-    /// Std of the instantaneous M1 over the run [m] (for pooling mean ± std across runs).
+    /// Std of the instantaneous M1 over the run \[m\] (for pooling mean ± std across runs).
     pub m1_std_m: f64,
     /// Number of M1 samples that entered the mean (for pooling).
     pub m1_samples: i64,
@@ -63,7 +63,7 @@ pub struct RunRow {
     pub recovered: bool,
     /// Broke and did not recover.
     pub m2_fail: bool,
-    /// Time of the first break [s], if any.
+    /// Time of the first break \[s\], if any.
     pub time_to_break_s: Option<f64>,
     /// Time mean of the fraction of designed sensing edges detectable in truth (null without
     /// formation metrics).
@@ -76,7 +76,7 @@ pub struct RunRow {
     pub sim_time_s: f64,
     /// Wall-clock seconds.
     pub wall_time_s: f64,
-    /// Mean delivered relative-measurement rate per observed neighbour [Hz].
+    /// Mean delivered relative-measurement rate per observed neighbour \[Hz\].
     pub rate_hz: f64,
     /// `ok` | `diverged` | `panicked`.
     pub status: RunStatus,
@@ -110,13 +110,13 @@ pub struct SegmentRow {
     pub run_id: String,
     /// Segment name.
     pub segment: String,
-    /// Entry time [s].
+    /// Entry time \[s\].
     pub t_enter_s: f64,
-    /// Exit time [s].
+    /// Exit time \[s\].
     pub t_exit_s: f64,
-    /// M1 max over the segment [m].
+    /// M1 max over the segment \[m\].
     pub m1_max_m: f64,
-    /// M1 time mean over the segment [m].
+    /// M1 time mean over the segment \[m\].
     pub m1_mean_m: f64,
     /// The formation broke within the segment.
     pub broke: bool,
@@ -127,17 +127,17 @@ pub struct SegmentRow {
 pub struct SeriesRow {
     /// Run id.
     pub run_id: String,
-    /// Time [s].
+    /// Time \[s\].
     pub t_s: f64,
     /// UAV index.
     pub uav: i64,
-    /// True position [m].
+    /// True position \[m\].
     pub x_m: f64,
-    /// True position [m].
+    /// True position \[m\].
     pub y_m: f64,
-    /// True position [m].
+    /// True position \[m\].
     pub z_m: f64,
-    /// True yaw [deg].
+    /// True yaw \[deg\].
     pub yaw_deg: f64,
     /// True world velocity [m/s].
     pub vx_mps: f64,
@@ -145,7 +145,7 @@ pub struct SeriesRow {
     pub vy_mps: f64,
     /// True world velocity [m/s].
     pub vz_mps: f64,
-    /// Estimated height [m].
+    /// Estimated height \[m\].
     pub est_z_m: f64,
     /// Estimated velocity in the flying frame [m/s].
     pub est_vx_l_mps: f64,
@@ -161,24 +161,24 @@ pub struct SeriesRow {
     pub mode: String,
     /// Number of tracked designed neighbours.
     pub n_tracked: i64,
-    /// Instantaneous M1 of the formation at this time [m] (same on every UAV's row).
+    /// Instantaneous M1 of the formation at this time \[m\] (same on every UAV's row).
     pub m1_m: f64,
-    /// Aperture α_kij of the largest-aperture pair (Eq 5.21) [deg]; NaN without FOV control.
+    /// Aperture α_kij of the largest-aperture pair (Eq 5.21) \[deg\]; NaN without FOV control.
     pub aperture_deg: f64,
-    /// Its desired value α_kij,d [deg].
+    /// Its desired value α_kij,d \[deg\].
     pub aperture_des_deg: f64,
-    /// Measured bearing of the pair's first (counter-clockwise) neighbour in L_i [deg].
+    /// Measured bearing of the pair's first (counter-clockwise) neighbour in L_i \[deg\].
     pub bearing_j_deg: f64,
-    /// Measured bearing of the pair's second neighbour [deg].
+    /// Measured bearing of the pair's second neighbour \[deg\].
     pub bearing_k_deg: f64,
-    /// Virtual structure: this UAV's estimate of the formation x axis, as a world angle [deg]
+    /// Virtual structure: this UAV's estimate of the formation x axis, as a world angle \[deg\]
     /// (Fig 7.18b; NaN in leader-follower).
     pub est_fx_deg: f64,
-    /// External system's estimate of the formation centre [m] (NaN when it does not run).
+    /// External system's estimate of the formation centre \[m\] (NaN when it does not run).
     pub ext_cx_m: f64,
-    /// External system's estimate of the formation centre [m].
+    /// External system's estimate of the formation centre \[m\].
     pub ext_cy_m: f64,
-    /// External system's estimate of the formation heading [deg].
+    /// External system's estimate of the formation heading \[deg\].
     pub ext_heading_deg: f64,
 }
 
@@ -193,45 +193,45 @@ pub struct MeasurementRow {
     pub observer: i64,
     /// Observed UAV.
     pub target: i64,
-    /// Capture time [s].
+    /// Capture time \[s\].
     pub t_s: f64,
     /// The target was detected.
     pub detected: bool,
-    /// Truth [m].
+    /// Truth \[m\].
     pub true_range_m: f64,
-    /// Truth [deg].
+    /// Truth \[deg\].
     pub true_bearing_deg: f64,
-    /// Truth [deg].
+    /// Truth \[deg\].
     pub true_elevation_deg: f64,
-    /// Truth [deg].
+    /// Truth \[deg\].
     pub true_rel_yaw_deg: f64,
-    /// Measured [m].
+    /// Measured \[m\].
     pub meas_range_m: f64,
-    /// Measured [deg].
+    /// Measured \[deg\].
     pub meas_bearing_deg: f64,
-    /// Measured [deg].
+    /// Measured \[deg\].
     pub meas_elevation_deg: f64,
-    /// Measured [deg], when the sensor gives it.
+    /// Measured \[deg\], when the sensor gives it.
     pub meas_rel_yaw_deg: Option<f64>,
-    /// |Δ| [m].
+    /// |Δ| \[m\].
     pub err_range_m: f64,
-    /// |Δ| [deg].
+    /// |Δ| \[deg\].
     pub err_bearing_deg: f64,
-    /// |Δ| [deg].
+    /// |Δ| \[deg\].
     pub err_elevation_deg: f64,
-    /// |Δ| [deg].
+    /// |Δ| \[deg\].
     pub err_rel_yaw_deg: Option<f64>,
-    /// ‖Δx‖ [m].
+    /// ‖Δx‖ \[m\].
     pub err_pos_m: f64,
     /// Tracker velocity error [m/s].
     pub err_vel_mps: Option<f64>,
-    /// Capture-to-delivery latency [s].
+    /// Capture-to-delivery latency \[s\].
     pub latency_s: f64,
     /// Index of the static pose in the characterisation grid (−1 when moving).
     pub pose: i64,
-    /// The target's roll [deg].
+    /// The target's roll \[deg\].
     pub target_roll_deg: f64,
-    /// The target's pitch [deg].
+    /// The target's pitch \[deg\].
     pub target_pitch_deg: f64,
 }
 

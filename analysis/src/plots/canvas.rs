@@ -33,7 +33,7 @@ pub type DrawResult = Result<(), DrawError>;
 
 /// A figure: its pixel size and how to draw it on a [`Canvas`].
 pub trait Figure {
-    /// Width and height [px].
+    /// Width and height \[px\].
     fn size(&self) -> (u32, u32);
     /// Draws on `root` (already white).
     fn draw(&self, root: &Area) -> DrawResult;

@@ -43,7 +43,7 @@ pub struct RunInfo {
     pub seed: u64,
     /// Formation size.
     pub n_uav: i64,
-    /// ψ_b bias magnitude [deg].
+    /// ψ_b bias magnitude \[deg\].
     pub psi_b_deg: f64,
     /// `leader_follower` or `virtual_structure`.
     pub steering: String,
@@ -51,13 +51,13 @@ pub struct RunInfo {
     pub course: String,
     /// `ok`, `diverged` or `panicked`.
     pub status: String,
-    /// Time mean of the instantaneous M1 [m].
+    /// Time mean of the instantaneous M1 \[m\].
     pub m1_mean_m: f64,
-    /// Its sample std [m].
+    /// Its sample std \[m\].
     pub m1_std_m: f64,
     /// Samples behind them.
     pub m1_samples: i64,
-    /// M1 maximum [m].
+    /// M1 maximum \[m\].
     pub m1_max_m: f64,
     /// Broke and did not recover.
     pub m2_fail: bool,
@@ -134,31 +134,31 @@ pub fn series_run_ids(dir: &Path) -> Result<HashSet<String>, AnalysisError> {
 /// One UAV at one instant of a run's `series` (NaN where not recorded).
 #[derive(Clone, Copy, Debug)]
 pub struct Sample {
-    /// True position [m].
+    /// True position \[m\].
     pub x: f64,
-    /// True position [m].
+    /// True position \[m\].
     pub y: f64,
-    /// True height [m].
+    /// True height \[m\].
     pub z: f64,
-    /// True yaw [deg].
+    /// True yaw \[deg\].
     pub yaw_deg: f64,
-    /// Instantaneous M1 [m].
+    /// Instantaneous M1 \[m\].
     pub m1: f64,
-    /// Aperture of the largest-aperture pair [deg].
+    /// Aperture of the largest-aperture pair \[deg\].
     pub aperture: f64,
-    /// Its desired value [deg].
+    /// Its desired value \[deg\].
     pub aperture_des: f64,
-    /// Bearing of the pair's first neighbour [deg].
+    /// Bearing of the pair's first neighbour \[deg\].
     pub bearing_j: f64,
-    /// Bearing of the pair's second neighbour [deg].
+    /// Bearing of the pair's second neighbour \[deg\].
     pub bearing_k: f64,
-    /// The UAV's estimate of the formation x axis, world angle [deg].
+    /// The UAV's estimate of the formation x axis, world angle \[deg\].
     pub est_fx: f64,
-    /// External estimate of the centre [m].
+    /// External estimate of the centre \[m\].
     pub ext_cx: f64,
-    /// External estimate of the centre [m].
+    /// External estimate of the centre \[m\].
     pub ext_cy: f64,
-    /// External estimate of the heading [deg].
+    /// External estimate of the heading \[deg\].
     pub ext_heading: f64,
 }
 
@@ -183,7 +183,7 @@ impl Sample {
 /// One run's series: `samples[uav][k]` at `t[k]`.
 #[derive(Clone, Debug)]
 pub struct Series {
-    /// Sample times [s], increasing.
+    /// Sample times \[s\], increasing.
     pub t: Vec<f64>,
     /// Per UAV, per time.
     pub samples: Vec<Vec<Sample>>,
@@ -284,9 +284,9 @@ pub struct Scene {
     pub footprints: Vec<Footprint>,
     /// Course segment polygons (name, vertices).
     pub segments: Vec<(String, Vec<[f64; 2]>)>,
-    /// External-system goals (x, y, heading [deg]), virtual structure with Algorithm 2.
+    /// External-system goals (x, y, heading \[deg\]), virtual structure with Algorithm 2.
     pub goals: Vec<(f64, f64, f64)>,
-    /// The relative sensor's horizontal FOV [deg], when limited.
+    /// The relative sensor's horizontal FOV \[deg\], when limited.
     pub hfov_deg: Option<f64>,
 }
 

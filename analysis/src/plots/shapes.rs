@@ -18,7 +18,7 @@ use crate::AnalysisError;
 pub struct Shapes {
     /// Formation sizes, one panel each.
     pub ns: Vec<usize>,
-    /// Desired neighbour distance [m].
+    /// Desired neighbour distance \[m\].
     pub edge_m: f64,
 }
 

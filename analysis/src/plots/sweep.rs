@@ -28,7 +28,7 @@ use crate::load::{SegmentRow, Value};
 pub enum Axis {
     /// Formation size `n_uav`.
     NUav,
-    /// Yaw bias ψ_b [deg], `psi_b_deg`.
+    /// Yaw bias ψ_b \[deg\], `psi_b_deg`.
     PsiB,
 }
 

@@ -38,21 +38,21 @@ pub mod thesis_figures {
     pub const M2_VS_PCT: f64 = 25.0;
     /// Scenario 2 M2, leader-follower [%] (L10536).
     pub const M2_LF_PCT: f64 = 41.5;
-    /// §7.3.1, 2-UAV LF with the camera at 1.5 m: horizontal range error mean [m] (L10750).
+    /// §7.3.1, 2-UAV LF with the camera at 1.5 m: horizontal range error mean \[m\] (L10750).
     pub const LF_CAM_RANGE_MEAN_M: f64 = 0.10;
-    /// Same, its standard deviation [m] (L10750).
+    /// Same, its standard deviation \[m\] (L10750).
     pub const LF_CAM_RANGE_STD_M: f64 = 0.162;
-    /// Same, elevation error mean [deg] (L10766).
+    /// Same, elevation error mean \[deg\] (L10766).
     pub const LF_CAM_ELEV_MEAN_DEG: f64 = 0.0;
-    /// Same, elevation error std [deg] (L10766).
+    /// Same, elevation error std \[deg\] (L10766).
     pub const LF_CAM_ELEV_STD_DEG: f64 = 4.7;
-    /// §7.3.3, 2-UAV VS with IR at 2.26 m: horizontal range error mean [m] (L11132).
+    /// §7.3.3, 2-UAV VS with IR at 2.26 m: horizontal range error mean \[m\] (L11132).
     pub const VS_IR_RANGE_MEAN_M: f64 = 0.0;
-    /// Same, std [m] (L11132).
+    /// Same, std \[m\] (L11132).
     pub const VS_IR_RANGE_STD_M: f64 = 0.272;
-    /// Same, elevation mean [deg] (L11132).
+    /// Same, elevation mean \[deg\] (L11132).
     pub const VS_IR_ELEV_MEAN_DEG: f64 = 2.0;
-    /// Same, elevation std [deg] (L11132).
+    /// Same, elevation std \[deg\] (L11132).
     pub const VS_IR_ELEV_STD_DEG: f64 = 5.0;
 }
 use thesis_figures as THESIS;

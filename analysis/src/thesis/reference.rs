@@ -15,13 +15,13 @@ pub struct RefStats {
     pub runs: usize,
     /// Samples pooled.
     pub samples: usize,
-    /// Mean of (horizontal range − desired) [m].
+    /// Mean of (horizontal range − desired) \[m\].
     pub range_mean_m: f64,
-    /// Its std [m].
+    /// Its std \[m\].
     pub range_std_m: f64,
-    /// Mean elevation of UAV 1 seen from UAV 0 [deg] (desired 0).
+    /// Mean elevation of UAV 1 seen from UAV 0 \[deg\] (desired 0).
     pub elev_mean_deg: f64,
-    /// Its std [deg].
+    /// Its std \[deg\].
     pub elev_std_deg: f64,
 }
 

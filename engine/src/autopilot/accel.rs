@@ -13,11 +13,11 @@ use nalgebra::{Vector2, Vector3};
 /// What the attitude loop tracks: total thrust, roll and pitch, yaw rate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AttitudeCommand {
-    /// Desired total thrust F_d [N] (before the tilt compensation of the inner loop).
+    /// Desired total thrust F_d \[N\] (before the tilt compensation of the inner loop).
     pub thrust_n: f64,
-    /// Desired roll φ_d [rad].
+    /// Desired roll φ_d \[rad\].
     pub phi_d: f64,
-    /// Desired pitch θ_d [rad].
+    /// Desired pitch θ_d \[rad\].
     pub theta_d: f64,
     /// Desired yaw rate ψ̇_d [rad/s].
     pub yaw_rate_d: f64,
@@ -60,8 +60,8 @@ pub fn accel_to_attitude(
     }
 }
 
-/// Hover hold (HOME, WAITING, LANDING): PD on height towards `z_d` [m] from the estimates
-/// `z_est` [m], `vz_est` [m/s], and damping of the horizontal velocity `v_h_est_l` [m/s] (flying
+/// Hover hold (HOME, WAITING, LANDING): PD on height towards `z_d` \[m\] from the estimates
+/// `z_est` \[m\], `vz_est` [m/s], and damping of the horizontal velocity `v_h_est_l` [m/s] (flying
 /// frame). Returns the desired acceleration in L [m/s²] for [`accel_to_attitude`].
 #[inline]
 pub fn hold_accel(

@@ -6,7 +6,7 @@ use super::{AttitudeCommand, AutopilotParams};
 use crate::dynamics::QuadrotorParams;
 use nalgebra::Vector3;
 
-/// Body torque [N·m] that drives (φ, θ) [rad] to `cmd` and the yaw rate to `cmd.yaw_rate_d`;
+/// Body torque [N·m] that drives (φ, θ) \[rad\] to `cmd` and the yaw rate to `cmd.yaw_rate_d`;
 /// `omega_b` are the gyro body rates [rad/s].
 #[inline]
 pub fn attitude_control(

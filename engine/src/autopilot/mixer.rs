@@ -55,7 +55,7 @@ impl Mixer {
         &self.effectiveness
     }
 
-    /// Thrust [N] and body torque [N·m] that rotor speeds `omega` [rad/s] produce (no noise).
+    /// Thrust \[N\] and body torque [N·m] that rotor speeds `omega` [rad/s] produce (no noise).
     #[inline]
     pub fn wrench(&self, omega: &[f64; 4]) -> (f64, Vector3<f64>) {
         let u = Vector4::new(
@@ -68,7 +68,7 @@ impl Mixer {
         (w[0], Vector3::new(w[1], w[2], w[3]))
     }
 
-    /// Rotor speeds [rad/s] for a total thrust `thrust_n` [N] and body torque `torque_b` [N·m],
+    /// Rotor speeds [rad/s] for a total thrust `thrust_n` \[N\] and body torque `torque_b` [N·m],
     /// within the motor limits, with the saturation priority of the module comment.
     #[inline]
     pub fn allocate(&self, thrust_n: f64, torque_b: &Vector3<f64>) -> [f64; 4] {

@@ -58,7 +58,7 @@ impl Autopilot {
         &self.qp
     }
 
-    /// Rotor speeds [rad/s] for `cmd`, given the AHRS roll `phi`, pitch `theta` [rad] and the gyro
+    /// Rotor speeds [rad/s] for `cmd`, given the AHRS roll `phi`, pitch `theta` \[rad\] and the gyro
     /// body rates `omega_b` [rad/s]. The thrust is divided by cos φ cos θ (measured angles) so that
     /// its vertical part is the F_d of Eq 4.1 (which assumed level flight); the factor is capped
     /// at 1.5 × the tilt limit and the result at `thrust_max_frac`.

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AutopilotParams {
-    /// Largest commanded tilt (magnitude of (φ_d, θ_d)) [deg].
+    /// Largest commanded tilt (magnitude of (φ_d, θ_d)) \[deg\].
     pub tilt_max_deg: f64,
     /// Lowest commanded total thrust in flight, fraction of the maximum total thrust [-].
     pub thrust_min_frac: f64,
@@ -27,7 +27,7 @@ pub struct AutopilotParams {
     pub kd_z: f64,
     /// Horizontal-velocity damping in hold and descent (drives v_h to zero) [1/s].
     pub kv_h: f64,
-    /// Height of the HOME hover after take-off [m].
+    /// Height of the HOME hover after take-off \[m\].
     pub takeoff_height_m: f64,
     /// Speed at which the take-off height setpoint rises [m/s].
     pub climb_rate_mps: f64,
@@ -35,15 +35,15 @@ pub struct AutopilotParams {
     pub land_rate_mps: f64,
     /// Descent speed of the emergency landing (no height measurement) [m/s].
     pub emergency_land_rate_mps: f64,
-    /// Own height / velocity measurements missing this long → emergency landing [s].
+    /// Own height / velocity measurements missing this long → emergency landing \[s\].
     pub sensing_timeout_s: f64,
-    /// HOME counts as reached within this distance of the take-off height [m].
+    /// HOME counts as reached within this distance of the take-off height \[m\].
     pub home_tolerance_m: f64,
-    /// … held for this long, after which the vehicle enters WAITING [s].
+    /// … held for this long, after which the vehicle enters WAITING \[s\].
     pub home_settle_s: f64,
-    /// `land` ends (DOWN, motors off) when the estimated height is below this [m].
+    /// `land` ends (DOWN, motors off) when the estimated height is below this \[m\].
     pub touchdown_height_m: f64,
-    /// Emergency landing: motors go off this long after the expected touchdown time [s].
+    /// Emergency landing: motors go off this long after the expected touchdown time \[s\].
     pub emergency_margin_s: f64,
 }
 

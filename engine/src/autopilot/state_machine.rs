@@ -53,9 +53,9 @@ pub enum FlightCommand {
 pub enum OuterSetpoint {
     /// Rotors stopped (DOWN).
     MotorsOff,
-    /// Hold height `z_d_m` [m] with zero velocity ([`super::hold_accel`]).
+    /// Hold height `z_d_m` \[m\] with zero velocity ([`super::hold_accel`]).
     Hold {
-        /// Height setpoint [m].
+        /// Height setpoint \[m\].
         z_d_m: f64,
     },
     /// The formation controller decides.
@@ -83,7 +83,7 @@ pub enum TransitionCause {
 /// One mode change, for the caller's log.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Transition {
-    /// Simulation time [s].
+    /// Simulation time \[s\].
     pub t_s: f64,
     /// Mode before.
     pub from: FlightMode,
@@ -209,7 +209,7 @@ impl FlightStateMachine {
         tr
     }
 
-    /// Applies a command at time `t_s` [s].
+    /// Applies a command at time `t_s` \[s\].
     pub fn command(&mut self, c: FlightCommand, t_s: f64) -> CommandOutcome {
         use FlightMode::*;
         let cause = TransitionCause::Command(c);
@@ -237,9 +237,9 @@ impl FlightStateMachine {
         CommandOutcome::Accepted(self.go(to, cause, t_s))
     }
 
-    /// Advances the mode logic by one control step `dt` [s] at time `t_s` [s].
+    /// Advances the mode logic by one control step `dt` \[s\] at time `t_s` \[s\].
     /// `own_sensing_ok`: own height and velocity measurements arrived (within this step);
-    /// `est_height_m`: the self-state estimate of the height [m].
+    /// `est_height_m`: the self-state estimate of the height \[m\].
     pub fn tick(
         &mut self,
         t_s: f64,

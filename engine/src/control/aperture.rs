@@ -51,9 +51,9 @@ pub struct ApertureParams {
     pub k_alpha: f64,
     /// K⊥ variant (default `zero`, as the thesis).
     pub k_perp: KPerp,
-    /// Horizontal FOV of the relative sensor θ_h [deg] (90° for the simulated camera, L9834).
+    /// Horizontal FOV of the relative sensor θ_h \[deg\] (90° for the simulated camera, L9834).
     pub hfov_deg: f64,
-    /// Sensor direction β_s in the body frame [deg] (0 = forward: the camera looks ahead).
+    /// Sensor direction β_s in the body frame \[deg\] (0 = forward: the camera looks ahead).
     pub sensor_dir_deg: f64,
 }
 
@@ -69,7 +69,7 @@ impl Default for ApertureParams {
 }
 
 impl ApertureParams {
-    /// Sensor direction β_s [rad].
+    /// Sensor direction β_s \[rad\].
     #[inline]
     pub fn sensor_dir(&self) -> f64 {
         self.sensor_dir_deg.to_radians()
@@ -89,9 +89,9 @@ pub struct ApertureTerm {
     pub accel_l: Vector2<f64>,
     /// Ids (j, k) of the pair spanning the largest aperture, j counter-clockwise of k.
     pub pair: Option<(usize, usize)>,
-    /// Measured aperture α_kij [rad].
+    /// Measured aperture α_kij \[rad\].
     pub alpha: f64,
-    /// Desired aperture α_kij,d from the formation's desired geometry [rad].
+    /// Desired aperture α_kij,d from the formation's desired geometry \[rad\].
     pub alpha_d: f64,
     /// K [1/m].
     pub k: f64,
@@ -99,7 +99,7 @@ pub struct ApertureTerm {
     pub k_perp: f64,
     /// The proof's K⊥ whatever the variant (for the report) [1/m].
     pub k_perp_proof: f64,
-    /// Range e_ci from i to its weighted local centre C_i (5.22) [m].
+    /// Range e_ci from i to its weighted local centre C_i (5.22) \[m\].
     pub e_c: f64,
 }
 
@@ -155,7 +155,7 @@ pub fn largest_aperture_pair(nbrs: &[NeighbourEstimate]) -> Option<(usize, usize
 /// pair, wrapped to (−π, π]; the bisector is the direction of `r_ij + r_ik`, equal to
 /// ½(β_ij + β_ik) away from the ±π seam. 5.20 needs a pair; with a single usable neighbour (the
 /// others lost, §6.1.1) the UAV falls back to the bearing law 4.11 on that neighbour,
-/// `k_ψ (β_ij − β_ij,d)` [chosen]: it holds the neighbour where the desired geometry puts it, so
+/// `k_ψ (β_ij − β_ij,d)` \[chosen\]: it holds the neighbour where the desired geometry puts it, so
 /// a lost neighbour whose position is right is back at *its* desired bearing, inside the FOV,
 /// and is re-acquired. (Centring the single neighbour instead — `k_ψ (β_ij − β_s)` — parks a
 /// lost neighbour α_d away from the sensor direction: for the Fig 7.13a square α_d = 45° = θ_h/2,

@@ -22,7 +22,7 @@ use crate::world::World;
 pub struct AvoidanceParams {
     /// Use the term (false in the thesis comparison).
     pub enabled: bool,
-    /// Proximity-sensor range, measured from the body surface [m] [chosen: 0.8 m — about
+    /// Proximity-sensor range, measured from the body surface \[m\] [chosen: 0.8 m — about
     /// half the 1.7 m neighbour distance, so the term acts on walls the formation brushes, not
     /// on the whole corridor; typical of small ToF rangers].
     pub range_m: f64,

@@ -99,9 +99,9 @@ pub struct FormationConfig {
     pub n_uav: usize,
     /// Shape of the desired geometry.
     pub shape: Shape,
-    /// Side length / neighbour distance [m].
+    /// Side length / neighbour distance \[m\].
     pub edge_m: f64,
-    /// Formation height [m] (MODEL §9: 1 m).
+    /// Formation height \[m\] (MODEL §9: 1 m).
     pub height_m: f64,
     /// Designed graph.
     pub graph: GraphKind,
@@ -113,9 +113,9 @@ pub struct FormationConfig {
     pub leader: usize,
     /// Start placement.
     pub start: StartKind,
-    /// Horizontal spread of random starts [m].
+    /// Horizontal spread of random starts \[m\].
     pub start_spread_m: f64,
-    /// Heading spread of random starts [deg].
+    /// Heading spread of random starts \[deg\].
     pub start_yaw_spread_deg: f64,
 }
 
@@ -217,15 +217,15 @@ impl FormationConfig {
 /// Desired geometry in the formation frame F and the designed graph (G_S = G_F here).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FormationSpec {
-    /// Desired horizontal positions in F, centred on the geometric centre [m].
+    /// Desired horizontal positions in F, centred on the geometric centre \[m\].
     pub pos_f: Vec<Vector2<f64>>,
-    /// Desired headings ψ_fi,d in F [rad].
+    /// Desired headings ψ_fi,d in F \[rad\].
     pub yaw_f: Vec<f64>,
     /// Designed neighbours of each UAV (bidirectional, sorted).
     pub neighbours: Vec<Vec<usize>>,
     /// The leader (leader-follower steering).
     pub leader: usize,
-    /// Formation height [m]; relative heights are zero (MODEL §9).
+    /// Formation height \[m\]; relative heights are zero (MODEL §9).
     pub height_m: f64,
 }
 
@@ -334,18 +334,18 @@ impl FormationSpec {
         Vector2::new(c * d.x + s * d.y, -s * d.x + c * d.y)
     }
 
-    /// Desired horizontal range e_ij,d [m].
+    /// Desired horizontal range e_ij,d \[m\].
     pub fn desired_range(&self, i: usize, j: usize) -> f64 {
         (self.pos_f[j] - self.pos_f[i]).norm()
     }
 
-    /// Desired bearing β_ij,d in i's flying frame [rad].
+    /// Desired bearing β_ij,d in i's flying frame \[rad\].
     pub fn desired_bearing(&self, i: usize, j: usize) -> f64 {
         let d = self.desired_rel_l(i, j);
         d.y.atan2(d.x)
     }
 
-    /// Desired ψ_ij,d = ψ_fj,d − ψ_fi,d [rad].
+    /// Desired ψ_ij,d = ψ_fj,d − ψ_fi,d \[rad\].
     pub fn desired_rel_yaw(&self, i: usize, j: usize) -> f64 {
         wrap_pi(self.yaw_f[j] - self.yaw_f[i])
     }
@@ -443,11 +443,11 @@ impl FormationGains {
 pub struct NeighbourEstimate {
     /// Neighbour id.
     pub id: usize,
-    /// x_ij in L_i [m].
+    /// x_ij in L_i \[m\].
     pub rel_pos_l: Vector3<f64>,
     /// v_ij = v_j − v_i in L_i [m/s].
     pub rel_vel_l: Vector3<f64>,
-    /// ψ_ij [rad].
+    /// ψ_ij \[rad\].
     pub rel_yaw: f64,
     /// Laplacian weight L_ij (filled by the caller: 1/N_i for the baseline).
     pub weight: f64,
@@ -456,7 +456,7 @@ pub struct NeighbourEstimate {
 /// UAV i's own estimates (self-state KF, §4.1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OwnEstimate {
-    /// Height z_i [m].
+    /// Height z_i \[m\].
     pub z_m: f64,
     /// Velocity v_i in L_i [m/s].
     pub vel_l: Vector3<f64>,

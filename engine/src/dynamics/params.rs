@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QuadrotorParams {
-    /// Total mass with battery and sensor payload [kg].
+    /// Total mass with battery and sensor payload \[kg\].
     pub mass_kg: f64,
-    /// Distance from the centre of mass to each rotor axis [m].
+    /// Distance from the centre of mass to each rotor axis \[m\].
     pub arm_m: f64,
     /// Diagonal of the body inertia tensor (x, y, z) [kg·m²].
     pub inertia_kgm2: [f64; 3],
@@ -25,7 +25,7 @@ pub struct QuadrotorParams {
     pub omega_min_rads: f64,
     /// Highest rotor speed [rad/s].
     pub omega_max_rads: f64,
-    /// First-order motor time constant [s]; 0 makes rotor speeds follow commands instantly.
+    /// First-order motor time constant \[s\]; 0 makes rotor speeds follow commands instantly.
     pub motor_time_constant_s: f64,
     /// Isotropic linear aerodynamic drag on the body, `F = −c v_w` [N/(m/s)].
     pub linear_drag_ns_per_m: f64,
@@ -74,13 +74,13 @@ impl Default for QuadrotorParams {
 }
 
 impl QuadrotorParams {
-    /// Total thrust that balances gravity, `m g` [N].
+    /// Total thrust that balances gravity, `m g` \[N\].
     #[inline]
     pub fn hover_thrust_n(&self) -> f64 {
         self.mass_kg * self.gravity_mps2
     }
 
-    /// Total thrust with every rotor at `omega_max_rads` (Eq 3.1) [N].
+    /// Total thrust with every rotor at `omega_max_rads` (Eq 3.1) \[N\].
     #[inline]
     pub fn max_total_thrust_n(&self) -> f64 {
         4.0 * self.thrust_coeff * self.omega_max_rads * self.omega_max_rads

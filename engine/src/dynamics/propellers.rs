@@ -17,7 +17,7 @@ use rand_distr::{Distribution, StandardNormal};
 /// Spin direction of each rotor along body +z (+1 counter-clockwise seen from above), Eq 3.3.
 pub(crate) const SPIN: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 
-/// Per-rotor thrusts `F_m = b ω_m² · factor_m` (Eq 3.1 with the noise factor) [N].
+/// Per-rotor thrusts `F_m = b ω_m² · factor_m` (Eq 3.1 with the noise factor) \[N\].
 #[inline]
 pub fn rotor_thrusts(p: &QuadrotorParams, rotor_omega: &[f64; 4], factor: &[f64; 4]) -> [f64; 4] {
     let b = p.thrust_coeff;
@@ -29,7 +29,7 @@ pub fn rotor_thrusts(p: &QuadrotorParams, rotor_omega: &[f64; 4], factor: &[f64;
     ]
 }
 
-/// Total thrust [N] (Eq 3.1) and body torque [N·m] (`Σ r_m × F_m` and Eq 3.3) of the rotors.
+/// Total thrust \[N\] (Eq 3.1) and body torque [N·m] (`Σ r_m × F_m` and Eq 3.3) of the rotors.
 /// The noise factor scales thrust only; the drag torque follows the rotor speed.
 #[inline]
 pub fn body_wrench(
@@ -69,7 +69,7 @@ pub struct PropellerNoise {
 }
 
 impl PropellerNoise {
-    /// Noise of standard deviation `frac` (fraction of the thrust; thesis 0.05) held `hold_s` [s].
+    /// Noise of standard deviation `frac` (fraction of the thrust; thesis 0.05) held `hold_s` \[s\].
     pub fn new(frac: f64, hold_s: f64) -> Self {
         Self {
             frac,

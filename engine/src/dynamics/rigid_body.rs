@@ -35,11 +35,11 @@ fn level(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
     }
 }
 
-/// Advance one physics step of `dt` [s].
+/// Advance one physics step of `dt` \[s\].
 ///
 /// `omega_cmd` are the commanded rotor speeds [rad/s] (clipped to the motor limits here too);
 /// `thrust_factor` the per-rotor multiplicative noise from [`super::PropellerNoise`];
-/// `f_ext_w` an extra world force [N] (walls, disturbances; usually zero).
+/// `f_ext_w` an extra world force \[N\] (walls, disturbances; usually zero).
 ///
 /// Ground plane z = 0: a vehicle whose net vertical force is downwards while on it rests
 /// (no penetration, no bounce), is levelled (landing legs) and does not rotate; static friction
@@ -82,7 +82,7 @@ pub struct StepConsts {
 }
 
 impl StepConsts {
-    /// The constants of `p` for steps of `dt` [s].
+    /// The constants of `p` for steps of `dt` \[s\].
     pub fn new(p: &QuadrotorParams, dt: f64) -> Self {
         let j = &p.inertia_kgm2;
         Self {

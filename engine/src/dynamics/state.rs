@@ -5,7 +5,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// The true state of one quadrotor.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuadState {
-    /// Position of the centre of mass in the world frame [m]; z = 0 is the ground.
+    /// Position of the centre of mass in the world frame \[m\]; z = 0 is the ground.
     pub pos_w: Vector3<f64>,
     /// Velocity in the world frame [m/s].
     pub vel_w: Vector3<f64>,
@@ -18,7 +18,7 @@ pub struct QuadState {
 }
 
 impl QuadState {
-    /// Motionless, level, motors stopped, at `pos_w` with heading `yaw` [rad].
+    /// Motionless, level, motors stopped, at `pos_w` with heading `yaw` \[rad\].
     pub fn at_rest(pos_w: Vector3<f64>, yaw: f64) -> Self {
         Self {
             pos_w,

@@ -32,7 +32,7 @@ use crate::sensors::RelMeasurement;
 pub struct TrackerParams {
     /// Process noise covering the neighbour's own (unknown) acceleration and the observer's
     /// ego-acceleration error: continuous white acceleration of amplitude spectral density
-    /// this value [m/s²/√Hz], i.e. the 1σ relative-velocity drift after 1 s. [chosen] 0.5:
+    /// this value [m/s²/√Hz], i.e. the 1σ relative-velocity drift after 1 s. \[chosen\] 0.5:
     /// the trade-off between lag and velocity noise (the thesis notes that position noise
     /// turns into large velocity fluctuations, §5.1.1.2). With the camera's ≈ 0.15 m at
     /// 20 Hz it gives a steady-state velocity std ≈ 0.3 m/s and a bandwidth ≈ 4 rad/s; with
@@ -40,30 +40,30 @@ pub struct TrackerParams {
     /// neighbour's velocity by ≲ 1 m/s (the command saturation) over a few seconds.
     pub rel_accel_std_mps2: f64,
     /// Random walk of ψ_ij [deg/√s] (1σ change after 1 s), covering the neighbour's own yaw
-    /// rate. [chosen] 30: formation rotations run at up to 0.6 rad/s ≈ 34 °/s (§7.2.4).
+    /// rate. \[chosen\] 30: formation rotations run at up to 0.6 rad/s ≈ 34 °/s (§7.2.4).
     pub rel_yaw_rate_std_dps: f64,
-    /// Drop a track after this long without a fused measurement [s]. [chosen] 0.5 s: the
+    /// Drop a track after this long without a fused measurement \[s\]. \[chosen\] 0.5 s: the
     /// thesis flags 100 ms without data (Fig 7.26, L10913) — one or two missed camera frames
     /// at 17–20 Hz — which is a warning, not a loss; 0.5 s (≈ 10 missed frames) rides through
     /// short occlusions while the coasted position stays within ≈ 0.15 m for a neighbour
     /// accelerating at 1 m/s² (a·t²/2 = 0.125 m), small against the 1.5–1.7 m spacing.
     pub timeout_s: f64,
-    /// Velocity std of a newly initialised track [m/s]. [chosen] 1.0: the command saturation.
+    /// Velocity std of a newly initialised track [m/s]. \[chosen\] 1.0: the command saturation.
     pub init_vel_std_mps: f64,
-    /// ψ_ij std of a new track whose sensor gives no ψ_ij [deg]. [chosen] 180: unknown.
+    /// ψ_ij std of a new track whose sensor gives no ψ_ij \[deg\]. \[chosen\] 180: unknown.
     pub init_yaw_std_deg: f64,
-    /// Optional χ² gate on the 3-D position innovation (NIS); `None` = accept all. [chosen]
+    /// Optional χ² gate on the 3-D position innovation (NIS); `None` = accept all. \[chosen\]
     /// `None`: the thesis describes no gate and both sensors deliver IDs; e.g. 16.27 (3 dof,
     /// 99.9 %) rejects outliers.
     pub gate_chi2: Option<f64>,
     /// Compensate the measurement delay (observer yaw since capture and relative motion).
-    /// [chosen] `true`; `false` fuses measurements as if current, like the thesis.
+    /// \[chosen\] `true`; `false` fuses measurements as if current, like the thesis.
     pub compensate_delay: bool,
     /// Lost mode (§5.1.1.2, L4605): a track dropped by the timeout is remembered this much longer
-    /// [s], and a measurement without an ID ([`UNIDENTIFIED`](crate::sensors::UNIDENTIFIED)) close to it re-acquires it; the
+    /// \[s\], and a measurement without an ID ([`UNIDENTIFIED`](crate::sensors::UNIDENTIFIED)) close to it re-acquires it; the
     /// track then keeps accepting ID-less measurements until one with its ID arrives ("the
     /// situation returns to normal as soon the ID initialization is finalized"). 0 disables it.
-    /// [chosen] 3.0 s: the camera forgets a marker 1 s after losing it and then needs ≈ 2–3.5 s
+    /// \[chosen\] 3.0 s: the camera forgets a marker 1 s after losing it and then needs ≈ 2–3.5 s
     /// to decode its ID again (> 5 pulse intervals, L4440); without the lost mode a neighbour
     /// that left the FOV for ≈ 1 s is missing for 3–4.5 s. Over 3 s a neighbour that holds its
     /// formation slot stays near its last relative position, which is what a remembered track
@@ -71,8 +71,8 @@ pub struct TrackerParams {
     /// gone stale).
     pub lost_mode_s: f64,
     /// "Sufficiently close" (L4605): an ID-less measurement re-acquires or updates a lost track
-    /// only within this distance of the track's estimate [m], and only if no other track is as
-    /// close. [chosen] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
+    /// only within this distance of the track's estimate \[m\], and only if no other track is as
+    /// close. \[chosen\] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
     /// its slot is never taken for another.
     pub lost_gate_m: f64,
 }
@@ -107,7 +107,7 @@ pub struct Track {
     pub x: SVector<f64, 7>,
     /// State covariance.
     pub p: SMatrix<f64, 7, 7>,
-    /// Time of the last fused measurement (arrival time) [s].
+    /// Time of the last fused measurement (arrival time) \[s\].
     pub last_update_s: f64,
     /// Measurements fused since the last (re-)initialisation.
     pub n_updates: u32,
@@ -128,7 +128,7 @@ impl Track {
         lost_mode: false,
     };
 
-    /// Estimated relative position `x_ij` in L_i [m].
+    /// Estimated relative position `x_ij` in L_i \[m\].
     #[inline]
     pub fn rel_pos_l(&self) -> Vector3<f64> {
         Vector3::new(self.x[IX], self.x[IX + 1], self.x[IX + 2])
@@ -140,13 +140,13 @@ impl Track {
         Vector3::new(self.x[IV], self.x[IV + 1], self.x[IV + 2])
     }
 
-    /// Estimated relative yaw `ψ_ij` in (−π, π] [rad].
+    /// Estimated relative yaw `ψ_ij` in (−π, π] \[rad\].
     #[inline]
     pub fn rel_yaw(&self) -> f64 {
         self.x[IPSI]
     }
 
-    /// Covariance of the relative position [m²].
+    /// Covariance of the relative position \[m²\].
     #[inline]
     pub fn rel_pos_cov_l(&self) -> Matrix3<f64> {
         self.p.fixed_view::<3, 3>(IX, IX).into_owned()

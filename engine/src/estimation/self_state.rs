@@ -21,24 +21,24 @@ use crate::sensors::self_sensors::SelfMeasurement;
 #[serde(default, deny_unknown_fields)]
 pub struct SelfStateParams {
     /// Amplitude spectral density of the unmodelled acceleration [m/s²/√Hz] (velocity random
-    /// walk: the 1σ velocity drift after 1 s). [chosen] 0.15: covers the 5 % per-propeller
+    /// walk: the 1σ velocity drift after 1 s). \[chosen\] 0.15: covers the 5 % per-propeller
     /// thrust noise (≈ 0.04 equivalent), IMU attitude noise (≈ 0.015) and the lag between the
     /// commanded and the actual thrust and tilt, which dominates.
     pub accel_asd_mps2_per_rt_hz: f64,
-    /// Random walk of the disturbance f [m/s² per √s] (1σ change of f over 1 s). [chosen] 0.05:
+    /// Random walk of the disturbance f [m/s² per √s] (1σ change of f over 1 s). \[chosen\] 0.05:
     /// wind and thrust-scale drift (battery sag) change over tens of seconds.
     pub dist_walk_mps2_per_rt_s: f64,
-    /// Height-measurement std used by the filter [m]. [thesis] 0.07 (L8227); keep equal to
+    /// Height-measurement std used by the filter \[m\]. \[thesis\] 0.07 (L8227); keep equal to
     /// `SelfSensorParams::height_std_m`.
     pub height_meas_std_m: f64,
-    /// Optic-flow std used by the filter [m/s]. [thesis] 0.20 (L8229); keep equal to
+    /// Optic-flow std used by the filter [m/s]. \[thesis\] 0.20 (L8229); keep equal to
     /// `SelfSensorParams::flow_std_mps`.
     pub flow_meas_std_mps: f64,
-    /// Initial height std [m]. [chosen] 0.1: the start height is known (on the ground).
+    /// Initial height std \[m\]. \[chosen\] 0.1: the start height is known (on the ground).
     pub init_z_std_m: f64,
-    /// Initial velocity std [m/s]. [chosen] 0.1: the vehicle starts at rest.
+    /// Initial velocity std [m/s]. \[chosen\] 0.1: the vehicle starts at rest.
     pub init_vel_std_mps: f64,
-    /// Initial disturbance std [m/s²]. [chosen] 0.5: wind / mass errors of a few tenths of g·5 %.
+    /// Initial disturbance std [m/s²]. \[chosen\] 0.5: wind / mass errors of a few tenths of g·5 %.
     pub init_dist_std_mps2: f64,
     /// Gravity [m/s²]; keep equal to the dynamics' value.
     pub gravity_mps2: f64,
@@ -205,7 +205,7 @@ impl SelfStateEstimator {
     }
 
     /// Eq 4.2 prediction over `dt` with the commanded thrust per mass [m/s²], the measured
-    /// φ, θ [rad] and the gyro yaw rate [rad/s] held over the step.
+    /// φ, θ \[rad\] and the gyro yaw rate [rad/s] held over the step.
     pub fn predict(&mut self, thrust_per_mass: f64, phi: f64, theta: f64, yaw_rate: f64, dt: f64) {
         let a_l = thrust_accel_l(thrust_per_mass, phi, theta, self.g);
         let f_l = self.dist_l();
@@ -309,7 +309,7 @@ impl SelfStateEstimator {
         }
     }
 
-    /// Estimated height [m].
+    /// Estimated height \[m\].
     #[inline]
     pub fn z(&self) -> f64 {
         self.x[IZ]
@@ -341,13 +341,13 @@ impl SelfStateEstimator {
         self.input_accel_l
     }
 
-    /// Time since the last fused height measurement [s] (safety trigger 2, MODEL §2).
+    /// Time since the last fused height measurement \[s\] (safety trigger 2, MODEL §2).
     #[inline]
     pub fn time_since_height_s(&self) -> f64 {
         self.since_height_s
     }
 
-    /// Time since the last fused optic-flow measurement [s].
+    /// Time since the last fused optic-flow measurement \[s\].
     #[inline]
     pub fn time_since_flow_s(&self) -> f64 {
         self.since_flow_s

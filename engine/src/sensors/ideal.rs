@@ -21,19 +21,19 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IdealSensorConfig {
-    /// Measurement rate per neighbour [Hz] [chosen: 40 Hz, the stack rate].
+    /// Measurement rate per neighbour \[Hz\] [chosen: 40 Hz, the stack rate].
     pub rate_hz: f64,
-    /// Delivery delay [s] [chosen: 0].
+    /// Delivery delay \[s\] [chosen: 0].
     pub delay_s: f64,
-    /// Range noise σ [m] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
+    /// Range noise σ \[m\] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
     pub range_std_m: f64,
-    /// Bearing noise σ [deg] [chosen: 1°].
+    /// Bearing noise σ \[deg\] [chosen: 1°].
     pub bearing_std_deg: f64,
-    /// Elevation noise σ [deg] [chosen: 1°].
+    /// Elevation noise σ \[deg\] [chosen: 1°].
     pub elevation_std_deg: f64,
-    /// Relative-yaw noise σ [deg] [chosen: 3°].
+    /// Relative-yaw noise σ \[deg\] [chosen: 3°].
     pub rel_yaw_std_deg: f64,
-    /// Horizontal field of view centred on the body x axis [deg]; none = 360°.
+    /// Horizontal field of view centred on the body x axis \[deg\]; none = 360°.
     pub hfov_deg: Option<f64>,
 }
 
@@ -85,19 +85,19 @@ impl IdealSensorConfig {
 /// Ideal sensor parameters resolved to SI units.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IdealSensor {
-    /// Maximum range [m].
+    /// Maximum range \[m\].
     pub max_range_m: f64,
-    /// Half of the horizontal FOV [rad]; π or more means 360°.
+    /// Half of the horizontal FOV \[rad\]; π or more means 360°.
     pub half_fov_rad: f64,
-    /// Range σ [m].
+    /// Range σ \[m\].
     pub range_std_m: f64,
-    /// Bearing σ [rad].
+    /// Bearing σ \[rad\].
     pub bearing_std_rad: f64,
-    /// Elevation σ [rad].
+    /// Elevation σ \[rad\].
     pub elevation_std_rad: f64,
-    /// ψ_ij σ [rad].
+    /// ψ_ij σ \[rad\].
     pub rel_yaw_std_rad: f64,
-    /// Delivery delay [s].
+    /// Delivery delay \[s\].
     pub delay_s: f64,
     /// Measurement period in physics steps (rate rounded to the physics grid).
     pub period_steps: u64,

@@ -31,15 +31,15 @@ pub struct RelMeasurement {
     /// Neighbour ID (index into the tracker), or [`UNIDENTIFIED`] for a camera marker whose pulse
     /// ID is still being decoded (§5.1.1.2 lost mode, L4605).
     pub target: usize,
-    /// Time at which the measurement was captured [s].
+    /// Time at which the measurement was captured \[s\].
     pub t_capture_s: f64,
-    /// Position of the neighbour in the observer's flying frame at capture [m].
+    /// Position of the neighbour in the observer's flying frame at capture \[m\].
     pub rel_pos_l: Vector3<f64>,
-    /// Covariance of `rel_pos_l` [m²], supplied by the sensor (camera ellipse, IR EKF, ideal σ²).
+    /// Covariance of `rel_pos_l` \[m²\], supplied by the sensor (camera ellipse, IR EKF, ideal σ²).
     pub cov_pos_l: Matrix3<f64>,
-    /// Relative yaw `ψ_ij = ψ_j − ψ_i` [rad], when the sensor measures it.
+    /// Relative yaw `ψ_ij = ψ_j − ψ_i` \[rad\], when the sensor measures it.
     pub rel_yaw: Option<f64>,
-    /// Variance of `rel_yaw` [rad²] (ignored when `rel_yaw` is `None`).
+    /// Variance of `rel_yaw` \[rad²\] (ignored when `rel_yaw` is `None`).
     pub var_rel_yaw: f64,
 }
 
@@ -59,10 +59,10 @@ pub trait RelativeSensor {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool;
     /// Measurement period in physics steps.
     fn period_steps(&self) -> u64;
-    /// Beyond this range nothing is detected [m]; the simulation only offers UAVs within it as
+    /// Beyond this range nothing is detected \[m\]; the simulation only offers UAVs within it as
     /// candidates, so neighbour work is bounded by the sensing range.
     fn max_range_m(&self) -> f64;
-    /// Capture-to-delivery delay [s].
+    /// Capture-to-delivery delay \[s\].
     fn delay_s(&self) -> f64;
     /// Appends observer `i`'s measurements of the `candidates` (UAVs near enough to matter)
     /// captured at `t_s` to `out`.

@@ -13,21 +13,21 @@ use crate::math::{euler, world_to_flying};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SelfSensorParams {
-    /// Height-sensor noise std [m]. [thesis] 7 cm (L8227).
+    /// Height-sensor noise std \[m\]. \[thesis\] 7 cm (L8227).
     pub height_std_m: f64,
-    /// Optic-flow horizontal-velocity noise std per axis [m/s]. [thesis] 20 cm/s (L8229).
+    /// Optic-flow horizontal-velocity noise std per axis [m/s]. \[thesis\] 20 cm/s (L8229).
     pub flow_std_mps: f64,
-    /// IMU roll/pitch noise std [deg]. [chosen] 0.5°: a typical complementary-filter attitude
+    /// IMU roll/pitch noise std \[deg\]. \[chosen\] 0.5°: a typical complementary-filter attitude
     /// jitter for small quadrotor IMUs; it enters the estimators as ≈ g·0.009 = 0.09 m/s² of
     /// horizontal acceleration error.
     pub imu_att_std_deg: f64,
-    /// Gyro yaw-rate noise std [deg/s]. [chosen] 0.5 °/s: MEMS gyro noise after the
+    /// Gyro yaw-rate noise std [deg/s]. \[chosen\] 0.5 °/s: MEMS gyro noise after the
     /// autopilot's low-pass filter at 40 Hz.
     pub gyro_std_dps: f64,
-    /// Rate at which the stack samples these sensors [Hz]. [chosen] 40 Hz, the rate of the
+    /// Rate at which the stack samples these sensors \[Hz\]. \[chosen\] 40 Hz, the rate of the
     /// thesis's onboard stack (L8878). Scheduling is the caller's job; this is the setting.
     pub rate_hz: f64,
-    /// Test switch: height and optic flow stop (return `None`) from this time on [s], to
+    /// Test switch: height and optic flow stop (return `None`) from this time on \[s\], to
     /// exercise the emergency landing (MODEL §2 safety trigger 2). `None` = never.
     pub dropout_after_s: Option<f64>,
 }
@@ -48,13 +48,13 @@ impl Default for SelfSensorParams {
 /// One sample of the self sensors (Eq 4.3 plus the IMU/gyro inputs of Eq 4.2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SelfMeasurement {
-    /// Height above the (flat) ground [m]; `None` when unavailable.
+    /// Height above the (flat) ground \[m\]; `None` when unavailable.
     pub height_m: Option<f64>,
     /// Optic flow: horizontal velocity in the flying frame L [m/s]; `None` when unavailable.
     pub vel_h_l: Option<Vector2<f64>>,
-    /// Measured roll φ [rad].
+    /// Measured roll φ \[rad\].
     pub phi: f64,
-    /// Measured pitch θ [rad].
+    /// Measured pitch θ \[rad\].
     pub theta: f64,
     /// Measured yaw rate ψ̇ [rad/s] (the rate of the flying frame about world z).
     pub yaw_rate: f64,

@@ -56,7 +56,7 @@ pub enum SimError {
     Diverged {
         /// Which UAV.
         vehicle: usize,
-        /// When [s].
+        /// When \[s\].
         t_s: f64,
     },
     /// The configuration cannot be simulated: every issue found, each naming its dotted key.
@@ -75,7 +75,7 @@ fn join_issues(v: &[ConfigIssue]) -> String {
 /// A logged discrete event (mode changes, safety triggers, timeline commands).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimEvent {
-    /// When [s].
+    /// When \[s\].
     pub t_s: f64,
     /// Which UAV (usize::MAX for the whole formation).
     pub uav: usize,
@@ -124,7 +124,7 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn t_s(&self) -> f64 {
         self.physics_step as f64 * self.dt_phys
     }
@@ -136,7 +136,7 @@ impl Simulation {
     pub fn physics_steps(&self) -> u64 {
         self.physics_step
     }
-    /// Control period [s].
+    /// Control period \[s\].
     pub fn dt_ctrl(&self) -> f64 {
         self.dt_ctrl
     }

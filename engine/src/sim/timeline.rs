@@ -57,10 +57,10 @@ pub enum Condition {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimelineEvent {
-    /// Earliest time [s].
+    /// Earliest time \[s\].
     #[serde(default)]
     pub t_s: f64,
-    /// Wait after the previous event fired [s].
+    /// Wait after the previous event fired \[s\].
     #[serde(default)]
     pub delay_s: f64,
     /// Condition to wait for.
@@ -77,7 +77,7 @@ pub struct TimelineEvent {
     /// `vgoto` / `fgoto` yaw rate [deg/s].
     #[serde(default)]
     pub yaw_rate_dps: f64,
-    /// `vgoto` / `fgoto` height [m]; none keeps the current one.
+    /// `vgoto` / `fgoto` height \[m\]; none keeps the current one.
     #[serde(default)]
     pub z_m: Option<f64>,
 }

@@ -55,9 +55,9 @@ pub struct Vehicle {
     pub vgoto_l: Vector3<f64>,
     /// `vgoto` yaw rate [rad/s].
     pub vgoto_yaw_rate: f64,
-    /// ψ_b: rotation applied to the desired horizontal acceleration (MODEL §1) [rad].
+    /// ψ_b: rotation applied to the desired horizontal acceleration (MODEL §1) \[rad\].
     pub psi_b: f64,
-    /// AHRS attitude bias (φ, θ) of the commercial auto-pilot [rad], constant per flight.
+    /// AHRS attitude bias (φ, θ) of the commercial auto-pilot \[rad\], constant per flight.
     pub ahrs_bias: [f64; 2],
     /// Relative measurements waiting out the sensor delay (FIFO by capture time).
     pub inbox: Vec<RelMeasurement>,
@@ -76,7 +76,7 @@ pub struct Vehicle {
     pub aperture: ApertureTerm,
     /// Has been OPERATING at least once.
     pub has_operated: bool,
-    /// Height set-point z_d [m] (formation height, or a `vgoto` height).
+    /// Height set-point z_d \[m\] (formation height, or a `vgoto` height).
     pub z_cmd_m: f64,
     /// Whether the lost-leader trigger currently holds this UAV in WAITING.
     pub leader_lost: bool,

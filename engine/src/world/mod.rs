@@ -18,37 +18,37 @@ use serde::{Deserialize, Serialize};
 pub enum Obstacle {
     /// A vertical cylinder (a pole, a tree trunk).
     Cylinder {
-        /// Centre of the base [m].
+        /// Centre of the base \[m\].
         center: [f64; 2],
-        /// Radius [m].
+        /// Radius \[m\].
         radius_m: f64,
-        /// Height [m].
+        /// Height \[m\].
         #[serde(default = "default_height")]
         height_m: f64,
     },
     /// A box, rotated by `yaw_deg` about its centre.
     Box {
-        /// Centre of the base [m].
+        /// Centre of the base \[m\].
         center: [f64; 2],
-        /// Side lengths along its own x and y [m].
+        /// Side lengths along its own x and y \[m\].
         size_m: [f64; 2],
-        /// Rotation [deg].
+        /// Rotation \[deg\].
         #[serde(default)]
         yaw_deg: f64,
-        /// Height [m].
+        /// Height \[m\].
         #[serde(default = "default_height")]
         height_m: f64,
     },
     /// A straight wall between two floor points.
     Wall {
-        /// One end [m].
+        /// One end \[m\].
         from: [f64; 2],
-        /// Other end [m].
+        /// Other end \[m\].
         to: [f64; 2],
-        /// Thickness [m].
+        /// Thickness \[m\].
         #[serde(default = "default_thickness")]
         thickness_m: f64,
-        /// Height [m].
+        /// Height \[m\].
         #[serde(default = "default_height")]
         height_m: f64,
     },
@@ -67,7 +67,7 @@ fn default_thickness() -> f64 {
 pub struct SegmentRegion {
     /// Name (`bottleneck`, `curve1`, …): the `segment` column.
     pub name: String,
-    /// Polygon vertices [m].
+    /// Polygon vertices \[m\].
     pub polygon: Vec<[f64; 2]>,
 }
 
@@ -77,15 +77,15 @@ pub struct SegmentRegion {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClutterConfig {
-    /// [x_min, y_min, x_max, y_max] [m].
+    /// [x_min, y_min, x_max, y_max] \[m\].
     pub region: [f64; 4],
     /// Number of cylinders.
     pub count: usize,
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius_m: f64,
-    /// Height [m].
+    /// Height \[m\].
     pub height_m: f64,
-    /// Minimum gap between cylinders [m].
+    /// Minimum gap between cylinders \[m\].
     pub min_gap_m: f64,
 }
 
@@ -101,7 +101,7 @@ pub struct CourseConfig {
     pub segments: Vec<SegmentRegion>,
     /// Randomly placed clutter (cylinders drawn from the run's seed), added to `obstacles`.
     pub clutter: Option<ClutterConfig>,
-    /// Radius of the UAV's body sphere for contacts with obstacles [m] [chosen: 0.25 m, the arm
+    /// Radius of the UAV's body sphere for contacts with obstacles \[m\] [chosen: 0.25 m, the arm
     /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
     pub body_radius_m: f64,
 }
@@ -223,18 +223,18 @@ enum Shape {
 pub enum Footprint {
     /// A circle.
     Circle {
-        /// Centre [m].
+        /// Centre \[m\].
         center: [f64; 2],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
     /// An oriented rectangle.
     Rect {
-        /// Centre [m].
+        /// Centre \[m\].
         center: [f64; 2],
-        /// Half sizes along its axes [m].
+        /// Half sizes along its axes \[m\].
         half: [f64; 2],
-        /// Rotation [rad].
+        /// Rotation \[rad\].
         angle: f64,
     },
 }

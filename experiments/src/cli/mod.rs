@@ -1,6 +1,6 @@
 //! The `formation` command line (CONTRACT.md "Commands"): clap definitions, the typed error
 //! every command returns, and its exit code. One file per command; the binary only parses and
-//! calls [`run`].
+//! calls [`run`](fn@run).
 
 use std::path::PathBuf;
 

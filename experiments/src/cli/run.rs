@@ -26,6 +26,8 @@ pub struct RunArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Output directory [default: results/<scenario name>].
+    // The text above is also the `--help` line; its <…> placeholder is not HTML.
+    #[allow(rustdoc::invalid_html_tags)]
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Also write the decimated time series (`DIR/series/`).

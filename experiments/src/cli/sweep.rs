@@ -26,6 +26,8 @@ pub struct SweepArgs {
     /// Sweep file (TOML).
     pub sweep: PathBuf,
     /// Output directory [default: results/<sweep name>].
+    // The text above is also the `--help` line; its <…> placeholder is not HTML.
+    #[allow(rustdoc::invalid_html_tags)]
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parallel runs [default: all cores, or SLURM_CPUS_PER_TASK].

@@ -72,7 +72,7 @@ impl RunData<'_> {
             .collect()
     }
 
-    /// True formation heading per time [deg], unwrapped (see the module notes).
+    /// True formation heading per time \[deg\], unwrapped (see the module notes).
     pub fn true_heading_deg(&self) -> Vec<f64> {
         let centre = self.centre();
         let mut out = Vec::with_capacity(centre.len());
@@ -105,7 +105,7 @@ impl RunData<'_> {
         out
     }
 
-    /// |e_ij − e_ij,d| of every designed edge per time [m], with the edge.
+    /// |e_ij − e_ij,d| of every designed edge per time \[m\], with the edge.
     pub fn range_errors(&self) -> Vec<((usize, usize), Vec<f64>)> {
         let spec = &self.scene.spec;
         spec.edges()

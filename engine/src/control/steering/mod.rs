@@ -56,18 +56,18 @@ pub enum Driver {
 pub struct RandomPointsConfig {
     /// Number of points.
     pub n: usize,
-    /// Points uniform in [−h, h]² around the start [m].
+    /// Points uniform in [−h, h]² around the start \[m\].
     pub half_extent_m: f64,
     /// Speed [m/s] (0.5 in §7.2.1/7.2.2, L9810).
     pub speed_mps: f64,
-    /// Hover after each point [s] (for the formation to re-converge).
+    /// Hover after each point \[s\] (for the formation to re-converge).
     pub pause_s: f64,
     /// Leader-follower: fly the leader to each point in closed loop, watching it (default), or
     /// send timed constant-velocity segments sized for a free leader (`false`; the formation
     /// then covers ≈ 1/N of each leg, see `PointsTeleop`). The virtual structure always uses the
     /// timed segments.
     pub closed_loop: bool,
-    /// Closed loop: a point is reached within this distance of the leader [m] [chosen: 0.1 m].
+    /// Closed loop: a point is reached within this distance of the leader \[m\] [chosen: 0.1 m].
     pub tol_m: f64,
 }
 

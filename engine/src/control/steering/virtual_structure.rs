@@ -38,7 +38,7 @@ pub struct VsCommand {
     pub u_vfx: f64,
     /// Desired formation velocity along F_y [m/s].
     pub u_vfy: f64,
-    /// Desired formation height [m].
+    /// Desired formation height \[m\].
     pub u_zf: f64,
     /// Desired formation angular velocity about F_z [rad/s], positive counter-clockwise seen
     /// from above.
@@ -85,11 +85,11 @@ pub enum CentreEstimate {
 pub struct VsInterpretation {
     /// Desired horizontal velocity v_h,d in L_i [m/s].
     pub v_h_d_l: Vector2<f64>,
-    /// Desired height z_d [m].
+    /// Desired height z_d \[m\].
     pub z_d: f64,
-    /// Angle of Î_Fx in L_i, i.e. the estimate of ψ_f − ψ_i [rad].
+    /// Angle of Î_Fx in L_i, i.e. the estimate of ψ_f − ψ_i \[rad\].
     pub fx_angle_l: f64,
-    /// Estimated offset to the formation centre x̂_fi = ê_ci r̂_ci in L_i [m].
+    /// Estimated offset to the formation centre x̂_fi = ê_ci r̂_ci in L_i \[m\].
     pub centre_l: Vector2<f64>,
     /// Number of measured neighbours used (0: no estimate, v_h,d = 0).
     pub n_used: usize,

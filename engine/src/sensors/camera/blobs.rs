@@ -42,9 +42,9 @@ pub enum BlobTruth {
 /// One blob of the image.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blob {
-    /// Centre [px].
+    /// Centre \[px\].
     pub px: Vector2<f64>,
-    /// Pixel count [px].
+    /// Pixel count \[px\].
     pub area_px: f64,
     /// Origin (diagnostics only).
     pub truth: BlobTruth,
@@ -80,15 +80,15 @@ pub struct ImageModel {
     pub body: BodyShape,
     /// Camera pose on the support.
     pub mount: CameraMount,
-    /// σ of the pixel noise [px].
+    /// σ of the pixel noise \[px\].
     pub noise_std_px: f64,
-    /// Bound of the pixel noise [px].
+    /// Bound of the pixel noise \[px\].
     pub noise_max_px: f64,
-    /// Halo added to the geometric blob diameter [px].
+    /// Halo added to the geometric blob diameter \[px\].
     pub halo_px: f64,
-    /// Merge threshold [px].
+    /// Merge threshold \[px\].
     pub merge_px: f64,
-    /// σc1 [px].
+    /// σc1 \[px\].
     pub sigma_c1_px: f64,
     /// Mean false blobs per frame and colour.
     pub false_blobs: f64,
@@ -99,7 +99,7 @@ pub struct ImageModel {
 pub struct CameraPose {
     /// Rotation camera → world.
     pub r_wc: Matrix3<f64>,
-    /// Optical centre [m].
+    /// Optical centre \[m\].
     pub p_wc: Vector3<f64>,
     /// Observer body rotation body → world.
     pub r_wb: Matrix3<f64>,
@@ -121,9 +121,9 @@ impl CameraPose {
 /// A beacon as the camera would see it without noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeaconView {
-    /// Centre [px].
+    /// Centre \[px\].
     pub px: Vector2<f64>,
-    /// Pixel count [px].
+    /// Pixel count \[px\].
     pub area_px: f64,
 }
 

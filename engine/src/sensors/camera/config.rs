@@ -19,7 +19,7 @@ pub enum CameraPreset {
 }
 
 impl CameraPreset {
-    /// The preset's focal length [px] for an image `width_px` wide.
+    /// The preset's focal length \[px\] for an image `width_px` wide.
     pub fn focal_px(self, width_px: u32) -> f64 {
         match self {
             CameraPreset::Real => 220.0 * width_px as f64 / 320.0,
@@ -28,7 +28,7 @@ impl CameraPreset {
     }
 }
 
-/// Eq 5.9: `f = N_ph / (2 tan(θ_h / 2))` [px], `hfov_deg` in degrees.
+/// Eq 5.9: `f = N_ph / (2 tan(θ_h / 2))` \[px\], `hfov_deg` in degrees.
 pub fn focal_from_hfov(width_px: u32, hfov_deg: f64) -> f64 {
     width_px as f64 / (2.0 * (0.5 * hfov_deg.to_radians()).tan())
 }
@@ -51,13 +51,13 @@ pub struct CameraConfig {
     /// Starting camera: `real` (f = 220 px) or `sim90` (90° horizontal FOV) [default `sim90`,
     /// the camera of the formation scenarios].
     pub preset: CameraPreset,
-    /// Image width [px] (thesis: 320).
+    /// Image width \[px\] (thesis: 320).
     pub width_px: u32,
-    /// Image height [px] (thesis: 240).
+    /// Image height \[px\] (thesis: 240).
     pub height_px: u32,
-    /// Horizontal FOV [deg]; none = from the preset (or from `focal_px`).
+    /// Horizontal FOV \[deg\]; none = from the preset (or from `focal_px`).
     pub hfov_deg: Option<f64>,
-    /// Focal length [px]; when given it wins, and must agree with `hfov_deg` by Eq 5.9 if that is
+    /// Focal length \[px\]; when given it wins, and must agree with `hfov_deg` by Eq 5.9 if that is
     /// given too (within 1 %).
     pub focal_px: Option<f64>,
     /// Radial distortion k1 of `r_d = r (1 + k1 r² + k2 r⁴)` on normalised coordinates
@@ -66,77 +66,77 @@ pub struct CameraConfig {
     pub k1: f64,
     /// Radial distortion k2 [chosen: 0].
     pub k2: f64,
-    /// Bound of the pixel noise of each blob centre [px] (thesis: at most 2.5 px, L8250).
+    /// Bound of the pixel noise of each blob centre \[px\] (thesis: at most 2.5 px, L8250).
     pub pixel_noise_px: f64,
-    /// σ of the pixel noise before truncation [px]: each blob centre gets an isotropic 2-D
+    /// σ of the pixel noise before truncation \[px\]: each blob centre gets an isotropic 2-D
     /// Gaussian offset, redrawn until its norm is ≤ `pixel_noise_px` [chosen: 0.25 px, so that the
     /// P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile); the
     /// bound is what the thesis gives, the spread inside it is not reported].
     pub pixel_noise_std_px: f64,
-    /// Marker circumsphere diameter [m] (thesis: 0.28 m, L4948); the §5.1.1.4 layout is scaled
+    /// Marker circumsphere diameter \[m\] (thesis: 0.28 m, L4948); the §5.1.1.4 layout is scaled
     /// about the body centre to this size.
     pub marker_circumsphere_m: f64,
-    /// Beacon diffuser diameter [m] (thesis: 2 cm, L4959).
+    /// Beacon diffuser diameter \[m\] (thesis: 2 cm, L4959).
     pub diffuser_m: f64,
-    /// Halo added to a beacon blob's geometric diameter [px] [chosen: 1.5 px: an active LED
+    /// Halo added to a beacon blob's geometric diameter \[px\] [chosen: 1.5 px: an active LED
     /// saturates the pixels around its diffuser, so far blobs stay a few pixels wide].
     pub blob_halo_px: f64,
-    /// Blobs whose centres are closer than this merge into one [px] [chosen: 4.5 px, the
+    /// Blobs whose centres are closer than this merge into one \[px\] [chosen: 4.5 px, the
     /// constant merge threshold of L9105; with the real camera the closest beacon pair of the
     /// layout merges at ≈ 3.9 m head-on, ending detection near 3.5–4 m as in L8985].
     pub merge_px: f64,
-    /// σc1: blobs with fewer pixels are dropped [px] [chosen: 2.0].
+    /// σc1: blobs with fewer pixels are dropped \[px\] [chosen: 2.0].
     pub sigma_c1_px: f64,
     /// σc2: maximum of h1 (std of the pairwise blob distances / mean blob pixel count); none =
     /// computed from the marker and camera like Fig 7.2 (the maximum over poses at ranges
     /// ≥ `prune_min_range_m`, plus 25 %).
     pub sigma_c2: Option<f64>,
-    /// σc3: maximum of h2 (std of the blob pixel counts) [px]; none = computed like σc2.
+    /// σc3: maximum of h2 (std of the blob pixel counts) \[px\]; none = computed like σc2.
     pub sigma_c3: Option<f64>,
-    /// Closest range the pruning thresholds must admit [m] [chosen: 0.5 m].
+    /// Closest range the pruning thresholds must admit \[m\] [chosen: 0.5 m].
     pub prune_min_range_m: f64,
-    /// σc4 = this × `pixel_noise_px` [px]: the maximum reprojection error of the fourth beacon
+    /// σc4 = this × `pixel_noise_px` \[px\]: the maximum reprojection error of the fourth beacon
     /// (L8644: proportional to the Eq 5.8 pixel error with a manual constant) [chosen: 2.0].
     pub sigma_c4_factor: f64,
-    /// σc5: minimum pixel count of an ID blob [px] [chosen: 2.0].
+    /// σc5: minimum pixel count of an ID blob \[px\] [chosen: 2.0].
     pub sigma_c5_px: f64,
     /// Mean number of false blobs (clutter) per frame and colour [chosen: 0].
     pub false_blobs_per_frame: f64,
     /// Covariance model reported with each measurement.
     pub covariance: CameraCovariance,
-    /// Longitudinal σ at `sigma_ref_range_m` [m] (thesis fit: 0.15 m at 3 m, L8835).
+    /// Longitudinal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.15 m at 3 m, L8835).
     pub sigma_long_m: f64,
-    /// Transversal σ at `sigma_ref_range_m` [m] (thesis fit: 0.03 m at 3 m, L8835).
+    /// Transversal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.03 m at 3 m, L8835).
     pub sigma_trans_m: f64,
-    /// Range at which the σ's above hold; both axes are linear in range [m] (L8835).
+    /// Range at which the σ's above hold; both axes are linear in range \[m\] (L8835).
     pub sigma_ref_range_m: f64,
-    /// σ of the spherical model [m] (thesis: 0.15 m, L8893).
+    /// σ of the spherical model \[m\] (thesis: 0.15 m, L8893).
     pub sigma_spherical_m: f64,
-    /// σ reported for ψ_ij [deg] [chosen: 5°, a third of the < 15° maximum of Table 7.1].
+    /// σ reported for ψ_ij \[deg\] [chosen: 5°, a third of the < 15° maximum of Table 7.1].
     pub rel_yaw_std_deg: f64,
-    /// Frame processing time with no marker in view [ms] [chosen with the next key so that one
+    /// Frame processing time with no marker in view \[ms\] [chosen with the next key so that one
     /// neighbour gives 20 Hz and two give 17 Hz, L8850: 1/20 s = b + m, 1/17 s = b + 2m].
     pub frame_base_ms: f64,
-    /// Extra processing time per extracted marker [ms].
+    /// Extra processing time per extracted marker \[ms\].
     pub frame_per_marker_ms: f64,
-    /// Capture-to-delivery delay [ms] (thesis: ≈ 150 ms, L8850).
+    /// Capture-to-delivery delay \[ms\] (thesis: ≈ 150 ms, L8850).
     pub delay_ms: f64,
-    /// Camera height on its support above the arm plane [m]; none = Eq 5.10 with this camera's
+    /// Camera height on its support above the arm plane \[m\]; none = Eq 5.10 with this camera's
     /// vertical FOV plus a 1 cm margin for the arm thickness.
     pub mount_height_m: Option<f64>,
-    /// ID pulse period of UAV 0 [ms]; UAV k pulses every `id_base_period_ms + k·id_period_step_ms`
+    /// ID pulse period of UAV 0 \[ms\]; UAV k pulses every `id_base_period_ms + k·id_period_step_ms`
     /// [chosen: 300 ms and 150 ms steps: intervals are measured in frames of 50–60 ms, so
     /// neighbouring IDs must differ by more than two frame periods].
     pub id_base_period_ms: f64,
-    /// Period step between consecutive UAV IDs [ms].
+    /// Period step between consecutive UAV IDs \[ms\].
     pub id_period_step_ms: f64,
-    /// ID LED on-time per pulse [ms] [chosen: 120 ms, longer than any frame period so that no
+    /// ID LED on-time per pulse \[ms\] [chosen: 120 ms, longer than any frame period so that no
     /// pulse is missed].
     pub id_on_ms: f64,
-    /// A marker not re-detected for this long is forgotten, ID included [s] [chosen: 1.0 s].
+    /// A marker not re-detected for this long is forgotten, ID included \[s\] [chosen: 1.0 s].
     pub marker_timeout_s: f64,
     /// P3P solutions whose marker is tilted more than this from the vertical (in the observer's
-    /// flying frame, known from its IMU) are discarded [deg] [chosen: 45°: quadrotors fly within
+    /// flying frame, known from its IMU) are discarded \[deg\] [chosen: 45°: quadrotors fly within
     /// the auto-pilot's 25° tilt limit, and the flip ambiguity of a small marker produces strongly
     /// tilted alternatives].
     pub max_marker_tilt_deg: f64,
@@ -185,7 +185,7 @@ impl Default for CameraConfig {
 }
 
 impl CameraConfig {
-    /// The focal length in force [px]: `focal_px`, else Eq 5.9 from `hfov_deg`, else the preset.
+    /// The focal length in force \[px\]: `focal_px`, else Eq 5.9 from `hfov_deg`, else the preset.
     pub fn resolved_focal_px(&self) -> f64 {
         match (self.focal_px, self.hfov_deg) {
             (Some(f), _) => f,
@@ -194,7 +194,7 @@ impl CameraConfig {
         }
     }
 
-    /// The horizontal FOV in force [deg] (Eq 5.9 from the resolved focal length; undistorted).
+    /// The horizontal FOV in force \[deg\] (Eq 5.9 from the resolved focal length; undistorted).
     pub fn resolved_hfov_deg(&self) -> f64 {
         2.0 * (0.5 * self.width_px as f64 / self.resolved_focal_px())
             .atan()

@@ -11,20 +11,20 @@
 use super::config::CameraCovariance;
 use nalgebra::{Matrix3, Vector3};
 
-/// Eq 5.6 without the cosine: the maximum range error [m] at range `e_m` of a marker of
+/// Eq 5.6 without the cosine: the maximum range error \[m\] at range `e_m` of a marker of
 /// circumsphere `l_m` seen by a camera of focal length `f_px` with pixel error `dp_px`.
 #[inline]
 pub fn eq_5_6_range_error(e_m: f64, l_m: f64, f_px: f64, dp_px: f64) -> f64 {
     e_m * e_m / (l_m * f_px) * dp_px
 }
 
-/// Eq 5.5 without the cosine: the image diameter of the marker's circumsphere [px].
+/// Eq 5.5 without the cosine: the image diameter of the marker's circumsphere \[px\].
 #[inline]
 pub fn eq_5_5_marker_px(e_m: f64, l_m: f64, f_px: f64) -> f64 {
     l_m * f_px / e_m
 }
 
-/// Eq 5.8 without the cosine: the maximum bearing error [rad] for a centre error `dp_px`.
+/// Eq 5.8 without the cosine: the maximum bearing error \[rad\] for a centre error `dp_px`.
 #[inline]
 pub fn eq_5_8_bearing_error(f_px: f64, dp_px: f64) -> f64 {
     dp_px / f_px
@@ -35,13 +35,13 @@ pub fn eq_5_8_bearing_error(f_px: f64, dp_px: f64) -> f64 {
 pub struct CovarianceParams {
     /// Which model.
     pub model: CameraCovariance,
-    /// σ_long at the reference range [m].
+    /// σ_long at the reference range \[m\].
     pub sigma_long_m: f64,
-    /// σ_trans at the reference range [m].
+    /// σ_trans at the reference range \[m\].
     pub sigma_trans_m: f64,
-    /// Reference range [m].
+    /// Reference range \[m\].
     pub ref_range_m: f64,
-    /// σ of the spherical model [m].
+    /// σ of the spherical model \[m\].
     pub sigma_spherical_m: f64,
 }
 
@@ -50,7 +50,7 @@ pub struct CovarianceParams {
 const MIN_RANGE_M: f64 = 0.3;
 
 impl CovarianceParams {
-    /// (σ_long, σ_trans) at range `e_m` [m] (linear in range, §7.1.1.2).
+    /// (σ_long, σ_trans) at range `e_m` \[m\] (linear in range, §7.1.1.2).
     #[inline]
     pub fn sigmas(&self, e_m: f64) -> (f64, f64) {
         let s = e_m.max(MIN_RANGE_M) / self.ref_range_m;

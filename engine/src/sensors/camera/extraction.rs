@@ -69,15 +69,15 @@ pub struct ExtractParams {
     pub layout: MarkerLayout,
     /// σc2: maximum h1.
     pub sigma_c2: f64,
-    /// σc3: maximum h2 [px].
+    /// σc3: maximum h2 \[px\].
     pub sigma_c3: f64,
-    /// σc4: maximum reprojection error of the fourth beacon [px].
+    /// σc4: maximum reprojection error of the fourth beacon \[px\].
     pub sigma_c4_px: f64,
-    /// σc5: minimum ID blob pixel count [px].
+    /// σc5: minimum ID blob pixel count \[px\].
     pub sigma_c5_px: f64,
-    /// Forget a marker not seen for this long [s].
+    /// Forget a marker not seen for this long \[s\].
     pub timeout_s: f64,
-    /// Blob halo of the blob-size model [px] (to predict a beacon's pixel count).
+    /// Blob halo of the blob-size model \[px\] (to predict a beacon's pixel count).
     pub halo_px: f64,
     /// Cosine of the largest tilt of a neighbour's marker from the vertical that a hypothesis may
     /// have: quadrotors fly nearly level, and the observer knows its own roll and pitch (IMU), so
@@ -107,15 +107,15 @@ pub struct MarkerSlot {
     pub pose: Pose,
     /// Camera-frame rate of the marker origin [m/s] (for the ROI prediction).
     pub vel_c: Vector3<f64>,
-    /// Time of the last detection [s].
+    /// Time of the last detection \[s\].
     pub last_t: f64,
-    /// Time of the first detection [s].
+    /// Time of the first detection \[s\].
     pub first_t: f64,
     /// Detected in the current frame.
     pub detected_now: bool,
     /// Blobs used in the current frame (3 or 4).
     pub n_blobs: u8,
-    /// Reprojection error of the check beacon in the current frame [px].
+    /// Reprojection error of the check beacon in the current frame \[px\].
     pub check_err_px: f64,
     /// Pulse-interval histogram.
     pub decoder: IdDecoder,

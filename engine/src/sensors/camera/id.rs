@@ -9,7 +9,7 @@
 //! table. Until one interval qualifies the ID is unknown, and measurements of that marker are
 //! not delivered.
 
-/// Histogram bin width [s]: finer than the frame period (≈ 50–60 ms), so that the two interval
+/// Histogram bin width \[s\]: finer than the frame period (≈ 50–60 ms), so that the two interval
 /// values a period aliases to (⌊P/T⌋ and ⌈P/T⌉ frames) fall in separate, adjacent bins.
 pub const BIN_S: f64 = 0.02;
 /// Histogram length (intervals up to `BINS · BIN_S` = 3.2 s).
@@ -20,22 +20,22 @@ pub const MIN_APPEARANCES: u16 = 6;
 /// The per-UAV pulse table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IdCode {
-    /// Period of UAV 0 [s].
+    /// Period of UAV 0 \[s\].
     pub base_s: f64,
-    /// Period step between consecutive UAVs [s].
+    /// Period step between consecutive UAVs \[s\].
     pub step_s: f64,
-    /// On-time per pulse [s].
+    /// On-time per pulse \[s\].
     pub on_s: f64,
 }
 
 impl IdCode {
-    /// Pulse period of UAV `k` [s].
+    /// Pulse period of UAV `k` \[s\].
     #[inline]
     pub fn period_s(&self, k: usize) -> f64 {
         self.base_s + k as f64 * self.step_s
     }
 
-    /// Phase offset of UAV `k` [s]: a fixed, UAV-dependent fraction of its period (golden-ratio
+    /// Phase offset of UAV `k` \[s\]: a fixed, UAV-dependent fraction of its period (golden-ratio
     /// sequence), so that the pulses of a formation are not synchronised.
     #[inline]
     pub fn phase_s(&self, k: usize) -> f64 {
@@ -137,7 +137,7 @@ impl IdDecoder {
         self.mean_interval_s = Some(s / n as f64);
     }
 
-    /// Mean pulse interval of the qualifying histogram bins [s], once one exists.
+    /// Mean pulse interval of the qualifying histogram bins \[s\], once one exists.
     pub fn mean_interval_s(&self) -> Option<f64> {
         self.mean_interval_s
     }

@@ -17,7 +17,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-/// Nominal beacon positions for 17 cm arms [m]: b1 (front-right arm), b2 (front-left arm),
+/// Nominal beacon positions for 17 cm arms \[m\]: b1 (front-right arm), b2 (front-left arm),
 /// b3 (top of the camera support), b4 (raised, on a short bracket 11 cm left of the support).
 ///
 /// b3's height and b4's position were chosen by a search over candidate layouts (the
@@ -33,21 +33,21 @@ pub const NOMINAL_BEACONS_B: [[f64; 3]; 4] = [
     [0.0, 0.0, 0.165],
     [0.0, 0.110, 0.100],
 ];
-/// Nominal ID beacon position, below b4 (L4955) [m].
+/// Nominal ID beacon position, below b4 (L4955) \[m\].
 pub const NOMINAL_ID_B: [f64; 3] = [0.0, 0.110, 0.060];
 
 /// The marker: four localisation beacons and the pulsing ID beacon, in the body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MarkerLayout {
-    /// Localisation beacons b1..b4 [m].
+    /// Localisation beacons b1..b4 \[m\].
     pub beacons_b: [Vector3<f64>; 4],
-    /// ID beacon [m].
+    /// ID beacon \[m\].
     pub id_b: Vector3<f64>,
-    /// Diffuser diameter [m].
+    /// Diffuser diameter \[m\].
     pub diffuser_m: f64,
-    /// Circumsphere diameter l of the localisation beacons [m] (Eq 5.5).
+    /// Circumsphere diameter l of the localisation beacons \[m\] (Eq 5.5).
     pub circumsphere_m: f64,
-    /// Smallest distance between two localisation beacons [m].
+    /// Smallest distance between two localisation beacons \[m\].
     pub min_separation_m: f64,
 }
 
@@ -122,27 +122,27 @@ pub fn min_enclosing_sphere(p: &[Vector3<f64>; 4]) -> (Vector3<f64>, f64) {
 /// A simple solid that blocks lines of sight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Occluder {
-    /// Sphere (centre, radius) [m].
+    /// Sphere (centre, radius) \[m\].
     Sphere {
-        /// Centre [m].
+        /// Centre \[m\].
         c: Vector3<f64>,
-        /// Radius [m].
+        /// Radius \[m\].
         r: f64,
     },
-    /// Capsule: the points within `r` of the segment a–b [m].
+    /// Capsule: the points within `r` of the segment a–b \[m\].
     Capsule {
-        /// One end [m].
+        /// One end \[m\].
         a: Vector3<f64>,
-        /// Other end [m].
+        /// Other end \[m\].
         b: Vector3<f64>,
-        /// Radius [m].
+        /// Radius \[m\].
         r: f64,
     },
-    /// Axis-aligned box (min and max corners) [m].
+    /// Axis-aligned box (min and max corners) \[m\].
     Aabb {
-        /// Minimum corner [m].
+        /// Minimum corner \[m\].
         min: Vector3<f64>,
-        /// Maximum corner [m].
+        /// Maximum corner \[m\].
         max: Vector3<f64>,
     },
 }
@@ -197,17 +197,17 @@ pub fn segment_hits_aabb(
 /// propellers are treated as transparent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BodyShape {
-    /// Hub sphere centre [m] and radius [m] [chosen: 3.5 cm radius, 1 cm below the arm plane].
+    /// Hub sphere centre \[m\] and radius \[m\] [chosen: 3.5 cm radius, 1 cm below the arm plane].
     pub hub: (Vector3<f64>, f64),
-    /// Arm tips (at ±45°, ±135° from the camera axis) [m].
+    /// Arm tips (at ±45°, ±135° from the camera axis) \[m\].
     pub arm_tips: [Vector3<f64>; 4],
-    /// Arm tube radius [m] [chosen: 1 cm].
+    /// Arm tube radius \[m\] [chosen: 1 cm].
     pub arm_radius_m: f64,
-    /// Top of the camera support [m].
+    /// Top of the camera support \[m\].
     pub support_top_m: f64,
-    /// Support radius [m] [chosen: 8 mm].
+    /// Support radius \[m\] [chosen: 8 mm].
     pub support_radius_m: f64,
-    /// Radius of a sphere around the origin that contains all of the above [m].
+    /// Radius of a sphere around the origin that contains all of the above \[m\].
     pub bound_m: f64,
 }
 
@@ -263,7 +263,7 @@ impl BodyShape {
 /// Camera pose on its support: position in the body frame and rotation camera → body.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraMount {
-    /// Optical centre in the body frame [m].
+    /// Optical centre in the body frame \[m\].
     pub pos_b: Vector3<f64>,
     /// Rotation camera → body (identity: the optical axis is body +x, parallel to the arm plane).
     pub r_bc: Matrix3<f64>,
@@ -271,7 +271,7 @@ pub struct CameraMount {
 
 impl CameraMount {
     /// Eq 5.10: the lowest camera height at which the arms stay out of the vertical FOV,
-    /// `z = l_arm cos 45° tan(θv/2)` [m].
+    /// `z = l_arm cos 45° tan(θv/2)` \[m\].
     pub fn eq_5_10_height(arm_m: f64, vfov_rad: f64) -> f64 {
         arm_m * std::f64::consts::FRAC_1_SQRT_2 * (0.5 * vfov_rad).tan()
     }

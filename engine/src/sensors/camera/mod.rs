@@ -60,17 +60,17 @@ pub struct CameraParams {
     pub extract: ExtractParams,
     /// Reported covariance.
     pub cov: CovarianceParams,
-    /// σ of ψ_ij [rad].
+    /// σ of ψ_ij \[rad\].
     pub rel_yaw_std_rad: f64,
     /// ID pulse table.
     pub id: IdCode,
-    /// Processing time without markers [s].
+    /// Processing time without markers \[s\].
     pub frame_base_s: f64,
-    /// Processing time per extracted marker [s].
+    /// Processing time per extracted marker \[s\].
     pub frame_per_marker_s: f64,
-    /// Delivery delay [s].
+    /// Delivery delay \[s\].
     pub delay_s: f64,
-    /// Sensing range cap [m] (`sensor.max_range_m`).
+    /// Sensing range cap \[m\] (`sensor.max_range_m`).
     pub max_range_m: f64,
 }
 
@@ -133,7 +133,7 @@ impl CameraParams {
         }
     }
 
-    /// Frame period with `n` markers extracted [s].
+    /// Frame period with `n` markers extracted \[s\].
     #[inline]
     pub fn frame_period_s(&self, n: usize) -> f64 {
         self.frame_base_s + self.frame_per_marker_s * n as f64
@@ -190,7 +190,7 @@ pub fn calibrate_pruning(image: &ImageModel, min_range_m: f64) -> (f64, f64) {
 /// One marker extracted in a frame, with the full pose (diagnostics, characterisation, tests).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Detection {
-    /// Capture time [s].
+    /// Capture time \[s\].
     pub t_capture_s: f64,
     /// Slot of the observer's extractor.
     pub slot: usize,
@@ -198,7 +198,7 @@ pub struct Detection {
     pub id: Option<usize>,
     /// Marker → camera pose.
     pub pose_c: p3p::Pose,
-    /// Position of the marker origin in the observer's flying frame [m].
+    /// Position of the marker origin in the observer's flying frame \[m\].
     pub rel_pos_l: Vector3<f64>,
     /// Rotation marker (j's body) → observer's flying frame.
     pub r_lj: Matrix3<f64>,

@@ -10,15 +10,15 @@ use nalgebra::{Vector2, Vector3};
 /// Intrinsic parameters of one camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
-    /// Image width N_ph [px].
+    /// Image width N_ph \[px\].
     pub width_px: f64,
-    /// Image height N_pv [px].
+    /// Image height N_pv \[px\].
     pub height_px: f64,
-    /// Focal length f [px] (square pixels).
+    /// Focal length f \[px\] (square pixels).
     pub f_px: f64,
-    /// Principal point u0 [px].
+    /// Principal point u0 \[px\].
     pub u0: f64,
-    /// Principal point v0 [px].
+    /// Principal point v0 \[px\].
     pub v0: f64,
     /// Radial distortion k1 on normalised coordinates.
     pub k1: f64,
@@ -26,7 +26,7 @@ pub struct Intrinsics {
     pub k2: f64,
 }
 
-/// Depth below which a point is treated as not in front of the camera [m] (avoids the
+/// Depth below which a point is treated as not in front of the camera \[m\] (avoids the
 /// singularity of Eq 5.4 at x = 0).
 pub const MIN_DEPTH_M: f64 = 0.02;
 
@@ -44,12 +44,12 @@ impl Intrinsics {
         }
     }
 
-    /// Eq 5.9 inverted: horizontal FOV θ_h = 2 atan(N_ph / 2f) [rad] (undistorted).
+    /// Eq 5.9 inverted: horizontal FOV θ_h = 2 atan(N_ph / 2f) \[rad\] (undistorted).
     pub fn hfov_rad(&self) -> f64 {
         2.0 * (0.5 * self.width_px / self.f_px).atan()
     }
 
-    /// Vertical FOV θ_v = 2 atan(N_pv / 2f) [rad] (undistorted).
+    /// Vertical FOV θ_v = 2 atan(N_pv / 2f) \[rad\] (undistorted).
     pub fn vfov_rad(&self) -> f64 {
         2.0 * (0.5 * self.height_px / self.f_px).atan()
     }

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 /// One calibration data pair: where the reference beacon was (B_i) and what the receiver read.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DataPair {
-    /// Reference-beacon position in the body frame of the calibrated system [m].
+    /// Reference-beacon position in the body frame of the calibrated system \[m\].
     pub beacon_pos_b: Vector3<f64>,
     /// Measured RSS.
     pub rss: f64,
@@ -50,7 +50,7 @@ pub struct CalibrationParams {
 }
 
 impl Default for CalibrationParams {
-    /// [chosen] 30 × 5: converges on the test data well before.
+    /// \[chosen\] 30 × 5: converges on the test data well before.
     fn default() -> Self {
         Self {
             outer: 30,

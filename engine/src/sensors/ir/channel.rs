@@ -15,13 +15,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChannelConfig {
-    /// Slots per TDMA period N_s. [thesis] 60 (L6590).
+    /// Slots per TDMA period N_s. \[thesis\] 60 (L6590).
     pub slots: u32,
-    /// TDMA periods per report N_c. [thesis] 20.
+    /// TDMA periods per report N_c. \[thesis\] 20.
     pub periods_per_report: u32,
-    /// Slot length T [µs]. [thesis] 10 µs.
+    /// Slot length T \[µs\]. \[thesis\] 10 µs.
     pub slot_us: f64,
-    /// Capture-to-delivery latency of a report [s]. [chosen] 0.02 s: the RSS of a report are
+    /// Capture-to-delivery latency of a report \[s\]. \[chosen\] 0.02 s: the RSS of a report are
     /// gathered over one report period (12 ms, so they are on average 6 ms old when it closes),
     /// then the board relays them and the driver runs the EKF (≈ 8 ms serial + processing).
     /// The thesis measured "< 50 ms" without resolving it (L9595).
@@ -44,22 +44,22 @@ impl Default for ChannelConfig {
 }
 
 impl ChannelConfig {
-    /// Report period `N_s N_c T` [s] (Eq 5.19).
+    /// Report period `N_s N_c T` \[s\] (Eq 5.19).
     pub fn report_period_s(&self) -> f64 {
         self.slots as f64 * self.periods_per_report as f64 * self.slot_us * 1e-6
     }
 
-    /// Report rate [Hz] (Eq 5.19): 83.3 Hz for the thesis's values.
+    /// Report rate \[Hz\] (Eq 5.19): 83.3 Hz for the thesis's values.
     pub fn report_rate_hz(&self) -> f64 {
         1.0 / self.report_period_s()
     }
 
-    /// TDMA period `N_s T` [s]: one bit of every beacon's pulse sequence per period (App. B).
+    /// TDMA period `N_s T` \[s\]: one bit of every beacon's pulse sequence per period (App. B).
     pub fn tdma_period_s(&self) -> f64 {
         self.slots as f64 * self.slot_us * 1e-6
     }
 
-    /// Report period on the physics grid [steps] (rounded, at least 1).
+    /// Report period on the physics grid \[steps\] (rounded, at least 1).
     pub fn period_steps(&self, physics_hz: u32) -> u64 {
         ((physics_hz as f64 * self.report_period_s()).round() as u64).max(1)
     }

@@ -17,12 +17,12 @@ use serde::{Deserialize, Serialize};
 pub struct IdConfig {
     /// Model the ID acquisition bit by bit (fuzzy bits, decoding); `false` = IDs known at once.
     pub enabled: bool,
-    /// Fuzzy weight w of Eq B.1. [thesis] 0.5 (L12200).
+    /// Fuzzy weight w of Eq B.1. \[thesis\] 0.5 (L12200).
     pub fuzzy_weight: f64,
     /// Probability of a false pulse in an empty slot (external IR, reflections) [-].
-    /// [chosen] 0: a clean indoor channel; raise it to study ID robustness.
+    /// \[chosen\] 0: a clean indoor channel; raise it to study ID robustness.
     pub false_pulse_prob: f64,
-    /// A beacon undetected for this long loses its ID [s]. [chosen] 0.25 s (≈ 20 reports).
+    /// A beacon undetected for this long loses its ID \[s\]. \[chosen\] 0.25 s (≈ 20 reports).
     pub lost_after_s: f64,
 }
 
@@ -43,21 +43,21 @@ impl Default for IdConfig {
 pub struct IrConfig {
     /// Beacons, receivers, faults, UAV shapes.
     pub geometry: GeometryConfig,
-    /// True f and g of every receiver. [thesis] one calibrated set for all receivers in
-    /// simulation (L8265); values [chosen] (rss.rs).
+    /// True f and g of every receiver. \[thesis\] one calibrated set for all receivers in
+    /// simulation (L8265); values \[chosen\] (rss.rs).
     pub rss: RssModel,
     /// Detection threshold [RSS units]: smaller RSS are "no pulse" (App. B) and never
-    /// measurements. [chosen] 200 = g(0.04): head-on detection to 5 m, and every receiver within
+    /// measurements. \[chosen\] 200 = g(0.04): head-on detection to 5 m, and every receiver within
     /// 45° of a beacon detects it out to 4.2 m — the thesis's "≈ 4 m" (L9676).
     pub detection_threshold: f64,
-    /// True RSS noise σ as a fraction of the RSS. [thesis] 0.02 (L9250).
+    /// True RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (L9250).
     pub rss_noise_frac: f64,
     /// Largest RSS decay when the ray crosses one of the receiving UAV's rotor discs; each
-    /// report draws the decay uniformly in [0, this]. [thesis] up to 30 % (L6421).
+    /// report draws the decay uniformly in [0, this]. \[thesis\] up to 30 % (L6421).
     pub propeller_decay_max: f64,
     /// Beacon anisotropy: intensity decay at 120° from the beacon heading, growing as
-    /// (1 − cos φ)/1.5 [-]. [thesis] 15–20 % measured (L9228), ignored by the thesis's
-    /// simulation (L8268); [chosen] 0 by default.
+    /// (1 − cos φ)/1.5 [-]. \[thesis\] 15–20 % measured (L9228), ignored by the thesis's
+    /// simulation (L8268); \[chosen\] 0 by default.
     pub beacon_anisotropy: f64,
     /// Line of sight: UAV bodies and arms occlude.
     pub line_of_sight: bool,
@@ -68,7 +68,7 @@ pub struct IrConfig {
     /// Pose extraction (EKF and selection).
     pub estimator: EstimatorConfig,
     /// Let the EKF believe the *true* geometry (perfect calibration of the faults) instead of
-    /// the design. [chosen] false: faults stay unknown, as in the thesis's experiment.
+    /// the design. \[chosen\] false: faults stay unknown, as in the thesis's experiment.
     pub estimator_knows_faults: bool,
 }
 
@@ -260,35 +260,35 @@ impl IrConfig {
 pub struct EstimatorConfig {
     /// Largest relative speed between two UAVs [m/s]; the random walk's position step σ is this
     /// times the time since the last report (Eq 5.14, "related to the maximum linear … speeds",
-    /// L5760). [chosen] 2 m/s: two UAVs at the ≈ 1 m/s command saturation, opposite.
+    /// L5760). \[chosen\] 2 m/s: two UAVs at the ≈ 1 m/s command saturation, opposite.
     pub max_rel_speed_mps: f64,
-    /// Largest relative yaw rate [deg/s] for the ψ_ij step. [chosen] 90 °/s.
+    /// Largest relative yaw rate [deg/s] for the ψ_ij step. \[chosen\] 90 °/s.
     pub max_rel_yaw_rate_dps: f64,
-    /// Believed RSS noise σ as a fraction of the RSS. [thesis] 0.02 (L9250).
+    /// Believed RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (L9250).
     pub rss_noise_frac: f64,
-    /// Incidence cut-off [deg]. [thesis] 72° (L5820).
+    /// Incidence cut-off \[deg\]. \[thesis\] 72° (L5820).
     pub max_incidence_deg: f64,
-    /// Largest RSS kept per beacon. [thesis] 6 (L5828).
+    /// Largest RSS kept per beacon. \[thesis\] 6 (L5828).
     pub per_beacon: usize,
-    /// Linearly independent receiver headings the selection completes to. [thesis] 3 (L5836).
+    /// Linearly independent receiver headings the selection completes to. \[thesis\] 3 (L5836).
     pub independent_headings: usize,
     /// A heading adds a dimension when its distance to the span of the chosen ones exceeds
-    /// sin of this angle [deg]. [chosen] 15°: well below the stations' 45° spacing, well above
+    /// sin of this angle \[deg\]. \[chosen\] 15°: well below the stations' 45° spacing, well above
     /// mounting errors.
     pub collinear_tol_deg: f64,
-    /// Re-initialise (Fig 5.15) when the marker has not been updated for this long [s].
-    /// [chosen] 0.25 s (≈ 20 reports): beyond it the random walk has grown past the model's
+    /// Re-initialise (Fig 5.15) when the marker has not been updated for this long \[s\].
+    /// \[chosen\] 0.25 s (≈ 20 reports): beyond it the random walk has grown past the model's
     /// linear range.
     pub reinit_after_s: f64,
     /// Reports after (re-)initialisation whose RSS are fused one by one, relinearising after
-    /// each; later reports are linearised once (see [`PoseEkf::update_all`](super::pose_ekf::PoseEkf::update_all)). [chosen] 5.
+    /// each; later reports are linearised once (see [`PoseEkf::update_all`](super::pose_ekf::PoseEkf::update_all)). \[chosen\] 5.
     pub relinearize_reports: u32,
-    /// Reports fused before the pose is output to the tracker. [chosen] 2: the first report only
+    /// Reports fused before the pose is output to the tracker. \[chosen\] 2: the first report only
     /// places the marker roughly (Fig 5.15: "converge … with just a couple of additional
     /// measurements").
     pub reports_before_output: u32,
-    /// Floor added to the output position σ [m] and ψ σ [deg] (the EKF ignores marker tilt and
-    /// model errors). [chosen] 1 cm, 1°.
+    /// Floor added to the output position σ \[m\] and ψ σ \[deg\] (the EKF ignores marker tilt and
+    /// model errors). \[chosen\] 1 cm, 1°.
     pub output_floor_m: f64,
     /// See `output_floor_m`.
     pub output_floor_deg: f64,

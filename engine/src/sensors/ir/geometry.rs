@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BeaconSpec {
-    /// Position in the body frame [m].
+    /// Position in the body frame \[m\].
     pub pos_b_m: [f64; 3],
     /// Intensity gain C_b [-].
     #[serde(default = "one")]
@@ -32,13 +32,13 @@ fn one() -> f64 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BeaconLayout {
-    /// Distance of a beacon beyond the rotor hub along its arm [m]. [chosen] 0.02 m: the 4 cm
+    /// Distance of a beacon beyond the rotor hub along its arm \[m\]. \[chosen\] 0.02 m: the 4 cm
     /// diffuser sphere (L6460) sits on the arm's end, just outside the motor.
     pub arm_tip_offset_m: f64,
-    /// Height of the beacons in the body frame [m]. [chosen] 0: in the arm plane.
+    /// Height of the beacons in the body frame \[m\]. \[chosen\] 0: in the arm plane.
     pub z_m: f64,
-    /// C_b of the four arm-tip beacons (front, right, rear, left) [-]. [thesis] each beacon has
-    /// its own gain; [chosen] all 1 (the calibrated values of a well-matched set).
+    /// C_b of the four arm-tip beacons (front, right, rear, left) [-]. \[thesis\] each beacon has
+    /// its own gain; \[chosen\] all 1 (the calibrated values of a well-matched set).
     pub gains: [f64; 4],
     /// A custom beacon list; when non-empty it replaces the four arm-tip beacons. Beacon
     /// headings are outward from the body centre in the horizontal plane.
@@ -71,18 +71,18 @@ pub enum Facing {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StationSpec {
-    /// Centre of the half-sphere in the body frame [m].
+    /// Centre of the half-sphere in the body frame \[m\].
     pub centre_b_m: [f64; 3],
     /// Up (top station) or down (bottom station).
     pub facing: Facing,
-    /// Half-sphere radius [m]; receivers sit on its border. [thesis] 10 cm diameter (L6378).
+    /// Half-sphere radius \[m\]; receivers sit on its border. \[thesis\] 10 cm diameter (L6378).
     pub radius_m: f64,
-    /// Number of azimuth sections. [thesis] 8, 45° apart.
+    /// Number of azimuth sections. \[thesis\] 8, 45° apart.
     pub sections: u32,
-    /// Azimuth of section 0 [deg]. [chosen] 0 (the body x axis).
+    /// Azimuth of section 0 \[deg\]. \[chosen\] 0 (the body x axis).
     pub azimuth_offset_deg: f64,
     /// Receiver elevations of each section, measured away from the horizontal towards the
-    /// facing direction [deg]. [thesis] 0° and 45°.
+    /// facing direction \[deg\]. \[thesis\] 0° and 45°.
     pub elevations_deg: Vec<f64>,
 }
 
@@ -93,7 +93,7 @@ impl Default for StationSpec {
 }
 
 impl StationSpec {
-    /// The top station: [chosen] centred 7 cm above the body centre (a 5 cm body half-height
+    /// The top station: \[chosen\] centred 7 cm above the body centre (a 5 cm body half-height
     /// and a 2 cm spacer, Eq 5.18).
     pub fn top() -> Self {
         Self {
@@ -119,11 +119,11 @@ impl StationSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReceiverSpec {
-    /// Position in the body frame [m].
+    /// Position in the body frame \[m\].
     pub pos_b_m: [f64; 3],
-    /// Heading azimuth [deg].
+    /// Heading azimuth \[deg\].
     pub azimuth_deg: f64,
-    /// Heading elevation (positive up) [deg].
+    /// Heading elevation (positive up) \[deg\].
     pub elevation_deg: f64,
     /// Index of the station it belongs to for line of sight (its rays are traced to that
     /// station's centre); `None` traces to the receiver itself as a one-receiver station.
@@ -141,9 +141,9 @@ pub struct ReceiverFault {
     pub receiver: usize,
     /// Deactivated: it measures nothing.
     pub dead: bool,
-    /// True heading azimuth minus the design azimuth [deg].
+    /// True heading azimuth minus the design azimuth \[deg\].
     pub azimuth_error_deg: f64,
-    /// True heading elevation minus the design elevation [deg] (positive up).
+    /// True heading elevation minus the design elevation \[deg\] (positive up).
     pub elevation_error_deg: f64,
     /// True amplifier gain relative to the design one (multiplies the RSS) [-].
     pub rss_factor: f64,
@@ -162,17 +162,17 @@ impl Default for ReceiverFault {
 }
 
 /// Shapes of a quadrotor for line of sight (body sphere, arm capsules) and for propeller
-/// interference (rotor discs). [chosen] values for a Hummingbird-class frame.
+/// interference (rotor discs). \[chosen\] values for a Hummingbird-class frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BodyShape {
-    /// Radius of the central body sphere [m]. [chosen] 5 cm.
+    /// Radius of the central body sphere \[m\]. \[chosen\] 5 cm.
     pub body_radius_m: f64,
-    /// Radius of the arm capsules (centre to rotor hub) [m]. [chosen] 1.2 cm.
+    /// Radius of the arm capsules (centre to rotor hub) \[m\]. \[chosen\] 1.2 cm.
     pub arm_radius_m: f64,
-    /// Propeller radius [m]. [chosen] 0.1 m (8" propellers).
+    /// Propeller radius \[m\]. \[chosen\] 0.1 m (8" propellers).
     pub rotor_radius_m: f64,
-    /// Height of the rotor discs above the arm plane [m]. [chosen] 3 cm.
+    /// Height of the rotor discs above the arm plane \[m\]. \[chosen\] 3 cm.
     pub rotor_z_m: f64,
 }
 
@@ -193,7 +193,7 @@ impl Default for BodyShape {
 pub struct GeometryConfig {
     /// Beacons.
     pub beacons: BeaconLayout,
-    /// Receiver stations. [thesis] top + bottom for the simulated platform (L8260); one station
+    /// Receiver stations. \[thesis\] top + bottom for the simulated platform (L8260); one station
     /// only is `stations = [{ facing = "up" }]`.
     pub stations: Vec<StationSpec>,
     /// Extra receivers appended after the stations' (all of them when `stations = []`).
@@ -219,7 +219,7 @@ impl Default for GeometryConfig {
 /// A beacon in the marker frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Beacon {
-    /// Position [m].
+    /// Position \[m\].
     pub pos_b: Vector3<f64>,
     /// Beacon heading: outward, horizontal, unit (Fig 5.18a).
     pub heading_b: Vector3<f64>,
@@ -230,7 +230,7 @@ pub struct Beacon {
 /// A receiver in the body frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Receiver {
-    /// Position [m].
+    /// Position \[m\].
     pub pos_b: Vector3<f64>,
     /// Heading (photosensitive side), unit.
     pub heading_b: Vector3<f64>,
@@ -247,7 +247,7 @@ pub struct Receiver {
 /// A station: the point its receivers' rays are traced to, and which way it faces.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Station {
-    /// Centre [m].
+    /// Centre \[m\].
     pub centre_b: Vector3<f64>,
     /// +1 facing up, −1 facing down, 0 for a single free receiver.
     pub facing: f64,
@@ -264,7 +264,7 @@ pub struct IrGeometry {
     pub stations: Vec<Station>,
 }
 
-/// Unit heading from azimuth and elevation [rad].
+/// Unit heading from azimuth and elevation \[rad\].
 #[inline]
 pub fn heading(az: f64, el: f64) -> Vector3<f64> {
     let (sa, ca) = az.sin_cos();
@@ -272,7 +272,7 @@ pub fn heading(az: f64, el: f64) -> Vector3<f64> {
     Vector3::new(ce * ca, ce * sa, se)
 }
 
-/// Azimuth and elevation [rad] of a heading.
+/// Azimuth and elevation \[rad\] of a heading.
 #[inline]
 pub fn az_el(h: &Vector3<f64>) -> (f64, f64) {
     (h.y.atan2(h.x), (h.z / h.norm()).clamp(-1.0, 1.0).asin())
@@ -391,7 +391,7 @@ impl IrGeometry {
         self.beacons.iter().map(|b| b.gain).fold(0.0, f64::max)
     }
 
-    /// Largest distance of a beacon or receiver from the body centre [m].
+    /// Largest distance of a beacon or receiver from the body centre \[m\].
     pub fn extent_m(&self) -> f64 {
         self.beacons
             .iter()
@@ -453,19 +453,19 @@ impl ShadowCone {
 /// The shapes of one quadrotor in its body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuadShape {
-    /// Body sphere radius [m].
+    /// Body sphere radius \[m\].
     pub body_r: f64,
-    /// Arm capsule radius [m].
+    /// Arm capsule radius \[m\].
     pub arm_r: f64,
-    /// Rotor hubs (arm ends) [m].
+    /// Rotor hubs (arm ends) \[m\].
     pub hubs: [Vector3<f64>; 4],
-    /// Rotor radius [m].
+    /// Rotor radius \[m\].
     pub rotor_r: f64,
-    /// Rotor-disc height [m].
+    /// Rotor-disc height \[m\].
     pub rotor_z: f64,
-    /// Radius of a sphere around the body centre containing body and arms [m].
+    /// Radius of a sphere around the body centre containing body and arms \[m\].
     pub bound_r: f64,
-    /// The slab `z ∈ [lo, hi]` containing the arms [m].
+    /// The slab `z ∈ [lo, hi]` containing the arms \[m\].
     pub arm_slab: (f64, f64),
 }
 

@@ -10,7 +10,7 @@
 //! orders), at most 18 Manchester codes keep d ≥ 5 under every rotation of the 24-bit sequence,
 //! and at most 20 under rotations by whole Manchester symbols — and a sphere-packing bound
 //! (12-word rotation orbits × 13-word radius-1 balls in 2¹² words) caps the latter near 26 — so
-//! 32 is not reachable under that reading. [chosen] d_min = 4 under every rotation, which gives
+//! 32 is not reachable under that reading. \[chosen\] d_min = 4 under every rotation, which gives
 //! 169 codes of which the first 32 are used: a single bit error is corrected deterministically
 //! and the fuzzy bits absorb errors that are not persistent (the thesis's argument, L12170). The
 //! generator takes d_min, so `d_min = 5` (18 codes) can be studied.
@@ -18,7 +18,7 @@
 use rand::{Rng, RngExt};
 use std::sync::OnceLock;
 
-/// Bits of the base code. [thesis] N_code = 12.
+/// Bits of the base code. \[thesis\] N_code = 12.
 pub const CODE_BITS: u32 = 12;
 /// Bits of the Manchester sequence.
 pub const SEQ_BITS: u32 = 2 * CODE_BITS;

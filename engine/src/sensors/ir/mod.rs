@@ -13,7 +13,7 @@
 //! fixed; the EKF's pose is then rotated into the flying frame L_i with the observer's roll and
 //! pitch, as the thesis's tracker does with the IMU's φ, θ (L5895). The sensor is handed the
 //! true states only, so it uses the true φ, θ: the AHRS bias of the auto-pilot (0.5° by default)
-//! is not applied here, which is a small optimism (0.5° ≈ 1.3 cm at 1.5 m) [chosen].
+//! is not applied here, which is a small optimism (0.5° ≈ 1.3 cm at 1.5 m) \[chosen\].
 //!
 //! Where each part lives: the parameters in `config.rs`; the beacon and receiver geometry and
 //! the UAV shapes in `geometry.rs`; Eqs 5.11–5.12 in `rss/` (the receiver energy lanes of the
@@ -336,7 +336,7 @@ impl IrSensor {
     pub fn stats(&self) -> IrStats {
         self.stats
     }
-    /// Report rate [Hz] (Eq 5.19).
+    /// Report rate \[Hz\] (Eq 5.19).
     pub fn report_rate_hz(&self) -> f64 {
         self.channel.report_rate_hz()
     }

@@ -45,7 +45,7 @@ pub struct PoseEkf {
     pub x: Vector4<f64>,
     /// Covariance.
     pub p: Matrix4<f64>,
-    /// Time of the last update [s].
+    /// Time of the last update \[s\].
     pub last_update_s: f64,
     /// Reports fused since (re-)initialisation.
     pub reports: u32,

@@ -54,7 +54,7 @@ pub const MAX_BEACONS: usize = 8;
 /// lanes as one table indexed by beacon; entries past the marker's beacons are zero.
 pub type BeaconsAt = [(Vector3<f64>, Vector3<f64>, f64); MAX_BEACONS];
 
-/// Selection scratch key ([`sort_key`]).
+/// Selection scratch key (`sort_key`).
 pub type SortKey = u64;
 
 /// Bits of a [`SortKey`] below the RSS: beacon (3), receiver (8), sample index (11).
@@ -122,7 +122,7 @@ impl SelectionRule {
 /// are broken by (beacon, receiver), so the result never depends on the input order.
 ///
 /// Cost: one pass keeps each beacon's `per_beacon` largest within the cut by insertion into a
-/// short sorted list of [`sort_key`]s; the kept keys are then sorted together. Only
+/// short sorted list of `sort_key`s; the kept keys are then sorted together. Only
 /// the rare completion step sorts the remaining samples.
 pub fn select(
     samples: &[RssSample],

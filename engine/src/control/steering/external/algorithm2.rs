@@ -9,7 +9,7 @@
 //! `virtual_structure` this turns the formation towards the goal heading (tested). Else
 //! translate: `u_vfh = k_v R(ψ̂_f)ᵀ (x_F,d − x̂_F)` (the world-frame error rotated into the
 //! estimated formation frame; the printed line 8 has no rotation, MODEL §8). A hysteresis
-//! [chosen] keeps rotating until `|angle| < th0 < th1` so the mode does not chatter at th1 and
+//! \[chosen\] keeps rotating until `|angle| < th0 < th1` so the mode does not chatter at th1 and
 //! goals are reached with a heading error ≤ th0 (+ estimation error); at the goal position it
 //! also rotates when the error exceeds the goal tolerance (otherwise an error between the
 //! tolerance and th1 would leave a zero command for ever). Saturations: |u_vfh| ≤ v_max,

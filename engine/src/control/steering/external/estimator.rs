@@ -140,7 +140,7 @@ impl FormationPoseEstimator {
         self.initialised
     }
 
-    /// Estimated centre x̂_F in W [m].
+    /// Estimated centre x̂_F in W \[m\].
     pub fn pos_w(&self) -> Vector3<f64> {
         self.x.fixed_rows::<3>(0).into_owned()
     }
@@ -150,7 +150,7 @@ impl FormationPoseEstimator {
         self.x.fixed_rows::<3>(3).into_owned()
     }
 
-    /// Estimated formation heading ψ̂_f [rad].
+    /// Estimated formation heading ψ̂_f \[rad\].
     pub fn heading(&self) -> f64 {
         self.heading
     }
@@ -160,7 +160,7 @@ impl FormationPoseEstimator {
         self.heading = wrap_pi(psi);
     }
 
-    /// Position covariance trace [m²] (diagnostics).
+    /// Position covariance trace \[m²\] (diagnostics).
     pub fn pos_var(&self) -> f64 {
         self.p[(0, 0)] + self.p[(1, 1)] + self.p[(2, 2)]
     }

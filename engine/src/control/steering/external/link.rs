@@ -12,9 +12,9 @@ use rand::{Rng, RngExt};
 pub struct Link {
     /// Probability that a packet is lost (Bernoulli per packet) [0, 1].
     pub loss: f64,
-    /// Fixed latency [s] (at most [`LINK_CAPACITY`] packets in flight).
+    /// Fixed latency \[s\] (at most [`LINK_CAPACITY`] packets in flight).
     pub delay_s: f64,
-    /// How long a receiver keeps executing the last command without a new one [s]
+    /// How long a receiver keeps executing the last command without a new one \[s\]
     /// [chosen: 0.5 s = 20 packets at 40 Hz, far beyond a few isolated losses].
     pub hold_s: f64,
 }

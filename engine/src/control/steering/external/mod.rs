@@ -29,11 +29,11 @@ use nalgebra::{Vector2, Vector3};
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Goal {
-    /// Centre x [m].
+    /// Centre x \[m\].
     pub x: f64,
-    /// Centre y [m].
+    /// Centre y \[m\].
     pub y: f64,
-    /// Formation heading ψ_f,d [deg].
+    /// Formation heading ψ_f,d \[deg\].
     pub heading_deg: f64,
 }
 
@@ -57,12 +57,12 @@ impl Goal {
         }
     }
 
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub fn heading(&self) -> f64 {
         self.heading_deg.to_radians()
     }
 
-    /// Centre [m].
+    /// Centre \[m\].
     pub fn pos(&self) -> Vector2<f64> {
         Vector2::new(self.x, self.y)
     }
@@ -72,31 +72,31 @@ impl Goal {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExternalParams {
-    /// th1 of Algorithm 2 [deg]: rotate in place above it [chosen: 10°, twice the goal heading
+    /// th1 of Algorithm 2 \[deg\]: rotate in place above it [chosen: 10°, twice the goal heading
     /// tolerance, so a translation never starts far off the goal heading].
     pub th1_deg: f64,
-    /// Hysteresis: once rotating, rotate until below this [deg] [chosen: 2°].
+    /// Hysteresis: once rotating, rotate until below this \[deg\] [chosen: 2°].
     pub th0_deg: f64,
     /// k_w of Algorithm 2 [1/s] [chosen: 0.5, the saturation 0.3 rad/s then holds above 34°].
     pub k_w: f64,
     /// k_v of Algorithm 2 [1/s] [chosen: 0.5: with the formation's own velocity lag
     /// (k_v1 = 0.6 1/s → τ ≈ 1.7 s) the cascade is a damped second order, ζ ≈ 0.55].
     pub k_v: f64,
-    /// Horizontal speed saturation [m/s] (1.0 in §7.2.3 and §7.2.4) [thesis].
+    /// Horizontal speed saturation [m/s] (1.0 in §7.2.3 and §7.2.4) \[thesis\].
     pub v_max_mps: f64,
-    /// Angular speed saturation [rad/s] (0.3 in §7.2.3, 0.6 in §7.2.4) [thesis].
+    /// Angular speed saturation [rad/s] (0.3 in §7.2.3, 0.6 in §7.2.4) \[thesis\].
     pub w_max_radps: f64,
-    /// Formation height u_zf [m] (1 m, L10187).
+    /// Formation height u_zf \[m\] (1 m, L10187).
     pub height_m: f64,
-    /// σ of the centre measurement the scenario generates [m] (0: the exact mean, L10136).
+    /// σ of the centre measurement the scenario generates \[m\] (0: the exact mean, L10136).
     pub meas_sigma_m: f64,
-    /// σ assumed by the KF for the centre measurement [m] [chosen: 0.02 m, small but not zero
+    /// σ assumed by the KF for the centre measurement \[m\] [chosen: 0.02 m, small but not zero
     /// so the filter also weighs the motion model when the measurement is exact].
     pub kf_sigma_m: f64,
     /// White-acceleration spectral density of the KF motion model 5.30 [m²/s³] [chosen: 0.5,
     /// the formation's accelerations between commands are ≈ 0.5 m/s²].
     pub kf_q_accel: f64,
-    /// Time constant of the 5.32 heading low-pass [s] [chosen: 1 s: averages the velocity
+    /// Time constant of the 5.32 heading low-pass \[s\] [chosen: 1 s: averages the velocity
     /// noise over ~40 samples yet follows the formation within the th1 margin].
     pub heading_tau_s: f64,
     /// Minimum |v̂_Fh| and |u_vfh| for a 5.32 heading measurement [m/s] [chosen: 0.15].
@@ -105,21 +105,21 @@ pub struct ExternalParams {
     /// match the printed centre estimate of a complete graph].
     pub rot_rate_scale: f64,
     /// Optional time constant of the formation's response to u_wfz used to predict ψ̂_f while
-    /// rotating [s] [chosen: 0 = none]. The UAVs track their share of a rotation through the
+    /// rotating \[s\] [chosen: 0 = none]. The UAVs track their share of a rotation through the
     /// first-order velocity loop of Eq 4.13 (τ = 1/k_v1), so a larger τ here matches a slower
     /// formation; nothing can correct ψ̂_f while rotating in place.
     pub rot_lag_s: f64,
-    /// Initial heading estimate [deg] (the formation is still at the start).
+    /// Initial heading estimate \[deg\] (the formation is still at the start).
     pub initial_heading_deg: f64,
-    /// Goal position tolerance [m] [chosen: 0.1 m].
+    /// Goal position tolerance \[m\] [chosen: 0.1 m].
     pub goal_tol_m: f64,
-    /// Goal heading tolerance [deg] [chosen: 5°].
+    /// Goal heading tolerance \[deg\] [chosen: 5°].
     pub goal_tol_deg: f64,
     /// Leader-follower variant: also rotate the leader in place towards the goal heading. Off by
     /// default: the thesis's LF leader could not rotate the formation (L10506), so LF goals are
     /// positions only.
     pub leader_goal_heading: bool,
-    /// Leader-follower variant: the teleoperator waits for the formation [m] (0 = never). When
+    /// Leader-follower variant: the teleoperator waits for the formation \[m\] (0 = never). When
     /// the leader is further than this from its slot relative to the observed formation centre
     /// (|x_leader − x̂_F − R(ψ̂_f) x_f,leader|), it is flown back towards that slot instead of
     /// on to the goal — what the §7.3.1 operators did ("the leader stopping to let the

@@ -13,9 +13,9 @@ use rand::{Rng, RngExt};
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TeleopSegment {
-    /// Start [s].
+    /// Start \[s\].
     pub t_start_s: f64,
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration_s: f64,
     /// Velocity x [m/s].
     pub vx: f64,
@@ -61,7 +61,7 @@ impl Teleop {
         }
     }
 
-    /// End of the last segment [s].
+    /// End of the last segment \[s\].
     pub fn end_s(&self) -> f64 {
         self.segments
             .iter()

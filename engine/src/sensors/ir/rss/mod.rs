@@ -32,7 +32,7 @@ pub struct Absorption {
 }
 
 impl Default for Absorption {
-    /// [chosen] α = 1.04, β = −0.04: f(1) = 1 (normalises E to "head-on energy at 1 m" for
+    /// \[chosen\] α = 1.04, β = −0.04: f(1) = 1 (normalises E to "head-on energy at 1 m" for
     /// C_b = 1) and f(cos 72°)/f(1) = 0.299, pinned by the thesis's reason for the 72° cut:
     /// "only 30 % of the light energy or less was absorbed … above this value" (L5823). A pure
     /// cosine would give 0.309; the small negative √c term makes the response slightly
@@ -87,7 +87,7 @@ pub struct GainCurve {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GainCurveSpec {
-    /// `g(0)` [RSS].
+    /// `g(0)` \[RSS\].
     pub offset: f64,
     /// Knots `E_k`, starting at 0, increasing [E units].
     pub knots: Vec<f64>,
@@ -113,7 +113,7 @@ impl From<GainCurve> for GainCurveSpec {
 }
 
 impl Default for GainCurve {
-    /// [chosen] Two saturating stages (the thesis's receiver has two, L6496): a high-gain linear
+    /// \[chosen\] Two saturating stages (the thesis's receiver has two, L6496): a high-gain linear
     /// part up to E = 0.2 (far beacons, d ≳ 2.2 m head-on), a knee to the second stage's slope,
     /// a linear part up to E = 2 (0.7 m), and a knee into the nearly saturated regime beyond
     /// E = 5 (0.45 m). With the 200-unit detection threshold (E = 0.04) a beacon is detected
