@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use engine::config::{GraphKind, ScenarioConfig, SensorKind, Shape, StartKind};
-use engine::dynamics::{QuadState, QuadrotorParams};
+use engine::dynamics::{QuadState, QuadrotorConfig};
 use engine::rng::{Purpose, stream};
 use engine::sensors::RelativeSensor;
 use engine::sensors::ir::{IrSensor, config::IrConfig};
@@ -13,7 +13,7 @@ use nalgebra::Vector3;
 use std::hint::black_box;
 
 fn hexagon() -> Vec<QuadState> {
-    let qp = QuadrotorParams::default();
+    let qp = QuadrotorConfig::default();
     (0..6)
         .map(|k| {
             let a = k as f64 * 60f64.to_radians();
@@ -36,7 +36,7 @@ fn benches(c: &mut Criterion) {
             &IrConfig::default(),
             4.0,
             1000,
-            &QuadrotorParams::default(),
+            &QuadrotorConfig::default(),
             6,
         );
         let mut rng = stream(1, 0, Purpose::RelativeSensor);

@@ -2,8 +2,8 @@
 //! (Eq 4.1 attitude PD + mixer) at a hover with small perturbations. Seeded, deterministic.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use engine::autopilot::{AttitudeCommand, Autopilot, AutopilotParams};
-use engine::dynamics::{self, PropellerNoise, QuadState, QuadrotorParams};
+use engine::autopilot::{AttitudeCommand, Autopilot, AutopilotConfig};
+use engine::dynamics::{self, PropellerNoise, QuadState, QuadrotorConfig};
 use engine::rng::{Purpose, stream};
 use nalgebra::Vector3;
 use std::hint::black_box;
@@ -16,7 +16,7 @@ fn roll_pitch(s: &QuadState) -> (f64, f64) {
     engine::math::tilt_fast(&s.q_wb)
 }
 
-fn hover_state(qp: &QuadrotorParams, i: usize) -> QuadState {
+fn hover_state(qp: &QuadrotorConfig, i: usize) -> QuadState {
     let mut s = QuadState::at_rest(Vector3::new(i as f64, 0.0, 1.0), 0.1 * i as f64);
     s.rotor_omega = [qp.hover_omega_rads(); 4];
     s.omega_b = Vector3::new(0.01, -0.02, 0.03);
@@ -24,8 +24,8 @@ fn hover_state(qp: &QuadrotorParams, i: usize) -> QuadState {
 }
 
 fn benches(c: &mut Criterion) {
-    let qp = QuadrotorParams::default();
-    let ap = Autopilot::new(&AutopilotParams::default(), &qp);
+    let qp = QuadrotorConfig::default();
+    let ap = Autopilot::new(&AutopilotConfig::default(), &qp);
     let f0 = Vector3::zeros();
     // The simulation's own path: the parameters' quotients computed once per run.
     let sc = dynamics::StepConsts::new(&qp, DT);

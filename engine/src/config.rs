@@ -1,5 +1,5 @@
 //! The scenario configuration: the resolved form of a scenario TOML file. Each section maps one
-//! to one onto a parameter struct of the engine (STYLE.md "Params / State / Spec"). Defaults are
+//! to one onto a parameter struct of the engine (docs/ARCHITECTURE.md §1, "Names"). Defaults are
 //! the thesis's values where it gives them and documented choices where it does not.
 //!
 //! This module only describes and validates values; reading files is the `experiments` crate's job.
@@ -46,11 +46,11 @@ pub struct ScenarioConfig {
     /// Test-only fault injection, used to check that sweeps isolate failures.
     pub debug: DebugConfig,
     /// Platform parameters (MODEL §1; Hummingbird-class, chosen).
-    pub vehicle: crate::dynamics::QuadrotorParams,
+    pub vehicle: crate::dynamics::QuadrotorConfig,
     /// Auto-pilot parameters (MODEL §2).
-    pub autopilot: crate::autopilot::AutopilotParams,
+    pub autopilot: crate::autopilot::AutopilotConfig,
     /// Self sensors: height, optic flow, IMU, gyro (MODEL §3).
-    pub self_sensors: crate::sensors::self_sensors::SelfSensorParams,
+    pub self_sensors: crate::sensors::self_sensors::SelfSensorConfig,
     /// Self-state KF and neighbour tracker (MODEL §3, §4).
     pub estimation: EstimationConfig,
     /// Sensor characterisation (§7.1): when present, the run places a target UAV at fixed poses
@@ -274,9 +274,9 @@ impl MetricsConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct EstimationConfig {
     /// Self-state KF (Eqs 4.2–4.3).
-    pub self_state: crate::estimation::self_state::SelfStateParams,
+    pub self_state: crate::estimation::self_state::SelfStateConfig,
     /// Neighbour tracker (Eqs 4.4–4.6).
-    pub tracker: crate::estimation::neighbour_tracker::TrackerParams,
+    pub tracker: crate::estimation::neighbour_tracker::TrackerConfig,
 }
 
 /// How the characterisation target is placed.

@@ -1,4 +1,4 @@
-//! Random streams. Determinism contract (CONTRACT.md "Determinism", STYLE.md "RNG"): every random
+//! Random streams. Determinism contract (docs/CONTRACT.md "Determinism", docs/ARCHITECTURE.md §2): every random
 //! number of a run comes from a `ChaCha8Rng` derived from the run's **seed** and a
 //! (vehicle, purpose) pair, or from the world stream. Streams never depend on thread, shard or
 //! grid position, so two runs that differ only in a swept parameter see the same noise (paired

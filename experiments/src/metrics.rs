@@ -112,7 +112,7 @@ pub struct MetricsSummary {
     /// Contact onsets: UAV–UAV and UAV–obstacle.
     pub collisions: u64,
     /// Time mean of the fraction of directed designed sensing edges detectable in truth
-    /// (range, FOV, occlusion) — an extra beyond the thesis's M1/M2 (issue 7 item 4).
+    /// (range, FOV, occlusion) — an extra beyond the thesis's M1/M2.
     pub edges_in_view_frac: f64,
     /// Fraction of the time the detectable designed edges (either direction) connect every UAV.
     pub sensing_connected_frac: f64,

@@ -6,8 +6,8 @@
 //! θ tilts the thrust towards +x (nose down), a positive φ towards −y. Hence (MODEL §2)
 //! `F_d/m = g + a_z,d − f_z`, `θ_d = (a_x,d − f_x)/(F_d/m)`, `φ_d = −(a_y,d − f_y)/(F_d/m)`.
 
-use super::AutopilotParams;
-use crate::dynamics::QuadrotorParams;
+use super::AutopilotConfig;
+use crate::dynamics::QuadrotorConfig;
 use nalgebra::{Vector2, Vector3};
 
 /// What the attitude loop tracks: total thrust, roll and pitch, yaw rate.
@@ -29,8 +29,8 @@ pub struct AttitudeCommand {
 /// whole to `tilt_max_deg` (its direction is kept); the yaw rate is clipped to `yaw_rate_max_dps`.
 #[inline]
 pub fn accel_to_attitude(
-    ap: &AutopilotParams,
-    qp: &QuadrotorParams,
+    ap: &AutopilotConfig,
+    qp: &QuadrotorConfig,
     a_des_l: &Vector3<f64>,
     f_est_l: &Vector3<f64>,
     yaw_rate_d: f64,
@@ -65,7 +65,7 @@ pub fn accel_to_attitude(
 /// frame). Returns the desired acceleration in L [m/s²] for [`accel_to_attitude`].
 #[inline]
 pub fn hold_accel(
-    ap: &AutopilotParams,
+    ap: &AutopilotConfig,
     z_d: f64,
     z_est: f64,
     vz_est: f64,
@@ -82,7 +82,7 @@ pub fn hold_accel(
 /// vertical velocity is driven to `−rate_mps`, the horizontal one to zero (flying frame L).
 #[inline]
 pub fn descend_accel(
-    ap: &AutopilotParams,
+    ap: &AutopilotConfig,
     rate_mps: f64,
     vz_est: f64,
     v_h_est_l: &Vector2<f64>,
@@ -100,7 +100,7 @@ mod tests {
 
     #[test]
     fn forward_acceleration_pitches_nose_down_and_thrust_towards_x() {
-        let (ap, qp) = (AutopilotParams::default(), QuadrotorParams::default());
+        let (ap, qp) = (AutopilotConfig::default(), QuadrotorConfig::default());
         let c = accel_to_attitude(
             &ap,
             &qp,
@@ -134,7 +134,7 @@ mod tests {
 
     #[test]
     fn tilt_thrust_and_yaw_rate_saturate() {
-        let (ap, qp) = (AutopilotParams::default(), QuadrotorParams::default());
+        let (ap, qp) = (AutopilotConfig::default(), QuadrotorConfig::default());
         let tmax = ap.tilt_max_deg.to_radians();
         let c = accel_to_attitude(
             &ap,
@@ -175,7 +175,7 @@ mod tests {
 
     #[test]
     fn hold_and_descend_signs() {
-        let ap = AutopilotParams::default();
+        let ap = AutopilotConfig::default();
         let a = hold_accel(&ap, 1.0, 0.8, 0.0, &Vector2::new(0.5, -0.5));
         assert!(a.z > 0.0 && a.x < 0.0 && a.y > 0.0);
         let a = descend_accel(&ap, 0.3, 0.0, &Vector2::zeros());

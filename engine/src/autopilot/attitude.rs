@@ -2,16 +2,16 @@
 //! φ, θ from the AHRS estimate and the gyro body rates, P on the yaw rate; torque = J · (desired
 //! angular acceleration). Body rates stand in for Euler-angle rates (small angles).
 
-use super::{AttitudeCommand, AutopilotParams};
-use crate::dynamics::QuadrotorParams;
+use super::{AttitudeCommand, AutopilotConfig};
+use crate::dynamics::QuadrotorConfig;
 use nalgebra::Vector3;
 
 /// Body torque [N·m] that drives (φ, θ) \[rad\] to `cmd` and the yaw rate to `cmd.yaw_rate_d`;
 /// `omega_b` are the gyro body rates [rad/s].
 #[inline]
 pub fn attitude_control(
-    ap: &AutopilotParams,
-    qp: &QuadrotorParams,
+    ap: &AutopilotConfig,
+    qp: &QuadrotorConfig,
     cmd: &AttitudeCommand,
     phi: f64,
     theta: f64,
@@ -43,7 +43,7 @@ mod tests {
 
     #[test]
     fn torques_have_the_right_signs() {
-        let (ap, qp) = (AutopilotParams::default(), QuadrotorParams::default());
+        let (ap, qp) = (AutopilotConfig::default(), QuadrotorConfig::default());
         let cmd = AttitudeCommand {
             thrust_n: 6.0,
             phi_d: 0.1,

@@ -1,4 +1,4 @@
-//! Mixer, split as PX4 does (STYLE.md): the effectiveness matrix E from the geometry of
+//! Mixer, split as PX4 does: the effectiveness matrix E from the geometry of
 //! Eqs 3.1, 3.3 and `r_m × F_m` (see `dynamics::propellers`), `(F, τx, τy, τz) = E · ω²`, and an
 //! allocation with the inverse E⁻¹ precomputed once.
 //!
@@ -12,7 +12,7 @@
 //! The collective direction (1,1,1,1) changes thrust only, because every torque row of E sums
 //! to zero.
 
-use crate::dynamics::QuadrotorParams;
+use crate::dynamics::QuadrotorConfig;
 use nalgebra::{Matrix4, Vector3, Vector4};
 
 /// Effectiveness E and allocation E⁻¹ of a quadrotor, with rotor-speed limits.
@@ -26,7 +26,7 @@ pub struct Mixer {
 
 impl Mixer {
     /// Builds E from the rotor geometry of `qp` and inverts it.
-    pub fn new(qp: &QuadrotorParams) -> Self {
+    pub fn new(qp: &QuadrotorConfig) -> Self {
         let (b, d) = (qp.thrust_coeff, qp.drag_coeff);
         let r = qp.rotor_positions_b();
         // Yaw row of Eq 3.3: rotors 1, 3 react −d, rotors 2, 4 +d.
@@ -133,7 +133,7 @@ mod tests {
 
     #[test]
     fn allocation_round_trips_when_unsaturated() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mx = Mixer::new(&qp);
         let torque = Vector3::new(0.05, -0.08, 0.004);
         let w = mx.allocate(qp.hover_thrust_n(), &torque);
@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn clipping_respects_limits_and_priorities() {
-        let qp = QuadrotorParams {
+        let qp = QuadrotorConfig {
             omega_min_rads: 100.0,
             ..Default::default()
         };

@@ -13,22 +13,22 @@ mod tests;
 pub use accel::{AttitudeCommand, accel_to_attitude, descend_accel, hold_accel};
 pub use attitude::{attitude_control, cos_small};
 pub use mixer::Mixer;
-pub use params::AutopilotParams;
+pub use params::AutopilotConfig;
 pub use state_machine::{
     CommandOutcome, Events, FlightCommand, FlightMode, FlightStateMachine, OuterSetpoint,
     Transition, TransitionCause,
 };
 
-use crate::dynamics::QuadrotorParams;
+use crate::dynamics::QuadrotorConfig;
 use nalgebra::Vector3;
 
 /// The whole inner loop: attitude command → torques → rotor speeds.
 #[derive(Clone, Debug)]
 pub struct Autopilot {
     /// Gains and limits.
-    pub params: AutopilotParams,
+    pub params: AutopilotConfig,
     mixer: Mixer,
-    qp: QuadrotorParams,
+    qp: QuadrotorConfig,
     /// Thrust cap [N] (`thrust_max_frac` of the maximum).
     thrust_cap_n: f64,
     /// Largest tilt compensation 1/(cos φ cos θ), reached at 1.5 × `tilt_max_deg`.
@@ -37,7 +37,7 @@ pub struct Autopilot {
 
 impl Autopilot {
     /// An auto-pilot for the vehicle `qp` (the mixer inverse is computed here, once).
-    pub fn new(ap: &AutopilotParams, qp: &QuadrotorParams) -> Self {
+    pub fn new(ap: &AutopilotConfig, qp: &QuadrotorConfig) -> Self {
         let comp_max = 1.0 / (1.5 * ap.tilt_max_deg).to_radians().cos().max(0.1);
         Self {
             params: ap.clone(),
@@ -54,7 +54,7 @@ impl Autopilot {
     }
 
     /// The vehicle parameters the auto-pilot was built for.
-    pub fn quad_params(&self) -> &QuadrotorParams {
+    pub fn quad_params(&self) -> &QuadrotorConfig {
         &self.qp
     }
 

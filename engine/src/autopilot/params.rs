@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 /// Gains, limits and state-machine timings of the low-level controller.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct AutopilotParams {
+pub struct AutopilotConfig {
     /// Largest commanded tilt (magnitude of (φ_d, θ_d)) \[deg\].
     pub tilt_max_deg: f64,
     /// Lowest commanded total thrust in flight, fraction of the maximum total thrust [-].
@@ -47,7 +47,7 @@ pub struct AutopilotParams {
     pub emergency_margin_s: f64,
 }
 
-impl Default for AutopilotParams {
+impl Default for AutopilotConfig {
     fn default() -> Self {
         Self {
             // [chosen] MODEL §2 suggests 25°; keeps Eq 4.1's small-angle form within ≈ 7 %.

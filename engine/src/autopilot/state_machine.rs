@@ -12,7 +12,7 @@
 //! so scripted scenarios need not wait for the climb. `LeaderBack` changes nothing: after a lost
 //! leader the vehicle "is locked in hover mode until an operate or land command is issued" (L8145).
 
-use super::AutopilotParams;
+use super::AutopilotConfig;
 
 /// The low-level flight modes (Fig 6.3 plus the emergency landing).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -128,7 +128,7 @@ impl Iterator for Events {
 /// [`Self::command`] when a command arrives.
 #[derive(Clone, Debug)]
 pub struct FlightStateMachine {
-    p: AutopilotParams,
+    p: AutopilotConfig,
     mode: FlightMode,
     /// Current height setpoint (HOME ramp, WAITING hold, LANDING ramp) [m].
     z_d: f64,
@@ -150,7 +150,7 @@ pub struct FlightStateMachine {
 
 impl FlightStateMachine {
     /// A vehicle on the ground (DOWN) with sensing presumed fine.
-    pub fn new(params: &AutopilotParams) -> Self {
+    pub fn new(params: &AutopilotConfig) -> Self {
         Self {
             p: params.clone(),
             mode: FlightMode::Down,
@@ -314,7 +314,7 @@ mod tests {
 
     #[test]
     fn commands_follow_fig_6_3() {
-        let ap = AutopilotParams::default();
+        let ap = AutopilotConfig::default();
         let mut sm = FlightStateMachine::new(&ap);
         let dt = 0.025;
         assert_eq!(
@@ -367,7 +367,7 @@ mod tests {
 
     #[test]
     fn sensing_loss_forces_emergency_landing_and_blocks_takeoff() {
-        let ap = AutopilotParams::default();
+        let ap = AutopilotConfig::default();
         let mut sm = FlightStateMachine::new(&ap);
         let dt = 0.025;
         sm.command(FlightCommand::Takeoff, 0.0);

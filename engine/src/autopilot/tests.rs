@@ -9,7 +9,7 @@ use nalgebra::{Vector2, Vector3};
 use rand_chacha::ChaCha8Rng;
 
 struct Rig {
-    qp: QuadrotorParams,
+    qp: QuadrotorConfig,
     ap: Autopilot,
     s: QuadState,
     noise: PropellerNoise,
@@ -20,8 +20,8 @@ struct Rig {
 
 impl Rig {
     fn new(physics_hz: f64, noise_frac: f64, s: QuadState) -> Self {
-        let qp = QuadrotorParams::default();
-        let ap = Autopilot::new(&AutopilotParams::default(), &qp);
+        let qp = QuadrotorConfig::default();
+        let ap = Autopilot::new(&AutopilotConfig::default(), &qp);
         Self {
             qp,
             ap,
@@ -34,7 +34,7 @@ impl Rig {
     }
 
     fn hovering(physics_hz: f64, noise_frac: f64, z: f64, yaw: f64) -> Self {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mut s = QuadState::at_rest(Vector3::new(0.0, 0.0, z), yaw);
         s.rotor_omega = [qp.hover_omega_rads(); 4];
         Self::new(physics_hz, noise_frac, s)
@@ -113,7 +113,7 @@ fn velocity_step(axis: usize) -> (f64, f64, f64) {
 
 #[test]
 fn velocity_step_x_and_y_reach_1_mps_within_3_s() {
-    let ap = AutopilotParams::default();
+    let ap = AutopilotConfig::default();
     for axis in [0, 1] {
         let (t95, peak, tilt) = velocity_step(axis);
         println!(

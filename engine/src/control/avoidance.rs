@@ -1,7 +1,7 @@
 //! Obstacle avoidance from a short-range proximity sensor — beyond the thesis. The thesis's UAVs
 //! had none ("obstacle avoidance … future work", L11704), so the §7.2.4 comparison runs with it
 //! off; it is offered because a researcher asking "what would an avoidance term buy in the
-//! cluttered course?" needs it (issue 7, item 3).
+//! cluttered course?" needs it.
 //!
 //! Model: a ring of range sensors (sonar / time-of-flight class) on the body reports, for each
 //! obstacle closer than `range_m`, its clearance and direction in the body frame. The law is a
@@ -19,7 +19,7 @@ use crate::world::World;
 /// `[control.avoidance]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct AvoidanceParams {
+pub struct AvoidanceConfig {
     /// Use the term (false in the thesis comparison).
     pub enabled: bool,
     /// Proximity-sensor range, measured from the body surface \[m\] [chosen: 0.8 m — about
@@ -31,7 +31,7 @@ pub struct AvoidanceParams {
     pub gain_mps2: f64,
 }
 
-impl Default for AvoidanceParams {
+impl Default for AvoidanceConfig {
     fn default() -> Self {
         Self {
             enabled: false,
@@ -45,7 +45,7 @@ impl Default for AvoidanceParams {
 /// (what its body-mounted sensors see: directions relative to its heading), body radius
 /// `radius`. Zero when disabled or nothing is in range.
 pub fn repulsion(
-    p: &AvoidanceParams,
+    p: &AvoidanceConfig,
     world: &World,
     pos_w: &Vector3<f64>,
     yaw: f64,
@@ -87,8 +87,8 @@ mod tests {
         )
     }
 
-    fn on() -> AvoidanceParams {
-        AvoidanceParams {
+    fn on() -> AvoidanceConfig {
+        AvoidanceConfig {
             enabled: true,
             ..Default::default()
         }
@@ -123,7 +123,7 @@ mod tests {
         );
         assert_eq!(
             repulsion(
-                &AvoidanceParams::default(),
+                &AvoidanceConfig::default(),
                 &w,
                 &Vector3::new(0.0, 0.4, 1.0),
                 0.0,

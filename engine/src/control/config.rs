@@ -3,7 +3,7 @@
 //! [`formation`](super::formation) and [`aperture`](super::aperture) so that both can read their
 //! gains from it without importing each other through it.
 
-use super::avoidance::AvoidanceParams;
+use super::avoidance::AvoidanceConfig;
 use serde::{Deserialize, Serialize};
 
 /// Which K⊥ the aperture term 5.21 uses.
@@ -43,7 +43,7 @@ pub struct ControlConfig {
     pub k_perp: KPerp,
     /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which had
     /// none (L11704); off by default and in the thesis comparison.
-    pub avoidance: AvoidanceParams,
+    pub avoidance: AvoidanceConfig,
 }
 
 impl Default for ControlConfig {

@@ -6,7 +6,7 @@ mod propellers;
 mod rigid_body;
 mod state;
 
-pub use params::QuadrotorParams;
+pub use params::QuadrotorConfig;
 pub use propellers::{PropellerNoise, body_wrench, rotor_thrusts};
 pub use rigid_body::{StepConsts, step, step_with};
 pub use state::QuadState;

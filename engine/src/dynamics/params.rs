@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 /// rear (−x) and left (+y) of the body frame, at distance `arm_m` from the centre.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct QuadrotorParams {
+pub struct QuadrotorConfig {
     /// Total mass with battery and sensor payload \[kg\].
     pub mass_kg: f64,
     /// Distance from the centre of mass to each rotor axis \[m\].
@@ -36,7 +36,7 @@ pub struct QuadrotorParams {
     pub ground_friction: f64,
 }
 
-impl Default for QuadrotorParams {
+impl Default for QuadrotorConfig {
     fn default() -> Self {
         Self {
             // [chosen] AscTec Hummingbird ≈ 0.40 kg with battery (thesis L8298) plus the IR
@@ -73,7 +73,7 @@ impl Default for QuadrotorParams {
     }
 }
 
-impl QuadrotorParams {
+impl QuadrotorConfig {
     /// Total thrust that balances gravity, `m g` \[N\].
     #[inline]
     pub fn hover_thrust_n(&self) -> f64 {
@@ -106,7 +106,7 @@ mod tests {
 
     #[test]
     fn hover_is_well_inside_motor_limits() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let frac = p.hover_thrust_n() / p.max_total_thrust_n();
         assert!(
             (0.55..0.65).contains(&frac),

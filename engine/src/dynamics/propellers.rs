@@ -10,7 +10,7 @@
 //! Yaw (Eq 3.3): `T_z = d (−ω1² + ω2² − ω3² + ω4²)`, i.e. rotors 1, 3 spin +z (counter-clockwise
 //! seen from above; their drag reacts on the body along −z) and rotors 2, 4 spin −z.
 
-use super::QuadrotorParams;
+use super::QuadrotorConfig;
 use nalgebra::Vector3;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -19,7 +19,7 @@ pub(crate) const SPIN: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 
 /// Per-rotor thrusts `F_m = b ω_m² · factor_m` (Eq 3.1 with the noise factor) \[N\].
 #[inline]
-pub fn rotor_thrusts(p: &QuadrotorParams, rotor_omega: &[f64; 4], factor: &[f64; 4]) -> [f64; 4] {
+pub fn rotor_thrusts(p: &QuadrotorConfig, rotor_omega: &[f64; 4], factor: &[f64; 4]) -> [f64; 4] {
     let b = p.thrust_coeff;
     [
         b * rotor_omega[0] * rotor_omega[0] * factor[0],
@@ -33,7 +33,7 @@ pub fn rotor_thrusts(p: &QuadrotorParams, rotor_omega: &[f64; 4], factor: &[f64;
 /// The noise factor scales thrust only; the drag torque follows the rotor speed.
 #[inline]
 pub fn body_wrench(
-    p: &QuadrotorParams,
+    p: &QuadrotorConfig,
     rotor_omega: &[f64; 4],
     factor: &[f64; 4],
 ) -> (f64, Vector3<f64>) {
@@ -120,7 +120,7 @@ mod tests {
 
     #[test]
     fn arm_torques_follow_r_cross_f() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let one = [1.0; 4];
         let r = p.rotor_positions_b();
         for m in 0..4 {

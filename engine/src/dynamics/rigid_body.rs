@@ -12,12 +12,12 @@
 //!   is what the frame change produces. The unit quaternion is renormalised every step.
 
 use super::propellers::{SPIN, body_wrench};
-use super::{QuadState, QuadrotorParams};
+use super::{QuadState, QuadrotorConfig};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// Rotor angular momentum along body z, `J_r Σ s_m ω_m` [N·m·s].
 #[inline]
-fn rotor_momentum(p: &QuadrotorParams, w: &[f64; 4]) -> f64 {
+fn rotor_momentum(p: &QuadrotorConfig, w: &[f64; 4]) -> f64 {
     p.rotor_inertia_kgm2 * (SPIN[0] * w[0] + SPIN[1] * w[1] + SPIN[2] * w[2] + SPIN[3] * w[3])
 }
 
@@ -47,7 +47,7 @@ fn level(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
 /// kinetic friction. A touchdown stops the vertical velocity.
 #[inline]
 pub fn step(
-    p: &QuadrotorParams,
+    p: &QuadrotorConfig,
     s: &mut QuadState,
     omega_cmd: &[f64; 4],
     thrust_factor: &[f64; 4],
@@ -83,7 +83,7 @@ pub struct StepConsts {
 
 impl StepConsts {
     /// The constants of `p` for steps of `dt` \[s\].
-    pub fn new(p: &QuadrotorParams, dt: f64) -> Self {
+    pub fn new(p: &QuadrotorConfig, dt: f64) -> Self {
         let j = &p.inertia_kgm2;
         Self {
             dt,
@@ -98,7 +98,7 @@ impl StepConsts {
 /// [`step`] by `c.dt` with its constants computed once (`c` = [`StepConsts::new`] of `p`).
 #[inline]
 pub fn step_with(
-    p: &QuadrotorParams,
+    p: &QuadrotorConfig,
     c: &StepConsts,
     s: &mut QuadState,
     omega_cmd: &[f64; 4],
@@ -204,7 +204,7 @@ mod tests {
         QuadState::at_rest(Vector3::new(0.0, 0.0, z), 0.3)
     }
 
-    fn hover_state(p: &QuadrotorParams, z: f64) -> QuadState {
+    fn hover_state(p: &QuadrotorConfig, z: f64) -> QuadState {
         let mut s = airborne(z);
         s.rotor_omega = [p.hover_omega_rads(); 4];
         s
@@ -212,7 +212,7 @@ mod tests {
 
     #[test]
     fn hover_needs_total_thrust_mg() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let w = [p.hover_omega_rads(); 4];
         let f: f64 = rotor_thrusts(&p, &w, &ONE).iter().sum();
         assert!((f - p.mass_kg * p.gravity_mps2).abs() < 1e-12);
@@ -230,7 +230,7 @@ mod tests {
 
     #[test]
     fn free_fall_accelerates_at_g() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let mut s = airborne(100.0);
         s.vel_w = Vector3::zeros();
         let mut p0 = p.clone();
@@ -251,7 +251,7 @@ mod tests {
 
     #[test]
     fn roll_torque_gives_roll_rate_and_front_thrust_lifts_the_nose() {
-        let p = QuadrotorParams {
+        let p = QuadrotorConfig {
             motor_time_constant_s: 0.0,
             ..Default::default()
         };
@@ -297,7 +297,7 @@ mod tests {
 
     #[test]
     fn spin_pattern_yaws_positively() {
-        let p = QuadrotorParams {
+        let p = QuadrotorConfig {
             motor_time_constant_s: 0.0,
             rotor_inertia_kgm2: 0.0,
             ..Default::default()
@@ -322,7 +322,7 @@ mod tests {
         );
         // With rotor inertia the spin-up reaction opposes it at first but the sign after the
         // transient is the same (drag torque persists, the reaction is transient).
-        let p2 = QuadrotorParams::default();
+        let p2 = QuadrotorConfig::default();
         let mut s = hover_state(&p2, 5.0);
         for _ in 0..300 {
             step(
@@ -339,7 +339,7 @@ mod tests {
 
     #[test]
     fn torque_free_spin_conserves_angular_momentum() {
-        let p = QuadrotorParams {
+        let p = QuadrotorConfig {
             inertia_kgm2: [0.005, 0.007, 0.012],
             linear_drag_ns_per_m: 0.0,
             rotor_inertia_kgm2: 0.0,
@@ -376,7 +376,7 @@ mod tests {
 
     #[test]
     fn ground_holds_a_resting_vehicle_and_takeoff_lifts_it() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let mut s = QuadState::at_rest(Vector3::new(1.0, 2.0, 0.0), 0.5);
         let s0 = s;
         // Motors off, and then below hover thrust with a differential (torque) command.
@@ -418,7 +418,7 @@ mod tests {
 
     #[test]
     fn noisy_hover_state_stays_finite() {
-        let p = QuadrotorParams::default();
+        let p = QuadrotorConfig::default();
         let mut rng = stream(5, 0, Purpose::ThrustNoise);
         let mut noise = PropellerNoise::new(0.05, 0.02);
         let mut s = hover_state(&p, 3.0);

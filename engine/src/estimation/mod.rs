@@ -6,5 +6,5 @@ pub mod kalman;
 pub mod neighbour_tracker;
 pub mod self_state;
 
-pub use neighbour_tracker::{NeighbourTracker, Track, TrackerParams};
-pub use self_state::{SelfStateEstimator, SelfStateParams};
+pub use neighbour_tracker::{NeighbourTracker, Track, TrackerConfig};
+pub use self_state::{SelfStateConfig, SelfStateEstimator};

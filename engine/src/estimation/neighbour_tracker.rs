@@ -29,7 +29,7 @@ use crate::sensors::RelMeasurement;
 /// Tuning and track management of the neighbour tracker.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct TrackerParams {
+pub struct TrackerConfig {
     /// Process noise covering the neighbour's own (unknown) acceleration and the observer's
     /// ego-acceleration error: continuous white acceleration of amplitude spectral density
     /// this value [m/s²/√Hz], i.e. the 1σ relative-velocity drift after 1 s. \[chosen\] 0.5:
@@ -77,7 +77,7 @@ pub struct TrackerParams {
     pub lost_gate_m: f64,
 }
 
-impl Default for TrackerParams {
+impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
             rel_accel_std_mps2: 0.5,
@@ -371,7 +371,7 @@ pub struct NeighbourTracker {
 
 impl NeighbourTracker {
     /// A tracker for neighbour IDs `0..n_ids`, all inactive.
-    pub fn new(p: &TrackerParams, n_ids: usize) -> Self {
+    pub fn new(p: &TrackerConfig, n_ids: usize) -> Self {
         Self {
             tracks: vec![Track::EMPTY; n_ids],
             active_ids: Vec::with_capacity(n_ids),
@@ -495,7 +495,7 @@ impl NeighbourTracker {
     /// Eq 4.5 update of track `m.target` with the measured position (and ψ_ij when given),
     /// using the sensor's covariance. A dropped or never-seen track is (re-)initialised from
     /// the measurement. A measurement without an ID goes to the lost mode (see
-    /// [`TrackerParams::lost_mode_s`]). Returns true if the measurement was used (false: unknown
+    /// [`TrackerConfig::lost_mode_s`]). Returns true if the measurement was used (false: unknown
     /// ID, no lost track close to an ID-less measurement, gated out, or numerically singular).
     pub fn update(&mut self, m: &RelMeasurement, t_s: f64) -> bool {
         if !m.is_identified() {
@@ -705,7 +705,7 @@ mod tests {
     /// Observer hovering at the origin and yawing at 30 °/s; neighbour at constant 0.5 m/s;
     /// ideal sensor σ = 3 cm at 40 Hz, delivered `delay_steps` late, every `every` steps.
     fn run_cv(omega_sign: f64, every: usize, delay_steps: usize, compensate: bool) -> Errs {
-        let p = TrackerParams {
+        let p = TrackerConfig {
             compensate_delay: compensate,
             ..Default::default()
         };
@@ -882,7 +882,7 @@ mod tests {
 
     #[test]
     fn timeout_drops_and_redetection_reinitialises() {
-        let p = TrackerParams::default();
+        let p = TrackerConfig::default();
         let mut tr = NeighbourTracker::new(&p, 4);
         let mut rng = stream(22, 0, Purpose::RelativeSensor);
         let rel = Vector3::new(1.5, 0.5, 0.0);
@@ -921,7 +921,7 @@ mod tests {
 
     #[test]
     fn rel_yaw_follows_minus_own_yaw_rate() {
-        let p = TrackerParams::default();
+        let p = TrackerConfig::default();
         let mut tr = NeighbourTracker::new(&p, 2);
         let mut rng = stream(23, 0, Purpose::RelativeSensor);
         let yaw_rate = 30f64.to_radians();
@@ -967,7 +967,7 @@ mod tests {
     fn ego_accel_coast_error(sign: f64) -> (f64, f64) {
         // The neighbour is static and the ego-motion known: a low process noise is the right
         // tuning here and makes the coasted error a sharp test of the ego-acceleration term.
-        let p = TrackerParams {
+        let p = TrackerConfig {
             rel_accel_std_mps2: 0.2,
             ..Default::default()
         };
@@ -1032,7 +1032,7 @@ mod tests {
     #[test]
     fn lost_mode_reacquires_a_dropped_neighbour_from_id_less_measurements() {
         use crate::sensors::UNIDENTIFIED;
-        let p = TrackerParams::default();
+        let p = TrackerConfig::default();
         let mut tr = NeighbourTracker::new(&p, 4);
         let mut rng = stream(23, 0, Purpose::RelativeSensor);
         // The observer yaws at 20 °/s throughout; neighbour 2 holds still in the world.
@@ -1116,9 +1116,9 @@ mod tests {
         assert!(!tr.update(&ideal(UNIDENTIFIED, t, a, None, &mut rng), t));
 
         // Disabled (lost_mode_s = 0): ID-less measurements are never used.
-        let off = TrackerParams {
+        let off = TrackerConfig {
             lost_mode_s: 0.0,
-            ..TrackerParams::default()
+            ..TrackerConfig::default()
         };
         let mut tr = NeighbourTracker::new(&off, 4);
         tr.update(&ideal(1, 0.0, a, None, &mut rng), 0.0);

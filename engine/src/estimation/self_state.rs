@@ -19,7 +19,7 @@ use crate::sensors::self_sensors::SelfMeasurement;
 /// not depend on the filter rate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct SelfStateParams {
+pub struct SelfStateConfig {
     /// Amplitude spectral density of the unmodelled acceleration [m/s²/√Hz] (velocity random
     /// walk: the 1σ velocity drift after 1 s). \[chosen\] 0.15: covers the 5 % per-propeller
     /// thrust noise (≈ 0.04 equivalent), IMU attitude noise (≈ 0.015) and the lag between the
@@ -29,10 +29,10 @@ pub struct SelfStateParams {
     /// wind and thrust-scale drift (battery sag) change over tens of seconds.
     pub dist_walk_mps2_per_rt_s: f64,
     /// Height-measurement std used by the filter \[m\]. \[thesis\] 0.07 (L8227); keep equal to
-    /// `SelfSensorParams::height_std_m`.
+    /// `SelfSensorConfig::height_std_m`.
     pub height_meas_std_m: f64,
     /// Optic-flow std used by the filter [m/s]. \[thesis\] 0.20 (L8229); keep equal to
-    /// `SelfSensorParams::flow_std_mps`.
+    /// `SelfSensorConfig::flow_std_mps`.
     pub flow_meas_std_mps: f64,
     /// Initial height std \[m\]. \[chosen\] 0.1: the start height is known (on the ground).
     pub init_z_std_m: f64,
@@ -44,7 +44,7 @@ pub struct SelfStateParams {
     pub gravity_mps2: f64,
 }
 
-impl Default for SelfStateParams {
+impl Default for SelfStateConfig {
     fn default() -> Self {
         Self {
             accel_asd_mps2_per_rt_hz: 0.15,
@@ -180,7 +180,7 @@ pub struct SelfStateEstimator {
 
 impl SelfStateEstimator {
     /// A filter at rest at height `z0_m` with zero disturbance and the initial stds of `p`.
-    pub fn new(p: &SelfStateParams, z0_m: f64) -> Self {
+    pub fn new(p: &SelfStateConfig, z0_m: f64) -> Self {
         let mut x = SVector::<f64, 7>::zeros();
         x[IZ] = z0_m;
         let mut cov = SMatrix::<f64, 7, 7>::zeros();
@@ -371,7 +371,7 @@ mod tests {
     use super::*;
     use crate::math::{flying_to_world, world_to_flying};
     use crate::rng::{Purpose, stream};
-    use crate::sensors::self_sensors::{SelfSensorParams, measure_self};
+    use crate::sensors::self_sensors::{SelfSensorConfig, measure_self};
     use nalgebra::UnitQuaternion;
     use rand::RngExt;
     use rand_distr::StandardNormal;
@@ -398,8 +398,8 @@ mod tests {
     /// noisy IMU/gyro/height/flow at 40 Hz.
     #[test]
     fn self_kf_tracks_yawing_vehicle_with_disturbance() {
-        let sp = SelfSensorParams::default();
-        let mut est = SelfStateEstimator::new(&SelfStateParams::default(), 1.0);
+        let sp = SelfSensorConfig::default();
+        let mut est = SelfStateEstimator::new(&SelfStateConfig::default(), 1.0);
         let mut rng = stream(11, 0, Purpose::SelfSensors);
         let mut nrng = stream(11, 0, Purpose::ThrustNoise);
         let (dt, sub) = (0.025, 25);
@@ -464,7 +464,7 @@ mod tests {
     /// over M runs of K ≥ 2000 steps. Per step, M·ε̄_k ~ χ²(7M).
     #[test]
     fn self_kf_nees_is_consistent() {
-        let p = SelfStateParams::default();
+        let p = SelfStateConfig::default();
         let (m_runs, k_steps, dt, sub) = (40usize, 2000usize, 0.025, 10usize);
         let h = dt / sub as f64;
         let (qa, qf) = (

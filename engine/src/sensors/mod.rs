@@ -50,8 +50,8 @@ pub mod ir;
 
 use crate::dynamics::QuadState;
 
-/// A relative positioning system (ideal, IR §5.1.2; the camera §5.1.1 will implement it too).
-/// Sensors read the frozen true states of the step (STYLE.md step order) and take their RNG
+/// A relative positioning system: the ideal sensor, the camera (§5.1.1) and the IR system (§5.1.2).
+/// Sensors read the frozen true states of the step (docs/ARCHITECTURE.md §2) and take their RNG
 /// explicitly, as nyx's sensors do.
 pub trait RelativeSensor {
     /// Whether observer `i` can detect `j` in truth (range, field of view, occlusion): the

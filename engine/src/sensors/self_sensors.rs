@@ -12,7 +12,7 @@ use crate::math::{euler, world_to_flying};
 /// Noise and rate of the self sensors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct SelfSensorParams {
+pub struct SelfSensorConfig {
     /// Height-sensor noise std \[m\]. \[thesis\] 7 cm (L8227).
     pub height_std_m: f64,
     /// Optic-flow horizontal-velocity noise std per axis [m/s]. \[thesis\] 20 cm/s (L8229).
@@ -32,7 +32,7 @@ pub struct SelfSensorParams {
     pub dropout_after_s: Option<f64>,
 }
 
-impl Default for SelfSensorParams {
+impl Default for SelfSensorConfig {
     fn default() -> Self {
         Self {
             height_std_m: 0.07,
@@ -74,7 +74,7 @@ pub fn euler_yaw_rate(phi: f64, theta: f64, omega_b: &Vector3<f64>) -> f64 {
 /// The height sensor is a downward range sensor over flat ground, so it measures `pos_w.z`;
 /// optic flow gives the horizontal velocity in L; the IMU gives φ, θ; the gyro gives ψ̇.
 pub fn measure_self(
-    p: &SelfSensorParams,
+    p: &SelfSensorConfig,
     pos_w: &Vector3<f64>,
     vel_w: &Vector3<f64>,
     q_wb: &UnitQuaternion<f64>,
@@ -84,7 +84,7 @@ pub fn measure_self(
 ) -> SelfMeasurement {
     let (phi, theta, psi) = euler(q_wb);
     // Draw every noise sample unconditionally so that the stream position never depends on
-    // the dropout switch (paired comparisons, STYLE "RNG").
+    // the dropout switch (paired comparisons, docs/ARCHITECTURE.md §2).
     let mut n = || -> f64 { rng.sample(StandardNormal) };
     let (nh, nfx, nfy, nphi, ntheta, ngyro) = (n(), n(), n(), n(), n(), n());
     let alive = p.dropout_after_s.is_none_or(|t| t_s < t);
@@ -111,7 +111,7 @@ mod tests {
 
     #[test]
     fn measures_height_flow_in_l_and_euler_yaw_rate() {
-        let zero = SelfSensorParams {
+        let zero = SelfSensorConfig {
             height_std_m: 0.0,
             flow_std_mps: 0.0,
             imu_att_std_deg: 0.0,
@@ -141,7 +141,7 @@ mod tests {
 
     #[test]
     fn noise_levels_and_dropout() {
-        let p = SelfSensorParams {
+        let p = SelfSensorConfig {
             dropout_after_s: Some(10.0),
             ..Default::default()
         };

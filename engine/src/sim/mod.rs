@@ -1,4 +1,4 @@
-//! The fixed-step, multi-rate simulation loop (STYLE.md "One fixed, documented step order").
+//! The fixed-step, multi-rate simulation loop (docs/ARCHITECTURE.md §2, "One step").
 //!
 //! One call to [`Simulation::step`] advances one control period (1/`control_hz`), in this order:
 //! 1. **snapshot**: the true states at the start of the period are what every sensor and the
@@ -36,7 +36,7 @@ use crate::control::aperture::ApertureParams;
 use crate::control::formation::{FormationGains, FormationSpec};
 use crate::control::steering::SteeringMode;
 use crate::control::steering::external::ExternalSystem;
-use crate::dynamics::{self, QuadState, QuadrotorParams};
+use crate::dynamics::{self, QuadState, QuadrotorConfig};
 use crate::issue::ConfigIssue;
 use crate::math::tilt_fast;
 use crate::sensors::{RelMeasurement, RelativeSensor};
@@ -89,7 +89,7 @@ pub struct Simulation {
     cfg: ScenarioConfig,
     spec: FormationSpec,
     gains: FormationGains,
-    quad: QuadrotorParams,
+    quad: QuadrotorConfig,
     /// `quad`'s quotients for steps of `dt_phys` (neither changes during a run).
     step_consts: dynamics::StepConsts,
     /// The true states (physics, sensors' measurement process, operator and metrics only).

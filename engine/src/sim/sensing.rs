@@ -5,18 +5,18 @@
 
 use super::Simulation;
 use super::vehicle::OnboardInput;
-use crate::control::avoidance::{AvoidanceParams, repulsion};
+use crate::control::avoidance::{AvoidanceConfig, repulsion};
 use crate::dynamics::QuadState;
 use crate::math::yaw;
 use crate::rng::ChaCha8Rng;
 use crate::sensors::camera::CameraSystem;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
-use crate::sensors::self_sensors::{SelfSensorParams, measure_self};
+use crate::sensors::self_sensors::{SelfSensorConfig, measure_self};
 use crate::sensors::{RelMeasurement, RelativeSensor};
 use crate::world::World;
 
-/// The relative sensor of a run, selected by `sensor.kind` (closed set, STYLE.md).
+/// The relative sensor of a run, selected by `sensor.kind` (a closed set, so an enum).
 #[derive(Clone, Debug)]
 pub enum SensorSystem {
     /// Truth + Gaussian noise.
@@ -79,9 +79,9 @@ impl RelativeSensor for SensorSystem {
 #[derive(Clone, Copy, Debug)]
 pub(super) struct SelfSensing<'a> {
     /// Self-sensor noise and dropout.
-    pub(super) params: &'a SelfSensorParams,
+    pub(super) params: &'a SelfSensorConfig,
     /// Proximity avoidance (`control.avoidance`).
-    pub(super) avoidance: &'a AvoidanceParams,
+    pub(super) avoidance: &'a AvoidanceConfig,
     /// The obstacles the proximity sensors see.
     pub(super) world: &'a World,
     /// The UAV's body radius for proximity [m].

@@ -14,7 +14,7 @@ use crate::control::formation::FormationSpec;
 use crate::control::steering::external::estimator::{noisy_centre, watched_heading};
 use crate::control::steering::external::link::CommandLink;
 use crate::control::steering::external::teleop::{PointsEvent, PointsTeleop, Teleop};
-use crate::control::steering::external::{ExternalParams, ExternalSystem};
+use crate::control::steering::external::{ExternalConfig, ExternalSystem};
 use crate::control::steering::virtual_structure::VsCommand;
 use crate::control::steering::{Driver, SteeringConfig, SteeringMode};
 use crate::dynamics::QuadState;
@@ -41,7 +41,7 @@ pub(super) struct ExternalDriver {
     /// Its estimator and switching law.
     system: ExternalSystem,
     /// Its parameters (the centre measurement's noise).
-    params: ExternalParams,
+    params: ExternalConfig,
     /// The centre-measurement noise stream.
     rng: ChaCha8Rng,
 }

@@ -11,7 +11,7 @@
 
 use super::SimEvent;
 use crate::autopilot::{
-    AttitudeCommand, Autopilot, AutopilotParams, FlightCommand, FlightMode, FlightStateMachine,
+    AttitudeCommand, Autopilot, AutopilotConfig, FlightCommand, FlightMode, FlightStateMachine,
     OuterSetpoint, accel_to_attitude, descend_accel, hold_accel,
 };
 use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
@@ -21,7 +21,7 @@ use crate::control::formation::{
 use crate::control::steering::CentreEstimate;
 use crate::control::steering::leader_follower::apply_hierarchical_weights;
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation, interpret_full};
-use crate::dynamics::{PropellerNoise, QuadrotorParams};
+use crate::dynamics::{PropellerNoise, QuadrotorConfig};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
 use crate::math::rot2;
@@ -124,9 +124,9 @@ pub(super) struct OnboardCtx<'a> {
     /// `control.fov_constraints`: the aperture law instead of the baseline law.
     pub(super) fov_constraints: bool,
     /// The vehicle model Eq 4.1 inverts (and the KF's thrust input uses).
-    pub(super) quad: &'a QuadrotorParams,
+    pub(super) quad: &'a QuadrotorConfig,
     /// The commercial auto-pilot's outer-loop parameters.
-    pub(super) autopilot: &'a AutopilotParams,
+    pub(super) autopilot: &'a AutopilotConfig,
     /// The relative sensor's delivery delay [s].
     pub(super) sensor_delay_s: f64,
     /// `steering.mode = leader_follower` (otherwise the virtual structure).

@@ -16,7 +16,7 @@ use crate::manifest::{AxisInfo, PlanInfo, Provenance, SweepCounts, SweepManifest
 use crate::output::{DatasetWriter, SweptType};
 use crate::record::SweptValue;
 use crate::sweep::dataset::{self, DirError, Shard};
-use crate::sweep::exec::{self, ExecConfig};
+use crate::sweep::exec::{self, ExecParams};
 use crate::sweep::plan::{SweepPlan, describe_cell};
 use crate::sweep::progress::{Progress, format_duration};
 
@@ -190,7 +190,7 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         &plan,
         &todo,
         &mut writer,
-        &ExecConfig {
+        &ExecParams {
             jobs,
             batch_runs: a.batch_runs,
             batch_seconds: a.batch_seconds,

@@ -22,7 +22,7 @@ use super::progress::Progress;
 
 /// How to execute.
 #[derive(Clone, Debug)]
-pub struct ExecConfig {
+pub struct ExecParams {
     /// Parallel runs.
     pub jobs: usize,
     /// Flush at least every this many runs.
@@ -103,7 +103,7 @@ pub fn execute(
     plan: &SweepPlan,
     todo: &[usize],
     writer: &mut DatasetWriter,
-    cfg: &ExecConfig,
+    cfg: &ExecParams,
     stop: &AtomicBool,
     progress: &mut Progress,
 ) -> ExecResult {

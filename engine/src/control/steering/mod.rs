@@ -97,7 +97,7 @@ pub struct SteeringConfig {
     /// Goals of the external system (Algorithm 2).
     pub goals: Vec<external::Goal>,
     /// External system parameters (KF 5.30–5.31, heading 5.32, Algorithm 2).
-    pub external: external::ExternalParams,
+    pub external: external::ExternalConfig,
     /// Teleoperator script.
     pub teleop: Vec<external::teleop::TeleopSegment>,
     /// Teleoperator script for leader-follower, when it must differ (§7.2.4: the LF leader could

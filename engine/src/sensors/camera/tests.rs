@@ -646,13 +646,13 @@ fn layout_search() {
 /// vertical back-and-forth motion); the neighbour tracker fuses the delayed camera measurements.
 /// Returns the mean |Δv| along the line of sight and across it.
 fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerParams};
+    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
     let cfg = CameraConfig {
         covariance: model,
         ..real_cfg()
     };
     let mut cam = system(&cfg, 2);
-    let mut tr = NeighbourTracker::new(&TrackerParams::default(), 2);
+    let mut tr = NeighbourTracker::new(&TrackerConfig::default(), 2);
     let mut rng = stream(seed, 0, Purpose::RelativeSensor);
     let obs = at(0.0, 0.0, 1.0, 0.0);
     let mut pending: Vec<RelMeasurement> = Vec::new();
@@ -731,11 +731,11 @@ fn fig_7_5_ellipse_versus_spherical_velocity_errors() {
 /// Time at which observer 0's tracker tracks UAV 1 again after UAV 1 left the FOV for 2 s
 /// (6–8 s) and came back to where it was; and whether the track was still in lost mode then.
 fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerParams};
+    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
     let mut cam = system(&real_cfg(), 2);
-    let tp = TrackerParams {
+    let tp = TrackerConfig {
         lost_mode_s,
-        ..TrackerParams::default()
+        ..TrackerConfig::default()
     };
     let mut tr = NeighbourTracker::new(&tp, 2);
     let mut rng = stream(13, 0, Purpose::RelativeSensor);

@@ -283,7 +283,7 @@ impl IrGeometry {
     pub fn design(cfg: &GeometryConfig, arm_m: f64, rss: &RssModel) -> Self {
         let beacons = if cfg.beacons.custom.is_empty() {
             let r = arm_m + cfg.beacons.arm_tip_offset_m;
-            // Front, right, rear, left: the propeller order of QuadrotorParams.
+            // Front, right, rear, left: the propeller order of QuadrotorConfig.
             [(1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 1.0)]
                 .iter()
                 .zip(cfg.beacons.gains)

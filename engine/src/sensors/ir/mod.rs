@@ -37,7 +37,7 @@ pub mod rss;
 pub mod selection;
 
 use super::{RelMeasurement, RelativeSensor};
-use crate::dynamics::{QuadState, QuadrotorParams};
+use crate::dynamics::{QuadState, QuadrotorConfig};
 use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
 use crate::world::World;
 use channel::ChannelConfig;
@@ -190,7 +190,7 @@ impl IrSensor {
         cfg: &IrConfig,
         max_range_cap_m: f64,
         physics_hz: u32,
-        quad: &QuadrotorParams,
+        quad: &QuadrotorConfig,
         n_uav: usize,
     ) -> Self {
         let truth = IrGeometry::truth(&cfg.geometry, quad.arm_m, &cfg.rss);
@@ -561,14 +561,14 @@ mod tests {
     use crate::math::{world_to_flying, wrap_pi, yaw};
     use crate::rng::{Purpose, stream};
 
-    fn hover(p: Vector3<f64>, psi: f64, qp: &QuadrotorParams) -> QuadState {
+    fn hover(p: Vector3<f64>, psi: f64, qp: &QuadrotorConfig) -> QuadState {
         let mut s = QuadState::at_rest(p, psi);
         s.rotor_omega = [qp.hover_omega_rads(); 4];
         s
     }
 
     fn sensor(cfg: &IrConfig, n: usize, cap_m: f64) -> IrSensor {
-        IrSensor::new(cfg, cap_m, 1000, &QuadrotorParams::default(), n)
+        IrSensor::new(cfg, cap_m, 1000, &QuadrotorConfig::default(), n)
     }
 
     /// Runs `reports` reports of observer 0 and returns every measurement with its report index.
@@ -594,7 +594,7 @@ mod tests {
 
     #[test]
     fn static_pair_is_measured_accurately_after_id_acquisition() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let (beta, el, r): (f64, f64, f64) = (30f64.to_radians(), 10f64.to_radians(), 2.0);
         let d = Vector3::new(el.cos() * beta.cos(), el.cos() * beta.sin(), el.sin()) * r;
         let states = vec![
@@ -631,7 +631,7 @@ mod tests {
 
     #[test]
     fn markers_beyond_the_slot_capacity_are_not_measured() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
         for k in 0..9 {
             let a = k as f64 * 40f64.to_radians();
@@ -653,7 +653,7 @@ mod tests {
 
     #[test]
     fn unused_markers_are_skipped_without_changing_the_used_ones() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
         for k in 0..4 {
             let a = 0.3 + k as f64 * 90f64.to_radians();
@@ -701,7 +701,7 @@ mod tests {
                 &IrConfig::default(),
                 4.0,
                 hz,
-                &QuadrotorParams::default(),
+                &QuadrotorConfig::default(),
                 2,
             );
             let dt = s.period_steps() as f64 / hz as f64;
@@ -715,7 +715,7 @@ mod tests {
 
     #[test]
     fn range_obstacles_and_rotor_discs_shape_what_is_seen() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let obs = hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp);
         let far = vec![obs, hover(Vector3::new(5.5, 0.0, 1.0), 0.0, &qp)];
         let s = sensor(&IrConfig::default(), 2, 10.0);
@@ -762,7 +762,7 @@ mod tests {
 
     #[test]
     fn a_dead_receiver_never_measures() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mut cfg = IrConfig::default();
         cfg.geometry.faults.push(geometry::ReceiverFault {
             receiver: 0,
@@ -792,7 +792,7 @@ mod timing {
     #[test]
     #[ignore]
     fn time_reports() {
-        let qp = QuadrotorParams::default();
+        let qp = QuadrotorConfig::default();
         let mut states = vec![];
         for k in 0..6 {
             let a = k as f64 * 60f64.to_radians();

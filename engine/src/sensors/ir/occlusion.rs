@@ -158,7 +158,7 @@ impl IrSensor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::QuadrotorParams;
+    use crate::dynamics::QuadrotorConfig;
     use crate::rng::{Purpose, stream};
     use crate::sensors::ir::config::IrConfig;
     use nalgebra::UnitQuaternion;
@@ -170,7 +170,7 @@ mod tests {
             &IrConfig::default(),
             10.0,
             1000,
-            &QuadrotorParams::default(),
+            &QuadrotorConfig::default(),
             3,
         );
         let mut rng = stream(11, 0, Purpose::RelativeSensor);

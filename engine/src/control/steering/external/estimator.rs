@@ -7,7 +7,7 @@
 //! (`rot_rate_scale · u_wfz`). The leader-follower variant reads the heading from the leader
 //! instead ([`watched_heading`], MODEL §8).
 
-use super::ExternalParams;
+use super::ExternalConfig;
 use crate::estimation::kalman;
 use crate::math::wrap_pi;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
@@ -37,7 +37,7 @@ pub fn watched_heading(
 /// The centre measurement as the scenario would generate it: truth plus isotropic Gaussian noise
 /// of σ = `p.meas_sigma_m` from the passed rng (none drawn when σ = 0).
 pub fn noisy_centre<R: Rng + ?Sized>(
-    p: &ExternalParams,
+    p: &ExternalConfig,
     truth_w: &Vector3<f64>,
     rng: &mut R,
 ) -> Vector3<f64> {
@@ -63,7 +63,7 @@ pub struct FormationPoseEstimator {
 
 impl FormationPoseEstimator {
     /// A fresh estimator (no centre yet; heading `ψ̂_f = initial_heading_deg`).
-    pub fn new(p: &ExternalParams) -> Self {
+    pub fn new(p: &ExternalConfig) -> Self {
         Self {
             x: SVector::zeros(),
             p: SMatrix::identity(),
@@ -177,7 +177,7 @@ mod tests {
     fn kf_converges_on_a_noisy_constant_velocity_centre() {
         // σ = 5 cm: the KF is told so, and its motion noise is lowered to suit a formation in
         // steady motion (the default q = 0.5 m²/s³ gives a 0.23 m/s RMS velocity error here).
-        let p = ExternalParams {
+        let p = ExternalConfig {
             kf_sigma_m: 0.05,
             meas_sigma_m: 0.05,
             kf_q_accel: 0.05,
@@ -215,7 +215,7 @@ mod tests {
         // The formation executes u = (0.6, 0) in its own frame while that frame turns at
         // 0.1 rad/s without any command (a slow distortion): the 5.32 estimate must follow with
         // a small lag (≈ rate · (τ + velocity lag)).
-        let p = ExternalParams::default();
+        let p = ExternalConfig::default();
         let mut est = FormationPoseEstimator::new(&p);
         let (dt, u) = (0.025, Vector2::new(0.6, 0.0));
         let (mut psi, mut c, mut v) = (0.5f64, Vector2::zeros(), Vector2::zeros());

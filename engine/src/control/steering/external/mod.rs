@@ -71,7 +71,7 @@ impl Goal {
 /// Parameters of the external system (none given by the thesis except the saturations).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct ExternalParams {
+pub struct ExternalConfig {
     /// th1 of Algorithm 2 \[deg\]: rotate in place above it [chosen: 10°, twice the goal heading
     /// tolerance, so a translation never starts far off the goal heading].
     pub th1_deg: f64,
@@ -128,7 +128,7 @@ pub struct ExternalParams {
     pub leader_wait_m: f64,
 }
 
-impl Default for ExternalParams {
+impl Default for ExternalConfig {
     fn default() -> Self {
         Self {
             th1_deg: 10.0,
@@ -154,7 +154,7 @@ impl Default for ExternalParams {
     }
 }
 
-impl ExternalParams {
+impl ExternalConfig {
     /// The §7.2.4 saturations (1.0 m/s, 0.6 rad/s).
     pub fn s724() -> Self {
         Self {
@@ -167,7 +167,7 @@ impl ExternalParams {
 /// The external system: pose estimator + Algorithm 2 over a goal list.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExternalSystem {
-    p: ExternalParams,
+    p: ExternalConfig,
     goals: Vec<Goal>,
     reached: usize,
     est: FormationPoseEstimator,
@@ -181,7 +181,7 @@ pub struct ExternalSystem {
 
 impl ExternalSystem {
     /// An external system steering through `goals` (in order).
-    pub fn new(p: &ExternalParams, goals: Vec<Goal>) -> Self {
+    pub fn new(p: &ExternalConfig, goals: Vec<Goal>) -> Self {
         Self {
             est: FormationPoseEstimator::new(p),
             last: VsCommand::hold(p.height_m),
@@ -199,7 +199,7 @@ impl ExternalSystem {
     /// heading in F (`spec.pos_f[leader]`, `spec.yaw_f[leader]`) so that a centre goal can be
     /// turned into a leader goal.
     pub fn new_leader(
-        p: &ExternalParams,
+        p: &ExternalConfig,
         goals: Vec<Goal>,
         leader_pos_f: Vector2<f64>,
         leader_yaw_f: f64,
@@ -386,7 +386,7 @@ mod tests {
     /// (goals reached, time, final position error, final heading error, max distance from the
     /// origin).
     fn run_point_mass(
-        p: &ExternalParams,
+        p: &ExternalConfig,
         link: &Link,
         psi0: f64,
         rot_scale: f64,
@@ -424,9 +424,9 @@ mod tests {
 
     #[test]
     fn algorithm2_visits_g0_to_g4() {
-        let p = ExternalParams::default();
+        let p = ExternalConfig::default();
         for (psi0, scale, sigma) in [(0.0, 1.0, 0.0), (0.3, 4.0 / 3.0, 0.0), (-0.2, 1.0, 0.03)] {
-            let p = ExternalParams {
+            let p = ExternalConfig {
                 meas_sigma_m: sigma,
                 kf_sigma_m: sigma.max(0.02),
                 ..p.clone()
@@ -448,7 +448,7 @@ mod tests {
     fn sign_rotation_command_turns_towards_the_goal_heading() {
         // Formation at rest at the goal position, heading 0; goal heading +60°: the command must
         // be a counter-clockwise (positive) u_wfz, and −60° a negative one.
-        let p = ExternalParams::default();
+        let p = ExternalConfig::default();
         for (goal_psi, sign) in [(60f64.to_radians(), 1.0), (-60f64.to_radians(), -1.0)] {
             let mut ext = ExternalSystem::new(&p, vec![Goal::new(0.0, 0.0, goal_psi)]);
             let cmd = ext.step(0.0, Some(Vector3::new(0.0, 0.0, 1.0)), 0.025);
@@ -458,7 +458,7 @@ mod tests {
         }
         // Translation: a goal ahead-left in W with the formation turned +90° is commanded along
         // the formation's −y… i.e. the world error rotated into F.
-        let p = ExternalParams {
+        let p = ExternalConfig {
             initial_heading_deg: 90.0,
             ..Default::default()
         };
@@ -487,7 +487,7 @@ mod tests {
             (CentreEstimate::Printed, 4.0 / 3.0),
             (CentreEstimate::Exact, 1.0),
         ] {
-            let p = ExternalParams {
+            let p = ExternalConfig {
                 rot_rate_scale: scale,
                 ..Default::default()
             };
@@ -551,7 +551,7 @@ mod tests {
 
     #[test]
     fn lossy_link_reaches_goals_or_stops_never_diverges() {
-        let p = ExternalParams::default();
+        let p = ExternalConfig::default();
         let (n0, t0, ..) = run_point_mass(&p, &Link::default(), 0.0, 1.0, 400.0, 5);
         let lossy = Link {
             loss: 0.3,
@@ -592,7 +592,7 @@ mod tests {
         // neighbours) at offset (1, 0) in F from a centre at the origin: the formation heading
         // is 0, so the leader goal for the centre goal (5, 0) is (6, 0) and the command points
         // +x in W, i.e. −x in the backwards-facing leader's flying frame.
-        let p = ExternalParams::default();
+        let p = ExternalConfig::default();
         let goals = vec![Goal {
             x: 5.0,
             y: 0.0,
@@ -616,7 +616,7 @@ mod tests {
 
     #[test]
     fn waiting_teleoperator_slows_then_returns_the_leader_to_its_slot() {
-        let p = ExternalParams {
+        let p = ExternalConfig {
             leader_wait_m: 1.0,
             ..Default::default()
         };
@@ -644,7 +644,7 @@ mod tests {
         // The leader (desired offset (0.75, 0) in F, heading 0 in F) is an integrator of its
         // vgoto velocity; with a fixed formation heading 0.3 rad it must bring the implied centre
         // to each goal position (LF goals are positions only by default).
-        let p = ExternalParams {
+        let p = ExternalConfig {
             v_max_mps: 0.5,
             ..Default::default()
         };
@@ -664,7 +664,7 @@ mod tests {
         let centre = x - rot2(yaw, &off);
         assert!((centre - goals()[4].pos()).norm() < 0.15);
         // With goal headings on, a leader facing away from the goal heading rotates first.
-        let p = ExternalParams {
+        let p = ExternalConfig {
             leader_goal_heading: true,
             ..Default::default()
         };
