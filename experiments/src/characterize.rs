@@ -143,7 +143,7 @@ pub fn characterize(
                 }
             };
             let states = [observer, target];
-            if k_global % ctrl_every == 0 {
+            if k_global.is_multiple_of(ctrl_every) {
                 tracker.predict(dt * ctrl_every as f64, &Vector3::zeros(), 0.0, t);
             }
             let mut processed = false;
@@ -214,14 +214,12 @@ pub fn characterize(
                 if pending[i].0.t_capture_s + delay <= t + 1e-9 {
                     let (m, row) = pending.remove(i);
                     tracker.update(&m, t);
-                    if ch.mode == CharacterizationMode::Moving {
-                        if let Some(trk) = tracker.get(1) {
-                            let v_true = world_to_flying(
-                                yaw(&observer.q_wb),
-                                &(target.vel_w - observer.vel_w),
-                            );
-                            rows[row].err_vel_mps = Some((trk.rel_vel_l() - v_true).norm());
-                        }
+                    if ch.mode == CharacterizationMode::Moving
+                        && let Some(trk) = tracker.get(1)
+                    {
+                        let v_true =
+                            world_to_flying(yaw(&observer.q_wb), &(target.vel_w - observer.vel_w));
+                        rows[row].err_vel_mps = Some((trk.rel_vel_l() - v_true).norm());
                     }
                 } else {
                     i += 1;

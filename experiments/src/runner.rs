@@ -73,7 +73,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             break;
         }
         metrics.sample(&sim);
-        if opts.trace && k % ctrl_per_trace == 0 {
+        if opts.trace && k.is_multiple_of(ctrl_per_trace) {
             push_series(&sim, &metrics, &opts.run_id, &mut series);
         }
         k += 1;

@@ -345,10 +345,10 @@ pub fn finite_runs(points: &[(f64, f64)], jump: f64) -> Vec<Vec<(f64, f64)>> {
             }
             continue;
         }
-        if let Some(&(_, py)) = cur.last() {
-            if (y - py).abs() > jump {
-                out.push(std::mem::take(&mut cur));
-            }
+        if let Some(&(_, py)) = cur.last()
+            && (y - py).abs() > jump
+        {
+            out.push(std::mem::take(&mut cur));
         }
         cur.push((x, y));
     }

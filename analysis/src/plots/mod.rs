@@ -48,14 +48,14 @@ pub struct PlotSet {
 
 impl PlotSet {
     fn push(&mut self, title: String, files: Option<Vec<PathBuf>>) {
-        if let Some(f) = files {
-            if let [png, svg] = &f[..] {
-                self.plots.push(Plot {
-                    title,
-                    png: png.clone(),
-                    svg: svg.clone(),
-                });
-            }
+        if let Some(f) = files
+            && let [png, svg] = &f[..]
+        {
+            self.plots.push(Plot {
+                title,
+                png: png.clone(),
+                svg: svg.clone(),
+            });
         }
     }
 }

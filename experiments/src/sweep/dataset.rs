@@ -8,6 +8,7 @@
 //! `<unique>` differs per process, so shards and restarts never collide; `s<K>of<N>` tells which
 //! shard wrote a file, so a shard can recognise (and `--force` can remove) its own files only.
 
+use std::collections::hash_map::Entry;
 use std::collections::{HashMap, HashSet};
 use std::fs;
 use std::io;
@@ -408,10 +409,11 @@ pub fn scan(dir: &Path) -> Result<Existing, DirError> {
     for f in output::table_files(dir, Table::Runs)? {
         let fi = ex.files.len() as u32;
         for (id, status) in output::read_run_ids_in(&f)? {
-            if ex.rows.contains_key(&id) {
-                ex.duplicates.push(id);
-            } else {
-                ex.rows.insert(id, (status_str(&status), fi));
+            match ex.rows.entry(id) {
+                Entry::Occupied(e) => ex.duplicates.push(e.key().clone()),
+                Entry::Vacant(e) => {
+                    e.insert((status_str(&status), fi));
+                }
             }
         }
         ex.files.push(f);

@@ -228,9 +228,9 @@ impl SweepPlan {
 
         // Axes and fixed overrides, flattened to dotted keys.
         let mut axes_raw: Vec<(String, toml::Value)> = Vec::new();
-        flatten(&file.axes, "", &mut axes_raw, true);
+        flatten(&file.axes, "", &mut axes_raw);
         let mut set: Vec<(String, toml::Value)> = Vec::new();
-        flatten(&file.set, "", &mut set, false);
+        flatten(&file.set, "", &mut set);
         let cli = scenario::set_overrides(cli_sets)?;
 
         let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
@@ -623,9 +623,10 @@ fn parse_seeds(v: &toml::Value) -> Result<Vec<u64>, (String, String)> {
 }
 
 /// Flattens nested tables into dotted keys: `[axes.formation] n_uav = [..]` and
-/// `"formation.n_uav" = [..]` mean the same. Under `[axes]` only arrays are leaves; under
-/// `[set]` every non-table value is, so an override merges into a section instead of replacing it.
-fn flatten(t: &toml::Table, prefix: &str, out: &mut Vec<(String, toml::Value)>, axes: bool) {
+/// `"formation.n_uav" = [..]` mean the same. Every non-table value is a leaf (under `[set]` an
+/// override so merges into a section instead of replacing it; under `[axes]` the caller then
+/// requires each leaf to be an array).
+fn flatten(t: &toml::Table, prefix: &str, out: &mut Vec<(String, toml::Value)>) {
     for (k, v) in t {
         let key = if prefix.is_empty() {
             k.clone()
@@ -633,7 +634,7 @@ fn flatten(t: &toml::Table, prefix: &str, out: &mut Vec<(String, toml::Value)>, 
             format!("{prefix}.{k}")
         };
         match v {
-            toml::Value::Table(inner) => flatten(inner, &key, out, axes),
+            toml::Value::Table(inner) => flatten(inner, &key, out),
             v => out.push((key, v.clone())),
         }
     }

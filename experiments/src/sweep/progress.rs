@@ -90,7 +90,7 @@ impl Progress {
                 self.update_message();
             }
             Kind::Plain { last, last_decile } => {
-                let decile = if total > 0 { done * 10 / total } else { 10 };
+                let decile = (done * 10).checked_div(total).unwrap_or(10);
                 if last.elapsed() >= PLAIN_EVERY || decile > *last_decile || done == total {
                     *last = Instant::now();
                     *last_decile = decile;
