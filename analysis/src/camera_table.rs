@@ -2,25 +2,26 @@
 //! camera characterisation run (`experiments/scenarios/s711_camera_characterization.toml`).
 //!
 //! The thesis's accuracy figures are **maxima**: "the maximum errors … inside the 99.7 % quantile"
-//! (L8777, L8943). Per static position (pose index) this module computes the 99.7 % quantile and
-//! the mean of the absolute errors (range, ‖Δx‖, bearing, elevation, ψ_ij), the delivered rate
-//! and the latency; Table 7.1 then takes, like the thesis, the range errors of the positions at
-//! the nominal attitude (marker facing the camera, L8770), the bearing and elevation errors of all
-//! positions, and the attitude errors of the positions up to 2.5 m (L8800). Fig 7.6 compares the
-//! measured maximum range error per range with Eq 5.6, `δe = e²/(l f) δp`, for this system
-//! (f = 220 px, l = 0.28 m) and the literature system of \[29\] (752×480, f ≈ 517 px, l = 0.22 m).
+//! (§7.1.1.2, L8777, L8943). Per static position (pose index) this module computes the 99.7 %
+//! quantile and the mean of the absolute errors (range, ‖Δx‖, bearing, elevation, ψ_ij), the
+//! delivered rate and the latency; Table 7.1 then takes, like the thesis, the range errors of the
+//! positions at the nominal attitude (marker facing the camera, §7.1.1.2, L8769), the bearing and
+//! elevation errors of all positions, and the attitude errors of the positions up to 2.5 m
+//! (§7.1.1.2, L8802–8804). Fig 7.6 compares the measured maximum range error per range with Eq 5.6,
+//! `δe = e²/(l f) δp`, for this system (f = 220 px, l = 0.28 m) and the literature system of \[29\]
+//! (752×480, f ≈ 517 px, l = 0.22 m).
 //!
 //! The ψ_ij error stands in for the thesis's axis-angle attitude error: the measurements table
 //! carries the relative yaw only (the axis-angle error of the same detections is larger: 16.5°
 //! q99.7 over 3,000 frames of the worst pose — 2.5 m, seen from 8° above, marker pitched 20° —
-//! where ψ_ij gives 10°, above the thesis's 12° (L8808); the engine test
+//! where ψ_ij gives 10°, above the thesis's 12° (§7.1.1.2, L8808); the engine test
 //! `angle_and_attitude_errors_meet_table_7_1` bounds it on a grid without that pose).
 //!
 //! **Fig 7.6 cannot match the thesis in both of its statements.** With its own parameters
 //! (f = 220 px, l = 0.28 m, δp = 2.5 px) Eq 5.6 predicts 0.365 m at 3 m and 0.497 m at 3.5 m,
 //! while Table 7.1 and Fig 7.4a report < 0.20 m and ≈ 0.28 m there (0.55× and 0.56× the
-//! prediction); the prose (L8965) says the measured values are *larger* than predicted. The
-//! simulation follows the table: with the 0.25 px pixel-noise σ of `sensor.camera` the measured
+//! prediction); the prose (§7.1.1.2, L8965) says the measured values are *larger* than predicted.
+//! The simulation follows the table: with the 0.25 px pixel-noise σ of `sensor.camera` the measured
 //! maxima are 0.155 m and 0.216 m (0.43× Eq 5.6, 0.77× the thesis's figures; growth 3 → 3.5 m
 //! 1.39, Eq 5.6's e² gives 1.36). σ = 0.31 px meets 0.28 m at 3.5 m (0.284 m) but breaks the
 //! < 0.20 m bound at 3 m (0.210 m): the thesis's two figures grow faster than e².

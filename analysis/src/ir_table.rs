@@ -10,9 +10,9 @@
 //! Bearing and relative yaw are ill-conditioned near the vertical (at 75° elevation a 1 cm
 //! lateral error at 0.8 m is 3° of bearing, and the four beacons seen from below barely change
 //! their RSS with ψ). The thesis measured them with the marker near the observer's horizontal
-//! plane — the bearing sweep by rotating the observer on the spot (L9310), the attitude on
-//! trajectories up to 40° of elevation (L9500) — so [`Summary`] bounds them over the poses up to
-//! `BEARING_MAX_ELEVATION_DEG` and reports the steeper ones separately.
+//! plane — the bearing sweep by rotating the observer on the spot (§7.1.2.2, L9316), the attitude
+//! on trajectories up to 40° of elevation (Fig 7.10a, L9511–9513) — so [`Summary`] bounds them over
+//! the poses up to `BEARING_MAX_ELEVATION_DEG` and reports the steeper ones separately.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;

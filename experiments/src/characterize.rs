@@ -5,9 +5,9 @@
 //! `measurements` table: truth vs measurement in the observer's flying frame, or `detected =
 //! false` when the sensor delivered nothing for the target (a wrong ID, or an ID not decoded yet,
 //! counts as not detected). The camera is offered a capture on its 5 ms schedule grid but
-//! processes a frame only every 50–60 ms (its processing time, L8850); the offers it declines are
-//! not rows, so a camera run has 17–20 rows per second. The ideal and IR sensors capture at
-//! every offer, and every offer is a row.
+//! processes a frame only every 50–60 ms (its processing time, §7.1.1.2, L8848–8850); the offers it
+//! declines are not rows, so a camera run has 17–20 rows per second. The ideal and IR sensors
+//! capture at every offer, and every offer is a row.
 //!
 //! The harness is sensor-agnostic: it drives whatever [`SensorSystem`] the scenario selects
 //! through the [`RelativeSensor`] trait, so the ideal, IR and camera systems are measured the same

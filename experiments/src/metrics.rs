@@ -1,4 +1,4 @@
-//! Formation metrics from ground truth (MODEL §9, thesis L10459): M1, break / recover / M2,
+//! Formation metrics from ground truth (MODEL §9, thesis §7.2.4, L10459): M1, break / recover / M2,
 //! collisions. The controllers never see any of this; it reads the simulation's true states and
 //! the sensor's geometric detectability only.
 //!

@@ -90,7 +90,7 @@ pub(super) fn s2_claims_and_table(
             .join(", "),
     });
     // "when passing through curve2 and the clutter, the leader-follower approach performs
-    // worst" (L10517): LF's two worst segments.
+    // worst" (Fig 7.20c, L10517): LF's two worst segments.
     let mut ranked: Vec<(&String, f64)> = sl.iter().map(|(k, v)| (k, v.m1_mean_m)).collect();
     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
     let top2: Vec<&str> = ranked.iter().take(2).map(|x| x.0.as_str()).collect();
@@ -109,8 +109,8 @@ pub(super) fn s2_claims_and_table(
         note: "segment M1 = mean over runs of the time mean inside the segment".into(),
     });
     // "During the bottleneck periods both approaches performed worst since the formation had to
-    // be distorted" (L10532): among the segments where the formation is still whole (no run
-    // broke inside), the bottleneck is the most distorted, in both modes. Segments with breaks
+    // be distorted" (Fig 7.20c, L10532): among the segments where the formation is still whole (no
+    // run broke inside), the bottleneck is the most distorted, in both modes. Segments with breaks
     // carry the metres-large M1 of broken formations (and `start` also holds the end of the
     // round trip), which is not distortion.
     if let Some(b) = names.iter().find(|k| k.contains("bottleneck")) {

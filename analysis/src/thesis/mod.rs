@@ -6,7 +6,7 @@
 //! as bars in the thesis, so its *orderings* are the claims (VS below LF in every cell and every
 //! segment; LF worst in curve2 and the clutter; both bad in the bottleneck) and M2 = 25 % / 41.5 %
 //! its only numbers. The §7.3 flight statistics are reference points, not targets: the thesis
-//! found its simulation's errors smaller than its flights' (L11088).
+//! found its simulation's errors smaller than its flights' (§7.3.3, L11088).
 //!
 //! Every figure is computed here from the `runs`, `segments` and `series` tables, which hold
 //! ground-truth metrics (MODEL §9); nothing is read from the thesis but the numbers quoted in
@@ -34,25 +34,25 @@ pub use reference::RefStats;
 
 /// The thesis's numbers that the comparison quotes, with where they are written.
 pub mod thesis_figures {
-    /// Scenario 2 M2, virtual structure [%] (L10536).
+    /// Scenario 2 M2, virtual structure [%] (§7.2.4, L10534–10536).
     pub const M2_VS_PCT: f64 = 25.0;
-    /// Scenario 2 M2, leader-follower [%] (L10536).
+    /// Scenario 2 M2, leader-follower [%] (§7.2.4, L10534–10536).
     pub const M2_LF_PCT: f64 = 41.5;
     /// §7.3.1, 2-UAV LF with the camera at 1.5 m: horizontal range error mean \[m\] (L10750).
     pub const LF_CAM_RANGE_MEAN_M: f64 = 0.10;
-    /// Same, its standard deviation \[m\] (L10750).
+    /// Same, its standard deviation \[m\] (§7.3.1, L10750).
     pub const LF_CAM_RANGE_STD_M: f64 = 0.162;
-    /// Same, elevation error mean \[deg\] (L10766).
+    /// Same, elevation error mean \[deg\] (§7.3.1, L10766).
     pub const LF_CAM_ELEV_MEAN_DEG: f64 = 0.0;
-    /// Same, elevation error std \[deg\] (L10766).
+    /// Same, elevation error std \[deg\] (§7.3.1, L10766).
     pub const LF_CAM_ELEV_STD_DEG: f64 = 4.7;
     /// §7.3.3, 2-UAV VS with IR at 2.26 m: horizontal range error mean \[m\] (L11132).
     pub const VS_IR_RANGE_MEAN_M: f64 = 0.0;
-    /// Same, std \[m\] (L11132).
+    /// Same, std \[m\] (§7.3.3, L11132).
     pub const VS_IR_RANGE_STD_M: f64 = 0.272;
-    /// Same, elevation mean \[deg\] (L11132).
+    /// Same, elevation mean \[deg\] (§7.3.3, L11138).
     pub const VS_IR_ELEV_MEAN_DEG: f64 = 2.0;
-    /// Same, elevation std \[deg\] (L11132).
+    /// Same, elevation std \[deg\] (§7.3.3, L11138).
     pub const VS_IR_ELEV_STD_DEG: f64 = 5.0;
 }
 use thesis_figures as THESIS;

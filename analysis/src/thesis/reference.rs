@@ -1,5 +1,5 @@
 //! §7.3 reference flights: horizontal range and elevation errors of the 2-UAV set-ups, set
-//! beside the thesis's flight statistics as reference points, not targets (L11088).
+//! beside the thesis's flight statistics as reference points, not targets (§7.3.3, L11088).
 
 use std::path::Path;
 

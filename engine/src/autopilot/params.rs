@@ -71,13 +71,13 @@ impl Default for AutopilotConfig {
             kd_z: 3.0,
             // [chosen] 0.5 s velocity time constant, slower than the attitude loop.
             kv_h: 2.0,
-            // [thesis L8050] default formation height 1 m.
+            // [thesis §6.1.1, L8065] default formation height 1 m.
             takeoff_height_m: 1.0,
             // [chosen] gentle climb.
             climb_rate_mps: 0.5,
-            // [thesis L8085 "gradually decreasing the desired height"; rate chosen].
+            // [thesis §6.1.1, L8085 "gradually decreasing the desired height"; rate chosen].
             land_rate_mps: 0.3,
-            // [chosen] "gently turning off the motors" (L8160): a slow open descent.
+            // [chosen] "gently turning off the motors" (§6.1.1, L8166): a slow open descent.
             emergency_land_rate_mps: 0.3,
             // [chosen] 20 frames of the 40 Hz stack.
             sensing_timeout_s: 0.5,

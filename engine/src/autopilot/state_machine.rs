@@ -6,11 +6,12 @@
 //! DOWN. EMERGENCY_LANDING overrides every airborne state once the own height / velocity
 //! measurements have been missing for `sensing_timeout_s`; it descends "gently" without a height
 //! reference and turns the motors off after the expected touchdown time, then DOWN; take-off is
-//! refused until measurements are back (L8166).
+//! refused until measurements are back (§6.1.1, L8169).
 //!
 //! Choices: `operate` is accepted in HOME too (the formation controller holds the height itself),
 //! so scripted scenarios need not wait for the climb. `LeaderBack` changes nothing: after a lost
-//! leader the vehicle "is locked in hover mode until an operate or land command is issued" (L8145).
+//! leader the vehicle "is locked in hover mode until an operate or land command is issued"
+//! (§6.1.1, L8156).
 
 use super::AutopilotConfig;
 

@@ -1,6 +1,6 @@
 //! Obstacle avoidance from a short-range proximity sensor — beyond the thesis. The thesis's UAVs
-//! had none ("obstacle avoidance … future work", L11704), so the §7.2.4 comparison runs with it
-//! off; it is offered because a researcher asking "what would an avoidance term buy in the
+//! had none ("obstacle avoidance … future work", §8.1, L11704), so the §7.2.4 comparison runs with
+//! it off; it is offered because a researcher asking "what would an avoidance term buy in the
 //! cluttered course?" needs it.
 //!
 //! Model: a ring of range sensors (sonar / time-of-flight class) on the body reports, for each

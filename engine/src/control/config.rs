@@ -10,10 +10,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum KPerp {
-    /// K⊥ = 0, as the thesis ran it (L7215: "for simplicity ... this work considers K⊥ = 0").
+    /// K⊥ = 0, as the thesis ran it (§5.2.1.1, L7238: "for simplicity ... this work considers
+    /// K⊥ = 0").
     #[default]
     Zero,
-    /// K⊥ from Proposition 1 (L7200, orientation of the k side restored; module docs).
+    /// K⊥ from Proposition 1 (§5.2.1.1, L7153–7166, orientation of the k side restored;
+    /// module docs).
     Proof,
 }
 
@@ -42,7 +44,7 @@ pub struct ControlConfig {
     /// K⊥ of Eq 5.21: `zero` (the thesis) or `proof`.
     pub k_perp: KPerp,
     /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which had
-    /// none (L11704); off by default and in the thesis comparison.
+    /// none (§8.1, L11704); off by default and in the thesis comparison.
     pub avoidance: AvoidanceConfig,
 }
 

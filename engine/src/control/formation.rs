@@ -1,5 +1,5 @@
 //! Formation specification and the baseline formation controller, §4.2.2 Eqs 4.9–4.13 with the
-//! yaw law 4.11 and Laplacian weights L_ij = 1/N_i (thesis L10418).
+//! yaw law 4.11 and Laplacian weights L_ij = 1/N_i (thesis §7.2.4, L10418).
 //!
 //! Signs follow MODEL.md §0/§7 (the printed 4.7/4.9 and 4.11 are reversed with respect to the
 //! definitions z_ij = z_j − z_i, β_ij = atan2 of x_ij in L_i):

@@ -39,7 +39,7 @@ pub struct QuadrotorConfig {
 impl Default for QuadrotorConfig {
     fn default() -> Self {
         Self {
-            // [chosen] AscTec Hummingbird ≈ 0.40 kg with battery (thesis L8298) plus the IR
+            // [chosen] AscTec Hummingbird ≈ 0.40 kg with battery (thesis §6.2.1, L8303) plus the IR
             // system (110–200 g, §5.1) and camera (63 g): ≈ 0.65 kg. RotorS's Hummingbird model
             // uses 0.68 kg.
             mass_kg: 0.65,

@@ -12,8 +12,8 @@
 //! (L3630) adds `x_ij × Ω` without Δt; the kinematics above (a rotation by −ψ̇_i Δt per step,
 //! `dβ_ij/dt = −ψ̇_i` for a static neighbour, MODEL §0) is what is implemented and tested.
 //!
-//! Delayed measurements (camera ≈ 150 ms, L8850) are fused at arrival with a measurement model
-//! referred to the current state instead of as if current: the capture-frame position is
+//! Delayed measurements (camera ≈ 150 ms, §7.1.1.2, L8852) are fused at arrival with a measurement
+//! model referred to the current state instead of as if current: the capture-frame position is
 //! turned into the current frame with the observer's yaw change since capture (a small ring
 //! buffer of the integrated gyro yaw), and the neighbour's relative motion over the delay is
 //! accounted for in `H = [I, −d·I, 0]` (`x_cap ≈ x_now − d·v_now`). The thesis fused its
@@ -64,15 +64,15 @@ pub struct TrackerConfig {
     /// track then keeps accepting ID-less measurements until one with its ID arrives ("the
     /// situation returns to normal as soon the ID initialization is finalized"). 0 disables it.
     /// \[chosen\] 3.0 s: the camera forgets a marker 1 s after losing it and then needs ≈ 2–3.5 s
-    /// to decode its ID again (> 5 pulse intervals, L4440); without the lost mode a neighbour
-    /// that left the FOV for ≈ 1 s is missing for 3–4.5 s. Over 3 s a neighbour that holds its
-    /// formation slot stays near its last relative position, which is what a remembered track
-    /// assumes (it turns with the own yaw but is not coasted with a velocity estimate that has
-    /// gone stale).
+    /// to decode its ID again (> 5 pulse intervals, §5.1.1.1, L4443); without the lost mode a
+    /// neighbour that left the FOV for ≈ 1 s is missing for 3–4.5 s. Over 3 s a neighbour that
+    /// holds its formation slot stays near its last relative position, which is what a remembered
+    /// track assumes (it turns with the own yaw but is not coasted with a velocity estimate that
+    /// has gone stale).
     pub lost_mode_s: f64,
-    /// "Sufficiently close" (L4605): an ID-less measurement re-acquires or updates a lost track
-    /// only within this distance of the track's estimate \[m\], and only if no other track is as
-    /// close. \[chosen\] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
+    /// "Sufficiently close" (§5.1.1.2, L4611): an ID-less measurement re-acquires or updates a lost
+    /// track only within this distance of the track's estimate \[m\], and only if no other track is
+    /// as close. \[chosen\] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
     /// its slot is never taken for another.
     pub lost_gate_m: f64,
 }

@@ -28,10 +28,10 @@ pub struct SelfStateConfig {
     /// Random walk of the disturbance f [m/s² per √s] (1σ change of f over 1 s). \[chosen\] 0.05:
     /// wind and thrust-scale drift (battery sag) change over tens of seconds.
     pub dist_walk_mps2_per_rt_s: f64,
-    /// Height-measurement std used by the filter \[m\]. \[thesis\] 0.07 (L8227); keep equal to
-    /// `SelfSensorConfig::height_std_m`.
+    /// Height-measurement std used by the filter \[m\]. \[thesis\] 0.07 (§6.2.1, L8227); keep equal
+    /// to `SelfSensorConfig::height_std_m`.
     pub height_meas_std_m: f64,
-    /// Optic-flow std used by the filter [m/s]. \[thesis\] 0.20 (L8229); keep equal to
+    /// Optic-flow std used by the filter [m/s]. \[thesis\] 0.20 (§6.2.1, L8229); keep equal to
     /// `SelfSensorConfig::flow_std_mps`.
     pub flow_meas_std_mps: f64,
     /// Initial height std \[m\]. \[chosen\] 0.1: the start height is known (on the ground).

@@ -1,6 +1,6 @@
 //! Frames and rotations (MODEL §0). Conventions: `W` world (z up), `B` body (x front),
 //! `L` flying frame (origin at the UAV, z = world z, yaw = ψ), `F` formation frame.
-//! Euler angles are extrinsic x-y-z, `R = Rψ·Rθ·Rφ` (thesis L1700), which is nalgebra's
+//! Euler angles are extrinsic x-y-z, `R = Rψ·Rθ·Rφ` (thesis §3.2, L1706–1761), which is nalgebra's
 //! `UnitQuaternion::from_euler_angles(φ, θ, ψ)`.
 
 pub mod geom;

@@ -7,8 +7,8 @@ use nalgebra::{Matrix3, Vector3};
 pub mod self_sensors;
 
 /// `RelMeasurement::target` of a measurement without an ID: the camera extracts a marker's pose
-/// from its first frame but needs > 5 pulse intervals (≈ 2–3.5 s) for its ID (L4440). Such
-/// measurements never reach the laws directly; the neighbour tracker's lost mode (§5.1.1.2,
+/// from its first frame but needs > 5 pulse intervals (≈ 2–3.5 s) for its ID (§5.1.1.1, L4443).
+/// Such measurements never reach the laws directly; the neighbour tracker's lost mode (§5.1.1.2,
 /// L4605) accepts them for a track it lost, when they fall close to that track's estimate.
 pub const UNIDENTIFIED: usize = usize::MAX;
 
@@ -24,7 +24,7 @@ impl RelMeasurement {
 /// observer's flying frame L at capture time (Eq 4.5's `x^{L_i}_{o,ij}`, `ψ_{o,ij}`).
 ///
 /// The measurement may be delivered later than `t_capture_s` (the camera's ≈150 ms delay,
-/// thesis L8850); the tracker compensates for the observer's rotation and the neighbour's
+/// thesis §7.1.1.2, L8852); the tracker compensates for the observer's rotation and the neighbour's
 /// relative motion since capture.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RelMeasurement {

@@ -13,9 +13,9 @@ use crate::math::{euler, world_to_flying};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SelfSensorConfig {
-    /// Height-sensor noise std \[m\]. \[thesis\] 7 cm (L8227).
+    /// Height-sensor noise std \[m\]. \[thesis\] 7 cm (§6.2.1, L8227).
     pub height_std_m: f64,
-    /// Optic-flow horizontal-velocity noise std per axis [m/s]. \[thesis\] 20 cm/s (L8229).
+    /// Optic-flow horizontal-velocity noise std per axis [m/s]. \[thesis\] 20 cm/s (§6.2.1, L8229).
     pub flow_std_mps: f64,
     /// IMU roll/pitch noise std \[deg\]. \[chosen\] 0.5°: a typical complementary-filter attitude
     /// jitter for small quadrotor IMUs; it enters the estimators as ≈ g·0.009 = 0.09 m/s² of
@@ -25,7 +25,8 @@ pub struct SelfSensorConfig {
     /// autopilot's low-pass filter at 40 Hz.
     pub gyro_std_dps: f64,
     /// Rate at which the stack samples these sensors \[Hz\]. \[chosen\] 40 Hz, the rate of the
-    /// thesis's onboard stack (L8878). Scheduling is the caller's job; this is the setting.
+    /// thesis's onboard stack (§7.1.1.2, L8878). Scheduling is the caller's job; this is the
+    /// setting.
     pub rate_hz: f64,
     /// Test switch: height and optic flow stop (return `None`) from this time on \[s\], to
     /// exercise the emergency landing (MODEL §2 safety trigger 2). `None` = never.

@@ -196,7 +196,8 @@ impl Steering {
                 });
                 for ((link, rng), v) in links.iter_mut().zip(vehicles.iter_mut()) {
                     link.send(t, cmd, rng);
-                    // A dead link holds the formation in place (the thesis's worst case, L10280).
+                    // A dead link holds the formation in place (the thesis's worst case, §7.2.3,
+                    // L10299).
                     v.vs_cmd = link.receive(t).unwrap_or(VsCommand::hold(fg[2]));
                 }
             }
@@ -227,9 +228,9 @@ impl Steering {
                         Some((v, 0.0))
                     }
                     // The script is written in the formation frame ("away from the formation",
-                    // L10506); the teleoperator, watching the formation and the leader, turns it
-                    // into the leader's flying frame: v_l = R(ψ̂_f − ψ_l) v_F. (Reading it as the
-                    // leader's own frame sent the leader *into* the formation: with aperture
+                    // §7.2.4, L10506); the teleoperator, watching the formation and the leader,
+                    // turns it into the leader's flying frame: v_l = R(ψ̂_f − ψ_l) v_F. (Reading it
+                    // as the leader's own frame sent the leader *into* the formation: with aperture
                     // control the front UAV faces its neighbours, backwards.)
                     SteeringDriver::Script(tp) => {
                         let (v, w) = tp.command(tr);

@@ -101,7 +101,8 @@ pub struct SteeringConfig {
     /// Teleoperator script.
     pub teleop: Vec<external::teleop::TeleopSegment>,
     /// Teleoperator script for leader-follower, when it must differ (§7.2.4: the LF leader could
-    /// only move away from the formation and not rotate it, L10506). Empty: `teleop` is used.
+    /// only move away from the formation and not rotate it, §7.2.4, L10506). Empty: `teleop` is
+    /// used.
     pub teleop_leader: Vec<external::teleop::TeleopSegment>,
     /// Fly `teleop` (the full script) in leader-follower too, ignoring `teleop_leader`: the
     /// stricter comparison.

@@ -46,7 +46,7 @@ pub struct VsCommand {
 }
 
 impl Default for VsCommand {
-    /// The default motion command of `formation-config` (§6.1.1, L8005): zero velocity at 1 m.
+    /// The default motion command of `formation-config` (§6.1.1, L8063–8065): zero velocity at 1 m.
     fn default() -> Self {
         Self::hold(1.0)
     }

@@ -10,10 +10,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CameraPreset {
-    /// The thesis's real camera (Caspa FS): 320×240 px, calibrated f = 220 px (L8926), i.e.
-    /// ≈ 72° × 57° by Eq 5.9. Used by the §7.1.1 characterisation (Table 7.1, Fig 7.6).
+    /// The thesis's real camera (Caspa FS): 320×240 px, calibrated f = 220 px (§7.1.1.2, L8926),
+    /// i.e. ≈ 72° × 57° by Eq 5.9. Used by the §7.1.1 characterisation (Table 7.1, Fig 7.6).
     Real,
-    /// The simulated camera of the §7.2 formation scenarios: 90° horizontal FOV (L9844), so
+    /// The simulated camera of the §7.2 formation scenarios: 90° horizontal FOV (§7.2.1, L9844), so
     /// f = 160 px at 320 px by Eq 5.9.
     Sim90,
 }
@@ -66,24 +66,25 @@ pub struct CameraConfig {
     pub k1: f64,
     /// Radial distortion k2 [chosen: 0].
     pub k2: f64,
-    /// Bound of the pixel noise of each blob centre \[px\] (thesis: at most 2.5 px, L8250).
+    /// Bound of the pixel noise of each blob centre \[px\] (thesis: at most 2.5 px, §6.2.1, L8250).
     pub pixel_noise_px: f64,
     /// σ of the pixel noise before truncation \[px\]: each blob centre gets an isotropic 2-D
     /// Gaussian offset, redrawn until its norm is ≤ `pixel_noise_px` [chosen: 0.25 px, so that the
     /// P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile); the
     /// bound is what the thesis gives, the spread inside it is not reported].
     pub pixel_noise_std_px: f64,
-    /// Marker circumsphere diameter \[m\] (thesis: 0.28 m, L4948); the §5.1.1.4 layout is scaled
-    /// about the body centre to this size.
+    /// Marker circumsphere diameter \[m\] (thesis: 0.28 m, §5.1.1.4, L4947); the §5.1.1.4 layout is
+    /// scaled about the body centre to this size.
     pub marker_circumsphere_m: f64,
-    /// Beacon diffuser diameter \[m\] (thesis: 2 cm, L4959).
+    /// Beacon diffuser diameter \[m\] (thesis: 2 cm, §5.1.1.4, L4953).
     pub diffuser_m: f64,
     /// Halo added to a beacon blob's geometric diameter \[px\] [chosen: 1.5 px: an active LED
     /// saturates the pixels around its diffuser, so far blobs stay a few pixels wide].
     pub blob_halo_px: f64,
     /// Blobs whose centres are closer than this merge into one \[px\] [chosen: 4.5 px, the
-    /// constant merge threshold of L9105; with the real camera the closest beacon pair of the
-    /// layout merges at ≈ 3.9 m head-on, ending detection near 3.5–4 m as in L8985].
+    /// constant merge threshold of §7.1.1.3, L9103–9105; with the real camera the closest beacon
+    /// pair of the layout merges at ≈ 3.9 m head-on, ending detection near 3.5–4 m as in
+    /// §7.1.1.2, L8985].
     pub merge_px: f64,
     /// σc1: blobs with fewer pixels are dropped \[px\] [chosen: 2.0].
     pub sigma_c1_px: f64,
@@ -96,7 +97,8 @@ pub struct CameraConfig {
     /// Closest range the pruning thresholds must admit \[m\] [chosen: 0.5 m].
     pub prune_min_range_m: f64,
     /// σc4 = this × `pixel_noise_px` \[px\]: the maximum reprojection error of the fourth beacon
-    /// (L8644: proportional to the Eq 5.8 pixel error with a manual constant) [chosen: 2.0].
+    /// (§7.1.1.1, L8644: proportional to the Eq 5.8 pixel error with a manual constant)
+    /// [chosen: 2.0].
     pub sigma_c4_factor: f64,
     /// σc5: minimum pixel count of an ID blob \[px\] [chosen: 2.0].
     pub sigma_c5_px: f64,
@@ -104,22 +106,25 @@ pub struct CameraConfig {
     pub false_blobs_per_frame: f64,
     /// Covariance model reported with each measurement.
     pub covariance: CameraCovariance,
-    /// Longitudinal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.15 m at 3 m, L8835).
+    /// Longitudinal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.15 m at 3 m, §7.1.1.2,
+    /// L8838–8840).
     pub sigma_long_m: f64,
-    /// Transversal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.03 m at 3 m, L8835).
+    /// Transversal σ at `sigma_ref_range_m` \[m\] (thesis fit: 0.03 m at 3 m, §7.1.1.2,
+    /// L8838–8840).
     pub sigma_trans_m: f64,
-    /// Range at which the σ's above hold; both axes are linear in range \[m\] (L8835).
+    /// Range at which the σ's above hold; both axes are linear in range \[m\] (§7.1.1.2, L8836).
     pub sigma_ref_range_m: f64,
-    /// σ of the spherical model \[m\] (thesis: 0.15 m, L8893).
+    /// σ of the spherical model \[m\] (thesis: 0.15 m, §7.1.1.2, L8887).
     pub sigma_spherical_m: f64,
     /// σ reported for ψ_ij \[deg\] [chosen: 5°, a third of the < 15° maximum of Table 7.1].
     pub rel_yaw_std_deg: f64,
     /// Frame processing time with no marker in view \[ms\] [chosen with the next key so that one
-    /// neighbour gives 20 Hz and two give 17 Hz, L8850: 1/20 s = b + m, 1/17 s = b + 2m].
+    /// neighbour gives 20 Hz and two give 17 Hz, §7.1.1.2, L8848–8850: 1/20 s = b + m,
+    /// 1/17 s = b + 2m].
     pub frame_base_ms: f64,
     /// Extra processing time per extracted marker \[ms\].
     pub frame_per_marker_ms: f64,
-    /// Capture-to-delivery delay \[ms\] (thesis: ≈ 150 ms, L8850).
+    /// Capture-to-delivery delay \[ms\] (thesis: ≈ 150 ms, §7.1.1.2, L8852).
     pub delay_ms: f64,
     /// Camera height on its support above the arm plane \[m\]; none = Eq 5.10 with this camera's
     /// vertical FOV plus a 1 cm margin for the arm thickness.

@@ -5,8 +5,8 @@
 //! (bearing error, constant) — both without the cos² factors, i.e. their maxima — motivate a
 //! longitudinal–transversal covariance: an ellipsoid with its major axis along the line of sight
 //! and the two transversal axes equal. The thesis then fitted both axes as **linear functions of
-//! the range** through σ_long = 0.15 m and σ_trans = 0.03 m at 3 m (L8835); that fit is what is
-//! implemented (MODEL §5). The spherical (0.15 m)² model is the baseline of Fig 7.5.
+//! the range** through σ_long = 0.15 m and σ_trans = 0.03 m at 3 m (§7.1.1.2, L8836–8840); that fit
+//! is what is implemented (MODEL §5). The spherical (0.15 m)² model is the baseline of Fig 7.5.
 
 use super::config::CameraCovariance;
 use nalgebra::{Matrix3, Vector3};

@@ -254,7 +254,8 @@ impl Extractor {
                 break;
             };
             // A marker lost for a few frames re-appears where its slot predicts it: keep the slot
-            // and its ID histogram (the thesis's "lost mode" serves the same purpose, L4605).
+            // and its ID histogram (the thesis's "lost mode" serves the same purpose, §5.1.1.2,
+            // L4605).
             let mut target = None;
             for s in 0..MAX_SLOTS {
                 let sl = &self.slots[s];
@@ -491,9 +492,9 @@ impl Extractor {
 
     /// The best P3P hypothesis for blobs `blobs[k]` ↔ beacons `perm[k]`: P3P on three of the four
     /// associations, the solution chosen by the remaining one's reprojection error, over the four
-    /// choices of the three (L4370: "three of the associations are fed into the P3P algorithm
-    /// … the other associations are used to select the right solution"). Any single triple is
-    /// ill-conditioned in attitude when its plane faces the camera (the tilt is then a
+    /// choices of the three (§5.1.1.1, L4384–4393: "three of the associations are fed into the P3P
+    /// algorithm … the other associations are used to select the right solution"). Any single
+    /// triple is ill-conditioned in attitude when its plane faces the camera (the tilt is then a
     /// second-order effect of foreshortening): b1–b3 do so when the marker is pitched 20° and
     /// seen from 8° above, where P3P on them alone gave ψ_ij errors of 14° at 1 m with 0.25 px
     /// noise. The triple whose solution best predicts the fourth beacon is the well-conditioned one.

@@ -3,9 +3,9 @@
 //! UAV k's ID beacon is lit for `on_s` at the start of every period `P_k = base + k·step`
 //! (its own phase). Each tracked marker records whether its ID blob is lit in every processed
 //! frame; the time between two rising edges (off → on) is one "pulse interval" sample. Samples
-//! go into a histogram; the intervals with **more than five appearances** (L4440) are averaged
-//! — only the cluster of such bins around the most frequent one, so that intervals doubled by a
-//! missed pulse do not bias the mean — and the mean is matched to the nearest period of the
+//! go into a histogram; the intervals with **more than five appearances** (§5.1.1.1, L4443) are
+//! averaged — only the cluster of such bins around the most frequent one, so that intervals doubled
+//! by a missed pulse do not bias the mean — and the mean is matched to the nearest period of the
 //! table. Until one interval qualifies the ID is unknown, and measurements of that marker are
 //! not delivered.
 
@@ -14,7 +14,7 @@
 pub const BIN_S: f64 = 0.02;
 /// Histogram length (intervals up to `BINS · BIN_S` = 3.2 s).
 pub const BINS: usize = 160;
-/// Appearances an interval needs before it counts (L4440: "more than five").
+/// Appearances an interval needs before it counts (§5.1.1.1, L4443: "more than five").
 pub const MIN_APPEARANCES: u16 = 6;
 
 /// The per-UAV pulse table.

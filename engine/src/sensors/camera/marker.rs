@@ -10,10 +10,10 @@
 //! Layout (Fig 5.6, L4915–4950): b1, b2 on top of the two arms nearest the camera front; b3 on
 //! the camera support at a height different from the arm length (no symmetry between the
 //! beacons); b4 raised above the arms and off the centre line, which breaks the layout's mirror
-//! symmetry; the red ID beacon below b4. The nominal coordinates below (with 17 cm arms) have a circumsphere of ≈ 0.28 m
-//! (the thesis's l, L4948); the layout is scaled about the body centre to the configured l.
-//! The exact heights are ours: the thesis derives them from βv, βh < θv, θh without reporting
-//! them (L4930).
+//! symmetry; the red ID beacon below b4. The nominal coordinates below (with 17 cm arms) have a
+//! circumsphere of ≈ 0.28 m (the thesis's l, §5.1.1.4, L4947); the layout is scaled about the
+//! body centre to the configured l. The exact heights are ours: the thesis derives them from
+//! βv, βh < θv, θh without reporting them (§5.1.1.4, L4931).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -33,7 +33,7 @@ pub const NOMINAL_BEACONS_B: [[f64; 3]; 4] = [
     [0.0, 0.0, 0.165],
     [0.0, 0.110, 0.100],
 ];
-/// Nominal ID beacon position, below b4 (L4955) \[m\].
+/// Nominal ID beacon position, below b4 (§5.1.1.4, L4949) \[m\].
 pub const NOMINAL_ID_B: [f64; 3] = [0.0, 0.110, 0.060];
 
 /// The marker: four localisation beacons and the pulsing ID beacon, in the body frame.
@@ -192,8 +192,8 @@ pub fn segment_hits_aabb(
     true
 }
 
-/// The parts of a UAV that block lines of sight, in its body frame (simple shapes, as for
-/// other UAVs in the issue): the central hub, the four arms and the camera support. Spinning
+/// The parts of a UAV that block lines of sight, in its body frame (simple shapes, enough for
+/// UAVs occluding one another): the central hub, the four arms and the camera support. Spinning
 /// propellers are treated as transparent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BodyShape {
@@ -300,7 +300,8 @@ mod tests {
         let (_, r) = min_enclosing_sphere(&m.beacons_b);
         assert!((2.0 * r - 0.22).abs() < 1e-9);
         // All six distances differ (except the b1/b2 mirror pair's distances to b3 and b4, which
-        // the chirality of a rigid pose separates): b3's height is not the arm length (L4930).
+        // the chirality of a rigid pose separates): b3's height is not the arm length (§5.1.1.4,
+        // L4919–4921).
         let d = |i: usize, j: usize| (nominal[i] - nominal[j]).norm();
         assert!((d(0, 1) - d(0, 2)).abs() > 0.01 && (d(2, 3) - d(0, 1)).abs() > 0.01);
         // Non-coplanar: P3P plus a fourth point is well posed.

@@ -13,14 +13,15 @@
 //! [`UNIDENTIFIED`](super::UNIDENTIFIED), which only the tracker's lost mode may use (§5.1.1.2,
 //! L4605). The measurement's `target` comes from the decoded ID, never from the truth.
 //!
-//! **Timing** (L8850): a frame is captured when the previous one has been processed; processing
-//! takes `frame_base_ms + frame_per_marker_ms · (markers extracted)`, which with the defaults gives
-//! 20 Hz with one neighbour in view and 17 Hz with two. Captures fall on a 5 ms grid of physics
-//! steps (the schedule keeps the exact times, so the mean rate is not quantised). Measurements
-//! carry their capture time and are delivered `delay_ms` (150 ms) later by the simulation.
+//! **Timing** (§7.1.1.2, L8846–8852): a frame is captured when the previous one has been processed;
+//! processing takes `frame_base_ms + frame_per_marker_ms · (markers extracted)`, which with the
+//! defaults gives 20 Hz with one neighbour in view and 17 Hz with two. Captures fall on a 5 ms grid
+//! of physics steps (the schedule keeps the exact times, so the mean rate is not quantised).
+//! Measurements carry their capture time and are delivered `delay_ms` (150 ms) later by the
+//! simulation.
 //!
 //! The relative pose is rotated from the camera into the flying frame L_i with the observer's
-//! roll and pitch (§5.1.1.2, L4560), taken here from the true attitude (the AHRS bias of the
+//! roll and pitch (§5.1.1.2, L4546–4548), taken here from the true attitude (the AHRS bias of the
 //! vehicle model is not visible behind the sensor trait).
 
 pub mod blobs;
@@ -360,7 +361,7 @@ impl CameraSystem {
             // Markers with a decoded ID of another UAV reach the tracker under that ID; markers
             // whose ID is still being decoded reach it as UNIDENTIFIED, for the tracker's lost
             // mode only (§5.1.1.2, L4605); a marker decoded as the observer itself or as no UAV
-            // of the formation is a false positive the ID check filtered out (L4445).
+            // of the formation is a false positive the ID check filtered out (§5.1.1.1, L4445).
             let j = match (target, slot.decoder.mean_interval_s()) {
                 (Some(j), _) if j != i => j,
                 (None, None) => super::UNIDENTIFIED,

@@ -1,5 +1,5 @@
 //! Perspective-three-point (P3P) pose from three 2-D/3-D correspondences, the solver of the
-//! marker extraction (§5.1.1.1, L4370; the thesis uses Kneip et al. 2011, ref \[62\]). Implemented
+//! marker extraction (§5.1.1.1, L4384; the thesis uses Kneip et al. 2011, ref \[62\]). Implemented
 //! here in the equivalent closed form of Grunert (1841) as reviewed by Haralick et al. (1994):
 //! the three distances s_k along the bearing rays obey the law of cosines
 //!

@@ -112,8 +112,8 @@ fn outside_the_fov_is_not_detected() {
 }
 
 /// The range at which extraction stops: beacons merge (constant 4.5 px threshold). Real camera,
-/// marker facing the camera: detection holds to ≥ 3.5 m and ends before 4.5 m (L8985: "reliably
-/// up to 4 m … at larger ranges the beacons start to merge").
+/// marker facing the camera: detection holds to ≥ 3.5 m and ends before 4.5 m (§7.1.1.2, L8985:
+/// "reliably up to 4 m … at larger ranges the beacons start to merge").
 #[test]
 fn detection_ends_where_the_beacons_merge() {
     let cfg = real_cfg();
@@ -817,7 +817,7 @@ fn lost_mode_bridges_the_id_decoding_after_a_neighbour_re_enters_the_fov() {
 /// camera and its tilt is a second-order effect of foreshortening. With P3P on b1–b3 only (b4 the
 /// check) ψ_ij had a mean error of 6–7° and a 99.7 % quantile of 14° at 1 and 2 m with 0.25 px
 /// noise; choosing the triple by the remaining beacon brings the quantile under the thesis's
-/// 12° (L8808) and the mean under 4°.
+/// 12° (§7.1.1.2, L8808) and the mean under 4°.
 #[test]
 fn attitude_of_a_pitched_marker_seen_from_above() {
     let cfg = real_cfg();

@@ -10,8 +10,8 @@
 //!   f and g held.
 //!
 //! Receiver and beacon positions are not optimised (the thesis: small position errors only
-//! produce small errors, L6290). C_b of the other beacons comes from RSS taken at one fixed
-//! relative position in front of a reference receiver, compared with the reference beacon's
+//! produce small errors, §5.1.2.4, L6290). C_b of the other beacons comes from RSS taken at one
+//! fixed relative position in front of a reference receiver, compared with the reference beacon's
 //! (`beacon_gain`). Dynamic matrices are fine here: calibration is not part of the step.
 
 use super::geometry::{az_el, heading};

@@ -6,8 +6,8 @@
 //! A faithful-but-cheap model (MODEL §6): the report rate, the slot capacity (a TDMA period of
 //! N_s slots holds N_s / 2 beacons, i.e. ⌊N_s / (2 N_b)⌋ markers including the observer's own, so
 //! six neighbours with the thesis's values — "six different UAVs can be simultaneously
-//! detected", L9607), and a report latency. Slot synchronisation (Appendix C's consensus) is
-//! assumed converged: markers within the capacity never collide.
+//! detected", §7.1.2.2, L9607), and a report latency. Slot synchronisation (Appendix C's consensus)
+//! is assumed converged: markers within the capacity never collide.
 
 use serde::{Deserialize, Serialize};
 
@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChannelConfig {
-    /// Slots per TDMA period N_s. \[thesis\] 60 (L6590).
+    /// Slots per TDMA period N_s. \[thesis\] 60 (§5.1.2.5, L6589).
     pub slots: u32,
     /// TDMA periods per report N_c. \[thesis\] 20.
     pub periods_per_report: u32,
@@ -24,7 +24,7 @@ pub struct ChannelConfig {
     /// Capture-to-delivery latency of a report \[s\]. \[chosen\] 0.02 s: the RSS of a report are
     /// gathered over one report period (12 ms, so they are on average 6 ms old when it closes),
     /// then the board relays them and the driver runs the EKF (≈ 8 ms serial + processing).
-    /// The thesis measured "< 50 ms" without resolving it (L9595).
+    /// The thesis measured "< 50 ms" without resolving it (§7.1.2.2, L9473–9475).
     pub latency_s: f64,
     /// Maximum number of neighbour markers in one TDMA period; `None` = derived from the slots,
     /// ⌊N_s / (2 N_b)⌋ − 1 (the observer's own marker takes one super-slot).

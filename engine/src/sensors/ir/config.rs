@@ -1,9 +1,9 @@
 //! The IR system's parameters, the `sensor.ir` section of a scenario (thesis §5.1.2, MODEL §6),
 //! with their semantic checks: the whole section ([`IrConfig`]), beacon-ID acquisition
 //! ([`IdConfig`], Appendix B) and pose extraction ([`EstimatorConfig`], Eqs 5.13–5.15 and the
-//! L5805–5850 selection, shared by `pose_ekf` and `selection`). The geometry's and the channel's
-//! own parameters live beside their models (`geometry.rs`, `channel.rs`), the RSS curves in
-//! `rss`.
+//! §5.1.2.2 selection (L5805–5850), shared by `pose_ekf` and `selection`). The geometry's and the
+//! channel's own parameters live beside their models (`geometry.rs`, `channel.rs`), the RSS curves
+//! in `rss`.
 
 use super::channel::ChannelConfig;
 use super::geometry::{GeometryConfig, IrGeometry};
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 pub struct IdConfig {
     /// Model the ID acquisition bit by bit (fuzzy bits, decoding); `false` = IDs known at once.
     pub enabled: bool,
-    /// Fuzzy weight w of Eq B.1. \[thesis\] 0.5 (L12200).
+    /// Fuzzy weight w of Eq B.1. \[thesis\] 0.5 (L12156).
     pub fuzzy_weight: f64,
     /// Probability of a false pulse in an empty slot (external IR, reflections) [-].
     /// \[chosen\] 0: a clean indoor channel; raise it to study ID robustness.
@@ -44,20 +44,20 @@ pub struct IrConfig {
     /// Beacons, receivers, faults, UAV shapes.
     pub geometry: GeometryConfig,
     /// True f and g of every receiver. \[thesis\] one calibrated set for all receivers in
-    /// simulation (L8265); values \[chosen\] (rss.rs).
+    /// simulation (§6.2.1, L8262–8264); values \[chosen\] (rss.rs).
     pub rss: RssModel,
     /// Detection threshold [RSS units]: smaller RSS are "no pulse" (App. B) and never
     /// measurements. \[chosen\] 200 = g(0.04): head-on detection to 5 m, and every receiver within
-    /// 45° of a beacon detects it out to 4.2 m — the thesis's "≈ 4 m" (L9676).
+    /// 45° of a beacon detects it out to 4.2 m — the thesis's "≈ 4 m" (§7.1.2.2, L9593).
     pub detection_threshold: f64,
-    /// True RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (L9250).
+    /// True RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (§7.1.2.1, L9242).
     pub rss_noise_frac: f64,
     /// Largest RSS decay when the ray crosses one of the receiving UAV's rotor discs; each
-    /// report draws the decay uniformly in [0, this]. \[thesis\] up to 30 % (L6421).
+    /// report draws the decay uniformly in [0, this]. \[thesis\] up to 30 % (§5.1.2.5, L6421).
     pub propeller_decay_max: f64,
     /// Beacon anisotropy: intensity decay at 120° from the beacon heading, growing as
-    /// (1 − cos φ)/1.5 [-]. \[thesis\] 15–20 % measured (L9228), ignored by the thesis's
-    /// simulation (L8268); \[chosen\] 0 by default.
+    /// (1 − cos φ)/1.5 [-]. \[thesis\] 15–20 % measured (§7.1.2.1, L9228; §5.1.2.5, L6486), ignored
+    /// by the thesis's simulation (§6.2.1, L8270); \[chosen\] 0 by default.
     pub beacon_anisotropy: f64,
     /// Line of sight: UAV bodies and arms occlude.
     pub line_of_sight: bool,
@@ -260,17 +260,18 @@ impl IrConfig {
 pub struct EstimatorConfig {
     /// Largest relative speed between two UAVs [m/s]; the random walk's position step σ is this
     /// times the time since the last report (Eq 5.14, "related to the maximum linear … speeds",
-    /// L5760). \[chosen\] 2 m/s: two UAVs at the ≈ 1 m/s command saturation, opposite.
+    /// §5.1.2.2, L5760). \[chosen\] 2 m/s: two UAVs at the ≈ 1 m/s command saturation, opposite.
     pub max_rel_speed_mps: f64,
     /// Largest relative yaw rate [deg/s] for the ψ_ij step. \[chosen\] 90 °/s.
     pub max_rel_yaw_rate_dps: f64,
-    /// Believed RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (L9250).
+    /// Believed RSS noise σ as a fraction of the RSS. \[thesis\] 0.02 (§7.1.2.1, L9242).
     pub rss_noise_frac: f64,
-    /// Incidence cut-off \[deg\]. \[thesis\] 72° (L5820).
+    /// Incidence cut-off \[deg\]. \[thesis\] 72° (§5.1.2.2, L5823).
     pub max_incidence_deg: f64,
-    /// Largest RSS kept per beacon. \[thesis\] 6 (L5828).
+    /// Largest RSS kept per beacon. \[thesis\] 6 (§5.1.2.2, L5827).
     pub per_beacon: usize,
-    /// Linearly independent receiver headings the selection completes to. \[thesis\] 3 (L5836).
+    /// Linearly independent receiver headings the selection completes to. \[thesis\] 3 (§5.1.2.2,
+    /// L5835–5847).
     pub independent_headings: usize,
     /// A heading adds a dimension when its distance to the span of the chosen ones exceeds
     /// sin of this angle \[deg\]. \[chosen\] 15°: well below the stations' 45° spacing, well above

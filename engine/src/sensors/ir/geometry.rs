@@ -33,7 +33,7 @@ fn one() -> f64 {
 #[serde(default, deny_unknown_fields)]
 pub struct BeaconLayout {
     /// Distance of a beacon beyond the rotor hub along its arm \[m\]. \[chosen\] 0.02 m: the 4 cm
-    /// diffuser sphere (L6460) sits on the arm's end, just outside the motor.
+    /// diffuser sphere (§5.1.2.5, L6474) sits on the arm's end, just outside the motor.
     pub arm_tip_offset_m: f64,
     /// Height of the beacons in the body frame \[m\]. \[chosen\] 0: in the arm plane.
     pub z_m: f64,
@@ -75,7 +75,8 @@ pub struct StationSpec {
     pub centre_b_m: [f64; 3],
     /// Up (top station) or down (bottom station).
     pub facing: Facing,
-    /// Half-sphere radius \[m\]; receivers sit on its border. \[thesis\] 10 cm diameter (L6378).
+    /// Half-sphere radius \[m\]; receivers sit on its border. \[thesis\] 10 cm diameter (§5.1.2.5,
+    /// L6391).
     pub radius_m: f64,
     /// Number of azimuth sections. \[thesis\] 8, 45° apart.
     pub sections: u32,
@@ -105,7 +106,7 @@ impl StationSpec {
             elevations_deg: vec![0.0, 45.0],
         }
     }
-    /// The bottom station, mirrored (simulated platform, L8260).
+    /// The bottom station, mirrored (simulated platform, §6.2.1, L8256–8260).
     pub fn bottom() -> Self {
         Self {
             centre_b_m: [0.0, 0.0, -0.07],
@@ -132,8 +133,8 @@ pub struct ReceiverSpec {
 }
 
 /// A deployment fault of one receiver: it changes the *true* geometry only; the estimator keeps
-/// believing the design (or calibrated) values (thesis L9325–9331: one receiver deactivated, one
-/// mis-calibrated).
+/// believing the design (or calibrated) values (thesis §7.1.2.2, L9325–9331: one receiver
+/// deactivated, one mis-calibrated).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReceiverFault {
@@ -193,8 +194,8 @@ impl Default for BodyShape {
 pub struct GeometryConfig {
     /// Beacons.
     pub beacons: BeaconLayout,
-    /// Receiver stations. \[thesis\] top + bottom for the simulated platform (L8260); one station
-    /// only is `stations = [{ facing = "up" }]`.
+    /// Receiver stations. \[thesis\] top + bottom for the simulated platform (§6.2.1, L8256–8260);
+    /// one station only is `stations = [{ facing = "up" }]`.
     pub stations: Vec<StationSpec>,
     /// Extra receivers appended after the stations' (all of them when `stations = []`).
     pub receivers: Vec<ReceiverSpec>,

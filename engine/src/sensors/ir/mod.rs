@@ -11,14 +11,14 @@
 //!
 //! Frames: everything is computed in the observer's body frame B_i, where the receivers are
 //! fixed; the EKF's pose is then rotated into the flying frame L_i with the observer's roll and
-//! pitch, as the thesis's tracker does with the IMU's φ, θ (L5895). The sensor is handed the
-//! true states only, so it uses the true φ, θ: the AHRS bias of the auto-pilot (0.5° by default)
-//! is not applied here, which is a small optimism (0.5° ≈ 1.3 cm at 1.5 m) \[chosen\].
+//! pitch, as the thesis's tracker does with the IMU's φ, θ (§5.1.2.3, L5911–5913). The sensor is
+//! handed the true states only, so it uses the true φ, θ: the AHRS bias of the auto-pilot (0.5° by
+//! default) is not applied here, which is a small optimism (0.5° ≈ 1.3 cm at 1.5 m) \[chosen\].
 //!
 //! Where each part lives: the parameters in `config.rs`; the beacon and receiver geometry and
 //! the UAV shapes in `geometry.rs`; Eqs 5.11–5.12 in `rss/` (the receiver energy lanes of the
 //! RSS generation in `rss/lanes.rs`); line of sight in `occlusion.rs`; the TDMA channel (Eq 5.19)
-//! in `channel.rs`; the beacon IDs (Appendix B) in `ids.rs`; the L5805–5850 selection in
+//! in `channel.rs`; the beacon IDs (Appendix B) in `ids.rs`; the §5.1.2.2 selection (L5805–5850) in
 //! `selection.rs`; the EKF (Eqs 5.13–5.15) in `pose_ekf.rs`, started by the Fig 5.15
 //! quarter-turn fits of `quarter_turns.rs`; Algorithm 1 in `calibration.rs`. This file holds
 //! the sensor and the order of one report ([`IrSensor::measure`]), whose stages are in
@@ -86,8 +86,9 @@ struct PairState {
     used: bool,
 }
 
-/// One report's pose extraction on `ekf` (MODEL §6, thesis L5805–5850): the selection rules at
-/// the current estimate, then the Eq 5.15 updates. Returns (RSS fused, mask of beacons used).
+/// One report's pose extraction on `ekf` (MODEL §6, thesis §5.1.2.2, L5805–5850): the selection
+/// rules at the current estimate, then the Eq 5.15 updates. Returns (RSS fused, mask of beacons
+/// used).
 fn select_and_update(
     ekf: &mut PoseEkf,
     belief: &IrGeometry,
@@ -385,9 +386,9 @@ impl IrSensor {
         (1.0 - self.aniso * (1.0 - c) / 1.5).max(0.0)
     }
 
-    /// Noise-free check of L5790's minimal set in truth: at least three receivers with
-    /// linearly independent headings see a beacon of j above the threshold, within 72°, with
-    /// line of sight.
+    /// Noise-free check of the minimal set of §5.1.2.2 (L5701–5712) in truth: at least three
+    /// receivers with linearly independent headings see a beacon of j above the threshold, within
+    /// 72°, with line of sight.
     fn geometric_detect(
         &self,
         states: &[QuadState],

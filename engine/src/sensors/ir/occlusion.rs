@@ -1,5 +1,5 @@
 //! Line of sight of the IR rays (MODEL §6: beacon and receiver must see each other; propeller
-//! interference, thesis L6421, is the receiving side's rotor discs and lives in the RSS
+//! interference, thesis §5.1.2.5, L6421, is the receiving side's rotor discs and lives in the RSS
 //! generation). A beacon-to-station ray is blocked by the observer's own body and arms, the
 //! marker's own body and arms, any other UAV standing between them, or an obstacle of the
 //! course, through the shared [`World`](crate::world::World) (`IrSensor::with_world`), as for

@@ -2,12 +2,12 @@
 //! (L5700–5850), Fig 5.15, Appendix A; MODEL §6.
 //!
 //! One EKF per neighbour on `x = (x_ij, y_ij, z_ij, ψ_ij)` in the observer's body (marker) frame
-//! B_i, the marker taken as horizontal (`R_ij = R_ψij`, L5710). Prediction is a random walk
-//! (Eq 5.14) whose step σ is the largest relative speed times the elapsed time. Each selected RSS
-//! is one scalar update (Eq 5.15) with `h = g(C_b f(cos θ) / d²)`, the beacon at
-//! `x_ij + R_ψ x_b` (Eq 5.13), and `σ = 2 % of the RSS` [thesis L9250]. Sequential scalar updates
-//! relinearise after each RSS, and need no matrix inverse. Which RSS a report fuses is the
-//! L5805–5850 selection (`selection.rs`), made at the current estimate.
+//! B_i, the marker taken as horizontal (`R_ij = R_ψij`, §5.1.2.2, L5683). Prediction is a random
+//! walk (Eq 5.14) whose step σ is the largest relative speed times the elapsed time. Each selected
+//! RSS is one scalar update (Eq 5.15) with `h = g(C_b f(cos θ) / d²)`, the beacon at
+//! `x_ij + R_ψ x_b` (Eq 5.13), and `σ = 2 % of the RSS` [thesis §7.1.2.1, L9240–9242]. Sequential
+//! scalar updates relinearise after each RSS, and need no matrix inverse. Which RSS a report fuses
+//! is the selection of §5.1.2.2, L5805–5850 (`selection.rs`), made at the current estimate.
 //!
 //! Initialisation (Fig 5.15): from the strongest RSS, the beacon is put on that receiver's
 //! heading at the range that inverts the model at zero incidence, with ψ_ij such that the beacon
@@ -153,8 +153,8 @@ impl PoseEkf {
             .sum()
     }
 
-    /// The selection of L5805–5850 ([`select_with`]) at the current estimate: the chosen sample
-    /// indices into `sel` (`keys` is scratch).
+    /// The selection of §5.1.2.2, L5805–5850 ([`select_with`]) at the current estimate: the chosen
+    /// sample indices into `sel` (`keys` is scratch).
     pub fn select_at(
         &self,
         geom: &IrGeometry,
@@ -200,17 +200,17 @@ impl PoseEkf {
     }
 
     /// The iterated EKF update (IEKF) of one report from the prior `(x, P)` held by the filter:
-    /// Gauss–Newton on the MAP cost `Σ ((z − h(x)) / σ)² + (x − x₀)ᵀ P₀⁻¹ (x − x₀)` of the
-    /// report's selected RSS (Eq 5.15 with σ = 2 % of the RSS, L9250), relinearising all of them
-    /// at each iterate and redoing the selection (L5805–5850) there, with Levenberg–Marquardt
-    /// damping: a step is kept only when the cost falls. For the Fig 5.15 start, whose position
-    /// can be tens of centimetres off: the one-RSS-at-a-time updates of [`Self::update_all`]
-    /// from P = I fuse the largest RSS first at full gain, and that sample alone can swing ψ_ij
-    /// into the other basin of the 90°-symmetric marker (observed: a start at the true ψ_ij,
-    /// 0.6 m low, turned to the mirror, 175° off); the whole-report step does not depend on the
-    /// order. On return `x` is the MAP estimate and `P = (P₀⁻¹ + Σ h hᵀ / σ²)⁻¹` at it, the
-    /// IEKF posterior (the report counts once); `sel` holds the selection there. Returns the
-    /// number of RSS modelled and the mask of their beacons; `(0, 0)` with the state unchanged
+    /// Gauss–Newton on the MAP cost `Σ ((z − h(x)) / σ)² + (x − x₀)ᵀ P₀⁻¹ (x − x₀)` of the report's
+    /// selected RSS (Eq 5.15 with σ = 2 % of the RSS, §7.1.2.1, L9240–9242), relinearising all of
+    /// them at each iterate and redoing the selection (§5.1.2.2, L5805–5850) there, with
+    /// Levenberg–Marquardt damping: a step is kept only when the cost falls. For the Fig 5.15
+    /// start, whose position can be tens of centimetres off: the one-RSS-at-a-time updates of
+    /// [`Self::update_all`] from P = I fuse the largest RSS first at full gain, and that sample
+    /// alone can swing ψ_ij into the other basin of the 90°-symmetric marker (observed: a start at
+    /// the true ψ_ij, 0.6 m low, turned to the mirror, 175° off); the whole-report step does not
+    /// depend on the order. On return `x` is the MAP estimate and `P = (P₀⁻¹ + Σ h hᵀ / σ²)⁻¹` at
+    /// it, the IEKF posterior (the report counts once); `sel` holds the selection there. Returns
+    /// the number of RSS modelled and the mask of their beacons; `(0, 0)` with the state unchanged
     /// when the prior is singular or no step converges to a finite estimate.
     pub fn iterated_update(
         &mut self,

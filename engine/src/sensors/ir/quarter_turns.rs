@@ -1,4 +1,4 @@
-//! The start-up of a neighbour's EKF, thesis Fig 5.15 (§5.1.2.2, L5840; MODEL §6): the
+//! The start-up of a neighbour's EKF, thesis Fig 5.15 (§5.1.2.2, L5855–5867; MODEL §6): the
 //! guess placed from the strongest RSS ([`PoseEkf::initialise`]) turned into four quarter-turn
 //! hypotheses about that beacon, each fitted to the whole first report by the iterated update,
 //! the best fit kept.

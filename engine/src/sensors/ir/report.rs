@@ -2,7 +2,7 @@
 //! order: the markers in range and within the slot capacity (Eq 5.19's channel), then per
 //! neighbour the RSS of its beacons at the observer's receivers (Eqs 5.11–5.12, thesis
 //! §5.1.2.2), its neighbour slot, its beacon IDs (Appendix B) and its pose extraction (the
-//! Fig 5.15 start-up or the L5805–5850 selection and the Eq 5.15 updates).
+//! Fig 5.15 start-up or the §5.1.2.2 selection (L5805–5850) and the Eq 5.15 updates).
 
 use super::ids::{self, IdDecoder, normal_cdf};
 use super::pose_ekf::PoseEkf;

@@ -88,9 +88,9 @@ fn key_index(key: SortKey) -> u16 {
     (key & 0x7ff) as u16
 }
 
-/// The numbers of the L5805–5850 selection (from [`EstimatorConfig`]), with the cut-off's
-/// cosine and the collinearity tolerance's sine worked out once: two libm calls per report
-/// otherwise.
+/// The numbers of the selection of §5.1.2.2, L5805–5850 (from [`EstimatorConfig`]), with the
+/// cut-off's cosine and the collinearity tolerance's sine worked out once: two libm calls per
+/// report otherwise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SelectionRule {
     /// RSS kept per beacon (at most [`MAX_PER_BEACON`]).
@@ -115,8 +115,8 @@ impl SelectionRule {
     }
 }
 
-/// The selection of L5805–5850 (module comment). `within_incidence(s)` tells whether sample
-/// `s`'s incidence under the current estimate is within the cut-off
+/// The selection of §5.1.2.2, L5805–5850 (module comment). `within_incidence(s)` tells whether
+/// sample `s`'s incidence under the current estimate is within the cut-off
 /// ([`within_incidence`]); `keys` is scratch (reused, no allocation once grown); the
 /// chosen sample indices are written to `out` in global order, largest RSS first. Ties in RSS
 /// are broken by (beacon, receiver), so the result never depends on the input order.

@@ -1,12 +1,12 @@
 //! The command link between the external system (or teleoperator) and the formation (MODEL §8:
-//! perfect in the thesis's simulation, thesis §7.2.3 L10280 for what a failing link does; loss
+//! perfect in the thesis's simulation, thesis §7.2.3, L10299 for what a failing link does; loss
 //! and latency are an extension).
 
 use rand::{Rng, RngExt};
 
 /// Command link model (MODEL §8: perfect in the thesis's simulation; loss and latency as an
 /// extension). The receiver holds the last command for `hold_s`, then stops (the thesis's
-/// "worst case scenario is the formation stopping in place", L10280).
+/// "worst case scenario is the formation stopping in place", §7.2.3, L10299).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Link {

@@ -2,8 +2,8 @@
 //! §7.2.3 (L10197); the teleoperator of §7.2.1/§7.2.4 and the command link.
 //!
 //! **What it sees.** Only a measurement of the formation centre `x_oF` (the thesis measured the
-//! exact mean of the UAV positions, L10136, so noise defaults to 0) — never an individual UAV
-//! pose. The leader-follower variant also watches the leader's position and heading, as a
+//! exact mean of the UAV positions, §7.2.3, L10136, so noise defaults to 0) — never an individual
+//! UAV pose. The leader-follower variant also watches the leader's position and heading, as a
 //! teleoperator would (MODEL §8).
 //!
 //! **Where each part lives.** The estimate of the formation (Eqs 5.30–5.32) in `estimator.rs`;
@@ -86,9 +86,10 @@ pub struct ExternalConfig {
     pub v_max_mps: f64,
     /// Angular speed saturation [rad/s] (0.3 in §7.2.3, 0.6 in §7.2.4) \[thesis\].
     pub w_max_radps: f64,
-    /// Formation height u_zf \[m\] (1 m, L10187).
+    /// Formation height u_zf \[m\] (1 m, §7.2.3, L10183).
     pub height_m: f64,
-    /// σ of the centre measurement the scenario generates \[m\] (0: the exact mean, L10136).
+    /// σ of the centre measurement the scenario generates \[m\] (0: the exact mean, §7.2.3,
+    /// L10136).
     pub meas_sigma_m: f64,
     /// σ assumed by the KF for the centre measurement \[m\] [chosen: 0.02 m, small but not zero
     /// so the filter also weighs the motion model when the measurement is exact].
@@ -116,8 +117,8 @@ pub struct ExternalConfig {
     /// Goal heading tolerance \[deg\] [chosen: 5°].
     pub goal_tol_deg: f64,
     /// Leader-follower variant: also rotate the leader in place towards the goal heading. Off by
-    /// default: the thesis's LF leader could not rotate the formation (L10506), so LF goals are
-    /// positions only.
+    /// default: the thesis's LF leader could not rotate the formation (§7.2.4, L10506), so LF goals
+    /// are positions only.
     pub leader_goal_heading: bool,
     /// Leader-follower variant: the teleoperator waits for the formation \[m\] (0 = never). When
     /// the leader is further than this from its slot relative to the observed formation centre

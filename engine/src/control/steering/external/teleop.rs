@@ -26,7 +26,7 @@ pub struct TeleopSegment {
 }
 
 /// Scripted teleoperator: timed constant-speed commands (§7.2.1/7.2.2 leader moves, §7.2.4
-/// scenario 1, L10450).
+/// scenario 1, §7.2.4, L10450).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Teleop {

@@ -7,10 +7,10 @@
 //! with `g'` linear between knots and constant beyond the last one. Integrating a continuous
 //! piecewise-linear slope gives a piecewise-quadratic `g` that is continuous and C¹ by
 //! construction, and injective exactly when every slope is positive — the three properties the
-//! thesis demands (L5545) are then invariants of the representation rather than constraints of
-//! the fit. Each segment is also available in the thesis's form `α_s + β_s E + γ_s E²`
-//! ([`GainCurve::segment_coeffs`]). For fixed knots, g is linear in `(g(0), s_0 … s_K)`, which is
-//! what makes Algorithm 1's `optimize_g` a linear least-squares problem (calibration.rs).
+//! thesis demands (§5.1.2.2, L5642–5648) are then invariants of the representation rather than
+//! constraints of the fit. Each segment is also available in the thesis's form `α_s + β_s E + γ_s
+//! E²` ([`GainCurve::segment_coeffs`]). For fixed knots, g is linear in `(g(0), s_0 … s_K)`, which
+//! is what makes Algorithm 1's `optimize_g` a linear least-squares problem (calibration.rs).
 //!
 //! The sensor evaluates Eq 5.11 for a station's receivers four at a time (`lanes.rs`); a
 //! report's measurements are [`RssSample`]s.
@@ -34,8 +34,8 @@ pub struct Absorption {
 impl Default for Absorption {
     /// \[chosen\] α = 1.04, β = −0.04: f(1) = 1 (normalises E to "head-on energy at 1 m" for
     /// C_b = 1) and f(cos 72°)/f(1) = 0.299, pinned by the thesis's reason for the 72° cut:
-    /// "only 30 % of the light energy or less was absorbed … above this value" (L5823). A pure
-    /// cosine would give 0.309; the small negative √c term makes the response slightly
+    /// "only 30 % of the light energy or less was absorbed … above this value" (§5.1.2.2, L5823). A
+    /// pure cosine would give 0.309; the small negative √c term makes the response slightly
     /// narrower than Lambertian, as a photodiode behind a flat filter window is.
     fn default() -> Self {
         Self {
@@ -113,12 +113,12 @@ impl From<GainCurve> for GainCurveSpec {
 }
 
 impl Default for GainCurve {
-    /// \[chosen\] Two saturating stages (the thesis's receiver has two, L6496): a high-gain linear
-    /// part up to E = 0.2 (far beacons, d ≳ 2.2 m head-on), a knee to the second stage's slope,
-    /// a linear part up to E = 2 (0.7 m), and a knee into the nearly saturated regime beyond
-    /// E = 5 (0.45 m). With the 200-unit detection threshold (E = 0.04) a beacon is detected
-    /// head-on out to 5 m and by every receiver within 45° of it out to 4.2 m, the thesis's
-    /// "reliable up to 4 m" (L9676). The RSS unit is arbitrary (ADC counts).
+    /// \[chosen\] Two saturating stages (the thesis's receiver has two, §5.1.2.5, L6528): a
+    /// high-gain linear part up to E = 0.2 (far beacons, d ≳ 2.2 m head-on), a knee to the second
+    /// stage's slope, a linear part up to E = 2 (0.7 m), and a knee into the nearly saturated
+    /// regime beyond E = 5 (0.45 m). With the 200-unit detection threshold (E = 0.04) a beacon is
+    /// detected head-on out to 5 m and by every receiver within 45° of it out to 4.2 m, the
+    /// thesis's "reliable up to 4 m" (§7.1.2.2, L9593). The RSS unit is arbitrary (ADC counts).
     fn default() -> Self {
         GainCurve::new(
             0.0,
@@ -241,7 +241,7 @@ impl GainCurve {
         )
     }
 
-    /// `g⁻¹(RSS)`: the segment is chosen by RSS value (g is injective, L5547), then the
+    /// `g⁻¹(RSS)`: the segment is chosen by RSS value (g is injective, §5.1.2.2, L5648), then the
     /// quadratic is solved in its cancellation-free form. RSS below `g(0)` maps to 0.
     pub fn inverse(&self, rss: f64) -> f64 {
         if rss <= self.values[0] {
@@ -258,8 +258,8 @@ impl GainCurve {
         self.knots[k] + 2.0 * d / (s + disc.sqrt())
     }
 
-    /// Segment `s` in the thesis's form `g_s(E) = α_s + β_s E + γ_s E²` (Eq 5.12, L5540), valid
-    /// for `E ∈ [E_s, E_{s+1}]` (the last segment extends to ∞). Returns `(α_s, β_s, γ_s)`.
+    /// Segment `s` in the thesis's form `g_s(E) = α_s + β_s E + γ_s E²` (Eq 5.12, L5629–5642),
+    /// valid for `E ∈ [E_s, E_{s+1}]` (the last segment extends to ∞). Returns `(α_s, β_s, γ_s)`.
     pub fn segment_coeffs(&self, s: usize) -> (f64, f64, f64) {
         let (e0, v, sl, c) = (self.knots[s], self.values[s], self.slopes[s], self.curv(s));
         // v + sl (E − e0) + c (E − e0)² expanded.
