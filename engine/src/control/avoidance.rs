@@ -1,7 +1,8 @@
 //! Obstacle avoidance from a short-range proximity sensor — beyond the thesis. The thesis's UAVs
-//! had none ("obstacle avoidance … future work", §8.1, L11704), so the §7.2.4 comparison runs with
-//! it off; it is offered because a researcher asking "what would an avoidance term buy in the
-//! cluttered course?" needs it.
+//! flew the §7.2.4 course without any (§8.1, L11697–11706, only proposes avoidance from the IR
+//! system's reflections as an application), so the §7.2.4 comparison runs with it off; it is
+//! offered because a researcher asking "what would an avoidance term buy in the cluttered
+//! course?" needs it.
 //!
 //! Model: a ring of range sensors (sonar / time-of-flight class) on the body reports, for each
 //! obstacle closer than `range_m`, its clearance and direction in the body frame. The law is a

@@ -43,8 +43,8 @@ pub struct ControlConfig {
     pub k_alpha: f64,
     /// K⊥ of Eq 5.21: `zero` (the thesis) or `proof`.
     pub k_perp: KPerp,
-    /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which had
-    /// none (§8.1, L11704); off by default and in the thesis comparison.
+    /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which flew
+    /// without one (§8.1, L11697–11706, proposes it as an application); off by default and in the thesis comparison.
     pub avoidance: AvoidanceConfig,
 }
 
