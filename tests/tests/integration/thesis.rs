@@ -6,28 +6,16 @@ use engine::config::{Command, ScenarioConfig, StartKind, TimelineEvent};
 use engine::sim::Simulation;
 use experiments::metrics::MetricsAccumulator;
 use experiments::runner::{RunOptions, run_scenario};
+use formation_tests::{centroid, fly, load_scenario, max_mean_after};
 
 fn hover_cfg() -> ScenarioConfig {
-    let mut c = ScenarioConfig::default();
-    c.name = "test-hover".into();
+    let mut c = ScenarioConfig {
+        name: "test-hover".into(),
+        ..Default::default()
+    };
     c.formation.n_uav = 4;
     c.sim.duration_s = 30.0;
     c
-}
-
-/// Runs and returns (time series of (t, M1) after OPERATING, the simulation at the end).
-fn fly(cfg: &ScenarioConfig, seed: u64) -> (Vec<(f64, f64)>, Simulation) {
-    let mut sim = Simulation::new(cfg, seed).expect("valid");
-    let mut m = MetricsAccumulator::new(&sim);
-    let mut out = Vec::new();
-    while !sim.finished() {
-        sim.step().expect("no divergence");
-        m.sample(&sim);
-        if sim.all_operating() {
-            out.push((sim.t_s(), m.instantaneous_m1(&sim)));
-        }
-    }
-    (out, sim)
 }
 
 fn operate_time(cfg: &ScenarioConfig) -> f64 {
@@ -72,9 +60,7 @@ fn thrust_noise_keeps_m1_under_the_documented_bound() {
     for seed in 0..3 {
         let (m1, _) = fly(&cfg, seed);
         let t0 = operate_time(&cfg) + 15.0;
-        let tail: Vec<f64> = m1.iter().filter(|x| x.0 > t0).map(|x| x.1).collect();
-        let max = tail.iter().cloned().fold(0.0, f64::max);
-        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let (max, mean) = max_mean_after(&m1, t0);
         assert!(
             max < 0.15 && mean < 0.05,
             "seed {seed}: max {max:.3} mean {mean:.3}"
@@ -327,36 +313,35 @@ fn timeline_waits_for_convergence_and_formation_starts_the_consensus_laws() {
     panic!("the converged condition never fired");
 }
 
+/// `cfg` started in formation on a course of `kind` whose only obstacle is a 3 m high wall from
+/// `from` to `to` (MODEL §9).
+fn one_wall(cfg: &mut ScenarioConfig, kind: &str, from: [f64; 2], to: [f64; 2], thickness_m: f64) {
+    cfg.formation.start = StartKind::Formation;
+    cfg.course.kind = kind.into();
+    cfg.course.obstacles = vec![engine::world::Obstacle::Wall {
+        from,
+        to,
+        thickness_m,
+        height_m: 3.0,
+    }];
+}
+
 #[test]
 fn obstacles_occlude_sensing_and_walls_are_solid() {
-    use engine::world::{Obstacle, SegmentRegion};
+    use engine::world::SegmentRegion;
     // Two UAVs 1.5 m apart along x with a wall between them: the edge is undetectable, so the
     // formation breaks (MODEL §9) and never recovers.
     let mut cfg = hover_cfg();
     cfg.formation.n_uav = 2;
-    cfg.formation.start = StartKind::Formation;
     cfg.sim.duration_s = 12.0;
-    cfg.course.kind = "wall".into();
-    cfg.course.obstacles = vec![Obstacle::Wall {
-        from: [0.0, -3.0],
-        to: [0.0, 3.0],
-        thickness_m: 0.05,
-        height_m: 3.0,
-    }];
+    one_wall(&mut cfg, "wall", [0.0, -3.0], [0.0, 3.0], 0.05);
     let r = run_scenario(&cfg, 0, &RunOptions::default()).run.unwrap();
     assert!(r.broke && !r.recovered && r.m2_fail, "{r:?}");
     // A leader flown into a wall stops at it, slides, and the contact is counted.
     let mut cfg = hover_cfg();
     cfg.uncertainty.thrust_noise = 0.0;
-    cfg.formation.start = StartKind::Formation;
     cfg.sim.duration_s = 25.0;
-    cfg.course.kind = "box".into();
-    cfg.course.obstacles = vec![Obstacle::Wall {
-        from: [2.0, -5.0],
-        to: [2.0, 5.0],
-        thickness_m: 0.1,
-        height_m: 3.0,
-    }];
+    one_wall(&mut cfg, "box", [2.0, -5.0], [2.0, 5.0], 0.1);
     cfg.course.segments = vec![SegmentRegion {
         name: "all".into(),
         polygon: vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]],
@@ -392,16 +377,6 @@ fn obstacles_occlude_sensing_and_walls_are_solid() {
 }
 
 // ---- §7.2.1–7.2.3: aperture control and steering (issue 6) -----------------------------------
-
-fn load(name: &str, sets: &[&str]) -> ScenarioConfig {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    experiments::scenario::load_scenario(
-        std::path::Path::new(&format!("../experiments/scenarios/{name}.toml")),
-        &sets,
-    )
-    .unwrap()
-    .0
-}
 
 /// Max |e_ij − e_ij,d| over ALL pairs (the whole square, designed or not).
 fn all_pairs_error(sim: &Simulation) -> f64 {
@@ -488,11 +463,9 @@ fn fov_run(cfg: &ScenarioConfig, seed: u64) -> FovRun {
         if sim.events().iter().any(|e| e.what == "formation") {
             r.m1_max = r.m1_max.max(sim.true_m1());
         }
-        if let Some(&t0) = reached_at.first() {
-            if t > t0 {
-                sq_sum += all_pairs_error(&sim);
-                sq_n += 1;
-            }
+        if reached_at.first().is_some_and(|&t0| t > t0) {
+            sq_sum += all_pairs_error(&sim);
+            sq_n += 1;
         }
         if let Some(&tr) = reached_at.last() {
             let (w0, w1) = (tr + pause - 2.0, tr + pause);
@@ -540,8 +513,8 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
     // the simulated 90° camera, range errors never converge after the leader first moves, the
     // FOV constraints are broken, neighbours are lost, and the lost-leader trigger (§6.1.1) makes
     // the followers hover. Ten seeds; the engine's own events and state machine are checked.
-    let cfg = load("s721_baseline_camera", &[]);
-    let fov = load("s722_fov_camera", &[]);
+    let cfg = load_scenario("s721_baseline_camera", &[]);
+    let fov = load_scenario("s722_fov_camera", &[]);
     let seeds = 0..10u64;
     let (mut lost_seeds, mut wait_seeds, mut all_wait_seeds) = (0, 0, 0);
     for seed in seeds.clone() {
@@ -608,7 +581,7 @@ fn s722_aperture_control_with_the_camera_reconverges_after_every_leader_move() {
     // §7.2.2 (L9955–10050): with Eqs 5.20–5.21 the same experiment converges after each leader
     // move, the apertures reach their desired values (Fig 7.16b) and the bearings end symmetric
     // about the sensor direction (Fig 7.16a); no neighbour leaves the FOV.
-    let cfg = load("s722_fov_camera", &[]);
+    let cfg = load_scenario("s722_fov_camera", &[]);
     for seed in 0..6u64 {
         let r = fov_run(&cfg, seed);
         eprintln!(
@@ -648,8 +621,8 @@ fn s722_k_perp_from_the_proof_is_stable_with_the_camera() {
     // pauses. In the point-mass analysis of control::aperture (small perturbations, no noise) it
     // does converge, ≈ 4× slower than K⊥ = 0; from the larger post-move distortions with the
     // camera it settles far slower still (not diagnosed further; see the issue report).
-    let cfg = load("s722_fov_camera", &["control.k_perp=proof"]);
-    let zero = load("s722_fov_camera", &[]);
+    let cfg = load_scenario("s722_fov_camera", &["control.k_perp=proof"]);
+    let zero = load_scenario("s722_fov_camera", &[]);
     for seed in 0..4u64 {
         let r = fov_run(&cfg, seed);
         let z = fov_run(&zero, seed);
@@ -690,11 +663,7 @@ fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64, (f64, f64)) {
             sum += sim.true_m1();
             n += 1;
             if cfg.steering.mode == engine::config::SteeringMode::VirtualStructure {
-                let c = sim
-                    .states()
-                    .iter()
-                    .fold(nalgebra::Vector3::zeros(), |a, s| a + s.pos_w)
-                    / sim.states().len() as f64;
+                let c = centroid(&sim);
                 let (ce, _, he) = sim.external_estimate().unwrap();
                 est_err = est_err.max((ce - c).xy().norm());
                 // True formation heading: the rotation that best maps the desired positions (F)
@@ -728,9 +697,9 @@ fn steer_run(cfg: &ScenarioConfig, seed: u64) -> (f64, usize, f64, (f64, f64)) {
 fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
     for seed in 0..3 {
         let (vs, goals, est, (h_max, h_mean)) =
-            steer_run(&load("s723_virtual_structure_ir", &[]), seed);
+            steer_run(&load_scenario("s723_virtual_structure_ir", &[]), seed);
         let (lf, _, _, _) = steer_run(
-            &load(
+            &load_scenario(
                 "s723_virtual_structure_ir",
                 &[
                     "steering.mode=leader_follower",
@@ -766,7 +735,7 @@ fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
 #[test]
 fn virtual_structure_with_a_lossy_link_degrades_gracefully() {
     for seed in 0..2 {
-        let cfg = load(
+        let cfg = load_scenario(
             "s723_virtual_structure_ir",
             &["steering.link.loss=0.3", "steering.link.delay_s=0.1"],
         );
@@ -781,16 +750,12 @@ fn virtual_structure_with_a_lossy_link_degrades_gracefully() {
             "seed {seed}: the formation stopped following the commands"
         );
         // A dead link holds the formation in place.
-        let cfg = load("s723_virtual_structure_ir", &["steering.link.loss=1.0"]);
+        let cfg = load_scenario("s723_virtual_structure_ir", &["steering.link.loss=1.0"]);
         let mut sim = Simulation::new(&cfg, seed).unwrap();
         while !sim.finished() {
             sim.step().unwrap();
         }
-        let c = sim
-            .states()
-            .iter()
-            .fold(nalgebra::Vector3::zeros(), |a, s| a + s.pos_w)
-            / 4.0;
+        let c = centroid(&sim);
         assert!(
             c.xy().norm() < 1.0,
             "seed {seed}: moved to {c:?} without commands"

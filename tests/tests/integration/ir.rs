@@ -5,10 +5,13 @@
 use engine::config::{ScenarioConfig, SensorKind, Shape};
 use engine::sim::Simulation;
 use experiments::metrics::MetricsAccumulator;
+use formation_tests::load_scenario;
 
 fn square(kind: SensorKind) -> ScenarioConfig {
-    let mut c = ScenarioConfig::default();
-    c.name = format!("test-square-{kind:?}").to_lowercase();
+    let mut c = ScenarioConfig {
+        name: format!("test-square-{kind:?}").to_lowercase(),
+        ..Default::default()
+    };
     c.formation.n_uav = 4;
     c.formation.shape = Shape::Square;
     c.sim.duration_s = 30.0;
@@ -78,10 +81,10 @@ fn four_uavs_hold_the_square_with_ir_about_as_well_as_with_the_ideal_sensor() {
 /// The bundled Table 7.2 scenario with a reduced grid (every bearing section including the
 /// damaged one, ranges 0.8–3 m and 4 m, elevations 0–75°, two marker yaws).
 fn table7_2_cfg(mode: &str) -> ScenarioConfig {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../experiments/scenarios/s712_ir_characterization.toml");
-    let sets = vec![format!("characterization.mode={mode}")];
-    let (mut cfg, _) = experiments::scenario::load_scenario(&path, &sets).expect("scenario loads");
+    let mut cfg = load_scenario(
+        "s712_ir_characterization",
+        &[&format!("characterization.mode={mode}")],
+    );
     let ch = cfg.characterization.as_mut().unwrap();
     ch.ranges_m = vec![0.8, 1.5, 2.2, 3.0, 4.0];
     ch.bearings_deg = (0..8)
@@ -195,11 +198,10 @@ fn static_dwells_do_not_start_in_the_mirrored_attitude_minimum() {
     // fit kept: none of the full bundled grid's 1728 dwells starts flipped (the Fig 5.15 guess
     // alone gave 5 %, 265 of 5184 dwells over 3 seeds; each quarter-turn refined by three
     // sequential passes 5 of 5184; the iterated fit 0 of 5184).
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../experiments/scenarios/s712_ir_characterization.toml");
-    let (cfg, _) =
-        experiments::scenario::load_scenario(&path, &["characterization.mode=static".into()])
-            .expect("scenario loads");
+    let cfg = load_scenario(
+        "s712_ir_characterization",
+        &["characterization.mode=static"],
+    );
     let c = experiments::characterize::characterize(&cfg, 0, "mirror").unwrap();
     let mut first: std::collections::BTreeMap<i64, f64> = Default::default();
     for r in c.rows.iter().filter(|r| r.detected) {

@@ -11,6 +11,7 @@ use std::sync::OnceLock;
 use engine::config::ScenarioConfig;
 use experiments::record::RunRow;
 use experiments::runner::{RunOptions, run_scenario};
+use formation_tests::load_scenario;
 use rayon::prelude::*;
 
 /// The bounds of this file.
@@ -32,15 +33,6 @@ mod bounds {
     /// M2(LF) > 0; the thesis's 41.5 % LF failures make ≥ 1 failure in 6 runs likely
     /// (1 − 0.585⁶ = 96 %) even if our model were as good as the thesis's.
     pub const S2_SEEDS: u64 = 6;
-}
-
-fn load(name: &str, sets: &[String]) -> ScenarioConfig {
-    experiments::scenario::load_scenario(
-        std::path::Path::new(&format!("../experiments/scenarios/{name}.toml")),
-        sets,
-    )
-    .unwrap()
-    .0
 }
 
 fn run(cfg: &ScenarioConfig, seed: u64) -> RunRow {
@@ -73,12 +65,12 @@ fn scenario1() -> &'static Vec<(usize, f64, &'static str, RunRow)> {
         }
         plan.par_iter()
             .map(|&(n, psi, mode, seed)| {
-                let cfg = load(
+                let cfg = load_scenario(
                     "s724_scenario1",
                     &[
-                        format!("formation.n_uav={n}"),
-                        format!("uncertainty.psi_b_deg={psi}"),
-                        format!("steering.mode={mode}"),
+                        &format!("formation.n_uav={n}"),
+                        &format!("uncertainty.psi_b_deg={psi}"),
+                        &format!("steering.mode={mode}"),
                     ],
                 );
                 (n, psi, mode, run(&cfg, seed))
@@ -161,7 +153,7 @@ fn scenario2_virtual_structure_fails_no_more_often_than_leader_follower() {
     let rows: Vec<(&str, RunRow)> = plan
         .par_iter()
         .map(|&(mode, seed)| {
-            let cfg = load("s724_scenario2", &[format!("steering.mode={mode}")]);
+            let cfg = load_scenario("s724_scenario2", &[&format!("steering.mode={mode}")]);
             (mode, run(&cfg, seed))
         })
         .collect();
@@ -195,11 +187,11 @@ fn scenario2_avoidance_option_reduces_obstacle_contacts() {
     let rows: Vec<(bool, RunRow)> = plan
         .par_iter()
         .map(|&(on, seed)| {
-            let cfg = load(
+            let cfg = load_scenario(
                 "s724_scenario2",
                 &[
-                    "steering.mode=virtual_structure".to_string(),
-                    format!("control.avoidance.enabled={on}"),
+                    "steering.mode=virtual_structure",
+                    &format!("control.avoidance.enabled={on}"),
                 ],
             );
             (on, run(&cfg, seed))

@@ -13,11 +13,13 @@ use analysis::camera_table::{
 };
 use engine::config::{Command, ScenarioConfig, SensorKind, Shape, StartKind, TimelineEvent};
 use engine::sim::{SensorSystem, Simulation};
-use experiments::metrics::MetricsAccumulator;
+use formation_tests::{fly, load_scenario, max_mean_after};
 
 fn camera_pair() -> ScenarioConfig {
-    let mut c = ScenarioConfig::default();
-    c.name = "test-camera-pair".into();
+    let mut c = ScenarioConfig {
+        name: "test-camera-pair".into(),
+        ..Default::default()
+    };
     c.formation.n_uav = 2;
     // Polygon of two: UAV 0 at +x (front, the leader), UAV 1 behind it at −x, 1.5 m apart.
     c.formation.shape = Shape::Polygon;
@@ -31,26 +33,11 @@ fn camera_pair() -> ScenarioConfig {
     c
 }
 
-/// Flies `cfg`; returns the per-step (t, |e_01 − e_d|) after OPERATING and the simulation.
-fn fly_pair(cfg: &ScenarioConfig, seed: u64) -> (Vec<(f64, f64)>, Simulation) {
-    let mut sim = Simulation::new(cfg, seed).expect("valid");
-    let mut m = MetricsAccumulator::new(&sim);
-    let mut out = Vec::new();
-    while !sim.finished() {
-        sim.step().expect("no divergence");
-        m.sample(&sim);
-        if sim.all_operating() {
-            out.push((sim.t_s(), m.instantaneous_m1(&sim)));
-        }
-    }
-    (out, sim)
-}
-
 #[test]
 fn a_camera_pair_holds_its_spacing_with_bounded_m1() {
     let cfg = camera_pair();
     for seed in 0..2 {
-        let (m1, sim) = fly_pair(&cfg, seed);
+        let (m1, sim) = fly(&cfg, seed);
         // The follower tracks the leader with a decoded ID (UAV 0 pulses every 300 ms: ≈ 2 s).
         let tr = &sim.vehicles()[1].tracker;
         assert!(
@@ -61,9 +48,7 @@ fn a_camera_pair_holds_its_spacing_with_bounded_m1() {
             sim.detectable(1, 0) && !sim.detectable(0, 1),
             "FOV: only the follower sees"
         );
-        let tail: Vec<f64> = m1.iter().filter(|x| x.0 > 15.0).map(|x| x.1).collect();
-        let max = tail.iter().cloned().fold(0.0, f64::max);
-        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let (max, mean) = max_mean_after(&m1, 15.0);
         eprintln!("camera pair seed {seed}: M1 after 15 s: max {max:.3} m, mean {mean:.3} m");
         // Documented bound: 15 cm (10 % of the 1.5 m edge) max, 6 cm mean, with 5 % thrust
         // noise and camera errors of ≈ 0.075 m (σ_long at 1.5 m).
@@ -93,14 +78,10 @@ fn a_camera_pair_follows_a_moving_leader() {
             ..TimelineEvent::at(t, Command::Vgoto)
         });
     }
-    let (m1, sim) = fly_pair(&cfg, 4);
+    let (m1, sim) = fly(&cfg, 4);
     let moved = sim.states()[0].pos_w.x;
     assert!(moved > 2.0, "leader moved only to x = {moved:.2}");
-    let max = m1
-        .iter()
-        .filter(|x| x.0 > 12.0)
-        .map(|x| x.1)
-        .fold(0.0, f64::max);
+    let (max, _) = max_mean_after(&m1, 12.0);
     eprintln!("camera pair, moving leader: M1 max {max:.3} m, leader at x = {moved:.2} m");
     assert!(max < 0.35, "M1 max {max:.3}");
     assert!(sim.vehicles()[1].tracker.is_tracked(0));
@@ -162,13 +143,7 @@ fn char_rows(cfg: &ScenarioConfig, seed: u64) -> (Vec<CameraMeasurement>, f64) {
 }
 
 fn load_s711(sets: &[&str]) -> ScenarioConfig {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    experiments::scenario::load_scenario(
-        std::path::Path::new("../experiments/scenarios/s711_camera_characterization.toml"),
-        &sets,
-    )
-    .unwrap()
-    .0
+    load_scenario("s711_camera_characterization", sets)
 }
 
 /// Table 7.1 bounds on a reduced sample of the s711 grid (nominal attitude at 1–3.5 m, plus
@@ -291,7 +266,7 @@ fn moving_marker_runs_record_velocity_errors() {
 
 /// Renders Table 7.1 and Fig 7.6 from a characterisation dataset until `formation report` does:
 /// `S711_DIR=results/s711_camera_characterization cargo test --release -p formation-tests
-/// --test camera -- --ignored --nocapture render_table_7_1_from_a_dataset`.
+/// --test integration -- --ignored --nocapture camera::render_table_7_1_from_a_dataset`.
 #[test]
 #[ignore]
 fn render_table_7_1_from_a_dataset() {
