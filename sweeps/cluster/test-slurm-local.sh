@@ -154,5 +154,5 @@ for k in $(seq "$SHARDS"); do
     [ -f "$OUT/manifest-$k-of-$SHARDS.json" ] || { echo "error: no manifest-$k-of-$SHARDS.json" >&2; exit 1; }
 done
 FORMATION_COMPARE_A=$REF FORMATION_COMPARE_B=$OUT \
-    cargo test --release -q -p experiments --test sweep -- --ignored --exact compare_datasets_from_env --nocapture
+    cargo test --release -q -p experiments --test integration -- --ignored --exact sweep::compare_datasets_from_env --nocapture
 say "OK: the Slurm array's dataset equals the local --jobs 2 run's ($WORK)"

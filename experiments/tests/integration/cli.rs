@@ -1,49 +1,13 @@
 //! The `formation` binary as a user meets it: exit statuses, precise configuration errors,
 //! nothing written on bad input, and datasets that read back with the contract's schema
-//! (CONTRACT.md "Commands", "Output dataset"). The one integration-test binary of the crate.
+//! (CONTRACT.md "Commands", "Output dataset").
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
 
 use arrow_schema::DataType;
 use experiments::output::{self, Table};
 
-const HOVER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/hover.toml");
-
-fn formation(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
-        .args(args)
-        .output()
-        .expect("the formation binary runs")
-}
-
-/// A fresh, unique directory under the system temp dir (not created).
-fn tmp(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "formation-cli-{}-{}-{name}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+use crate::common::{HOVER, formation, refused, stderr, stdout, tmp, write};
 
 /// Runs `formation run FILE --out OUT [extra]` on a bad input and checks exit 2, that every
 /// needle is in the message and that nothing was written.
@@ -56,14 +20,7 @@ fn rejects(file: &Path, extra: &[&str], needles: &[&str]) -> String {
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    let o = formation(&args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in:\n{err}");
-    }
-    assert!(!out.exists(), "something was written to {}", out.display());
-    err
+    refused(&args, &out, needles)
 }
 
 #[test]

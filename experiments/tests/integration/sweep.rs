@@ -1,68 +1,19 @@
 //! `formation sweep` as a user meets it (CONTRACT.md "Commands", "Output dataset",
 //! "Determinism"): results independent of `--jobs` and `--shard`, a dataset that survives
 //! SIGKILL and Ctrl-C and resumes, failing runs isolated, bad input refused before anything is
-//! written, and one readable table. The sweep crate's one integration-test binary.
+//! written, and one readable table.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use experiments::output::{self, Table};
 use experiments::record::RunRow;
 
-const HOVER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/hover.toml");
+use crate::common::{HOVER, bin, formation, refused, s, stderr, tmp, write};
+
 const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../sweeps/smoke.toml");
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_formation"));
-    // The scheduler's variables of an enclosing job must not leak into the tests.
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_MIN",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_STEP",
-        "SLURM_CPUS_PER_TASK",
-        "JOB_COMPLETION_INDEX",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
-
-fn formation(args: &[&str]) -> Output {
-    bin()
-        .args(args)
-        .output()
-        .expect("the formation binary runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "formation-sweep-{}-{}-{name}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// A sweep file over the bundled hover scenario.
 fn sweep_file(dir: &Path, body: &str) -> PathBuf {
@@ -436,17 +387,6 @@ fn a_failing_cell_is_isolated_and_retried_without_duplicates() {
     assert_eq!(dataset(&out), before, "same results, no duplicate rows");
     assert_clean(&out);
     std::fs::remove_dir_all(&d).unwrap();
-}
-
-/// Runs `formation ARGS`; checks exit 2, every needle in stderr, and that `out` was not created.
-fn refused(args: &[&str], out: &Path, needles: &[&str]) {
-    let o = formation(args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in:\n{err}");
-    }
-    assert!(!out.exists(), "{} was created", out.display());
 }
 
 #[test]
