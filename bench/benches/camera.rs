@@ -3,52 +3,31 @@
 //! camera formation per simulated second (the ≥ 300× real-time target). Seeded, deterministic.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use engine::config::{CameraConfig, CameraPreset, ScenarioConfig, SensorKind, Shape};
-use engine::dynamics::QuadState;
 use engine::rng::{Purpose, stream};
-use engine::sensors::camera::CameraSystem;
-use engine::sim::Simulation;
-use nalgebra::Vector3;
+use formation_bench::{
+    CAMERA_FRAME_S, TrackedCamera, camera_square, camera_system, tracked_camera,
+};
 use std::hint::black_box;
 
-fn scene() -> Vec<QuadState> {
-    vec![
-        QuadState::at_rest(Vector3::new(0.0, 0.0, 1.0), 0.0),
-        QuadState::at_rest(Vector3::new(2.0, 0.6, 1.0), 3.0),
-        QuadState::at_rest(Vector3::new(2.4, -0.7, 1.1), 3.3),
-    ]
-}
-
 fn benches(c: &mut Criterion) {
-    let cfg = CameraConfig {
-        preset: CameraPreset::Real,
-        ..Default::default()
-    };
-    let states = scene();
     let mut g = c.benchmark_group("camera_frame");
     g.throughput(Throughput::Elements(1));
-    {
-        let mut cam = CameraSystem::new(&cfg, 10.0, 0.17, 3, 1000);
-        let mut rng = stream(1, 0, Purpose::RelativeSensor);
-        let mut out = Vec::with_capacity(8);
-        let mut t = 0.0;
-        // Warm up: both markers tracked with decoded IDs.
-        while t < 8.0 {
+    let TrackedCamera {
+        mut cam,
+        states,
+        mut rng,
+        mut out,
+        t_s: mut t,
+    } = tracked_camera();
+    g.bench_function("two_neighbours_tracked", |b| {
+        b.iter(|| {
             out.clear();
-            cam.process_frame(&states, 0, &[1, 2], t, &mut rng, &mut out);
-            t += 0.0588;
-        }
-        assert_eq!(out.len(), 2, "both neighbours measured");
-        g.bench_function("two_neighbours_tracked", |b| {
-            b.iter(|| {
-                out.clear();
-                t += 0.0588;
-                black_box(cam.process_frame(black_box(&states), 0, &[1, 2], t, &mut rng, &mut out))
-            })
-        });
-    }
+            t += CAMERA_FRAME_S;
+            black_box(cam.process_frame(black_box(&states), 0, &[1, 2], t, &mut rng, &mut out))
+        })
+    });
     {
-        let cam0 = CameraSystem::new(&cfg, 10.0, 0.17, 3, 1000);
+        let cam0 = camera_system();
         let mut rng = stream(2, 0, Purpose::RelativeSensor);
         let mut out = Vec::with_capacity(8);
         g.bench_function("two_neighbours_acquisition", |b| {
@@ -71,17 +50,8 @@ fn benches(c: &mut Criterion) {
     }
     g.finish();
 
-    // A 4-UAV square on camera measurements (complete graph; neighbours leave and re-enter the
-    // FOV), one simulated second per iteration.
-    let mut sc = ScenarioConfig::default();
-    sc.formation.n_uav = 4;
-    sc.formation.shape = Shape::Square;
-    sc.sensor.kind = SensorKind::Camera;
-    sc.sim.duration_s = 1.0e5;
-    let mut sim = Simulation::new(&sc, 3).unwrap();
-    while sim.t_s() < 10.0 {
-        sim.step().unwrap();
-    }
+    // A 4-UAV square on camera measurements, one simulated second per iteration.
+    let mut sim = camera_square();
     let mut g = c.benchmark_group("camera_formation4");
     g.throughput(Throughput::Elements(1));
     g.sample_size(20);

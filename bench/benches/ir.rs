@@ -8,7 +8,7 @@ use engine::dynamics::{QuadState, QuadrotorParams};
 use engine::rng::{Purpose, stream};
 use engine::sensors::RelativeSensor;
 use engine::sensors::ir::{IrConfig, IrSensor};
-use engine::sim::Simulation;
+use formation_bench::warmed_up;
 use nalgebra::Vector3;
 use std::hint::black_box;
 
@@ -82,10 +82,7 @@ fn benches(c: &mut Criterion) {
     ] {
         let mut g = c.benchmark_group(name);
         g.sample_size(10);
-        let mut sim = Simulation::new(&cfg, 0).expect("valid");
-        while sim.t_s() < 8.0 {
-            sim.step().expect("no divergence");
-        }
+        let mut sim = warmed_up(&cfg, 0, 8.0);
         // One simulated second per iteration: the criterion time is the inverse real-time
         // factor.
         g.throughput(Throughput::Elements(1));

@@ -23,6 +23,20 @@ fn hover_state(qp: &QuadrotorParams, i: usize) -> QuadState {
     s
 }
 
+/// Advances the bench clock by one physics step; past 1 s, puts `states` back at their hover
+/// start, so that the states stay bounded over millions of iterations.
+#[inline]
+fn tick(t: &mut f64, states: &mut [QuadState], qp: &QuadrotorParams) {
+    *t += DT;
+    if *t > 1.0 {
+        states
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, s)| *s = hover_state(qp, i));
+        *t = 0.0;
+    }
+}
+
 fn benches(c: &mut Criterion) {
     let qp = QuadrotorParams::default();
     let ap = Autopilot::new(&AutopilotParams::default(), &qp);
@@ -48,12 +62,7 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 let f = noise.factors(t, &mut rng);
                 dynamics::step_with(&qp, &sc, &mut s, black_box(&hover), &f, &f0);
-                t += DT;
-                // Keep the state bounded over millions of iterations.
-                if t > 1.0 {
-                    s = hover_state(&qp, 0);
-                    t = 0.0;
-                }
+                tick(&mut t, std::slice::from_mut(&mut s), &qp);
             })
         });
     }
@@ -68,11 +77,7 @@ fn benches(c: &mut Criterion) {
                 let w = ap.inner_step(black_box(&cmd), phi, theta, &s.omega_b);
                 let f = noise.factors(t, &mut rng);
                 dynamics::step_with(&qp, &sc, &mut s, &w, &f, &f0);
-                t += DT;
-                if t > 1.0 {
-                    s = hover_state(&qp, 0);
-                    t = 0.0;
-                }
+                tick(&mut t, std::slice::from_mut(&mut s), &qp);
             })
         });
     }
@@ -95,14 +100,7 @@ fn benches(c: &mut Criterion) {
                     let f = n.factors(t, r);
                     dynamics::step_with(&qp, &sc, s, black_box(&hover), &f, &f0);
                 }
-                t += DT;
-                if t > 1.0 {
-                    states
-                        .iter_mut()
-                        .enumerate()
-                        .for_each(|(i, s)| *s = hover_state(&qp, i));
-                    t = 0.0;
-                }
+                tick(&mut t, &mut states, &qp);
             })
         });
         g.bench_function("attitude_plus_physics", |b| {
@@ -113,14 +111,7 @@ fn benches(c: &mut Criterion) {
                     let f = n.factors(t, r);
                     dynamics::step_with(&qp, &sc, s, &w, &f, &f0);
                 }
-                t += DT;
-                if t > 1.0 {
-                    states
-                        .iter_mut()
-                        .enumerate()
-                        .for_each(|(i, s)| *s = hover_state(&qp, i));
-                    t = 0.0;
-                }
+                tick(&mut t, &mut states, &qp);
             })
         });
     }
@@ -132,13 +123,9 @@ fn benches(c: &mut Criterion) {
 /// sub-steps. Throughput is counted in control steps × vehicles.
 fn control_step(c: &mut Criterion) {
     use engine::config::ScenarioConfig;
-    use engine::sim::Simulation;
     let mut cfg = ScenarioConfig::default();
     cfg.sim.duration_s = 1.0e6;
-    let mut sim = Simulation::new(&cfg, 0).expect("valid default scenario");
-    while sim.t_s() < 10.0 {
-        sim.step().expect("no divergence");
-    }
+    let mut sim = formation_bench::warmed_up(&cfg, 0, 10.0);
     let mut g = c.benchmark_group("control_step");
     g.throughput(Throughput::Elements(cfg.formation.n_uav as u64));
     g.bench_function("formation4_ideal_40hz_with_physics", |b| {

@@ -5,12 +5,7 @@
 //! bench's 4-UAV camera square (after 10 s). Compare the counts of the measured phase by running
 //! with N (or S) and 0 and subtracting.
 
-use engine::config::{CameraConfig, CameraPreset, ScenarioConfig, SensorKind, Shape};
-use engine::dynamics::QuadState;
-use engine::rng::{Purpose, stream};
-use engine::sensors::camera::CameraSystem;
-use engine::sim::Simulation;
-use nalgebra::Vector3;
+use formation_bench::{CAMERA_FRAME_S, TrackedCamera, camera_square, tracked_camera};
 use std::hint::black_box;
 
 fn main() {
@@ -19,44 +14,24 @@ fn main() {
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     match what {
         "frame" => {
-            let cfg = CameraConfig {
-                preset: CameraPreset::Real,
-                ..Default::default()
-            };
-            let states = vec![
-                QuadState::at_rest(Vector3::new(0.0, 0.0, 1.0), 0.0),
-                QuadState::at_rest(Vector3::new(2.0, 0.6, 1.0), 3.0),
-                QuadState::at_rest(Vector3::new(2.4, -0.7, 1.1), 3.3),
-            ];
-            let mut cam = CameraSystem::new(&cfg, 10.0, 0.17, 3, 1000);
-            let mut rng = stream(1, 0, Purpose::RelativeSensor);
-            let mut out = Vec::with_capacity(8);
-            let mut t = 0.0;
-            while t < 8.0 {
-                out.clear();
-                cam.process_frame(&states, 0, &[1, 2], t, &mut rng, &mut out);
-                t += 0.0588;
-            }
-            assert_eq!(out.len(), 2, "both neighbours measured");
+            let TrackedCamera {
+                mut cam,
+                states,
+                mut rng,
+                mut out,
+                t_s: mut t,
+            } = tracked_camera();
             let mut calls = 0u64;
             for _ in 0..n {
                 out.clear();
-                t += 0.0588;
+                t += CAMERA_FRAME_S;
                 black_box(cam.process_frame(black_box(&states), 0, &[1, 2], t, &mut rng, &mut out));
                 calls += cam.last_p3p_calls(0) as u64;
             }
             println!("{n} frames, {calls} P3P solves");
         }
         _ => {
-            let mut sc = ScenarioConfig::default();
-            sc.formation.n_uav = 4;
-            sc.formation.shape = Shape::Square;
-            sc.sensor.kind = SensorKind::Camera;
-            sc.sim.duration_s = 1.0e5;
-            let mut sim = Simulation::new(&sc, 3).unwrap();
-            while sim.t_s() < 10.0 {
-                sim.step().unwrap();
-            }
+            let mut sim = camera_square();
             let t0 = std::time::Instant::now();
             for _ in 0..40 * n {
                 sim.step().unwrap();
