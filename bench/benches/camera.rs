@@ -4,28 +4,17 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use engine::rng::{Purpose, stream};
-use formation_bench::{
-    CAMERA_FRAME_S, TrackedCamera, camera_square, camera_system, tracked_camera,
-};
+use formation_bench::{camera_scene, camera_square, camera_system, tracked_camera};
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("camera_frame");
     g.throughput(Throughput::Elements(1));
-    let TrackedCamera {
-        mut cam,
-        states,
-        mut rng,
-        mut out,
-        t_s: mut t,
-    } = tracked_camera();
+    let mut tracked = tracked_camera();
     g.bench_function("two_neighbours_tracked", |b| {
-        b.iter(|| {
-            out.clear();
-            t += CAMERA_FRAME_S;
-            black_box(cam.process_frame(black_box(&states), 0, &[1, 2], t, &mut rng, &mut out))
-        })
+        b.iter(|| tracked.next_frame())
     });
+    let states = camera_scene();
     {
         let cam0 = camera_system();
         let mut rng = stream(2, 0, Purpose::RelativeSensor);

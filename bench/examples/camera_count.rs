@@ -5,8 +5,7 @@
 //! bench's 4-UAV camera square (after 10 s). Compare the counts of the measured phase by running
 //! with N (or S) and 0 and subtracting.
 
-use formation_bench::{CAMERA_FRAME_S, TrackedCamera, camera_square, tracked_camera};
-use std::hint::black_box;
+use formation_bench::{camera_square, tracked_camera};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -14,19 +13,11 @@ fn main() {
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     match what {
         "frame" => {
-            let TrackedCamera {
-                mut cam,
-                states,
-                mut rng,
-                mut out,
-                t_s: mut t,
-            } = tracked_camera();
+            let mut tracked = tracked_camera();
             let mut calls = 0u64;
             for _ in 0..n {
-                out.clear();
-                t += CAMERA_FRAME_S;
-                black_box(cam.process_frame(black_box(&states), 0, &[1, 2], t, &mut rng, &mut out));
-                calls += cam.last_p3p_calls(0) as u64;
+                tracked.next_frame();
+                calls += tracked.cam.last_p3p_calls(0) as u64;
             }
             println!("{n} frames, {calls} P3P solves");
         }

@@ -9,6 +9,7 @@ use engine::sensors::RelMeasurement;
 use engine::sensors::camera::CameraSystem;
 use engine::sim::Simulation;
 use nalgebra::Vector3;
+use std::hint::black_box;
 
 /// `cfg` flown from `seed` until `t_s` of simulated time (past take-off and convergence, so a
 /// bench measures the steady state).
@@ -45,18 +46,33 @@ pub fn camera_system() -> CameraSystem {
 }
 
 /// Observer 0's camera over [`camera_scene`] in the steady state, with what its next frames
-/// need: the frame time, the noise stream and the output buffer.
+/// need: the scene, its noise stream (seed 1, advanced by the warm-up), the output buffer and
+/// the frame time [s].
 pub struct TrackedCamera {
     /// The camera system, both markers tracked with decoded IDs.
     pub cam: CameraSystem,
-    /// The scene ([`camera_scene`]).
-    pub states: Vec<QuadState>,
-    /// Observer 0's relative-sensor stream (seed 1), advanced by the warm-up.
-    pub rng: ChaCha8Rng,
-    /// The measurements of the last frame.
-    pub out: Vec<RelMeasurement>,
-    /// The end of the warm-up [s], one frame period after its last frame.
-    pub t_s: f64,
+    states: Vec<QuadState>,
+    rng: ChaCha8Rng,
+    out: Vec<RelMeasurement>,
+    t_s: f64,
+}
+
+impl TrackedCamera {
+    /// Observer 0's next frame, one [`CAMERA_FRAME_S`] on: the markers extracted (as
+    /// [`CameraSystem::process_frame`]), the measurements in `out`.
+    #[inline]
+    pub fn next_frame(&mut self) -> usize {
+        self.out.clear();
+        self.t_s += CAMERA_FRAME_S;
+        black_box(self.cam.process_frame(
+            black_box(&self.states),
+            0,
+            &[1, 2],
+            self.t_s,
+            &mut self.rng,
+            &mut self.out,
+        ))
+    }
 }
 
 /// [`camera_system`] after 8 s of frames every [`CAMERA_FRAME_S`]: both neighbours measured.

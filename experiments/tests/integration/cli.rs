@@ -3,24 +3,30 @@
 //! (CONTRACT.md "Commands", "Output dataset").
 
 use std::path::Path;
+use std::process::Output;
 
 use arrow_schema::DataType;
 use experiments::output::{self, Table};
 
-use crate::common::{HOVER, formation, refused, stderr, stdout, tmp, write};
+use crate::common::{HOVER, formation, refused, s, stderr, stdout, tmp, write};
+
+/// The arguments `run FILE --out OUT EXTRA…`.
+fn run_args<'a>(file: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["run", file, "--out", s(out)];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// Runs `formation run HOVER --out OUT EXTRA…`.
+fn run_hover(out: &Path, extra: &[&str]) -> Output {
+    formation(&run_args(HOVER, out, extra))
+}
 
 /// Runs `formation run FILE --out OUT [extra]` on a bad input and checks exit 2, that every
 /// needle is in the message and that nothing was written.
 fn rejects(file: &Path, extra: &[&str], needles: &[&str]) -> String {
     let out = tmp("rejected-out");
-    let mut args = vec![
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    refused(&args, &out, needles)
+    refused(&run_args(s(file), &out, extra), &out, needles)
 }
 
 #[test]
@@ -130,7 +136,7 @@ fn bad_set_key_cites_the_override_and_suggests() {
 fn non_empty_out_is_refused_without_force() {
     let out = tmp("nonempty");
     let keep = write(&out, "notes.txt", "mine");
-    let o = formation(&["run", HOVER, "--out", out.to_str().unwrap(), "--quiet"]);
+    let o = run_hover(&out, &["--quiet"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     let entries: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
@@ -138,16 +144,7 @@ fn non_empty_out_is_refused_without_force() {
     assert_eq!(std::fs::read_to_string(&keep).unwrap(), "mine");
 
     // --force replaces the dataset and leaves the user's file alone.
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--force",
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let o = run_hover(&out, &["--force", "--quiet", "--set", "sim.duration_s=2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(out.join("runs").is_dir());
     assert_eq!(std::fs::read_to_string(&keep).unwrap(), "mine");
@@ -157,18 +154,17 @@ fn non_empty_out_is_refused_without_force() {
 #[test]
 fn run_writes_a_dataset_with_the_contract_schema() {
     let out = tmp("run");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        "3",
-        "--set",
-        "sim.duration_s=2",
-        "--set",
-        "uncertainty.psi_b_deg=5",
-    ]);
+    let o = run_hover(
+        &out,
+        &[
+            "--seed",
+            "3",
+            "--set",
+            "sim.duration_s=2",
+            "--set",
+            "uncertainty.psi_b_deg=5",
+        ],
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let summary = stdout(&o);
     assert!(summary.starts_with("ok "), "{summary}");
@@ -241,16 +237,7 @@ fn run_writes_a_dataset_with_the_contract_schema() {
 #[test]
 fn trace_writes_series() {
     let out = tmp("trace");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--trace",
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let o = run_hover(&out, &["--trace", "--quiet", "--set", "sim.duration_s=2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(stdout(&o).is_empty(), "--quiet prints nothing");
     let series = output::read_table(&out, Table::Series).unwrap();
@@ -266,17 +253,16 @@ fn trace_writes_series() {
 #[test]
 fn a_failed_run_is_written_and_exits_1() {
     let out = tmp("diverged");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-        "--set",
-        "debug.nan_at_s=1.0",
-    ]);
+    let o = run_hover(
+        &out,
+        &[
+            "--quiet",
+            "--set",
+            "sim.duration_s=2",
+            "--set",
+            "debug.nan_at_s=1.0",
+        ],
+    );
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let ids = output::read_run_ids(&out).unwrap();
     assert_eq!(ids.len(), 1);

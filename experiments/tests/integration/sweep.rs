@@ -523,28 +523,16 @@ fn bad_input_is_refused_before_anything_is_written() {
         "\"engine_version\": \"0.0.0-old\"",
     );
     std::fs::write(&m, text).unwrap();
-    let o = formation(&[
-        "sweep",
-        s(&good),
-        "--out",
-        s(&old),
-        "--resume",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let resume_old = |flags: &[&str]| {
+        let mut args = vec!["sweep", s(&good), "--out", s(&old), "--resume"];
+        args.extend_from_slice(flags);
+        args.extend_from_slice(&["--set", "sim.duration_s=2"]);
+        formation(&args)
+    };
+    let o = resume_old(&[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("0.0.0-old"), "{}", stderr(&o));
-    let o = formation(&[
-        "sweep",
-        s(&good),
-        "--out",
-        s(&old),
-        "--resume",
-        "--force",
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let o = resume_old(&["--force", "--quiet"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -433,6 +433,16 @@ struct FovRun {
     moves: usize,
 }
 
+impl FovRun {
+    /// The pause figures rounded for the log (M1 and square error in mm, angles in 0.1°).
+    fn pauses_text(&self) -> Vec<String> {
+        self.pauses
+            .iter()
+            .map(|p| format!("({:.3}, {:.1}, {:.1}, {:.3})", p.0, p.1, p.2, p.3))
+            .collect()
+    }
+}
+
 fn fov_run(cfg: &ScenarioConfig, seed: u64) -> FovRun {
     use engine::autopilot::FlightMode;
     let pause = cfg.steering.random_points.pause_s;
@@ -589,10 +599,7 @@ fn s722_aperture_control_with_the_camera_reconverges_after_every_leader_move() {
             r.moves,
             r.m1_max,
             r.lost,
-            r.pauses
-                .iter()
-                .map(|p| format!("({:.3}, {:.1}, {:.1}, {:.3})", p.0, p.1, p.2, p.3))
-                .collect::<Vec<_>>()
+            r.pauses_text()
         );
         assert!(
             !r.pauses.is_empty(),
@@ -632,10 +639,7 @@ fn s722_k_perp_from_the_proof_is_stable_with_the_camera() {
             r.m1_max,
             z.m1_max,
             r.lost,
-            r.pauses
-                .iter()
-                .map(|p| format!("({:.3}, {:.1}, {:.1}, {:.3})", p.0, p.1, p.2, p.3))
-                .collect::<Vec<_>>()
+            r.pauses_text()
         );
         assert_eq!(r.lost, 0, "seed {seed}: a neighbour was lost");
         assert!(r.waiting_at_end.is_empty());
