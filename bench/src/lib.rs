@@ -21,7 +21,7 @@ pub fn warmed_up(cfg: &ScenarioConfig, seed: u64, t_s: f64) -> Simulation {
     sim
 }
 
-/// Frame period of the camera frame benches [s]: ≈ 17 Hz, the real camera's rate with two
+/// Frame period of the camera frame benches in seconds: ≈ 17 Hz, the real camera's rate with two
 /// markers in view (§5.1.1).
 pub const CAMERA_FRAME_S: f64 = 0.0588;
 
@@ -47,7 +47,7 @@ pub fn camera_system() -> CameraSystem {
 
 /// Observer 0's camera over [`camera_scene`] in the steady state, with what its next frames
 /// need: the scene, its noise stream (seed 1, advanced by the warm-up), the output buffer and
-/// the frame time [s].
+/// the frame time.
 pub struct TrackedCamera {
     /// The camera system, both markers tracked with decoded IDs.
     pub cam: CameraSystem,
