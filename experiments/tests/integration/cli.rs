@@ -1,69 +1,32 @@
 //! The `formation` binary as a user meets it: exit statuses, precise configuration errors,
 //! nothing written on bad input, and datasets that read back with the contract's schema
-//! (CONTRACT.md "Commands", "Output dataset"). The one integration-test binary of the crate.
+//! (CONTRACT.md "Commands", "Output dataset").
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
+use std::process::Output;
 
 use arrow_schema::DataType;
 use experiments::output::{self, Table};
 
-const HOVER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/hover.toml");
+use crate::common::{HOVER, formation, refused, s, stderr, stdout, tmp, write};
 
-fn formation(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_formation"))
-        .args(args)
-        .output()
-        .expect("the formation binary runs")
+/// The arguments `run FILE --out OUT EXTRA…`.
+fn run_args<'a>(file: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["run", file, "--out", s(out)];
+    args.extend_from_slice(extra);
+    args
 }
 
-/// A fresh, unique directory under the system temp dir (not created).
-fn tmp(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "formation-cli-{}-{}-{name}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
+/// Runs `formation run HOVER --out OUT EXTRA…`.
+fn run_hover(out: &Path, extra: &[&str]) -> Output {
+    formation(&run_args(HOVER, out, extra))
 }
 
 /// Runs `formation run FILE --out OUT [extra]` on a bad input and checks exit 2, that every
 /// needle is in the message and that nothing was written.
 fn rejects(file: &Path, extra: &[&str], needles: &[&str]) -> String {
     let out = tmp("rejected-out");
-    let mut args = vec![
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let o = formation(&args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in:\n{err}");
-    }
-    assert!(!out.exists(), "something was written to {}", out.display());
-    err
+    refused(&run_args(s(file), &out, extra), &out, needles)
 }
 
 #[test]
@@ -173,7 +136,7 @@ fn bad_set_key_cites_the_override_and_suggests() {
 fn non_empty_out_is_refused_without_force() {
     let out = tmp("nonempty");
     let keep = write(&out, "notes.txt", "mine");
-    let o = formation(&["run", HOVER, "--out", out.to_str().unwrap(), "--quiet"]);
+    let o = run_hover(&out, &["--quiet"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     let entries: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
@@ -181,16 +144,7 @@ fn non_empty_out_is_refused_without_force() {
     assert_eq!(std::fs::read_to_string(&keep).unwrap(), "mine");
 
     // --force replaces the dataset and leaves the user's file alone.
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--force",
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let o = run_hover(&out, &["--force", "--quiet", "--set", "sim.duration_s=2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(out.join("runs").is_dir());
     assert_eq!(std::fs::read_to_string(&keep).unwrap(), "mine");
@@ -200,18 +154,17 @@ fn non_empty_out_is_refused_without_force() {
 #[test]
 fn run_writes_a_dataset_with_the_contract_schema() {
     let out = tmp("run");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        "3",
-        "--set",
-        "sim.duration_s=2",
-        "--set",
-        "uncertainty.psi_b_deg=5",
-    ]);
+    let o = run_hover(
+        &out,
+        &[
+            "--seed",
+            "3",
+            "--set",
+            "sim.duration_s=2",
+            "--set",
+            "uncertainty.psi_b_deg=5",
+        ],
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let summary = stdout(&o);
     assert!(summary.starts_with("ok "), "{summary}");
@@ -284,16 +237,7 @@ fn run_writes_a_dataset_with_the_contract_schema() {
 #[test]
 fn trace_writes_series() {
     let out = tmp("trace");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--trace",
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-    ]);
+    let o = run_hover(&out, &["--trace", "--quiet", "--set", "sim.duration_s=2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(stdout(&o).is_empty(), "--quiet prints nothing");
     let series = output::read_table(&out, Table::Series).unwrap();
@@ -309,17 +253,16 @@ fn trace_writes_series() {
 #[test]
 fn a_failed_run_is_written_and_exits_1() {
     let out = tmp("diverged");
-    let o = formation(&[
-        "run",
-        HOVER,
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "sim.duration_s=2",
-        "--set",
-        "debug.nan_at_s=1.0",
-    ]);
+    let o = run_hover(
+        &out,
+        &[
+            "--quiet",
+            "--set",
+            "sim.duration_s=2",
+            "--set",
+            "debug.nan_at_s=1.0",
+        ],
+    );
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let ids = output::read_run_ids(&out).unwrap();
     assert_eq!(ids.len(), 1);
