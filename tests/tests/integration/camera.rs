@@ -1,4 +1,4 @@
-//! The camera system in closed loop (issue 5, item 7; MODEL §5): formations fly on camera
+//! The camera system in closed loop (MODEL §5): formations fly on camera
 //! measurements alone, with the camera's FOV, range, 17–20 Hz rate, 150 ms delay and pulse IDs.
 //!
 //! Formation shapes put every UAV's heading along the formation's x axis (all ψ_f,d = 0), so a

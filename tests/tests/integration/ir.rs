@@ -1,5 +1,5 @@
-//! The IR system in closed loop (issue 4, "four UAVs with `sensor.kind = "ir"` hold the square
-//! about as well as with the ideal sensor"): the same scenario and seeds flown with the ideal
+//! The IR system in closed loop (MODEL §6: four UAVs with `sensor.kind = "ir"` hold the square
+//! about as well as with the ideal sensor): the same scenario and seeds flown with the ideal
 //! sensor and with the IR system, M1 compared after convergence.
 
 use engine::config::{ScenarioConfig, SensorKind, Shape};
@@ -135,7 +135,7 @@ fn table_7_2_bounds_hold_on_a_reduced_characterisation() {
     let t = table7_2(&rows, 0.1);
     println!("{}", render(&t));
     let s = summary(&t, 3.0);
-    // Table 7.2 / issue 4 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m;
+    // Table 7.2 bounds on the 99.7 % quantile per static position, ranges ≤ 3 m;
     // bearing and static attitude at elevations ≤ 30° (analysis::ir_table explains why).
     assert!(
         s.detected_min > 0.99,

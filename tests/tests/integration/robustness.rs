@@ -1,4 +1,4 @@
-//! The §7.2.4 robustness and scalability study (issue 7, thesis L10307–10539, MODEL §9 item 4)
+//! The §7.2.4 robustness and scalability study (thesis §7.2.4, L10307–10539; MODEL §9 item 4)
 //! on a reduced sweep: the orderings Fig 7.20 shows, so that a change that breaks formation
 //! integrity fails CI. The full sweeps (`sweeps/fig7_20_scenario{1,2}.toml`) and the report
 //! beside the thesis come from `formation reproduce`; these tests run the same scenarios, fewer

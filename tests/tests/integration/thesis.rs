@@ -1,5 +1,4 @@
-//! Behaviour of the whole stack against the engine-foundation bounds (issue "engine foundation",
-//! MODEL §0–4, §7): convergence, noise, steering, determinism, rate independence, safety.
+//! Behaviour of the whole stack against the thesis's bounds for the engine (MODEL §0–4, §7): convergence, noise, steering, determinism, rate independence, safety.
 //! These run full simulations, so they belong in the release-profile test command.
 
 use engine::config::{Command, ScenarioConfig, StartKind, TimelineEvent};
@@ -376,7 +375,7 @@ fn obstacles_occlude_sensing_and_walls_are_solid() {
     assert!(rec.segments[0].m1_max_m >= r.m1_final_m);
 }
 
-// ---- §7.2.1–7.2.3: aperture control and steering (issue 6) -----------------------------------
+// ---- §7.2.1–7.2.3: aperture control and steering ----------------------------------------------
 
 /// Max |e_ij − e_ij,d| over ALL pairs (the whole square, designed or not).
 fn all_pairs_error(sim: &Simulation) -> f64 {
@@ -730,7 +729,7 @@ fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
         // < 30° (measured with the IR system when written: means 4.5–13.4°, worst 8–23°; Fig 7.18
         // shows a closer track). 5.32 attributes any angle between the formation's velocity and
         // the command to the heading, so every transient of the UAVs' velocity response reads
-        // as heading error; not diagnosed further (issue report).
+        // as heading error; not diagnosed further.
         assert!(
             h_mean < 15.0 && h_max < 30.0,
             "seed {seed}: heading estimate error mean {h_mean:.1}°, max {h_max:.1}°"

@@ -120,7 +120,7 @@ impl Teleop {
 ///
 /// Why closed loop: in leader-follower every follower tracks v_d = 0 and the leader's own
 /// consensus terms pull it back, so a commanded 0.5 m/s moves the formation at ≈ 0.5/N m/s
-/// (tested in `tests/thesis.rs`). Timed segments sized for a free leader therefore move it only
+/// (tested in `tests/tests/integration/thesis.rs`). Timed segments sized for a free leader therefore move it only
 /// ≈ 1/N of the way: with the Fig 7.13a square the leader drifted ≈ 0.5 m per "move" and never
 /// reached its random positions, which the thesis's leader did (Fig 7.13b).
 #[derive(Clone, Debug, PartialEq)]
