@@ -454,34 +454,22 @@ impl ScenarioConfig {
                 n_uav.to_string(),
             ));
         }
-        // The timeline's checks stay here: its `uav` indices are bounded by `formation.n_uav`.
-        let mut bad = |key: &str, expected: &str, found: String| {
-            v.push(ConfigIssue::new(key, expected, found))
-        };
         for (k, e) in self.timeline.iter().enumerate() {
-            if !(e.t_s.is_finite() && e.t_s >= 0.0) {
-                bad(
-                    &format!("timeline[{k}].t_s"),
-                    "a time ≥ 0 s",
-                    e.t_s.to_string(),
-                );
-            }
+            let mut issues = e.issues();
+            // Cross-section: an event's `uav` is bounded by `formation.n_uav`, which the event
+            // does not see. Its issue takes the field's place among the event's own (which
+            // come in field order): after `t_s`'s, before `v_mps`'s.
             if let Some(u) = e.uav
                 && u >= n_uav
             {
-                bad(
-                    &format!("timeline[{k}].uav"),
-                    "a UAV index below formation.n_uav",
-                    u.to_string(),
+                let at = issues.iter().take_while(|i| i.key == "t_s").count();
+                issues.insert(
+                    at,
+                    ConfigIssue::new("uav", "a UAV index below formation.n_uav", u.to_string()),
                 );
             }
-            if !e.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
-                bad(
-                    &format!("timeline[{k}].v_mps"),
-                    "a velocity with components in −10..=10 m/s",
-                    format!("{:?}", e.v_mps),
-                );
-            }
+            let prefix = format!("timeline[{k}]");
+            v.extend(issues.into_iter().map(|i| i.under(&prefix)));
         }
         if v.is_empty() { Ok(()) } else { Err(v) }
     }
@@ -526,6 +514,34 @@ mod tests {
                 "characterization.dwell_s",
                 "formation.n_uav",
                 "timeline[0].t_s",
+            ]
+        );
+    }
+
+    #[test]
+    fn a_timeline_events_uav_bound_takes_its_fields_place_among_the_events_issues() {
+        let mut c = ScenarioConfig::default();
+        c.timeline[1] = TimelineEvent {
+            uav: Some(c.formation.n_uav),
+            v_mps: [11.0, 0.0, 0.0],
+            ..TimelineEvent::at(f64::NAN, Command::Vgoto)
+        };
+        c.timeline[2].uav = Some(99);
+        c.timeline[3].v_mps[2] = -10.5;
+        let keys: Vec<String> = c
+            .validate()
+            .unwrap_err()
+            .into_iter()
+            .map(|i| i.key)
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "timeline[1].t_s",
+                "timeline[1].uav",
+                "timeline[1].v_mps",
+                "timeline[2].uav",
+                "timeline[3].v_mps",
             ]
         );
     }

@@ -7,6 +7,7 @@
 
 use super::{SimEvent, Simulation, all_operating, all_tracked, true_m1};
 use crate::autopilot::FlightCommand;
+use crate::issue::ConfigIssue;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -95,6 +96,28 @@ impl TimelineEvent {
             yaw_rate_dps: 0.0,
             z_m: None,
         }
+    }
+
+    /// The event's own checks, keys relative to the event (the scenario root places them under
+    /// `timeline[k]`), in the order of its fields. The `uav` bound needs `formation.n_uav` and
+    /// is checked by the root.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut v = Vec::new();
+        if !(self.t_s.is_finite() && self.t_s >= 0.0) {
+            v.push(ConfigIssue::new(
+                "t_s",
+                "a time ≥ 0 s",
+                self.t_s.to_string(),
+            ));
+        }
+        if !self.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
+            v.push(ConfigIssue::new(
+                "v_mps",
+                "a velocity with components in −10..=10 m/s",
+                format!("{:?}", self.v_mps),
+            ));
+        }
+        v
     }
 }
 
@@ -278,6 +301,19 @@ mod tests {
         assert_eq!(fired(&mut tl, 2.5, true), None);
         assert_eq!(fired(&mut tl, 3.0, true), Some(Command::Operate));
         assert_eq!(fired(&mut tl, 10.0, true), None);
+    }
+
+    #[test]
+    fn an_events_issues_are_keyed_relative_to_it_in_field_order() {
+        assert!(TimelineEvent::at(0.0, Command::Takeoff).issues().is_empty());
+        let ev = TimelineEvent {
+            uav: Some(usize::MAX),
+            v_mps: [0.0, f64::INFINITY, 0.0],
+            ..TimelineEvent::at(-1.0, Command::Vgoto)
+        };
+        let keys: Vec<String> = ev.issues().into_iter().map(|i| i.key).collect();
+        // `uav` is the root's check (it needs `formation.n_uav`).
+        assert_eq!(keys, ["t_s", "v_mps"]);
     }
 
     #[test]
