@@ -116,6 +116,32 @@ impl CodeBook {
 const FUZZY_HI: f32 = 0.7;
 const FUZZY_LO: f32 = 0.3;
 
+/// What the ID decoders of a run share (Appendix B): the code book, the channel's false-pulse
+/// rate and the decoder's constants. Fixed when the sensor is built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IdChannel<'a> {
+    /// The codes the decoders match against.
+    pub book: &'a CodeBook,
+    /// Probability of a false pulse in an empty position.
+    pub p_false: f64,
+    /// Fuzzy weight w of Eq B.1.
+    pub w: f32,
+    /// A beacon undetected for this long loses its ID \[s\].
+    pub lost_after_s: f64,
+}
+
+/// One report's worth of a beacon's emission: `n_bits` TDMA periods of its Manchester
+/// sequence `seq`, starting at emitter bit `start`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Emission {
+    /// The beacon's Manchester sequence.
+    pub seq: u32,
+    /// Emitter bit of the report's first TDMA period.
+    pub start: u32,
+    /// TDMA periods in the report.
+    pub n_bits: u32,
+}
+
 /// One beacon's ID acquisition at one observer (Eq B.1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IdDecoder {
@@ -156,25 +182,31 @@ impl IdDecoder {
         *self = Self::new(self.pos);
     }
 
-    /// One report: `n_bits` TDMA periods of the emitter's sequence `tx_seq` starting at
-    /// emitter bit `tx_pos`, each pulse missed with probability `p_miss` and a false pulse
-    /// in an empty position with probability `p_false`. Updates the fuzzy bits (Eq B.1 with
-    /// weight `w`), decodes when the decided word changed, and returns the ID.
-    #[allow(clippy::too_many_arguments)]
+    /// One report of emission `tx` over channel `ch`: each pulse missed with probability
+    /// `p_miss` (this report's, from the beacon's RSS) and a false pulse in an empty position
+    /// with probability `ch.p_false`. Updates the fuzzy bits (Eq B.1 with weight `ch.w`),
+    /// decodes when the decided word changed, and returns the ID. `detected` says whether the
+    /// beacon was detected at all at `t_s`.
     pub fn report<R: Rng>(
         &mut self,
-        book: &CodeBook,
-        tx_seq: u32,
-        tx_pos: u32,
-        n_bits: u32,
+        ch: &IdChannel,
+        tx: Emission,
         p_miss: f64,
-        p_false: f64,
-        w: f32,
         detected: bool,
         t_s: f64,
-        lost_after_s: f64,
         rng: &mut R,
     ) -> Option<usize> {
+        let IdChannel {
+            book,
+            p_false,
+            w,
+            lost_after_s,
+        } = *ch;
+        let Emission {
+            seq: tx_seq,
+            start: tx_pos,
+            n_bits,
+        } = tx;
         if detected {
             self.last_seen_s = t_s;
         } else if t_s - self.last_seen_s > lost_after_s {
@@ -302,23 +334,22 @@ mod tests {
     fn run(p_miss: f64, p_false: f64, reports: usize, seed: u64) -> Vec<Option<usize>> {
         let book = CodeBook::default_book();
         let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+        let ch = IdChannel {
+            book,
+            p_false,
+            w: 0.5,
+            lost_after_s: 0.25,
+        };
         let mut d = IdDecoder::new(7);
-        let tx = book.seqs[13];
+        let seq = book.seqs[13];
         (0..reports)
             .map(|k| {
-                d.report(
-                    book,
-                    tx,
-                    (20 * k as u32) % SEQ_BITS,
-                    20,
-                    p_miss,
-                    p_false,
-                    0.5,
-                    true,
-                    k as f64 * 0.012,
-                    0.25,
-                    &mut rng,
-                )
+                let tx = Emission {
+                    seq,
+                    start: (20 * k as u32) % SEQ_BITS,
+                    n_bits: 20,
+                };
+                d.report(&ch, tx, p_miss, true, k as f64 * 0.012, &mut rng)
             })
             .collect()
     }

@@ -41,9 +41,9 @@ use crate::dynamics::{QuadState, QuadrotorParams};
 use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
 use crate::world::World;
 use channel::ChannelConfig;
-use config::{EstimatorConfig, IdConfig, IrConfig};
+use config::{EstimatorConfig, IrConfig};
 use geometry::{IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
-use ids::{CodeBook, IdDecoder};
+use ids::{CodeBook, IdChannel, IdDecoder};
 use nalgebra::Vector3;
 use occlusion::own_clearance;
 use pose_ekf::PoseEkf;
@@ -146,8 +146,10 @@ pub struct IrSensor {
     /// coarse, and two captures would then share a window.)
     capture_period_s: f64,
     max_range_m: f64,
-    ids: IdConfig,
-    book: &'static CodeBook,
+    /// `sensor.ir.ids.enabled`: IDs acquired bit by bit (else known at once).
+    ids_enabled: bool,
+    /// The decoders' shared code book and constants (`sensor.ir.ids`).
+    id_channel: IdChannel<'static>,
     est: EstimatorConfig,
     /// `est`'s selection numbers.
     rule: SelectionRule,
@@ -239,8 +241,13 @@ impl IrSensor {
             capture_period_s: cfg.channel.period_steps(physics_hz) as f64 / physics_hz as f64,
             channel: cfg.channel.clone(),
             max_range_m: phys.min(max_range_cap_m),
-            ids: cfg.ids.clone(),
-            book: CodeBook::default_book(),
+            ids_enabled: cfg.ids.enabled,
+            id_channel: IdChannel {
+                book: CodeBook::default_book(),
+                p_false: cfg.ids.false_pulse_prob,
+                w: cfg.ids.fuzzy_weight as f32,
+                lost_after_s: cfg.ids.lost_after_s,
+            },
             detect_cos_max: cfg.estimator.max_incidence_deg.to_radians().cos(),
             detect_sin_tol: cfg.estimator.collinear_tol_deg.to_radians().sin(),
             est: cfg.estimator.clone(),
@@ -356,7 +363,7 @@ impl IrSensor {
     /// The beacon-ID (code book index) of beacon `m` of marker `j`.
     #[inline]
     fn beacon_code(&self, j: usize, m: usize) -> usize {
-        (j * self.truth.beacons.len() + m) % self.book.seqs.len()
+        (j * self.truth.beacons.len() + m) % self.id_channel.book.seqs.len()
     }
 
     /// Beacon positions and headings of marker j in B_i.

@@ -4,7 +4,7 @@
 //! §5.1.2.2), its neighbour slot, its beacon IDs (Appendix B) and its pose extraction (the
 //! Fig 5.15 start-up or the L5805–5850 selection and the Eq 5.15 updates).
 
-use super::ids::{self, IdDecoder, normal_cdf};
+use super::ids::{self, Emission, IdDecoder, normal_cdf};
 use super::pose_ekf::PoseEkf;
 use super::quarter_turns::start_from_quarter_turns;
 use super::rss::RssSample;
@@ -250,7 +250,7 @@ impl IrSensor {
         for m in 0..nb {
             let s = strongest[m];
             let detected = s >= self.threshold;
-            if !self.ids.enabled {
+            if !self.ids_enabled {
                 map[m] = detected.then_some(m as u8);
                 continue;
             }
@@ -264,19 +264,12 @@ impl IrSensor {
             } else {
                 normal_cdf(z)
             };
-            let id = sl.ids[m].report(
-                self.book,
-                self.book.seqs[codes[m]],
-                report.tx_pos,
-                report.n_bits,
-                p_miss,
-                self.ids.false_pulse_prob,
-                self.ids.fuzzy_weight as f32,
-                detected,
-                report.t_s,
-                self.ids.lost_after_s,
-                rng,
-            );
+            let tx = Emission {
+                seq: self.id_channel.book.seqs[codes[m]],
+                start: report.tx_pos,
+                n_bits: report.n_bits,
+            };
+            let id = sl.ids[m].report(&self.id_channel, tx, p_miss, detected, report.t_s, rng);
             if let Some(id) = id {
                 // The decoded ID names beacon m' of marker j, or another marker.
                 match codes[..nb].iter().position(|&c| c == id) {
