@@ -118,6 +118,34 @@ impl CameraPose {
     }
 }
 
+/// What the cameras look at in one frame: every UAV's true state, the UAVs near enough to be
+/// seen or to occlude, and the fixed occluders.
+#[derive(Clone, Copy, Debug)]
+pub struct Scene<'a> {
+    /// True states of every UAV, index = UAV id.
+    pub states: &'a [QuadState],
+    /// The UAVs an image is formed of, which are also the only ones that may occlude (any
+    /// superset of the relevant ones); `None`: every UAV of `states`.
+    pub candidates: Option<&'a [usize]>,
+    /// Extra occluders in the world frame (props of a test rig).
+    pub obstacles: &'a [Occluder],
+    /// The arena's obstacles.
+    pub world: &'a World,
+}
+
+impl<'a> Scene<'a> {
+    /// The candidate UAVs, in order.
+    #[inline]
+    fn candidates(&self) -> impl Iterator<Item = usize> + Clone + 'a {
+        // One iterator type for both cases: the listed ones, or an empty list then 0..n.
+        let (listed, all) = match self.candidates {
+            Some(c) => (c, 0),
+            None => (&[][..], self.states.len()),
+        };
+        listed.iter().copied().chain(0..all)
+    }
+}
+
 /// A beacon as the camera would see it without noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeaconView {
@@ -135,19 +163,23 @@ impl ImageModel {
         std::f64::consts::FRAC_PI_4 * diam * diam
     }
 
-    /// Noise-free views of UAV `j`'s five beacons (b1–b4, ID) from observer `i`: `None` for a
-    /// beacon outside the image or occluded. `others` lists the UAVs that may occlude (any
-    /// superset of the relevant ones; `i` and `j` are skipped).
+    /// Noise-free views of UAV `j`'s five beacons (b1–b4, ID) from observer `i`, whose camera
+    /// is `cam`: `None` for a beacon outside the image or occluded. The scene's candidates
+    /// other than `i` and `j` may occlude.
     pub fn beacon_views(
         &self,
-        states: &[QuadState],
+        scene: &Scene,
         cam: &CameraPose,
         i: usize,
         j: usize,
-        others: impl Iterator<Item = usize> + Clone,
-        obstacles: &[Occluder],
-        world: &World,
     ) -> [Option<BeaconView>; 5] {
+        let Scene {
+            states,
+            obstacles,
+            world,
+            ..
+        } = *scene;
+        let others = scene.candidates();
         let sj = &states[j];
         let r_wb_j = *sj.q_wb.to_rotation_matrix().matrix();
         // Camera centre in j's body frame (for j's self-occlusion test).
@@ -256,36 +288,24 @@ impl ImageModel {
         Vector2::zeros()
     }
 
-    /// Forms observer `i`'s image at time `t_s` of the UAVs in `candidates`; `lit(j, t)` says
-    /// whether UAV j's ID beacon is on.
-    #[allow(clippy::too_many_arguments)]
+    /// Forms observer `i`'s image of the scene's candidates; `lit(j)` says whether UAV j's ID
+    /// beacon is on at the capture time.
     pub fn form_image<R: Rng>(
         &self,
-        states: &[QuadState],
+        scene: &Scene,
         i: usize,
-        candidates: &[usize],
-        obstacles: &[Occluder],
-        world: &World,
         lit: impl Fn(usize) -> bool,
         rng: &mut R,
         img: &mut Image,
     ) {
         img.blue.clear();
         img.red.clear();
-        let cam = CameraPose::of(&states[i], &self.mount);
-        for &j in candidates {
+        let cam = CameraPose::of(&scene.states[i], &self.mount);
+        for j in scene.candidates() {
             if j == i {
                 continue;
             }
-            let views = self.beacon_views(
-                states,
-                &cam,
-                i,
-                j,
-                candidates.iter().copied(),
-                obstacles,
-                world,
-            );
+            let views = self.beacon_views(scene, &cam, i, j);
             for (k, v) in views.iter().enumerate() {
                 let Some(v) = v else { continue };
                 if k == 4 && !lit(j) {

@@ -36,7 +36,7 @@ use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::math::euler;
 use crate::world::World;
-use blobs::{CameraPose, Image, ImageModel};
+use blobs::{CameraPose, Image, ImageModel, Scene};
 use config::CameraConfig;
 use covariance::CovarianceParams;
 use extraction::{ExtractParams, Extractor, pruning_metrics};
@@ -317,16 +317,14 @@ impl CameraSystem {
         let ob = &mut self.obs[i];
         let n_uav = states.len();
         let id = &p.id;
-        p.image.form_image(
+        let scene = Scene {
             states,
-            i,
-            candidates,
-            &self.obstacles,
-            &self.world,
-            |j| id.lit(j, t_s),
-            rng,
-            &mut ob.image,
-        );
+            candidates: Some(candidates),
+            obstacles: &self.obstacles,
+            world: &self.world,
+        };
+        p.image
+            .form_image(&scene, i, |j| id.lit(j, t_s), rng, &mut ob.image);
         let si = &states[i];
         let omega_c = p.image.mount.r_bc.transpose() * si.omega_b;
         let r_lb = Self::r_lb(si);
@@ -389,15 +387,13 @@ impl CameraSystem {
         j: usize,
     ) -> [Option<blobs::BeaconView>; 5] {
         let cam = self.camera(&states[i]);
-        self.params.image.beacon_views(
+        let scene = Scene {
             states,
-            &cam,
-            i,
-            j,
-            0..states.len(),
-            &self.obstacles,
-            &self.world,
-        )
+            candidates: None,
+            obstacles: &self.obstacles,
+            world: &self.world,
+        };
+        self.params.image.beacon_views(&scene, &cam, i, j)
     }
 }
 
