@@ -35,7 +35,8 @@
 
 use super::config::KPerp;
 use crate::control::formation::{
-    FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
+    FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, OwnReference,
+    baseline_law,
 };
 use crate::math::wrap_pi;
 use nalgebra::{Vector2, Vector3};
@@ -276,7 +277,7 @@ fn aperture_accel_for(
 /// The full FOV-constrained law of §7.2.2 for UAV `i`: the baseline Eqs 4.9, 4.10, 4.12, 4.13
 /// ([`baseline_law`]) plus the aperture term 5.21, with the yaw law 4.11 replaced by 5.20. The
 /// horizontal saturation `g.a_max` applies to the sum (the baseline's own is lifted first).
-#[allow(clippy::too_many_arguments)]
+/// The arguments are the baseline's, with the aperture parameters `p` beside its gains.
 pub fn fov_law(
     g: &FormationGains,
     p: &ApertureParams,
@@ -284,14 +285,13 @@ pub fn fov_law(
     i: usize,
     own: &OwnEstimate,
     nbrs: &[NeighbourEstimate],
-    v_d_l: &Vector3<f64>,
-    z_d: f64,
+    reference: &OwnReference,
 ) -> (FormationCommand, ApertureTerm) {
     let g_open = FormationGains {
         a_max: f64::INFINITY,
         ..*g
     };
-    let base = baseline_law(&g_open, spec, i, own, nbrs, v_d_l, z_d);
+    let base = baseline_law(&g_open, spec, i, own, nbrs, reference);
     // 5.20 and 5.21 act on the same largest-aperture pair: found once for both.
     let pair = largest_aperture_pair(nbrs);
     let term = aperture_accel_for(p, spec, i, nbrs, pair);
@@ -542,8 +542,12 @@ mod tests {
         let xj = s.desired_rel_l(0, 1);
         let xk = s.desired_rel_l(0, 2);
         let xj2 = xj - perp(&xj.normalize()) * 0.2; // j is the CW one: further CW opens α
+        let hold = OwnReference {
+            z_m: 1.0,
+            vel_l: Vector3::zeros(),
+        };
         let nbrs = [nb(1, xj2.x, xj2.y, 0.5), nb(2, xk.x, xk.y, 0.5)];
-        let (cmd, t) = fov_law(&g, &p, &s, 0, &own, &nbrs, &Vector3::zeros(), 1.0);
+        let (cmd, t) = fov_law(&g, &p, &s, 0, &own, &nbrs, &hold);
         assert!(t.alpha > t.alpha_d);
         let h = 1e-6;
         let grad = Vector2::new(
@@ -557,7 +561,7 @@ mod tests {
         assert!(cmd.yaw_rate < 0.0);
         // At the desired geometry nothing moves.
         let nbrs = [nb(1, xj.x, xj.y, 0.5), nb(2, xk.x, xk.y, 0.5)];
-        let (cmd, t) = fov_law(&g, &p, &s, 0, &own, &nbrs, &Vector3::zeros(), 1.0);
+        let (cmd, t) = fov_law(&g, &p, &s, 0, &own, &nbrs, &hold);
         assert!(cmd.accel_l.norm() < 1e-9 && cmd.yaw_rate.abs() < 1e-9 && t.accel_l.norm() < 1e-12);
     }
 
@@ -667,18 +671,21 @@ mod tests {
                     z_m: 1.0,
                     vel_l: world_to_flying(psi[i], &Vector3::new(v[i].x, v[i].y, 0.0)),
                 };
-                let v_d = match leader_move {
-                    Some((t0, t1, vl)) if i == 0 && t >= t0 && t < t1 => {
-                        Vector3::new(vl.x, vl.y, 0.0)
-                    }
-                    _ => Vector3::zeros(),
+                let reference = OwnReference {
+                    z_m: 1.0,
+                    vel_l: match leader_move {
+                        Some((t0, t1, vl)) if i == 0 && t >= t0 && t < t1 => {
+                            Vector3::new(vl.x, vl.y, 0.0)
+                        }
+                        _ => Vector3::zeros(),
+                    },
                 };
                 let (cmd, term) = if aperture.is_some() {
-                    fov_law(&g, &p, &s, i, &own, &nbrs[..n], &v_d, 1.0)
+                    fov_law(&g, &p, &s, i, &own, &nbrs[..n], &reference)
                 } else {
                     // §7.2.1 keeps the bearing law 4.11; with the headings of Fig 7.13c it
                     // centres the camera too.
-                    let c = baseline_law(&g, &s, i, &own, &nbrs[..n], &v_d, 1.0);
+                    let c = baseline_law(&g, &s, i, &own, &nbrs[..n], &reference);
                     (c, aperture_accel(&p, &s, i, &nbrs[..n]))
                 };
                 st.alpha_err = st.alpha_err.max((term.alpha - term.alpha_d).abs());

@@ -462,6 +462,16 @@ pub struct OwnEstimate {
     pub vel_l: Vector3<f64>,
 }
 
+/// What UAV i's own height and velocity track (Eqs 4.12–4.13): the steering layer's reference
+/// z_d and v_d, the counterpart of [`OwnEstimate`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OwnReference {
+    /// Desired height z_d \[m\].
+    pub z_m: f64,
+    /// Desired velocity v_d in L_i [m/s] (horizontal v_h,d and vertical).
+    pub vel_l: Vector3<f64>,
+}
+
 /// Output of the formation layer: desired acceleration in L_i and desired yaw rate.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FormationCommand {
@@ -472,7 +482,7 @@ pub struct FormationCommand {
 }
 
 /// Eqs 4.9–4.13 for UAV `i`: the consensus terms over the tracked designed neighbours `nbrs`
-/// (weights already set), plus own velocity/height tracking towards `v_d_l` and `z_d`.
+/// (weights already set), plus own velocity/height tracking from `own` towards `reference`.
 /// `yaw_weight(j)` is c_ij of Eq 4.11 (1 for every neighbour in the baseline).
 pub fn baseline_law(
     g: &FormationGains,
@@ -480,8 +490,7 @@ pub fn baseline_law(
     i: usize,
     own: &OwnEstimate,
     nbrs: &[NeighbourEstimate],
-    v_d_l: &Vector3<f64>,
-    z_d: f64,
+    reference: &OwnReference,
 ) -> FormationCommand {
     let mut a_h = Vector2::zeros();
     let mut a_z = 0.0;
@@ -505,6 +514,7 @@ pub fn baseline_law(
         w += g.kpsi * lij * wrap_pi(beta - spec.desired_bearing(i, j));
     }
     // 4.12 / 4.13: own height and horizontal velocity tracking.
+    let (z_d, v_d_l) = (reference.z_m, &reference.vel_l);
     a_z += g.kp1 * (z_d - own.z_m) + g.kv1 * (v_d_l.z - own.vel_l.z);
     a_h += (v_d_l.xy() - own.vel_l.xy()) * g.kv1;
     let n = a_h.norm();
@@ -566,6 +576,14 @@ mod tests {
         }
     }
 
+    /// The reference of a hover at 1 m.
+    fn hold() -> OwnReference {
+        OwnReference {
+            z_m: 1.0,
+            vel_l: Vector3::zeros(),
+        }
+    }
+
     #[test]
     fn square_geometry() {
         let s = square();
@@ -586,8 +604,7 @@ mod tests {
                 i,
                 &hover(),
                 &at_desired(&s, i, usize::MAX, Vector3::zeros()),
-                &Vector3::zeros(),
-                1.0,
+                &hold(),
             );
             assert!(
                 cmd.accel_l.norm() < 1e-9 && cmd.yaw_rate.abs() < 1e-9,
@@ -608,8 +625,7 @@ mod tests {
             0,
             &hover(),
             &at_desired(&s, 0, 1, u * 0.3),
-            &Vector3::zeros(),
-            1.0,
+            &hold(),
         );
         assert!(cmd.accel_l.dot(&u) > 0.0, "{cmd:?}");
         // ... and away from a too-close one.
@@ -619,8 +635,7 @@ mod tests {
             0,
             &hover(),
             &at_desired(&s, 0, 1, -u * 0.3),
-            &Vector3::zeros(),
-            1.0,
+            &hold(),
         );
         assert!(cmd.accel_l.dot(&u) < 0.0, "{cmd:?}");
     }
@@ -634,8 +649,7 @@ mod tests {
             0,
             &hover(),
             &at_desired(&s, 0, 2, Vector3::new(0.0, 0.0, 0.3)),
-            &Vector3::zeros(),
-            1.0,
+            &hold(),
         );
         assert!(cmd.accel_l.z > 0.0);
         // Own height below z_d pulls up (4.12).
@@ -649,8 +663,7 @@ mod tests {
             0,
             &low,
             &at_desired(&s, 0, usize::MAX, Vector3::zeros()),
-            &Vector3::zeros(),
-            1.0,
+            &hold(),
         );
         assert!(cmd.accel_l.z > 0.0);
     }
@@ -670,8 +683,7 @@ mod tests {
             0,
             &hover(),
             &at_desired(&s, 0, 1, shift),
-            &Vector3::zeros(),
-            1.0,
+            &hold(),
         );
         assert!(cmd.yaw_rate > 0.0, "{cmd:?}");
     }
@@ -683,7 +695,7 @@ mod tests {
         let s = square();
         let mut nb = at_desired(&s, 0, usize::MAX, Vector3::zeros());
         nb[0].rel_vel_l = Vector3::new(0.5, 0.0, 0.0);
-        let cmd = baseline_law(&gains(), &s, 0, &hover(), &nb, &Vector3::zeros(), 1.0);
+        let cmd = baseline_law(&gains(), &s, 0, &hover(), &nb, &hold());
         assert!(cmd.accel_l.x > 0.0);
         let cmd = baseline_law(
             &gains(),
@@ -691,8 +703,10 @@ mod tests {
             0,
             &hover(),
             &at_desired(&s, 0, usize::MAX, Vector3::zeros()),
-            &Vector3::new(0.5, 0.0, 0.0),
-            1.0,
+            &OwnReference {
+                vel_l: Vector3::new(0.5, 0.0, 0.0),
+                ..hold()
+            },
         );
         assert!(cmd.accel_l.x > 0.0 && cmd.accel_l.y.abs() < 1e-12);
     }

@@ -16,7 +16,8 @@ use crate::autopilot::{
 };
 use crate::control::aperture::{ApertureParams, ApertureTerm, fov_law};
 use crate::control::formation::{
-    FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, baseline_law,
+    FormationCommand, FormationGains, FormationSpec, NeighbourEstimate, OwnEstimate, OwnReference,
+    baseline_law,
 };
 use crate::control::steering::CentreEstimate;
 use crate::control::steering::leader_follower::apply_hierarchical_weights;
@@ -314,7 +315,7 @@ impl Vehicle {
     ) -> FormationCommand {
         self.collect_neighbours(ctx);
         self.weigh_neighbours(ctx);
-        let (v_d_l, z_d, yaw_ff) = self.steering_reference(ctx);
+        let (reference, yaw_ff) = self.steering_reference(ctx);
         let g = ctx.gains;
         let mut fc = if ctx.fov_constraints {
             let (fc, term) = fov_law(
@@ -324,13 +325,12 @@ impl Vehicle {
                 self.id,
                 own,
                 &self.nbr_buf,
-                &v_d_l,
-                z_d,
+                &reference,
             );
             self.aperture = term;
             fc
         } else {
-            baseline_law(g, ctx.spec, self.id, own, &self.nbr_buf, &v_d_l, z_d)
+            baseline_law(g, ctx.spec, self.id, own, &self.nbr_buf, &reference)
         };
         fc.yaw_rate = (fc.yaw_rate + yaw_ff).clamp(-g.yaw_rate_max, g.yaw_rate_max);
         // Optional proximity-sensor avoidance (beyond the thesis, off by default;
@@ -382,12 +382,16 @@ impl Vehicle {
         }
     }
 
-    /// The steering command as (v_d in L, z_d, yaw-rate feed-forward): the `vgoto` of the
-    /// leader (leader-follower), or this UAV's own reading of the broadcast formation command
-    /// (Eq 5.25, virtual structure).
-    fn steering_reference(&mut self, ctx: &OnboardCtx) -> (Vector3<f64>, f64, f64) {
+    /// The steering command as (the reference of Eqs 4.12–4.13, yaw-rate feed-forward): the
+    /// `vgoto` of the leader (leader-follower), or this UAV's own reading of the broadcast
+    /// formation command (Eq 5.25, virtual structure).
+    fn steering_reference(&mut self, ctx: &OnboardCtx) -> (OwnReference, f64) {
         if ctx.leader_follower {
-            return (self.vgoto_l, self.z_cmd_m, self.vgoto_yaw_rate);
+            let reference = OwnReference {
+                z_m: self.z_cmd_m,
+                vel_l: self.vgoto_l,
+            };
+            return (reference, self.vgoto_yaw_rate);
         }
         let vs = interpret_full(
             ctx.spec,
@@ -398,7 +402,11 @@ impl Vehicle {
         );
         self.vs_interp = vs;
         self.add_commanded_rotation();
-        (Vector3::new(vs.v_h_d_l.x, vs.v_h_d_l.y, 0.0), vs.z_d, 0.0)
+        let reference = OwnReference {
+            z_m: vs.z_d,
+            vel_l: Vector3::new(vs.v_h_d_l.x, vs.v_h_d_l.y, 0.0),
+        };
+        (reference, 0.0)
     }
 
     /// The k_v consensus of Eqs 4.9–4.10 drives relative velocities to zero, which damps every
