@@ -48,6 +48,8 @@ impl IrSensor {
     /// `ps_w` and `ps_j` are the station point in the world frame and in B_j
     /// ([`Self::station_points`]), which depend on the station only, not on the beacon.
     #[inline]
+    // Inner loop of the per-report hot path (every beacon-station ray): the arguments stay in
+    // registers, where a struct of them would be re-borrowed per call.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn blocked(
         &self,

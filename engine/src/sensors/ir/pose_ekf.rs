@@ -408,6 +408,8 @@ impl PoseEkf {
     /// `at`, and each valid one's `h hᵀ / r` added to the upper triangle `upper` and `h ν / r`
     /// to `b`, in the order of `chunk`; `fused` and `mask` count them and their beacons.
     #[inline(always)]
+    // Inner loop of the per-report hot path: the arguments stay in registers, where a struct
+    // of them would be re-borrowed per call.
     #[allow(clippy::too_many_arguments)]
     fn fuse_lanes<const N: usize>(
         geom: &IrGeometry,
