@@ -118,32 +118,16 @@ impl CameraPose {
     }
 }
 
-/// What the cameras look at in one frame: every UAV's true state, the UAVs near enough to be
-/// seen or to occlude, and the fixed occluders.
+/// What a camera looks at: every UAV's true state and the fixed occluders. Which UAVs a frame
+/// forms an image of, or lets occlude, is the caller's choice, passed beside it.
 #[derive(Clone, Copy, Debug)]
 pub struct Scene<'a> {
     /// True states of every UAV, index = UAV id.
     pub states: &'a [QuadState],
-    /// The UAVs an image is formed of, which are also the only ones that may occlude (any
-    /// superset of the relevant ones); `None`: every UAV of `states`.
-    pub candidates: Option<&'a [usize]>,
     /// Extra occluders in the world frame (props of a test rig).
     pub obstacles: &'a [Occluder],
     /// The arena's obstacles.
     pub world: &'a World,
-}
-
-impl<'a> Scene<'a> {
-    /// The candidate UAVs, in order.
-    #[inline]
-    fn candidates(&self) -> impl Iterator<Item = usize> + Clone + 'a {
-        // One iterator type for both cases: the listed ones, or an empty list then 0..n.
-        let (listed, all) = match self.candidates {
-            Some(c) => (c, 0),
-            None => (&[][..], self.states.len()),
-        };
-        listed.iter().copied().chain(0..all)
-    }
 }
 
 /// A beacon as the camera would see it without noise.
@@ -164,22 +148,22 @@ impl ImageModel {
     }
 
     /// Noise-free views of UAV `j`'s five beacons (b1–b4, ID) from observer `i`, whose camera
-    /// is `cam`: `None` for a beacon outside the image or occluded. The scene's candidates
-    /// other than `i` and `j` may occlude.
+    /// is `cam`: `None` for a beacon outside the image or occluded. `others` lists the UAVs that
+    /// may occlude (any superset of the relevant ones; `i` and `j` are skipped); an iterator, so
+    /// that "every UAV" and "the frame's candidates" each compile to their own loop.
     pub fn beacon_views(
         &self,
         scene: &Scene,
         cam: &CameraPose,
         i: usize,
         j: usize,
+        others: impl Iterator<Item = usize> + Clone,
     ) -> [Option<BeaconView>; 5] {
         let Scene {
             states,
             obstacles,
             world,
-            ..
         } = *scene;
-        let others = scene.candidates();
         let sj = &states[j];
         let r_wb_j = *sj.q_wb.to_rotation_matrix().matrix();
         // Camera centre in j's body frame (for j's self-occlusion test).
@@ -288,12 +272,13 @@ impl ImageModel {
         Vector2::zeros()
     }
 
-    /// Forms observer `i`'s image of the scene's candidates; `lit(j)` says whether UAV j's ID
-    /// beacon is on at the capture time.
+    /// Forms observer `i`'s image of the UAVs in `candidates` (which are also the only ones
+    /// that may occlude); `lit(j)` says whether UAV j's ID beacon is on at the capture time.
     pub fn form_image<R: Rng>(
         &self,
         scene: &Scene,
         i: usize,
+        candidates: &[usize],
         lit: impl Fn(usize) -> bool,
         rng: &mut R,
         img: &mut Image,
@@ -301,11 +286,11 @@ impl ImageModel {
         img.blue.clear();
         img.red.clear();
         let cam = CameraPose::of(&scene.states[i], &self.mount);
-        for j in scene.candidates() {
+        for &j in candidates {
             if j == i {
                 continue;
             }
-            let views = self.beacon_views(scene, &cam, i, j);
+            let views = self.beacon_views(scene, &cam, i, j, candidates.iter().copied());
             for (k, v) in views.iter().enumerate() {
                 let Some(v) = v else { continue };
                 if k == 4 && !lit(j) {

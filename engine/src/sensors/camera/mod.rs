@@ -319,12 +319,17 @@ impl CameraSystem {
         let id = &p.id;
         let scene = Scene {
             states,
-            candidates: Some(candidates),
             obstacles: &self.obstacles,
             world: &self.world,
         };
-        p.image
-            .form_image(&scene, i, |j| id.lit(j, t_s), rng, &mut ob.image);
+        p.image.form_image(
+            &scene,
+            i,
+            candidates,
+            |j| id.lit(j, t_s),
+            rng,
+            &mut ob.image,
+        );
         let si = &states[i];
         let omega_c = p.image.mount.r_bc.transpose() * si.omega_b;
         let r_lb = Self::r_lb(si);
@@ -389,11 +394,12 @@ impl CameraSystem {
         let cam = self.camera(&states[i]);
         let scene = Scene {
             states,
-            candidates: None,
             obstacles: &self.obstacles,
             world: &self.world,
         };
-        self.params.image.beacon_views(&scene, &cam, i, j)
+        self.params
+            .image
+            .beacon_views(&scene, &cam, i, j, 0..states.len())
     }
 }
 
