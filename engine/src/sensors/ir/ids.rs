@@ -94,6 +94,9 @@ impl CodeBook {
 
     /// The ID whose sequence, under some rotation, is within `max_errors` of `word`, if exactly
     /// one is closest.
+    // Called only when a decoder's decided word changes: kept out of `IdDecoder::report`, whose
+    // per-report path it would otherwise bloat (and where its rotation search compiled worse).
+    #[inline(never)]
     pub fn decode(&self, word: u32) -> Option<usize> {
         let mut best = (u32::MAX, usize::MAX);
         let mut tie = false;
@@ -196,26 +199,18 @@ impl IdDecoder {
         t_s: f64,
         rng: &mut R,
     ) -> Option<usize> {
-        let IdChannel {
-            book,
-            p_false,
-            w,
-            lost_after_s,
-        } = *ch;
-        let Emission {
-            seq: tx_seq,
-            start: tx_pos,
-            n_bits,
-        } = tx;
         if detected {
             self.last_seen_s = t_s;
-        } else if t_s - self.last_seen_s > lost_after_s {
+        } else if t_s - self.last_seen_s > ch.lost_after_s {
             if self.id.is_some() || self.word != u32::MAX {
                 self.reset();
             }
             // A lost beacon's slot is not tracked: nothing to accumulate.
             return None;
         }
+        // Fields read past the early return: unpacking both structs on entry cost every report
+        // a few loads (measured with callgrind).
+        let (tx_seq, tx_pos, n_bits, p_false) = (tx.seq, tx.start, tx.n_bits, ch.p_false);
         // A decoded code received without errors: every fuzzy bit is already saturated towards
         // what arrives (w^k after k agreeing receptions), so the update changes no decision and
         // is skipped; the bit clock still advances.
@@ -237,7 +232,7 @@ impl IdDecoder {
                 rng.random::<f64>() < p
             }
         };
-        let (mut tx_bit, mut l) = (tx_pos % SEQ_BITS, self.pos % SEQ_BITS);
+        let (mut tx_bit, mut l, w) = (tx_pos % SEQ_BITS, self.pos % SEQ_BITS, ch.w);
         for _ in 0..n_bits {
             let tx = (tx_seq >> tx_bit) & 1 == 1;
             let rx = if tx {
@@ -270,7 +265,7 @@ impl IdDecoder {
             if word != u32::MAX {
                 // A valid deterministic code (L12160): (re-)decode; an invalid one keeps the
                 // last ID while the beacon stays detected.
-                self.id = book.decode(word).map(|x| x as u16);
+                self.id = ch.book.decode(word).map(|x| x as u16);
             }
         }
         self.id()
