@@ -118,6 +118,18 @@ impl CameraPose {
     }
 }
 
+/// What a camera looks at: every UAV's true state and the fixed occluders. Which UAVs a frame
+/// forms an image of, or lets occlude, is the caller's choice, passed beside it.
+#[derive(Clone, Copy, Debug)]
+pub struct Scene<'a> {
+    /// True states of every UAV, index = UAV id.
+    pub states: &'a [QuadState],
+    /// Extra occluders in the world frame (props of a test rig).
+    pub obstacles: &'a [Occluder],
+    /// The arena's obstacles.
+    pub world: &'a World,
+}
+
 /// A beacon as the camera would see it without noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BeaconView {
@@ -135,19 +147,23 @@ impl ImageModel {
         std::f64::consts::FRAC_PI_4 * diam * diam
     }
 
-    /// Noise-free views of UAV `j`'s five beacons (b1–b4, ID) from observer `i`: `None` for a
-    /// beacon outside the image or occluded. `others` lists the UAVs that may occlude (any
-    /// superset of the relevant ones; `i` and `j` are skipped).
+    /// Noise-free views of UAV `j`'s five beacons (b1–b4, ID) from observer `i`, whose camera
+    /// is `cam`: `None` for a beacon outside the image or occluded. `others` lists the UAVs that
+    /// may occlude (any superset of the relevant ones; `i` and `j` are skipped); an iterator, so
+    /// that "every UAV" and "the frame's candidates" each compile to their own loop.
     pub fn beacon_views(
         &self,
-        states: &[QuadState],
+        scene: &Scene,
         cam: &CameraPose,
         i: usize,
         j: usize,
         others: impl Iterator<Item = usize> + Clone,
-        obstacles: &[Occluder],
-        world: &World,
     ) -> [Option<BeaconView>; 5] {
+        let Scene {
+            states,
+            obstacles,
+            world,
+        } = *scene;
         let sj = &states[j];
         let r_wb_j = *sj.q_wb.to_rotation_matrix().matrix();
         // Camera centre in j's body frame (for j's self-occlusion test).
@@ -256,36 +272,25 @@ impl ImageModel {
         Vector2::zeros()
     }
 
-    /// Forms observer `i`'s image at time `t_s` of the UAVs in `candidates`; `lit(j, t)` says
-    /// whether UAV j's ID beacon is on.
-    #[allow(clippy::too_many_arguments)]
+    /// Forms observer `i`'s image of the UAVs in `candidates` (which are also the only ones
+    /// that may occlude); `lit(j)` says whether UAV j's ID beacon is on at the capture time.
     pub fn form_image<R: Rng>(
         &self,
-        states: &[QuadState],
+        scene: &Scene,
         i: usize,
         candidates: &[usize],
-        obstacles: &[Occluder],
-        world: &World,
         lit: impl Fn(usize) -> bool,
         rng: &mut R,
         img: &mut Image,
     ) {
         img.blue.clear();
         img.red.clear();
-        let cam = CameraPose::of(&states[i], &self.mount);
+        let cam = CameraPose::of(&scene.states[i], &self.mount);
         for &j in candidates {
             if j == i {
                 continue;
             }
-            let views = self.beacon_views(
-                states,
-                &cam,
-                i,
-                j,
-                candidates.iter().copied(),
-                obstacles,
-                world,
-            );
+            let views = self.beacon_views(scene, &cam, i, j, candidates.iter().copied());
             for (k, v) in views.iter().enumerate() {
                 let Some(v) = v else { continue };
                 if k == 4 && !lit(j) {

@@ -37,7 +37,7 @@ use super::{RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::math::euler;
 use crate::world::World;
-use blobs::{CameraPose, Image, ImageModel};
+use blobs::{CameraPose, Image, ImageModel, Scene};
 use config::CameraConfig;
 use covariance::CovarianceParams;
 use extraction::{ExtractParams, Extractor, pruning_metrics};
@@ -318,12 +318,15 @@ impl CameraSystem {
         let ob = &mut self.obs[i];
         let n_uav = states.len();
         let id = &p.id;
-        p.image.form_image(
+        let scene = Scene {
             states,
+            obstacles: &self.obstacles,
+            world: &self.world,
+        };
+        p.image.form_image(
+            &scene,
             i,
             candidates,
-            &self.obstacles,
-            &self.world,
             |j| id.lit(j, t_s),
             rng,
             &mut ob.image,
@@ -390,15 +393,14 @@ impl CameraSystem {
         j: usize,
     ) -> [Option<blobs::BeaconView>; 5] {
         let cam = self.camera(&states[i]);
-        self.params.image.beacon_views(
+        let scene = Scene {
             states,
-            &cam,
-            i,
-            j,
-            0..states.len(),
-            &self.obstacles,
-            &self.world,
-        )
+            obstacles: &self.obstacles,
+            world: &self.world,
+        };
+        self.params
+            .image
+            .beacon_views(&scene, &cam, i, j, 0..states.len())
     }
 }
 
