@@ -4,6 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use engine::rng::{Purpose, stream};
+use engine::sensors::Capture;
 use formation_bench::{camera_scene, camera_square, camera_system, tracked_camera};
 use std::hint::black_box;
 
@@ -25,10 +26,7 @@ fn benches(c: &mut Criterion) {
                 |cam| {
                     out.clear();
                     black_box(cam.process_frame(
-                        black_box(&states),
-                        0,
-                        &[1, 2],
-                        0.0,
+                        Capture::new(black_box(&states), 0, &[1, 2], 0.0),
                         &mut rng,
                         &mut out,
                     ))

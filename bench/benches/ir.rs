@@ -6,8 +6,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use engine::config::{GraphKind, ScenarioConfig, SensorKind, Shape, StartKind};
 use engine::dynamics::{QuadState, QuadrotorConfig};
 use engine::rng::{Purpose, stream};
-use engine::sensors::RelativeSensor;
 use engine::sensors::ir::{IrSensor, config::IrConfig};
+use engine::sensors::{Capture, RelativeSensor};
 use formation_bench::warmed_up;
 use nalgebra::Vector3;
 use std::hint::black_box;
@@ -46,13 +46,17 @@ fn benches(c: &mut Criterion) {
         // Past ID acquisition and the EKF start: the steady-state report.
         for _ in 0..20 {
             out.clear();
-            s.measure(&states, 0, &cand, t, &mut rng, &mut out);
+            s.measure(Capture::new(&states, 0, &cand, t), &mut rng, &mut out);
             t += 0.012;
         }
         g.bench_function("report_1_observer_5_neighbours", |b| {
             b.iter(|| {
                 out.clear();
-                s.measure(black_box(&states), 0, &cand, t, &mut rng, &mut out);
+                s.measure(
+                    Capture::new(black_box(&states), 0, &cand, t),
+                    &mut rng,
+                    &mut out,
+                );
                 t += 0.012;
                 black_box(out.len())
             })

@@ -5,8 +5,8 @@
 use engine::config::{CameraConfig, CameraPreset, ScenarioConfig, SensorKind, Shape};
 use engine::dynamics::QuadState;
 use engine::rng::{ChaCha8Rng, Purpose, stream};
-use engine::sensors::RelMeasurement;
 use engine::sensors::camera::CameraSystem;
+use engine::sensors::{Capture, RelMeasurement};
 use engine::sim::Simulation;
 use nalgebra::Vector3;
 use std::hint::black_box;
@@ -65,10 +65,7 @@ impl TrackedCamera {
         self.out.clear();
         self.t_s += CAMERA_FRAME_S;
         black_box(self.cam.process_frame(
-            black_box(&self.states),
-            0,
-            &[1, 2],
-            self.t_s,
+            Capture::new(black_box(&self.states), 0, &[1, 2], self.t_s),
             &mut self.rng,
             &mut self.out,
         ))
@@ -84,7 +81,7 @@ pub fn tracked_camera() -> TrackedCamera {
     let mut t = 0.0;
     while t < 8.0 {
         out.clear();
-        cam.process_frame(&states, 0, &[1, 2], t, &mut rng, &mut out);
+        cam.process_frame(Capture::new(&states, 0, &[1, 2], t), &mut rng, &mut out);
         t += CAMERA_FRAME_S;
     }
     assert_eq!(out.len(), 2, "both neighbours measured");

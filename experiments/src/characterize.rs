@@ -21,7 +21,7 @@ use engine::dynamics::QuadState;
 use engine::estimation::NeighbourTracker;
 use engine::math::{world_to_flying, wrap_pi, yaw};
 use engine::rng::{Purpose, stream};
-use engine::sensors::{RelMeasurement, RelativeSensor};
+use engine::sensors::{Capture, RelMeasurement, RelativeSensor};
 use engine::sim::{SensorSystem, SimError, Simulation};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -150,7 +150,7 @@ pub fn characterize(
             if k % period == 0 {
                 out.clear();
                 let frames_before = camera_frames(&sensor);
-                sensor.measure(&states, 0, &[1], t, &mut rng, &mut out);
+                sensor.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
                 // A capture offer the camera declined (still processing the last frame) is no
                 // measurement attempt: no row.
                 processed = frames_before.is_none() || camera_frames(&sensor) != frames_before;

@@ -7,7 +7,7 @@
 //! it after rotating by the IMU's φ, θ (§4.2.1); its covariance is the spherical noise mapped to
 //! Cartesian coordinates, so the tracker weighs range and angle errors correctly.
 
-use super::{RelMeasurement, RelativeSensor};
+use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::issue::ConfigIssue;
 use crate::math::{world_to_flying, wrap_pi, yaw};
@@ -165,15 +165,8 @@ impl RelativeSensor for IdealSensor {
         self.max_range_m
     }
 
-    fn measure<R: Rng>(
-        &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
-        t_s: f64,
-        rng: &mut R,
-        out: &mut Vec<RelMeasurement>,
-    ) {
+    fn measure<R: Rng>(&mut self, at: Capture<'_>, rng: &mut R, out: &mut Vec<RelMeasurement>) {
+        let (states, i, candidates, t_s) = at.parts();
         let psi_i = yaw(&states[i].q_wb);
         for &j in candidates {
             if j == i {
@@ -262,7 +255,7 @@ mod tests {
         let mut mean = Vector3::zeros();
         for _ in 0..n {
             out.clear();
-            s.measure(&states, 0, &[1], 0.0, &mut rng, &mut out);
+            s.measure(Capture::new(&states, 0, &[1], 0.0), &mut rng, &mut out);
             let m = out[0];
             let e = m.rel_pos_l - truth;
             mean += e / n as f64;

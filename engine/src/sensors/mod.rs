@@ -49,6 +49,7 @@ pub mod ideal;
 pub mod ir;
 
 use crate::dynamics::QuadState;
+use rand::Rng;
 
 /// A relative positioning system: the ideal sensor, the camera (§5.1.1) and the IR system (§5.1.2).
 /// Sensors read the frozen true states of the step (docs/ARCHITECTURE.md §2) and take their RNG
@@ -64,15 +65,45 @@ pub trait RelativeSensor {
     fn max_range_m(&self) -> f64;
     /// Capture-to-delivery delay \[s\].
     fn delay_s(&self) -> f64;
-    /// Appends observer `i`'s measurements of the `candidates` (UAVs near enough to matter)
-    /// captured at `t_s` to `out`.
-    fn measure<R: rand::Rng>(
-        &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
+    /// Appends the measurements of capture `at` (observer `i`'s view of its candidates at
+    /// `t_s`) to `out`.
+    fn measure<R: Rng>(&mut self, at: Capture<'_>, rng: &mut R, out: &mut Vec<RelMeasurement>);
+}
+
+/// One observer's capture instant, what every relative sensor measures from: the frozen true
+/// states of the step, the observer, the UAVs near enough to matter and the capture time.
+#[derive(Clone, Copy, Debug)]
+pub struct Capture<'a> {
+    /// The true states of every UAV at capture.
+    pub states: &'a [QuadState],
+    /// The observer's index `i`.
+    pub observer: usize,
+    /// The UAVs offered for measurement (within [`RelativeSensor::max_range_m`]).
+    pub candidates: &'a [usize],
+    /// Capture time \[s\].
+    pub t_s: f64,
+}
+
+impl<'a> Capture<'a> {
+    /// Observer `observer`'s capture of `candidates` among `states` at `t_s`.
+    #[inline]
+    pub const fn new(
+        states: &'a [QuadState],
+        observer: usize,
+        candidates: &'a [usize],
         t_s: f64,
-        rng: &mut R,
-        out: &mut Vec<RelMeasurement>,
-    );
+    ) -> Self {
+        Self {
+            states,
+            observer,
+            candidates,
+            t_s,
+        }
+    }
+
+    /// `(states, observer, candidates, t_s)`, the names the sensors' measurement code reads.
+    #[inline]
+    pub const fn parts(self) -> (&'a [QuadState], usize, &'a [usize], f64) {
+        (self.states, self.observer, self.candidates, self.t_s)
+    }
 }

@@ -13,7 +13,7 @@ use crate::sensors::camera::CameraSystem;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::{SelfSensorConfig, measure_self};
-use crate::sensors::{RelMeasurement, RelativeSensor};
+use crate::sensors::{Capture, RelMeasurement, RelativeSensor};
 use crate::world::World;
 
 /// The relative sensor of a run, selected by `sensor.kind` (a closed set, so an enum).
@@ -59,17 +59,14 @@ impl RelativeSensor for SensorSystem {
     }
     fn measure<R: rand::Rng>(
         &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
-        t_s: f64,
+        at: Capture<'_>,
         rng: &mut R,
         out: &mut Vec<RelMeasurement>,
     ) {
         match self {
-            SensorSystem::Ideal(s) => s.measure(states, i, candidates, t_s, rng, out),
-            SensorSystem::Ir(s) => s.measure(states, i, candidates, t_s, rng, out),
-            SensorSystem::Camera(s) => s.measure(states, i, candidates, t_s, rng, out),
+            SensorSystem::Ideal(s) => s.measure(at, rng, out),
+            SensorSystem::Ir(s) => s.measure(at, rng, out),
+            SensorSystem::Camera(s) => s.measure(at, rng, out),
         }
     }
 }
@@ -144,10 +141,7 @@ impl Simulation {
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
             sensor.measure(
-                &self.states,
-                i,
-                &self.cand_buf,
-                t,
+                Capture::new(&self.states, i, &self.cand_buf, t),
                 &mut v.rng_rel,
                 &mut self.meas_buf,
             );

@@ -33,7 +33,7 @@ pub mod marker;
 pub mod p3p;
 pub mod projection;
 
-use super::{RelMeasurement, RelativeSensor};
+use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::math::euler;
 use crate::world::World;
@@ -307,13 +307,11 @@ impl CameraSystem {
     /// and benches); returns the number of markers extracted.
     pub fn process_frame<R: Rng>(
         &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
-        t_s: f64,
+        at: Capture<'_>,
         rng: &mut R,
         out: &mut Vec<RelMeasurement>,
     ) -> usize {
+        let (states, i, candidates, t_s) = at.parts();
         let p = &self.params;
         let ob = &mut self.obs[i];
         let n_uav = states.len();
@@ -434,20 +432,13 @@ impl RelativeSensor for CameraSystem {
         self.params.delay_s
     }
 
-    fn measure<R: Rng>(
-        &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
-        t_s: f64,
-        rng: &mut R,
-        out: &mut Vec<RelMeasurement>,
-    ) {
+    fn measure<R: Rng>(&mut self, at: Capture<'_>, rng: &mut R, out: &mut Vec<RelMeasurement>) {
+        let (i, t_s) = (at.observer, at.t_s);
         let next = self.obs[i].next_frame_s;
         if t_s + 1e-9 < next {
             return;
         }
-        let n = self.process_frame(states, i, candidates, t_s, rng, out);
+        let n = self.process_frame(at, rng, out);
         // Keep the exact schedule (so the mean rate is not quantised by the capture grid) unless
         // the sensor was not called for a while.
         let base = if t_s - next > 0.01 { t_s } else { next };

@@ -34,7 +34,7 @@ fn run_frames(
     let mut out = Vec::new();
     let mut t = 0.0;
     while t < dur_s {
-        cam.process_frame(states, 0, &cands, t, rng, &mut out);
+        cam.process_frame(Capture::new(states, 0, &cands, t), rng, &mut out);
         t += frame_s;
     }
     out
@@ -59,7 +59,7 @@ fn a_marker_in_view_is_measured_with_its_decoded_id_only() {
     let mut first = None;
     while t < 8.0 {
         out.clear();
-        cam.process_frame(&states, 0, &[1], t, &mut rng, &mut out);
+        cam.process_frame(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
         // Extracted from the first frame on; until its ID is decoded the marker is delivered as
         // UNIDENTIFIED only (for the tracker's lost mode), then under its ID only.
         assert_eq!(cam.last_detections(0).len(), 1, "t = {t}");
@@ -127,7 +127,11 @@ fn detection_ends_where_the_beacons_merge() {
         let n = 40;
         let mut out = Vec::new();
         for k in 0..n {
-            cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+            cam.process_frame(
+                Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                &mut rng,
+                &mut out,
+            );
             hits += cam.last_detections(0).len();
         }
         if hits * 10 >= n * 9 {
@@ -253,7 +257,7 @@ fn ids_are_recovered_for_five_markers() {
     let mut t = 0.0;
     while t < 14.0 {
         out.clear();
-        cam.process_frame(&states, 0, &cands, t, &mut rng, &mut out);
+        cam.process_frame(Capture::new(&states, 0, &cands, t), &mut rng, &mut out);
         for m in out.iter().filter(|m| m.is_identified()) {
             // The ID decides the target: check it against the geometry.
             let truth = world_to_flying(0.0, &(states[m.target].pos_w - states[0].pos_w));
@@ -277,7 +281,11 @@ fn range_errors(cfg: &CameraConfig, range: f64, frames: usize, seed: u64) -> Vec
     let mut out = Vec::new();
     let mut e = Vec::with_capacity(frames);
     for k in 0..frames {
-        cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+        cam.process_frame(
+            Capture::new(&states, 0, &[1], k as f64 * 0.05),
+            &mut rng,
+            &mut out,
+        );
         if let Some(d) = cam.last_detections(0).first() {
             e.push(d.rel_pos_l.norm() - range);
         }
@@ -377,7 +385,11 @@ fn angle_and_attitude_errors_meet_table_7_1() {
                 let truth = states[1].pos_w - states[0].pos_w;
                 let r_true = tgt.q_wb.to_rotation_matrix();
                 for k in 0..150 {
-                    cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+                    cam.process_frame(
+                        Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                        &mut rng,
+                        &mut out,
+                    );
                     let Some(d) = cam.last_detections(0).first() else {
                         continue;
                     };
@@ -433,7 +445,11 @@ fn frame_rate_is_20_hz_with_one_neighbour_and_17_with_two() {
         let cands: Vec<usize> = (1..n).collect();
         let mut out = Vec::new();
         for k in 0..2_000 {
-            cam.measure(&states, 0, &cands, k as f64 * 5e-3, &mut rng, &mut out);
+            cam.measure(
+                Capture::new(&states, 0, &cands, k as f64 * 5e-3),
+                &mut rng,
+                &mut out,
+            );
         }
         let rate = cam.frames(0) as f64 / 10.0;
         assert!((rate - hz).abs() < 0.3, "{rate} Hz, expected {hz}");
@@ -470,7 +486,11 @@ fn no_allocation_per_frame() {
     let mut out = Vec::with_capacity(64);
     for k in 0..2000 {
         out.clear();
-        cam.process_frame(&states, 0, &[1, 2], k as f64 * 0.06, &mut rng, &mut out);
+        cam.process_frame(
+            Capture::new(&states, 0, &[1, 2], k as f64 * 0.06),
+            &mut rng,
+            &mut out,
+        );
     }
     assert_eq!(caps(&cam), before);
     // Clutter does not create markers with IDs: only the two real ones are delivered with one
@@ -674,7 +694,7 @@ fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
             tr.predict(0.025, &Vector3::zeros(), 0.0, t);
         }
         out.clear();
-        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
+        cam.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
         pending.extend(out.iter().copied());
         pending.retain(|m| {
             if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
@@ -758,7 +778,7 @@ fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
             tr.predict(0.025, &Vector3::zeros(), 0.0, t);
         }
         out.clear();
-        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
+        cam.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
         pending.extend(out.iter().copied());
         pending.retain(|m| {
             if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
@@ -832,7 +852,11 @@ fn attitude_of_a_pitched_marker_seen_from_above() {
         let mut cam = system(&cfg, 2);
         let mut ey = Vec::new();
         for k in 0..600 {
-            cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+            cam.process_frame(
+                Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                &mut rng,
+                &mut out,
+            );
             for d in cam.last_detections(0) {
                 let y = d.r_lj[(1, 0)].atan2(d.r_lj[(0, 0)]);
                 ey.push(wrap_pi(y - std::f64::consts::PI).to_degrees());

@@ -36,7 +36,7 @@ mod report;
 pub mod rss;
 pub mod selection;
 
-use super::{RelMeasurement, RelativeSensor};
+use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorConfig};
 use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
 use crate::world::World;
@@ -486,15 +486,8 @@ impl RelativeSensor for IrSensor {
         self.channel.latency_s
     }
 
-    fn measure<R: Rng>(
-        &mut self,
-        states: &[QuadState],
-        i: usize,
-        candidates: &[usize],
-        t_s: f64,
-        _rng: &mut R,
-        out: &mut Vec<RelMeasurement>,
-    ) {
+    fn measure<R: Rng>(&mut self, at: Capture<'_>, _rng: &mut R, out: &mut Vec<RelMeasurement>) {
+        let (states, i, candidates, t_s) = at.parts();
         self.stats.reports += 1;
         let si = &states[i];
         let in_range = self.markers_in_range(states, i, candidates);
@@ -581,10 +574,7 @@ mod tests {
         for k in 0..reports {
             out.clear();
             s.measure(
-                states,
-                0,
-                &cand,
-                k as f64 * s.report_period_s,
+                Capture::new(states, 0, &cand, k as f64 * s.report_period_s),
                 &mut rng,
                 &mut out,
             );
@@ -813,7 +803,11 @@ mod timing {
         let t0 = std::time::Instant::now();
         for k in 0..n {
             out.clear();
-            s.measure(&states, 0, &cand, k as f64 * 0.012, &mut rng, &mut out);
+            s.measure(
+                Capture::new(&states, 0, &cand, k as f64 * 0.012),
+                &mut rng,
+                &mut out,
+            );
             nsamp += s.scratch.samples.len();
         }
         let dt = t0.elapsed().as_secs_f64();
