@@ -3,6 +3,7 @@
 
 use super::config::{CameraConfig, CameraCovariance, CameraPreset};
 use super::*;
+use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, stream};
 use std::f64::consts::FRAC_1_SQRT_2;
@@ -662,21 +663,58 @@ fn layout_search() {
     );
 }
 
+/// Observer 0's camera feeding its neighbour tracker through the capture-to-delivery delay, as
+/// the simulation does: a capture offer every 5 ms, the tracker predicting every 25 ms.
+struct TrackerFeed {
+    cam: CameraSystem,
+    tracker: NeighbourTracker,
+    rng: ChaCha8Rng,
+    pending: Vec<RelMeasurement>,
+    out: Vec<RelMeasurement>,
+}
+
+impl TrackerFeed {
+    fn new(cam: CameraSystem, cfg: &TrackerConfig, seed: u64) -> Self {
+        Self {
+            cam,
+            tracker: NeighbourTracker::new(cfg, 2),
+            rng: stream(seed, 0, Purpose::RelativeSensor),
+            pending: Vec::with_capacity(64),
+            out: Vec::with_capacity(8),
+        }
+    }
+
+    /// Offer `k` (at `t`) of `states` (observer 0, target 1); what is due is delivered.
+    fn offer(&mut self, states: &[QuadState], k: usize, t: f64) {
+        if k % 5 == 0 {
+            self.tracker.predict(0.025, &Vector3::zeros(), 0.0, t);
+        }
+        self.out.clear();
+        let at = Capture::new(states, 0, &[1], t);
+        self.cam.measure(at, &mut self.rng, &mut self.out);
+        self.pending.extend(self.out.iter().copied());
+        let (delay_s, tracker) = (self.cam.delay_s(), &mut self.tracker);
+        self.pending.retain(|m| {
+            if m.t_capture_s + delay_s <= t + 1e-9 {
+                tracker.update(m, t);
+                false
+            } else {
+                true
+            }
+        });
+    }
+}
+
 /// Fig 7.5 set-up: the marker 3 m in front of a static camera, teleoperated-like (sideways and
 /// vertical back-and-forth motion); the neighbour tracker fuses the delayed camera measurements.
 /// Returns the mean |Δv| along the line of sight and across it.
 fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
     let cfg = CameraConfig {
         covariance: model,
         ..real_cfg()
     };
-    let mut cam = system(&cfg, 2);
-    let mut tr = NeighbourTracker::new(&TrackerConfig::default(), 2);
-    let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+    let mut feed = TrackerFeed::new(system(&cfg, 2), &TrackerConfig::default(), seed);
     let obs = at(0.0, 0.0, 1.0, 0.0);
-    let mut pending: Vec<RelMeasurement> = Vec::new();
-    let mut out = Vec::new();
     let (mut el, mut et, mut n) = (0.0, 0.0, 0);
     let dt = 0.005;
     for k in 0..(40.0 / dt) as usize {
@@ -689,21 +727,8 @@ fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
             std::f64::consts::PI,
         );
         tgt.vel_w = Vector3::new(0.0, 0.6 * wy * (wy * t).cos(), 0.2 * wz * (wz * t).cos());
-        let states = [obs, tgt];
-        if k % 5 == 0 {
-            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
-        }
-        out.clear();
-        cam.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
-        pending.extend(out.iter().copied());
-        pending.retain(|m| {
-            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
-                tr.update(m, t);
-                false
-            } else {
-                true
-            }
-        });
+        feed.offer(&[obs, tgt], k, t);
+        let tr = &feed.tracker;
         if t > 10.0
             && let Some(track) = tr.get(1)
         {
@@ -751,17 +776,12 @@ fn fig_7_5_ellipse_versus_spherical_velocity_errors() {
 /// Time at which observer 0's tracker tracks UAV 1 again after UAV 1 left the FOV for 2 s
 /// (6–8 s) and came back to where it was; and whether the track was still in lost mode then.
 fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
-    let mut cam = system(&real_cfg(), 2);
     let tp = TrackerConfig {
         lost_mode_s,
         ..TrackerConfig::default()
     };
-    let mut tr = NeighbourTracker::new(&tp, 2);
-    let mut rng = stream(13, 0, Purpose::RelativeSensor);
+    let mut feed = TrackerFeed::new(system(&real_cfg(), 2), &tp, 13);
     let obs = at(0.0, 0.0, 1.0, 0.0);
-    let mut pending: Vec<RelMeasurement> = Vec::with_capacity(64);
-    let mut out = Vec::with_capacity(8);
     let mut back: Option<(f64, bool)> = None;
     let mut lost_cleared = f64::NAN;
     let dt = 0.005;
@@ -773,21 +793,8 @@ fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
         } else {
             at(2.0, 0.0, 1.0, std::f64::consts::PI)
         };
-        let states = [obs, tgt];
-        if k % 5 == 0 {
-            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
-        }
-        out.clear();
-        cam.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
-        pending.extend(out.iter().copied());
-        pending.retain(|m| {
-            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
-                tr.update(m, t);
-                false
-            } else {
-                true
-            }
-        });
+        feed.offer(&[obs, tgt], k, t);
+        let tr = &feed.tracker;
         if t > 7.0 && t < 8.0 {
             assert!(
                 !tr.is_tracked(1),
