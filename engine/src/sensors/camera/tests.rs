@@ -686,7 +686,7 @@ impl TrackerFeed {
 
     /// Offer `k` (at `t`) of `states` (observer 0, target 1); what is due is delivered.
     fn offer(&mut self, states: &[QuadState], k: usize, t: f64) {
-        if k % 5 == 0 {
+        if k.is_multiple_of(5) {
             self.tracker.predict(0.025, &Vector3::zeros(), 0.0, t);
         }
         self.out.clear();
