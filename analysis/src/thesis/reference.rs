@@ -104,30 +104,40 @@ pub(super) fn ref_claims(refs: &[(String, RefStats)], out: &mut Vec<Claim>) {
                 THESIS::VS_IR_ELEV_STD_DEG,
             )
         };
-        out.push(Claim {
-            source: src.into(),
-            claim: format!("{what}: horizontal range error"),
-            thesis: format!("mean {tr:.2} m, σ {ts:.3} m"),
-            ours: format!(
-                "mean {} m, σ {} m ({} runs)",
-                f(s.range_mean_m, 3),
-                f(s.range_std_m, 3),
-                s.runs
+        // (quantity, the thesis's figure, ours, what it rests on): one reference claim each.
+        let pair = [
+            (
+                "horizontal range error",
+                format!("mean {tr:.2} m, σ {ts:.3} m"),
+                format!(
+                    "mean {} m, σ {} m ({} runs)",
+                    f(s.range_mean_m, 3),
+                    f(s.range_std_m, 3),
+                    s.runs
+                ),
+                "flights, not a target: the thesis's own simulation was tighter (L11088)",
             ),
-            verdict: Verdict::Reference,
-            note: "flights, not a target: the thesis's own simulation was tighter (L11088)".into(),
-        });
-        out.push(Claim {
-            source: src.into(),
-            claim: format!("{what}: elevation"),
-            thesis: format!("mean {te:.1}°, σ {tes:.1}°"),
-            ours: format!(
-                "mean {}°, σ {}°",
-                f(s.elev_mean_deg, 2),
-                f(s.elev_std_deg, 2)
+            (
+                "elevation",
+                format!("mean {te:.1}°, σ {tes:.1}°"),
+                format!(
+                    "mean {}°, σ {}°",
+                    f(s.elev_mean_deg, 2),
+                    f(s.elev_std_deg, 2)
+                ),
+                "relative heights are 0 by design (MODEL §9)",
             ),
-            verdict: Verdict::Reference,
-            note: "relative heights are 0 by design (MODEL §9)".into(),
-        });
+        ];
+        out.extend(
+            pair.into_iter()
+                .map(|(quantity, thesis, ours, note)| Claim {
+                    source: src.into(),
+                    claim: format!("{what}: {quantity}"),
+                    thesis,
+                    ours,
+                    verdict: Verdict::Reference,
+                    note: note.into(),
+                }),
+        );
     }
 }
