@@ -99,11 +99,7 @@ pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasuremen
         let ey = f64_col(&mc::ERR_REL_YAW_DEG)?;
         let ev = f64_col(&mc::ERR_VEL_MPS)?;
         let la = f64_col(&mc::LATENCY_S)?;
-        let opt = |a: &Float64Array, k: usize| (!a.is_null(k)).then(|| a.value(k));
-        for k in 0..b.num_rows() {
-            if sensor.value(k) != "camera" {
-                continue;
-            }
+        for k in load::rows_of(sensor, "camera") {
             out.push(CameraMeasurement {
                 pose: load::run_keyed_pose(&mut runs, run.value(k), pose.value(k)),
                 t_s: t.value(k),
@@ -116,8 +112,8 @@ pub fn rows_from_batches(batches: &[RecordBatch]) -> Result<Vec<CameraMeasuremen
                 err_pos_m: ep.value(k),
                 err_bearing_deg: eb.value(k),
                 err_elevation_deg: ee.value(k),
-                err_rel_yaw_deg: opt(ey, k),
-                err_vel_mps: opt(ev, k),
+                err_rel_yaw_deg: load::nullable(ey, k),
+                err_vel_mps: load::nullable(ev, k),
                 latency_s: la.value(k),
             });
         }

@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
-use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, StringArray};
+use arrow_array::{BooleanArray, Float64Array, Int64Array, StringArray};
 
 use crate::AnalysisError;
 use crate::load;
@@ -83,13 +83,8 @@ pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError
                 f64s(&mc::ERR_VEL_MPS)?,
                 f64s(&mc::LATENCY_S)?,
             );
-            let opt =
-                |a: &Float64Array, i: usize| if a.is_null(i) { None } else { Some(a.value(i)) };
             let run = load::col::<StringArray>(&b, &mc::RUN_ID, &path)?;
-            for i in 0..b.num_rows() {
-                if sens.value(i) != sensor {
-                    continue;
-                }
+            for i in load::rows_of(sens, sensor) {
                 out.push(MeasRow {
                     pose: load::run_keyed_pose(&mut runs, run.value(i), pose.value(i)),
                     t_s: t.value(i),
@@ -100,9 +95,9 @@ pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError
                     err_range_m: er.value(i),
                     err_bearing_deg: eb.value(i),
                     err_elevation_deg: ee.value(i),
-                    err_rel_yaw_deg: opt(ey, i),
+                    err_rel_yaw_deg: load::nullable(ey, i),
                     err_pos_m: ep.value(i),
-                    err_vel_mps: opt(ev, i),
+                    err_vel_mps: load::nullable(ev, i),
                     latency_s: lat.value(i),
                 });
             }

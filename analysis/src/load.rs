@@ -267,6 +267,20 @@ pub(crate) fn opt<'a, A: Array + 'static>(b: &'a RecordBatch, c: &Column) -> Opt
         .and_then(|a| a.as_any().downcast_ref::<A>())
 }
 
+/// Row `i` of a nullable float column: `None` where it is null (an unmeasured ψ_ij, a tracker
+/// velocity error outside the moving runs).
+pub(crate) fn nullable(a: &Float64Array, i: usize) -> Option<f64> {
+    (!a.is_null(i)).then(|| a.value(i))
+}
+
+/// The rows of a `measurements` batch that `sensor` took, from the batch's `sensor` column.
+pub(crate) fn rows_of<'a>(
+    sensors: &'a StringArray,
+    sensor: &'a str,
+) -> impl Iterator<Item = usize> + 'a {
+    (0..sensors.len()).filter(move |&k| sensors.value(k) == sensor)
+}
+
 fn value_at(c: &dyn Array, i: usize) -> Value {
     if c.is_null(i) {
         return Value::Null;
