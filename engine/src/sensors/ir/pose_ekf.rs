@@ -598,6 +598,23 @@ mod tests {
     use super::super::selection::select;
     use super::*;
 
+    /// Asserts the estimate `x` within 1 cm and 1° of `truth` (the case said by `case`) and
+    /// folds its position \[m\] and yaw \[deg\] errors into the `worst` seen so far.
+    fn assert_converged(
+        x: &Vector4<f64>,
+        truth: &Vector4<f64>,
+        case: &str,
+        worst: &mut (f64, f64),
+    ) {
+        let ep = (x - truth).fixed_rows::<3>(0).norm();
+        let ey = wrap_pi(x[3] - truth[3]).abs().to_degrees();
+        *worst = (worst.0.max(ep), worst.1.max(ey));
+        assert!(
+            ep < 0.01 && ey < 1.0,
+            "truth {truth:?}{case}: {ep:.4} m, {ey:.2}°"
+        );
+    }
+
     fn geom() -> IrGeometry {
         IrGeometry::design(&GeometryConfig::default(), 0.17, &RssModel::default())
     }
@@ -703,13 +720,8 @@ mod tests {
                 ekf.last_update_s = k as f64 / 83.3;
                 ekf.reports += 1; // past `relinearize_reports` the batch update takes over
             }
-            let ep = (ekf.x - truth).fixed_rows::<3>(0).norm();
-            let ey = wrap_pi(ekf.x[3] - truth[3]).abs().to_degrees();
-            worst = (worst.0.max(ep), worst.1.max(ey));
-            assert!(
-                ep < 0.01 && ey < 1.0,
-                "truth {truth:?}: init error {init_err:.2} m → {ep:.4} m, {ey:.2}°"
-            );
+            let case = format!(": init error {init_err:.2} m →");
+            assert_converged(&ekf.x, &truth, &case, &mut worst);
         }
         println!(
             "EKF after 60 noise-free reports: worst position error {:.2e} m, yaw {:.2e}°",
@@ -768,13 +780,8 @@ mod tests {
                         }
                     }
                     let x = best.unwrap().1;
-                    let ep = (x - truth).fixed_rows::<3>(0).norm();
-                    let ey = wrap_pi(x[3] - truth[3]).abs().to_degrees();
-                    worst = (worst.0.max(ep), worst.1.max(ey));
-                    assert!(
-                        ep < 0.01 && ey < 1.0,
-                        "truth {truth:?}, far beacon hidden {hide_far}: {ep:.4} m, {ey:.2}°"
-                    );
+                    let case = format!(", far beacon hidden {hide_far}");
+                    assert_converged(&x, &truth, &case, &mut worst);
                 }
             }
         }
