@@ -3,6 +3,7 @@
 
 use super::config::{CameraConfig, CameraCovariance, CameraPreset};
 use super::*;
+use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
 use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, stream};
 use std::f64::consts::FRAC_1_SQRT_2;
@@ -34,7 +35,7 @@ fn run_frames(
     let mut out = Vec::new();
     let mut t = 0.0;
     while t < dur_s {
-        cam.process_frame(states, 0, &cands, t, rng, &mut out);
+        cam.process_frame(Capture::new(states, 0, &cands, t), rng, &mut out);
         t += frame_s;
     }
     out
@@ -59,7 +60,7 @@ fn a_marker_in_view_is_measured_with_its_decoded_id_only() {
     let mut first = None;
     while t < 8.0 {
         out.clear();
-        cam.process_frame(&states, 0, &[1], t, &mut rng, &mut out);
+        cam.process_frame(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
         // Extracted from the first frame on; until its ID is decoded the marker is delivered as
         // UNIDENTIFIED only (for the tracker's lost mode), then under its ID only.
         assert_eq!(cam.last_detections(0).len(), 1, "t = {t}");
@@ -127,7 +128,11 @@ fn detection_ends_where_the_beacons_merge() {
         let n = 40;
         let mut out = Vec::new();
         for k in 0..n {
-            cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+            cam.process_frame(
+                Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                &mut rng,
+                &mut out,
+            );
             hits += cam.last_detections(0).len();
         }
         if hits * 10 >= n * 9 {
@@ -253,7 +258,7 @@ fn ids_are_recovered_for_five_markers() {
     let mut t = 0.0;
     while t < 14.0 {
         out.clear();
-        cam.process_frame(&states, 0, &cands, t, &mut rng, &mut out);
+        cam.process_frame(Capture::new(&states, 0, &cands, t), &mut rng, &mut out);
         for m in out.iter().filter(|m| m.is_identified()) {
             // The ID decides the target: check it against the geometry.
             let truth = world_to_flying(0.0, &(states[m.target].pos_w - states[0].pos_w));
@@ -277,7 +282,11 @@ fn range_errors(cfg: &CameraConfig, range: f64, frames: usize, seed: u64) -> Vec
     let mut out = Vec::new();
     let mut e = Vec::with_capacity(frames);
     for k in 0..frames {
-        cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+        cam.process_frame(
+            Capture::new(&states, 0, &[1], k as f64 * 0.05),
+            &mut rng,
+            &mut out,
+        );
         if let Some(d) = cam.last_detections(0).first() {
             e.push(d.rel_pos_l.norm() - range);
         }
@@ -377,7 +386,11 @@ fn angle_and_attitude_errors_meet_table_7_1() {
                 let truth = states[1].pos_w - states[0].pos_w;
                 let r_true = tgt.q_wb.to_rotation_matrix();
                 for k in 0..150 {
-                    cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+                    cam.process_frame(
+                        Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                        &mut rng,
+                        &mut out,
+                    );
                     let Some(d) = cam.last_detections(0).first() else {
                         continue;
                     };
@@ -433,7 +446,11 @@ fn frame_rate_is_20_hz_with_one_neighbour_and_17_with_two() {
         let cands: Vec<usize> = (1..n).collect();
         let mut out = Vec::new();
         for k in 0..2_000 {
-            cam.measure(&states, 0, &cands, k as f64 * 5e-3, &mut rng, &mut out);
+            cam.measure(
+                Capture::new(&states, 0, &cands, k as f64 * 5e-3),
+                &mut rng,
+                &mut out,
+            );
         }
         let rate = cam.frames(0) as f64 / 10.0;
         assert!((rate - hz).abs() < 0.3, "{rate} Hz, expected {hz}");
@@ -470,7 +487,11 @@ fn no_allocation_per_frame() {
     let mut out = Vec::with_capacity(64);
     for k in 0..2000 {
         out.clear();
-        cam.process_frame(&states, 0, &[1, 2], k as f64 * 0.06, &mut rng, &mut out);
+        cam.process_frame(
+            Capture::new(&states, 0, &[1, 2], k as f64 * 0.06),
+            &mut rng,
+            &mut out,
+        );
     }
     assert_eq!(caps(&cam), before);
     // Clutter does not create markers with IDs: only the two real ones are delivered with one
@@ -642,21 +663,58 @@ fn layout_search() {
     );
 }
 
+/// Observer 0's camera feeding its neighbour tracker through the capture-to-delivery delay, as
+/// the simulation does: a capture offer every 5 ms, the tracker predicting every 25 ms.
+struct TrackerFeed {
+    cam: CameraSystem,
+    tracker: NeighbourTracker,
+    rng: ChaCha8Rng,
+    pending: Vec<RelMeasurement>,
+    out: Vec<RelMeasurement>,
+}
+
+impl TrackerFeed {
+    fn new(cam: CameraSystem, cfg: &TrackerConfig, seed: u64) -> Self {
+        Self {
+            cam,
+            tracker: NeighbourTracker::new(cfg, 2),
+            rng: stream(seed, 0, Purpose::RelativeSensor),
+            pending: Vec::with_capacity(64),
+            out: Vec::with_capacity(8),
+        }
+    }
+
+    /// Offer `k` (at `t`) of `states` (observer 0, target 1); what is due is delivered.
+    fn offer(&mut self, states: &[QuadState], k: usize, t: f64) {
+        if k.is_multiple_of(5) {
+            self.tracker.predict(0.025, &Vector3::zeros(), 0.0, t);
+        }
+        self.out.clear();
+        let at = Capture::new(states, 0, &[1], t);
+        self.cam.measure(at, &mut self.rng, &mut self.out);
+        self.pending.extend(self.out.iter().copied());
+        let (delay_s, tracker) = (self.cam.delay_s(), &mut self.tracker);
+        self.pending.retain(|m| {
+            if m.t_capture_s + delay_s <= t + 1e-9 {
+                tracker.update(m, t);
+                false
+            } else {
+                true
+            }
+        });
+    }
+}
+
 /// Fig 7.5 set-up: the marker 3 m in front of a static camera, teleoperated-like (sideways and
 /// vertical back-and-forth motion); the neighbour tracker fuses the delayed camera measurements.
 /// Returns the mean |Δv| along the line of sight and across it.
 fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
     let cfg = CameraConfig {
         covariance: model,
         ..real_cfg()
     };
-    let mut cam = system(&cfg, 2);
-    let mut tr = NeighbourTracker::new(&TrackerConfig::default(), 2);
-    let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+    let mut feed = TrackerFeed::new(system(&cfg, 2), &TrackerConfig::default(), seed);
     let obs = at(0.0, 0.0, 1.0, 0.0);
-    let mut pending: Vec<RelMeasurement> = Vec::new();
-    let mut out = Vec::new();
     let (mut el, mut et, mut n) = (0.0, 0.0, 0);
     let dt = 0.005;
     for k in 0..(40.0 / dt) as usize {
@@ -669,21 +727,8 @@ fn fig_7_5_velocity_errors(model: CameraCovariance, seed: u64) -> (f64, f64) {
             std::f64::consts::PI,
         );
         tgt.vel_w = Vector3::new(0.0, 0.6 * wy * (wy * t).cos(), 0.2 * wz * (wz * t).cos());
-        let states = [obs, tgt];
-        if k % 5 == 0 {
-            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
-        }
-        out.clear();
-        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
-        pending.extend(out.iter().copied());
-        pending.retain(|m| {
-            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
-                tr.update(m, t);
-                false
-            } else {
-                true
-            }
-        });
+        feed.offer(&[obs, tgt], k, t);
+        let tr = &feed.tracker;
         if t > 10.0
             && let Some(track) = tr.get(1)
         {
@@ -731,17 +776,12 @@ fn fig_7_5_ellipse_versus_spherical_velocity_errors() {
 /// Time at which observer 0's tracker tracks UAV 1 again after UAV 1 left the FOV for 2 s
 /// (6–8 s) and came back to where it was; and whether the track was still in lost mode then.
 fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
-    use crate::estimation::neighbour_tracker::{NeighbourTracker, TrackerConfig};
-    let mut cam = system(&real_cfg(), 2);
     let tp = TrackerConfig {
         lost_mode_s,
         ..TrackerConfig::default()
     };
-    let mut tr = NeighbourTracker::new(&tp, 2);
-    let mut rng = stream(13, 0, Purpose::RelativeSensor);
+    let mut feed = TrackerFeed::new(system(&real_cfg(), 2), &tp, 13);
     let obs = at(0.0, 0.0, 1.0, 0.0);
-    let mut pending: Vec<RelMeasurement> = Vec::with_capacity(64);
-    let mut out = Vec::with_capacity(8);
     let mut back: Option<(f64, bool)> = None;
     let mut lost_cleared = f64::NAN;
     let dt = 0.005;
@@ -753,21 +793,8 @@ fn reacquisition_time(lost_mode_s: f64) -> (f64, bool, f64) {
         } else {
             at(2.0, 0.0, 1.0, std::f64::consts::PI)
         };
-        let states = [obs, tgt];
-        if k % 5 == 0 {
-            tr.predict(0.025, &Vector3::zeros(), 0.0, t);
-        }
-        out.clear();
-        cam.measure(&states, 0, &[1], t, &mut rng, &mut out);
-        pending.extend(out.iter().copied());
-        pending.retain(|m| {
-            if m.t_capture_s + cam.delay_s() <= t + 1e-9 {
-                tr.update(m, t);
-                false
-            } else {
-                true
-            }
-        });
+        feed.offer(&[obs, tgt], k, t);
+        let tr = &feed.tracker;
         if t > 7.0 && t < 8.0 {
             assert!(
                 !tr.is_tracked(1),
@@ -832,7 +859,11 @@ fn attitude_of_a_pitched_marker_seen_from_above() {
         let mut cam = system(&cfg, 2);
         let mut ey = Vec::new();
         for k in 0..600 {
-            cam.process_frame(&states, 0, &[1], k as f64 * 0.05, &mut rng, &mut out);
+            cam.process_frame(
+                Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                &mut rng,
+                &mut out,
+            );
             for d in cam.last_detections(0) {
                 let y = d.r_lj[(1, 0)].atan2(d.r_lj[(0, 0)]);
                 ey.push(wrap_pi(y - std::f64::consts::PI).to_degrees());
