@@ -2,8 +2,10 @@
 //! instantaneous sample of the cell's runs (mean ± std), the mean of the runs' M1 maxima, and M2
 //! (the share of runs that broke and did not recover) with a Wilson 95 % interval.
 //!
-//! M1 and M2 are computed over the runs that ended `ok`; runs that diverged or panicked are
-//! counted by status and left out, since their metrics stop at the failure.
+//! M1 is computed over the runs that ended `ok`: a run that diverged or panicked has no
+//! meaningful M1, since its metrics stop at the failure. M2 is over every run that has a row: a
+//! run that diverged or panicked lost its formation as surely as one that broke, so it counts
+//! as a failure of integrity (and is counted by status beside it, [`M2Counts`]).
 
 use std::collections::BTreeMap;
 
@@ -33,7 +35,7 @@ pub struct CellStats {
     pub m1_samples: i64,
     /// Mean over runs of the M1 maximum \[m\].
     pub m1_max_mean_m: f64,
-    /// M2: runs that broke and did not recover, in % of the ok runs.
+    /// M2: runs that broke and did not recover, diverged or panicked, in % of all runs.
     pub m2_pct: f64,
     /// Wilson 95 % interval of M2 [%].
     pub m2_ci_pct: (f64, f64),
@@ -113,6 +115,63 @@ impl SegmentStats {
     }
 }
 
+/// M2 of a set of runs (MODEL §9, thesis §7.2.4): failures of integrity over every run that has
+/// a row. A failure is an ok run that broke and did not recover, or a run that diverged or
+/// panicked.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct M2Counts {
+    /// Runs (any status).
+    pub runs: u64,
+    /// Ok runs that broke and did not recover.
+    pub broke: u64,
+    /// Runs with status `diverged`.
+    pub diverged: u64,
+    /// Runs with another non-ok status (`panicked`).
+    pub panicked: u64,
+}
+
+impl M2Counts {
+    /// Counts `runs`.
+    pub fn of<'a>(runs: impl IntoIterator<Item = &'a crate::load::Run>) -> Self {
+        let mut c = Self::default();
+        for r in runs {
+            c.runs += 1;
+            match r.status.as_str() {
+                "ok" => c.broke += u64::from(r.m2_fail),
+                "diverged" => c.diverged += 1,
+                _ => c.panicked += 1,
+            }
+        }
+        c
+    }
+
+    /// Failures of integrity: broke, diverged or panicked.
+    pub fn failures(&self) -> u64 {
+        self.broke + self.diverged + self.panicked
+    }
+
+    /// Whether the run of this status and M2 flag is a failure of integrity.
+    pub fn is_failure(status: &str, m2_fail: bool) -> bool {
+        status != "ok" || m2_fail
+    }
+
+    /// "7/40" or "7/40 incl. 1 diverged, 1 panicked".
+    pub fn describe(&self) -> String {
+        let mut s = format!("{}/{}", self.failures(), self.runs);
+        let mut extra = Vec::new();
+        if self.diverged > 0 {
+            extra.push(format!("{} diverged", self.diverged));
+        }
+        if self.panicked > 0 {
+            extra.push(format!("{} panicked", self.panicked));
+        }
+        if !extra.is_empty() {
+            s.push_str(&format!(" incl. {}", extra.join(", ")));
+        }
+        s
+    }
+}
+
 /// Wilson score interval of `k` successes in `n` trials, as fractions.
 pub fn wilson(k: u64, n: u64, z: f64) -> (f64, f64) {
     if n == 0 {
@@ -148,9 +207,9 @@ pub fn by_cell(runs: &Runs) -> Vec<CellStats> {
             } else {
                 ok.iter().map(|r| r.m1_max_m).sum::<f64>() / ok.len() as f64
             };
-            let fails = ok.iter().filter(|r| r.m2_fail).count() as u64;
+            let m2 = M2Counts::of(rs.iter().copied());
             let n_ok = ok.len() as u64;
-            let (lo, hi) = wilson(fails, n_ok, Z95);
+            let (lo, hi) = wilson(m2.failures(), m2.runs, Z95);
             CellStats {
                 cell,
                 runs: rs.len() as u64,
@@ -161,8 +220,8 @@ pub fn by_cell(runs: &Runs) -> Vec<CellStats> {
                 m1_std_m,
                 m1_samples,
                 m1_max_mean_m,
-                m2_pct: if n_ok > 0 {
-                    100.0 * fails as f64 / n_ok as f64
+                m2_pct: if m2.runs > 0 {
+                    100.0 * m2.failures() as f64 / m2.runs as f64
                 } else {
                     f64::NAN
                 },
@@ -195,6 +254,59 @@ mod tests {
             "{m} {s} vs {m2} {s2}"
         );
         assert!(pool(&[]).0.is_nan());
+    }
+
+    fn run(id: &str, status: &str, m2_fail: bool) -> crate::load::Run {
+        crate::load::Run {
+            run_id: id.into(),
+            status: status.into(),
+            cell: Vec::new(),
+            m1_max_m: 0.5,
+            m1_mean_m: 0.2,
+            m1_std_m: 0.1,
+            m1_samples: 10,
+            m2_fail,
+            broke: m2_fail,
+            scenario: String::new(),
+            steering: String::new(),
+            n_uav: 4,
+            psi_b_deg: 0.0,
+            seed: 0,
+            collisions: 0,
+            sim_time_s: 1.0,
+            wall_time_s: 1.0,
+        }
+    }
+
+    #[test]
+    fn m2_counts_diverged_and_panicked_runs_as_failures() {
+        let rs = [
+            run("a", "ok", false),
+            run("b", "ok", true),
+            run("c", "diverged", false),
+            run("d", "panicked", false),
+            run("e", "ok", false),
+        ];
+        let c = M2Counts::of(&rs);
+        assert_eq!((c.runs, c.broke, c.diverged, c.panicked), (5, 1, 1, 1));
+        assert_eq!(c.failures(), 3);
+        assert_eq!(c.describe(), "3/5 incl. 1 diverged, 1 panicked");
+        assert!(M2Counts::is_failure("panicked", false));
+        // The per-cell aggregate: M2 over all 5 rows, M1 over the 3 ok ones.
+        let runs = crate::load::Runs {
+            dir: Default::default(),
+            sweeps: Vec::new(),
+            swept: Vec::new(),
+            rows: rs.to_vec(),
+            duplicates: 0,
+        };
+        let cell = &by_cell(&runs)[0];
+        assert_eq!(
+            (cell.runs, cell.ok, cell.diverged, cell.panicked),
+            (5, 3, 1, 1)
+        );
+        assert!((cell.m2_pct - 60.0).abs() < 1e-12, "{}", cell.m2_pct);
+        assert_eq!(cell.m1_samples, 30);
     }
 
     #[test]

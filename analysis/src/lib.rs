@@ -6,7 +6,7 @@
 //!
 //! Data flows one way: [`schema`] names the columns; [`load`] (and [`plots::data`] for what only
 //! the figures need) reads the tables into rows; [`aggregate`], [`camera_table`] and
-//! [`ir_table`] turn rows into statistics; [`report`], [`plots`] and [`thesis`] present them.
+//! [`ir_table`] turn rows into statistics, [`stats`] tests the differences between them; [`report`], [`plots`] and [`thesis`] present them.
 //! No module imports one of a later stage.
 #![warn(missing_docs)]
 
@@ -17,6 +17,7 @@ pub mod load;
 pub mod plots;
 pub mod report;
 pub mod schema;
+pub mod stats;
 pub mod tables;
 pub mod thesis;
 

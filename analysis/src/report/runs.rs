@@ -89,7 +89,8 @@ fn cells_section(runs: &load::Runs, stats: &[CellStats]) -> Section {
     let ok: u64 = stats.iter().map(|s| s.ok).sum();
     let mut notes = vec![format!(
         "{total} runs in {} cells, {ok} ok; M1 pools every instantaneous sample of the ok \
-             runs; M2 = broke and did not recover, % of ok runs (Wilson 95 % interval).",
+             runs (a diverged or panicked run has no meaningful M1); M2 = broke and did not \
+             recover, diverged or panicked, % of all runs (Wilson 95 % interval).",
         stats.len()
     )];
     if runs.duplicates > 0 {

@@ -1,0 +1,335 @@
+//! The tests behind the thesis comparison's verdicts: a paired comparison over the same seeds
+//! for ordering and trend claims, and the Wilson interval for proportions.
+//!
+//! The thesis states Fig 7.20's findings as orderings ("VS below LF", "grows with ψ_b", "worst
+//! in curve2"), read off bars whose spread it does not give. A sweep runs the same replicate
+//! seeds in every cell, so two set-ups compared on one seed share its noise draws: the per-seed
+//! difference removes that shared part, and the claim is tested on the differences alone.
+//!
+//! The test is Student's paired t: the 95 % interval of the mean difference is
+//! `mean ± t₀.₉₇₅(n − 1) · s / √n`. A claim is *resolved* only when that interval excludes zero;
+//! which side it lies on says whether the claim holds or the opposite does.
+
+use std::collections::BTreeMap;
+
+use crate::aggregate::{Z95, wilson};
+
+/// The name of the ordering test, as the report prints it.
+pub const PAIRED_T: &str = "paired t over seeds";
+
+/// t₀.₉₇₅ for 1–30 degrees of freedom (the two-sided 95 % quantile of Student's t; standard
+/// tables, to 7 digits).
+const T975: [f64; 30] = [
+    12.706_204_7,
+    4.302_652_7,
+    3.182_446_3,
+    2.776_445_1,
+    2.570_581_8,
+    2.446_911_9,
+    2.364_624_3,
+    2.306_004_1,
+    2.262_157_2,
+    2.228_138_9,
+    2.200_985_2,
+    2.178_812_8,
+    2.160_368_7,
+    2.144_786_7,
+    2.131_449_5,
+    2.119_905_3,
+    2.109_815_6,
+    2.100_922_0,
+    2.093_024_1,
+    2.085_963_4,
+    2.079_613_8,
+    2.073_873_1,
+    2.068_657_6,
+    2.063_898_6,
+    2.059_538_6,
+    2.055_529_4,
+    2.051_830_5,
+    2.048_407_1,
+    2.045_229_6,
+    2.042_272_5,
+];
+
+/// The two-sided 95 % quantile t₀.₉₇₅ of Student's t with `dof` degrees of freedom (NaN for 0).
+///
+/// Up to 30 dof from the table; beyond, the Cornish–Fisher expansion about the normal quantile
+/// (Abramowitz & Stegun 26.7.5, four terms), which is within 1e-6 of the exact value from 30 dof
+/// on.
+pub fn t975(dof: usize) -> f64 {
+    match dof {
+        0 => f64::NAN,
+        1..=30 => T975[dof - 1],
+        _ => {
+            let (z, v) = (Z95, dof as f64);
+            let z2 = z * z;
+            let g1 = z * (z2 + 1.0) / 4.0;
+            let g2 = z * ((5.0 * z2 + 16.0) * z2 + 3.0) / 96.0;
+            let g3 = z * (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) / 384.0;
+            let g4 =
+                z * ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) / 92_160.0;
+            z + g1 / v + g2 / (v * v) + g3 / (v * v * v) + g4 / (v * v * v * v)
+        }
+    }
+}
+
+/// What a test says about a claim.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Resolution {
+    /// The 95 % interval excludes zero on the claim's side (or the claim's value lies inside it).
+    Holds,
+    /// The 95 % interval excludes zero on the other side (or the claim's value lies outside it).
+    Reversed,
+    /// The interval holds zero, or there are fewer than two pairs.
+    Unresolved,
+}
+
+impl Resolution {
+    /// A claim made of several tests: reversed if any is reversed, holds if every one holds (and
+    /// there is at least one), unresolved otherwise.
+    pub fn all(parts: impl IntoIterator<Item = Resolution>) -> Resolution {
+        let (mut any, mut all_hold) = (false, true);
+        for p in parts {
+            any = true;
+            match p {
+                Resolution::Reversed => return Resolution::Reversed,
+                Resolution::Unresolved => all_hold = false,
+                Resolution::Holds => {}
+            }
+        }
+        if any && all_hold {
+            Resolution::Holds
+        } else {
+            Resolution::Unresolved
+        }
+    }
+}
+
+/// A paired comparison: the mean of per-seed differences `d = a − b`, oriented so that the
+/// claim under test reads `d > 0`, with its Student t 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Paired {
+    /// Pairs (seeds with a finite value on both sides).
+    pub n: usize,
+    /// Mean difference.
+    pub mean: f64,
+    /// Lower end of the 95 % interval (NaN below two pairs).
+    pub lo: f64,
+    /// Upper end of the 95 % interval (NaN below two pairs).
+    pub hi: f64,
+    /// Seeds present on one side only, or with a non-finite value (left out).
+    pub unpaired: usize,
+}
+
+impl Paired {
+    /// From the differences themselves (non-finite ones are counted as unpaired).
+    pub fn of_differences(d: &[f64]) -> Self {
+        let v: Vec<f64> = d.iter().copied().filter(|x| x.is_finite()).collect();
+        let n = v.len();
+        let mean = if n == 0 {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / n as f64
+        };
+        let (lo, hi) = if n < 2 {
+            (f64::NAN, f64::NAN)
+        } else {
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let half = t975(n - 1) * (var / n as f64).sqrt();
+            (mean - half, mean + half)
+        };
+        Self {
+            n,
+            mean,
+            lo,
+            hi,
+            unpaired: d.len() - n,
+        }
+    }
+
+    /// `a − b` over the seeds both sides hold.
+    pub fn of(a: &BTreeMap<u64, f64>, b: &BTreeMap<u64, f64>) -> Self {
+        let mut d = Vec::new();
+        let mut unpaired = 0;
+        for (seed, x) in a {
+            match b.get(seed) {
+                Some(y) => d.push(x - y),
+                None => unpaired += 1,
+            }
+        }
+        unpaired += b.keys().filter(|s| !a.contains_key(s)).count();
+        let mut p = Self::of_differences(&d);
+        p.unpaired += unpaired;
+        p
+    }
+
+    /// Several comparisons as one sample: the differences of every part, pooled (e.g. one pair
+    /// per cell and seed).
+    pub fn pooled(parts: &[Vec<f64>]) -> Self {
+        Self::of_differences(&parts.concat())
+    }
+
+    /// Holds when the interval lies above zero, reversed when below, unresolved otherwise.
+    pub fn resolution(&self) -> Resolution {
+        if self.lo > 0.0 {
+            Resolution::Holds
+        } else if self.hi < 0.0 {
+            Resolution::Reversed
+        } else {
+            Resolution::Unresolved
+        }
+    }
+
+    /// "Δ +0.190 [0.100, 0.280] m, n = 12", with `digits` decimals and `unit` after the
+    /// interval.
+    pub fn describe(&self, digits: usize, unit: &str) -> String {
+        let num = |x: f64| {
+            if x.is_finite() {
+                format!("{x:.digits$}")
+            } else {
+                "-".into()
+            }
+        };
+        let sign = if self.mean > 0.0 { "+" } else { "" };
+        let mut s = format!(
+            "Δ {sign}{} [{}, {}]{unit}, n = {}",
+            num(self.mean),
+            num(self.lo),
+            num(self.hi),
+            self.n
+        );
+        if self.unpaired > 0 {
+            s.push_str(&format!(" ({} unpaired left out)", self.unpaired));
+        }
+        s
+    }
+}
+
+/// A proportion `k / n` with its Wilson 95 % interval, judged against a claimed value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Proportion {
+    /// Successes (here: failures of integrity).
+    pub k: u64,
+    /// Trials.
+    pub n: u64,
+    /// Wilson 95 % interval, as fractions (NaN for n = 0).
+    pub ci: (f64, f64),
+}
+
+impl Proportion {
+    /// `k` of `n`.
+    pub fn new(k: u64, n: u64) -> Self {
+        Self {
+            k,
+            n,
+            ci: wilson(k, n, Z95),
+        }
+    }
+
+    /// Holds when `p` (a fraction) lies inside the interval, reversed when outside, unresolved
+    /// without trials.
+    pub fn judge(&self, p: f64) -> Resolution {
+        if self.n == 0 {
+            Resolution::Unresolved
+        } else if (self.ci.0..=self.ci.1).contains(&p) {
+            Resolution::Holds
+        } else {
+            Resolution::Reversed
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn t_quantiles_match_the_known_values() {
+        // Exact t₀.₉₇₅ (to 6 digits) at table entries and beyond them.
+        for (dof, t) in [
+            (1, 12.706205),
+            (2, 4.302653),
+            (5, 2.570582),
+            (10, 2.228139),
+            (30, 2.042272),
+            (31, 2.039513),
+            (40, 2.021075),
+            (60, 2.000298),
+            (120, 1.979930),
+            (1000, 1.962339),
+        ] {
+            assert!((t975(dof) - t).abs() < 2e-6, "dof {dof}: {}", t975(dof));
+        }
+        assert!(t975(0).is_nan());
+        assert!((t975(1_000_000) - Z95).abs() < 1e-5);
+        // The expansion meets the table: at 30 dof it reproduces the table's last entry.
+        let z = Z95;
+        let v = 30.0;
+        let z2 = z * z;
+        let cf = z
+            + z * (z2 + 1.0) / 4.0 / v
+            + z * ((5.0 * z2 + 16.0) * z2 + 3.0) / 96.0 / (v * v)
+            + z * (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) / 384.0 / (v * v * v);
+        assert!((cf - t975(30)).abs() < 1e-5, "{cf}");
+    }
+
+    fn seeds(v: &[f64]) -> BTreeMap<u64, f64> {
+        v.iter().enumerate().map(|(i, x)| (i as u64, *x)).collect()
+    }
+
+    #[test]
+    fn a_difference_inside_the_noise_is_not_resolved() {
+        // 0.285 → 0.286 m with seed-to-seed scatter of a few centimetres.
+        let lo = seeds(&[0.25, 0.31, 0.28, 0.30, 0.27, 0.30]);
+        let hi = seeds(&[0.27, 0.29, 0.29, 0.31, 0.26, 0.306]);
+        let p = Paired::of(&hi, &lo);
+        assert_eq!(p.n, 6);
+        assert!(p.lo < 0.0 && p.hi > 0.0, "{p:?}");
+        assert_eq!(p.resolution(), Resolution::Unresolved);
+    }
+
+    #[test]
+    fn a_clear_difference_is_resolved_on_its_side() {
+        let lf = seeds(&[0.33, 0.31, 0.35, 0.32, 0.30]);
+        let vs = seeds(&[0.12, 0.10, 0.13, 0.11, 0.12]);
+        let p = Paired::of(&lf, &vs);
+        assert_eq!(p.resolution(), Resolution::Holds, "{p:?}");
+        assert!((p.mean - 0.206).abs() < 1e-12);
+        // The same data with the claim the other way round.
+        assert_eq!(Paired::of(&vs, &lf).resolution(), Resolution::Reversed);
+        // Hand check: d = (0.21, 0.21, 0.22, 0.21, 0.18), s = 0.01517, t(4) = 2.776.
+        let half = 2.776_445_1 * 0.015_165_750_888_103_1 / 5f64.sqrt();
+        assert!((p.hi - p.mean - half).abs() < 1e-9, "{p:?}");
+    }
+
+    #[test]
+    fn one_pair_or_unpaired_seeds_do_not_resolve() {
+        let p = Paired::of(&seeds(&[1.0]), &seeds(&[0.0, 0.0]));
+        assert_eq!((p.n, p.unpaired), (1, 1));
+        assert!(p.lo.is_nan());
+        assert_eq!(p.resolution(), Resolution::Unresolved);
+        assert!(p.describe(3, " m").contains("1 unpaired"));
+    }
+
+    #[test]
+    fn a_claim_of_several_tests() {
+        use Resolution::*;
+        assert_eq!(Resolution::all([Holds, Holds]), Holds);
+        assert_eq!(Resolution::all([Holds, Unresolved]), Unresolved);
+        assert_eq!(Resolution::all([Unresolved, Reversed, Holds]), Reversed);
+        assert_eq!(Resolution::all([]), Unresolved);
+    }
+
+    #[test]
+    fn wilson_interval_of_3_in_40() {
+        let p = Proportion::new(3, 40);
+        assert!(
+            (p.ci.0 - 0.026).abs() < 5e-4 && (p.ci.1 - 0.199).abs() < 5e-4,
+            "{p:?}"
+        );
+        assert_eq!(p.judge(0.25), Resolution::Reversed);
+        assert_eq!(p.judge(0.10), Resolution::Holds);
+        assert_eq!(Proportion::new(0, 0).judge(0.1), Resolution::Unresolved);
+    }
+}
