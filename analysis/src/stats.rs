@@ -150,24 +150,16 @@ impl Paired {
 
     /// `a − b` over the seeds both sides hold.
     pub fn of(a: &BTreeMap<u64, f64>, b: &BTreeMap<u64, f64>) -> Self {
-        let mut d = Vec::new();
-        let mut unpaired = 0;
-        for (seed, x) in a {
-            match b.get(seed) {
-                Some(y) => d.push(x - y),
-                None => unpaired += 1,
-            }
-        }
-        unpaired += b.keys().filter(|s| !a.contains_key(s)).count();
-        let mut p = Self::of_differences(&d);
-        p.unpaired += unpaired;
-        p
+        Self::pooled(&[differences(a, b)])
     }
 
-    /// Several comparisons as one sample: the differences of every part, pooled (e.g. one pair
-    /// per cell and seed).
-    pub fn pooled(parts: &[Vec<f64>]) -> Self {
-        Self::of_differences(&parts.concat())
+    /// Several comparisons as one sample: the differences of every part (from [`differences`]),
+    /// pooled, e.g. one pair per cell and seed.
+    pub fn pooled(parts: &[(Vec<f64>, usize)]) -> Self {
+        let d: Vec<f64> = parts.iter().flat_map(|p| p.0.iter().copied()).collect();
+        let mut p = Self::of_differences(&d);
+        p.unpaired += parts.iter().map(|p| p.1).sum::<usize>();
+        p
     }
 
     /// Holds when the interval lies above zero, reversed when below, unresolved otherwise.
@@ -204,6 +196,18 @@ impl Paired {
         }
         s
     }
+}
+
+/// The per-seed differences `a − b` over the seeds both sides hold, and the number of seeds
+/// only one side holds.
+pub fn differences(a: &BTreeMap<u64, f64>, b: &BTreeMap<u64, f64>) -> (Vec<f64>, usize) {
+    let d = a
+        .iter()
+        .filter_map(|(seed, x)| b.get(seed).map(|y| x - y))
+        .collect();
+    let unpaired = a.keys().filter(|s| !b.contains_key(s)).count()
+        + b.keys().filter(|s| !a.contains_key(s)).count();
+    (d, unpaired)
 }
 
 /// A proportion `k / n` with its Wilson 95 % interval, judged against a claimed value.

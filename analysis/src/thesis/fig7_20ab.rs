@@ -1,14 +1,17 @@
 //! Fig 7.20a/b, Scenario 1: pooled M1 per N × ψ_b and mode; the claims that VS lies below LF in
-//! every cell and that M1 grows with ψ_b in both modes.
+//! every cell and that M1 grows with ψ_b in both modes, each tested on per-seed differences
+//! ([`crate::stats`]).
 
 use std::collections::BTreeMap;
 
-use super::{Claim, LF, VS, Verdict, f, m2_counts, pm, pooled, slug};
+use super::{Claim, LF, PAIRED_T, VS, Verdict, by_seed, f, m2_counts, pm, pooled, slug};
+use crate::aggregate::M2Counts;
 use crate::load::{Run, Value};
 use crate::report::Section;
+use crate::stats::{self, Paired, Resolution};
 use crate::tables::{Align, Table};
 
-/// One Scenario 1 cell: pooled M1 per mode.
+/// One Scenario 1 cell: pooled M1 per mode, and each mode's per-run M1 mean by seed.
 pub(super) struct S1Cell {
     n: i64,
     psi: f64,
@@ -16,8 +19,12 @@ pub(super) struct S1Cell {
     vs: (f64, f64, usize),
     lf_max: f64,
     vs_max: f64,
-    lf_m2: (u64, u64),
-    vs_m2: (u64, u64),
+    lf_m2: M2Counts,
+    vs_m2: M2Counts,
+    lf_seeds: BTreeMap<u64, f64>,
+    vs_seeds: BTreeMap<u64, f64>,
+    /// LF − VS per seed (the claim "VS below LF" reads Δ > 0).
+    diff: Paired,
 }
 
 /// One cell's runs: (leader-follower, virtual structure).
@@ -46,20 +53,31 @@ pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
     };
     cells
         .into_iter()
-        .map(|((n, psi), (lf, vs))| S1Cell {
-            n,
-            psi: match psi {
-                Value::Float(x) => x,
-                _ => f64::NAN,
-            },
-            lf: pooled(&lf),
-            vs: pooled(&vs),
-            lf_max: mean_max(&lf),
-            vs_max: mean_max(&vs),
-            lf_m2: m2_counts(&lf),
-            vs_m2: m2_counts(&vs),
+        .map(|((n, psi), (lf, vs))| {
+            let lf_seeds = by_seed(&lf, |r| r.m1_mean_m);
+            let vs_seeds = by_seed(&vs, |r| r.m1_mean_m);
+            S1Cell {
+                n,
+                psi: match psi {
+                    Value::Float(x) => x,
+                    _ => f64::NAN,
+                },
+                lf: pooled(&lf),
+                vs: pooled(&vs),
+                lf_max: mean_max(&lf),
+                vs_max: mean_max(&vs),
+                lf_m2: m2_counts(&lf),
+                vs_m2: m2_counts(&vs),
+                diff: Paired::of(&lf_seeds, &vs_seeds),
+                lf_seeds,
+                vs_seeds,
+            }
         })
         .collect()
+}
+
+fn cell_name(c: &S1Cell) -> String {
+    format!("N={} ψ_b={}°", c.n, c.psi)
 }
 
 /// The Fig 7.20a/b claims of one dataset variant.
@@ -68,34 +86,66 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
     if both.is_empty() {
         return;
     }
-    let holds = both.iter().filter(|c| c.vs.0 < c.lf.0).count();
-    let worst = both
+    // Per cell: LF − VS over the cell's seeds. Every cell must resolve on the thesis's side.
+    let res: Vec<Resolution> = both.iter().map(|c| c.diff.resolution()).collect();
+    let count = |r: Resolution| res.iter().filter(|x| **x == r).count();
+    let pairs: Vec<usize> = both.iter().map(|c| c.diff.n).collect();
+    let (pmin, pmax) = (
+        pairs.iter().copied().min().unwrap_or(0),
+        pairs.iter().copied().max().unwrap_or(0),
+    );
+    let seeds = if pmin == pmax {
+        format!("{pmin}")
+    } else {
+        format!("{pmin}–{pmax}")
+    };
+    let mut exceptions: Vec<String> = both
         .iter()
-        .filter(|c| c.vs.0 >= c.lf.0)
-        .map(|c| format!("N={} ψ_b={}°", c.n, c.psi))
-        .take(6)
-        .collect::<Vec<_>>()
-        .join(", ");
+        .filter(|c| c.diff.resolution() != Resolution::Holds)
+        .map(|c| format!("{}: {}", cell_name(c), c.diff.describe(3, " m")))
+        .collect();
+    let more = exceptions.len().saturating_sub(3);
+    exceptions.truncate(3);
+    if more > 0 {
+        exceptions.push(format!("{more} more"));
+    }
     out.push(Claim {
         source: "Fig 7.20a/b, L10503".into(),
         claim: format!("Scenario 1 ({label}): VS has lower M1 than LF for every N and ψ_b"),
         thesis: "every cell".into(),
-        ours: format!("{holds} of {} cells", both.len()),
-        verdict: if holds == both.len() {
-            Verdict::Reproduced
-        } else if 2 * holds >= both.len() {
-            Verdict::Partly
+        ours: format!(
+            "VS below LF resolved in {} of {} cells, reversed in {} ({PAIRED_T}, {seeds} seeds \
+             per cell)",
+            count(Resolution::Holds),
+            both.len(),
+            count(Resolution::Reversed)
+        ),
+        verdict: Resolution::all(res.iter().copied()).into(),
+        note: if exceptions.is_empty() {
+            "Δ = LF − VS of the per-run M1 mean, per seed".into()
         } else {
-            Verdict::Differs
-        },
-        note: if worst.is_empty() {
-            "pooled instantaneous M1 mean per cell".into()
-        } else {
-            format!("VS ≥ LF in {worst}")
+            format!(
+                "Δ = LF − VS per seed; not resolved or reversed: {}",
+                exceptions.join("; ")
+            )
         },
     });
-    // ψ_b degrades integrity in both modes (the uncertainty profile of Fig 7.20b): the mean over
-    // N of the pooled M1 at the largest ψ_b against ψ_b = 0.
+    // The same ordering over all cells at once: one pair per (N, ψ_b, seed).
+    let parts: Vec<(Vec<f64>, usize)> = both
+        .iter()
+        .map(|c| stats::differences(&c.lf_seeds, &c.vs_seeds))
+        .collect();
+    let all = Paired::pooled(&parts);
+    out.push(Claim {
+        source: "Fig 7.20a/b, L10503".into(),
+        claim: format!("Scenario 1 ({label}): VS has lower M1 than LF, over all cells"),
+        thesis: "VS below LF".into(),
+        ours: all.describe(3, " m"),
+        verdict: all.resolution().into(),
+        note: format!("{PAIRED_T}: Δ = LF − VS, one pair per N, ψ_b and seed"),
+    });
+    // ψ_b degrades integrity in both modes (the uncertainty profile of Fig 7.20b): per mode, the
+    // per-seed difference of M1 between the largest ψ_b and ψ_b = 0 at the same N, pooled over N.
     let psis: Vec<f64> = {
         let mut p: Vec<f64> = both.iter().map(|c| c.psi).collect();
         p.sort_by(f64::total_cmp);
@@ -104,34 +154,34 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
     };
     if psis.len() >= 2 {
         let (lo, hi) = (psis[0], psis[psis.len() - 1]);
-        let avg = |psi: f64, pick: &dyn Fn(&S1Cell) -> f64| {
-            let v: Vec<f64> = both
+        let trend = |pick: &dyn Fn(&S1Cell) -> &BTreeMap<u64, f64>| {
+            let parts: Vec<(Vec<f64>, usize)> = both
                 .iter()
-                .filter(|c| c.psi == psi)
-                .map(|c| pick(c))
+                .filter(|c| c.psi == hi)
+                .filter_map(|h| {
+                    both.iter()
+                        .find(|l| l.psi == lo && l.n == h.n)
+                        .map(|l| stats::differences(pick(h), pick(l)))
+                })
                 .collect();
-            v.iter().sum::<f64>() / v.len() as f64
+            Paired::pooled(&parts)
         };
-        let (lf0, lf1) = (avg(lo, &|c| c.lf.0), avg(hi, &|c| c.lf.0));
-        let (vs0, vs1) = (avg(lo, &|c| c.vs.0), avg(hi, &|c| c.vs.0));
-        let ok = lf1 > lf0 && vs1 > vs0;
+        let lf = trend(&|c| &c.lf_seeds);
+        let vs = trend(&|c| &c.vs_seeds);
         out.push(Claim {
             source: "Fig 7.20b".into(),
             claim: format!("Scenario 1 ({label}): M1 grows with ψ_b in both modes"),
             thesis: "grows (bars)".into(),
             ours: format!(
-                "LF {} → {} m, VS {} → {} m (ψ_b {lo}° → {hi}°, mean over N)",
-                f(lf0, 3),
-                f(lf1, 3),
-                f(vs0, 3),
-                f(vs1, 3)
+                "LF {}; VS {} (ψ_b {lo}° → {hi}°)",
+                lf.describe(3, " m"),
+                vs.describe(3, " m")
             ),
-            verdict: if ok {
-                Verdict::Reproduced
-            } else {
-                Verdict::Differs
-            },
-            note: String::new(),
+            verdict: Resolution::all([lf.resolution(), vs.resolution()]).into(),
+            note: format!(
+                "{PAIRED_T}: Δ = M1(ψ_b {hi}°) − M1(ψ_b {lo}°) per seed at the same N, pooled \
+                 over N"
+            ),
         });
     }
 }
@@ -143,12 +193,13 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
         "ψ_b [deg]",
         "LF M1 mean ± std [m]",
         "VS M1 mean ± std [m]",
+        "LF − VS [m] (paired t)",
         "VS < LF",
         "LF M1 max [m]",
         "VS M1 max [m]",
         "LF M2",
         "VS M2",
-        "runs LF/VS",
+        "ok runs LF/VS",
     ];
     let csv_headers = [
         "n_uav",
@@ -157,13 +208,21 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
         "lf_m1_std_m",
         "vs_m1_mean_m",
         "vs_m1_std_m",
+        "lf_minus_vs_mean_m",
+        "lf_minus_vs_ci_low_m",
+        "lf_minus_vs_ci_high_m",
+        "pairs",
         "vs_below_lf",
         "lf_m1_max_mean_m",
         "vs_m1_max_mean_m",
         "lf_m2_fail",
-        "lf_ok",
+        "lf_m2_runs",
+        "lf_diverged",
+        "lf_panicked",
         "vs_m2_fail",
-        "vs_ok",
+        "vs_m2_runs",
+        "vs_diverged",
+        "vs_panicked",
     ];
     let mut t = Table {
         headers: headers.map(String::from).to_vec(),
@@ -173,7 +232,7 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
     };
     for c in cells {
         let below = if c.lf.2 > 0 && c.vs.2 > 0 {
-            (c.vs.0 < c.lf.0).to_string()
+            Verdict::from(c.diff.resolution()).label().to_string()
         } else {
             "-".into()
         };
@@ -182,11 +241,12 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
             c.psi.to_string(),
             pm(c.lf.0, c.lf.1),
             pm(c.vs.0, c.vs.1),
+            c.diff.describe(3, ""),
             below.clone(),
             f(c.lf_max, 3),
             f(c.vs_max, 3),
-            format!("{}/{}", c.lf_m2.0, c.lf_m2.1),
-            format!("{}/{}", c.vs_m2.0, c.vs_m2.1),
+            c.lf_m2.describe(),
+            c.vs_m2.describe(),
             format!("{}/{}", c.lf.2, c.vs.2),
         ]);
         t.csv_rows.push(vec![
@@ -196,24 +256,104 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
             format!("{:?}", c.lf.1),
             format!("{:?}", c.vs.0),
             format!("{:?}", c.vs.1),
+            format!("{:?}", c.diff.mean),
+            format!("{:?}", c.diff.lo),
+            format!("{:?}", c.diff.hi),
+            c.diff.n.to_string(),
             below,
             format!("{:?}", c.lf_max),
             format!("{:?}", c.vs_max),
-            c.lf_m2.0.to_string(),
-            c.lf_m2.1.to_string(),
-            c.vs_m2.0.to_string(),
-            c.vs_m2.1.to_string(),
+            c.lf_m2.failures().to_string(),
+            c.lf_m2.runs.to_string(),
+            c.lf_m2.diverged.to_string(),
+            c.lf_m2.panicked.to_string(),
+            c.vs_m2.failures().to_string(),
+            c.vs_m2.runs.to_string(),
+            c.vs_m2.diverged.to_string(),
+            c.vs_m2.panicked.to_string(),
         ]);
     }
     Section {
         title: format!("Fig 7.20a/b analogue — Scenario 1, M1 per N × ψ_b ({label})"),
         slug: format!("fig7_20ab_{}", slug(label)),
         table: t,
-        notes: vec![
-            "M1 mean ± std pools every instantaneous sample of the ok runs (Fig 7.20's bars as \
-             MODEL §9 reads them); M1 max is the mean over runs of the per-run maximum; M2 = \
-             broke and did not recover / ok runs."
-                .into(),
-        ],
+        notes: vec![format!(
+            "M1 mean ± std pools every instantaneous sample of the ok runs (Fig 7.20's bars \
+                 as MODEL §9 reads them; a diverged or panicked run has no meaningful M1); M1 max \
+                 is the mean over ok runs of the per-run maximum; LF − VS is the mean per-seed \
+                 difference of the runs' M1 means with its 95 % interval ({PAIRED_T}) and n \
+                 pairs, and 'VS < LF' its verdict; M2 = broke and did not recover, diverged or \
+                 panicked / every run with a row."
+        )],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fake::run;
+    use super::*;
+
+    /// Scenario 1 at N = 4, ψ_b ∈ {0, 10}°, six seeds: LF's M1 = `lf`, VS's = `vs`, plus a
+    /// per-seed scatter shared by both modes and a ψ_b step of `psi_step` inside that scatter.
+    fn dataset(lf: f64, vs: f64, psi_step: f64) -> Vec<Run> {
+        let scatter = [0.03, -0.02, 0.01, -0.03, 0.02, -0.01];
+        let wobble = [0.004, -0.006, 0.003, 0.005, -0.004, -0.001];
+        let mut out = Vec::new();
+        for psi in [0.0, 10.0] {
+            for (seed, (s, w)) in scatter.iter().zip(wobble).enumerate() {
+                let step = if psi > 0.0 { psi_step + w } else { 0.0 };
+                let seed = seed as u64;
+                out.push(run(LF, 4, psi, seed, lf + s + step, "ok"));
+                out.push(run(VS, 4, psi, seed, vs + s + 0.5 * w + step, "ok"));
+            }
+        }
+        out
+    }
+
+    fn verdicts(runs: &[Run]) -> Vec<(String, Verdict)> {
+        let mut claims = Vec::new();
+        s1_claims("t", &s1_cells(runs), &mut claims);
+        claims.into_iter().map(|c| (c.claim, c.verdict)).collect()
+    }
+
+    fn verdict_of(v: &[(String, Verdict)], words: &str) -> Verdict {
+        v.iter().find(|c| c.0.contains(words)).unwrap().1
+    }
+
+    #[test]
+    fn a_clear_ordering_is_reproduced_and_a_step_inside_the_noise_is_not_resolved() {
+        // VS 0.2 m below LF; ψ_b adds 1 mm against a few mm of per-seed wobble.
+        let v = verdicts(&dataset(0.30, 0.10, 0.001));
+        assert_eq!(verdict_of(&v, "every N"), Verdict::Reproduced, "{v:?}");
+        assert_eq!(verdict_of(&v, "all cells"), Verdict::Reproduced);
+        assert_eq!(verdict_of(&v, "grows with ψ_b"), Verdict::NotResolved);
+        // A clear ψ_b step is resolved.
+        let v = verdicts(&dataset(0.30, 0.10, 0.05));
+        assert_eq!(verdict_of(&v, "grows with ψ_b"), Verdict::Reproduced);
+    }
+
+    #[test]
+    fn the_reversed_ordering_differs_and_a_tie_is_not_resolved() {
+        let v = verdicts(&dataset(0.10, 0.30, 0.001));
+        assert_eq!(verdict_of(&v, "every N"), Verdict::Differs, "{v:?}");
+        assert_eq!(verdict_of(&v, "all cells"), Verdict::Differs);
+        // Equal means: the per-seed differences are the wobble alone.
+        let v = verdicts(&dataset(0.20, 0.20, 0.001));
+        assert_eq!(verdict_of(&v, "every N"), Verdict::NotResolved, "{v:?}");
+        assert_eq!(verdict_of(&v, "all cells"), Verdict::NotResolved);
+    }
+
+    #[test]
+    fn a_panicked_run_counts_in_m2_but_not_in_m1() {
+        let mut runs = dataset(0.30, 0.10, 0.0);
+        runs.push(run(LF, 4, 0.0, 6, f64::NAN, "panicked"));
+        runs.push(run(VS, 4, 0.0, 6, f64::NAN, "diverged"));
+        let cells = s1_cells(&runs);
+        let c = cells.iter().find(|c| c.psi == 0.0).unwrap();
+        assert_eq!((c.lf_m2.failures(), c.lf_m2.runs), (1, 7));
+        assert_eq!(c.vs_m2.describe(), "1/7 incl. 1 diverged");
+        // M1 stays over the six ok runs, paired on their seeds.
+        assert_eq!((c.lf.2, c.vs.2, c.diff.n), (6, 6, 6));
+        assert!(c.lf.0.is_finite());
     }
 }

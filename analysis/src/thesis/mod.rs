@@ -12,12 +12,14 @@
 //! ground-truth metrics (MODEL §9); nothing is read from the thesis but the numbers quoted in
 //! [`THESIS`].
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::AnalysisError;
-use crate::aggregate::{self, Z95};
+use crate::aggregate::{self, M2Counts};
 use crate::load::Run;
 use crate::report::Section;
+use crate::stats::{PAIRED_T, Proportion, Resolution};
 use crate::tables::{Align, Table};
 
 mod fig7_20ab;
@@ -68,14 +70,17 @@ pub const REF_VS_IR: &str = "s733_vs_ir_2uav";
 
 const LF: &str = "leader_follower";
 const VS: &str = "virtual_structure";
-/// How a claim fares.
+/// How a claim fares, by the test its row names ([`crate::stats`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Verdict {
-    /// The claim holds in our data (and a number lies inside our 95 % interval).
+    /// An ordering or trend: the 95 % interval of the paired difference excludes zero on the
+    /// thesis's side. A proportion: the thesis's value lies inside our Wilson 95 % interval.
     Reproduced,
-    /// The ordering holds, the number does not; or the claim holds in most cells, not all.
-    Partly,
-    /// The claim does not hold in our data.
+    /// An ordering or trend: the interval of the difference holds zero (or there are too few
+    /// pairs), so our data cannot tell.
+    NotResolved,
+    /// An ordering or trend: the interval excludes zero on the other side. A proportion: the
+    /// thesis's value lies outside our interval.
     Differs,
     /// A reference point, not a target (§7.3 flights).
     Reference,
@@ -87,10 +92,20 @@ impl Verdict {
     fn label(self) -> &'static str {
         match self {
             Verdict::Reproduced => "reproduced",
-            Verdict::Partly => "partly",
+            Verdict::NotResolved => "not resolved",
             Verdict::Differs => "DIFFERS",
             Verdict::Reference => "reference",
             Verdict::NoData => "no data",
+        }
+    }
+}
+
+impl From<Resolution> for Verdict {
+    fn from(r: Resolution) -> Self {
+        match r {
+            Resolution::Holds => Verdict::Reproduced,
+            Resolution::Reversed => Verdict::Differs,
+            Resolution::Unresolved => Verdict::NotResolved,
         }
     }
 }
@@ -123,13 +138,19 @@ pub(super) fn pooled(runs: &[&Run]) -> (f64, f64, usize) {
     (m, s, ok.len())
 }
 
-/// M2 of the ok runs: (failures, ok runs).
-pub(super) fn m2_counts(runs: &[&Run]) -> (u64, u64) {
-    let ok: Vec<&&Run> = runs.iter().filter(|r| r.status == "ok").collect();
-    (
-        ok.iter().filter(|r| r.m2_fail).count() as u64,
-        ok.len() as u64,
-    )
+/// M2 over every run that has a row (diverged and panicked runs are failures).
+pub(super) fn m2_counts(runs: &[&Run]) -> M2Counts {
+    M2Counts::of(runs.iter().copied())
+}
+
+/// Each ok run's `value`, by seed (a diverged or panicked run has no meaningful M1). A seed
+/// met twice keeps its first run.
+pub(super) fn by_seed(runs: &[&Run], value: impl Fn(&Run) -> f64) -> BTreeMap<u64, f64> {
+    let mut m = BTreeMap::new();
+    for r in runs.iter().filter(|r| r.status == "ok") {
+        m.entry(r.seed).or_insert_with(|| value(r));
+    }
+    m
 }
 
 pub(super) fn f(x: f64, d: usize) -> String {
@@ -144,17 +165,18 @@ pub(super) fn pm(m: f64, s: f64) -> String {
     format!("{} ± {}", f(m, 3), f(s, 3))
 }
 
-/// `k` of `n` as a percentage with its Wilson 95 % interval.
-pub(super) fn pct(k: u64, n: u64) -> String {
-    if n == 0 {
+/// M2 as a percentage with its counts and Wilson 95 % interval.
+pub(super) fn pct(m: &M2Counts) -> String {
+    if m.runs == 0 {
         return "-".into();
     }
-    let (lo, hi) = aggregate::wilson(k, n, Z95);
+    let p = Proportion::new(m.failures(), m.runs);
     format!(
-        "{:.1} % ({k}/{n}; 95 % CI {:.1}–{:.1})",
-        100.0 * k as f64 / n as f64,
-        100.0 * lo,
-        100.0 * hi
+        "{:.1} % ({}; 95 % CI {:.1}–{:.1})",
+        100.0 * m.failures() as f64 / m.runs as f64,
+        m.describe(),
+        100.0 * p.ci.0,
+        100.0 * p.ci.1
     )
 }
 
@@ -207,12 +229,20 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
         title: "Thesis comparison — each claim beside our figure".into(),
         slug: "thesis_claims".into(),
         table: t,
-        notes: vec![
-            "Verdicts: reproduced = holds (numbers inside our 95 % interval); partly = the \
-             ordering or most cells hold; DIFFERS = it does not hold here; reference = a §7.3 \
-             flight figure, not a target (L11088)."
-                .into(),
-        ],
+        notes: vec![format!(
+            "Verdicts. An ordering or trend claim (VS below LF, M1 grows with ψ_b, worst in \
+                 a segment) is tested on the per-seed differences of runs over the same seeds \
+                 ({PAIRED_T}: Student t, 95 % interval of the mean difference, n − 1 degrees of \
+                 freedom; Δ is oriented so that the thesis's claim reads Δ > 0): reproduced = \
+                 the interval excludes zero on the thesis's side; DIFFERS = it excludes zero on \
+                 the other side; not resolved = it holds zero, or there are fewer than two \
+                 pairs. A claim over several cells or segments is reproduced only when every \
+                 test is, DIFFERS when any test is. A proportion (M2) is reproduced when the \
+                 thesis's value lies inside our Wilson 95 % interval, DIFFERS when outside. M2 \
+                 counts every run that has a row: diverged and panicked runs are failures of \
+                 integrity, shown separately too; M1 is over ok runs only (a diverged run has \
+                 no meaningful M1). reference = a §7.3 flight figure, not a target (L11088)."
+        )],
     }];
     out.extend(detail);
     Ok(out)
@@ -255,4 +285,33 @@ pub fn claims(dirs: &[PathBuf]) -> Result<Vec<Claim>, AnalysisError> {
 /// The §7.3 statistics of `dir` for `scenario` (public for tests).
 pub fn reference_stats(dir: &Path, scenario: &str) -> Result<RefStats, AnalysisError> {
     ref_stats(dir, scenario, 0.1)
+}
+
+/// Made-up runs for the verdict tests.
+#[cfg(test)]
+pub(super) mod fake {
+    use crate::load::Run;
+
+    /// One run of `mode` at (N, ψ_b, seed) with per-run M1 mean `m1` \[m\].
+    pub fn run(mode: &str, n: i64, psi: f64, seed: u64, m1: f64, status: &str) -> Run {
+        Run {
+            run_id: format!("{mode}-{n}-{psi}-{seed}"),
+            status: status.into(),
+            cell: Vec::new(),
+            m1_max_m: 2.0 * m1,
+            m1_mean_m: m1,
+            m1_std_m: 0.1,
+            m1_samples: 100,
+            m2_fail: false,
+            broke: false,
+            scenario: super::SCENARIO1.into(),
+            steering: mode.into(),
+            n_uav: n,
+            psi_b_deg: psi,
+            seed,
+            collisions: 0,
+            sim_time_s: 10.0,
+            wall_time_s: 0.1,
+        }
+    }
 }
