@@ -162,6 +162,12 @@ impl Paired {
         p
     }
 
+    /// Whether there are pairs enough for an interval (two or more). A claim made of several
+    /// comparisons leaves the untestable ones out, and names them.
+    pub fn testable(&self) -> bool {
+        self.n >= 2
+    }
+
     /// Holds when the interval lies above zero, reversed when below, unresolved otherwise.
     pub fn resolution(&self) -> Resolution {
         if self.lo > 0.0 {

@@ -86,10 +86,12 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
     if both.is_empty() {
         return;
     }
-    // Per cell: LF − VS over the cell's seeds. Every cell must resolve on the thesis's side.
-    let res: Vec<Resolution> = both.iter().map(|c| c.diff.resolution()).collect();
+    // Per cell: LF − VS over the cell's seeds. Every testable cell must resolve on the thesis's
+    // side.
+    let tested: Vec<&&S1Cell> = both.iter().filter(|c| c.diff.testable()).collect();
+    let res: Vec<Resolution> = tested.iter().map(|c| c.diff.resolution()).collect();
     let count = |r: Resolution| res.iter().filter(|x| **x == r).count();
-    let pairs: Vec<usize> = both.iter().map(|c| c.diff.n).collect();
+    let pairs: Vec<usize> = tested.iter().map(|c| c.diff.n).collect();
     let (pmin, pmax) = (
         pairs.iter().copied().min().unwrap_or(0),
         pairs.iter().copied().max().unwrap_or(0),
@@ -99,7 +101,7 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
     } else {
         format!("{pmin}–{pmax}")
     };
-    let mut exceptions: Vec<String> = both
+    let mut exceptions: Vec<String> = tested
         .iter()
         .filter(|c| c.diff.resolution() != Resolution::Holds)
         .map(|c| format!("{}: {}", cell_name(c), c.diff.describe(3, " m")))
@@ -109,26 +111,35 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
     if more > 0 {
         exceptions.push(format!("{more} more"));
     }
+    let untestable: Vec<String> = both
+        .iter()
+        .filter(|c| !c.diff.testable())
+        .map(|c| format!("{} (n = {})", cell_name(c), c.diff.n))
+        .collect();
+    let mut note = if exceptions.is_empty() {
+        "Δ = LF − VS of the per-run M1 mean, per seed".to_string()
+    } else {
+        format!(
+            "Δ = LF − VS per seed; not resolved or reversed: {}",
+            exceptions.join("; ")
+        )
+    };
+    if !untestable.is_empty() {
+        note.push_str(&format!("; untestable: {}", untestable.join(", ")));
+    }
     out.push(Claim {
         source: "Fig 7.20a/b, L10503".into(),
         claim: format!("Scenario 1 ({label}): VS has lower M1 than LF for every N and ψ_b"),
         thesis: "every cell".into(),
         ours: format!(
-            "VS below LF resolved in {} of {} cells, reversed in {} ({PAIRED_T}, {seeds} seeds \
-             per cell)",
+            "VS below LF resolved in {} of {} testable cells, reversed in {} ({PAIRED_T}, \
+             {seeds} seeds per cell)",
             count(Resolution::Holds),
-            both.len(),
+            res.len(),
             count(Resolution::Reversed)
         ),
         verdict: Resolution::all(res.iter().copied()).into(),
-        note: if exceptions.is_empty() {
-            "Δ = LF − VS of the per-run M1 mean, per seed".into()
-        } else {
-            format!(
-                "Δ = LF − VS per seed; not resolved or reversed: {}",
-                exceptions.join("; ")
-            )
-        },
+        note,
     });
     // The same ordering over all cells at once: one pair per (N, ψ_b, seed).
     let parts: Vec<(Vec<f64>, usize)> = both

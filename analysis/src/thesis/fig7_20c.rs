@@ -61,8 +61,8 @@ fn worse_than<'a>(
     let (mut tested, mut untestable) = (Vec::new(), Vec::new());
     for o in others {
         let p = Paired::of(&m[top], &m[o]);
-        if p.n < 2 {
-            untestable.push(format!("{top} vs {o} ({} pairs)", p.n));
+        if !p.testable() {
+            untestable.push(format!("{top} vs {o} (n = {})", p.n));
         } else {
             tested.push((format!("{top} − {o}"), p));
         }
@@ -166,33 +166,46 @@ pub(super) fn s2_claims_and_table(
         .iter()
         .map(|k| (*k, Paired::of(&ql[*k], &qv[*k])))
         .collect();
-    let res: Vec<Resolution> = diff.values().map(Paired::resolution).collect();
+    let res: Vec<Resolution> = diff
+        .values()
+        .filter(|p| p.testable())
+        .map(Paired::resolution)
+        .collect();
     let count = |r: Resolution| res.iter().filter(|x| **x == r).count();
+    let untestable: Vec<String> = diff
+        .iter()
+        .filter(|(_, p)| !p.testable())
+        .map(|(k, p)| format!("{k} (n = {})", p.n))
+        .collect();
     out.push(Claim {
         source: "Fig 7.20c, L10515".into(),
         claim: format!("Scenario 2 ({label}): VS has lower M1 than LF on every segment"),
         thesis: "every segment".into(),
         ours: format!(
-            "VS below LF resolved on {} of {} segments, reversed on {} ({PAIRED_T})",
+            "VS below LF resolved on {} of {} testable segments, reversed on {} ({PAIRED_T})",
             count(Resolution::Holds),
-            names.len(),
+            res.len(),
             count(Resolution::Reversed)
         ),
         verdict: Resolution::all(res.iter().copied()).into(),
         note: {
             let ex: Vec<String> = diff
                 .iter()
-                .filter(|(_, p)| p.resolution() != Resolution::Holds)
+                .filter(|(_, p)| p.testable() && p.resolution() != Resolution::Holds)
                 .map(|(k, p)| format!("{k}: {}", p.describe(3, " m")))
                 .collect();
-            if ex.is_empty() {
-                "Δ = LF − VS of the segment's time-mean M1, per seed".into()
+            let mut note = if ex.is_empty() {
+                "Δ = LF − VS of the segment's time-mean M1, per seed".to_string()
             } else {
                 format!(
                     "Δ = LF − VS per seed; not resolved or reversed: {}",
                     ex.join("; ")
                 )
+            };
+            if !untestable.is_empty() {
+                note.push_str(&format!("; untestable: {}", untestable.join(", ")));
             }
+            note
         },
     });
     // "when passing through curve2 and the clutter, the leader-follower approach performs

@@ -237,7 +237,9 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
                  the interval excludes zero on the thesis's side; DIFFERS = it excludes zero on \
                  the other side; not resolved = it holds zero, or there are fewer than two \
                  pairs. A claim over several cells or segments is reproduced only when every \
-                 test is, DIFFERS when any test is. A proportion (M2) is reproduced when the \
+                 test is, DIFFERS when any test is; a comparison with fewer than two pairs \
+                 cannot be tested and is named as untestable instead (no testable one: not \
+                 resolved). A proportion (M2) is reproduced when the \
                  thesis's value lies inside our Wilson 95 % interval, DIFFERS when outside. M2 \
                  counts every run that has a row: diverged and panicked runs are failures of \
                  integrity, shown separately too; M1 is over ok runs only (a diverged run has \
