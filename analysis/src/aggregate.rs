@@ -133,11 +133,17 @@ pub struct M2Counts {
 impl M2Counts {
     /// Counts `runs`.
     pub fn of<'a>(runs: impl IntoIterator<Item = &'a crate::load::Run>) -> Self {
+        Self::of_status(runs.into_iter().map(|r| (r.status.as_str(), r.m2_fail)))
+    }
+
+    /// Counts runs given as (status, broke and did not recover) — the same rule for every
+    /// reader of the `runs` table (the tables, the comparison, the M2 plot).
+    pub fn of_status<'a>(runs: impl IntoIterator<Item = (&'a str, bool)>) -> Self {
         let mut c = Self::default();
-        for r in runs {
+        for (status, m2_fail) in runs {
             c.runs += 1;
-            match r.status.as_str() {
-                "ok" => c.broke += u64::from(r.m2_fail),
+            match status {
+                "ok" => c.broke += u64::from(m2_fail),
                 "diverged" => c.diverged += 1,
                 _ => c.panicked += 1,
             }

@@ -7,8 +7,9 @@
 //!   segment's time-mean M1 as a bar, ±1 std across runs (the `segments` table holds no
 //!   per-segment sample std, so the spread is between runs), the mean segment maximum as a
 //!   diamond (Fig 7.20c);
-//! - [`m2_bars`]: M2 (broke and did not recover, % of ok runs) per steering mode with its
-//!   Wilson 95 % interval (the M2 values quoted with Fig 7.20c).
+//! - [`m2_bars`]: M2 per steering mode with its Wilson 95 % interval (the M2 values quoted with
+//!   Fig 7.20c), over every run with a row: a diverged or panicked run is a failure of integrity,
+//!   as in the tables ([`M2Counts`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,7 +21,7 @@ use super::canvas::{
 };
 use super::data::RunInfo;
 use crate::AnalysisError;
-use crate::aggregate::{Z95, pool, wilson};
+use crate::aggregate::{M2Counts, Z95, pool, wilson};
 use crate::load::{SegmentRow, Value};
 
 /// The sweep axis of an M1 panel.
@@ -268,10 +269,15 @@ fn mode_label(m: &str) -> String {
 }
 
 fn subtitle(runs: &[&RunInfo]) -> String {
+    subtitle_of(runs, "ok runs")
+}
+
+/// "`n` `what`; scenario …".
+fn subtitle_of(runs: &[&RunInfo], what: &str) -> String {
     let mut sc: Vec<&str> = runs.iter().map(|r| r.scenario.as_str()).collect();
     sc.sort_unstable();
     sc.dedup();
-    format!("{} ok runs; scenario {}", runs.len(), sc.join(", "))
+    format!("{} {what}; scenario {}", runs.len(), sc.join(", "))
 }
 
 /// Writes M1 mean ± std against `axis` (Fig 7.20a,b analogue); `None` when the axis has fewer
@@ -485,21 +491,49 @@ pub fn segment_bars(
     canvas::save(&fig, out, name).map(Some)
 }
 
-/// Writes M2 per steering mode with Wilson 95 % intervals; `None` without ok formation runs.
+/// The runs M2 counts: every run with a row in a formation study — the formation runs (ok, with
+/// M1 samples) and every run that diverged or panicked (a failure of integrity). Ok runs
+/// without M1 samples (sensor characterisations) are no formation runs.
+pub fn m2_runs(runs: &[RunInfo]) -> Vec<&RunInfo> {
+    let formation = |r: &RunInfo| r.m1_samples > 0 && r.m1_mean_m.is_finite();
+    runs.iter()
+        .filter(|r| r.status != "ok" || formation(r))
+        .collect()
+}
+
+/// M2 per steering mode over [`m2_runs`], counted as the tables count it
+/// ([`M2Counts::of_status`]).
+pub fn m2_by_mode(runs: &[RunInfo]) -> Vec<(String, M2Counts)> {
+    let counted = m2_runs(runs);
+    modes(&counted)
+        .into_iter()
+        .map(|m| {
+            let c = M2Counts::of_status(
+                counted
+                    .iter()
+                    .filter(|r| r.steering == m)
+                    .map(|r| (r.status.as_str(), r.m2_fail)),
+            );
+            (m, c)
+        })
+        .collect()
+}
+
+/// Writes M2 per steering mode with Wilson 95 % intervals, over every run with a row
+/// ([`m2_by_mode`]); `None` without such runs.
 pub fn m2_bars(
     runs: &[RunInfo],
     out: &Path,
     name: &str,
 ) -> Result<Option<Vec<PathBuf>>, AnalysisError> {
-    let ok = formation_runs(runs);
-    if ok.is_empty() {
+    let by_mode = m2_by_mode(runs);
+    if by_mode.is_empty() {
         return Ok(None);
     }
-    let ms = modes(&ok);
+    let ms: Vec<String> = by_mode.iter().map(|(m, _)| m.clone()).collect();
     let mut bars = Vec::new();
-    for (i, m) in ms.iter().enumerate() {
-        let n = ok.iter().filter(|r| &r.steering == m).count() as u64;
-        let k = ok.iter().filter(|r| &r.steering == m && r.m2_fail).count() as u64;
+    for (i, (m, c)) in by_mode.iter().enumerate() {
+        let (k, n) = (c.failures(), c.runs);
         let (lo, hi) = wilson(k, n, Z95);
         bars.push(Bar {
             x: i as f64,
@@ -508,7 +542,7 @@ pub fn m2_bars(
             hi: 100.0 * hi,
             colour: steering_colour(m),
             diamond: None,
-            label: format!("{k}/{n} runs"),
+            label: format!("{} runs", c.describe()),
         });
     }
     let mut legend: Vec<(String, Mark)> = ms
@@ -516,7 +550,10 @@ pub fn m2_bars(
         .map(|m| (mode_label(m), Mark::Patch(steering_colour(m))))
         .collect();
     legend.extend([
-        ("bar: M2 = broke, not recovered".into(), Mark::Text),
+        (
+            "bar: M2 = broke and not recovered, diverged or panicked".into(),
+            Mark::Text,
+        ),
         (
             "error bar: Wilson 95 % interval".into(),
             Mark::Line(BLACK, 2),
@@ -524,9 +561,9 @@ pub fn m2_bars(
     ]);
     let fig = XyErr {
         title: "M2 per steering mode (cf. thesis §7.2.4, with Fig 7.20c)".into(),
-        subtitle: subtitle(&ok),
+        subtitle: subtitle_of(&m2_runs(runs), "runs with a row"),
         x_desc: "steering mode".into(),
-        y_desc: "M2 [% of ok runs]".into(),
+        y_desc: "M2 [% of runs with a row]".into(),
         lines: Vec::new(),
         categories: ms.iter().map(|m| mode_label(m)).collect(),
         bars,
@@ -537,4 +574,59 @@ pub fn m2_bars(
         x_values: Vec::new(),
     };
     canvas::save(&fig, out, name).map(Some)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(id: &str, mode: &str, status: &str, samples: i64, m2_fail: bool) -> RunInfo {
+        RunInfo {
+            run_id: id.into(),
+            scenario: "s724_scenario2".into(),
+            seed: 0,
+            n_uav: 4,
+            psi_b_deg: 10.0,
+            steering: mode.into(),
+            course: "cluttered".into(),
+            status: status.into(),
+            m1_mean_m: if samples > 0 { 0.2 } else { f64::NAN },
+            m1_std_m: 0.1,
+            m1_samples: samples,
+            m1_max_m: 0.5,
+            m2_fail,
+            config_toml: String::new(),
+        }
+    }
+
+    #[test]
+    fn m2_bars_count_diverged_and_panicked_runs_as_failures_like_the_tables() {
+        let runs = vec![
+            run("a", "leader_follower", "ok", 100, true),
+            run("b", "leader_follower", "ok", 100, false),
+            run("c", "leader_follower", "diverged", 40, false),
+            run("d", "leader_follower", "panicked", 0, false),
+            run("e", "virtual_structure", "ok", 100, false),
+            run("f", "virtual_structure", "ok", 100, false),
+        ];
+        let by_mode = m2_by_mode(&runs);
+        let lf = M2Counts {
+            runs: 4,
+            broke: 1,
+            diverged: 1,
+            panicked: 1,
+        };
+        assert_eq!(by_mode[0], ("leader_follower".to_string(), lf));
+        assert_eq!(by_mode[0].1.failures(), 3);
+        assert_eq!(by_mode[1].1.runs, 2);
+        assert_eq!(by_mode[1].1.failures(), 0);
+        // The same counts as the tables' rule over the same (status, M2) pairs.
+        let lf_runs = runs.iter().filter(|r| r.steering == "leader_follower");
+        assert_eq!(
+            M2Counts::of_status(lf_runs.map(|r| (r.status.as_str(), r.m2_fail))),
+            lf
+        );
+        // Ok runs without M1 samples (a sensor characterisation) are no formation runs.
+        assert!(m2_by_mode(&[run("g", "leader_follower", "ok", 0, false)]).is_empty());
+    }
 }
