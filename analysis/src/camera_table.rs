@@ -3,13 +3,20 @@
 //!
 //! The thesis's accuracy figures are **maxima**: "the maximum errors … inside the 99.7 % quantile"
 //! (§7.1.1.2, L8777, L8943). Per static position (pose index) this module computes the 99.7 %
-//! quantile and the mean of the absolute errors (range, ‖Δx‖, bearing, elevation, ψ_ij), the
-//! delivered rate and the latency; Table 7.1 then takes, like the thesis, the range errors of the
+//! quantile and the mean of the absolute errors (range, ‖Δx‖, bearing, elevation, ψ_ij) and the
+//! delivered rate; Table 7.1 then takes, like the thesis, the range errors of the
 //! positions at the nominal attitude (marker facing the camera, §7.1.1.2, L8769), the bearing and
 //! elevation errors of all positions, and the attitude errors of the positions up to 2.5 m
 //! (§7.1.1.2, L8802–8804). Fig 7.6 compares the measured maximum range error per range with Eq 5.6,
 //! `δe = e²/(l f) δp`, for this system (f = 220 px, l = 0.28 m) and the literature system of \[29\]
 //! (752×480, f ≈ 517 px, l = 0.22 m).
+//!
+//! **Measured and modelled.** The delivered rate is measured from the rows' capture times, but
+//! the camera model fixes it through its frame-processing time (50–60 ms, §7.1.1.2,
+//! L8848–8850), so it checks the model, not a prediction. The delay cannot be measured: the
+//! `latency_s` column carries the sensor's configured capture-to-delivery delay and the table
+//! has no delivery time, so [`Table71::delay_s`] is the modelled constant, rendered as
+//! `modelled: …`, never as a measurement.
 //!
 //! The ψ_ij error stands in for the thesis's axis-angle attitude error: the measurements table
 //! carries the relative yaw only (the axis-angle error of the same detections is larger: 16.5°
@@ -29,7 +36,9 @@
 use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
 
 use crate::load;
+use crate::measured::{self, SensorRow};
 use crate::schema::{Column, measurements as mc};
+use crate::tables::{Align, Table};
 
 /// The columns of one `measurements` row this module reads.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,7 +69,8 @@ pub struct CameraMeasurement {
     pub err_rel_yaw_deg: Option<f64>,
     /// Tracker ‖Δv‖ [m/s] (moving runs).
     pub err_vel_mps: Option<f64>,
-    /// Latency \[s\].
+    /// The sensor's modelled capture-to-delivery delay \[s\] (the configured constant the
+    /// characterisation harness writes into every row; not measured).
     pub latency_s: f64,
 }
 
@@ -175,7 +185,8 @@ pub struct PositionStats {
     /// Delivered rate after the first delivery at this position \[Hz\] (the ID is decoded anew at
     /// every position, as the harness starts each with a fresh sensor).
     pub rate_hz: f64,
-    /// Mean latency of the deliveries \[s\].
+    /// The modelled delay of the deliveries \[s\] (mean of the `latency_s` column, a configured
+    /// constant).
     pub latency_s: f64,
 }
 
@@ -244,12 +255,19 @@ pub struct Table71 {
     pub elevation_max_deg: f64,
     /// Largest 99.7 % |Δψ_ij| over positions up to 2.5 m \[deg\] (thesis: attitude < 15°).
     pub attitude_max_deg: f64,
-    /// Mean delivered rate over positions \[Hz\] (thesis: 17–20 Hz).
+    /// Mean delivered rate over the positions with more than one detection \[Hz\] (thesis:
+    /// 17–20 Hz); measured, per position (detections − 1) / (last row − first detection).
     pub rate_hz: f64,
-    /// Mean latency \[s\] (thesis: ≈ 150 ms).
+    /// Positions behind `rate_hz`.
+    pub rate_positions: usize,
+    /// The modelled capture-to-delivery delay \[s\] (thesis: ≈ 150 ms): the configured constant
+    /// the rows carry, not a measurement.
     pub delay_s: f64,
     /// Farthest nominal position with deliveries \[m\] (thesis: 3.5 m, reliably 4 m).
     pub max_range_m: f64,
+    /// Farthest nominal position of the grid, detected or not \[m\]: when it equals
+    /// `max_range_m` the grid, not the camera, set the figure (a lower bound).
+    pub grid_max_range_m: f64,
     /// Mean |Δrange| over the detections of the positions of `range_max_m` \[m\].
     pub range_mean_m: f64,
     /// Mean ‖Δx‖ over the detections of the positions of `pos_max_m` \[m\].
@@ -316,9 +334,19 @@ pub fn table_7_1(stats: &[PositionStats]) -> Table71 {
                 .filter(|s| s.range_m <= 2.5 + 1e-6)
                 .map(|s| s.rel_yaw.q997),
         ),
-        rate_hz: detected_rates.iter().sum::<f64>() / detected_rates.len().max(1) as f64,
-        delay_s: det().map(|s| s.latency_s).sum::<f64>() / det().count().max(1) as f64,
+        rate_hz: if detected_rates.is_empty() {
+            f64::NAN
+        } else {
+            detected_rates.iter().sum::<f64>() / detected_rates.len() as f64
+        },
+        rate_positions: detected_rates.len(),
+        delay_s: if det().count() == 0 {
+            f64::NAN
+        } else {
+            det().map(|s| s.latency_s).sum::<f64>() / det().count() as f64
+        },
         max_range_m: max_of(det().filter(|s| s.nominal).map(|s| s.range_m)),
+        grid_max_range_m: max_of(stats.iter().filter(|s| s.nominal).map(|s| s.range_m)),
         range_mean_m: pooled_mean(nominal_near(), |s| s.range.mean),
         pos_mean_m: pooled_mean(nominal_near(), |s| s.pos.mean),
         bearing_mean_deg: pooled_mean(all_near(), |s| s.bearing.mean),
@@ -377,78 +405,128 @@ pub fn mean_velocity_error(rows: &[CameraMeasurement]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
+/// Table 7.1's rows: the thesis's figure beside ours, each measured from the rows (with how) or
+/// modelled (the delay, a configured constant).
+pub fn rows(t: &Table71) -> Vec<SensorRow> {
+    let q = "per position the 99.7 % quantile of |error| over its detections, worst position";
+    let both = |q997: f64, mean: f64, unit: &str, d: usize| {
+        format!("{} {unit} (mean {})", fmt(q997, d), fmt(mean, d))
+    };
+    // The grid's farthest nominal range bounds the figure from above: detected there means
+    // "at least".
+    let at_grid_edge = t.max_range_m.is_finite() && t.max_range_m >= t.grid_max_range_m - 1e-9;
+    vec![
+        SensorRow::measured(
+            "max. range (nominal, detected)",
+            "3.5 m (reliably 4 m)",
+            format!(
+                "{}{} m",
+                if at_grid_edge { "≥ " } else { "" },
+                fmt(t.max_range_m, 1)
+            ),
+            if at_grid_edge {
+                "farthest nominal position with detections; it is the grid's farthest range"
+            } else {
+                "farthest nominal position with detections"
+            },
+        ),
+        SensorRow::measured(
+            "range error (≤ 3 m)",
+            "< 0.20 m",
+            both(t.range_max_m, t.range_mean_m, "m", 3),
+            &format!("{q}; nominal attitude"),
+        ),
+        SensorRow::measured(
+            "range error (> 3 m)",
+            "≈ 0.28 m at 3.5 m",
+            format!("{} m", fmt(t.range_max_far_m, 3)),
+            &format!("{q}; nominal attitude"),
+        ),
+        SensorRow::measured(
+            "‖Δx‖ (≤ 3 m)",
+            "-",
+            both(t.pos_max_m, t.pos_mean_m, "m", 3),
+            &format!("{q}; nominal attitude"),
+        ),
+        SensorRow::measured(
+            "bearing error (≤ 3 m)",
+            "< 5°",
+            both(t.bearing_max_deg, t.bearing_mean_deg, "°", 2),
+            &format!("{q}; every attitude"),
+        ),
+        SensorRow::measured(
+            "elevation error (≤ 3 m)",
+            "< 2°",
+            both(t.elevation_max_deg, t.elevation_mean_deg, "°", 2),
+            &format!("{q}; every attitude"),
+        ),
+        SensorRow::measured(
+            "attitude error (ψ_ij, ≤ 2.5 m)",
+            "< 15°",
+            both(t.attitude_max_deg, t.attitude_mean_deg, "°", 2),
+            q,
+        ),
+        SensorRow::measured(
+            "frequency",
+            "17–20 Hz",
+            format!("{} Hz", fmt(t.rate_hz, 1)),
+            &format!(
+                "mean over {} positions of (detections − 1) / (last row − first detection); \
+                 set by the modelled frame-processing time (50–60 ms, L8848–8850)",
+                t.rate_positions
+            ),
+        ),
+        SensorRow::modelled(
+            "delay",
+            "≈ 150 ms",
+            format!("{} ms", fmt(1e3 * t.delay_s, 0)),
+            "sensor.camera.delay_ms, configured; the measurements table has no delivery time",
+        ),
+    ]
+}
+
+fn fmt(x: f64, d: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.d$}")
+    } else {
+        "-".into()
+    }
+}
+
+/// Fig 7.6 as a table: measured maximum range error per range beside Eq 5.6.
+pub fn fig_7_6_table(fig: &[Fig76Point]) -> Table {
+    Table {
+        headers: [
+            "range [m]",
+            "measured q99.7 [m]",
+            "Eq 5.6, this system [m]",
+            "Eq 5.6, [29] [m]",
+        ]
+        .map(String::from)
+        .to_vec(),
+        align: vec![Align::Right; 4],
+        rows: fig
+            .iter()
+            .map(|p| {
+                vec![
+                    fmt(p.range_m, 2),
+                    fmt(p.measured_m, 3),
+                    fmt(p.predicted_m, 3),
+                    fmt(p.predicted_literature_m, 3),
+                ]
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
 /// Text rendering of Table 7.1 beside the thesis's column, and of Fig 7.6.
 pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
-    let mut s = String::new();
-    s.push_str("Table 7.1 (camera, 320x240)        this run (mean)        thesis\n");
-    let row = |s: &mut String, name: &str, v: String, th: &str| {
-        s.push_str(&format!("  {name:<34} {v:>20}   {th}\n"));
-    };
-    row(
-        &mut s,
-        "max. range (nominal, detected)",
-        format!("{:.1} m", t.max_range_m),
-        "3.5 m",
-    );
-    row(
-        &mut s,
-        "range (q99.7, <= 3 m)",
-        format!("{:.3} m ({:.3})", t.range_max_m, t.range_mean_m),
-        "< 0.20 m",
-    );
-    row(
-        &mut s,
-        "range (q99.7, > 3 m)",
-        format!("{:.3} m", t.range_max_far_m),
-        "~ 0.28 m at 3.5 m",
-    );
-    row(
-        &mut s,
-        "|dx| (q99.7, <= 3 m)",
-        format!("{:.3} m ({:.3})", t.pos_max_m, t.pos_mean_m),
-        "",
-    );
-    row(
-        &mut s,
-        "bearing (q99.7)",
-        format!("{:.2} deg ({:.2})", t.bearing_max_deg, t.bearing_mean_deg),
-        "< 5 deg",
-    );
-    row(
-        &mut s,
-        "elevation (q99.7)",
-        format!(
-            "{:.2} deg ({:.2})",
-            t.elevation_max_deg, t.elevation_mean_deg
-        ),
-        "< 2 deg",
-    );
-    row(
-        &mut s,
-        "attitude (psi_ij, q99.7, <= 2.5 m)",
-        format!("{:.2} deg ({:.2})", t.attitude_max_deg, t.attitude_mean_deg),
-        "< 15 deg",
-    );
-    row(
-        &mut s,
-        "delay",
-        format!("{:.0} ms", 1e3 * t.delay_s),
-        "150 ms",
-    );
-    row(
-        &mut s,
-        "frequency",
-        format!("{:.1} Hz", t.rate_hz),
-        "17-20 Hz",
-    );
-    s.push_str("Fig 7.6  range [m]  measured [m]  Eq 5.6 this [m]  Eq 5.6 [29] [m]\n");
-    for p in fig {
-        s.push_str(&format!(
-            "         {:>8.2}  {:>12.3}  {:>15.3}  {:>15.3}\n",
-            p.range_m, p.measured_m, p.predicted_m, p.predicted_literature_m
-        ));
-    }
-    s
+    format!(
+        "Table 7.1 (camera, 320x240)\n{}Fig 7.6\n{}",
+        measured::table("thesis (Table 7.1)", &rows(t)).to_text(),
+        fig_7_6_table(fig).to_text()
+    )
 }
 
 #[cfg(test)]

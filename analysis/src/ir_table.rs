@@ -13,6 +13,11 @@
 //! plane — the bearing sweep by rotating the observer on the spot (§7.1.2.2, L9316), the attitude
 //! on trajectories up to 40° of elevation (Fig 7.10a, L9511–9513) — so [`Summary`] bounds them over
 //! the poses up to `BEARING_MAX_ELEVATION_DEG` and reports the steeper ones separately.
+//!
+//! The rate is measured from the rows' capture times (the IR channel's slot schedule sets it,
+//! L9660's ≈ 80 Hz). The latency is not: the `latency_s` column carries the configured channel
+//! latency and the table has no delivery time, so [`IrTable::latency_s`] is rendered as
+//! `modelled: …` ([`crate::measured`]).
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -22,6 +27,7 @@ use arrow_array::{BooleanArray, Float64Array, Int64Array, StringArray};
 
 use crate::AnalysisError;
 use crate::load;
+use crate::measured::SensorRow;
 use crate::schema::{Table, measurements as mc};
 
 /// The columns of a `measurements` row this table needs (CONTRACT.md names).
@@ -51,7 +57,8 @@ pub struct MeasRow {
     pub err_pos_m: f64,
     /// Tracker relative-velocity error [m/s] (moving mode).
     pub err_vel_mps: Option<f64>,
-    /// Capture-to-delivery latency \[s\].
+    /// The sensor's modelled capture-to-delivery latency \[s\] (the configured constant the
+    /// characterisation harness writes into every row; not measured).
     pub latency_s: f64,
 }
 
@@ -183,7 +190,8 @@ pub struct IrTable {
     pub moving_attitude_max_deg: f64,
     /// Tracker relative-velocity error of the moving marker [m/s].
     pub moving_velocity: ErrStat,
-    /// Mean latency of the delivered measurements \[s\].
+    /// The modelled latency of the delivered measurements \[s\]: mean of the `latency_s`
+    /// column, a configured constant (NaN without deliveries).
     pub latency_s: f64,
 }
 
@@ -253,7 +261,11 @@ pub fn table7_2(rows: &[MeasRow], settle_s: f64) -> IrTable {
         moving_attitude: ErrStat::of(&mut att),
         moving_attitude_max_deg: att_max,
         moving_velocity: ErrStat::of(&mut vel),
-        latency_s: lat.iter().sum::<f64>() / lat.len().max(1) as f64,
+        latency_s: if lat.is_empty() {
+            f64::NAN
+        } else {
+            lat.iter().sum::<f64>() / lat.len() as f64
+        },
     }
 }
 
@@ -296,6 +308,8 @@ pub struct Summary {
     pub rate_mean_hz: f64,
     /// Smallest detected fraction.
     pub detected_min: f64,
+    /// Static poses summarised.
+    pub poses: usize,
 }
 
 /// Summary of `t` over the poses with range ≤ `max_range_m`.
@@ -335,7 +349,94 @@ pub fn summary(t: &IrTable, max_range_m: f64) -> Summary {
             .iter()
             .map(|p| p.detected_frac)
             .fold(f64::INFINITY, f64::min),
+        poses: ps.len(),
     }
+}
+
+fn fmt(x: f64, d: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.d$}")
+    } else {
+        "-".into()
+    }
+}
+
+/// Table 7.2's rows: the thesis's figure beside ours, each measured from the rows (with how) or
+/// modelled (the latency, a configured constant).
+pub fn rows(t: &IrTable, s: &Summary) -> Vec<SensorRow> {
+    let q = "per position the 99.7 % quantile of |error| after settling, worst position ≤ 3 m";
+    let flat = format!("{q}, elevation ≤ {BEARING_MAX_ELEVATION_DEG:.0}°");
+    vec![
+        SensorRow::measured(
+            "range error, 99.7 % [m]",
+            "< 0.20 and ≤ 10 %",
+            format!(
+                "{} ({} %)",
+                fmt(s.range_q997_m, 3),
+                fmt(100.0 * s.range_q997_rel, 1)
+            ),
+            q,
+        ),
+        SensorRow::measured(
+            "bearing error, 99.7 % [deg]",
+            "< 5",
+            fmt(s.bearing_q997_deg, 2),
+            &format!("{flat}, outside the damaged zone"),
+        ),
+        SensorRow::measured(
+            "bearing error, damaged 225° zone [deg]",
+            "≤ 15",
+            fmt(s.bearing_damaged_q997_deg, 2),
+            &format!("{flat}, 225° ± 45°"),
+        ),
+        SensorRow::measured(
+            "elevation error, 99.7 % [deg]",
+            "< 10",
+            fmt(s.elevation_q997_deg, 2),
+            q,
+        ),
+        SensorRow::measured(
+            "attitude error, mean [deg]",
+            "≈ 10",
+            fmt(s.attitude_mean_deg, 2),
+            &format!("mean over positions ≤ 3 m, elevation ≤ {BEARING_MAX_ELEVATION_DEG:.0}°"),
+        ),
+        SensorRow::measured(
+            "attitude error, 99.7 % [deg]",
+            "< 23.5 (table: < 20)",
+            fmt(s.attitude_q997_deg, 2),
+            &flat,
+        ),
+        SensorRow::measured(
+            "attitude error, moving max [deg]",
+            "< 23.5",
+            fmt(t.moving_attitude_max_deg, 2),
+            "largest |Δψ_ij| of the moving marker's detections",
+        ),
+        SensorRow::measured(
+            "relative velocity error, moving mean [m/s]",
+            "< 0.4",
+            fmt(t.moving_velocity.mean, 3),
+            "mean tracker ‖Δv‖ of the moving marker",
+        ),
+        SensorRow::measured("‖Δx‖, 99.7 % [m]", "-", fmt(s.pos_q997_m, 3), q),
+        SensorRow::measured(
+            "rate, min / mean [Hz]",
+            "≈ 80",
+            format!("{} / {}", fmt(s.rate_min_hz, 1), fmt(s.rate_mean_hz, 1)),
+            &format!(
+                "per position detections / (capture span after settling + one period), over {} \
+                 positions ≤ 3 m; set by the modelled slot schedule (sensor.ir.channel)",
+                s.poses
+            ),
+        ),
+        SensorRow::modelled(
+            "latency [s]",
+            "< 0.05",
+            fmt(t.latency_s, 3),
+            "sensor.ir.channel.latency_s, configured; the measurements table has no delivery time",
+        ),
+    ]
 }
 
 /// The Table 7.2 analogue as text: the thesis's row, the simulation's, and per-range /
@@ -415,10 +516,10 @@ pub fn render(t: &IrTable) -> String {
     );
     let _ = writeln!(
         o,
-        "{:<28} {:>14} {:>10.0} ms",
+        "{:<28} {:>14} modelled: {} ms (configured, not measured)",
         "latency",
         "< 50 ms",
-        1000.0 * t.latency_s
+        fmt(1000.0 * t.latency_s, 0)
     );
     let _ = writeln!(
         o,

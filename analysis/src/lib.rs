@@ -6,7 +6,9 @@
 //!
 //! Data flows one way: [`schema`] names the columns; [`load`] (and [`plots::data`] for what only
 //! the figures need) reads the tables into rows; [`aggregate`], [`camera_table`] and
-//! [`ir_table`] turn rows into statistics, [`stats`] tests the differences between them; [`report`], [`plots`] and [`thesis`] present them.
+//! [`ir_table`] turn rows into statistics, [`stats`] tests the differences between them,
+//! [`measured`] keeps measured figures apart from modelled constants; [`report`], [`plots`] and
+//! [`thesis`] present them.
 //! No module imports one of a later stage.
 #![warn(missing_docs)]
 
@@ -14,6 +16,7 @@ pub mod aggregate;
 pub mod camera_table;
 pub mod ir_table;
 pub mod load;
+pub mod measured;
 pub mod plots;
 pub mod report;
 pub mod schema;

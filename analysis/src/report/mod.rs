@@ -15,7 +15,8 @@ mod sensors;
 mod write;
 
 pub use runs::{runs_section, segments_section};
-pub use sensors::{camera_section, ir_section};
+pub(crate) use sensors::camera_rows;
+pub use sensors::{camera_section, camera_section_of, fig7_6_section, ir_section, ir_section_of};
 pub use write::{write, write_report, write_with};
 
 /// One part of a report: a titled table with notes.
@@ -45,7 +46,13 @@ pub type SectionFn = fn(&Path) -> Result<Option<Section>, AnalysisError>;
 
 /// Every section builder, in report order. Builders for `measurements` (IR, camera
 /// characterisation) and `segments` go here.
-pub const SECTIONS: &[SectionFn] = &[runs_section, segments_section, ir_section, camera_section];
+pub const SECTIONS: &[SectionFn] = &[
+    runs_section,
+    segments_section,
+    ir_section,
+    camera_section,
+    fig7_6_section,
+];
 
 /// Builds the report of the dataset in `dir`.
 pub fn build(dir: &Path) -> Result<Report, AnalysisError> {

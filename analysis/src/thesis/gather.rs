@@ -1,10 +1,12 @@
 //! Finding the thesis's scenarios in the datasets given: Scenario 1 and 2 runs per variant of
-//! the sweep (with Scenario 2's segments), and the §7.3 reference statistics.
+//! the sweep (with Scenario 2's segments), the §7.3 reference statistics, and the Table 7.1/7.2
+//! rate and delay rows of the characterisation datasets.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use super::reference::{RefStats, ref_stats};
+use super::sensors::sensor_claims;
 use super::{REF_LF_CAMERA, REF_VS_IR, SCENARIO1, SCENARIO2};
 use crate::AnalysisError;
 use crate::load::{self, Run, Runs, SegmentRow};
@@ -32,6 +34,8 @@ pub(super) struct Found {
     pub(super) s2: Vec<(String, Vec<Run>, Vec<SegmentRow>)>,
     /// §7.3 reference statistics: (scenario, stats).
     pub(super) refs: Vec<(String, RefStats)>,
+    /// The Table 7.1/7.2 rate and delay rows of the characterisation datasets.
+    pub(super) sensors: Vec<super::Claim>,
 }
 
 /// Everything the comparison can use in `dirs`.
@@ -40,6 +44,9 @@ pub(super) fn gather(dirs: &[PathBuf]) -> Result<Found, AnalysisError> {
     for dir in dirs {
         if load::table_files(dir, Table::Runs)?.is_empty() {
             continue;
+        }
+        if !load::table_files(dir, Table::Measurements)?.is_empty() {
+            found.sensors.extend(sensor_claims(dir)?);
         }
         let runs = load::load_runs(dir)?;
         // The Fig 7.19 trajectory sweeps hold one traced run per mode for the plots; their

@@ -26,6 +26,7 @@ mod fig7_20ab;
 mod fig7_20c;
 mod gather;
 mod reference;
+mod sensors;
 
 use fig7_20ab::{s1_cells, s1_claims, s1_table};
 use fig7_20c::s2_claims_and_table;
@@ -84,6 +85,10 @@ pub enum Verdict {
     Differs,
     /// A reference point, not a target (§7.3 flights).
     Reference,
+    /// A constant of the model set from the thesis (a delay, shown as `modelled: …`), or a
+    /// figure measured from the data but fixed by such constants (a sensor's rate): it checks
+    /// the model, not a reproduction.
+    Modelled,
     /// The datasets given hold nothing to test it.
     NoData,
 }
@@ -95,6 +100,7 @@ impl Verdict {
             Verdict::NotResolved => "not resolved",
             Verdict::Differs => "DIFFERS",
             Verdict::Reference => "reference",
+            Verdict::Modelled => "modelled",
             Verdict::NoData => "no data",
         }
     }
@@ -243,7 +249,12 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
                  thesis's value lies inside our Wilson 95 % interval, DIFFERS when outside. M2 \
                  counts every run that has a row: diverged and panicked runs are failures of \
                  integrity, shown separately too; M1 is over ok runs only (a diverged run has \
-                 no meaningful M1). reference = a §7.3 flight figure, not a target (L11088)."
+                 no meaningful M1). reference = a §7.3 flight figure, not a target (L11088). \
+                 modelled = not a reproduction either: a constant of the model set from the \
+                 thesis (the sensors' delays, shown as \"modelled: …\" and never as measured, \
+                 since the measurements table has no delivery time), or a figure measured from \
+                 the data but fixed by such constants (the sensors' rates, set by the camera's \
+                 frame-processing time and the IR slot schedule)."
         )],
     }];
     out.extend(detail);
@@ -265,6 +276,7 @@ fn evaluate(found: &Found) -> (Vec<Claim>, Vec<Section>) {
         }
     }
     ref_claims(&found.refs, &mut claims);
+    claims.extend(found.sensors.iter().cloned());
     (claims, detail)
 }
 
