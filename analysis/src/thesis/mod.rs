@@ -2,15 +2,17 @@
 //! what the datasets show, one line per claim with a plain verdict.
 //!
 //! The claims are the ones the thesis states in words or numbers (§7.2.4, L10466–10539; §7.3,
-//! L10750, L10766, L11132; Tables 7.1/7.2 through their own sections). Fig 7.20 is printed only
-//! as bars in the thesis, so its *orderings* are the claims (VS below LF in every cell and every
-//! segment; LF worst in curve2 and the clutter; both bad in the bottleneck) and M2 = 25 % / 41.5 %
-//! its only numbers. The §7.3 flight statistics are reference points, not targets: the thesis
-//! found its simulation's errors smaller than its flights' (§7.3.3, L11088).
+//! L10750, L10766, L11132; Tables 7.1/7.2 through their own sections, their rates and delays
+//! also here, as `modelled` rows: a delay is a configured constant, a rate is fixed by one).
+//! Fig 7.20 is printed only as bars in the thesis, so its *orderings* are the claims (VS below
+//! LF in every cell and every segment; LF worst in curve2 and the clutter; both bad in the
+//! bottleneck) and M2 = 25 % / 41.5 % its only numbers. The §7.3 flight statistics are reference
+//! points, not targets: the thesis found its simulation's errors smaller than its flights'
+//! (§7.3.3, L11088).
 //!
-//! Every figure is computed here from the `runs`, `segments` and `series` tables, which hold
-//! ground-truth metrics (MODEL §9); nothing is read from the thesis but the numbers quoted in
-//! [`THESIS`].
+//! Every figure is computed here from the `runs`, `segments`, `series` and `measurements`
+//! tables, which hold ground-truth metrics (MODEL §9); nothing is read from the thesis but the
+//! numbers quoted in [`THESIS`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -197,8 +199,9 @@ pub(super) fn slug(label: &str) -> String {
 }
 
 /// The claims table and the per-cell / per-segment tables behind it, for every dataset in
-/// `dirs` that holds a recognised scenario. The Table 7.1/7.2 analogues come with the datasets'
-/// own reports (their sections print the thesis's bounds beside ours).
+/// `dirs` that holds a recognised scenario. The Table 7.1/7.2 accuracy figures come with the
+/// datasets' own reports (their sections print the thesis's bounds beside ours); their rates and
+/// delays are rows here too, judged `modelled`.
 pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
     let found = gather(dirs)?;
     let (mut claims, detail) = evaluate(&found);
