@@ -264,6 +264,7 @@ impl Simulation {
             leader_follower: cfg.steering.mode == SteeringMode::LeaderFollower,
             hierarchy: cfg.steering.hierarchy,
             centre_estimate: cfg.steering.centre_estimate,
+            rotation_compensation: cfg.steering.rotation_compensation,
             groups: &self.groups,
             upstream: &self.upstream,
         };

@@ -136,6 +136,9 @@ pub(super) struct OnboardCtx<'a> {
     pub(super) hierarchy: bool,
     /// How a UAV reads the broadcast command's centre (virtual structure, Eq 5.29).
     pub(super) centre_estimate: CentreEstimate,
+    /// `steering.rotation_compensation`: the ω_f × x_ij term of the consensus (virtual
+    /// structure, beyond the printed laws).
+    pub(super) rotation_compensation: bool,
     /// Hop groups from the leader (MODEL §8).
     pub(super) groups: &'a [usize],
     /// Per UAV: the designed neighbours whose loss triggers the lost-leader hover.
@@ -401,7 +404,9 @@ impl Vehicle {
             ctx.centre_estimate,
         );
         self.vs_interp = vs;
-        self.add_commanded_rotation();
+        if ctx.rotation_compensation {
+            self.add_commanded_rotation();
+        }
         let reference = OwnReference {
             z_m: vs.z_d,
             vel_l: Vector3::new(vs.v_h_d_l.x, vs.v_h_d_l.y, 0.0),
@@ -413,7 +418,7 @@ impl Vehicle {
     /// commanded rotation of the structure. Each UAV instead compares v_ij with the relative
     /// velocity of the commanded rigid motion, ω_f × x_ij (ω_f = u_wfz, broadcast; x_ij
     /// measured) [our choice, beyond the printed laws: without it the formation turns at a
-    /// fraction of u_wfz].
+    /// fraction of u_wfz]. Switched by `steering.rotation_compensation`.
     fn add_commanded_rotation(&mut self) {
         let w = self.vs_cmd.u_wfz;
         for nb in &mut self.nbr_buf {

@@ -114,6 +114,12 @@ pub struct SteeringConfig {
     /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
     /// 5.27/5.29, or `exact`: measured neighbour + its known offset).
     pub centre_estimate: CentreEstimate,
+    /// Virtual structure: compare each relative velocity v_ij of the k_v consensus (Eqs
+    /// 4.9–4.10) with the commanded rigid motion ω_f × x_ij (ω_f = u_wfz, x_ij measured) instead
+    /// of with zero. Beyond the printed laws (the thesis's consensus has no such term): without
+    /// it the consensus damps every commanded rotation and the structure turns at a fraction of
+    /// u_wfz. On by default; the §7.2.4 reproduction scenarios set it off (docs/DEPARTURES.md).
+    pub rotation_compensation: bool,
 }
 
 impl Default for SteeringConfig {
@@ -130,6 +136,7 @@ impl Default for SteeringConfig {
             random_points: RandomPointsConfig::default(),
             link: Default::default(),
             centre_estimate: Default::default(),
+            rotation_compensation: true,
         }
     }
 }
