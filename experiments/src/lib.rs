@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod characterize;
 pub mod cli;
+pub mod departures;
 pub mod manifest;
 pub mod metrics;
 pub mod output;

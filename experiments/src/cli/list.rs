@@ -1,6 +1,7 @@
 //! `formation list`: the bundled scenarios (`experiments/scenarios/*.toml`) and sweeps
 //! (`sweeps/*.toml`), found next to the sources the binary was built from and under the
-//! current directory, each with its description.
+//! current directory, each with its description; then the departures from the printed thesis
+//! that have (or lack) a switch ([`crate::departures::BEYOND_THESIS`]).
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -96,5 +97,7 @@ pub fn run() -> Result<u8, CliError> {
     print("Scenarios", &bundled(&["experiments", "scenarios"]));
     println!();
     print("Sweeps", &bundled(&["sweeps"]));
+    println!();
+    crate::departures::print_beyond_thesis();
     Ok(EXIT_OK)
 }

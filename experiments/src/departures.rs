@@ -1,0 +1,162 @@
+//! The departures from the printed thesis that change a printed law or set-up ("beyond the
+//! thesis"), each with its switch, the engine default and the value the shipped reproduction
+//! uses. `formation list` prints this table; docs/DEPARTURES.md is its long form (with the
+//! "filling a gap" choices, which need no switch).
+
+/// One departure from the printed thesis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Departure {
+    /// What departs (a short name).
+    pub name: &'static str,
+    /// The scenario key that switches it (`--set KEY=VALUE`), or `None` when there is no switch
+    /// yet.
+    pub key: Option<&'static str>,
+    /// What the thesis prints, with its section or equation.
+    pub thesis: &'static str,
+    /// What the engine does instead.
+    pub ours: &'static str,
+    /// The engine default, as a TOML value when `key` is set.
+    pub engine_default: &'static str,
+    /// The value the shipped reproduction scenarios use, as a TOML value when `key` is set.
+    pub reproduction: &'static str,
+    /// The shipped scenarios (`experiments/scenarios/*.toml` stems) that set `reproduction`.
+    pub scenarios: &'static [&'static str],
+}
+
+/// The §7.2.4 reproduction scenarios.
+const S724: &[&str] = &["s724_scenario1", "s724_scenario2"];
+
+/// Every "beyond the thesis" departure (docs/DEPARTURES.md).
+pub const BEYOND_THESIS: &[Departure] = &[
+    Departure {
+        name: "virtual-structure consensus: commanded rotation",
+        key: Some("steering.rotation_compensation"),
+        thesis: "k_v consensus drives v_ij to zero (Eqs 4.9–4.10 under 5.25), no ω_f × x_ij term",
+        ours: "compares v_ij with ω_f × x_ij (ω_f = u_wfz), so the structure turns at u_wfz",
+        engine_default: "true",
+        reproduction: "false",
+        scenarios: S724,
+    },
+    Departure {
+        name: "neighbour tracker: delay compensation",
+        key: Some("estimation.tracker.compensate_delay"),
+        thesis: "measurements fused as they came, as if current (§5.1.1.2, Eq 5.2)",
+        ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",
+        engine_default: "true",
+        reproduction: "false",
+        scenarios: S724,
+    },
+    Departure {
+        name: "proximity avoidance",
+        key: Some("control.avoidance.enabled"),
+        thesis: "no avoidance term (L11704)",
+        ours: "optional repulsion from the proximity sensors",
+        engine_default: "false",
+        reproduction: "false",
+        scenarios: &["s724_scenario2"],
+    },
+    Departure {
+        name: "Eq 5.28 formation axis: unit normalisation",
+        key: None,
+        thesis: "Î_Fx = mean_j of unit bearings (shorter than 1 under distortion)",
+        ours: "the mean normalised to a unit axis",
+        engine_default: "normalised",
+        reproduction: "normalised (no switch yet)",
+        scenarios: &[],
+    },
+    Departure {
+        name: "Scenario 2 driver",
+        key: None,
+        thesis: "a teleoperator commands the leader (LF) or all UAVs (VS) (L10424–10426)",
+        ours: "Algorithm 2 through waypoints (steering.driver = \"external\")",
+        engine_default: "timeline",
+        reproduction: "external (no switch yet: no teleoperator script for the course)",
+        scenarios: &[],
+    },
+    Departure {
+        name: "IR code distance",
+        key: None,
+        thesis: "32 codes at rotational Hamming distance ≥ 5 (L12190)",
+        ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes",
+        engine_default: "d_min = 4",
+        reproduction: "d_min = 4 (no switch yet)",
+        scenarios: &[],
+    },
+];
+
+/// Prints the "beyond the thesis" table: key, engine default and reproduction value.
+pub fn print_beyond_thesis() {
+    println!("Beyond the thesis (switches; docs/DEPARTURES.md):");
+    let key = |d: &Departure| d.key.unwrap_or("(no switch yet)");
+    let w = BEYOND_THESIS
+        .iter()
+        .map(|d| key(d).len())
+        .max()
+        .unwrap_or(0);
+    let wd = BEYOND_THESIS
+        .iter()
+        .map(|d| d.engine_default.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max("default".len());
+    println!("  {:<w$}  {:<wd$}  reproduction", "key", "default");
+    for d in BEYOND_THESIS {
+        println!(
+            "  {:<w$}  {:<wd$}  {}",
+            key(d),
+            d.engine_default,
+            d.reproduction
+        );
+        println!("  {:<w$}  {}", "", d.name);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::{Path, PathBuf};
+
+    use super::*;
+    use crate::scenario::{self, overrides};
+
+    fn scenario_path(stem: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenarios")
+            .join(format!("{stem}.toml"))
+    }
+
+    /// Every key resolves in `ScenarioConfig` through `--set`, with its engine default and its
+    /// reproduction value; the shipped scenarios named resolve the reproduction value.
+    #[test]
+    fn every_key_resolves_through_set() {
+        let hover = scenario_path("hover");
+        for d in BEYOND_THESIS {
+            let Some(key) = d.key else {
+                assert!(d.reproduction.contains("no switch yet"), "{d:?}");
+                continue;
+            };
+            for v in [d.engine_default, d.reproduction] {
+                let (_, resolved) = scenario::load_scenario(&hover, &[format!("{key}={v}")])
+                    .unwrap_or_else(|e| panic!("{key}={v}: {e}"));
+                assert_eq!(
+                    overrides::lookup(&resolved, key),
+                    Some(&overrides::parse_value(v)),
+                    "{key}"
+                );
+            }
+            let (_, plain) = scenario::load_scenario(&hover, &[]).unwrap();
+            assert_eq!(
+                overrides::lookup(&plain, key),
+                Some(&overrides::parse_value(d.engine_default)),
+                "{key}: engine default"
+            );
+            for s in d.scenarios {
+                let (_, resolved) = scenario::load_scenario(&scenario_path(s), &[]).unwrap();
+                assert_eq!(
+                    overrides::lookup(&resolved, key),
+                    Some(&overrides::parse_value(d.reproduction)),
+                    "{s}: {key}"
+                );
+            }
+        }
+    }
+}
