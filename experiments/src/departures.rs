@@ -38,7 +38,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: S724,
     },
     Departure {
-        name: "neighbour tracker: delay compensation",
+        name: "neighbour tracker: delay compensation (set in s724_* only; s721–s723 keep the default)",
         key: Some("estimation.tracker.compensate_delay"),
         thesis: "measurements fused as they came, as if current (§5.1.1.2, Eq 5.2)",
         ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",

@@ -6,7 +6,8 @@
 //!   from the desired bearing i→j to the formation x axis: in F the bearing i→j has angle
 //!   `θ_ij,d = atan2(x_fj − x_fi)`, so `γ_ij = −θ_ij,d` (independent of i's own heading). The mean
 //!   is normalised to a unit axis [chosen: under distortion the raw mean is shorter than 1 and
-//!   would only shrink the commanded speed]. `Î_Fy = I_z × Î_Fx`.
+//!   would only shrink the commanded speed; it changes the printed 5.28, so docs/DEPARTURES.md lists
+//!   it beyond the thesis, with no switch yet]. `Î_Fy = I_z × Î_Fx`.
 //! - Centre: [`CentreEstimate::Printed`] is 5.29, `x̂_fi = (1/N_i) Σ_j x_ij`; for a complete graph
 //!   `Σ_{j≠i} x_ij = N (c − x_i)`, so it overestimates the offset to the centre by N/(N−1) and the
 //!   formation turns about the true centre at N/(N−1)·u_wfz (MODEL §8); for an incomplete graph it
