@@ -49,7 +49,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
     Departure {
         name: "proximity avoidance",
         key: Some("control.avoidance.enabled"),
-        thesis: "no avoidance term (L11704)",
+        thesis: "no avoidance term (§8.1, L11697–11706)",
         ours: "optional repulsion from the proximity sensors",
         engine_default: "false",
         reproduction: "false",

@@ -182,7 +182,7 @@ fn scenario2_virtual_structure_fails_no_more_often_than_leader_follower() {
 
 #[test]
 fn scenario2_avoidance_option_reduces_obstacle_contacts() {
-    // Beyond the thesis (L11704: no avoidance): the proximity-sensor term of
+    // Beyond the thesis (no avoidance term; §8.1, L11697–11706): the proximity-sensor term of
     // `control::avoidance` must cut the UAV–obstacle contacts of the virtual structure on the
     // cluttered course; it stays off in the thesis comparison. It is an addition, so it is
     // tested with our other additions on (the ω_f × x_ij consensus term and the tracker's delay
