@@ -281,6 +281,8 @@ mod tests {
             collisions: 0,
             sim_time_s: 1.0,
             wall_time_s: 1.0,
+            follow_speed_ratio: None,
+            follow_turn_ratio: None,
         }
     }
 

@@ -118,6 +118,10 @@ pub struct Run {
     pub sim_time_s: f64,
     /// Wall-clock seconds.
     pub wall_time_s: f64,
+    /// Achieved / commanded formation speed (`follow_speed_ratio`; `None` when null or absent).
+    pub follow_speed_ratio: Option<f64>,
+    /// Achieved / commanded formation turn rate (`follow_turn_ratio`; `None` likewise).
+    pub follow_turn_ratio: Option<f64>,
 }
 
 /// A dataset's `runs` table.
@@ -336,6 +340,8 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
             let collisions = opt::<Int64Array>(&b, &rc::COLLISIONS);
             let sim_time = opt::<Float64Array>(&b, &rc::SIM_TIME_S);
             let wall_time = opt::<Float64Array>(&b, &rc::WALL_TIME_S);
+            let follow_speed = opt::<Float64Array>(&b, &rc::FOLLOW_SPEED_RATIO);
+            let follow_turn = opt::<Float64Array>(&b, &rc::FOLLOW_TURN_RATIO);
             let cells: Vec<Option<&dyn Array>> = keys
                 .iter()
                 .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
@@ -371,6 +377,8 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
                     collisions: collisions.map_or(0, |c| c.value(i)),
                     sim_time_s: sim_time.map_or(f64::NAN, |c| c.value(i)),
                     wall_time_s: wall_time.map_or(f64::NAN, |c| c.value(i)),
+                    follow_speed_ratio: follow_speed.and_then(|c| nullable(c, i)),
+                    follow_turn_ratio: follow_turn.and_then(|c| nullable(c, i)),
                 });
             }
         }

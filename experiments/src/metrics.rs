@@ -12,6 +12,10 @@
 //! - **Recovered**: after a break, every designed edge detectable again, continuously, for at
 //!   least T_rec before the end. **m2_fail** = broke ∧ ¬recovered.
 //! - **Collisions**: onsets of two UAV centres closer than `collision_distance_m` (3-D).
+//! - **Follow** (an addition beyond the thesis, since M1 alone rewards a formation that does not
+//!   move): per OPERATING sample, the achieved horizontal speed of the true centroid and turn rate
+//!   of the best-fit (2-D Kabsch) rotation of the true positions about it, both from consecutive
+//!   samples, against what the steering layer commanded ([`Simulation::formation_command`]).
 
 use engine::sim::Simulation;
 use std::collections::VecDeque;
@@ -59,6 +63,110 @@ pub struct MetricsAccumulator {
     /// pure function of the true states, so the edge pass fills it once and the isolation pass
     /// reads it instead of asking the sensor again for the same (i, j).
     detect: Vec<bool>,
+    /// Achieved vs commanded formation motion.
+    follow: FollowAcc,
+}
+
+/// Speed gate of `follow_speed_ratio`: samples commanding more than this \[m/s\].
+pub const FOLLOW_SPEED_GATE_MPS: f64 = 0.05;
+/// Turn gate of `follow_turn_ratio`: samples commanding |u_wfz| above this \[rad/s\].
+pub const FOLLOW_TURN_GATE_RPS: f64 = 0.02;
+
+/// The formation's achieved motion between two samples of the true horizontal positions `prev`
+/// and `now`, `dt` \[s\] apart: (centroid speed \[m/s\], turn rate \[rad/s\]). The turn is the
+/// 2-D Kabsch (Procrustes) angle of the best-fit rotation of the centred positions,
+/// atan2(Σ p×q, Σ p·q), so per step it lies in (−π, π] and the rate needs no unwrapping beyond
+/// sampling faster than half a turn per period.
+pub fn achieved_motion(
+    prev: &[nalgebra::Vector2<f64>],
+    now: &[nalgebra::Vector2<f64>],
+    dt: f64,
+) -> (f64, f64) {
+    let n = prev.len().min(now.len());
+    if n == 0 || dt <= 0.0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let centroid = |p: &[nalgebra::Vector2<f64>]| {
+        p[..n].iter().fold(nalgebra::Vector2::zeros(), |a, x| a + x) / n as f64
+    };
+    let (c0, c1) = (centroid(prev), centroid(now));
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for (a, b) in prev[..n].iter().zip(&now[..n]) {
+        let (p, q) = (a - c0, b - c1);
+        cross += p.x * q.y - p.y * q.x;
+        dot += p.dot(&q);
+    }
+    ((c1 - c0).norm() / dt, cross.atan2(dot) / dt)
+}
+
+/// Running sums of the follow metrics over OPERATING samples.
+#[derive(Clone, Debug, Default)]
+pub struct FollowAcc {
+    /// The previous sample: time and true horizontal positions.
+    prev: Option<(f64, Vec<nalgebra::Vector2<f64>>)>,
+    /// Samples with an achieved motion.
+    samples: u64,
+    /// Σ |speed achieved − speed commanded| \[m/s\].
+    speed_err_sum: f64,
+    /// Σ |turn rate achieved − commanded| \[rad/s\].
+    turn_err_sum: f64,
+    /// Over speed-gated samples: (count, Σ achieved, Σ commanded) \[m/s\].
+    speed_gated: (u64, f64, f64),
+    /// Over turn-gated samples: (count, Σ |achieved|, Σ |commanded|) \[rad/s\].
+    turn_gated: (u64, f64, f64),
+}
+
+impl FollowAcc {
+    /// One OPERATING sample at `t` of the true positions `pos` under the command
+    /// (speed \[m/s\], turn rate \[rad/s\]).
+    pub fn sample(&mut self, t: f64, pos: Vec<nalgebra::Vector2<f64>>, cmd: (f64, f64)) {
+        if let Some((t0, prev)) = &self.prev {
+            let (v, w) = achieved_motion(prev, &pos, t - t0);
+            if v.is_finite() && w.is_finite() {
+                let (vc, wc) = cmd;
+                self.samples += 1;
+                self.speed_err_sum += (v - vc).abs();
+                self.turn_err_sum += (w - wc).abs();
+                if vc > FOLLOW_SPEED_GATE_MPS {
+                    let g = &mut self.speed_gated;
+                    *g = (g.0 + 1, g.1 + v, g.2 + vc);
+                }
+                if wc.abs() > FOLLOW_TURN_GATE_RPS {
+                    let g = &mut self.turn_gated;
+                    *g = (g.0 + 1, g.1 + w.abs(), g.2 + wc.abs());
+                }
+            }
+        }
+        self.prev = Some((t, pos));
+    }
+
+    /// The run's follow metrics: the ratios `None` where no sample passes their gate, the errors
+    /// `None` without samples.
+    pub fn finish(&self) -> FollowSummary {
+        let ratio = |g: (u64, f64, f64)| (g.0 > 0 && g.2 > 0.0).then(|| g.1 / g.2);
+        let per = |x: f64| (self.samples > 0).then(|| x / self.samples as f64);
+        FollowSummary {
+            speed_ratio: ratio(self.speed_gated),
+            turn_ratio: ratio(self.turn_gated),
+            speed_err_mps: per(self.speed_err_sum),
+            turn_err_dps: per(self.turn_err_sum).map(f64::to_degrees),
+        }
+    }
+}
+
+/// How well the formation followed the command (the `follow_*` columns).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FollowSummary {
+    /// Time-mean achieved centroid speed / time-mean commanded speed, over samples commanding more
+    /// than [`FOLLOW_SPEED_GATE_MPS`].
+    pub speed_ratio: Option<f64>,
+    /// Time-mean |achieved turn rate| / time-mean |u_wfz|, over samples commanding more than
+    /// [`FOLLOW_TURN_GATE_RPS`].
+    pub turn_ratio: Option<f64>,
+    /// Time mean of |achieved − commanded| speed over every OPERATING sample \[m/s\].
+    pub speed_err_mps: Option<f64>,
+    /// Time mean of |achieved − commanded| turn rate over every OPERATING sample \[deg/s\].
+    pub turn_err_dps: Option<f64>,
 }
 
 /// Running metrics of one course segment (all visits pooled).
@@ -116,6 +224,8 @@ pub struct MetricsSummary {
     pub edges_in_view_frac: f64,
     /// Fraction of the time the detectable designed edges (either direction) connect every UAV.
     pub sensing_connected_frac: f64,
+    /// Achieved vs commanded formation motion.
+    pub follow: FollowSummary,
 }
 
 impl MetricsAccumulator {
@@ -178,6 +288,7 @@ impl MetricsAccumulator {
             uf: (0..n).collect(),
             out_edges,
             detect,
+            follow: FollowAcc::default(),
         }
     }
 
@@ -219,6 +330,11 @@ impl MetricsAccumulator {
             Some(t0) if t >= t0 => {}
             _ => return,
         }
+        self.follow.sample(
+            t,
+            s.iter().map(|st| st.pos_w.xy()).collect(),
+            sim.formation_command(),
+        );
         let m1 = self.instantaneous_m1(sim);
         self.last_m1 = m1;
         self.n_samples += 1;
@@ -360,6 +476,7 @@ impl MetricsAccumulator {
             },
             time_to_break_s: self.broke_at,
             collisions: self.collisions + self.obstacle_contacts,
+            follow: self.follow.finish(),
         }
     }
 }
@@ -371,4 +488,79 @@ fn find(p: &mut [usize], mut i: usize) -> usize {
         i = p[i];
     }
     i
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// A square of four UAVs about `c`, turned by `a` \[rad\].
+    fn square(c: Vector2<f64>, a: f64) -> Vec<Vector2<f64>> {
+        (0..4)
+            .map(|k| {
+                let b = a + k as f64 * std::f64::consts::FRAC_PI_2;
+                c + 1.2 * Vector2::new(b.cos(), b.sin())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rigid_motion_recovers_centroid_speed_and_turn_rate() {
+        let (v, w, dt) = (Vector2::new(0.5, -0.2), 0.3, 0.02);
+        for k in 0..200 {
+            let t = k as f64 * dt;
+            let prev = square(v * t, w * t);
+            let now = square(v * (t + dt), w * (t + dt));
+            let (speed, turn) = achieved_motion(&prev, &now, dt);
+            assert!((speed - v.norm()).abs() < 1e-9, "speed {speed}");
+            assert!((turn - w).abs() < 1e-9, "turn {turn}");
+        }
+        // Clockwise turns come out negative.
+        let (_, turn) = achieved_motion(&square(v, 0.0), &square(v, -0.01), 0.02);
+        assert!((turn + 0.5).abs() < 1e-9, "turn {turn}");
+    }
+
+    #[test]
+    fn a_formation_that_follows_exactly_has_ratios_of_one() {
+        let (v, w, dt) = (Vector2::new(1.0, 0.0), 0.6, 0.02);
+        let mut acc = FollowAcc::default();
+        for k in 0..100 {
+            let t = k as f64 * dt;
+            acc.sample(t, square(v * t, w * t), (v.norm(), w));
+        }
+        let s = acc.finish();
+        assert!((s.speed_ratio.unwrap() - 1.0).abs() < 1e-9, "{s:?}");
+        assert!((s.turn_ratio.unwrap() - 1.0).abs() < 1e-9, "{s:?}");
+        assert!(s.speed_err_mps.unwrap() < 1e-9 && s.turn_err_dps.unwrap() < 1e-6);
+    }
+
+    #[test]
+    fn a_formation_that_stays_still_under_a_command_has_ratios_of_zero() {
+        let mut acc = FollowAcc::default();
+        for k in 0..100 {
+            acc.sample(
+                k as f64 * 0.02,
+                square(Vector2::new(3.0, 1.0), 0.4),
+                (1.0, 0.6),
+            );
+        }
+        let s = acc.finish();
+        assert!(s.speed_ratio.unwrap().abs() < 1e-9, "{s:?}");
+        assert!(s.turn_ratio.unwrap().abs() < 1e-9, "{s:?}");
+        assert!((s.speed_err_mps.unwrap() - 1.0).abs() < 1e-9);
+        assert!((s.turn_err_dps.unwrap() - 0.6f64.to_degrees()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn without_a_command_above_the_gates_the_ratios_are_null() {
+        let mut acc = FollowAcc::default();
+        for k in 0..10 {
+            acc.sample(k as f64 * 0.02, square(Vector2::zeros(), 0.0), (0.01, 0.0));
+        }
+        let s = acc.finish();
+        assert_eq!((s.speed_ratio, s.turn_ratio), (None, None));
+        assert!(s.speed_err_mps.is_some());
+        assert_eq!(FollowAcc::default().finish(), FollowSummary::default());
+    }
 }

@@ -70,6 +70,16 @@ pub struct RunRow {
     pub edges_in_view_frac: Option<f64>,
     /// Fraction of the time the detectable designed graph was connected (null likewise).
     pub sensing_connected_frac: Option<f64>,
+    /// Time-mean achieved / commanded formation speed where the command exceeds 0.05 m/s (null
+    /// if it never does).
+    pub follow_speed_ratio: Option<f64>,
+    /// Time-mean |achieved| / |commanded| turn rate where |u_wfz| exceeds 0.02 rad/s (null if
+    /// it never does).
+    pub follow_turn_ratio: Option<f64>,
+    /// Time mean of |achieved − commanded| formation speed \[m/s\] (null without samples).
+    pub follow_speed_err_mps: Option<f64>,
+    /// Time mean of |achieved − commanded| turn rate \[deg/s\] (null without samples).
+    pub follow_turn_err_dps: Option<f64>,
     /// UAV–UAV and UAV–obstacle contacts (onsets).
     pub collisions: i64,
     /// Simulated seconds.

@@ -50,6 +50,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             collisions: 0,
             edges_in_view_frac: f64::NAN,
             sensing_connected_frac: f64::NAN,
+            follow: Default::default(),
         };
         return Ok(Outcome {
             metrics: nan,
@@ -214,6 +215,10 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         time_to_break_s: None,
         edges_in_view_frac: None,
         sensing_connected_frac: None,
+        follow_speed_ratio: None,
+        follow_turn_ratio: None,
+        follow_speed_err_mps: None,
+        follow_turn_err_dps: None,
         collisions: 0,
         sim_time_s: 0.0,
         wall_time_s,
@@ -247,6 +252,10 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
                 .sensing_connected_frac
                 .is_finite()
                 .then_some(m.sensing_connected_frac);
+            row.follow_speed_ratio = m.follow.speed_ratio;
+            row.follow_turn_ratio = m.follow.turn_ratio;
+            row.follow_speed_err_mps = m.follow.speed_err_mps;
+            row.follow_turn_err_dps = m.follow.turn_err_dps;
             row.collisions = m.collisions as i64;
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;

@@ -47,6 +47,14 @@ columns! {
             "time mean of the fraction of designed sensing edges detectable in truth; null without formation metrics";
         SENSING_CONNECTED_FRAC: "sensing_connected_frac", Float64, nullable =>
             "fraction of the time the detectable designed graph was connected; null without formation metrics";
+        FOLLOW_SPEED_RATIO: "follow_speed_ratio", Float64, nullable =>
+            "time-mean achieved speed of the true centroid / time-mean commanded formation speed, over OPERATING samples commanding more than 0.05 m/s; null if none";
+        FOLLOW_TURN_RATIO: "follow_turn_ratio", Float64, nullable =>
+            "time-mean |achieved turn rate| (best-fit rotation of the true positions about their centroid) / time-mean |u_wfz|, over OPERATING samples with |u_wfz| above 0.02 rad/s; null if none";
+        FOLLOW_SPEED_ERR_MPS: "follow_speed_err_mps", Float64, nullable =>
+            "time mean over OPERATING samples of |achieved − commanded| formation speed, in m/s; null without formation metrics";
+        FOLLOW_TURN_ERR_DPS: "follow_turn_err_dps", Float64, nullable =>
+            "time mean over OPERATING samples of |achieved − commanded| turn rate, in deg/s; null without formation metrics";
         COLLISIONS: "collisions", Int64, required =>
             "UAV–UAV and UAV–obstacle contacts (onsets)";
         SIM_TIME_S: "sim_time_s", Float64, required => "simulated seconds";

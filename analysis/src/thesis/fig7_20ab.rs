@@ -19,6 +19,9 @@ pub(super) struct S1Cell {
     vs: (f64, f64, usize),
     lf_max: f64,
     vs_max: f64,
+    /// Mean over ok runs of (follow_speed_ratio, follow_turn_ratio) per mode (NaN where none).
+    lf_follow: (f64, f64),
+    vs_follow: (f64, f64),
     lf_m2: M2Counts,
     vs_m2: M2Counts,
     lf_seeds: BTreeMap<u64, f64>,
@@ -51,6 +54,25 @@ pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
             .collect();
         ok.iter().sum::<f64>() / ok.len() as f64
     };
+    // How well each mode follows the command: M1 alone rewards a formation that does not move.
+    let mean_of = |rs: &[&Run], value: fn(&Run) -> Option<f64>| {
+        let v: Vec<f64> = rs
+            .iter()
+            .filter(|r| r.status == "ok")
+            .filter_map(|r| value(r))
+            .collect();
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let follow = |rs: &[&Run]| {
+        (
+            mean_of(rs, |r| r.follow_speed_ratio),
+            mean_of(rs, |r| r.follow_turn_ratio),
+        )
+    };
     cells
         .into_iter()
         .map(|((n, psi), (lf, vs))| {
@@ -66,6 +88,8 @@ pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
                 vs: pooled(&vs),
                 lf_max: mean_max(&lf),
                 vs_max: mean_max(&vs),
+                lf_follow: follow(&lf),
+                vs_follow: follow(&vs),
                 lf_m2: m2_counts(&lf),
                 vs_m2: m2_counts(&vs),
                 diff: Paired::of(&lf_seeds, &vs_seeds),
@@ -208,6 +232,8 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
         "VS < LF",
         "LF M1 max [m]",
         "VS M1 max [m]",
+        "LF speed / turn follow",
+        "VS speed / turn follow",
         "LF M2",
         "VS M2",
         "ok runs LF/VS",
@@ -226,6 +252,10 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
         "vs_below_lf",
         "lf_m1_max_mean_m",
         "vs_m1_max_mean_m",
+        "lf_follow_speed_ratio",
+        "lf_follow_turn_ratio",
+        "vs_follow_speed_ratio",
+        "vs_follow_turn_ratio",
         "lf_m2_fail",
         "lf_m2_runs",
         "lf_diverged",
@@ -256,6 +286,8 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
             below.clone(),
             f(c.lf_max, 3),
             f(c.vs_max, 3),
+            format!("{} / {}", f(c.lf_follow.0, 2), f(c.lf_follow.1, 2)),
+            format!("{} / {}", f(c.vs_follow.0, 2), f(c.vs_follow.1, 2)),
             c.lf_m2.describe(),
             c.vs_m2.describe(),
             format!("{}/{}", c.lf.2, c.vs.2),
@@ -274,6 +306,10 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
             below,
             format!("{:?}", c.lf_max),
             format!("{:?}", c.vs_max),
+            format!("{:?}", c.lf_follow.0),
+            format!("{:?}", c.lf_follow.1),
+            format!("{:?}", c.vs_follow.0),
+            format!("{:?}", c.vs_follow.1),
             c.lf_m2.failures().to_string(),
             c.lf_m2.runs.to_string(),
             c.lf_m2.diverged.to_string(),
@@ -294,7 +330,12 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
                  is the mean over ok runs of the per-run maximum; LF − VS is the mean per-seed \
                  difference of the runs' M1 means with its 95 % interval ({PAIRED_T}) and n \
                  pairs, and 'VS < LF' its verdict; M2 = broke and did not recover, diverged or \
-                 panicked / every run with a row."
+                 panicked / every run with a row. Speed / turn follow is the mean over ok runs \
+                 of follow_speed_ratio and follow_turn_ratio (achieved over commanded speed of \
+                 the true centroid and turn rate of the best-fit rotation of the true positions, \
+                 while the command moves or turns the formation; '-' where it never does, as for \
+                 the LF leader, which never rotates): a lower M1 with a turn ratio well below 1 \
+                 means the formation is not following the command, not that it flies better."
         )],
     }
 }

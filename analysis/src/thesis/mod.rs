@@ -329,6 +329,8 @@ pub(super) mod fake {
             collisions: 0,
             sim_time_s: 10.0,
             wall_time_s: 0.1,
+            follow_speed_ratio: None,
+            follow_turn_ratio: None,
         }
     }
 }

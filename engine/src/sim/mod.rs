@@ -207,6 +207,13 @@ impl Simulation {
         self.steering.external().map(|e| e.estimate())
     }
 
+    /// What the steering layer last commanded the formation (§5.2.2), before the command link(s):
+    /// (horizontal speed \[m/s\], turn rate \[rad/s\]) — the virtual structure's broadcast
+    /// (|(u_vfx, u_vfy)|, u_wfz), or leader-follower's leader `vgoto`. Read-only, for metrics.
+    pub fn formation_command(&self) -> (f64, f64) {
+        self.steering.commanded()
+    }
+
     /// The external system, when it runs.
     pub fn external(&self) -> Option<&ExternalSystem> {
         self.steering.external()

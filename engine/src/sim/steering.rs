@@ -73,6 +73,9 @@ pub(super) struct Steering {
     started_s: Option<f64>,
     /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
     fgoto: [f64; 4],
+    /// What the last control period commanded the formation, before the link(s): horizontal
+    /// speed \[m/s\] and turn rate \[rad/s\] (read by the follow metrics only, never fed back).
+    commanded: (f64, f64),
 }
 
 impl Steering {
@@ -141,6 +144,7 @@ impl Steering {
             links,
             started_s: None,
             fgoto: [0.0, 0.0, spec.height_m, 0.0],
+            commanded: (0.0, 0.0),
         }
     }
 
@@ -161,6 +165,13 @@ impl Steering {
             SteeringDriver::External(ext) => Some(&ext.system),
             _ => None,
         }
+    }
+
+    /// What the last control period commanded the formation, before the link(s): the virtual
+    /// structure's broadcast (|(u_vfx, u_vfy)|, u_wfz) (§5.2.2), or the leader's `vgoto`
+    /// (|v_l| horizontal, yaw rate) for leader-follower — \[m/s\], \[rad/s\].
+    pub(super) fn commanded(&self) -> (f64, f64) {
+        self.commanded
     }
 
     /// One control period at `t`: the driver's command through the link(s) into the UAVs'
@@ -194,6 +205,7 @@ impl Steering {
                     u_zf: fg[2],
                     u_wfz: fg[3],
                 });
+                self.commanded = (cmd.u_vfh().norm(), cmd.u_wfz);
                 for ((link, rng), v) in links.iter_mut().zip(vehicles.iter_mut()) {
                     link.send(t, cmd, rng);
                     // A dead link holds the formation in place (the thesis's worst case, §7.2.3,
@@ -202,8 +214,11 @@ impl Steering {
                 }
             }
             Links::Leader(ll) => {
-                let Some(tr) = rel_t else { return };
                 let l = ll.leader;
+                // Until the driver starts (and under the timeline driver) the script's `vgoto`
+                // is the leader's, hence the formation's, command.
+                self.commanded = (vehicles[l].vgoto_l.xy().norm(), vehicles[l].vgoto_yaw_rate);
+                let Some(tr) = rel_t else { return };
                 let s = &states[l];
                 let cmd = match &mut self.driver {
                     SteeringDriver::External(ext) => {
@@ -247,6 +262,7 @@ impl Steering {
                     SteeringDriver::Timeline => None,
                 };
                 if let Some(c) = cmd {
+                    self.commanded = (c.0.xy().norm(), c.1);
                     ll.link.send(t, c, &mut ll.rng);
                     let (v, w) = ll.link.receive(t).unwrap_or((Vector3::zeros(), 0.0));
                     vehicles[l].vgoto_l = v;

@@ -188,6 +188,22 @@ pub fn runs_batch(
         &rc::SENSING_CONNECTED_FRAC,
         rows.iter().map(|r| r.sensing_connected_frac),
     );
+    c.opt_f64(
+        &rc::FOLLOW_SPEED_RATIO,
+        rows.iter().map(|r| r.follow_speed_ratio),
+    );
+    c.opt_f64(
+        &rc::FOLLOW_TURN_RATIO,
+        rows.iter().map(|r| r.follow_turn_ratio),
+    );
+    c.opt_f64(
+        &rc::FOLLOW_SPEED_ERR_MPS,
+        rows.iter().map(|r| r.follow_speed_err_mps),
+    );
+    c.opt_f64(
+        &rc::FOLLOW_TURN_ERR_DPS,
+        rows.iter().map(|r| r.follow_turn_err_dps),
+    );
     c.i64(&rc::COLLISIONS, rows.iter().map(|r| r.collisions));
     c.f64(&rc::SIM_TIME_S, rows.iter().map(|r| r.sim_time_s));
     c.f64(&rc::WALL_TIME_S, rows.iter().map(|r| r.wall_time_s));

@@ -181,6 +181,14 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
         f64c(&rc::EDGES_IN_VIEW_FRAC)?,
         f64c(&rc::SENSING_CONNECTED_FRAC)?,
     );
+    // The follow columns are an addition: an older dataset without them reads them as null.
+    let follow = |c| column::<Float64Array>(b, c, f).ok();
+    let (fsr, ftr, fse, fte) = (
+        follow(&rc::FOLLOW_SPEED_RATIO),
+        follow(&rc::FOLLOW_TURN_RATIO),
+        follow(&rc::FOLLOW_SPEED_ERR_MPS),
+        follow(&rc::FOLLOW_TURN_ERR_DPS),
+    );
     let (ttb, sim, wall, rate) = (
         f64c(&rc::TIME_TO_BREAK_S)?,
         f64c(&rc::SIM_TIME_S)?,
@@ -256,6 +264,10 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
             time_to_break_s: opt_f(ttb),
             edges_in_view_frac: opt_f(inview),
             sensing_connected_frac: opt_f(conn),
+            follow_speed_ratio: fsr.and_then(opt_f),
+            follow_turn_ratio: ftr.and_then(opt_f),
+            follow_speed_err_mps: fse.and_then(opt_f),
+            follow_turn_err_dps: fte.and_then(opt_f),
             collisions: collisions.value(i),
             sim_time_s: sim.value(i),
             wall_time_s: wall.value(i),
