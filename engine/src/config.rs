@@ -454,6 +454,17 @@ impl ScenarioConfig {
                 n_uav.to_string(),
             ));
         }
+        // Cross-section: the IR code book at `sensor.ir.ids.d_min` must hold a code for every
+        // beacon of the `formation.n_uav` markers.
+        if self.sensor.kind == SensorKind::Ir {
+            v.extend(
+                self.sensor
+                    .ir
+                    .id_issues(n_uav)
+                    .into_iter()
+                    .map(|i| i.under("sensor.ir")),
+            );
+        }
         for (k, e) in self.timeline.iter().enumerate() {
             let mut issues = e.issues();
             // Cross-section: an event's `uav` is bounded by `formation.n_uav`, which the event

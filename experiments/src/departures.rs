@@ -38,13 +38,20 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: S724,
     },
     Departure {
-        name: "neighbour tracker: delay compensation (set in s724_* only; s721–s723 keep the default)",
+        name: "neighbour tracker: delay compensation (s722 keeps the default: see DEPARTURES.md)",
         key: Some("estimation.tracker.compensate_delay"),
         thesis: "measurements fused as they came, as if current (§5.1.1.2, Eq 5.2)",
         ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",
         engine_default: "true",
         reproduction: "false",
-        scenarios: S724,
+        scenarios: &[
+            "s724_scenario1",
+            "s724_scenario2",
+            "s721_baseline_camera",
+            "s723_virtual_structure_ir",
+            "s731_lf_camera_2uav",
+            "s733_vs_ir_2uav",
+        ],
     },
     Departure {
         name: "proximity avoidance",
@@ -57,12 +64,12 @@ pub const BEYOND_THESIS: &[Departure] = &[
     },
     Departure {
         name: "Eq 5.28 formation axis: unit normalisation",
-        key: None,
+        key: Some("steering.normalise_axis"),
         thesis: "Î_Fx = mean_j of unit bearings (shorter than 1 under distortion)",
         ours: "the mean normalised to a unit axis",
-        engine_default: "normalised",
-        reproduction: "normalised (no switch yet)",
-        scenarios: &[],
+        engine_default: "true",
+        reproduction: "false",
+        scenarios: S724,
     },
     Departure {
         name: "Scenario 2 driver",
@@ -74,13 +81,13 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: &[],
     },
     Departure {
-        name: "IR code distance",
-        key: None,
+        name: "IR code distance (the reproduction keeps 4: 5 gives 18 codes, fewer than 32)",
+        key: Some("sensor.ir.ids.d_min"),
         thesis: "32 codes at rotational Hamming distance ≥ 5 (L12190)",
         ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes",
-        engine_default: "d_min = 4",
-        reproduction: "d_min = 4 (no switch yet)",
-        scenarios: &[],
+        engine_default: "4",
+        reproduction: "4",
+        scenarios: S724,
     },
 ];
 

@@ -265,6 +265,7 @@ impl Simulation {
             hierarchy: cfg.steering.hierarchy,
             centre_estimate: cfg.steering.centre_estimate,
             rotation_compensation: cfg.steering.rotation_compensation,
+            normalise_axis: cfg.steering.normalise_axis,
             groups: &self.groups,
             upstream: &self.upstream,
         };

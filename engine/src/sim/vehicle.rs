@@ -139,6 +139,9 @@ pub(super) struct OnboardCtx<'a> {
     /// `steering.rotation_compensation`: the ω_f × x_ij term of the consensus (virtual
     /// structure, beyond the printed laws).
     pub(super) rotation_compensation: bool,
+    /// `steering.normalise_axis`: Eq 5.28's axis estimate normalised (virtual structure,
+    /// beyond the printed law).
+    pub(super) normalise_axis: bool,
     /// Hop groups from the leader (MODEL §8).
     pub(super) groups: &'a [usize],
     /// Per UAV: the designed neighbours whose loss triggers the lost-leader hover.
@@ -402,6 +405,7 @@ impl Vehicle {
             &self.nbr_buf,
             &self.vs_cmd,
             ctx.centre_estimate,
+            ctx.normalise_axis,
         );
         self.vs_interp = vs;
         if ctx.rotation_compensation {

@@ -120,6 +120,11 @@ pub struct SteeringConfig {
     /// it the consensus damps every commanded rotation and the structure turns at a fraction of
     /// u_wfz. On by default; the §7.2.4 reproduction scenarios set it off (docs/DEPARTURES.md).
     pub rotation_compensation: bool,
+    /// Virtual structure: normalise the Eq 5.28 axis estimate Î_Fx (a mean of unit bearings)
+    /// to a unit vector. Beyond the printed law (Eq 5.28 is the raw mean, shorter than 1 under
+    /// distortion, which shrinks the commanded speed). On by default; the §7.2.4 reproduction
+    /// scenarios set it off (docs/DEPARTURES.md).
+    pub normalise_axis: bool,
 }
 
 impl Default for SteeringConfig {
@@ -137,6 +142,7 @@ impl Default for SteeringConfig {
             link: Default::default(),
             centre_estimate: Default::default(),
             rotation_compensation: true,
+            normalise_axis: true,
         }
     }
 }

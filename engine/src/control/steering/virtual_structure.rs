@@ -5,9 +5,10 @@
 //! - 5.28 `Î_Fx = mean_j (cos(β_ij + γ_ij), sin(β_ij + γ_ij))` in L_i, with γ_ij the known angle
 //!   from the desired bearing i→j to the formation x axis: in F the bearing i→j has angle
 //!   `θ_ij,d = atan2(x_fj − x_fi)`, so `γ_ij = −θ_ij,d` (independent of i's own heading). The mean
-//!   is normalised to a unit axis [chosen: under distortion the raw mean is shorter than 1 and
-//!   would only shrink the commanded speed; it changes the printed 5.28, so docs/DEPARTURES.md lists
-//!   it beyond the thesis, with no switch yet]. `Î_Fy = I_z × Î_Fx`.
+//!   is normalised to a unit axis when `steering.normalise_axis` is on (the engine default) [beyond
+//!   the thesis: under distortion the raw mean is shorter than 1 and only shrinks the commanded
+//!   speed; docs/DEPARTURES.md]; off, Î_Fx is the printed raw mean of unit vectors, as in the
+//!   §7.2.4 reproduction scenarios. `Î_Fy = I_z × Î_Fx` either way.
 //! - Centre: [`CentreEstimate::Printed`] is 5.29, `x̂_fi = (1/N_i) Σ_j x_ij`; for a complete graph
 //!   `Σ_{j≠i} x_ij = N (c − x_i)`, so it overestimates the offset to the centre by N/(N−1) and the
 //!   formation turns about the true centre at N/(N−1)·u_wfz (MODEL §8); for an incomplete graph it
@@ -105,13 +106,15 @@ pub fn gamma(spec: &FormationSpec, i: usize, j: usize) -> f64 {
 
 /// Eq 5.25 with the estimates 5.28/5.29 (or the exact centre), full diagnostics. Only designed
 /// neighbours of i with a non-zero horizontal range are used; with none, the UAV holds
-/// (`v_h,d = 0`) at `u_zf`.
+/// (`v_h,d = 0`) at `u_zf`. `normalise_axis`: Î_Fx normalised to a unit axis (beyond the
+/// thesis), or the printed raw mean of Eq 5.28.
 pub fn interpret_full(
     spec: &FormationSpec,
     i: usize,
     nbrs: &[NeighbourEstimate],
     cmd: &VsCommand,
     centre: CentreEstimate,
+    normalise_axis: bool,
 ) -> VsInterpretation {
     // 5.28: every measured bearing, rotated by its known γ_ij, votes for the F_x axis.
     let mut fx = Vector2::zeros();
@@ -135,7 +138,11 @@ pub fn interpret_full(
         };
     }
     let fx_angle = fx.y.atan2(fx.x);
-    let fx = fx / fx.norm();
+    let fx = if normalise_axis {
+        fx / fx.norm()
+    } else {
+        fx / n as f64
+    };
     let fy = perp(&fx);
     // 5.29 (printed) or exact: x̂_fi in L_i.
     let mut c = Vector2::zeros();
@@ -162,7 +169,8 @@ pub fn interpret_full(
     }
 }
 
-/// Eq 5.25 for UAV `i`: `(v_h,d in L_i, z_d)` from its measured neighbours `nbrs`.
+/// Eq 5.25 for UAV `i`: `(v_h,d in L_i, z_d)` from its measured neighbours `nbrs`, with the
+/// axis estimate normalised (the engine default).
 pub fn interpret(
     spec: &FormationSpec,
     i: usize,
@@ -170,7 +178,7 @@ pub fn interpret(
     cmd: &VsCommand,
     centre: CentreEstimate,
 ) -> (Vector2<f64>, f64) {
-    let r = interpret_full(spec, i, nbrs, cmd, centre);
+    let r = interpret_full(spec, i, nbrs, cmd, centre, true);
     (r.v_h_d_l, r.z_d)
 }
 
@@ -254,7 +262,7 @@ mod tests {
                 let (_, z) = interpret(&s, 0, &measure(&s, 0, &x, &psi), &cmd, ce);
                 assert_eq!(z, 1.3);
                 // Estimated axis angle in L_i is ψ_f − ψ_i.
-                let r = interpret_full(&s, 1, &measure(&s, 1, &x, &psi), &cmd, ce);
+                let r = interpret_full(&s, 1, &measure(&s, 1, &x, &psi), &cmd, ce, true);
                 assert!(wrap_pi(r.fx_angle_l - (psi_f - psi[1])).abs() < 1e-12);
             }
         }
@@ -318,9 +326,23 @@ mod tests {
         for i in 0..6 {
             let m = measure(&s, i, &x, &psi);
             let want = world_to_flying(psi[i], &Vector3::new(c.x - x[i].x, c.y - x[i].y, 0.0)).xy();
-            let e = interpret_full(&s, i, &m, &VsCommand::default(), CentreEstimate::Exact);
+            let e = interpret_full(
+                &s,
+                i,
+                &m,
+                &VsCommand::default(),
+                CentreEstimate::Exact,
+                true,
+            );
             assert!((e.centre_l - want).norm() < 1e-12);
-            let p = interpret_full(&s, i, &m, &VsCommand::default(), CentreEstimate::Printed);
+            let p = interpret_full(
+                &s,
+                i,
+                &m,
+                &VsCommand::default(),
+                CentreEstimate::Printed,
+                true,
+            );
             assert!((p.centre_l - want).norm() > 0.5);
         }
         assert!((rotation_rate(&s, CentreEstimate::Exact, 0.2).0 - 0.2).abs() < 1e-4);

@@ -24,6 +24,11 @@ pub struct IdConfig {
     pub false_pulse_prob: f64,
     /// A beacon undetected for this long loses its ID \[s\]. \[chosen\] 0.25 s (≈ 20 reports).
     pub lost_after_s: f64,
+    /// Smallest pairwise Hamming distance of the code book under every rotation [-]. \[thesis\]
+    /// 5 (L12190), which admits only 18 of the 32 codes (`ids.rs`); \[chosen\] 4: 32 codes. A
+    /// book must hold `formation.n_uav × beacons` codes (one per beacon): 1..=4 give 32, 5 gives
+    /// 18, larger fewer.
+    pub d_min: u32,
 }
 
 impl Default for IdConfig {
@@ -33,6 +38,7 @@ impl Default for IdConfig {
             fuzzy_weight: 0.5,
             false_pulse_prob: 0.0,
             lost_after_s: 0.25,
+            d_min: super::ids::DEFAULT_D_MIN,
         }
     }
 }
@@ -91,6 +97,36 @@ impl Default for IrConfig {
 }
 
 impl IrConfig {
+    /// The cross-section check of `ids.d_min` (key below `sensor.ir`): the code book at that
+    /// distance must hold a code for each of the `n_uav × beacons` beacons, since beacon IDs
+    /// are the book's indices (Appendix B).
+    pub fn id_issues(&self, n_uav: usize) -> Vec<ConfigIssue> {
+        let d = self.ids.d_min;
+        if d == 0 || d > super::ids::SEQ_BITS {
+            return vec![ConfigIssue::new(
+                "ids.d_min",
+                format!("a code distance in 1..={}", super::ids::SEQ_BITS),
+                d.to_string(),
+            )];
+        }
+        let nb = IrGeometry::design(&self.geometry, 0.17, &self.rss)
+            .beacons
+            .len();
+        let have = super::ids::CodeBook::book(d).seqs.len();
+        let need = n_uav * nb;
+        if have < need {
+            return vec![ConfigIssue::new(
+                "ids.d_min",
+                format!(
+                    "a code distance whose book holds {need} codes (n_uav {n_uav} × {nb} beacons); \
+                     d_min {d} gives only {have}"
+                ),
+                d.to_string(),
+            )];
+        }
+        Vec::new()
+    }
+
     /// Semantic checks, keyed by the dotted key below `sensor.ir` (the caller places them
     /// under the section with [`ConfigIssue::under`]).
     pub fn issues(&self) -> Vec<ConfigIssue> {
@@ -337,5 +373,19 @@ mod tests {
         assert!(keys.contains(&"sensor.ir.detection_threshold".to_string()));
         assert!(keys.contains(&"sensor.ir.geometry.faults[0].receiver".to_string()));
         assert!(IrConfig::default().issues().is_empty());
+    }
+
+    #[test]
+    fn d_min_needs_a_code_per_beacon() {
+        let mut c = IrConfig::default();
+        assert!(c.id_issues(8).is_empty(), "d_min 4: 32 codes");
+        c.ids.d_min = 5;
+        let nb = IrGeometry::design(&c.geometry, 0.17, &c.rss).beacons.len();
+        assert!(c.id_issues(18 / nb).is_empty(), "d_min 5: 18 codes");
+        let i = c.id_issues(18 / nb + 1);
+        assert_eq!(i.len(), 1);
+        assert_eq!(i[0].clone().under("sensor.ir").key, "sensor.ir.ids.d_min");
+        c.ids.d_min = 0;
+        assert_eq!(c.id_issues(2).len(), 1);
     }
 }

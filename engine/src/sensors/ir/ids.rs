@@ -13,7 +13,9 @@
 //! 32 is not reachable under that reading. \[chosen\] d_min = 4 under every rotation, which gives
 //! 169 codes of which the first 32 are used: a single bit error is corrected deterministically
 //! and the fuzzy bits absorb errors that are not persistent (the thesis's argument, L12170). The
-//! generator takes d_min, so `d_min = 5` (18 codes) can be studied.
+//! key `sensor.ir.ids.d_min` picks the distance, so `d_min = 5` (18 codes, enough for
+//! `n_uav × beacons ≤ 18`) can be studied; a d_min with fewer codes than the beacons need is
+//! refused by the scenario's validation.
 
 use rand::{Rng, RngExt};
 use std::sync::OnceLock;
@@ -23,6 +25,10 @@ pub const CODE_BITS: u32 = 12;
 /// Bits of the Manchester sequence.
 pub const SEQ_BITS: u32 = 2 * CODE_BITS;
 const SEQ_MASK: u32 = (1 << SEQ_BITS) - 1;
+/// The default code distance, `sensor.ir.ids.d_min` \[chosen\] 4 (module comment).
+pub const DEFAULT_D_MIN: u32 = 4;
+/// Codes a book holds at most: the thesis's 32 (L12190).
+pub const BOOK_CODES: usize = 32;
 
 /// Manchester encoding, lowest bit first (Fig B.1b): a '1' emits "pulse, no pulse", a '0'
 /// "no pulse, pulse", so every sequence carries exactly 12 pulses.
@@ -83,8 +89,18 @@ impl CodeBook {
 
     /// The default book: 32 codes at d_min = 4 (see the module comment), computed once.
     pub fn default_book() -> &'static CodeBook {
-        static BOOK: OnceLock<CodeBook> = OnceLock::new();
-        BOOK.get_or_init(|| CodeBook::generate(4, 32))
+        Self::book(DEFAULT_D_MIN)
+    }
+
+    /// The book of `sensor.ir.ids.d_min`: at most [`BOOK_CODES`] codes at pairwise rotational
+    /// distance ≥ `d_min` (fewer where the search runs out: 18 at d_min = 5), computed once per
+    /// d_min. `d_min` above [`SEQ_BITS`] is treated as [`SEQ_BITS`] (no two distinct sequences
+    /// are further apart).
+    pub fn book(d_min: u32) -> &'static CodeBook {
+        static BOOKS: [OnceLock<CodeBook>; SEQ_BITS as usize + 1] =
+            [const { OnceLock::new() }; SEQ_BITS as usize + 1];
+        let d = d_min.min(SEQ_BITS);
+        BOOKS[d as usize].get_or_init(|| CodeBook::generate(d, BOOK_CODES))
     }
 
     /// Errors corrected deterministically: ⌊(d_min − 1) / 2⌋.
@@ -305,6 +321,12 @@ mod tests {
         }
         // The thesis's d ≥ 5 reading admits far fewer codes (module comment).
         assert!(CodeBook::generate(5, 64).seqs.len() < 32);
+        // The books the key `sensor.ir.ids.d_min` selects: 32 codes up to d_min = 4, 18 at 5.
+        for d in 1..=4 {
+            assert_eq!(CodeBook::book(d).seqs.len(), 32, "d_min {d}");
+        }
+        assert_eq!(CodeBook::book(5).seqs.len(), 18);
+        assert!(std::ptr::eq(CodeBook::book(4), b));
         // Every code decodes from any rotation and with any single bit flipped.
         for (id, &s) in b.seqs.iter().enumerate() {
             for k in 0..SEQ_BITS {

@@ -244,7 +244,7 @@ impl IrSensor {
             max_range_m: phys.min(max_range_cap_m),
             ids_enabled: cfg.ids.enabled,
             id_channel: IdChannel {
-                book: CodeBook::default_book(),
+                book: CodeBook::book(cfg.ids.d_min),
                 p_false: cfg.ids.false_pulse_prob,
                 w: cfg.ids.fuzzy_weight as f32,
                 lost_after_s: cfg.ids.lost_after_s,
