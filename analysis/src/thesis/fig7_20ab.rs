@@ -140,17 +140,7 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
         .filter(|c| !c.diff.testable())
         .map(|c| format!("{} (n = {})", cell_name(c), c.diff.n))
         .collect();
-    let mut note = if exceptions.is_empty() {
-        "Δ = LF − VS of the per-run M1 mean, per seed".to_string()
-    } else {
-        format!(
-            "Δ = LF − VS per seed; not resolved or reversed: {}",
-            exceptions.join("; ")
-        )
-    };
-    if !untestable.is_empty() {
-        note.push_str(&format!("; untestable: {}", untestable.join(", ")));
-    }
+    let note = super::paired_note("the per-run M1 mean", &exceptions, &untestable);
     out.push(Claim {
         source: "Fig 7.20a/b, L10503".into(),
         claim: format!("Scenario 1 ({label}): VS has lower M1 than LF for every N and ψ_b"),

@@ -194,18 +194,7 @@ pub(super) fn s2_claims_and_table(
                 .filter(|(_, p)| p.testable() && p.resolution() != Resolution::Holds)
                 .map(|(k, p)| format!("{k}: {}", p.describe(3, " m")))
                 .collect();
-            let mut note = if ex.is_empty() {
-                "Δ = LF − VS of the segment's time-mean M1, per seed".to_string()
-            } else {
-                format!(
-                    "Δ = LF − VS per seed; not resolved or reversed: {}",
-                    ex.join("; ")
-                )
-            };
-            if !untestable.is_empty() {
-                note.push_str(&format!("; untestable: {}", untestable.join(", ")));
-            }
-            note
+            super::paired_note("the segment's time-mean M1", &ex, &untestable)
         },
     });
     // "when passing through curve2 and the clutter, the leader-follower approach performs

@@ -118,6 +118,23 @@ impl From<Resolution> for Verdict {
     }
 }
 
+/// The note of an "every cell / every segment" ordering claim: what Δ is (LF − VS of `what`, per
+/// seed), then the comparisons that did not hold and those with too few pairs to test.
+pub(super) fn paired_note(what: &str, exceptions: &[String], untestable: &[String]) -> String {
+    let mut note = if exceptions.is_empty() {
+        format!("Δ = LF − VS of {what}, per seed")
+    } else {
+        format!(
+            "Δ = LF − VS per seed; not resolved or reversed: {}",
+            exceptions.join("; ")
+        )
+    };
+    if !untestable.is_empty() {
+        note.push_str(&format!("; untestable: {}", untestable.join(", ")));
+    }
+    note
+}
+
 /// One claim of the thesis against our figure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Claim {
