@@ -69,9 +69,10 @@ pub struct CameraConfig {
     /// Bound of the pixel noise of each blob centre \[px\] (thesis: at most 2.5 px, §6.2.1, L8250).
     pub pixel_noise_px: f64,
     /// σ of the pixel noise before truncation \[px\]: each blob centre gets an isotropic 2-D
-    /// Gaussian offset, redrawn until its norm is ≤ `pixel_noise_px` [chosen: 0.25 px, so that the
-    /// P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile); the
-    /// bound is what the thesis gives, the spread inside it is not reported].
+    /// Gaussian offset, redrawn until its norm is ≤ `pixel_noise_px` \[fitted: 0.25 px, set so that
+    /// the P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile), so
+    /// Table 7.1's range rows calibrate this value and are not evidence for the camera model; the
+    /// bound is what the thesis gives, the spread inside it is not reported\].
     pub pixel_noise_std_px: f64,
     /// Marker circumsphere diameter \[m\] (thesis: 0.28 m, §5.1.1.4, L4947); the §5.1.1.4 layout is
     /// scaled about the body centre to this size.
