@@ -529,6 +529,28 @@ pub fn render(t: &Table71, fig: &[Fig76Point]) -> String {
     )
 }
 
+/// A hand-made row for the report's tests: pose 0, a marker 2 m ahead at nominal attitude, small
+/// errors, capture at `t_s`, carrying the configured delay `latency_s`.
+#[cfg(test)]
+pub(crate) fn test_row_at_2m(t_s: f64, detected: bool, latency_s: f64) -> CameraMeasurement {
+    CameraMeasurement {
+        pose: 0,
+        t_s,
+        detected,
+        true_range_m: 2.0,
+        true_rel_yaw_deg: 180.0,
+        target_roll_deg: 0.0,
+        target_pitch_deg: 0.0,
+        err_range_m: 0.01,
+        err_pos_m: 0.01,
+        err_bearing_deg: 0.2,
+        err_elevation_deg: 0.1,
+        err_rel_yaw_deg: Some(1.0),
+        err_vel_mps: None,
+        latency_s,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

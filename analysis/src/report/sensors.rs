@@ -108,25 +108,7 @@ mod tests {
     /// 6 s, detected from 1 s on, every row carrying the configured delay `delay_s`.
     fn camera_rows(delay_s: f64) -> Vec<CameraMeasurement> {
         (0..=120)
-            .map(|k| {
-                let t = k as f64 * 0.05;
-                CameraMeasurement {
-                    pose: 0,
-                    t_s: t,
-                    detected: k >= 20,
-                    true_range_m: 2.0,
-                    true_rel_yaw_deg: 180.0,
-                    target_roll_deg: 0.0,
-                    target_pitch_deg: 0.0,
-                    err_range_m: 0.01,
-                    err_pos_m: 0.01,
-                    err_bearing_deg: 0.2,
-                    err_elevation_deg: 0.1,
-                    err_rel_yaw_deg: Some(1.0),
-                    err_vel_mps: None,
-                    latency_s: delay_s,
-                }
-            })
+            .map(|k| crate::camera_table::test_row_at_2m(k as f64 * 0.05, k >= 20, delay_s))
             .collect()
     }
 

@@ -93,22 +93,7 @@ mod tests {
     #[test]
     fn delays_are_modelled_rates_measured_and_neither_is_reproduced() {
         let cam: Vec<camera_table::CameraMeasurement> = (0..=120)
-            .map(|k| camera_table::CameraMeasurement {
-                pose: 0,
-                t_s: k as f64 * 0.05,
-                detected: true,
-                true_range_m: 2.0,
-                true_rel_yaw_deg: 180.0,
-                target_roll_deg: 0.0,
-                target_pitch_deg: 0.0,
-                err_range_m: 0.01,
-                err_pos_m: 0.01,
-                err_bearing_deg: 0.2,
-                err_elevation_deg: 0.1,
-                err_rel_yaw_deg: Some(1.0),
-                err_vel_mps: None,
-                latency_s: 0.137,
-            })
+            .map(|k| camera_table::test_row_at_2m(k as f64 * 0.05, true, 0.137))
             .collect();
         let c = camera_claims(&cam);
         assert!(c.iter().all(|c| c.verdict == Verdict::Modelled));
