@@ -28,7 +28,7 @@
 //! (f = 220 px, l = 0.28 m, δp = 2.5 px) Eq 5.6 predicts 0.365 m at 3 m and 0.497 m at 3.5 m,
 //! while Table 7.1 and Fig 7.4a report < 0.20 m and ≈ 0.28 m there (0.55× and 0.56× the
 //! prediction); the prose (§7.1.1.2, L8965) says the measured values are *larger* than predicted.
-//! The simulation follows the table: with the 0.25 px pixel-noise σ of `sensor.camera` the measured
+//! The simulation follows the table: with the real preset's 0.25 px pixel-noise σ (\[fitted\]) the measured
 //! maxima are 0.155 m and 0.216 m (0.43× Eq 5.6, 0.77× the thesis's figures; growth 3 → 3.5 m
 //! 1.39, Eq 5.6's e² gives 1.36). σ = 0.31 px meets 0.28 m at 3.5 m (0.284 m) but breaks the
 //! < 0.20 m bound at 3 m (0.210 m): the thesis's two figures grow faster than e².

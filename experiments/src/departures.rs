@@ -38,7 +38,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: S724,
     },
     Departure {
-        name: "neighbour tracker: delay compensation (s722 keeps the default: see DEPARTURES.md)",
+        name: "neighbour tracker: delay compensation",
         key: Some("estimation.tracker.compensate_delay"),
         thesis: "measurements fused as they came, as if current (§5.1.1.2, Eq 5.2)",
         ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",
@@ -48,6 +48,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
             "s724_scenario1",
             "s724_scenario2",
             "s721_baseline_camera",
+            "s722_fov_camera",
             "s723_virtual_structure_ir",
             "s731_lf_camera_2uav",
             "s733_vs_ir_2uav",

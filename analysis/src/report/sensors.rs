@@ -76,8 +76,24 @@ pub fn camera_section_of(rows: &[CameraMeasurement]) -> Option<Section> {
             "Errors are maxima in the thesis's sense: the 99.7 % quantile per static position, \
              the worst position (mean over the same detections in brackets)."
                 .into(),
+            fitted_note(),
         ],
     })
+}
+
+/// The camera's range rows are a calibration: the `real` preset's pixel-noise σ (0.25 px,
+/// truncated at 2.5 px) was **fitted** so that they meet Table 7.1. Beside them, what Eq 5.6
+/// predicts with the thesis's own δp = 2.5 px (§7.1.1.2, L8940) for this camera.
+fn fitted_note() -> String {
+    let (f, l, dp) = (220.0, 0.28, 2.5);
+    format!(
+        "[fitted] The range rows (≤ 3 m, > 3 m, ‖Δx‖) calibrate the camera model, they are not \
+         evidence for it: the real preset's pixel noise (Gaussian σ 0.25 px, truncated at \
+         2.5 px) was set so that they meet Table 7.1. Eq 5.6 with the thesis's δp = {dp} px \
+         (f = {f} px, l = {l} m) predicts {:.3} m at 3 m and {:.3} m at 3.5 m.",
+        camera_table::eq_5_6(3.0, l, f, dp),
+        camera_table::eq_5_6(3.5, l, f, dp)
+    )
 }
 
 /// The Fig 7.6 comparison (Eq 5.6 predicted vs measured maximum range error; the real camera
@@ -163,6 +179,16 @@ mod tests {
         assert_eq!(freq[MEASURED_COL], "20.0 Hz");
         assert_eq!(freq[MODELLED_COL], "-");
         assert!(freq[4].contains("mean over 1 positions"), "{}", freq[4]);
+        // The range rows are labelled a calibration, with Eq 5.6's prediction for δp = 2.5 px.
+        let fitted = cam
+            .notes
+            .iter()
+            .find(|n| n.starts_with("[fitted]"))
+            .unwrap();
+        assert!(
+            fitted.contains("0.365 m at 3 m") && fitted.contains("0.497 m at 3.5 m"),
+            "{fitted}"
+        );
 
         let ir = ir_section_of(&ir_rows(0.023)).unwrap();
         let lat = row(&ir, "latency");

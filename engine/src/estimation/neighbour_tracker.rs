@@ -58,8 +58,8 @@ pub struct TrackerConfig {
     pub gate_chi2: Option<f64>,
     /// Compensate the measurement delay (observer yaw since capture and relative motion).
     /// Beyond the thesis (docs/DEPARTURES.md): `true` by default; `false` fuses measurements as
-    /// if current, like the thesis (§5.1.1.2, Eq 5.2), and the thesis-reproduction scenarios
-    /// set it (all but s722, whose §7.2.2 claim needs it on: docs/DEPARTURES.md).
+    /// if current, like the thesis (§5.1.1.2, Eq 5.2), and every thesis-reproduction scenario
+    /// sets it (docs/DEPARTURES.md).
     pub compensate_delay: bool,
     /// Lost mode (§5.1.1.2, L4605): a track dropped by the timeout is remembered this much longer
     /// \[s\], and a measurement without an ID ([`UNIDENTIFIED`](crate::sensors::UNIDENTIFIED)) close to it re-acquires it; the

@@ -410,6 +410,12 @@ fn aperture_figures(sim: &Simulation, i: usize) -> (f64, f64) {
     )
 }
 
+/// The fitted quiet camera of Table 7.1 (σ 0.25 px, truncated at 2.5 px) in place of the `sim90`
+/// preset's thesis noise (uniform on the 2.5 px disc, L8250), for the §7.2.1/§7.2.2 law tests:
+/// on the thesis's camera our pipeline loses neighbours before the laws can show anything (see
+/// `s722_on_the_thesis_noise_camera_neighbours_are_lost_and_7_2_2_is_not_reproduced`).
+const QUIET_CAMERA: &str = "sensor.camera.pixel_noise={kind=\"gaussian\",std_px=0.25}";
+
 /// One §7.2.1/§7.2.2 run (leader to random points, `PointsTeleop`), summarised.
 #[derive(Debug, Default)]
 struct FovRun {
@@ -522,8 +528,16 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
     // the simulated 90° camera, range errors never converge after the leader first moves, the
     // FOV constraints are broken, neighbours are lost, and the lost-leader trigger (§6.1.1) makes
     // the followers hover. Ten seeds; the engine's own events and state machine are checked.
-    let cfg = load_scenario("s721_baseline_camera", &[]);
-    let fov = load_scenario("s722_fov_camera", &[]);
+    // On the fitted quiet camera (QUIET_CAMERA), so that the baseline's failure is the law's and
+    // not the pipeline's: on the thesis's 2.5 px camera the formation does not even start on
+    // most seeds (seeds 0–9: no leader move completed on any, neighbours lost on all, followers
+    // WAITING on all), which shows nothing about the law. The s722 comparison uses the set-up in
+    // which §7.2.2 holds (quiet camera, delay compensation on; see the s722 test).
+    let cfg = load_scenario("s721_baseline_camera", &[QUIET_CAMERA]);
+    let fov = load_scenario(
+        "s722_fov_camera",
+        &[QUIET_CAMERA, "estimation.tracker.compensate_delay=true"],
+    );
     let seeds = 0..10u64;
     let (mut lost_seeds, mut wait_seeds, mut all_wait_seeds) = (0, 0, 0);
     for seed in seeds.clone() {
@@ -586,11 +600,63 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
 }
 
 #[test]
-fn s722_aperture_control_with_the_camera_reconverges_after_every_leader_move() {
+fn s722_on_the_thesis_noise_camera_neighbours_are_lost_and_7_2_2_is_not_reproduced() {
+    // §7.2.2 as shipped: the `sim90` camera with the thesis's pixel noise (each blob uniformly
+    // within 2.5 px, L8250) and the thesis's tracker (no delay compensation). Documented model
+    // result, NOT the thesis's: when written, on seeds 0–5 every run lost neighbours while they
+    // were in view (5–15 `neighbour_lost` events, at most 5 of them out of the true FOV) and
+    // ended with followers WAITING through the lost-leader trigger; no leader move completed
+    // (with delay compensation on: one seed completed its 5 moves, with pause M1 0.12–1.1 m).
+    // Why, by experiment (docs/MODEL.md §5 notes): the P3P poses of the 160 px-focal camera
+    // under 2.5 px noise have range errors up to 1–2 m at 2.1 m (the flip ambiguity within the
+    // 45° tilt filter; |Δr| q99 0.37–1.24 m against Eq 5.6's 0.25 m maximum), which re-start
+    // markers (new extractor slots, IDs decoded anew) and drop tracks. The measurement
+    // covariance (σ_long 0.106 m at 2.1 m, the thesis's fit of the real camera) and a χ² gate
+    // did not rescue it; a 30° tilt filter did partly. This test fails if the pipeline one day
+    // holds the formation on the thesis's camera: then §7.2.2 should be re-tested on it.
+    let cfg = load_scenario("s722_fov_camera", &[]);
+    let (mut broken, mut lost_in_view) = (0, 0);
+    for seed in 0..6u64 {
+        let r = fov_run(&cfg, seed);
+        eprintln!(
+            "s722 thesis camera seed {seed}: moves {}, M1 max {:.2}, lost {} ({} out of view), \
+             waiting {:?}, pauses {:?}",
+            r.moves,
+            r.m1_max,
+            r.lost,
+            r.lost_out_of_view,
+            r.waiting_at_end,
+            r.pauses_text()
+        );
+        let holds = !r.pauses.is_empty()
+            && r.lost == 0
+            && r.waiting_at_end.is_empty()
+            && r.pauses
+                .iter()
+                .all(|p| p.0 < 0.10 && p.1 < 6.0 && p.2 < 4.0);
+        broken += usize::from(!holds);
+        lost_in_view += usize::from(r.lost > r.lost_out_of_view);
+    }
+    assert!(broken >= 5, "§7.2.2 held on {} of 6 seeds", 6 - broken);
+    assert!(
+        lost_in_view >= 5,
+        "neighbours lost while in view on only {lost_in_view} of 6 seeds"
+    );
+}
+
+#[test]
+fn s722_aperture_control_with_the_quiet_camera_reconverges_after_every_leader_move() {
     // §7.2.2 (L9955–10050): with Eqs 5.20–5.21 the same experiment converges after each leader
     // move, the apertures reach their desired values (Fig 7.16b) and the bearings end symmetric
-    // about the sensor direction (Fig 7.16a); no neighbour leaves the FOV.
-    let cfg = load_scenario("s722_fov_camera", &[]);
+    // about the sensor direction (Fig 7.16a); no neighbour leaves the FOV. Reproduced only with
+    // two departures: the fitted quiet camera (QUIET_CAMERA, 5× less pixel noise than the
+    // thesis's simulated camera, see the test above) and the tracker's delay compensation (with
+    // it off, as printed, seed 4's fourth pause gives M1 0.115 m and |α − α_d| 6.8°; the other
+    // seeds hold).
+    let cfg = load_scenario(
+        "s722_fov_camera",
+        &[QUIET_CAMERA, "estimation.tracker.compensate_delay=true"],
+    );
     for seed in 0..6u64 {
         let r = fov_run(&cfg, seed);
         eprintln!(
@@ -627,8 +693,13 @@ fn s722_k_perp_from_the_proof_is_stable_with_the_camera() {
     // pauses. In the point-mass analysis of control::aperture (small perturbations, no noise) it
     // does converge, ≈ 4× slower than K⊥ = 0; from the larger post-move distortions with the
     // camera it settles far slower still (not diagnosed further; see the issue report).
-    let cfg = load_scenario("s722_fov_camera", &["control.k_perp=proof"]);
-    let zero = load_scenario("s722_fov_camera", &[]);
+    // On the set-up in which §7.2.2 holds (quiet camera, delay compensation; see above).
+    let quiet = [QUIET_CAMERA, "estimation.tracker.compensate_delay=true"];
+    let cfg = load_scenario(
+        "s722_fov_camera",
+        &[quiet[0], quiet[1], "control.k_perp=proof"],
+    );
+    let zero = load_scenario("s722_fov_camera", &quiet);
     for seed in 0..4u64 {
         let r = fov_run(&cfg, seed);
         let z = fov_run(&zero, seed);

@@ -11,10 +11,12 @@
 //! constant merge threshold of L9105 — what ends detection near 3.5–4 m); blue blobs below σc1
 //! are dropped. Optional clutter adds false blobs of both colours.
 //!
-//! **Pixel noise** (L8250 gives only its maximum, 2.5 px): each blob centre gets an isotropic 2-D
-//! Gaussian offset of σ = `pixel_noise_std_px`, redrawn until its norm is at most
-//! `pixel_noise_px` (a truncated Gaussian), independently per blob and frame.
+//! **Pixel noise** (L8250 gives only its maximum, 2.5 px): each blob centre gets an offset within
+//! `pixel_noise_px`, independently per blob and frame, drawn by the [`PixelNoise`] model — uniform
+//! on the disc (the `sim90` camera of §7.2) or a truncated isotropic Gaussian (the `real` camera,
+//! fitted to Table 7.1).
 
+use super::config::PixelNoise;
 use super::marker::{BodyShape, CameraMount, MarkerLayout, Occluder};
 use super::projection::Intrinsics;
 use crate::dynamics::QuadState;
@@ -80,8 +82,8 @@ pub struct ImageModel {
     pub body: BodyShape,
     /// Camera pose on the support.
     pub mount: CameraMount,
-    /// σ of the pixel noise \[px\].
-    pub noise_std_px: f64,
+    /// Pixel-noise model.
+    pub noise: PixelNoise,
     /// Bound of the pixel noise \[px\].
     pub noise_max_px: f64,
     /// Halo added to the geometric blob diameter \[px\].
@@ -256,20 +258,34 @@ impl ImageModel {
         n >= min_beacons
     }
 
-    /// One truncated-Gaussian pixel offset (see the module doc).
+    /// One pixel offset of the noise model (see the module doc).
     #[inline]
     fn pixel_noise<R: Rng>(&self, rng: &mut R) -> Vector2<f64> {
-        if self.noise_std_px <= 0.0 {
-            return Vector2::zeros();
-        }
-        for _ in 0..32 {
-            let n = Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng))
-                * self.noise_std_px;
-            if n.norm() <= self.noise_max_px {
-                return n;
+        match self.noise {
+            PixelNoise::UniformDisc {} => {
+                if self.noise_max_px <= 0.0 {
+                    return Vector2::zeros();
+                }
+                // Uniform in area: radius R·√u, angle 2π·v (two draws per blob).
+                let u: f64 = rng.random();
+                let v: f64 = rng.random();
+                let (s, c) = (std::f64::consts::TAU * v).sin_cos();
+                Vector2::new(c, s) * (self.noise_max_px * u.sqrt())
+            }
+            PixelNoise::Gaussian { std_px } => {
+                if std_px <= 0.0 {
+                    return Vector2::zeros();
+                }
+                for _ in 0..32 {
+                    let n = Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng))
+                        * std_px;
+                    if n.norm() <= self.noise_max_px {
+                        return n;
+                    }
+                }
+                Vector2::zeros()
             }
         }
-        Vector2::zeros()
     }
 
     /// Forms observer `i`'s image of the UAVs in `candidates` (which are also the only ones
@@ -372,4 +388,64 @@ fn poisson<R: Rng>(mean: f64, rng: &mut R) -> usize {
         p *= rng.random::<f64>();
     }
     k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::config::{CameraConfig, CameraPreset};
+    use super::*;
+    use crate::rng::{Purpose, stream};
+
+    fn model(preset: CameraPreset) -> ImageModel {
+        let cfg = CameraConfig {
+            preset,
+            ..Default::default()
+        };
+        super::super::CameraParams::new(&cfg, 3.0, 0.17).image
+    }
+
+    /// Radii of `n` offsets of `m`'s noise model.
+    fn radii(m: &ImageModel, n: usize, seed: u64) -> Vec<Vector2<f64>> {
+        let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+        (0..n).map(|_| m.pixel_noise(&mut rng)).collect()
+    }
+
+    #[test]
+    fn sim90_noise_is_uniform_on_the_2_5_px_disc() {
+        let m = model(CameraPreset::Sim90);
+        assert_eq!(m.noise, PixelNoise::UniformDisc {});
+        let v = radii(&m, 40_000, 3);
+        let r: Vec<f64> = v.iter().map(|x| x.norm()).collect();
+        assert!(r.iter().all(|&r| r <= 2.5));
+        // Uniform in area: half the draws inside R/√2, σ per axis R/2 = 1.25 px, no direction
+        // preferred.
+        let inner = r
+            .iter()
+            .filter(|&&r| r < 2.5 * std::f64::consts::FRAC_1_SQRT_2)
+            .count();
+        assert!(
+            (inner as f64 / r.len() as f64 - 0.5).abs() < 0.01,
+            "{inner}"
+        );
+        let sx = (v.iter().map(|x| x.x * x.x).sum::<f64>() / v.len() as f64).sqrt();
+        let sy = (v.iter().map(|x| x.y * x.y).sum::<f64>() / v.len() as f64).sqrt();
+        assert!(
+            (sx - 1.25).abs() < 0.02 && (sy - 1.25).abs() < 0.02,
+            "{sx} {sy}"
+        );
+        let mean = v.iter().sum::<Vector2<f64>>() / v.len() as f64;
+        assert!(mean.norm() < 0.03);
+        // Same stream, same draws.
+        assert_eq!(v[..100], radii(&m, 100, 3)[..]);
+    }
+
+    #[test]
+    fn real_noise_is_the_fitted_truncated_gaussian() {
+        let m = model(CameraPreset::Real);
+        assert_eq!(m.noise, PixelNoise::Gaussian { std_px: 0.25 });
+        let v = radii(&m, 40_000, 4);
+        let sx = (v.iter().map(|x| x.x * x.x).sum::<f64>() / v.len() as f64).sqrt();
+        assert!((sx - 0.25).abs() < 0.01, "{sx}");
+        assert!(v.iter().all(|x| x.norm() <= 2.5));
+    }
 }

@@ -26,6 +26,41 @@ impl CameraPreset {
             CameraPreset::Sim90 => focal_from_hfov(width_px, 90.0),
         }
     }
+
+    /// The preset's pixel-noise model (the bound is `pixel_noise_px` for both).
+    ///
+    /// - `sim90`: uniform on the disc \[thesis: the simulated blobs were perturbed "according to
+    ///   a maximum of 2.5 pixels around the ideal blob position", §6.2.1, L8250; uniform on the
+    ///   disc is our reading of a perturbation known only by its maximum: every offset within
+    ///   the bound equally likely, none beyond it\].
+    /// - `real`: a Gaussian of σ = 0.25 px truncated at the bound \[fitted: σ set so that the
+    ///   P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile);
+    ///   Table 7.1's range rows therefore calibrate this value and are not evidence for the
+    ///   camera model. Eq 5.6 with the thesis's δp = 2.5 px predicts 0.365 m at 3 m and 0.497 m
+    ///   at 3.5 m for this camera\].
+    pub fn pixel_noise(self) -> PixelNoise {
+        match self {
+            CameraPreset::Real => PixelNoise::Gaussian { std_px: 0.25 },
+            CameraPreset::Sim90 => PixelNoise::UniformDisc {},
+        }
+    }
+}
+
+/// How each blob centre is displaced in the image (§6.2.1, L8250). Every model stays within
+/// `pixel_noise_px` (δp of Eq 5.6); the draws come from the observer's relative-sensor stream,
+/// independently per blob and frame. In TOML: `pixel_noise = { kind = "uniform_disc" }` or
+/// `pixel_noise = { kind = "gaussian", std_px = 0.25 }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PixelNoise {
+    /// Uniform on the disc of radius `pixel_noise_px` (σ = radius / 2 per axis).
+    UniformDisc {},
+    /// Isotropic 2-D Gaussian of σ `std_px` per axis, redrawn until its norm is within
+    /// `pixel_noise_px` (a truncated Gaussian).
+    Gaussian {
+        /// σ per axis before truncation \[px\].
+        std_px: f64,
+    },
 }
 
 /// Eq 5.9: `f = N_ph / (2 tan(θ_h / 2))` \[px\], `hfov_deg` in degrees.
@@ -66,14 +101,13 @@ pub struct CameraConfig {
     pub k1: f64,
     /// Radial distortion k2 [chosen: 0].
     pub k2: f64,
-    /// Bound of the pixel noise of each blob centre \[px\] (thesis: at most 2.5 px, §6.2.1, L8250).
+    /// Bound of the pixel noise of each blob centre, δp of Eq 5.6 \[px\] (thesis: at most
+    /// 2.5 px, §6.2.1, L8250, the value found in §7.1.1.2), for every noise model.
     pub pixel_noise_px: f64,
-    /// σ of the pixel noise before truncation \[px\]: each blob centre gets an isotropic 2-D
-    /// Gaussian offset, redrawn until its norm is ≤ `pixel_noise_px` \[fitted: 0.25 px, set so that
-    /// the P3P range errors meet Table 7.1 (< 20 cm at 3 m, ≈ 28 cm at 3.5 m, 99.7 % quantile), so
-    /// Table 7.1's range rows calibrate this value and are not evidence for the camera model; the
-    /// bound is what the thesis gives, the spread inside it is not reported\].
-    pub pixel_noise_std_px: f64,
+    /// The distribution inside the bound; none = the preset's ([`CameraPreset::pixel_noise`]:
+    /// `sim90` uniform on the disc \[thesis\], `real` a Gaussian of σ 0.25 px \[fitted to Table
+    /// 7.1\]).
+    pub pixel_noise: Option<PixelNoise>,
     /// Marker circumsphere diameter \[m\] (thesis: 0.28 m, §5.1.1.4, L4947); the §5.1.1.4 layout is
     /// scaled about the body centre to this size.
     pub marker_circumsphere_m: f64,
@@ -103,6 +137,16 @@ pub struct CameraConfig {
     pub sigma_c4_factor: f64,
     /// σc5: minimum pixel count of an ID blob \[px\] [chosen: 2.0].
     pub sigma_c5_px: f64,
+    /// The ID beacon is searched within `max(3 px, 0.15 × the marker's image diameter)` of its
+    /// predicted projection (the ROI "computed from the predicted distance", §5.1.1.1,
+    /// L4415–4418; the thesis gives no constant) plus this × `pixel_noise_px` \[chosen: 3.0: the
+    /// ID blob's own offset (≤ δp) plus the error of its predicted projection, which comes from
+    /// a pose solved on blobs displaced by up to δp and reaches ≈ 2 δp at 1.5–2.5 m with the
+    /// `sim90` camera. Measured with the thesis's 2.5 px disc (sim90, 1.5–2.5 m, marker facing
+    /// or turned 45°): without the allowance a lit ID blob was found in 26–57 % of frames and
+    /// the ID took 5–12 s or was never decoded; with 1, 2, 3 × δp in 61–100 %, 83–100 %,
+    /// 100 %; at 0.25 px σ it was 100 % in every case\].
+    pub id_roi_noise_factor: f64,
     /// Mean number of false blobs (clutter) per frame and colour [chosen: 0].
     pub false_blobs_per_frame: f64,
     /// Covariance model reported with each measurement.
@@ -159,7 +203,7 @@ impl Default for CameraConfig {
             k1: 0.0,
             k2: 0.0,
             pixel_noise_px: 2.5,
-            pixel_noise_std_px: 0.25,
+            pixel_noise: None,
             marker_circumsphere_m: 0.28,
             diffuser_m: 0.02,
             blob_halo_px: 1.5,
@@ -170,6 +214,7 @@ impl Default for CameraConfig {
             prune_min_range_m: 0.5,
             sigma_c4_factor: 2.0,
             sigma_c5_px: 2.0,
+            id_roi_noise_factor: 3.0,
             false_blobs_per_frame: 0.0,
             covariance: CameraCovariance::Ellipse,
             sigma_long_m: 0.15,
@@ -198,6 +243,12 @@ impl CameraConfig {
             (None, Some(h)) => focal_from_hfov(self.width_px, h),
             (None, None) => self.preset.focal_px(self.width_px),
         }
+    }
+
+    /// The pixel-noise model in force: `pixel_noise`, else the preset's.
+    pub fn resolved_pixel_noise(&self) -> PixelNoise {
+        self.pixel_noise
+            .unwrap_or_else(|| self.preset.pixel_noise())
     }
 
     /// The horizontal FOV in force \[deg\] (Eq 5.9 from the resolved focal length; undistorted).
@@ -271,10 +322,10 @@ impl CameraConfig {
         }
         let nonneg = [
             ("pixel_noise_px", self.pixel_noise_px),
-            ("pixel_noise_std_px", self.pixel_noise_std_px),
             ("blob_halo_px", self.blob_halo_px),
             ("sigma_c1_px", self.sigma_c1_px),
             ("sigma_c5_px", self.sigma_c5_px),
+            ("id_roi_noise_factor", self.id_roi_noise_factor),
             ("false_blobs_per_frame", self.false_blobs_per_frame),
             ("delay_ms", self.delay_ms),
         ];
@@ -283,10 +334,22 @@ impl CameraConfig {
                 bad(key, "a value ≥ 0", v.to_string());
             }
         }
-        if self.pixel_noise_std_px > 0.0 && self.pixel_noise_px < 0.5 * self.pixel_noise_std_px {
+        if let Some(PixelNoise::Gaussian { std_px }) = self.pixel_noise {
+            if !(std_px.is_finite() && std_px >= 0.0) {
+                bad("pixel_noise.std_px", "a σ ≥ 0 px", std_px.to_string());
+            } else if std_px > 0.0 && self.pixel_noise_px < 0.5 * std_px {
+                bad(
+                    "pixel_noise_px",
+                    "a bound ≥ half of pixel_noise.std_px (the truncated Gaussian is redrawn \
+                     until inside)",
+                    self.pixel_noise_px.to_string(),
+                );
+            }
+        }
+        if self.pixel_noise_px > 20.0 {
             bad(
                 "pixel_noise_px",
-                "a bound ≥ half of pixel_noise_std_px (the truncated Gaussian is redrawn until inside)",
+                "a bound in 0..=20 px",
                 self.pixel_noise_px.to_string(),
             );
         }
@@ -324,5 +387,52 @@ impl CameraConfig {
             bad("mount_height_m", "a height in 0..=0.5 m", h.to_string());
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_preset_has_its_noise_model_and_an_explicit_one_wins() {
+        let sim = CameraConfig::default();
+        assert_eq!(sim.resolved_pixel_noise(), PixelNoise::UniformDisc {});
+        let real = CameraConfig {
+            preset: CameraPreset::Real,
+            ..Default::default()
+        };
+        assert_eq!(
+            real.resolved_pixel_noise(),
+            PixelNoise::Gaussian { std_px: 0.25 }
+        );
+        let set = CameraConfig {
+            pixel_noise: Some(PixelNoise::UniformDisc {}),
+            ..real
+        };
+        assert_eq!(set.resolved_pixel_noise(), PixelNoise::UniformDisc {});
+    }
+
+    #[test]
+    fn bad_noise_keys_are_reported_under_their_names() {
+        let keys = |c: &CameraConfig| -> Vec<String> {
+            c.issues().iter().map(|i| i.key.clone()).collect::<Vec<_>>()
+        };
+        let neg = CameraConfig {
+            pixel_noise: Some(PixelNoise::Gaussian { std_px: -1.0 }),
+            ..Default::default()
+        };
+        assert_eq!(keys(&neg), ["pixel_noise.std_px"]);
+        let wide = CameraConfig {
+            pixel_noise: Some(PixelNoise::Gaussian { std_px: 6.0 }),
+            ..Default::default()
+        };
+        assert_eq!(keys(&wide), ["pixel_noise_px"]);
+        let huge = CameraConfig {
+            pixel_noise_px: 50.0,
+            ..Default::default()
+        };
+        assert_eq!(keys(&huge), ["pixel_noise_px"]);
+        assert!(CameraConfig::default().issues().is_empty());
     }
 }

@@ -75,6 +75,9 @@ pub struct ExtractParams {
     pub sigma_c4_px: f64,
     /// σc5: minimum ID blob pixel count \[px\].
     pub sigma_c5_px: f64,
+    /// Noise allowance of the ID beacon's search radius \[px\]: added to the distance-dependent
+    /// ROI of §5.1.1.1 (L4415–4418), see [`Extractor::process`] step 3.
+    pub id_noise_margin_px: f64,
     /// Forget a marker not seen for this long \[s\].
     pub timeout_s: f64,
     /// Blob halo of the blob-size model \[px\] (to predict a beacon's pixel count).
@@ -300,7 +303,8 @@ impl Extractor {
             let x_id = slot.pose.apply(&p.layout.id_b);
             let range = slot.pose.t.norm();
             let lit = p.intr.project(&x_id).is_some_and(|px_id| {
-                let r = 3.0f64.max(0.15 * p.intr.f_px * p.layout.circumsphere_m / range);
+                let r = 3.0f64.max(0.15 * p.intr.f_px * p.layout.circumsphere_m / range)
+                    + p.id_noise_margin_px;
                 img.red
                     .iter()
                     .any(|b| b.area_px >= p.sigma_c5_px && (b.px - px_id).norm() < r)
