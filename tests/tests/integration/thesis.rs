@@ -797,10 +797,14 @@ fn s723_virtual_structure_at_1_mps_beats_leader_follower_at_half_the_speed() {
         assert!(est < 0.1, "seed {seed}: centre estimate off by {est:.3} m");
         // Heading (Eq 5.32 + 1 s low-pass) against the true formation heading (Procrustes fit),
         // while translating. Bound [documented, NOT a thesis-level result]: mean < 15°, worst
-        // < 30° (measured with the IR system when written: means 4.5–13.4°, worst 8–23°; Fig 7.18
+        // < 30° (measured with the IR system, seeds 0–2: means 3.2–9.7°, worst 14.8–15.3°; earlier
+        // versions 4.5–13.4°, worst 8–23°; Fig 7.18
         // shows a closer track). 5.32 attributes any angle between the formation's velocity and
         // the command to the heading, so every transient of the UAVs' velocity response reads
-        // as heading error; not diagnosed further.
+        // as heading error: separated from the other explanation on record (the UAVs' own
+        // motion frame) in `eq_5_32_heading_error_comes_from_velocity_transients_not_from_the_
+        // uavs_motion_frame` — small in cruise (1.8–4.6°), large at the start of a translation
+        // and in the approach to a goal.
         assert!(
             h_mean < 15.0 && h_max < 30.0,
             "seed {seed}: heading estimate error mean {h_mean:.1}°, max {h_max:.1}°"
@@ -837,4 +841,167 @@ fn virtual_structure_with_a_lossy_link_degrades_gracefully() {
             "seed {seed}: moved to {c:?} without commands"
         );
     }
+}
+
+/// Mean |error| [deg] of the Eq 5.32 heading estimate ψ̂_f and of the raw 5.32 reading with the
+/// true velocity, ψ_vel = ∠v − ∠u_vfh (v the UAVs' mean true velocity), against the shape's true
+/// orientation ψ_shape (2-D Procrustes of the UAV positions onto F), over one phase of
+/// Algorithm 2's translations.
+#[derive(Debug, Default, Clone, Copy)]
+struct HeadingPhase {
+    /// Σ |ψ̂_f − ψ_shape| and its steps.
+    est: (f64, usize),
+    /// Σ |ψ_vel − ψ_shape| over the steps where 5.32 reads (|v|, |u_vfh| > 0.15 m/s), and steps.
+    vel: (f64, usize),
+}
+
+impl HeadingPhase {
+    fn est(&self) -> f64 {
+        self.est.0 / self.est.1.max(1) as f64
+    }
+    fn vel(&self) -> f64 {
+        self.vel.0 / self.vel.1.max(1) as f64
+    }
+}
+
+/// Eq 5.32 in one virtual-structure run, split by the explanations on record.
+#[derive(Debug, Default)]
+struct HeadingRun {
+    /// The first 1.5 s of each translation (ψ̂_f carried over from the rotation before it, dead
+    /// reckoned with the issued u_wfz).
+    start: HeadingPhase,
+    /// Cruise: later, with |u_vfh| ≥ 0.9 v_max (a steady command).
+    cruise: HeadingPhase,
+    /// Approach: later, with |u_vfh| < 0.9 v_max (the command shrinking towards the goal; the
+    /// velocity lags it).
+    approach: HeadingPhase,
+    /// Mean |ψ_motion − ψ_shape| while translating, ψ_motion the circular mean of the UAVs' own
+    /// F_x estimates (yaw_i + angle of Î_Fx in L_i, Eq 5.28): the frame they execute u_vfh in.
+    motion_vs_shape: f64,
+    /// (mean, max) |ψ̂_f − ψ_shape| over every translating step [deg].
+    all: (f64, f64),
+}
+
+fn heading_run(cfg: &ScenarioConfig, seed: u64) -> HeadingRun {
+    use engine::control::steering::external::algorithm2::SteerMode;
+    let v_max = cfg.steering.external.v_max_mps;
+    let mut sim = Simulation::new(cfg, seed).unwrap();
+    let mut r = HeadingRun::default();
+    let (mut n, mut since_translate) = (0usize, 0.0);
+    let deg = |a: f64| engine::math::wrap_pi(a).abs().to_degrees();
+    while !sim.finished() {
+        sim.step().unwrap();
+        let Some(ext) = sim.external() else { break };
+        let translating = ext.mode() == SteerMode::Translate;
+        since_translate = if translating {
+            since_translate + sim.dt_ctrl()
+        } else {
+            0.0
+        };
+        if !translating || !sim.events().iter().any(|e| e.what == "steer") {
+            continue;
+        }
+        let s = sim.states();
+        let c = centroid(&sim);
+        let spec = sim.spec();
+        let (mut sc, mut cc, mut ms, mut mc) = (0.0, 0.0, 0.0, 0.0);
+        let mut v = nalgebra::Vector2::zeros();
+        for (i, st) in s.iter().enumerate() {
+            let (p, q) = (spec.pos_f[i], (st.pos_w - c).xy());
+            sc += p.x * q.y - p.y * q.x;
+            cc += p.dot(&q);
+            let m = engine::math::yaw(&st.q_wb) + sim.vehicles()[i].vs_interp.fx_angle_l;
+            ms += m.sin();
+            mc += m.cos();
+            v += st.vel_w.xy() / s.len() as f64;
+        }
+        let shape = sc.atan2(cc);
+        let (_, _, he) = sim.external_estimate().unwrap();
+        let u = ext.last_command().u_vfh();
+        let e = deg(he - shape);
+        let ph = if since_translate < 1.5 {
+            &mut r.start
+        } else if u.norm() >= 0.9 * v_max {
+            &mut r.cruise
+        } else {
+            &mut r.approach
+        };
+        ph.est = (ph.est.0 + e, ph.est.1 + 1);
+        if v.norm() > 0.15 && u.norm() > 0.15 {
+            let ev = deg(v.y.atan2(v.x) - u.y.atan2(u.x) - shape);
+            ph.vel = (ph.vel.0 + ev, ph.vel.1 + 1);
+        }
+        r.motion_vs_shape += deg(ms.atan2(mc) - shape);
+        r.all = (r.all.0 + e, r.all.1.max(e));
+        n += 1;
+    }
+    r.motion_vs_shape /= n.max(1) as f64;
+    r.all.0 /= n.max(1) as f64;
+    r
+}
+
+#[test]
+fn eq_5_32_heading_error_comes_from_velocity_transients_not_from_the_uavs_motion_frame() {
+    // Two explanations on record for the Eq 5.32 heading error against the shape (s723 test):
+    // (a) velocity transients — 5.32 reads ψ_f = ∠v − ∠u_vfh, which assumes the formation
+    // executes the command at once; (b) ψ̂_f follows the motion frame that the UAVs' own Î_Fx
+    // estimates (Eq 5.28) set, not the shape. They are separated by (b)'s own quantity,
+    // |ψ_motion − ψ_shape|, and by splitting each translation into its start (first 1.5 s, ψ̂_f
+    // carried over from the rotation before it), the cruise (|u_vfh| ≥ 0.9 v_max, a steady
+    // command) and the approach (the command shrinking towards the goal, the velocity lagging;
+    // below 0.15 m/s 5.32 stops reading and ψ̂_f is held). Measured when written (IR, seeds
+    // 0–5): |ψ_motion − ψ_shape| 0.06°; |ψ̂_f − ψ_shape| start 4.5–7.0°, cruise 1.8–4.6°,
+    // approach 2.3–11.4° (the raw reading with the true velocity: start 4.6–13.4°, cruise
+    // 1.8–4.3°, approach 3.1–5.6°). With the ideal sensor: the same pattern (cruise 2.9–4.3°,
+    // motion frame 0.12° off), so it is not the IR noise either. So (b) is refuted and (a)
+    // holds: the error is the printed law's during acceleration and deceleration (and the
+    // held estimate after them), not a defect (docs/MODEL.md §9 item 3).
+    let cfg = load_scenario("s723_virtual_structure_ir", &[]);
+    let (mut start, mut cruise, mut approach) = (0.0, 0.0, 0.0);
+    let seeds = 0..6u64;
+    for seed in seeds.clone() {
+        let r = heading_run(&cfg, seed);
+        eprintln!(
+            "5.32 seed {seed}: |ψ̂ − ψ_shape| start {:.1}° cruise {:.1}° approach {:.1}° (raw \
+             reading {:.1}° / {:.1}° / {:.1}°), |ψ_motion − ψ_shape| {:.2}°, all mean {:.1}° max \
+             {:.1}°",
+            r.start.est(),
+            r.cruise.est(),
+            r.approach.est(),
+            r.start.vel(),
+            r.cruise.vel(),
+            r.approach.vel(),
+            r.motion_vs_shape,
+            r.all.0,
+            r.all.1
+        );
+        assert!(r.cruise.est.1 > 50 && r.start.est.1 > 50 && r.approach.est.1 > 50);
+        // (b): the UAVs' motion frame is the shape's within 0.5° (the error is ≥ 4° on average).
+        assert!(
+            r.motion_vs_shape < 0.5,
+            "seed {seed}: motion frame {:.2}° off the shape",
+            r.motion_vs_shape
+        );
+        // (a): with a steady command the estimate is within 5° of the shape, and closer than
+        // at the start of the translation, after the rotation's transient.
+        assert!(
+            r.cruise.est() < 5.0 && r.cruise.est() < r.start.est(),
+            "seed {seed}: cruise {:.1}° vs start {:.1}°",
+            r.cruise.est(),
+            r.start.est()
+        );
+        start += r.start.est();
+        cruise += r.cruise.est();
+        approach += r.approach.est();
+    }
+    let k = seeds.count() as f64;
+    let (start, cruise, approach) = (start / k, cruise / k, approach / k);
+    eprintln!(
+        "5.32 mean over seeds: start {start:.1}°, cruise {cruise:.1}°, approach {approach:.1}°"
+    );
+    // Pooled over the seeds, both transient phases are worse than the cruise by ≥ 1.5×.
+    assert!(
+        start > 1.5 * cruise && approach > 1.5 * cruise,
+        "start {start:.1}°, cruise {cruise:.1}°, approach {approach:.1}°"
+    );
 }
