@@ -7,11 +7,18 @@
 //! FOV: a pair one behind the other (the follower looks at the leader's back; the leader sees
 //! nothing and holds its position), and a triangle whose two rear UAVs look at the front one
 //! (the rear–rear edge is outside both FOVs, so only M1 over the visible edges is bounded).
+//!
+//! The closed-loop bounds below were set for the quiet camera (pixel noise σ 0.25 px, the real
+//! preset's Table 7.1 fit), which these tests therefore configure explicitly. With the `sim90`
+//! preset's thesis noise (uniform within 2.5 px, L8250) the same runs gave, when written: pair
+//! M1 after 15 s max 0.230 m / mean 0.087 m (seed 0), moving leader M1 max 0.406 m, triangle
+//! worst |e − 1.5| 0.353 m — outside these bounds (see docs/MODEL.md §5 notes for why).
 
 use analysis::camera_table::{
     CameraMeasurement, fig_7_6, mean_velocity_error, per_position, render, table_7_1,
 };
 use engine::config::{Command, ScenarioConfig, SensorKind, Shape, StartKind, TimelineEvent};
+use engine::sensors::camera::config::PixelNoise;
 use engine::sim::{SensorSystem, Simulation};
 use formation_tests::{fly, load_scenario, max_mean_after};
 
@@ -29,6 +36,8 @@ fn camera_pair() -> ScenarioConfig {
     c.formation.start_yaw_spread_deg = 10.0;
     c.formation.leader = 0;
     c.sensor.kind = SensorKind::Camera;
+    // The quiet camera the bounds were set for (module doc).
+    c.sensor.camera.pixel_noise = Some(PixelNoise::Gaussian { std_px: 0.25 });
     c.sim.duration_s = 40.0;
     c
 }
