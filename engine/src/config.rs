@@ -432,6 +432,7 @@ impl ScenarioConfig {
             ("sensor", self.sensor.issues()),
             ("uncertainty", self.uncertainty.issues()),
             ("course", self.course.issues()),
+            ("steering", self.steering.issues()),
             ("metrics", self.metrics.issues()),
             (
                 "characterization",
@@ -463,6 +464,22 @@ impl ScenarioConfig {
                     .id_issues(n_uav)
                     .into_iter()
                     .map(|i| i.under("sensor.ir")),
+            );
+        }
+        // Cross-section: the course teleoperator's `course` path is the parametric course's
+        // centreline.
+        if self.steering.driver == crate::control::steering::Driver::TeleopCourse
+            && self.steering.teleop_course.path
+                == crate::control::steering::external::course_teleop::CoursePath::Course
+            && self.course.scenario2.is_none()
+        {
+            v.push(
+                ConfigIssue::new(
+                    "steering.teleop_course.path",
+                    "\"goals\" unless course.kind = \"scenario2\" (its centreline)",
+                    "\"course\"",
+                )
+                .with_help("set course.kind = \"scenario2\" with [course.scenario2]"),
             );
         }
         for (k, e) in self.timeline.iter().enumerate() {

@@ -72,13 +72,15 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: S724,
     },
     Departure {
-        name: "Scenario 2 driver",
-        key: None,
-        thesis: "a teleoperator commands the leader (LF) or all UAVs (VS) (L10424–10426)",
-        ours: "Algorithm 2 through waypoints (steering.driver = \"external\")",
-        engine_default: "timeline",
-        reproduction: "external (no switch yet: no teleoperator script for the course)",
-        scenarios: &[],
+        name: "Scenario 2 driver (Algorithm 2 is the variant s724_scenario2_algorithm2)",
+        key: Some("steering.driver"),
+        thesis: "a teleoperator commands the leader (LF) or all UAVs (VS), 1.0 m/s, 0.6 rad/s \
+                 (L10424–10426, L10448–10457)",
+        ours: "the course teleoperator, closed loop on the centreline (teleop_course); \
+               Algorithm 2 through waypoints (external) as a variant",
+        engine_default: "\"timeline\"",
+        reproduction: "\"teleop_course\"",
+        scenarios: &["s724_scenario2"],
     },
     Departure {
         name: "IR code distance (the reproduction keeps 4: 5 gives 18 codes, fewer than 32)",
@@ -132,7 +134,9 @@ mod tests {
     }
 
     /// Every key resolves in `ScenarioConfig` through `--set`, with its engine default and its
-    /// reproduction value; the shipped scenarios named resolve the reproduction value.
+    /// reproduction value (set on the first scenario named, whose set-up the value may need —
+    /// the course teleoperator needs the Scenario 2 course — or on `hover`); the shipped
+    /// scenarios named resolve the reproduction value.
     #[test]
     fn every_key_resolves_through_set() {
         let hover = scenario_path("hover");
@@ -141,8 +145,12 @@ mod tests {
                 assert!(d.reproduction.contains("no switch yet"), "{d:?}");
                 continue;
             };
+            let base = d
+                .scenarios
+                .first()
+                .map_or(hover.clone(), |s| scenario_path(s));
             for v in [d.engine_default, d.reproduction] {
-                let (_, resolved) = scenario::load_scenario(&hover, &[format!("{key}={v}")])
+                let (_, resolved) = scenario::load_scenario(&base, &[format!("{key}={v}")])
                     .unwrap_or_else(|e| panic!("{key}={v}: {e}"));
                 assert_eq!(
                     overrides::lookup(&resolved, key),

@@ -325,8 +325,10 @@ pub fn scene(run: &RunInfo) -> Result<Scene, AnalysisError> {
     Ok(Scene {
         spec,
         footprints: world.footprints(),
+        // A generated course (`kind = "scenario2"`) lists its segments only once resolved.
         segments: cfg
             .course
+            .resolved()
             .segments
             .iter()
             .map(|s| (s.name.clone(), s.polygon.clone()))

@@ -46,7 +46,7 @@ impl Simulation {
         let vehicles = (0..n).map(|i| vehicle(cfg, &spec, i, seed)).collect();
         let groups = hop_groups(&spec, spec.leader);
         let upstream = lost_leader_upstream(cfg, &spec, &groups);
-        let steering = Steering::new(&cfg.steering, &spec, n, seed, &mut world);
+        let steering = Steering::new(&cfg.steering, &cfg.course, &spec, n, seed, &mut world);
         Ok(Self {
             gains: FormationGains::from_config(&cfg.control),
             aperture: aperture_params(cfg),

@@ -11,6 +11,7 @@
 use super::SimEvent;
 use super::vehicle::Vehicle;
 use crate::control::formation::FormationSpec;
+use crate::control::steering::external::course_teleop::{CoursePath, CourseTeleop, observed_pose};
 use crate::control::steering::external::estimator::{noisy_centre, watched_heading};
 use crate::control::steering::external::link::CommandLink;
 use crate::control::steering::external::teleop::{PointsEvent, PointsTeleop, Teleop};
@@ -20,6 +21,7 @@ use crate::control::steering::{Driver, SteeringConfig, SteeringMode};
 use crate::dynamics::QuadState;
 use crate::math::{rot2, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, WORLD, stream};
+use crate::world::CourseConfig;
 use nalgebra::Vector3;
 
 /// Who produces the formation's motion command (`steering.driver`).
@@ -33,6 +35,8 @@ pub(super) enum SteeringDriver {
     Script(Teleop),
     /// The closed-loop random-points teleoperator (leader-follower with `closed_loop`).
     Points(PointsTeleop),
+    /// The Scenario 2 teleoperator, closed loop on the course (`teleop_course`).
+    Course(Box<CourseTeleop>),
 }
 
 /// The external system with what it needs to measure the formation centre.
@@ -80,9 +84,11 @@ pub(super) struct Steering {
 
 impl Steering {
     /// The driver and links of `st` for `spec`'s `n` UAVs; a random-points script draws its
-    /// points from `world` (the world stream, after the start positions).
+    /// points from `world` (the world stream, after the start positions); the course
+    /// teleoperator takes its path and its `clutter` segment from `course`.
     pub(super) fn new(
         st: &SteeringConfig,
+        course: &CourseConfig,
         spec: &FormationSpec,
         n: usize,
         seed: u64,
@@ -123,6 +129,22 @@ impl Steering {
                 } else {
                     SteeringDriver::Script(tp)
                 }
+            }
+            Driver::TeleopCourse => {
+                let tc = &st.teleop_course;
+                let (path, from_start) = match tc.path {
+                    CoursePath::Course => (
+                        course
+                            .scenario2
+                            .as_ref()
+                            .map(|s2| s2.centreline())
+                            .unwrap_or_default(),
+                        false,
+                    ),
+                    CoursePath::Goals => (st.goals.iter().map(|g| g.pos()).collect(), true),
+                };
+                let clutter = course.segment_polygon("clutter").unwrap_or_default();
+                SteeringDriver::Course(Box::new(CourseTeleop::new(tc, path, from_start, clutter)))
             }
         };
         let link_rng = |i: usize| stream(seed, i as u32, Purpose::Steering);
@@ -197,6 +219,14 @@ impl Steering {
                     (Some(tr), SteeringDriver::Script(tp)) => {
                         Some(tp.vs_command(tr, spec.height_m))
                     }
+                    (Some(_), SteeringDriver::Course(ct)) => {
+                        let (c, psi_f) = observed_pose(spec, states.iter().map(|s| s.pos_w.xy()));
+                        let cmd = ct.command(c, psi_f);
+                        if cmd.finished_now {
+                            events.push(course_done(t, spec.leader));
+                        }
+                        Some(CourseTeleop::vs_command(&cmd, psi_f, spec.height_m))
+                    }
                     _ => None,
                 }
                 .unwrap_or(VsCommand {
@@ -259,6 +289,15 @@ impl Steering {
                         let v_l = rot2(psi_f - psi_l, &v);
                         Some((Vector3::new(v_l.x, v_l.y, 0.0), w))
                     }
+                    SteeringDriver::Course(ct) => {
+                        let (c, psi_f) = observed_pose(spec, states.iter().map(|s| s.pos_w.xy()));
+                        let cmd = ct.command(c, psi_f);
+                        if cmd.finished_now {
+                            events.push(course_done(t, l));
+                        }
+                        let (v, w) = CourseTeleop::leader_command(&cmd, yaw(&s.q_wb));
+                        Some((Vector3::new(v.x, v.y, 0.0), w))
+                    }
                     SteeringDriver::Timeline => None,
                 };
                 if let Some(c) = cmd {
@@ -277,4 +316,13 @@ impl Steering {
 /// teleoperator watching sees.
 fn true_centre(states: &[QuadState]) -> Vector3<f64> {
     states.iter().fold(Vector3::zeros(), |a, s| a + s.pos_w) / states.len() as f64
+}
+
+/// The event of the course teleoperator reaching the end of its path.
+fn course_done(t: f64, uav: usize) -> SimEvent {
+    SimEvent {
+        t_s: t,
+        uav,
+        what: "course_done".into(),
+    }
 }

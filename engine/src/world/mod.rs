@@ -8,8 +8,11 @@
 //!
 //! The `[course]` section ([`CourseConfig`]) is defined here with the obstacles it lists.
 
+pub mod scenario2;
+
 use crate::issue::ConfigIssue;
 use nalgebra::{Vector2, Vector3};
+pub use scenario2::Scenario2Course;
 use serde::{Deserialize, Serialize};
 
 /// One obstacle.
@@ -93,7 +96,8 @@ pub struct ClutterConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CourseConfig {
-    /// The course's name (`empty`, `cluttered`, …): the `course` column.
+    /// The course's name (`empty`, `cluttered`, `scenario2`, …): the `course` column.
+    /// `scenario2` generates the §7.2.4 Scenario 2 course from `[course.scenario2]`.
     pub kind: String,
     /// Obstacles (`[[course.obstacles]]` with `kind = "cylinder" | "box" | "wall"`).
     pub obstacles: Vec<Obstacle>,
@@ -101,6 +105,9 @@ pub struct CourseConfig {
     pub segments: Vec<SegmentRegion>,
     /// Randomly placed clutter (cylinders drawn from the run's seed), added to `obstacles`.
     pub clutter: Option<ClutterConfig>,
+    /// The parametric Scenario 2 course (with `kind = "scenario2"`): its obstacles, clutter and
+    /// segments are generated, in addition to any `obstacles` listed.
+    pub scenario2: Option<Scenario2Course>,
     /// Radius of the UAV's body sphere for contacts with obstacles \[m\] [chosen: 0.25 m, the arm
     /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
     pub body_radius_m: f64,
@@ -113,6 +120,7 @@ impl Default for CourseConfig {
             obstacles: Vec::new(),
             segments: Vec::new(),
             clutter: None,
+            scenario2: None,
             body_radius_m: 0.25,
         }
     }
@@ -156,7 +164,52 @@ impl CourseConfig {
                 self.body_radius_m.to_string(),
             );
         }
+        match (&self.scenario2, self.kind == "scenario2") {
+            (Some(s2), true) => {
+                out.extend(s2.issues().into_iter().map(|i| i.under("scenario2")));
+                if !self.segments.is_empty() || self.clutter.is_some() {
+                    out.push(ConfigIssue::new(
+                        "segments",
+                        "no [[course.segments]] or [course.clutter] with kind = \"scenario2\" \
+                         (it generates them)",
+                        "given",
+                    ));
+                }
+            }
+            (None, true) => out.push(
+                ConfigIssue::new("scenario2", "a [course.scenario2] section", "none")
+                    .with_help("kind = \"scenario2\" generates the course from it"),
+            ),
+            (Some(_), false) => out.push(
+                ConfigIssue::new("kind", "\"scenario2\" with [course.scenario2]", &self.kind)
+                    .with_help("remove [course.scenario2] or set course.kind = \"scenario2\""),
+            ),
+            (None, false) => {}
+        }
         out
+    }
+}
+
+impl CourseConfig {
+    /// The course as flown: a `scenario2` course's generated obstacles, clutter and segments
+    /// added to the listed ones; any other course as it is.
+    pub fn resolved(&self) -> CourseConfig {
+        let mut c = self.clone();
+        if let Some(s2) = &self.scenario2 {
+            c.obstacles.extend(s2.obstacles());
+            c.segments = s2.segments();
+            c.clutter = Some(s2.clutter());
+        }
+        c
+    }
+
+    /// The polygon of the segment called `name`, if the resolved course has one.
+    pub fn segment_polygon(&self, name: &str) -> Option<Vec<[f64; 2]>> {
+        self.resolved()
+            .segments
+            .into_iter()
+            .find(|s| s.name == name)
+            .map(|s| s.polygon)
     }
 }
 
@@ -397,6 +450,7 @@ impl World {
 
     /// The world of a scenario's course for `seed`: its obstacles plus its clutter.
     pub fn for_course(course: &CourseConfig, seed: u64) -> Self {
+        let course = &course.resolved();
         let mut obstacles = course.obstacles.clone();
         if let Some(c) = &course.clutter {
             let mut rng = crate::rng::stream(seed, crate::rng::WORLD, crate::rng::Purpose::Clutter);
@@ -496,14 +550,23 @@ impl World {
             .position(|s| point_in_polygon(p, &s.polygon))
     }
 
+    /// Distance from the floor point `p` to the nearest obstacle footprint \[m\] (negative
+    /// inside one; infinite without obstacles).
+    pub fn clearance(&self, p: &Vector2<f64>) -> f64 {
+        self.shapes
+            .iter()
+            .map(|(s, _)| surface(s, p).0)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Segment names, in file order.
     pub fn segment_names(&self) -> impl Iterator<Item = &str> {
         self.segments.iter().map(|s| s.name.as_str())
     }
 }
 
-/// Even–odd rule.
-fn point_in_polygon(p: &Vector2<f64>, poly: &[[f64; 2]]) -> bool {
+/// Whether the floor point `p` lies inside `poly` (even-odd rule).
+pub fn point_in_polygon(p: &Vector2<f64>, poly: &[[f64; 2]]) -> bool {
     let mut inside = false;
     let n = poly.len();
     for k in 0..n {

@@ -20,6 +20,7 @@ pub mod virtual_structure;
 
 pub use virtual_structure::{CentreEstimate, VsCommand, interpret};
 
+use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 
 /// Steering mode (§5.2.2).
@@ -48,6 +49,9 @@ pub enum Driver {
     /// The leader (or the formation) to `random_points.n` random points at `speed_mps`, drawn
     /// from the world stream (§7.2.1/7.2.2).
     RandomPoints,
+    /// The §7.2.4 Scenario 2 teleoperator, closed loop on the course (L10424–10426,
+    /// L10448–10457): `steering.teleop_course` (`external::course_teleop`).
+    TeleopCourse,
 }
 
 /// "Random points" driver parameters.
@@ -109,6 +113,8 @@ pub struct SteeringConfig {
     pub leader_full_script: bool,
     /// Random-points driver.
     pub random_points: RandomPointsConfig,
+    /// The Scenario 2 course teleoperator (`driver = "teleop_course"`).
+    pub teleop_course: external::course_teleop::TeleopCourseConfig,
     /// Command link (perfect by default, as in the thesis).
     pub link: external::link::Link,
     /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
@@ -139,10 +145,38 @@ impl Default for SteeringConfig {
             teleop_leader: Vec::new(),
             leader_full_script: false,
             random_points: RandomPointsConfig::default(),
+            teleop_course: Default::default(),
             link: Default::default(),
             centre_estimate: Default::default(),
             rotation_compensation: true,
             normalise_axis: true,
         }
+    }
+}
+
+impl SteeringConfig {
+    /// Semantic checks of the section, keys relative to it (the root places them under
+    /// `steering`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut out: Vec<ConfigIssue> = self
+            .teleop_course
+            .issues()
+            .into_iter()
+            .map(|i| i.under("teleop_course"))
+            .collect();
+        if self.driver == Driver::TeleopCourse
+            && self.teleop_course.path == external::course_teleop::CoursePath::Goals
+            && self.goals.is_empty()
+        {
+            out.push(
+                ConfigIssue::new(
+                    "goals",
+                    "at least one [[steering.goals]] for teleop_course.path = \"goals\"",
+                    "none",
+                )
+                .with_help("or set steering.teleop_course.path = \"course\""),
+            );
+        }
+        out
     }
 }

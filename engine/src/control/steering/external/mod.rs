@@ -8,13 +8,14 @@
 //!
 //! **Where each part lives.** The estimate of the formation (Eqs 5.30–5.32) in `estimator.rs`;
 //! Algorithm 2, one core for both variants, in `algorithm2.rs`; the scripted and closed-loop
-//! teleoperators in `teleop.rs`; the command link in `link.rs`. This file holds the goals, the
+//! teleoperators in `teleop.rs`, the Scenario 2 course teleoperator in `course_teleop.rs`; the command link in `link.rs`. This file holds the goals, the
 //! parameters and [`ExternalSystem`], which runs the estimator and Algorithm 2 over the goal
 //! list.
 //!
 //! Randomness only from rngs passed in.
 
 pub mod algorithm2;
+pub mod course_teleop;
 pub mod estimator;
 pub mod link;
 pub mod teleop;
