@@ -221,3 +221,40 @@ fn scenario2_avoidance_option_reduces_obstacle_contacts() {
     assert!(off > 0, "the course must bring the formation into contact");
     assert!(on < off, "avoidance: {on} contacts vs {off} without");
 }
+
+#[test]
+fn scenario2_teleoperator_takes_the_virtual_structure_round_the_whole_course() {
+    // §7.2.4 (L10424–10426, L10448–10457): the teleoperator moves the formation round the
+    // course. With the thesis's laws the structure turns at only ≈ 25 % of u_wfz, yet the
+    // operator, steering the velocity by the formation's observed heading, must bring it
+    // through every segment in the course's order and back to the start, near the commanded
+    // speed. (Algorithm 2 on the same course and laws, s724_scenario2_algorithm2, seed 1, is
+    // still in curve2 at 200 s: it rotates in place until the heading is within th1.)
+    let cfg = load_scenario("s724_scenario2", &["steering.mode=virtual_structure"]);
+    let rec = run_scenario(&cfg, 2, &RunOptions::default());
+    let row = rec.run.expect("a runs row");
+    assert_eq!(row.status.as_str(), "ok", "{:?}", row.error);
+    let mut order: Vec<(f64, &str)> = rec
+        .segments
+        .iter()
+        .filter(|s| s.segment != "start" && s.t_enter_s.is_finite())
+        .map(|s| (s.t_enter_s, s.segment.as_str()))
+        .collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let names: Vec<&str> = order.iter().map(|o| o.1).collect();
+    eprintln!(
+        "Scenario 2 VS teleoperated, seed 2: {order:?}, speed ratio {:?}",
+        row.follow_speed_ratio
+    );
+    assert_eq!(
+        names,
+        ["bottleneck", "curve1", "curve2", "clutter", "return"]
+    );
+    // Back in `start` after the return leg: its exit is after the return leg's entry.
+    let start = rec.segments.iter().find(|s| s.segment == "start").unwrap();
+    assert!(start.t_exit_s > order[4].0, "{start:?}");
+    // Measured 0.88 on seed 1: the operator commands 1.0 m/s and the structure keeps up to
+    // within a quarter.
+    let ratio = row.follow_speed_ratio.expect("commanded motion");
+    assert!(ratio > 0.75, "achieved / commanded speed {ratio}");
+}
