@@ -164,15 +164,25 @@ struct Path {
 
 impl Path {
     fn new(pts: Vec<Vector2<f64>>) -> Self {
-        let mut s = Vec::with_capacity(pts.len());
+        let mut p = Self {
+            s: Vec::with_capacity(pts.len() + 1),
+            pts,
+        };
+        p.measure();
+        p
+    }
+
+    /// Recomputes the cumulative arc lengths (within the capacity reserved, so without
+    /// allocating once `s` holds one more slot than `pts` needs).
+    fn measure(&mut self) {
+        self.s.clear();
         let mut acc = 0.0;
-        for (k, p) in pts.iter().enumerate() {
+        for k in 0..self.pts.len() {
             if k > 0 {
-                acc += (p - pts[k - 1]).norm();
+                acc += (self.pts[k] - self.pts[k - 1]).norm();
             }
-            s.push(acc);
+            self.s.push(acc);
         }
-        Self { pts, s }
     }
 
     fn len(&self) -> f64 {
@@ -235,9 +245,10 @@ const SEARCH_AHEAD_M: f64 = 4.0;
 #[derive(Clone, Debug, PartialEq)]
 pub struct CourseTeleop {
     p: TeleopCourseConfig,
-    /// The path's points before anchoring (for `goals`, the start is prepended at steer time).
-    raw: Vec<Vector2<f64>>,
-    path: Option<Path>,
+    /// The path (for `goals`, its first point is the centre at the first step: room for it is
+    /// reserved here, so the simulation step never allocates).
+    path: Path,
+    /// The first point is still to be taken from the centre at the first step.
     prepend_start: bool,
     clutter: Vec<[f64; 2]>,
     progress: f64,
@@ -265,10 +276,11 @@ impl CourseTeleop {
         prepend_start: bool,
         clutter: Vec<[f64; 2]>,
     ) -> Self {
+        let mut pts = Vec::with_capacity(path.len() + 1);
+        pts.extend(path);
         Self {
             p: p.clone(),
-            raw: path,
-            path: None,
+            path: Path::new(pts),
             prepend_start,
             clutter,
             progress: 0.0,
@@ -276,9 +288,9 @@ impl CourseTeleop {
         }
     }
 
-    /// Progress along the path \[m\] and the path length \[m\] (0 before the first step).
+    /// Progress along the path \[m\] and the path length \[m\].
     pub fn progress(&self) -> (f64, f64) {
-        (self.progress, self.path.as_ref().map_or(0.0, Path::len))
+        (self.progress, self.path.len())
     }
 
     /// Whether the end of the path was reached.
@@ -294,17 +306,12 @@ impl CourseTeleop {
             turn: 0.0,
             finished_now: false,
         };
-        if self.path.is_none() {
-            let mut pts = Vec::with_capacity(self.raw.len() + 1);
-            if self.prepend_start {
-                pts.push(c);
-            }
-            pts.extend(self.raw.iter().copied());
-            self.path = Some(Path::new(pts));
+        if self.prepend_start {
+            self.prepend_start = false;
+            self.path.pts.insert(0, c);
+            self.path.measure();
         }
-        let Some(path) = self.path.as_ref() else {
-            return stop;
-        };
+        let path = &self.path;
         if self.done || path.len() <= 0.0 {
             return stop;
         }
