@@ -190,7 +190,11 @@ fn scenario2_avoidance_option_reduces_obstacle_contacts() {
     // (contacts without → with avoidance): with both additions 24+29 → 7+17; with only
     // rotation compensation 16+21 → 20+12; with only delay compensation 5+4 → 5+3; with the
     // thesis's laws (the shipped scenario) 4+2 → 17+14 — there avoidance *adds* contacts, a
-    // result of its own, not asserted here.
+    // result of its own, not asserted here. Those figures, and this test, are for the driver the
+    // term was designed with, Algorithm 2 (now the variant s724_scenario2_algorithm2, same
+    // course). Under the thesis's teleoperator (s724_scenario2) the claim does not hold: with
+    // both additions, seeds 0–1, 49 contacts without avoidance → 58 with (measured, not
+    // asserted).
     let plan: Vec<(bool, u64)> = [false, true]
         .iter()
         .flat_map(|&on| (0..2).map(move |s| (on, s)))
@@ -199,7 +203,7 @@ fn scenario2_avoidance_option_reduces_obstacle_contacts() {
         .par_iter()
         .map(|&(on, seed)| {
             let cfg = load_scenario(
-                "s724_scenario2",
+                "s724_scenario2_algorithm2",
                 &[
                     "steering.mode=virtual_structure",
                     "steering.rotation_compensation=true",
@@ -220,4 +224,41 @@ fn scenario2_avoidance_option_reduces_obstacle_contacts() {
     eprintln!("Scenario 2 VS contacts: without avoidance {off}, with {on}");
     assert!(off > 0, "the course must bring the formation into contact");
     assert!(on < off, "avoidance: {on} contacts vs {off} without");
+}
+
+#[test]
+fn scenario2_teleoperator_takes_the_virtual_structure_round_the_whole_course() {
+    // §7.2.4 (L10424–10426, L10448–10457): the teleoperator moves the formation round the
+    // course. With the thesis's laws the structure turns at only ≈ 25 % of u_wfz, yet the
+    // operator, steering the velocity by the formation's observed heading, must bring it
+    // through every segment in the course's order and back to the start, near the commanded
+    // speed. (Algorithm 2 on the same course and laws, s724_scenario2_algorithm2, seed 1, is
+    // still in curve2 at 200 s: it rotates in place until the heading is within th1.)
+    let cfg = load_scenario("s724_scenario2", &["steering.mode=virtual_structure"]);
+    let rec = run_scenario(&cfg, 2, &RunOptions::default());
+    let row = rec.run.expect("a runs row");
+    assert_eq!(row.status.as_str(), "ok", "{:?}", row.error);
+    let mut order: Vec<(f64, &str)> = rec
+        .segments
+        .iter()
+        .filter(|s| s.segment != "start" && s.t_enter_s.is_finite())
+        .map(|s| (s.t_enter_s, s.segment.as_str()))
+        .collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let names: Vec<&str> = order.iter().map(|o| o.1).collect();
+    eprintln!(
+        "Scenario 2 VS teleoperated, seed 2: {order:?}, speed ratio {:?}",
+        row.follow_speed_ratio
+    );
+    assert_eq!(
+        names,
+        ["bottleneck", "curve1", "curve2", "clutter", "return"]
+    );
+    // Back in `start` after the return leg: its exit is after the return leg's entry.
+    let start = rec.segments.iter().find(|s| s.segment == "start").unwrap();
+    assert!(start.t_exit_s > order[4].0, "{start:?}");
+    // Measured 0.88 on seed 1: the operator commands 1.0 m/s and the structure keeps up to
+    // within a quarter.
+    let ratio = row.follow_speed_ratio.expect("commanded motion");
+    assert!(ratio > 0.75, "achieved / commanded speed {ratio}");
 }
