@@ -307,6 +307,7 @@ mod tests {
             swept: Vec::new(),
             rows: rs.to_vec(),
             duplicates: 0,
+            warnings: Vec::new(),
         };
         let cell = &by_cell(&runs)[0];
         assert_eq!(

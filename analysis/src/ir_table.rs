@@ -67,8 +67,9 @@ pub fn load_rows(dir: &Path, sensor: &str) -> Result<Vec<MeasRow>, AnalysisError
     let mut out = Vec::new();
     // Poses are keyed per run (see `load::run_keyed_pose`).
     let mut runs: Vec<String> = Vec::new();
-    for path in load::table_files(dir, Table::Measurements)? {
-        for b in load::read_batches(&path)? {
+    let checked = crate::integrity::checked(dir, &[Table::Measurements])?;
+    for path in checked.files(dir, Table::Measurements)? {
+        for b in checked.read_kept(&path)? {
             let f64s = |c| load::col::<Float64Array>(&b, c, &path);
             let sens = load::col::<StringArray>(&b, &mc::SENSOR, &path)?;
             let pose = load::col::<Int64Array>(&b, &mc::POSE, &path)?;

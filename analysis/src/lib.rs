@@ -14,6 +14,7 @@
 
 pub mod aggregate;
 pub mod camera_table;
+pub mod integrity;
 pub mod ir_table;
 pub mod load;
 pub mod measured;
@@ -57,6 +58,15 @@ pub enum AnalysisError {
         /// The run.
         run_id: String,
         /// The parse error.
+        message: String,
+    },
+    /// Two copies of one run differ: a determinism defect (CONTRACT.md "Integrity").
+    #[error("{}: {message}; runs are deterministic, so this is a defect of the simulator or of \
+             the files: report it, and move one copy with its batch to _quarantine/ to go on", path.display())]
+    Determinism {
+        /// The dataset.
+        path: std::path::PathBuf,
+        /// The run, the columns and both values.
         message: String,
     },
     /// The directory holds no `runs` table.

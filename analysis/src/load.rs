@@ -1,9 +1,10 @@
 //! Loading a dataset's tables (CONTRACT.md "Output dataset") into memory, the first stage of
 //! every report: the files of a table, their batches, and typed access to the columns defined in
 //! [`crate::schema`]; the `runs` rows with the columns the aggregates need, the swept columns that
-//! define a cell, and one row per `run_id` (a repeated id is counted and dropped, so a damaged
-//! dataset cannot be double counted); the `segments` rows; and the per-run keying of the
-//! characterisation poses of `measurements`.
+//! define a cell, and one row per `run_id` (the extra copies of a run are checked to agree bit
+//! for bit and dropped, files that cannot be trusted are skipped with a warning:
+//! [`crate::integrity`]); the `segments` rows; and the per-run keying of the characterisation
+//! poses of `measurements`.
 
 use std::cmp::Ordering;
 use std::collections::HashSet;
@@ -135,8 +136,10 @@ pub struct Runs {
     pub swept: Vec<String>,
     /// One row per run id.
     pub rows: Vec<Run>,
-    /// Rows dropped because their run id was already seen.
+    /// Rows dropped because their run id was already seen (identical extra copies).
     pub duplicates: usize,
+    /// Files skipped and copies dropped, as warnings for the report.
+    pub warnings: Vec<String>,
 }
 
 /// The final (non-hidden) Parquet files of `DIR/<table>/`, sorted; empty when there are none.
@@ -305,10 +308,12 @@ fn value_at(c: &dyn Array, i: usize) -> Value {
 
 /// Loads `DIR/runs/*.parquet`.
 pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
-    let files = table_files(dir, Table::Runs)?;
-    if files.is_empty() {
+    if table_files(dir, Table::Runs)?.is_empty() {
         return Err(AnalysisError::NotADataset(dir.to_owned()));
     }
+    // The companions are checked too, so the warnings count their dropped copies.
+    let checked = crate::integrity::checked(dir, &[Table::Segments, Table::Measurements])?;
+    let files = checked.files(dir, Table::Runs)?;
     let mut swept: Option<Vec<String>> = None;
     let mut rows = Vec::new();
     let mut seen = HashSet::new();
@@ -317,6 +322,7 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
     for f in &files {
         for b in read_batches(f)? {
             let schema = b.schema();
+            let kept = |id: &str| checked.keeps(f, id);
             let columns: Vec<String> = schema.fields().iter().map(|x| x.name().clone()).collect();
             let keys = swept
                 .get_or_insert_with(|| swept_keys(dir, &columns))
@@ -348,7 +354,7 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
                 .collect();
             for i in 0..b.num_rows() {
                 let id = ids.value(i).to_string();
-                if !seen.insert(id.clone()) {
+                if !kept(&id) || !seen.insert(id.clone()) {
                     duplicates += 1;
                     continue;
                 }
@@ -389,6 +395,7 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
         swept: swept.unwrap_or_default(),
         rows,
         duplicates,
+        warnings: checked.warnings(),
     })
 }
 
@@ -412,8 +419,9 @@ pub struct SegmentRow {
 /// Reads `DIR/segments/` (empty when the table is absent).
 pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
     let mut out = Vec::new();
-    for f in table_files(dir, Table::Segments)? {
-        for b in read_batches(&f)? {
+    let checked = crate::integrity::checked(dir, &[Table::Segments])?;
+    for f in checked.files(dir, Table::Segments)? {
+        for b in checked.read_kept(&f)? {
             let id = col::<StringArray>(&b, &sc::RUN_ID, &f)?;
             let seg = col::<StringArray>(&b, &sc::SEGMENT, &f)?;
             let t = col::<Float64Array>(&b, &sc::T_ENTER_S, &f)?;

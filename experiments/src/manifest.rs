@@ -285,6 +285,11 @@ fn git_state() -> (Option<String>, Option<bool>) {
     (rev, dirty)
 }
 
+/// This machine's host name, or `unknown` (lock files, quarantine notes).
+pub fn host_name() -> String {
+    hostname().unwrap_or_else(|| "unknown".into())
+}
+
 fn hostname() -> Option<String> {
     let clean = |s: String| Some(s.trim().to_string()).filter(|s| !s.is_empty());
     std::fs::read_to_string("/proc/sys/kernel/hostname")

@@ -1,7 +1,9 @@
 # A formation sweep as a Kubernetes Indexed Job: pod i runs shard i+1 of N
 # (`--shard auto` reads JOB_COMPLETION_INDEX; `--shards` must equal `completions`).
 # All pods write into one ReadWriteMany volume; files are written atomically and named per
-# shard and process, so they never collide, and a restarted pod resumes (`--resume`).
+# shard and process, so they never collide, and a restarted pod resumes (`--resume`). Two pods
+# of one index alive at once (a node lost, not dead): the second is refused by the shard's lock
+# in DIR (exit 2) and retried by the Job; the lock is released when the first process dies.
 #
 #   kubectl apply -f sweeps/cluster/k8s-indexed-job.yaml -l step=shards     # the shards
 #   kubectl wait --for=condition=complete --timeout=24h job/formation-sweep

@@ -8,7 +8,10 @@
 # - The binary is $FORMATION, else `formation` on PATH.
 # - Each task runs `formation sweep SWEEP --out DIR --shard auto --resume`: the shard comes from
 #   SLURM_ARRAY_TASK_ID/_MIN/_COUNT, the parallelism from SLURM_CPUS_PER_TASK (`-c`), and a
-#   requeued or re-submitted task continues where it stopped.
+#   requeued or re-submitted task continues where it stopped. A second task handed the same
+#   shard while the first still runs (a misconfigured array, a requeue racing its original) is
+#   refused with exit 2 by the shard's lock in DIR, naming the holder; the lock dies with its
+#   holder, so a requeue after a kill starts at once.
 # - The first task submits the finalize step once, as a job depending on the whole array with
 #   `afterany` (so it runs even when some runs or tasks failed): it checks that every planned run
 #   has a row, merges the shard manifests into DIR/manifest.json and writes DIR/_SUCCESS.

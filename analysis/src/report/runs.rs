@@ -93,12 +93,7 @@ fn cells_section(runs: &load::Runs, stats: &[CellStats]) -> Section {
              recover, diverged or panicked, % of all runs (Wilson 95 % interval).",
         stats.len()
     )];
-    if runs.duplicates > 0 {
-        notes.push(format!(
-            "warning: {} rows repeat a run_id and were ignored",
-            runs.duplicates
-        ));
-    }
+    notes.extend(runs.warnings.iter().cloned());
     Section {
         title: format!(
             "M1 and M2 per cell — sweep {}",

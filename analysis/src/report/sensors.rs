@@ -45,9 +45,10 @@ pub(crate) fn camera_rows(dir: &Path) -> Result<Option<Vec<CameraMeasurement>>, 
     if files.is_empty() {
         return Ok(None);
     }
+    let checked = crate::integrity::checked(dir, &[DataTable::Measurements])?;
     let mut batches = Vec::new();
-    for f in &files {
-        batches.extend(load::read_batches(f)?);
+    for f in checked.files(dir, DataTable::Measurements)? {
+        batches.extend(checked.read_kept(&f)?);
     }
     let rows = camera_table::rows_from_batches(&batches).map_err(|e| AnalysisError::Format {
         path: dir.join(DataTable::Measurements.dir_name()),

@@ -48,6 +48,10 @@ pub fn run(a: ReportArgs) -> Result<u8, CliError> {
                     p.display()
                 )));
             }
+            // Two copies of a run that differ: refused, as `--finalize` refuses them.
+            Err(e @ analysis::AnalysisError::Determinism { .. }) => {
+                return Err(CliError::Usage(e.to_string()));
+            }
             Err(e) => return Err(CliError::Runner(e.to_string())),
         }
     }

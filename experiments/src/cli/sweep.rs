@@ -17,8 +17,11 @@ use crate::output::{DatasetWriter, SweptType};
 use crate::record::SweptValue;
 use crate::sweep::dataset::{self, DirError, Shard};
 use crate::sweep::exec::{self, ExecParams};
+use crate::sweep::lock::{self, Role};
 use crate::sweep::plan::{SweepPlan, describe_cell};
 use crate::sweep::progress::{Progress, format_duration};
+use crate::sweep::quarantine;
+use crate::sweep::recheck::Written;
 
 /// Arguments of `formation sweep`.
 #[derive(Debug, Args)]
@@ -108,25 +111,51 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
     let base = manifest_of(&plan, shard, jobs, started);
 
     if a.finalize {
-        return finalize(&plan, &out, base, a.quiet);
+        return finalize(&plan, &out, base, &a);
     }
     if a.dry_run {
         return dry_run(&plan, &out, shard, &mine, a.retry_failed);
     }
 
-    dataset::prepare_dir(
+    let checks = Instant::now();
+    let resume_cmd = command(&a, &out, " --resume", true);
+    let lock = dataset::prepare_dir(
         &out,
         &plan.fingerprint(),
         &plan.swept_columns(),
         shard,
         resume,
         a.force,
+        &resume_cmd,
     )
     .map_err(dir_err)?;
-    dataset::clean_temporaries(&out, shard).map_err(dir_err)?;
+    if lock.unsupported {
+        eprintln!(
+            "warning: {} does not support file locks (a network file system?): another writer \
+             of this shard would not be refused; the re-checks before every batch still keep \
+             one row per run",
+            out.display()
+        );
+    }
+    // Without working locks another writer of this shard may be alive: only day-old
+    // temporaries are surely dead.
+    dataset::clean_temporaries(&out, shard, !lock.unsupported).map_err(dir_err)?;
 
-    // What DIR already holds of this shard.
+    // What DIR already holds, once the files that cannot be trusted are out of the way.
     let existing = if resume {
+        let planned: HashSet<String> = plan.runs.iter().map(|r| r.run_id.clone()).collect();
+        // A lone companion is torn only if its writer is dead: ours (we hold our shard's lock),
+        // or any when unsharded (we hold DIR alone); without working locks, none is known dead.
+        let ended = |name: &str| {
+            !lock.unsupported && (shard.n == 1 || dataset::file_shard(name) == Some(shard))
+        };
+        let checked =
+            quarantine::check(&out, &plan.fingerprint(), &planned, &ended).map_err(dir_err)?;
+        if !a.quiet {
+            for l in checked.lines(&out) {
+                eprintln!("{l}");
+            }
+        }
         dataset::scan(&out).map_err(dir_err)?
     } else {
         dataset::Existing::default()
@@ -183,8 +212,18 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
     };
     manifest.write(&out, &manifest_name)?;
 
+    let written_ids: HashSet<String> = existing
+        .rows
+        .keys()
+        .filter(|id| !retry.contains(*id))
+        .cloned()
+        .collect();
+    let written = Written::new(&out, existing.files.iter().cloned(), written_ids);
+    let checks_s = checks.elapsed().as_secs_f64();
+
     let prefix = dataset::process_prefix(shard);
-    let mut writer = DatasetWriter::create(&out, &prefix, plan.swept_columns())?;
+    let mut writer = DatasetWriter::create(&out, &prefix, plan.swept_columns())?
+        .with_fingerprint(&plan.fingerprint());
     let mut progress = Progress::new(todo.len() as u64, kept.skipped, a.quiet);
     let res = exec::execute(
         &plan,
@@ -198,16 +237,20 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         },
         &STOP,
         &mut progress,
+        &written,
     );
     progress.finish();
+    drop(written);
 
+    // Runs another writer wrote meanwhile are in DIR too (their statuses are counted by
+    // --finalize, which reads them).
     let counts = SweepCounts {
         planned: mine.len() as u64,
-        written: kept.skipped + res.ran,
+        written: kept.skipped + res.ran + res.already_written,
         ok: kept.ok + res.ok,
         diverged: kept.diverged + res.diverged,
         panicked: kept.panicked + res.panicked,
-        skipped: kept.skipped,
+        skipped: kept.skipped + res.already_written,
         ran: res.ran,
     };
     let state = if res.error.is_some() {
@@ -244,9 +287,19 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         } else {
             String::new()
         };
+        let others = if res.already_written > 0 {
+            format!(
+                ", {} skipped (written by another writer meanwhile)",
+                res.already_written
+            )
+        } else {
+            String::new()
+        };
+        let check_s = checks_s + res.recheck.seconds;
         eprintln!(
             "{state}: sweep `{}`{shard_txt}: {} of {} runs written ({} run now, {} already \
-             done), {} ok{fail_txt}; {} wall, {:.1} runs/s -> {}",
+             done{others}), {} ok{fail_txt}; {} wall, {:.1} runs/s; locks and checks {:.3} s \
+             ({} re-checks, {:.2} % of wall) -> {}",
             plan.name,
             counts.written,
             counts.planned,
@@ -259,6 +312,9 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
             } else {
                 0.0
             },
+            check_s,
+            res.recheck.looks,
+            100.0 * check_s / wall.max(1e-9),
             out.display()
         );
     }
@@ -281,10 +337,20 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         let ids: Vec<&str> = plan.runs.iter().map(|r| r.run_id.as_str()).collect();
         let mut merged = manifest.clone();
         merged.files.clear();
-        let fin = dataset::finalize(&out, &ids, merged).map_err(dir_err)?;
+        let t = Instant::now();
+        let fin = dataset::finalize(&out, &ids, merged, &resume_cmd).map_err(dir_err)?;
+        drop(lock);
+        if !a.quiet {
+            report_checks(&fin, &out);
+            eprintln!(
+                "checked every file and finalized in {:.3} s",
+                t.elapsed().as_secs_f64()
+            );
+        }
         if !fin.success && !a.quiet {
             eprintln!(
-                "warning: {} planned runs have no row in {} (e.g. {}); not writing _SUCCESS",
+                "warning: {} planned runs have no row in {} (e.g. {}); not writing _SUCCESS; \
+                 run: {resume_cmd}",
                 fin.n_missing,
                 out.display(),
                 fin.missing.join(", ")
@@ -298,6 +364,39 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         );
     }
     Ok(if failed > 0 { EXIT_FAILED } else { EXIT_OK })
+}
+
+/// `formation sweep S --out D [--set ...] [shard flags]EXTRA`, the command a message names.
+fn command(a: &SweepArgs, out: &Path, extra: &str, with_shard: bool) -> String {
+    let mut c = format!(
+        "formation sweep {} --out {}",
+        a.sweep.display(),
+        out.display()
+    );
+    for kv in &a.sets {
+        c.push_str(&format!(" --set {kv}"));
+    }
+    if with_shard {
+        c.push_str(&shard_flag(a));
+    }
+    c.push_str(extra);
+    c
+}
+
+/// What the checks before finalizing did, on stderr.
+fn report_checks(fin: &dataset::Finalized, out: &Path) {
+    for l in &fin.quarantined {
+        eprintln!("{l}");
+    }
+    if fin.deduplicated_runs > 0 {
+        eprintln!(
+            "{} runs had identical extra copies in {} (bit for bit but wall_time_s): kept one \
+             of each, dropped {} rows",
+            fin.deduplicated_runs,
+            out.display(),
+            fin.dropped
+        );
+    }
 }
 
 fn shard_flag(a: &SweepArgs) -> String {
@@ -323,8 +422,9 @@ fn finalize(
     plan: &SweepPlan,
     out: &Path,
     mut base: SweepManifest,
-    quiet: bool,
+    a: &SweepArgs,
 ) -> Result<u8, CliError> {
+    let quiet = a.quiet;
     if !out.is_dir() {
         return Err(CliError::Usage(format!(
             "--finalize: {} is not a directory (no sweep was written there)",
@@ -334,7 +434,15 @@ fn finalize(
     base.shard = None;
     base.finished_utc = None;
     let ids: Vec<&str> = plan.runs.iter().map(|r| r.run_id.as_str()).collect();
-    let fin = dataset::finalize(out, &ids, base).map_err(dir_err)?;
+    let resume_cmd = command(a, out, " --resume", false);
+    let finalize_cmd = command(a, out, " --finalize", false);
+    let t = Instant::now();
+    let _lock = lock::acquire(out, Role::Finalize, &finalize_cmd).map_err(dir_err)?;
+    let fin = dataset::finalize(out, &ids, base, &resume_cmd).map_err(dir_err)?;
+    let took = t.elapsed().as_secs_f64();
+    if !quiet {
+        report_checks(&fin, out);
+    }
     let c = &fin.counts;
     let failed = c.diverged + c.panicked;
     if !quiet {
@@ -361,20 +469,23 @@ fn finalize(
             },
             out.display()
         );
+        eprintln!("checked every file and finalized in {took:.3} s");
     }
     if !fin.duplicates.is_empty() {
         eprintln!(
-            "error: {} run ids have more than one row in {} (e.g. {}); _SUCCESS not written",
+            "error: {} run ids have more than one row in one file of {} (e.g. {}); _SUCCESS \
+             not written; move that file's batch to {}/ and run: {resume_cmd}",
             fin.duplicates.len(),
             out.display(),
-            fin.duplicates[0]
+            fin.duplicates[0],
+            out.join(quarantine::QUARANTINE).display()
         );
         return Ok(EXIT_FAILED);
     }
     if !fin.success {
         eprintln!(
             "error: {} planned runs have no row (e.g. {}); re-run the missing shards with \
-             --resume, then --finalize again",
+             --resume (or all of them at once: {resume_cmd}), then: {finalize_cmd}",
             fin.n_missing,
             fin.missing.join(", ")
         );

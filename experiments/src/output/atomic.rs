@@ -47,7 +47,7 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> 
 }
 
 /// Makes a directory's entries (a rename, a removal) durable.
-pub(super) fn sync_dir(dir: &Path) -> Result<(), OutputError> {
+pub fn sync_dir(dir: &Path) -> Result<(), OutputError> {
     // Directories can be opened and fsync'd on Unix; elsewhere this is best effort.
     #[cfg(unix)]
     {

@@ -25,11 +25,14 @@ mod schema;
 mod writer;
 
 pub use analysis::schema::Table;
-pub use atomic::{write_atomic, write_bytes_atomic};
+pub use atomic::{sync_dir, write_atomic, write_bytes_atomic};
 pub use batch::{measurements_batch, runs_batch, segments_batch, series_batch};
-pub use reader::{file_schema, read_run_ids, read_run_ids_in, read_runs, read_table, table_files};
+pub use reader::{
+    file_fingerprint, file_schema, read_run_ids, read_run_ids_in, read_runs, read_table,
+    table_files,
+};
 pub use schema::{SweptType, schema};
-pub use writer::{DatasetWriter, drop_rows, write_parquet};
+pub use writer::{DatasetWriter, FINGERPRINT_KEY, drop_rows, write_parquet, write_parquet_with};
 
 /// Writing or reading a dataset failed. Every variant names the path.
 #[derive(Debug, thiserror::Error)]

@@ -110,6 +110,20 @@ pub fn read_run_ids_in(path: &Path) -> Result<Vec<(String, String)>, OutputError
     Ok(out)
 }
 
+/// The sweep fingerprint in a Parquet file's key-value metadata (`None` when the file has none
+/// or does not read).
+pub fn file_fingerprint(path: &Path) -> Option<String> {
+    let file = File::open(path).ok()?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(file).ok()?;
+    b.metadata()
+        .file_metadata()
+        .key_value_metadata()?
+        .iter()
+        .find(|k| k.key == super::FINGERPRINT_KEY)?
+        .value
+        .clone()
+}
+
 /// The Arrow schema of a Parquet file, read from its footer only.
 pub fn file_schema(path: &Path) -> Result<SchemaRef, OutputError> {
     let err = |message: String| OutputError::Read {

@@ -11,18 +11,33 @@ use arrow_array::{BooleanArray, RecordBatch, StringArray};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::errors::ParquetError;
+use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
+
+pub use analysis::integrity::FINGERPRINT_KEY;
 
 use super::atomic::{sync_dir, write_atomic};
 use super::batch::{measurements_batch, runs_batch, segments_batch, series_batch};
-use super::reader::{column, read_file};
+use super::reader::column;
 use super::{OutputError, SweptType, Table, io_err};
 use crate::record::{MeasurementRow, RunRecord, RunRow, SegmentRow, SeriesRow};
 
 /// Writes one record batch as a Snappy-compressed Parquet file, atomically.
 pub fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<(), OutputError> {
+    write_parquet_with(path, batch, None)
+}
+
+/// [`write_parquet`], recording the sweep's plan fingerprint (if any) in the file's key-value
+/// metadata under [`FINGERPRINT_KEY`], so a file copied in from another sweep is recognised.
+pub fn write_parquet_with(
+    path: &Path,
+    batch: &RecordBatch,
+    fingerprint: Option<&str>,
+) -> Result<(), OutputError> {
+    let kv = fingerprint.map(|f| vec![KeyValue::new(FINGERPRINT_KEY.to_string(), f.to_string())]);
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
+        .set_key_value_metadata(kv)
         .build();
     let p = path.to_owned();
     write_atomic(
@@ -64,6 +79,7 @@ pub struct DatasetWriter {
     next_batch: u64,
     files: Vec<PathBuf>,
     runs_written: usize,
+    fingerprint: Option<String>,
 }
 
 impl DatasetWriter {
@@ -104,7 +120,14 @@ impl DatasetWriter {
             next_batch,
             files: Vec::new(),
             runs_written: 0,
+            fingerprint: None,
         })
+    }
+
+    /// Records `fingerprint` (the sweep's plan fingerprint) in every file this writer writes.
+    pub fn with_fingerprint(mut self, fingerprint: &str) -> Self {
+        self.fingerprint = Some(fingerprint.to_string());
+        self
     }
 
     /// The dataset directory.
@@ -184,7 +207,7 @@ impl DatasetWriter {
             })?;
             fs::create_dir_all(&tdir).map_err(io_err(&tdir))?;
             let path = tdir.join(format!("{}-{n:06}.parquet", self.prefix));
-            write_parquet(&path, &batch)?;
+            write_parquet_with(&path, &batch, self.fingerprint.as_deref())?;
             new.push(path);
         }
         if !new.is_empty() {
@@ -210,7 +233,11 @@ impl DatasetWriter {
 /// atomically under the same name, or removes the file when no row is left. Returns how many
 /// rows were dropped; a file holding none of them is left untouched.
 pub fn drop_rows(path: &Path, drop: &HashSet<String>) -> Result<usize, OutputError> {
-    let batches = read_file(path, None)?;
+    let (batches, fingerprint) =
+        analysis::integrity::read_checked(path).map_err(|message| OutputError::Read {
+            path: path.to_owned(),
+            message,
+        })?;
     let Some(first) = batches.first() else {
         return Ok(0);
     };
@@ -247,7 +274,7 @@ pub fn drop_rows(path: &Path, drop: &HashSet<String>) -> Result<usize, OutputErr
             source,
         }
     })?;
-    write_parquet(path, &batch)?;
+    write_parquet_with(path, &batch, fingerprint.as_deref())?;
     Ok(dropped)
 }
 

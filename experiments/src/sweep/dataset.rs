@@ -15,6 +15,8 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
+use super::lock::{self, DirLock, Role};
+use super::quarantine::QUARANTINE;
 use crate::manifest::{ShardInfo, ShardSummary, SweepCounts, SweepManifest};
 use crate::output::{self, OutputError, SweptType, Table};
 
@@ -85,7 +87,7 @@ fn is_table_dir(name: &str) -> bool {
 }
 
 /// The shard tag (`s<K>of<N>`) a data file name starts with.
-fn file_shard(name: &str) -> Option<Shard> {
+pub(crate) fn file_shard(name: &str) -> Option<Shard> {
     let rest = name.strip_prefix('s')?;
     let (k, rest) = rest.split_once("of")?;
     let (n, _) = rest.split_once('-')?;
@@ -132,6 +134,9 @@ fn io(path: &Path) -> impl FnOnce(io::Error) -> DirError + '_ {
 ///   when unsharded), other files are left alone;
 /// - otherwise a shard may share DIR with *other* shards of the same plan; anything else is
 ///   refused.
+///
+/// The writer's locks ([`lock::acquire`]) are taken before DIR's contents are judged and held
+/// by the returned guard for the writer's life; `resume_cmd` is the command a refusal names.
 pub fn prepare_dir(
     dir: &Path,
     fingerprint: &str,
@@ -139,7 +144,8 @@ pub fn prepare_dir(
     shard: Shard,
     resume: bool,
     force: bool,
-) -> Result<(), DirError> {
+    resume_cmd: &str,
+) -> Result<DirLock, DirError> {
     match fs::metadata(dir) {
         Ok(m) if m.is_dir() => {}
         Ok(_) => {
@@ -149,12 +155,13 @@ pub fn prepare_dir(
             )));
         }
         Err(e) if e.kind() == io::ErrorKind::NotFound => {
-            return fs::create_dir_all(dir).map_err(|e| {
+            fs::create_dir_all(dir).map_err(|e| {
                 DirError::Usage(format!(
                     "cannot create the output directory {}: {e} (nothing was written)",
                     dir.display()
                 ))
-            });
+            })?;
+            return lock::acquire(dir, Role::Writer(shard), resume_cmd);
         }
         Err(e) => {
             return Err(DirError::Usage(format!(
@@ -163,16 +170,23 @@ pub fn prepare_dir(
             )));
         }
     }
-    let entries = names(dir).map_err(|e| {
-        DirError::Usage(format!(
-            "cannot read the output directory {}: {e}",
-            dir.display()
-        ))
-    })?;
+    probe_writable(dir)?;
+    let guard = lock::acquire(dir, Role::Writer(shard), resume_cmd)?;
+    // The lock files and the scheduler's markers are not the dataset.
+    let entries: Vec<(String, PathBuf)> = names(dir)
+        .map_err(|e| {
+            DirError::Usage(format!(
+                "cannot read the output directory {}: {e}",
+                dir.display()
+            ))
+        })?
+        .into_iter()
+        .filter(|(n, _)| !n.starts_with(".lock") && !n.starts_with(".finalize-submitted"))
+        .collect();
     if entries.is_empty() {
         // Nothing to check: only the probe below.
     } else if resume {
-        check_resumable(dir, &entries, swept, force)?;
+        check_resumable(dir, &entries, fingerprint, swept, force)?;
     } else if force {
         wipe(&entries, shard)?;
     } else if shard.n > 1 {
@@ -180,7 +194,7 @@ pub fn prepare_dir(
     } else {
         return Err(not_empty(dir, &entries[0].0));
     }
-    probe_writable(dir)
+    Ok(guard)
 }
 
 fn not_empty(dir: &Path, what: &str) -> DirError {
@@ -213,9 +227,29 @@ fn probe_writable(dir: &Path) -> Result<(), DirError> {
 fn check_resumable(
     dir: &Path,
     entries: &[(String, PathBuf)],
+    fingerprint: &str,
     swept: &[(String, SweptType)],
     force: bool,
 ) -> Result<(), DirError> {
+    // A whole other sweep is refused; a stray file of one is quarantined later.
+    for (name, path) in entries {
+        if !(name.starts_with("manifest") && name.ends_with(".json")) {
+            continue;
+        }
+        let other = fs::read_to_string(path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["plan"]["fingerprint"].as_str().map(str::to_string))
+            .filter(|f| f != fingerprint);
+        if let Some(other) = other {
+            return Err(DirError::Usage(format!(
+                "{} belongs to another sweep (plan fingerprint {other}, this plan's is \
+                 {fingerprint}: another sweep file, or other --set values); choose another \
+                 --out (nothing was written)",
+                path.display()
+            )));
+        }
+    }
     if !force {
         for (name, path) in entries {
             if !(name.starts_with("manifest") && name.ends_with(".json")) {
@@ -240,8 +274,13 @@ fn check_resumable(
             }
         }
     }
-    if let Some(first) = output::table_files(dir, Table::Runs)?.first() {
-        let schema = output::file_schema(first)?;
+    // The first file of this sweep (or of none recorded); foreign files are quarantined later.
+    let first = output::table_files(dir, Table::Runs)?
+        .into_iter()
+        .find(|f| output::file_fingerprint(f).is_none_or(|fp| fp == fingerprint));
+    if let Some(first) = first
+        && let Ok(schema) = output::file_schema(&first)
+    {
         let theirs: Vec<(String, String)> = schema
             .fields()
             .iter()
@@ -308,7 +347,7 @@ fn shares_with_other_shards(
 ) -> Result<(), DirError> {
     let other = |s: Option<Shard>| s.is_some_and(|s| s.n == shard.n && s.k != shard.k);
     for (name, path) in entries {
-        if name.starts_with('.') {
+        if name.starts_with('.') || name == QUARANTINE {
             continue;
         }
         if is_table_dir(name) && path.is_dir() {
@@ -350,9 +389,10 @@ fn shared_refused(dir: &Path, what: &str, shard: Shard) -> DirError {
 }
 
 /// Removes temporary files of writers that can no longer be alive: this shard's earlier
-/// incarnations (every one when unsharded: the DIR is ours alone) and any older than a day.
-/// Never touches another live shard's temporaries, which may be renamed any moment.
-pub fn clean_temporaries(dir: &Path, shard: Shard) -> Result<usize, DirError> {
+/// incarnations (every one when unsharded: the DIR is ours alone) when `locked` (this process
+/// holds its locks, so no other writer of them lives), and any older than a day. Never touches
+/// another live shard's temporaries, which may be renamed any moment.
+pub fn clean_temporaries(dir: &Path, shard: Shard, locked: bool) -> Result<usize, DirError> {
     let tag = format!(".tmp-{}-", shard.tag());
     let own_manifest = format!(".tmp-{}-", shard.manifest_name());
     let day = Duration::from_secs(86_400);
@@ -370,7 +410,8 @@ pub fn clean_temporaries(dir: &Path, shard: Shard) -> Result<usize, DirError> {
                 .ok()
                 .and_then(|t| t.elapsed().ok())
                 .is_some_and(|age| age > day);
-            if shard.n == 1 || name.starts_with(&tag) || name.starts_with(&own_manifest) || old {
+            let ours = shard.n == 1 || name.starts_with(&tag) || name.starts_with(&own_manifest);
+            if (locked && ours) || old {
                 match fs::remove_file(&path) {
                     Ok(()) => removed += 1,
                     Err(e) if e.kind() == io::ErrorKind::NotFound => {}
@@ -424,8 +465,8 @@ pub fn scan(dir: &Path) -> Result<Existing, DirError> {
 /// `--retry-failed`: removes the rows of `ids` from every file that holds them, in every table,
 /// *before* they are re-run, so a kill in between leaves them missing (and re-run by the next
 /// `--resume`), never duplicated. Companion files (segments, series, …) share the `runs` file's
-/// name and are rewritten first. Rewrites hold a lock directory, so shards retrying at the same
-/// time never lose each other's edits to a shared file.
+/// name and are rewritten first. Rewrites hold the rewrite lock ([`lock::rewrite`]), so shards
+/// retrying at the same time never lose each other's edits to a shared file.
 pub fn drop_runs(
     dir: &Path,
     ids: &HashSet<String>,
@@ -434,7 +475,7 @@ pub fn drop_runs(
     if ids.is_empty() {
         return Ok(0);
     }
-    let _lock = DirLock::acquire(dir)?;
+    let _lock = lock::rewrite(dir)?;
     let mut dropped = 0;
     for f in runs_files {
         let Some(name) = f.file_name() else { continue };
@@ -449,47 +490,6 @@ pub fn drop_runs(
         }
     }
     Ok(dropped)
-}
-
-/// A lock held by creating a directory (atomic on every file system, NFS included). A lock
-/// older than two minutes is taken to be left by a killed process and broken.
-struct DirLock(PathBuf);
-
-impl DirLock {
-    fn acquire(dir: &Path) -> Result<Self, DirError> {
-        let path = dir.join(".lock-retry");
-        let start = SystemTime::now();
-        loop {
-            match fs::create_dir(&path) {
-                Ok(()) => return Ok(DirLock(path)),
-                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
-                    let stale = fs::metadata(&path)
-                        .and_then(|m| m.modified())
-                        .ok()
-                        .and_then(|t| t.elapsed().ok())
-                        .is_some_and(|a| a > Duration::from_secs(120));
-                    if stale {
-                        let _ = fs::remove_dir(&path);
-                    } else if start.elapsed().unwrap_or_default() > Duration::from_secs(600) {
-                        return Err(DirError::Usage(format!(
-                            "{} has been held by another process for 10 minutes; remove it if \
-                             no other sweep is running",
-                            path.display()
-                        )));
-                    } else {
-                        std::thread::sleep(Duration::from_millis(200));
-                    }
-                }
-                Err(e) => return Err(io(&path)(e)),
-            }
-        }
-    }
-}
-
-impl Drop for DirLock {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir(&self.0);
-    }
 }
 
 /// The outcome of [`finalize`].
@@ -507,19 +507,49 @@ pub struct Finalized {
     pub extra: usize,
     /// `_SUCCESS` was written.
     pub success: bool,
+    /// One line per batch moved to `_quarantine/`.
+    pub quarantined: Vec<String>,
+    /// Runs that had identical extra copies, one kept.
+    pub deduplicated_runs: usize,
+    /// The extra rows dropped, per table (`3 runs, 12 segments`).
+    pub dropped: String,
 }
 
 /// Checks DIR against the whole plan, merges the shard manifests into `manifest.json` (based on
 /// `base`, this process's view of the sweep) and writes `_SUCCESS` when every planned run has
-/// exactly one row. Idempotent: running it twice gives the same dataset.
+/// exactly one row. First moves the files that cannot be trusted to `_quarantine/` and keeps one
+/// copy of each duplicated run (refusing, exit 2, when copies disagree: `fix` is the command
+/// the refusal names). The caller holds DIR exclusively (no writer is alive). Idempotent:
+/// running it twice gives the same dataset.
 pub fn finalize(
     dir: &Path,
     planned_ids: &[&str],
     mut base: SweepManifest,
+    fix: &str,
 ) -> Result<Finalized, DirError> {
+    let planned_set: HashSet<String> = planned_ids.iter().map(|s| s.to_string()).collect();
+    let checked = super::quarantine::check(dir, &base.plan.fingerprint, &planned_set, &|_| true)?;
+    if let Some(d) = checked.survey.disagreements.first() {
+        let more = checked.survey.disagreements.len() - 1;
+        return Err(DirError::Usage(format!(
+            "{d}{}; runs are deterministic, so this is a defect (of the simulator, or of files \
+             copied in): report it; _SUCCESS not written. To go on, move one copy's batch \
+             (every table's file of that name) to {}/ and run: {fix}",
+            if more > 0 {
+                format!(" ({more} more runs disagree)")
+            } else {
+                String::new()
+            },
+            dir.join(QUARANTINE).display()
+        )));
+    }
+    super::quarantine::drop_extra_copies(dir, &checked.survey)?;
     let ex = scan(dir)?;
     let mut out = Finalized {
         duplicates: ex.duplicates.clone(),
+        quarantined: checked.lines(dir),
+        deduplicated_runs: checked.survey.duplicated_runs,
+        dropped: checked.survey.dropped_text(),
         ..Default::default()
     };
     let planned: HashSet<&str> = planned_ids.iter().copied().collect();

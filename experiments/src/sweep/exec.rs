@@ -3,13 +3,15 @@
 //! status), results stream to one writer thread that flushes a batch every K runs or T seconds,
 //! rows sorted by plan position within a batch. Memory holds at most one batch, whatever the
 //! sweep's size. A stop request (Ctrl-C, or a write error) stops scheduling; in-flight runs
-//! finish and are written.
+//! finish and are written. Before a batch is started and before it is written, what DIR holds
+//! is looked at again ([`Written`]), so a run another writer wrote meanwhile is skipped, never
+//! written twice.
 
 use std::cell::{Cell, RefCell};
 use std::panic::PanicHookInfo;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
@@ -19,6 +21,7 @@ use crate::runner::{RunOptions, run_scenario};
 
 use super::plan::{SweepPlan, describe_cell};
 use super::progress::Progress;
+use super::recheck::Written;
 
 /// How to execute.
 #[derive(Clone, Debug)]
@@ -31,6 +34,15 @@ pub struct ExecParams {
     pub batch_seconds: f64,
     /// Write `series`.
     pub trace: bool,
+}
+
+/// The time spent looking at what DIR holds (the re-checks), for the performance budget.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct RecheckCost {
+    /// Looks taken.
+    pub looks: u64,
+    /// Seconds spent in them.
+    pub seconds: f64,
 }
 
 /// What an execution did.
@@ -50,6 +62,10 @@ pub struct ExecResult {
     pub error: Option<OutputError>,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// Runs not started, or not written, because another writer wrote them meanwhile.
+    pub already_written: u64,
+    /// What the re-checks cost.
+    pub recheck: RecheckCost,
 }
 
 /// At most this many failed runs are described while the sweep runs; the rest are counted.
@@ -106,6 +122,7 @@ pub fn execute(
     cfg: &ExecParams,
     stop: &AtomicBool,
     progress: &mut Progress,
+    written: &Written,
 ) -> ExecResult {
     let mut res = ExecResult::default();
     if todo.is_empty() {
@@ -134,9 +151,19 @@ pub fn execute(
     let (tx, rx) = mpsc::sync_channel::<(usize, RunRecord)>(cfg.batch_runs.max(jobs * 2));
     let batch_time = Duration::from_secs_f64(cfg.batch_seconds);
     let halted = || stop.load(Ordering::SeqCst) || halt.load(Ordering::SeqCst);
+    let skipped_by_workers = AtomicU64::new(0);
+    let mut cost = RecheckCost::default();
+    let look = |cost: &mut RecheckCost| {
+        let t = Instant::now();
+        written.refresh();
+        cost.looks += 1;
+        cost.seconds += t.elapsed().as_secs_f64();
+    };
+    look(&mut cost);
 
     std::thread::scope(|s| {
         let (next, halted) = (&next, &halted);
+        let skipped = &skipped_by_workers;
         let pool = &pool;
         s.spawn(move || {
             pool.scope(|ps| {
@@ -146,6 +173,10 @@ pub fn execute(
                         while !halted() {
                             let i = next.fetch_add(1, Ordering::SeqCst);
                             let Some(&ri) = todo.get(i) else { break };
+                            if written.contains(&plan.runs[ri].run_id) {
+                                skipped.fetch_add(1, Ordering::SeqCst);
+                                continue;
+                            }
                             let rec = run_one(plan, ri, cfg.trace);
                             if tx.send((ri, rec)).is_err() {
                                 break;
@@ -168,6 +199,14 @@ pub fn execute(
                 pending.clear();
                 return;
             }
+            // Before writing: what appeared meanwhile is not written again.
+            look(&mut res.recheck);
+            let before = pending.len();
+            pending.retain(|(i, _)| !written.contains(&plan.runs[*i].run_id));
+            res.already_written += (before - pending.len()) as u64;
+            if pending.is_empty() {
+                return;
+            }
             // Plan order within a batch: file content does not depend on scheduling.
             pending.sort_by_key(|(i, _)| *i);
             let n = pending.len() as u64;
@@ -182,6 +221,7 @@ pub fn execute(
                 count(RunStatus::Diverged),
                 count(RunStatus::Panicked),
             );
+            let pending_ids: Vec<usize> = pending.iter().map(|(i, _)| *i).collect();
             let mut result = Ok(Vec::new());
             for (_, rec) in pending.drain(..) {
                 if let Err(e) = writer.push(rec) {
@@ -194,6 +234,12 @@ pub fn execute(
             }
             match result {
                 Ok(files) => {
+                    written.add_own(
+                        &files,
+                        pending_ids.iter().map(|i| plan.runs[*i].run_id.as_str()),
+                    );
+                    // Before the next batch: what the others wrote meanwhile is not started.
+                    look(&mut res.recheck);
                     res.files.extend(files);
                     res.ran += n;
                     res.ok += tally.0;
@@ -256,6 +302,9 @@ pub fn execute(
         flush(&mut pending, &mut res, writer);
     });
     res.interrupted = stop.load(Ordering::SeqCst) && next.load(Ordering::SeqCst) < todo.len();
+    res.already_written += skipped_by_workers.load(Ordering::SeqCst);
+    res.recheck.looks += cost.looks;
+    res.recheck.seconds += cost.seconds;
     res
 }
 

@@ -5,8 +5,11 @@
 
 pub mod dataset;
 pub mod exec;
+pub mod lock;
 pub mod plan;
 pub mod progress;
+pub mod quarantine;
+pub mod recheck;
 
 pub use dataset::{DirError, Shard};
 pub use plan::{SweepMode, SweepPlan};

@@ -4,5 +4,7 @@
 
 mod cli;
 mod common;
+mod datasets;
 mod departures;
+mod faults;
 mod sweep;
