@@ -337,15 +337,10 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         let ids: Vec<&str> = plan.runs.iter().map(|r| r.run_id.as_str()).collect();
         let mut merged = manifest.clone();
         merged.files.clear();
-        let t = Instant::now();
         let fin = dataset::finalize(&out, &ids, merged, &resume_cmd).map_err(dir_err)?;
         drop(lock);
         if !a.quiet {
             report_checks(&fin, &out);
-            eprintln!(
-                "checked every file and finalized in {:.3} s",
-                t.elapsed().as_secs_f64()
-            );
         }
         if !fin.success && !a.quiet {
             eprintln!(

@@ -171,7 +171,6 @@ pub fn prepare_dir(
         }
     }
     probe_writable(dir)?;
-    let guard = lock::acquire(dir, Role::Writer(shard), resume_cmd)?;
     // The lock files and the scheduler's markers are not the dataset.
     let entries: Vec<(String, PathBuf)> = names(dir)
         .map_err(|e| {
@@ -183,16 +182,22 @@ pub fn prepare_dir(
         .into_iter()
         .filter(|(n, _)| !n.starts_with(".lock") && !n.starts_with(".finalize-submitted"))
         .collect();
+    // A plain start into a DIR that is not ours is refused before anything (a lock file
+    // included) is created there.
+    if !entries.is_empty() && !resume && !force {
+        if shard.n > 1 {
+            shares_with_other_shards(dir, &entries, fingerprint, shard)?;
+        } else {
+            return Err(not_empty(dir, &entries[0].0));
+        }
+    }
+    let guard = lock::acquire(dir, Role::Writer(shard), resume_cmd)?;
     if entries.is_empty() {
-        // Nothing to check: only the probe below.
+        // Nothing to check.
     } else if resume {
         check_resumable(dir, &entries, fingerprint, swept, force)?;
     } else if force {
         wipe(&entries, shard)?;
-    } else if shard.n > 1 {
-        shares_with_other_shards(dir, &entries, fingerprint, shard)?;
-    } else {
-        return Err(not_empty(dir, &entries[0].0));
     }
     Ok(guard)
 }
