@@ -142,6 +142,8 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
     dataset::clean_temporaries(&out, shard, !lock.unsupported).map_err(dir_err)?;
 
     // What DIR already holds, once the files that cannot be trusted are out of the way.
+    // Without working locks (or with copies to deduplicate) the final check is not redundant.
+    let mut check_at_end = lock.unsupported;
     let existing = if resume {
         let planned: HashSet<String> = plan.runs.iter().map(|r| r.run_id.clone()).collect();
         // A lone companion is torn only if its writer is dead: ours (we hold our shard's lock),
@@ -156,6 +158,7 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
                 eprintln!("{l}");
             }
         }
+        check_at_end |= checked.survey.duplicated_runs > 0;
         dataset::scan(&out).map_err(dir_err)?
     } else {
         dataset::Existing::default()
@@ -337,7 +340,9 @@ pub fn run(a: SweepArgs) -> Result<u8, CliError> {
         let ids: Vec<&str> = plan.runs.iter().map(|r| r.run_id.as_str()).collect();
         let mut merged = manifest.clone();
         merged.files.clear();
-        let fin = dataset::finalize(&out, &ids, merged, &resume_cmd).map_err(dir_err)?;
+        // Unsharded, we have held DIR alone since we checked it: every file since is ours.
+        let fin =
+            dataset::finalize(&out, &ids, merged, &resume_cmd, check_at_end).map_err(dir_err)?;
         drop(lock);
         if !a.quiet {
             report_checks(&fin, &out);
@@ -433,7 +438,7 @@ fn finalize(
     let finalize_cmd = command(a, out, " --finalize", false);
     let t = Instant::now();
     let _lock = lock::acquire(out, Role::Finalize, &finalize_cmd).map_err(dir_err)?;
-    let fin = dataset::finalize(out, &ids, base, &resume_cmd).map_err(dir_err)?;
+    let fin = dataset::finalize(out, &ids, base, &resume_cmd, true).map_err(dir_err)?;
     let took = t.elapsed().as_secs_f64();
     if !quiet {
         report_checks(&fin, out);

@@ -524,16 +524,22 @@ pub struct Finalized {
 /// `base`, this process's view of the sweep) and writes `_SUCCESS` when every planned run has
 /// exactly one row. First moves the files that cannot be trusted to `_quarantine/` and keeps one
 /// copy of each duplicated run (refusing, exit 2, when copies disagree: `fix` is the command
-/// the refusal names). The caller holds DIR exclusively (no writer is alive). Idempotent:
-/// running it twice gives the same dataset.
+/// the refusal names). The caller holds DIR exclusively (no writer is alive). `check: false`
+/// skips the file checks, for an unsharded writer that has held DIR alone since it checked it
+/// (every file since is its own). Idempotent: running it twice gives the same dataset.
 pub fn finalize(
     dir: &Path,
     planned_ids: &[&str],
     mut base: SweepManifest,
     fix: &str,
+    check: bool,
 ) -> Result<Finalized, DirError> {
     let planned_set: HashSet<String> = planned_ids.iter().map(|s| s.to_string()).collect();
-    let checked = super::quarantine::check(dir, &base.plan.fingerprint, &planned_set, &|_| true)?;
+    let checked = if check {
+        super::quarantine::check(dir, &base.plan.fingerprint, &planned_set, &|_| true)?
+    } else {
+        super::quarantine::Checked::default()
+    };
     if let Some(d) = checked.survey.disagreements.first() {
         let more = checked.survey.disagreements.len() - 1;
         return Err(DirError::Usage(format!(
