@@ -250,6 +250,60 @@ impl Proportion {
     }
 }
 
+/// A figure the thesis states as a bound or an approximate value (a sensor's worst error, a
+/// convergence tolerance), judged against ours.
+///
+/// The thesis gives these from one experiment each, without a spread, and ours is itself a
+/// worst case (a 99.7 % quantile, a maximum over runs), so the rule compares the two figures:
+/// there is no sample of the thesis's side to pair with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bound {
+    /// "< x": holds when ours is below `x`, reversed otherwise.
+    Below(f64),
+    /// "> x": holds when ours is above `x`, reversed otherwise.
+    Above(f64),
+    /// "≈ x": holds when ours lies within [`ABOUT_TOLERANCE`] of `x` (relative), reversed
+    /// otherwise.
+    About(f64),
+}
+
+/// The relative tolerance of a "≈ x" figure: ± 25 % \[chosen\]. The thesis prints such figures
+/// to one or two significant digits from a single experiment (e.g. "≈ 0.28 m at 3.5 m"), so a
+/// quarter of the value is about the resolution of what it printed; it is a convention of this
+/// report, named in every row that uses it.
+pub const ABOUT_TOLERANCE: f64 = 0.25;
+
+impl Bound {
+    /// Holds or reversed as above; unresolved when ours is not finite (no data).
+    pub fn judge(&self, ours: f64) -> Resolution {
+        if !ours.is_finite() {
+            return Resolution::Unresolved;
+        }
+        let holds = match *self {
+            Bound::Below(x) => ours < x,
+            Bound::Above(x) => ours > x,
+            Bound::About(x) => (ours - x).abs() <= ABOUT_TOLERANCE * x.abs(),
+        };
+        if holds {
+            Resolution::Holds
+        } else {
+            Resolution::Reversed
+        }
+    }
+
+    /// The rule as the report's note prints it.
+    pub fn describe(&self) -> String {
+        match *self {
+            Bound::Below(x) => format!("bound: ours < {x}"),
+            Bound::Above(x) => format!("bound: ours > {x}"),
+            Bound::About(x) => format!(
+                "≈ {x}: ours within ± {:.0} % of it",
+                100.0 * ABOUT_TOLERANCE
+            ),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -341,5 +395,16 @@ mod tests {
         assert_eq!(p.judge(0.25), Resolution::Reversed);
         assert_eq!(p.judge(0.10), Resolution::Holds);
         assert_eq!(Proportion::new(0, 0).judge(0.1), Resolution::Unresolved);
+    }
+
+    #[test]
+    fn bounds_hold_on_their_side_only() {
+        assert_eq!(Bound::Below(0.2).judge(0.19), Resolution::Holds);
+        assert_eq!(Bound::Below(0.2).judge(0.21), Resolution::Reversed);
+        assert_eq!(Bound::Above(0.1).judge(0.05), Resolution::Reversed);
+        assert_eq!(Bound::About(0.28).judge(0.30), Resolution::Holds);
+        assert_eq!(Bound::About(0.28).judge(0.10), Resolution::Reversed);
+        assert_eq!(Bound::About(0.28).judge(0.40), Resolution::Reversed);
+        assert_eq!(Bound::Below(1.0).judge(f64::NAN), Resolution::Unresolved);
     }
 }

@@ -19,6 +19,10 @@ pub struct Departure {
     pub engine_default: &'static str,
     /// The value the shipped reproduction scenarios use, as a TOML value when `key` is set.
     pub reproduction: &'static str,
+    /// The value that turns our addition on, as a TOML value when `key` is set: what
+    /// `formation reproduce`'s "beyond the thesis" variant and the ablation sweeps set. Equal to
+    /// `reproduction` when the reproduction already uses ours (no thesis value is reachable).
+    pub addition: &'static str,
     /// The shipped scenarios (`experiments/scenarios/*.toml` stems) that set `reproduction`.
     pub scenarios: &'static [&'static str],
 }
@@ -35,6 +39,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "compares v_ij with ω_f × x_ij (ω_f = u_wfz), so the structure turns at u_wfz",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: S724,
     },
     Departure {
@@ -44,6 +49,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: &[
             "s724_scenario1",
             "s724_scenario2",
@@ -60,6 +66,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "optional repulsion from the proximity sensors",
         engine_default: "false",
         reproduction: "false",
+        addition: "true",
         scenarios: &["s724_scenario2"],
     },
     Departure {
@@ -69,6 +76,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "the mean normalised to a unit axis",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: S724,
     },
     Departure {
@@ -78,6 +86,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "Algorithm 2 through waypoints (steering.driver = \"external\")",
         engine_default: "timeline",
         reproduction: "external (no switch yet: no teleoperator script for the course)",
+        addition: "-",
         scenarios: &[],
     },
     Departure {
@@ -87,9 +96,24 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes",
         engine_default: "4",
         reproduction: "4",
+        addition: "4",
         scenarios: S724,
     },
 ];
+
+/// Every switchable addition whose value differs from the reproduction's, as (key, TOML
+/// value): all our additions on, derived from [`BEYOND_THESIS`] alone.
+pub fn additions() -> Vec<(&'static str, &'static str)> {
+    BEYOND_THESIS
+        .iter()
+        .filter_map(|d| d.key.map(|k| (k, d.addition)))
+        .filter(|(k, v)| {
+            BEYOND_THESIS
+                .iter()
+                .any(|d| d.key == Some(k) && d.reproduction != *v)
+        })
+        .collect()
+}
 
 /// Prints the "beyond the thesis" table: key, engine default and reproduction value.
 pub fn print_beyond_thesis() {
@@ -141,7 +165,7 @@ mod tests {
                 assert!(d.reproduction.contains("no switch yet"), "{d:?}");
                 continue;
             };
-            for v in [d.engine_default, d.reproduction] {
+            for v in [d.engine_default, d.reproduction, d.addition] {
                 let (_, resolved) = scenario::load_scenario(&hover, &[format!("{key}={v}")])
                     .unwrap_or_else(|e| panic!("{key}={v}: {e}"));
                 assert_eq!(
@@ -164,6 +188,20 @@ mod tests {
                     "{s}: {key}"
                 );
             }
+        }
+    }
+
+    /// The additions are the switches whose value differs from the reproduction's: here every
+    /// boolean switch, and not the code distance (the reproduction already uses ours).
+    #[test]
+    fn additions_are_the_switches_the_reproduction_turns_off() {
+        let a = additions();
+        assert!(a.contains(&("steering.rotation_compensation", "true")));
+        assert!(a.contains(&("control.avoidance.enabled", "true")));
+        assert!(!a.iter().any(|(k, _)| *k == "sensor.ir.ids.d_min"));
+        for (k, v) in &a {
+            let d = BEYOND_THESIS.iter().find(|d| d.key == Some(k)).unwrap();
+            assert_ne!(d.reproduction, *v, "{k}");
         }
     }
 }

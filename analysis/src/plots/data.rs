@@ -160,6 +160,10 @@ pub struct Sample {
     pub ext_cy: f64,
     /// External estimate of the heading \[deg\].
     pub ext_heading: f64,
+    /// Tracked designed neighbours (NaN when not recorded).
+    pub n_tracked: f64,
+    /// The flight mode is `waiting` (the lost-leader trigger's hover, §6.1.1).
+    pub waiting: bool,
 }
 
 impl Sample {
@@ -177,6 +181,8 @@ impl Sample {
         ext_cx: f64::NAN,
         ext_cy: f64::NAN,
         ext_heading: f64::NAN,
+        n_tracked: f64::NAN,
+        waiting: false,
     };
 }
 
@@ -207,6 +213,8 @@ const SERIES_COLUMNS: &[&Column] = &[
     &tc::EXT_CX_M,
     &tc::EXT_CY_M,
     &tc::EXT_HEADING_DEG,
+    &tc::N_TRACKED,
+    &tc::MODE,
 ];
 
 /// Loads the series of the given runs (one pass over `DIR/series/`).
@@ -219,7 +227,13 @@ pub fn load_series(dir: &Path, run_ids: &[&str]) -> Result<HashMap<String, Serie
             let id = req::<StringArray>(&b, &tc::RUN_ID, &f)?;
             let t = req::<Float64Array>(&b, &tc::T_S, &f)?;
             let uav = req::<Int64Array>(&b, &tc::UAV, &f)?;
-            let cols: Vec<_> = SERIES_COLUMNS[3..]
+            let n_tracked = b
+                .column_by_name(tc::N_TRACKED.name)
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>());
+            let mode = b
+                .column_by_name(tc::MODE.name)
+                .and_then(|c| c.as_any().downcast_ref::<StringArray>());
+            let cols: Vec<_> = SERIES_COLUMNS[3..SERIES_COLUMNS.len() - 2]
                 .iter()
                 .map(|c| f64_or_nan(&b, c))
                 .collect();
@@ -242,6 +256,11 @@ pub fn load_series(dir: &Path, run_ids: &[&str]) -> Result<HashMap<String, Serie
                     ext_cx: v[10],
                     ext_cy: v[11],
                     ext_heading: v[12],
+                    n_tracked: match n_tracked {
+                        Some(a) if !a.is_null(i) => a.value(i) as f64,
+                        _ => f64::NAN,
+                    },
+                    waiting: mode.is_some_and(|a| !a.is_null(i) && a.value(i) == "waiting"),
                 };
                 let ts = t.value(i);
                 let key = (ts * 1e6).round() as i64;

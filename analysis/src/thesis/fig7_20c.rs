@@ -362,12 +362,21 @@ pub(super) fn s2_claims_and_table(
         title: format!("Fig 7.20c analogue — Scenario 2, M1 per segment ({label})"),
         slug: format!("fig7_20c_{}", slug(label)),
         table: t,
-        notes: vec![format!(
-            "Per segment: mean ± std over the ok runs of the segment's time-mean M1 (the \
+        notes: vec![
+            format!(
+                "Per segment: mean ± std over the ok runs of the segment's time-mean M1 (the \
                  segments table holds one row per run and segment); LF − VS is the mean per-seed \
                  difference with its 95 % interval ({PAIRED_T}) and n pairs, 'VS < LF' its \
                  verdict; M1 max is the mean of the segment maxima."
-        )],
+            ),
+            format!(
+                "How each mode follows the command over the whole course (mean over ok runs of \
+             achieved / commanded formation speed and turn rate, follow_speed_ratio and \
+             follow_turn_ratio; M1 alone rewards a formation that does not move): LF {}; VS {}.",
+                super::follow_text(&lf),
+                super::follow_text(&vs)
+            ),
+        ],
     })
 }
 

@@ -24,10 +24,12 @@ use crate::report::Section;
 use crate::stats::{PAIRED_T, Proportion, Resolution};
 use crate::tables::{Align, Table};
 
+mod ablation;
 mod fig7_20ab;
 mod fig7_20c;
 mod gather;
 mod reference;
+mod s72;
 mod sensors;
 
 use fig7_20ab::{s1_cells, s1_claims, s1_table};
@@ -178,6 +180,29 @@ pub(super) fn by_seed(runs: &[&Run], value: impl Fn(&Run) -> f64) -> BTreeMap<u6
     m
 }
 
+/// Mean over the ok runs that have it of `value` (NaN when none).
+pub(super) fn mean_ok(runs: &[&Run], value: fn(&Run) -> Option<f64>) -> f64 {
+    let v: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.status == "ok")
+        .filter_map(|r| value(r))
+        .collect();
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// "speed 0.62 / turn 0.30": the mean follow ratios of the ok runs ('-' where never commanded).
+pub(super) fn follow_text(runs: &[&Run]) -> String {
+    format!(
+        "speed {} / turn {}",
+        f(mean_ok(runs, |r| r.follow_speed_ratio), 2),
+        f(mean_ok(runs, |r| r.follow_turn_ratio), 2)
+    )
+}
+
 pub(super) fn f(x: f64, d: usize) -> String {
     if x.is_finite() {
         format!("{x:.d$}")
@@ -221,7 +246,15 @@ pub(super) fn slug(label: &str) -> String {
 /// delays are rows here too, judged `modelled`.
 pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
     let found = gather(dirs)?;
-    let (mut claims, detail) = evaluate(&found);
+    let (mut claims, mut detail) = evaluate(&found);
+    let (beyond, beyond_detail) = beyond(&found);
+    detail.extend(beyond_detail);
+    detail.extend(
+        found
+            .ablation
+            .iter()
+            .map(|(name, runs)| ablation::ablation_section(name, runs)),
+    );
     if found.s1.is_empty() {
         claims.push(no_data(
             "Fig 7.20a/b",
@@ -234,11 +267,40 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
             "Scenario 2: M2 25 % (VS) vs 41.5 % (LF)",
         ));
     }
+    for (seen, source, claim) in [
+        (
+            !found.s721.is_empty(),
+            "§7.2.1",
+            "baseline LF with the camera does not re-converge",
+        ),
+        (
+            !found.s722.is_empty(),
+            "§7.2.2",
+            "with aperture control the formation re-converges after every leader move",
+        ),
+        (
+            !found.s723.is_empty(),
+            "§7.2.3",
+            "VS at 1.0 m/s distorts much less than LF at 0.5 m/s",
+        ),
+    ] {
+        if !seen {
+            claims.push(no_data(source, claim));
+        }
+    }
     let mut t = Table {
-        headers: ["source", "claim", "thesis", "ours", "verdict", "note"]
-            .map(String::from)
-            .to_vec(),
-        align: vec![Align::Left; 6],
+        headers: [
+            "source",
+            "claim",
+            "thesis",
+            "ours",
+            "verdict",
+            "note",
+            BEYOND_COLUMN,
+        ]
+        .map(String::from)
+        .to_vec(),
+        align: vec![Align::Left; 7],
         ..Default::default()
     };
     for c in &claims {
@@ -249,14 +311,21 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
             c.ours.clone(),
             c.verdict.label().into(),
             c.note.clone(),
+            beyond
+                .get(&(c.source.clone(), c.claim.clone()))
+                .map_or_else(
+                    || "-".into(),
+                    |b| format!("{} — {}", b.ours, b.verdict.label()),
+                ),
         ]);
     }
     let mut out = vec![Section {
         title: "Thesis comparison — each claim beside our figure".into(),
         slug: "thesis_claims".into(),
         table: t,
-        notes: vec![format!(
-            "Verdicts. An ordering or trend claim (VS below LF, M1 grows with ψ_b, worst in \
+        notes: vec![
+            format!(
+                "Verdicts. An ordering or trend claim (VS below LF, M1 grows with ψ_b, worst in \
                  a segment) is tested on the per-seed differences of runs over the same seeds \
                  ({PAIRED_T}: Student t, 95 % interval of the mean difference, n − 1 degrees of \
                  freedom; Δ is oriented so that the thesis's claim reads Δ > 0): reproduced = \
@@ -275,10 +344,47 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
                  since the measurements table has no delivery time), or a figure measured from \
                  the data but fixed by such constants (the sensors' rates, set by the camera's \
                  frame-processing time and the IR slot schedule)."
-        )],
+            ),
+            format!(
+                "{BEYOND_COLUMN}: the same claim on the Fig 7.20 runs with every addition beyond the \
+             thesis switched on (the switches of docs/DEPARTURES.md whose reproduction value \
+             differs from ours; `formation reproduce` runs them with fewer seeds, see the wall \
+             time table), judged by the same rule: ours — verdict. '-' where the claim has no \
+             such run."
+            ),
+        ],
     }];
     out.extend(detail);
     Ok(out)
+}
+
+/// The claims table's column of the "beyond the thesis" runs.
+pub const BEYOND_COLUMN: &str = "beyond the thesis (all additions on)";
+
+/// The Fig 7.20 claims of the "beyond the thesis" datasets, keyed by (source, claim) as the
+/// thesis-law runs' claims read, and their per-cell / per-segment tables.
+fn beyond(found: &Found) -> (BTreeMap<(String, String), Claim>, Vec<Section>) {
+    let mut claims = Vec::new();
+    let mut detail = Vec::new();
+    for (base, label, runs) in &found.s1_beyond {
+        let cells = s1_cells(runs);
+        s1_claims(base, &cells, &mut claims);
+        detail.push(s1_table(&format!("{label}, beyond the thesis"), &cells));
+    }
+    for (base, label, runs, segs) in &found.s2_beyond {
+        if let Some(mut s) = s2_claims_and_table(base, runs, segs, &mut claims) {
+            s.title = format!(
+                "Fig 7.20c analogue — Scenario 2, M1 per segment ({label}, beyond the thesis)"
+            );
+            s.slug = format!("fig7_20c_{}", slug(label));
+            detail.push(s);
+        }
+    }
+    let map = claims
+        .into_iter()
+        .map(|c| ((c.source.clone(), c.claim.clone()), c))
+        .collect();
+    (map, detail)
 }
 
 /// Every claim the datasets support, and the per-cell / per-segment tables behind them.
@@ -295,6 +401,8 @@ fn evaluate(found: &Found) -> (Vec<Claim>, Vec<Section>) {
             detail.push(s);
         }
     }
+    s72::fov_claims(&found.s721, &found.s722, &mut claims);
+    s72::steer_claims(&found.s723, &mut claims);
     ref_claims(&found.refs, &mut claims);
     claims.extend(found.sensors.iter().cloned());
     (claims, detail)
@@ -309,6 +417,12 @@ fn no_data(source: &str, claim: &str) -> Claim {
         verdict: Verdict::NoData,
         note: "no dataset of this scenario given".into(),
     }
+}
+
+/// The "beyond the thesis" claims (for tests and scripts), as the thesis-law claims they sit
+/// beside read them.
+pub fn beyond_claims(dirs: &[PathBuf]) -> Result<Vec<Claim>, AnalysisError> {
+    Ok(beyond(&gather(dirs)?).0.into_values().collect())
 }
 
 /// The claims only (for tests and scripts): the first section's rows, typed.

@@ -1,5 +1,6 @@
-//! The Table 7.1/7.2 rate and delay rows of the comparison: the thesis's figures beside ours,
-//! the rates measured from the `measurements` rows, the delays modelled.
+//! The Table 7.1/7.2 and Fig 7.6 rows of the comparison: the thesis's figures beside ours, every
+//! accuracy figure measured from the `measurements` rows and judged by [`Bound`] (the thesis
+//! states them as bounds or single approximate values), the rates measured, the delays modelled.
 //!
 //! Both kinds are judged `modelled`: the delay is a configured constant the rows only echo (the
 //! table has no delivery time), and the rates, though measured, are fixed by modelled constants
@@ -12,16 +13,43 @@ use std::path::Path;
 use super::{Claim, Verdict, f};
 use crate::AnalysisError;
 use crate::report::camera_rows;
+use crate::stats::Bound;
 use crate::{camera_table, ir_table};
+
+/// One accuracy claim judged by `bound` on `value` (ours), printed as `ours`.
+fn bound_claim(
+    source: &str,
+    claim: &str,
+    thesis: &str,
+    (value, ours): (f64, String),
+    bound: Bound,
+    note: &str,
+) -> Claim {
+    Claim {
+        source: source.into(),
+        claim: claim.into(),
+        thesis: thesis.into(),
+        ours,
+        verdict: bound.judge(value).into(),
+        note: if note.is_empty() {
+            bound.describe()
+        } else {
+            format!("{}; {note}", bound.describe())
+        },
+    }
+}
 
 /// The rate and delay claims of the characterisation data in `dir` (none without it).
 pub(super) fn sensor_claims(dir: &Path) -> Result<Vec<Claim>, AnalysisError> {
     let mut out = Vec::new();
     if let Some(rows) = camera_rows(dir)? {
+        out.extend(camera_accuracy_claims(&rows));
         out.extend(camera_claims(&rows));
     }
     let ir = ir_table::load_rows(dir, "ir")?;
     if !ir.is_empty() {
+        out.extend(ir_accuracy_claims(&ir));
+        out.push(calibration_claim(CALIBRATION_SEEDS));
         out.extend(ir_claims(&ir));
     }
     Ok(out)
@@ -83,6 +111,317 @@ pub(super) fn ir_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
                    the data)"
                 .into(),
         },
+    ]
+}
+
+/// The note of every Table 7.1 accuracy row: the simulated real camera's pixel noise is set so
+/// that its range errors meet this table, so agreement there is a calibration.
+const CAMERA_FITTED: &str = "the real camera's pixel noise is [fitted] to Table 7.1's range \
+                             errors (sensor.camera): a calibration, not evidence";
+
+/// Table 7.1's accuracy rows and Fig 7.6 (Eq 5.6), from the static grid of the real camera.
+pub(super) fn camera_accuracy_claims(rows: &[camera_table::CameraMeasurement]) -> Vec<Claim> {
+    let st = camera_table::per_position(rows);
+    let t = camera_table::table_7_1(&st);
+    let q = "worst position's 99.7 % quantile of |error|";
+    let src = "Table 7.1, §7.1.1.2";
+    let mut out = vec![
+        bound_claim(
+            src,
+            "camera range error up to 3 m",
+            "< 0.20 m",
+            (
+                t.range_max_m,
+                format!(
+                    "{} m (mean {} m)",
+                    f(t.range_max_m, 3),
+                    f(t.range_mean_m, 3)
+                ),
+            ),
+            Bound::Below(0.20),
+            &format!("{q}, nominal attitude; {CAMERA_FITTED}"),
+        ),
+        bound_claim(
+            src,
+            "camera range error at 3.5 m",
+            "≈ 0.28 m",
+            (t.range_max_far_m, format!("{} m", f(t.range_max_far_m, 3))),
+            Bound::About(0.28),
+            &format!("{q} beyond 3 m, nominal attitude; {CAMERA_FITTED}"),
+        ),
+        bound_claim(
+            src,
+            "camera bearing error",
+            "< 5°",
+            (
+                t.bearing_max_deg,
+                format!(
+                    "{}° (mean {}°)",
+                    f(t.bearing_max_deg, 2),
+                    f(t.bearing_mean_deg, 2)
+                ),
+            ),
+            Bound::Below(5.0),
+            &format!("{q} up to 3 m, every attitude"),
+        ),
+        bound_claim(
+            src,
+            "camera elevation error",
+            "< 2°",
+            (
+                t.elevation_max_deg,
+                format!(
+                    "{}° (mean {}°)",
+                    f(t.elevation_max_deg, 2),
+                    f(t.elevation_mean_deg, 2)
+                ),
+            ),
+            Bound::Below(2.0),
+            &format!("{q} up to 3 m, every attitude"),
+        ),
+        bound_claim(
+            src,
+            "camera attitude (relative yaw) error",
+            "< 15°",
+            (
+                t.attitude_max_deg,
+                format!(
+                    "{}° (mean {}°)",
+                    f(t.attitude_max_deg, 2),
+                    f(t.attitude_mean_deg, 2)
+                ),
+            ),
+            Bound::Below(15.0),
+            &format!("{q} up to 2.5 m"),
+        ),
+    ];
+    // Fig 7.6: the measured maxima "follow well the behaviour" of Eq 5.6 (L8965), whose range
+    // error grows as e²: the log-log slope of ours against range, fitted by least squares.
+    let fig = camera_table::fig_7_6(&st, 220.0, 0.28, 2.5);
+    let pts: Vec<(f64, f64)> = fig
+        .iter()
+        .filter(|p| p.measured_m > 0.0 && p.range_m > 0.0)
+        .map(|p| (p.range_m.ln(), p.measured_m.ln()))
+        .collect();
+    let slope = if pts.len() >= 2 {
+        let n = pts.len() as f64;
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        sxy / sxx
+    } else {
+        f64::NAN
+    };
+    let ratio: Vec<f64> = fig
+        .iter()
+        .filter(|p| p.predicted_m > 0.0 && p.measured_m.is_finite())
+        .map(|p| p.measured_m / p.predicted_m)
+        .collect();
+    let (rmin, rmax) = (
+        ratio.iter().copied().fold(f64::INFINITY, f64::min),
+        ratio.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    out.push(bound_claim(
+        "Fig 7.6, Eq 5.6, L8965",
+        "camera range error grows as Eq 5.6 predicts (∝ e²)",
+        "follows Eq 5.6",
+        (
+            slope,
+            format!(
+                "log-log slope {} over {} ranges; measured / Eq 5.6 (δp = 2.5 px) {}–{}",
+                f(slope, 2),
+                pts.len(),
+                f(rmin, 2),
+                f(rmax, 2)
+            ),
+        ),
+        Bound::About(2.0),
+        &format!(
+            "slope of ln(worst 99.7 % |Δrange|) on ln(range), nominal positions; f = 220 px, \
+             l = 0.28 m; {CAMERA_FITTED}"
+        ),
+    ));
+    out
+}
+
+/// Worst 99.7 % quantile over the IR poses up to 3 m that `keep` selects (NaN when none).
+fn ir_worst(
+    t: &ir_table::IrTable,
+    keep: impl Fn(&ir_table::PoseStats) -> bool,
+    of: impl Fn(&ir_table::PoseStats) -> f64,
+) -> (f64, usize) {
+    let ps: Vec<&ir_table::PoseStats> = t
+        .poses
+        .iter()
+        .filter(|p| p.range_m <= 3.0 + 1e-9 && p.n > 0 && keep(p))
+        .collect();
+    let w = ps
+        .iter()
+        .map(|p| of(p))
+        .filter(|x| x.is_finite())
+        .fold(f64::NAN, |m, x| if m.is_nan() { x } else { m.max(x) });
+    (w, ps.len())
+}
+
+/// Calibration-rig data sets behind the calibration row \[chosen: ten independent rigs, a
+/// fraction of a second of Algorithm 1 each\].
+pub const CALIBRATION_SEEDS: u64 = 10;
+
+/// §7.1.2.1 (Fig 7.7, L9190–9200): a receiver mounted at 55° instead of the design's 45°,
+/// calibrated by Algorithm 1 from `seeds` independent rig data sets (the engine's
+/// [`engine::sensors::ir::calibration::mis_mounted_receiver`], run here: the dataset holds no
+/// calibration rows). The thesis estimated 59°, "substantially closer" to 55° than 45° is.
+pub(super) fn calibration_claim(seeds: u64) -> Claim {
+    use engine::sensors::ir::calibration::mis_mounted_receiver;
+    let r: Vec<(f64, f64, f64)> = (0..seeds).map(|s| mis_mounted_receiver(s, 55.0)).collect();
+    let el: Vec<f64> = r.iter().map(|x| x.0).collect();
+    let worst = el.iter().map(|e| (e - 55.0).abs()).fold(f64::NAN, f64::max);
+    let (lo, hi) = (
+        el.iter().copied().fold(f64::INFINITY, f64::min),
+        el.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let ratio = r.iter().map(|x| x.2 / x.1).fold(f64::NAN, f64::max);
+    bound_claim(
+        "§7.1.2.1, Fig 7.7, L9190–9200",
+        "calibration recovers a receiver mounted at 55° (design 45°)",
+        "estimated 59° (4° off)",
+        (
+            worst,
+            format!(
+                "estimated {}–{}° over {} rigs (worst {}° off); RMS RSS error after / before ≤ {}",
+                f(lo, 1),
+                f(hi, 1),
+                el.len(),
+                f(worst, 1),
+                f(ratio, 2)
+            ),
+        ),
+        Bound::Below(5.0),
+        "on the worst rig's |estimate − 55°|, the engine test's bound (the thesis's 59° is 4° \
+         off); Algorithm 1 run at report time on simulated rig data (400 RSS pairs, 2 % noise)",
+    )
+}
+
+/// Table 7.2's accuracy rows, from the IR static grid and the moving marker.
+pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
+    let t = ir_table::table7_2(rows, 0.1);
+    let healthy = |p: &ir_table::PoseStats| !ir_table::in_damaged_zone(p.bearing_deg);
+    let up_to = |e: f64| move |p: &ir_table::PoseStats| p.elevation_deg <= e + 1e-9;
+    let q = "worst position's 99.7 % quantile of |error| after 0.1 s of settling, ranges ≤ 3 m";
+    let src = "Table 7.2, §7.1.2";
+    let (range, n) = ir_worst(&t, |_| true, |p| p.range.q997);
+    let (rel, _) = ir_worst(&t, |_| true, |p| p.range.q997 / p.range_m);
+    let (b45, n45) = ir_worst(&t, |p| healthy(p) && up_to(45.0)(p), |p| p.bearing.q997);
+    let (b_steep, n_steep) = ir_worst(
+        &t,
+        |p| healthy(p) && p.elevation_deg >= 60.0 - 1e-9 && p.elevation_deg <= 75.0 + 1e-9,
+        |p| p.bearing.q997,
+    );
+    let (b_dmg, n_dmg) = ir_worst(&t, |p| !healthy(p) && up_to(45.0)(p), |p| p.bearing.q997);
+    let (elev, _) = ir_worst(&t, |_| true, |p| p.elevation.q997);
+    let att: Vec<f64> = t
+        .poses
+        .iter()
+        .filter(|p| p.range_m <= 3.0 + 1e-9 && p.n > 0 && up_to(45.0)(p))
+        .map(|p| p.attitude.mean)
+        .filter(|x| x.is_finite())
+        .collect();
+    let att_mean = if att.is_empty() {
+        f64::NAN
+    } else {
+        att.iter().sum::<f64>() / att.len() as f64
+    };
+    let (att_q, _) = ir_worst(&t, up_to(45.0), |p| p.attitude.q997);
+    let moving = t.moving_velocity.mean;
+    vec![
+        bound_claim(
+            src,
+            "IR range error (absolute)",
+            "< 0.20 m",
+            (range, format!("{} m over {n} positions", f(range, 3))),
+            Bound::Below(0.20),
+            q,
+        ),
+        bound_claim(
+            src,
+            "IR range error (relative to range)",
+            "≤ 10 %",
+            (rel, format!("{} %", f(100.0 * rel, 1))),
+            Bound::Below(0.10),
+            &format!("{q}; as a fraction"),
+        ),
+        bound_claim(
+            src,
+            "IR bearing error, healthy receivers, elevation ≤ 45°",
+            "< 5°",
+            (b45, format!("{}° over {n45} positions", f(b45, 2))),
+            Bound::Below(5.0),
+            &format!("{q}; outside the damaged 225° ± 45° zone"),
+        ),
+        bound_claim(
+            src,
+            "IR bearing error, healthy receivers, elevation 60–75°",
+            "< 5° (no elevation limit printed)",
+            (
+                b_steep,
+                format!("{}° over {n_steep} positions", f(b_steep, 2)),
+            ),
+            Bound::Below(5.0),
+            &format!(
+                "{q}; bearing degrades as 1/cos(elevation) and no receiver faces up, so the \
+                 thesis's bound is tested where it is hardest"
+            ),
+        ),
+        bound_claim(
+            src,
+            "IR bearing error, damaged section",
+            "≤ 15°",
+            (b_dmg, format!("{}° over {n_dmg} positions", f(b_dmg, 2))),
+            Bound::Below(15.0 + 1e-9),
+            &format!("{q}; 225° ± 45°, elevation ≤ 45°"),
+        ),
+        bound_claim(
+            src,
+            "IR elevation error",
+            "< 10°",
+            (elev, format!("{}°", f(elev, 2))),
+            Bound::Below(10.0),
+            q,
+        ),
+        bound_claim(
+            src,
+            "IR attitude error, mean",
+            "≈ 10°",
+            (att_mean, format!("{}°", f(att_mean, 2))),
+            Bound::About(10.0),
+            "mean over positions ≤ 3 m, elevation ≤ 45°, of the per-position mean |Δψ_ij|",
+        ),
+        bound_claim(
+            src,
+            "IR attitude error, static 99.7 % and moving max",
+            "< 23.5°",
+            (
+                att_q.max(t.moving_attitude_max_deg),
+                format!(
+                    "static {}°, moving max {}°",
+                    f(att_q, 2),
+                    f(t.moving_attitude_max_deg, 2)
+                ),
+            ),
+            Bound::Below(23.5),
+            &format!("{q}, elevation ≤ 45°; the moving marker's largest |Δψ_ij| over a full turn"),
+        ),
+        bound_claim(
+            src,
+            "IR relative velocity error (moving marker)",
+            "< 0.4 m/s",
+            (moving, format!("mean {} m/s", f(moving, 3))),
+            Bound::Below(0.4),
+            "mean tracker ‖Δv‖ of the moving marker",
+        ),
     ]
 }
 

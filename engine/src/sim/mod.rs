@@ -214,6 +214,13 @@ impl Simulation {
         self.steering.commanded()
     }
 
+    /// The closed-loop random-points teleoperator's points, relative to where the leader was
+    /// when it started (§7.2.1's "random positions"), when that driver runs. Read-only: the
+    /// analysis places the leader's pauses from them (a dataset holds no event log).
+    pub fn leader_points(&self) -> Option<&[nalgebra::Vector2<f64>]> {
+        self.steering.leader_points()
+    }
+
     /// The external system, when it runs.
     pub fn external(&self) -> Option<&ExternalSystem> {
         self.steering.external()

@@ -167,6 +167,15 @@ impl Steering {
         }
     }
 
+    /// The closed-loop random-points driver's points (relative to the leader's start), if it
+    /// runs.
+    pub(super) fn leader_points(&self) -> Option<&[nalgebra::Vector2<f64>]> {
+        match &self.driver {
+            SteeringDriver::Points(p) => Some(p.points()),
+            _ => None,
+        }
+    }
+
     /// What the last control period commanded the formation, before the link(s): the virtual
     /// structure's broadcast (|(u_vfx, u_vfy)|, u_wfz) (§5.2.2), or the leader's `vgoto`
     /// (|v_l| horizontal, yaw rate) for leader-follower — \[m/s\], \[rad/s\].

@@ -46,13 +46,30 @@ pub struct ReproduceArgs {
 /// One study: a bundled sweep and how `--quick` reduces it.
 #[derive(Clone, Copy, Debug)]
 pub struct Study {
-    /// Sweep file name in `sweeps/` (without `.toml`).
+    /// Sweep file name in `sweeps/` (without `.toml`); for a "beyond the thesis" study, the
+    /// name of the sweep written from `beyond_of`.
     pub sweep: &'static str,
     /// What it reproduces.
     pub what: &'static str,
     /// `--quick`: seeds, and axes replaced (dotted key, TOML array).
     pub quick: (u64, &'static [(&'static str, &'static str)]),
+    /// A "beyond the thesis" study: the bundled sweep it is written from, with every addition
+    /// of [`crate::departures::additions`] set and its seeds replaced by `seeds`.
+    pub beyond_of: Option<&'static str>,
+    /// The full plan's seeds when they differ from the sweep file's.
+    pub seeds: Option<u64>,
 }
+
+/// Seeds of the full plan's "beyond the thesis" Fig 7.20 studies \[chosen: a third of the
+/// thesis-law sweeps' per-cell seeds in Scenario 1 (enough for a paired t per cell), half in
+/// Scenario 2, to keep the full `reproduce` within 10 minutes on two cores\].
+pub const BEYOND_SEEDS: (u64, u64) = (4, 20);
+
+/// The quick plan's Scenario 1 cells.
+const S1_QUICK_AXES: &[(&str, &str)] = &[
+    ("formation.n_uav", "[2, 4, 6]"),
+    ("uncertainty.psi_b_deg", "[0.0, 10.0]"),
+];
 
 /// The studies, in run order. The quick plan keeps what the regression tests need to be
 /// meaningful (both modes; ψ_b 0 and 10°; small, middle and the largest N; enough Scenario 2
@@ -61,48 +78,93 @@ pub const STUDIES: &[Study] = &[
     Study {
         sweep: "fig7_20_scenario1",
         what: "Fig 7.20a/b: Scenario 1, M1 per N × ψ_b × mode",
-        quick: (
-            2,
-            &[
-                ("formation.n_uav", "[2, 4, 6]"),
-                ("uncertainty.psi_b_deg", "[0.0, 10.0]"),
-            ],
-        ),
+        quick: (2, S1_QUICK_AXES),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "fig7_20_scenario2",
         what: "Fig 7.20c and M2: Scenario 2, cluttered course",
         quick: (4, &[]),
+        beyond_of: None,
+        seeds: None,
+    },
+    Study {
+        sweep: "fig7_20_scenario1_beyond",
+        what: "Fig 7.20a/b beyond the thesis: Scenario 1 with every addition on",
+        quick: (2, S1_QUICK_AXES),
+        beyond_of: Some("fig7_20_scenario1"),
+        seeds: Some(BEYOND_SEEDS.0),
+    },
+    Study {
+        sweep: "fig7_20_scenario2_beyond",
+        what: "Fig 7.20c beyond the thesis: Scenario 2 with every addition on",
+        quick: (4, &[]),
+        beyond_of: Some("fig7_20_scenario2"),
+        seeds: Some(BEYOND_SEEDS.1),
     },
     Study {
         sweep: "fig7_19b_trajectories",
         what: "Fig 7.19b: Scenario 1 trajectories (one traced run per mode)",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "fig7_19c_trajectories",
         what: "Fig 7.19c: Scenario 2 trajectories (one traced run per mode)",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
+    },
+    Study {
+        sweep: "s721_baseline_camera",
+        what: "§7.2.1: baseline LF with the camera, leader to random points (traced)",
+        quick: (3, &[]),
+        beyond_of: None,
+        seeds: None,
+    },
+    Study {
+        sweep: "s722_fov_camera",
+        what: "§7.2.2, Figs 7.15/7.16: aperture control with the camera (traced)",
+        quick: (3, &[]),
+        beyond_of: None,
+        seeds: None,
+    },
+    Study {
+        sweep: "s723_virtual_structure_ir",
+        what: "§7.2.3: VS at 1.0 m/s vs LF at 0.5 m/s, external system, IR (traced)",
+        quick: (2, &[]),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "table7_1_camera",
         what: "Table 7.1, Figs 7.5/7.6: camera characterisation",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "table7_2_ir",
         what: "Table 7.2: IR characterisation",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "s73_reference_lf_camera",
         what: "§7.3.1 reference: 2-UAV LF with the camera (flights)",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
     },
     Study {
         sweep: "s73_reference_vs_ir",
         what: "§7.3.3 reference: 2-UAV VS with IR (flights)",
         quick: (1, &[]),
+        beyond_of: None,
+        seeds: None,
     },
 ];
 
@@ -124,15 +186,25 @@ fn sweeps_dir() -> Result<PathBuf, CliError> {
     ))
 }
 
-/// The quick variant of `study`'s sweep file, written under `dir`: seeds and axes replaced,
-/// the scenario path made absolute. Returns its path.
-fn quick_sweep(src: &Path, study: &Study, dir: &Path) -> Result<PathBuf, CliError> {
+/// The sweep `study` runs, written under `dir` when it is not the bundled file as is: the
+/// quick variant (seeds and axes replaced) and the "beyond the thesis" variant (named
+/// `study.sweep`, every addition of [`crate::departures::additions`] set, seeds replaced), the
+/// scenario path made absolute. `src` is the bundled sweep file it starts from. Returns its
+/// path.
+fn study_sweep(src: &Path, study: &Study, dir: &Path, quick: bool) -> Result<PathBuf, CliError> {
     let text = std::fs::read_to_string(src)
         .map_err(|e| CliError::Usage(format!("{}: {e}", src.display())))?;
     let mut t: toml::Table =
         toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", src.display())))?;
-    let (seeds, axes) = study.quick;
-    t.insert("seeds".into(), toml::Value::Integer(seeds as i64));
+    let (quick_seeds, axes) = study.quick;
+    let seeds = if quick {
+        Some(quick_seeds)
+    } else {
+        study.seeds
+    };
+    if let Some(n) = seeds {
+        t.insert("seeds".into(), toml::Value::Integer(n as i64));
+    }
     if let Some(toml::Value::String(s)) = t.get("scenario").cloned() {
         let abs = src.parent().unwrap_or(Path::new(".")).join(s);
         let abs = abs.canonicalize().unwrap_or(abs);
@@ -141,22 +213,47 @@ fn quick_sweep(src: &Path, study: &Study, dir: &Path) -> Result<PathBuf, CliErro
             toml::Value::String(abs.to_string_lossy().into_owned()),
         );
     }
-    if !axes.is_empty() {
-        let table = t
-            .entry("axes")
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if let toml::Value::Table(ax) = table {
-            for (k, v) in axes {
-                let parsed: toml::Table = toml::from_str(&format!("v = {v}"))
-                    .map_err(|e| CliError::Usage(format!("quick axis {k}: {e}")))?;
-                ax.insert((*k).to_string(), parsed["v"].clone());
-            }
+    let table = |t: &mut toml::Table, name: &str| {
+        if let toml::Value::Table(x) = t
+            .entry(name)
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        {
+            std::mem::take(x)
+        } else {
+            toml::Table::new()
         }
+    };
+    let parse = |k: &str, v: &str| -> Result<toml::Value, CliError> {
+        let parsed: toml::Table = toml::from_str(&format!("v = {v}"))
+            .map_err(|e| CliError::Usage(format!("{k} = {v}: {e}")))?;
+        Ok(parsed["v"].clone())
+    };
+    if quick && !axes.is_empty() {
+        let mut ax = table(&mut t, "axes");
+        for (k, v) in axes {
+            ax.insert((*k).to_string(), parse(k, v)?);
+        }
+        t.insert("axes".into(), toml::Value::Table(ax));
+    }
+    let mut what = if quick {
+        "seeds and axes replaced".to_string()
+    } else {
+        "seeds replaced".to_string()
+    };
+    if study.beyond_of.is_some() {
+        t.insert("name".into(), toml::Value::String(study.sweep.into()));
+        let mut set = table(&mut t, "set");
+        for (k, v) in crate::departures::additions() {
+            set.insert(k.to_string(), parse(k, v)?);
+        }
+        t.insert("set".into(), toml::Value::Table(set));
+        what.push_str(", every beyond-the-thesis addition on (experiments::departures)");
     }
     std::fs::create_dir_all(dir).map_err(|e| CliError::Usage(format!("{}: {e}", dir.display())))?;
     let out = dir.join(format!("{}.toml", study.sweep));
     let body = format!(
-        "# `formation reproduce --quick`: {} reduced from {} (seeds and axes replaced).\n{}",
+        "# `formation reproduce{}`: {} written from {} ({what}).\n{}",
+        if quick { " --quick" } else { "" },
         study.sweep,
         src.display(),
         toml::to_string(&t).map_err(|e| CliError::Usage(e.to_string()))?
@@ -247,9 +344,9 @@ pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
     // Validate every sweep before running any, so a broken definition costs nothing.
     let mut files = Vec::new();
     for s in STUDIES {
-        let src = sweeps.join(format!("{}.toml", s.sweep));
-        let file = if a.quick {
-            quick_sweep(&src, s, &out.join("sweeps"))?
+        let src = sweeps.join(format!("{}.toml", s.beyond_of.unwrap_or(s.sweep)));
+        let file = if a.quick || s.beyond_of.is_some() || s.seeds.is_some() {
+            study_sweep(&src, s, &out.join("sweeps"), a.quick)?
         } else {
             src
         };

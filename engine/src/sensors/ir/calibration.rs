@@ -251,6 +251,83 @@ pub fn beacon_gain(rss_beacon: &[f64], rss_reference: &[f64], g: &super::rss::Ga
     mean(rss_beacon) / mean(rss_reference).max(1e-12)
 }
 
+/// Data pairs of the reference beacon around a receiver whose true heading is `h_true`, as a
+/// calibration rig (§7.1.2.1, L9173–9181) would take them: ranges 0.8–3 m, directions within 70°
+/// of the design heading `h_design` (the rig is set up from the design), RSS with 2 % noise
+/// \[chosen\], kept above the threshold (200); 400 pairs from the `seed`'s relative-sensor
+/// stream of vehicle 0.
+pub fn rig_pairs(
+    seed: u64,
+    pos: &Vector3<f64>,
+    h_design: &Vector3<f64>,
+    h_true: &Vector3<f64>,
+    m: &RssModel,
+) -> Vec<DataPair> {
+    use crate::rng::{Purpose, stream};
+    use rand::RngExt;
+    use rand_distr::StandardNormal;
+    let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+    let (az0, el0) = az_el(h_design);
+    let mut out = Vec::new();
+    while out.len() < 400 {
+        let r: f64 = rng.random_range(0.8..3.0);
+        let da: f64 = rng.random_range(-70f64..70.0).to_radians();
+        let de: f64 = rng.random_range(-70f64..70.0).to_radians();
+        let u = heading(az0 + da, (el0 + de).clamp(-1.5, 1.5));
+        if u.dot(h_design) < 70f64.to_radians().cos() {
+            continue;
+        }
+        let pb = pos + u * r;
+        let (c, d2) = incidence(h_true, pos, &pb);
+        let rss = m.rss(1.0, c, d2) * (1.0 + 0.02 * rng.sample::<f64, _>(StandardNormal));
+        if c > 0.0 && rss >= 200.0 {
+            out.push(DataPair {
+                beacon_pos_b: pb,
+                rss,
+            });
+        }
+    }
+    out
+}
+
+/// The §7.1.2.1 experiment (Fig 7.7, L9190–9200): the design's top receiver of section 0° (45°
+/// up) actually mounted at `true_el_deg`, calibrated by Algorithm 1 from [`rig_pairs`] of
+/// `seed`, starting from the design heading and generic f, g. Returns (calibrated elevation
+/// \[deg\], RMS RSS error before, after).
+pub fn mis_mounted_receiver(seed: u64, true_el_deg: f64) -> (f64, f64, f64) {
+    use super::geometry::{GeometryConfig, IrGeometry};
+    use super::rss::{Absorption, GainCurve};
+    let truth = RssModel::default();
+    let design = IrGeometry::design(&GeometryConfig::default(), 0.17, &truth);
+    let rx = &design.receivers[1];
+    let (az, _) = az_el(&rx.heading_b);
+    let h_true = heading(az, true_el_deg.to_radians());
+    let data = rig_pairs(seed, &rx.pos_b, &rx.heading_b, &h_true, &truth);
+    let Ok(g) = GainCurve::new(
+        0.0,
+        truth.g.knots(),
+        &[4000.0, 4000.0, 1500.0, 800.0, 100.0],
+    ) else {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    };
+    let init = RssModel {
+        f: Absorption {
+            alpha: 1.0,
+            beta: 0.0,
+        },
+        g,
+    };
+    let cal = calibrate_receiver(
+        &data,
+        &rx.pos_b,
+        &rx.heading_b,
+        &init,
+        &CalibrationParams::default(),
+    );
+    let (_, el) = az_el(&cal.heading_b);
+    (el.to_degrees(), cal.rms_before, cal.rms_after)
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::geometry::{GeometryConfig, IrGeometry};
@@ -260,37 +337,13 @@ mod tests {
     use rand::RngExt;
     use rand_distr::StandardNormal;
 
-    /// Data pairs of the reference beacon around a receiver whose true heading is `h_true`:
-    /// ranges 0.8–3 m, directions within 70° of the design heading `h_design` (as a calibration
-    /// rig would be set up from the design), RSS with 2 % noise, kept above the threshold.
     fn pairs(
         pos: &Vector3<f64>,
         h_design: &Vector3<f64>,
         h_true: &Vector3<f64>,
         m: &RssModel,
     ) -> Vec<DataPair> {
-        let mut rng = stream(3, 0, Purpose::RelativeSensor);
-        let (az0, el0) = az_el(h_design);
-        let mut out = Vec::new();
-        while out.len() < 400 {
-            let r: f64 = rng.random_range(0.8..3.0);
-            let da: f64 = rng.random_range(-70f64..70.0).to_radians();
-            let de: f64 = rng.random_range(-70f64..70.0).to_radians();
-            let u = heading(az0 + da, (el0 + de).clamp(-1.5, 1.5));
-            if u.dot(h_design) < 70f64.to_radians().cos() {
-                continue;
-            }
-            let pb = pos + u * r;
-            let (c, d2) = incidence(h_true, pos, &pb);
-            let rss = m.rss(1.0, c, d2) * (1.0 + 0.02 * rng.sample::<f64, _>(StandardNormal));
-            if c > 0.0 && rss >= 200.0 {
-                out.push(DataPair {
-                    beacon_pos_b: pb,
-                    rss,
-                });
-            }
-        }
-        out
+        rig_pairs(3, pos, h_design, h_true, m)
     }
 
     #[test]
@@ -323,6 +376,8 @@ mod tests {
             &CalibrationParams::default(),
         );
         let (_, el_cal) = az_el(&cal.heading_b);
+        // The public experiment the thesis comparison runs is this one, draw for draw.
+        assert_eq!(mis_mounted_receiver(3, 55.0).0, el_cal.to_degrees());
         // The same data with the true heading and the design's (= true) f, g: the noise floor.
         let floor = rms_error(&data, &rx.pos_b, &h_true, &truth);
         println!(

@@ -1,0 +1,142 @@
+//! The ablation of the beyond-the-thesis additions (`sweeps/ablation_*.toml`): the thesis's laws
+//! with one addition switched on at a time (and, as a last row, all of them), per mode: M1, its
+//! per-seed difference from the thesis's laws, M2 with its Wilson interval, and how the
+//! formation follows the command.
+//!
+//! The factors are read from the dataset alone: each swept key other than the mode takes one
+//! value in most cells (the thesis's, off) — the *reference* value; the cell where every key
+//! takes it is the thesis's laws, and every other cell is named by the keys that differ.
+
+use std::collections::BTreeMap;
+
+use super::{PAIRED_T, by_seed, follow_text, m2_counts, pct, pm, pooled, slug};
+use crate::load::{Run, Runs, Value};
+use crate::report::Section;
+use crate::stats::Paired;
+use crate::tables::{Align, Table};
+
+/// The factor of each cell: "thesis's laws", or the keys whose values differ from the
+/// reference values, with those values.
+fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, String> {
+    let mode = runs.swept.iter().position(|k| k == "steering.mode");
+    let mut cells: Vec<Vec<Value>> = runs.rows.iter().map(|r| r.cell.clone()).collect();
+    cells.sort();
+    cells.dedup();
+    // The reference value of each key: the one most cells take.
+    let reference: Vec<Option<Value>> = (0..runs.swept.len())
+        .map(|i| {
+            let mut count: BTreeMap<&Value, usize> = BTreeMap::new();
+            for c in &cells {
+                if let Some(v) = c.get(i) {
+                    *count.entry(v).or_default() += 1;
+                }
+            }
+            count
+                .into_iter()
+                .max_by_key(|(_, n)| *n)
+                .map(|(v, _)| v.clone())
+        })
+        .collect();
+    cells
+        .into_iter()
+        .map(|c| {
+            let diff: Vec<String> = c
+                .iter()
+                .enumerate()
+                .filter(|(i, v)| Some(*i) != mode && reference[*i].as_ref() != Some(*v))
+                .map(|(i, v)| format!("{} = {v}", runs.swept[i]))
+                .collect();
+            let name = if diff.is_empty() {
+                "thesis's laws".to_string()
+            } else if diff.len() > 1 {
+                format!("all {} on", diff.len())
+            } else {
+                diff[0].clone()
+            };
+            (c, name)
+        })
+        .collect()
+}
+
+/// The ablation table of one dataset (`name`).
+pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
+    let names = factor_names(runs);
+    // (factor, mode) → runs, in the order: thesis's laws, single factors, all on.
+    let mut groups: BTreeMap<(u8, String, String), Vec<&Run>> = BTreeMap::new();
+    for r in &runs.rows {
+        let f = names.get(&r.cell).cloned().unwrap_or_default();
+        let rank = if f == "thesis's laws" {
+            0
+        } else if f.starts_with("all ") {
+            2
+        } else {
+            1
+        };
+        groups
+            .entry((rank, f, r.steering.clone()))
+            .or_default()
+            .push(r);
+    }
+    let base: BTreeMap<String, BTreeMap<u64, f64>> = groups
+        .iter()
+        .filter(|((rank, _, _), _)| *rank == 0)
+        .map(|((_, _, mode), rs)| (mode.clone(), by_seed(rs, |r| r.m1_mean_m)))
+        .collect();
+    let headers = [
+        "addition",
+        "mode",
+        "M1 mean ± std [m]",
+        "Δ M1 vs thesis's laws [m] (paired t)",
+        "M2 (Wilson 95 %)",
+        "follow: achieved / commanded",
+        "ok runs",
+    ];
+    let mut t = Table {
+        headers: headers.map(String::from).to_vec(),
+        align: vec![
+            Align::Left,
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+        ],
+        ..Default::default()
+    };
+    for ((rank, f, mode), rs) in &groups {
+        let (m, s, ok) = pooled(rs);
+        let d = if *rank == 0 {
+            "-".to_string()
+        } else {
+            base.get(mode)
+                .map(|b| Paired::of(&by_seed(rs, |r| r.m1_mean_m), b).describe(3, ""))
+                .unwrap_or_else(|| "-".into())
+        };
+        t.rows.push(vec![
+            f.clone(),
+            mode.clone(),
+            pm(m, s),
+            d,
+            pct(&m2_counts(rs)),
+            follow_text(rs),
+            format!("{ok}/{}", rs.len()),
+        ]);
+    }
+    Section {
+        title: format!("Ablation — one addition at a time on the thesis's laws ({name})"),
+        slug: format!("ablation_{}", slug(name)),
+        table: t,
+        notes: vec![format!(
+            "Each row switches on the addition named (docs/DEPARTURES.md) on top of the \
+             thesis's laws, the others off; 'all N on' switches on every one. M1 pools the \
+             instantaneous samples of the ok runs; Δ M1 is the mean per-seed difference from \
+             the thesis's laws in the same mode with its 95 % interval ({PAIRED_T}); M2 counts \
+             every run with a row (diverged and panicked runs are failures). Follow is the mean \
+             over ok runs of follow_speed_ratio (achieved speed of the true centroid over the \
+             commanded formation speed, over the translations) and follow_turn_ratio (achieved \
+             turn rate of the best-fit rotation of the true positions over u_wfz, over the \
+             rotations; '-' where the command never turns the formation, as for the LF leader)."
+        )],
+    }
+}

@@ -1,0 +1,515 @@
+//! §7.2.1–§7.2.3: the camera experiments with and without aperture control, and the virtual
+//! structure against leader-follower with the external system, judged from the traced runs of
+//! the `s721_baseline_camera`, `s722_fov_camera` and `s723_virtual_structure_ir` sweeps.
+//!
+//! The criteria are those of the behaviour tests (`tests/tests/integration/thesis.rs`), computed
+//! here from the `series` table's true positions and yaws instead of the engine's event log,
+//! which a dataset does not hold:
+//! - a *leader move* ends where the engine's operator ends it: the leader's true position within
+//!   `steering.random_points.tol_m` (+ [`REACH_SLACK_M`]) of the next random point (rebuilt by
+//!   the engine from the run's scenario and seed) starts a pause of `pause_s`; the pause's
+//!   figures are taken over its last 2 s, as the test does;
+//! - a *lost neighbour* is a sample where a UAV tracks fewer than its designed neighbours while
+//!   one of them is outside its true horizontal FOV or range (the camera's view, Fig 7.13);
+//! - a *waiting follower* is one in the `waiting` flight mode at the last sample (the
+//!   lost-leader trigger's hover, §6.1.1);
+//! - the apertures and the bisector (Fig 7.16) are the true geometry's: |α − α_d| of each UAV's
+//!   two designed neighbours and the offset of their bisector from the sensor direction β_s = 0.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use engine::control::formation::FormationSpec;
+
+use super::{Claim, PAIRED_T, f};
+use crate::AnalysisError;
+use crate::plots::data::{self, Sample, Series};
+use crate::stats::{Bound, Paired, Resolution};
+
+/// §7.2.1 scenario name.
+pub const S721: &str = "s721_baseline_camera";
+/// §7.2.2 scenario name.
+pub const S722: &str = "s722_fov_camera";
+/// §7.2.3 scenario name.
+pub const S723: &str = "s723_virtual_structure_ir";
+
+/// Slack on the operator's arrival tolerance when placing the pauses from the 10 Hz series
+/// \[m\] \[chosen: the leader covers at most 5 cm between samples at 0.5 m/s, and its hover
+/// before steering drifts a few cm from the origin taken\].
+pub const REACH_SLACK_M: f64 = 0.05;
+
+/// The sample at which the timeline's `when = "converged"` steer command fires, as the engine
+/// decides it: from the formation start `k0`, the true M1 below `metrics.converged_m1_m` without
+/// a break for `metrics.converged_hold_s` (to the 10 Hz series' resolution).
+fn steer_index(s: &Series, k0: usize, cfg: &toml::Table) -> Option<usize> {
+    let thr = cfg_f64(cfg, "metrics.converged_m1_m")?;
+    let hold = cfg_f64(cfg, "metrics.converged_hold_s")?;
+    let mut since: Option<f64> = None;
+    for k in k0..s.t.len() {
+        if s.samples[0][k].m1 < thr {
+            let t0 = *since.get_or_insert(s.t[k]);
+            if s.t[k] - t0 >= hold - 1e-9 {
+                return Some(k);
+            }
+        } else {
+            since = None;
+        }
+    }
+    None
+}
+
+/// The random points the run's operator flew the leader to, rebuilt with the engine's own
+/// construction from the run's resolved scenario and seed.
+fn leader_points(info: &data::RunInfo) -> Result<Vec<(f64, f64)>, AnalysisError> {
+    let err = |message: String| AnalysisError::Config {
+        run_id: info.run_id.clone(),
+        message,
+    };
+    let cfg: engine::config::ScenarioConfig =
+        toml::from_str(&info.config_toml).map_err(|e| err(e.to_string()))?;
+    let sim = engine::sim::Simulation::new(&cfg, info.seed).map_err(|e| err(e.to_string()))?;
+    Ok(sim
+        .leader_points()
+        .map(|p| p.iter().map(|v| (v.x, v.y)).collect())
+        .unwrap_or_default())
+}
+
+/// One §7.2.1/§7.2.2 run, summarised from its series.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FovRun {
+    /// Replicate seed.
+    pub seed: u64,
+    /// Time mean of the whole square's error (every pair, designed or not) from the end of the
+    /// first leader move on \[m\] (NaN if the leader never completed a move).
+    pub square_err_after_first_move: f64,
+    /// Mean over the pauses of the whole square's error in their windows \[m\].
+    pub square_err_pauses: f64,
+    /// Per pause after a move: (mean M1 \[m\], mean worst |α − α_d| \[deg\], mean worst bisector
+    /// offset \[deg\]) over its window.
+    pub pauses: Vec<(f64, f64, f64)>,
+    /// Samples with a designed neighbour untracked and out of the true view.
+    pub lost_out_of_view: usize,
+    /// Some follower ends in `waiting`.
+    pub waiting_at_end: bool,
+}
+
+/// One §7.2.3 run: its mode, M1 after the formation starts moving, and the external system's
+/// worst centre-estimate error.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SteerRun {
+    /// Replicate seed.
+    pub seed: u64,
+    /// `virtual_structure` or `leader_follower`.
+    pub steering: String,
+    /// Time mean of M1 from the first sample at which the true centroid is 0.3 m from where it
+    /// was when the formation law started (the steer command; the convergence from the random
+    /// start before it moves the centroid far less) \[m\].
+    pub m1_moving_m: f64,
+    /// Largest |external centre estimate − true centroid| over the same samples \[m\].
+    pub centre_err_max_m: f64,
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    engine::math::wrap_pi(a)
+}
+
+/// Bearings of `j` and `k` from `i` in i's body frame \[rad\].
+fn bearing(s: &[Sample], i: usize, j: usize) -> f64 {
+    wrap_pi((s[j].y - s[i].y).atan2(s[j].x - s[i].x) - s[i].yaw_deg.to_radians())
+}
+
+/// The samples of every UAV at index `k`.
+fn at(series: &Series, k: usize) -> Vec<Sample> {
+    series.samples.iter().map(|u| u[k]).collect()
+}
+
+fn square_err(spec: &FormationSpec, s: &[Sample]) -> f64 {
+    let mut m: f64 = 0.0;
+    for i in 0..s.len() {
+        for j in i + 1..s.len() {
+            let d = (s[j].x - s[i].x).hypot(s[j].y - s[i].y);
+            m = m.max((d - spec.desired_range(i, j)).abs());
+        }
+    }
+    m
+}
+
+/// Worst |α − α_d| and worst bisector offset over the UAVs with two designed neighbours \[deg\].
+fn aperture_figures(spec: &FormationSpec, s: &[Sample]) -> (f64, f64) {
+    let (mut a, mut b): (f64, f64) = (0.0, 0.0);
+    for i in 0..s.len() {
+        let nb = &spec.neighbours[i];
+        if nb.len() < 2 {
+            continue;
+        }
+        let (j, k) = (nb[0], nb[1]);
+        let (bj, bk) = (bearing(s, i, j), bearing(s, i, k));
+        let alpha = wrap_pi(bj - bk).abs();
+        let alpha_d = engine::control::aperture::desired_aperture(spec, i, j, k);
+        a = a.max((alpha - alpha_d).abs().to_degrees());
+        b = b.max((0.5 * (bj + bk)).abs().to_degrees());
+    }
+    (a, b)
+}
+
+/// A float at a dotted key of a resolved scenario, if set.
+fn cfg_f64(cfg: &toml::Table, key: &str) -> Option<f64> {
+    let mut v: &toml::Value = cfg.get(key.split('.').next()?)?;
+    for part in key.split('.').skip(1) {
+        v = v.get(part)?;
+    }
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+}
+
+/// The traced ok runs of `scenario` in `dir`, with their series, scene and resolved scenario.
+fn traced(
+    dir: &Path,
+    scenario: &str,
+) -> Result<Vec<(data::RunInfo, Series, data::Scene, toml::Table)>, AnalysisError> {
+    let infos = data::load_run_infos(dir)?;
+    let ids_traced = data::series_run_ids(dir)?;
+    let picked: Vec<data::RunInfo> = infos
+        .into_iter()
+        .filter(|r| r.scenario == scenario && r.status == "ok" && ids_traced.contains(&r.run_id))
+        .collect();
+    let ids: Vec<&str> = picked.iter().map(|r| r.run_id.as_str()).collect();
+    let mut series = data::load_series(dir, &ids)?;
+    let mut out = Vec::new();
+    for r in picked {
+        let Some(s) = series.remove(&r.run_id) else {
+            continue;
+        };
+        let scene = data::scene(&r)?;
+        let cfg: toml::Table =
+            toml::from_str(&r.config_toml).map_err(|e| AnalysisError::Config {
+                run_id: r.run_id.clone(),
+                message: e.to_string(),
+            })?;
+        out.push((r, s, scene, cfg));
+    }
+    Ok(out)
+}
+
+/// The §7.2.1/§7.2.2 summaries of `scenario`'s traced runs in `dir`.
+pub(super) fn fov_runs(dir: &Path, scenario: &str) -> Result<Vec<FovRun>, AnalysisError> {
+    let mut out = Vec::new();
+    for (info, s, scene, cfg) in traced(dir, scenario)? {
+        let spec = &scene.spec;
+        let n = s.samples.len();
+        let (t, l) = (&s.t, spec.leader.min(n.saturating_sub(1)));
+        let Some(k0) = (0..t.len()).find(|&k| s.samples[l][k].m1.is_finite()) else {
+            continue;
+        };
+        let pause_s = cfg_f64(&cfg, "steering.random_points.pause_s").unwrap_or(10.0);
+        let tol_m = cfg_f64(&cfg, "steering.random_points.tol_m").unwrap_or(0.1);
+        let max_range = cfg_f64(&cfg, "sensor.max_range_m").unwrap_or(f64::INFINITY);
+        let half_fov = scene
+            .hfov_deg
+            .map_or(f64::INFINITY, |h| 0.5 * h.to_radians());
+        let points = leader_points(&info)?;
+        let lp = |k: usize| (s.samples[l][k].x, s.samples[l][k].y);
+        // The operator's pauses, as the engine places them: the leader within tol_m of the next
+        // point (relative to where it was when steering began) starts a pause of pause_s. The slack covers the 10 Hz sampling and the
+        // origin's few cm of error.
+        let ks = steer_index(&s, k0, &cfg).unwrap_or(k0);
+        let o = lp(ks);
+        let mut reached = Vec::new();
+        let (mut idx, mut k) = (0, ks);
+        while idx < points.len() && k < t.len() {
+            let (px, py) = (o.0 + points[idx].0, o.1 + points[idx].1);
+            let p = lp(k);
+            if (p.0 - px).hypot(p.1 - py) < tol_m + REACH_SLACK_M {
+                reached.push(t[k]);
+                idx += 1;
+                let until = t[k] + pause_s;
+                while k < t.len() && t[k] < until {
+                    k += 1;
+                }
+            } else {
+                k += 1;
+            }
+        }
+        // Each pause's window: its last 2 s, complete within the run.
+        let pauses: Vec<(usize, usize)> = reached
+            .iter()
+            .filter(|&&tr| tr + pause_s <= t[t.len() - 1] + 1e-9)
+            .filter_map(|&tr| {
+                let ks: Vec<usize> = (0..t.len())
+                    .filter(|&k| t[k] >= tr + pause_s - 2.0 - 1e-9 && t[k] < tr + pause_s - 1e-9)
+                    .collect();
+                Some((*ks.first()?, *ks.last()?))
+            })
+            .collect();
+        let first_reach = reached
+            .first()
+            .and_then(|&tr| (0..t.len()).find(|&k| t[k] > tr));
+        let mut r = FovRun {
+            seed: info.seed,
+            square_err_after_first_move: f64::NAN,
+            square_err_pauses: f64::NAN,
+            ..Default::default()
+        };
+        if let Some(p0) = first_reach {
+            let e: Vec<f64> = (p0..t.len())
+                .map(|k| square_err(spec, &at(&s, k)))
+                .collect();
+            r.square_err_after_first_move = e.iter().sum::<f64>() / e.len() as f64;
+        }
+        let mut sq = Vec::new();
+        for &(a, b) in &pauses {
+            let ks: Vec<usize> = (a..=b).collect();
+            let m = ks.len() as f64;
+            let (mut m1, mut da, mut db, mut e) = (0.0, 0.0, 0.0, 0.0);
+            for &k in &ks {
+                let smp = at(&s, k);
+                let (x, y) = aperture_figures(spec, &smp);
+                m1 += smp[0].m1;
+                da += x;
+                db += y;
+                e += square_err(spec, &smp);
+            }
+            r.pauses.push((m1 / m, da / m, db / m));
+            sq.push(e / m);
+        }
+        if !sq.is_empty() {
+            r.square_err_pauses = sq.iter().sum::<f64>() / sq.len() as f64;
+        }
+        for k in k0..t.len() {
+            let smp = at(&s, k);
+            for i in 0..n {
+                let nb = &spec.neighbours[i];
+                if !(smp[i].n_tracked < nb.len() as f64) {
+                    continue;
+                }
+                let out_of_view = nb.iter().any(|&j| {
+                    let d = (smp[j].x - smp[i].x).hypot(smp[j].y - smp[i].y);
+                    d > max_range || bearing(&smp, i, j).abs() > half_fov
+                });
+                r.lost_out_of_view += usize::from(out_of_view);
+            }
+        }
+        let last = t.len() - 1;
+        r.waiting_at_end = (0..n).any(|i| i != spec.leader && s.samples[i][last].waiting);
+        out.push(r);
+    }
+    out.sort_by_key(|r| r.seed);
+    Ok(out)
+}
+
+/// The §7.2.3 summaries of the traced runs in `dir`.
+pub(super) fn steer_runs(dir: &Path) -> Result<Vec<SteerRun>, AnalysisError> {
+    let mut out = Vec::new();
+    for (info, s, _, _) in traced(dir, S723)? {
+        let t = &s.t;
+        let n = s.samples.len() as f64;
+        let centroid = |k: usize| {
+            let (x, y) = s
+                .samples
+                .iter()
+                .fold((0.0, 0.0), |a, u| (a.0 + u[k].x, a.1 + u[k].y));
+            (x / n, y / n)
+        };
+        let Some(k0) = (0..t.len()).find(|&k| s.samples[0][k].m1.is_finite()) else {
+            continue;
+        };
+        let c0 = centroid(k0);
+        let Some(k1) = (k0..t.len()).find(|&k| {
+            let c = centroid(k);
+            (c.0 - c0.0).hypot(c.1 - c0.1) > 0.3
+        }) else {
+            continue;
+        };
+        let (mut m1, mut err) = (Vec::new(), 0.0f64);
+        for k in k1..t.len() {
+            m1.push(s.samples[0][k].m1);
+            let c = centroid(k);
+            let e = &s.samples[0][k];
+            if e.ext_cx.is_finite() {
+                err = err.max((e.ext_cx - c.0).hypot(e.ext_cy - c.1));
+            }
+        }
+        out.push(SteerRun {
+            seed: info.seed,
+            steering: info.steering.clone(),
+            m1_moving_m: m1.iter().sum::<f64>() / m1.len().max(1) as f64,
+            centre_err_max_m: err,
+        });
+    }
+    Ok(out)
+}
+
+fn by_seed<T>(runs: &[T], seed: impl Fn(&T) -> u64, v: impl Fn(&T) -> f64) -> BTreeMap<u64, f64> {
+    runs.iter().map(|r| (seed(r), v(r))).collect()
+}
+
+fn worst(it: impl Iterator<Item = f64>) -> f64 {
+    it.filter(|x| x.is_finite())
+        .fold(f64::NAN, |m, x| if m.is_nan() { x } else { m.max(x) })
+}
+
+/// The §7.2.1 and §7.2.2 claims (s721 is judged against s722 on the same seeds).
+pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>) {
+    if !s721.is_empty() {
+        let base = by_seed(s721, |r| r.seed, |r| r.square_err_after_first_move);
+        let fov = by_seed(s722, |r| r.seed, |r| r.square_err_pauses);
+        let p = Paired::of(&base, &fov);
+        let above = s721
+            .iter()
+            .filter(|r| r.square_err_after_first_move > 0.10)
+            .count();
+        let min = s721
+            .iter()
+            .map(|r| r.square_err_after_first_move)
+            .fold(f64::INFINITY, f64::min);
+        out.push(Claim {
+            source: "§7.2.1, L9890–9912".into(),
+            claim: "baseline LF with the camera does not re-converge after the leader moves".into(),
+            thesis: "range errors never converge".into(),
+            ours: format!(
+                "square error from the first move on > 0.10 m on {above} of {} seeds; vs §7.2.2 \
+                 at its pause ends {}",
+                s721.len(),
+                p.describe(3, " m")
+            ),
+            verdict: Resolution::all([p.resolution(), Bound::Above(0.10).judge(min)]).into(),
+            note: format!(
+                "{PAIRED_T}: Δ = s721 whole-square error (time mean from the first move) − s722's \
+                 at its pause ends, same seeds (same leader points); and every seed's above 0.10 \
+                 m (6.7 % of the edge, the behaviour test's bound)"
+            ),
+        });
+        let ind = |rs: &[FovRun], f: fn(&FovRun) -> bool| {
+            by_seed(rs, |r| r.seed, |r| if f(r) { 1.0 } else { 0.0 })
+        };
+        let lost = |r: &FovRun| r.lost_out_of_view > 0;
+        let wait = |r: &FovRun| r.waiting_at_end;
+        let pl = Paired::of(&ind(s721, lost), &ind(s722, lost));
+        let pw = Paired::of(&ind(s721, wait), &ind(s722, wait));
+        let count = |rs: &[FovRun], f: fn(&FovRun) -> bool| rs.iter().filter(|r| f(r)).count();
+        out.push(Claim {
+            source: "§7.2.1, L9900–9912, §6.1.1".into(),
+            claim: "baseline: neighbours leave the view and the followers hover".into(),
+            thesis: "neighbours lost; followers hover".into(),
+            ours: format!(
+                "neighbour out of view and untracked on {} of {} seeds (s722: {} of {}); a \
+                 follower waiting at the end on {} (s722: {}); lost {}; waiting {}",
+                count(s721, lost),
+                s721.len(),
+                count(s722, lost),
+                s722.len(),
+                count(s721, wait),
+                count(s722, wait),
+                pl.describe(2, ""),
+                pw.describe(2, "")
+            ),
+            verdict: Resolution::all([pl.resolution(), pw.resolution()]).into(),
+            note: format!(
+                "{PAIRED_T}: Δ = s721 − s722 of a per-seed indicator (1 = it happened), same \
+                 seeds; both must resolve"
+            ),
+        });
+    }
+    if !s722.is_empty() {
+        let pauses: usize = s722.iter().map(|r| r.pauses.len()).sum();
+        let no_pause = s722.iter().filter(|r| r.pauses.is_empty()).count();
+        let lost = s722.iter().filter(|r| r.lost_out_of_view > 0).count();
+        let wait = s722.iter().filter(|r| r.waiting_at_end).count();
+        let all = |i: usize| {
+            worst(
+                s722.iter()
+                    .flat_map(|r| r.pauses.iter().map(move |p| [p.0, p.1, p.2][i])),
+            )
+        };
+        let intact = if no_pause + lost + wait == 0 {
+            Resolution::Holds
+        } else {
+            Resolution::Reversed
+        };
+        let m1 = all(0);
+        let span = format!("{pauses} pauses of {} seeds", s722.len());
+        out.push(Claim {
+            source: "§7.2.2, L9955–10050, Fig 7.15".into(),
+            claim: "with aperture control the formation re-converges after every leader move"
+                .into(),
+            thesis: "converges after each move".into(),
+            ours: format!(
+                "worst pause-end M1 {} m over {span}; seeds without a completed pause {no_pause}, \
+                 with a neighbour lost {lost}, with a follower waiting {wait}",
+                f(m1, 3)
+            ),
+            verdict: Resolution::all([Bound::Below(0.10).judge(m1), intact]).into(),
+            note: format!(
+                "{} m (6.7 % of the edge, the behaviour test's bound) on M1 over the last 2 s of \
+                 every pause; and no neighbour lost, no follower waiting, a pause on every seed",
+                Bound::Below(0.10).describe()
+            ),
+        });
+        let da = all(1);
+        out.push(Claim {
+            source: "§7.2.2, Fig 7.16b".into(),
+            claim: "the apertures converge to their desired values".into(),
+            thesis: "α → α_d".into(),
+            ours: format!("worst pause-end |α − α_d| {}° over {span}", f(da, 2)),
+            verdict: Bound::Below(6.0).judge(da).into(),
+            note: format!(
+                "{}° (the behaviour test's bound; FOV half-width 45°), true geometry",
+                Bound::Below(6.0).describe()
+            ),
+        });
+        let db = all(2);
+        out.push(Claim {
+            source: "§7.2.2, Fig 7.16a".into(),
+            claim: "the neighbours' bisector ends on the sensor direction".into(),
+            thesis: "bearings symmetric about β_s".into(),
+            ours: format!("worst pause-end bisector offset {}° over {span}", f(db, 2)),
+            verdict: Bound::Below(4.0).judge(db).into(),
+            note: format!(
+                "{}° (the behaviour test's bound), true geometry",
+                Bound::Below(4.0).describe()
+            ),
+        });
+    }
+}
+
+/// The §7.2.3 claims.
+pub(super) fn steer_claims(runs: &[SteerRun], out: &mut Vec<Claim>) {
+    let mode = |m: &str| -> Vec<&SteerRun> { runs.iter().filter(|r| r.steering == m).collect() };
+    let (vs, lf) = (mode(super::VS), mode(super::LF));
+    if vs.is_empty() || lf.is_empty() {
+        return;
+    }
+    let m = |rs: &[&SteerRun]| by_seed(rs, |r| r.seed, |r| r.m1_moving_m);
+    let p = Paired::of(&m(&lf), &m(&vs));
+    let mean = |rs: &[&SteerRun]| rs.iter().map(|r| r.m1_moving_m).sum::<f64>() / rs.len() as f64;
+    let ratio = mean(&vs) / mean(&lf);
+    out.push(Claim {
+        source: "§7.2.3, L10190–10200".into(),
+        claim: "VS at 1.0 m/s distorts much less than LF at 0.5 m/s".into(),
+        thesis: "VS much lower M1 at twice the speed".into(),
+        ours: format!(
+            "M1 while moving: VS {} m, LF {} m (ratio {}); LF − VS {}",
+            f(mean(&vs), 3),
+            f(mean(&lf), 3),
+            f(ratio, 2),
+            p.describe(3, " m")
+        ),
+        verdict: Resolution::all([p.resolution(), Bound::Below(0.7).judge(ratio)]).into(),
+        note: format!(
+            "{PAIRED_T} on the per-seed M1 time mean once the formation moves; and \"much\" as \
+             the behaviour test reads it, {} on the ratio of the means",
+            Bound::Below(0.7).describe()
+        ),
+    });
+    let e = worst(vs.iter().map(|r| r.centre_err_max_m));
+    out.push(Claim {
+        source: "§7.2.3, L10136, Fig 7.18".into(),
+        claim: "the external system's centre estimate follows the formation centre".into(),
+        thesis: "measures the mean position".into(),
+        ours: format!("worst |ĉ − c| {} m over {} VS runs", f(e, 3), vs.len()),
+        verdict: Bound::Below(0.10).judge(e).into(),
+        note: format!(
+            "{} m (the behaviour test's bound), true centroid, once the formation moves",
+            Bound::Below(0.10).describe()
+        ),
+    });
+}
