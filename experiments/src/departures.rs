@@ -115,7 +115,8 @@ pub fn additions() -> Vec<(&'static str, &'static str)> {
         .collect()
 }
 
-/// Prints the "beyond the thesis" table: key, engine default and reproduction value.
+/// Prints the "beyond the thesis" table: key, engine default, the value that turns our addition
+/// on, and the reproduction value.
 pub fn print_beyond_thesis() {
     println!("Beyond the thesis (switches; docs/DEPARTURES.md):");
     let key = |d: &Departure| d.key.unwrap_or("(no switch yet)");
@@ -130,12 +131,16 @@ pub fn print_beyond_thesis() {
         .max()
         .unwrap_or(0)
         .max("default".len());
-    println!("  {:<w$}  {:<wd$}  reproduction", "key", "default");
+    println!(
+        "  {:<w$}  {:<wd$}  {:<8}  reproduction",
+        "key", "default", "addition"
+    );
     for d in BEYOND_THESIS {
         println!(
-            "  {:<w$}  {:<wd$}  {}",
+            "  {:<w$}  {:<wd$}  {:<8}  {}",
             key(d),
             d.engine_default,
+            d.addition,
             d.reproduction
         );
         println!("  {:<w$}  {}", "", d.name);
@@ -202,6 +207,55 @@ mod tests {
         for (k, v) in &a {
             let d = BEYOND_THESIS.iter().find(|d| d.key == Some(k)).unwrap();
             assert_ne!(d.reproduction, *v, "{k}");
+        }
+    }
+
+    /// The ablation sweeps switch exactly the departures table's additions, one at a time on
+    /// the thesis's laws (plus the thesis's laws and all of them): one factor at a time.
+    #[test]
+    fn ablation_sweeps_switch_one_addition_at_a_time() {
+        let mut want: Vec<&str> = additions().iter().map(|a| a.0).collect();
+        want.sort_unstable();
+        for stem in ["ablation_scenario1", "ablation_scenario2"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../sweeps")
+                .join(format!("{stem}.toml"));
+            let t: toml::Table = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            assert_eq!(t["mode"].as_str(), Some("zip"), "{stem}");
+            let axes = t["axes"].as_table().unwrap();
+            let switches: Vec<(&str, Vec<bool>)> = axes
+                .iter()
+                .filter_map(|(k, v)| {
+                    let b: Option<Vec<bool>> = v.as_array()?.iter().map(|x| x.as_bool()).collect();
+                    b.map(|b| (k.as_str(), b))
+                })
+                .collect();
+            let mut keys: Vec<&str> = switches.iter().map(|s| s.0).collect();
+            keys.sort_unstable();
+            assert_eq!(keys, want, "{stem}: the switched keys");
+            let cells = switches[0].1.len();
+            let (mut none, mut all) = (0, 0);
+            for c in 0..cells {
+                let on = switches.iter().filter(|s| s.1[c]).count();
+                assert!(
+                    on <= 1 || on == switches.len(),
+                    "{stem}: cell {c} switches {on} additions (not one factor at a time)"
+                );
+                none += usize::from(on == 0);
+                all += usize::from(on == switches.len());
+            }
+            assert!(
+                none > 0 && all > 0,
+                "{stem}: no thesis's-laws or all-on cell"
+            );
+            // Every addition has its own cell.
+            for s in &switches {
+                assert!(
+                    (0..cells).any(|c| s.1[c] && switches.iter().filter(|x| x.1[c]).count() == 1),
+                    "{stem}: {} never alone",
+                    s.0
+                );
+            }
         }
     }
 }

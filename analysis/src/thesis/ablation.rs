@@ -3,9 +3,10 @@
 //! per-seed difference from the thesis's laws, M2 with its Wilson interval, and how the
 //! formation follows the command.
 //!
-//! The factors are read from the dataset alone: each swept key other than the mode takes one
-//! value in most cells (the thesis's, off) — the *reference* value; the cell where every key
-//! takes it is the thesis's laws, and every other cell is named by the keys that differ.
+//! The factors are read from the dataset alone: the boolean swept keys are the switches; each
+//! takes one value in most cells (the thesis's, off) — the *reference* value; the cell where
+//! every switch takes it is the thesis's laws, and every other cell is named by the switches that
+//! differ. The other swept keys (the mode, N, …) are the context each comparison is made in.
 
 use std::collections::BTreeMap;
 
@@ -15,10 +16,16 @@ use crate::report::Section;
 use crate::stats::Paired;
 use crate::tables::{Align, Table};
 
-/// The factor of each cell: "thesis's laws", or the keys whose values differ from the
-/// reference values, with those values.
-fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, String> {
-    let mode = runs.swept.iter().position(|k| k == "steering.mode");
+/// The factor of each cell — "thesis's laws", the switch whose value differs from its
+/// reference value, or "all N on" — and its context (the other swept values).
+fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, (String, String)> {
+    let switch: Vec<bool> = (0..runs.swept.len())
+        .map(|i| {
+            runs.rows
+                .iter()
+                .all(|r| matches!(r.cell.get(i), Some(Value::Bool(_))))
+        })
+        .collect();
     let mut cells: Vec<Vec<Value>> = runs.rows.iter().map(|r| r.cell.clone()).collect();
     cells.sort();
     cells.dedup();
@@ -43,7 +50,7 @@ fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, String> {
             let diff: Vec<String> = c
                 .iter()
                 .enumerate()
-                .filter(|(i, v)| Some(*i) != mode && reference[*i].as_ref() != Some(*v))
+                .filter(|(i, v)| switch[*i] && reference[*i].as_ref() != Some(*v))
                 .map(|(i, v)| format!("{} = {v}", runs.swept[i]))
                 .collect();
             let name = if diff.is_empty() {
@@ -53,7 +60,19 @@ fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, String> {
             } else {
                 diff[0].clone()
             };
-            (c, name)
+            let context: Vec<String> = c
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !switch[*i])
+                .map(|(i, v)| {
+                    if runs.swept[i] == "steering.mode" {
+                        v.to_string()
+                    } else {
+                        format!("{} = {v}", runs.swept[i])
+                    }
+                })
+                .collect();
+            (c, (name, context.join(", ")))
         })
         .collect()
 }
@@ -62,9 +81,9 @@ fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, String> {
 pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
     let names = factor_names(runs);
     // (factor, mode) → runs, in the order: thesis's laws, single factors, all on.
-    let mut groups: BTreeMap<(u8, String, String), Vec<&Run>> = BTreeMap::new();
+    let mut groups: BTreeMap<(String, u8, String), Vec<&Run>> = BTreeMap::new();
     for r in &runs.rows {
-        let f = names.get(&r.cell).cloned().unwrap_or_default();
+        let (f, context) = names.get(&r.cell).cloned().unwrap_or_default();
         let rank = if f == "thesis's laws" {
             0
         } else if f.starts_with("all ") {
@@ -72,19 +91,16 @@ pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
         } else {
             1
         };
-        groups
-            .entry((rank, f, r.steering.clone()))
-            .or_default()
-            .push(r);
+        groups.entry((context, rank, f)).or_default().push(r);
     }
     let base: BTreeMap<String, BTreeMap<u64, f64>> = groups
         .iter()
-        .filter(|((rank, _, _), _)| *rank == 0)
-        .map(|((_, _, mode), rs)| (mode.clone(), by_seed(rs, |r| r.m1_mean_m)))
+        .filter(|((_, rank, _), _)| *rank == 0)
+        .map(|((context, _, _), rs)| (context.clone(), by_seed(rs, |r| r.m1_mean_m)))
         .collect();
     let headers = [
+        "mode and cell",
         "addition",
-        "mode",
         "M1 mean ± std [m]",
         "Δ M1 vs thesis's laws [m] (paired t)",
         "M2 (Wilson 95 %)",
@@ -104,18 +120,18 @@ pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
         ],
         ..Default::default()
     };
-    for ((rank, f, mode), rs) in &groups {
+    for ((context, rank, f), rs) in &groups {
         let (m, s, ok) = pooled(rs);
         let d = if *rank == 0 {
             "-".to_string()
         } else {
-            base.get(mode)
+            base.get(context)
                 .map(|b| Paired::of(&by_seed(rs, |r| r.m1_mean_m), b).describe(3, ""))
                 .unwrap_or_else(|| "-".into())
         };
         t.rows.push(vec![
+            context.clone(),
             f.clone(),
-            mode.clone(),
             pm(m, s),
             d,
             pct(&m2_counts(rs)),

@@ -4,11 +4,15 @@
 //! ([`analysis::thesis`]: each claim beside our figure, with a verdict) and goes on with every
 //! dataset's own tables and plots.
 //!
-//! The studies ([`STUDIES`]): Fig 7.20a/b (Scenario 1) and 7.20c (Scenario 2), one traced run
-//! per mode of each for the Fig 7.19b/c trajectory plots, Tables 7.1 (camera) and 7.2 (IR), and
-//! the §7.3 two-UAV set-ups as reference points. `--quick` runs the same pipeline on a reduced
-//! plan ([`Study::quick`]: fewer seeds and cells) — minutes, not the statistics; the reduced
-//! sweep definitions are written to `DIR/sweeps/` so that what ran is on disk.
+//! The studies ([`STUDIES`]): Fig 7.20a/b (Scenario 1) and 7.20c (Scenario 2) with the thesis's
+//! laws, the same two again with every beyond-the-thesis addition on (written from the bundled
+//! sweeps and [`crate::departures::additions`], with [`BEYOND_SEEDS`]), one traced run per mode
+//! of each for the Fig 7.19b/c trajectory plots, the traced §7.2.1–§7.2.3 camera and external
+//! system experiments, Tables 7.1 (camera) and 7.2 (IR), and the §7.3 two-UAV set-ups as
+//! reference points. `--quick` runs the same pipeline on a reduced plan ([`Study::quick`]:
+//! fewer seeds and cells, every verdict row kept) — minutes, not the statistics; every sweep
+//! definition that is not a bundled file as is gets written to `DIR/sweeps/`, so that what ran
+//! is on disk.
 //!
 //! Each sweep runs with `--resume`, so an interrupted `reproduce` continues where it stopped.
 //! The wall time of every study and of the whole is printed and written to the report.

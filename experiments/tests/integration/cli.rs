@@ -345,6 +345,89 @@ fn reproduce_quick_writes_one_report_with_the_thesis_claims_beside_ours() {
         assert!(md.contains(needle), "report.md lacks `{needle}`");
     }
     assert!(!md.contains("no data"), "a study produced no data:\n{md}");
+    // Every claim of §7.1–7.2 (and §7.3's references) has its own verdict row, computed from
+    // the quick run's datasets: none is missing and none lacks data.
+    let dirs: Vec<std::path::PathBuf> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("runs").is_dir())
+        .collect();
+    let claims = analysis::thesis::claims(&dirs).unwrap();
+    use analysis::thesis::Verdict;
+    let row = |words: &str| {
+        claims
+            .iter()
+            .find(|c| c.claim.contains(words))
+            .unwrap_or_else(|| panic!("no verdict row for `{words}`"))
+    };
+    for words in [
+        // Table 7.1 and Fig 7.6 / Eq 5.6.
+        "camera range error up to 3 m",
+        "camera range error at 3.5 m",
+        "camera bearing error",
+        "camera elevation error",
+        "camera attitude",
+        "camera measuring frequency",
+        "camera measuring delay",
+        "grows as Eq 5.6 predicts",
+        // Table 7.2 and the calibration.
+        "IR range error (absolute)",
+        "IR range error (relative to range)",
+        "healthy receivers, elevation ≤ 45°",
+        "healthy receivers, elevation 60–75°",
+        "IR bearing error, damaged section",
+        "IR elevation error",
+        "IR attitude error, mean",
+        "IR attitude error, static",
+        "IR relative velocity error",
+        "IR measuring frequency",
+        "IR measuring delay",
+        "calibration recovers a receiver mounted at 55°",
+        // §7.2.1–§7.2.3.
+        "does not re-converge after the leader moves",
+        "neighbours leave the view",
+        "re-converges after every leader move",
+        "apertures converge",
+        "bisector ends on the sensor direction",
+        "distorts much less",
+        "centre estimate follows",
+        // §7.2.4 and §7.3.
+        "VS has lower M1 than LF for every N and ψ_b",
+        "M2 of VS vs LF",
+        "VS has lower M1 than LF on every segment",
+        "2-UAV LF, camera, 1.5 m (flights)",
+        "2-UAV VS, IR, 2.26 m (flights)",
+    ] {
+        assert_ne!(row(words).verdict, Verdict::NoData, "{words}");
+    }
+    // Delays are configured constants: modelled, never a reproduction.
+    for words in ["camera measuring delay", "IR measuring delay"] {
+        assert_eq!(row(words).verdict, Verdict::Modelled, "{words}");
+    }
+    // Fig 7.20 twice: the beyond-the-thesis runs answer the same claims, in their own column.
+    let beyond = analysis::thesis::beyond_claims(&dirs).unwrap();
+    for words in [
+        "VS has lower M1 than LF for every N and ψ_b",
+        "M2 of VS vs LF",
+    ] {
+        let c = row(words);
+        assert!(
+            beyond
+                .iter()
+                .any(|b| b.source == c.source && b.claim == c.claim),
+            "no beyond-the-thesis figure for `{words}`"
+        );
+    }
+    assert!(md.contains(analysis::thesis::BEYOND_COLUMN));
+    // The beyond variant's sweep sets every addition of the departures table.
+    let beyond_sweep =
+        std::fs::read_to_string(out.join("sweeps/fig7_20_scenario1_beyond.toml")).unwrap();
+    for (k, v) in experiments::departures::additions() {
+        assert!(
+            beyond_sweep.contains(&format!("\"{k}\" = {v}")),
+            "{k} = {v} not set in:\n{beyond_sweep}"
+        );
+    }
     // The reduced sweep definitions that ran are on disk, and a second call resumes (runs
     // nothing new, same report).
     assert!(out.join("sweeps/fig7_20_scenario1.toml").is_file());
