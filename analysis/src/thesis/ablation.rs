@@ -4,7 +4,7 @@
 //! formation follows the command.
 //!
 //! The factors are read from the dataset alone: the boolean swept keys are the switches; each
-//! takes one value in most cells (the thesis's, off) — the *reference* value; the cell where
+//! takes one value in most cells (the thesis's, off; `false` on a tie) — the *reference* value; the cell where
 //! every switch takes it is the thesis's laws, and every other cell is named by the switches that
 //! differ. The other swept keys (the mode, N, …) are the context each comparison is made in.
 
@@ -38,9 +38,11 @@ fn factor_names(runs: &Runs) -> BTreeMap<Vec<Value>, (String, String)> {
                     *count.entry(v).or_default() += 1;
                 }
             }
+            // A tie (two switches: off, a, b, both) goes to `false`: every addition of the
+            // departures table is a switch the thesis's laws turn off.
             count
                 .into_iter()
-                .max_by_key(|(_, n)| *n)
+                .max_by_key(|(v, n)| (*n, **v == Value::Bool(false)))
                 .map(|(v, _)| v.clone())
         })
         .collect();
@@ -154,5 +156,56 @@ pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
              turn rate of the best-fit rotation of the true positions over u_wfz, over the \
              rotations; '-' where the command never turns the formation, as for the LF leader)."
         )],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fake::run;
+    use super::*;
+
+    /// Two switches `a` and `b` in one mode: thesis's laws, `a` alone (M1 + 0.1 m), `b` alone
+    /// (M1 unchanged), both on; four seeds each.
+    fn dataset() -> Runs {
+        let mut rows = Vec::new();
+        for (a, b, step) in [
+            (false, false, 0.0),
+            (true, false, 0.1),
+            (false, true, 0.0),
+            (true, true, 0.1),
+        ] {
+            for seed in 0..4u64 {
+                let mut r = run(super::super::VS, 4, 0.0, seed, 0.2 + step, "ok");
+                r.m1_mean_m += 0.001 * seed as f64;
+                r.cell = vec![
+                    Value::Str(super::super::VS.into()),
+                    Value::Bool(a),
+                    Value::Bool(b),
+                ];
+                rows.push(r);
+            }
+        }
+        Runs {
+            dir: "t".into(),
+            sweeps: vec!["ablation_t".into()],
+            swept: vec!["steering.mode".into(), "a".into(), "b".into()],
+            rows,
+            duplicates: 0,
+        }
+    }
+
+    #[test]
+    fn each_cell_is_named_by_the_switch_it_turns_on_and_compared_with_the_thesis_laws() {
+        let s = ablation_section("t", &dataset());
+        let names: Vec<&str> = s.table.rows.iter().map(|r| r[1].as_str()).collect();
+        assert_eq!(names, ["thesis's laws", "a = true", "b = true", "all 2 on"]);
+        assert!(s.table.rows.iter().all(|r| r[0] == super::super::VS));
+        assert_eq!(s.table.rows[0][3], "-");
+        assert!(
+            s.table.rows[1][3].starts_with("Δ +0.100"),
+            "{}",
+            s.table.rows[1][3]
+        );
+        assert!(s.table.rows[2][3].starts_with("Δ 0.000"));
     }
 }

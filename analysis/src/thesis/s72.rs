@@ -513,3 +513,108 @@ pub(super) fn steer_claims(runs: &[SteerRun], out: &mut Vec<Claim>) {
         ),
     });
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::thesis::Verdict;
+
+    fn fov(seed: u64, after_move: f64, pauses: f64, m1: f64, lost: usize, wait: bool) -> FovRun {
+        FovRun {
+            seed,
+            square_err_after_first_move: after_move,
+            square_err_pauses: pauses,
+            pauses: vec![(m1, 2.0, 1.0); 3],
+            lost_out_of_view: lost,
+            waiting_at_end: wait,
+        }
+    }
+
+    fn verdict(claims: &[Claim], words: &str) -> Verdict {
+        claims
+            .iter()
+            .find(|c| c.claim.contains(words))
+            .unwrap_or_else(|| panic!("no `{words}` in {claims:?}"))
+            .verdict
+    }
+
+    #[test]
+    fn the_baseline_breaks_and_aperture_control_holds_or_the_rows_say_otherwise() {
+        let scatter = [0.01, -0.02, 0.015, 0.0, -0.01];
+        let base: Vec<FovRun> = (0..5)
+            .map(|s| fov(s, 0.4 + scatter[s as usize], f64::NAN, 0.3, 10, s != 2))
+            .collect();
+        let good: Vec<FovRun> = (0..5)
+            .map(|s| fov(s, 0.1, 0.05 + 0.5 * scatter[s as usize], 0.05, 0, false))
+            .collect();
+        let mut c = Vec::new();
+        fov_claims(&base, &good, &mut c);
+        assert_eq!(verdict(&c, "does not re-converge"), Verdict::Reproduced);
+        assert_eq!(
+            verdict(&c, "neighbours leave the view"),
+            Verdict::Reproduced
+        );
+        assert_eq!(verdict(&c, "after every leader move"), Verdict::Reproduced);
+        assert_eq!(verdict(&c, "apertures converge"), Verdict::Reproduced);
+        // One pause of one seed 12 cm off: the "every move" claim fails; a lost neighbour too.
+        let mut bad = good.clone();
+        bad[3].pauses[1].0 = 0.12;
+        let mut c = Vec::new();
+        fov_claims(&base, &bad, &mut c);
+        assert_eq!(verdict(&c, "after every leader move"), Verdict::Differs);
+        let mut lost = good.clone();
+        lost[0].lost_out_of_view = 1;
+        let mut c = Vec::new();
+        fov_claims(&base, &lost, &mut c);
+        assert_eq!(verdict(&c, "after every leader move"), Verdict::Differs);
+        // A baseline as good as aperture control: the paired difference holds zero.
+        let mut c = Vec::new();
+        let same: Vec<FovRun> = good
+            .iter()
+            .map(|r| {
+                fov(
+                    r.seed,
+                    r.square_err_pauses + 0.2 * (r.seed as f64 - 2.0) * 0.01,
+                    0.0,
+                    0.0,
+                    0,
+                    false,
+                )
+            })
+            .collect();
+        fov_claims(&same, &good, &mut c);
+        assert_ne!(verdict(&c, "does not re-converge"), Verdict::Reproduced);
+        assert_eq!(
+            verdict(&c, "neighbours leave the view"),
+            Verdict::NotResolved
+        );
+    }
+
+    #[test]
+    fn vs_much_lower_is_reproduced_and_merely_lower_is_not() {
+        let run = |seed: u64, steering: &str, m1: f64| SteerRun {
+            seed,
+            steering: steering.into(),
+            m1_moving_m: m1 + 0.002 * seed as f64,
+            centre_err_max_m: 0.02,
+        };
+        let mk = |vs: f64, lf: f64| -> Vec<SteerRun> {
+            (0..4)
+                .flat_map(|s| {
+                    [
+                        run(s, super::super::VS, vs),
+                        run(s, super::super::LF, lf + 0.001 * (s % 2) as f64),
+                    ]
+                })
+                .collect()
+        };
+        let mut c = Vec::new();
+        steer_claims(&mk(0.07, 0.24), &mut c);
+        assert_eq!(verdict(&c, "distorts much less"), Verdict::Reproduced);
+        assert_eq!(verdict(&c, "centre estimate"), Verdict::Reproduced);
+        // 10 % lower, resolved, but not "much": the ratio bound fails.
+        let mut c = Vec::new();
+        steer_claims(&mk(0.216, 0.24), &mut c);
+        assert_eq!(verdict(&c, "distorts much less"), Verdict::Differs);
+    }
+}
