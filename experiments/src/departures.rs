@@ -19,6 +19,10 @@ pub struct Departure {
     pub engine_default: &'static str,
     /// The value the shipped reproduction scenarios use, as a TOML value when `key` is set.
     pub reproduction: &'static str,
+    /// The value that turns our addition on, as a TOML value when `key` is set: what
+    /// `formation reproduce`'s "beyond the thesis" variant and the ablation sweeps set. Equal to
+    /// `reproduction` when the reproduction already uses ours (no thesis value is reachable).
+    pub addition: &'static str,
     /// The shipped scenarios (`experiments/scenarios/*.toml` stems) that set `reproduction`.
     pub scenarios: &'static [&'static str],
 }
@@ -35,6 +39,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "compares v_ij with ω_f × x_ij (ω_f = u_wfz), so the structure turns at u_wfz",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: S724,
     },
     Departure {
@@ -44,6 +49,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "refers each measurement to the current state (yaw since capture, x_cap ≈ x − d·v)",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: &[
             "s724_scenario1",
             "s724_scenario2",
@@ -61,6 +67,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "optional repulsion from the proximity sensors",
         engine_default: "false",
         reproduction: "false",
+        addition: "true",
         scenarios: &["s724_scenario2"],
     },
     Departure {
@@ -70,6 +77,7 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "the mean normalised to a unit axis",
         engine_default: "true",
         reproduction: "false",
+        addition: "true",
         scenarios: S724,
     },
     Departure {
@@ -78,9 +86,12 @@ pub const BEYOND_THESIS: &[Departure] = &[
         thesis: "a teleoperator commands the leader (LF) or all UAVs (VS), 1.0 m/s, 0.6 rad/s \
                  (L10424–10426, L10448–10457)",
         ours: "the course teleoperator, closed loop on the centreline (teleop_course); \
-               Algorithm 2 through waypoints (external) as a variant",
+               Algorithm 2 through waypoints (external) as a variant, not one of our additions: \
+               the beyond-the-thesis column and the ablation keep the teleoperator \
+               (sweeps/s724_scenario2_algorithm2.toml compares the two)",
         engine_default: "\"timeline\"",
         reproduction: "\"teleop_course\"",
+        addition: "\"teleop_course\"",
         scenarios: &["s724_scenario2"],
     },
     Departure {
@@ -90,11 +101,27 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes",
         engine_default: "4",
         reproduction: "4",
+        addition: "4",
         scenarios: S724,
     },
 ];
 
-/// Prints the "beyond the thesis" table: key, engine default and reproduction value.
+/// Every switchable addition whose value differs from the reproduction's, as (key, TOML
+/// value): all our additions on, derived from [`BEYOND_THESIS`] alone.
+pub fn additions() -> Vec<(&'static str, &'static str)> {
+    BEYOND_THESIS
+        .iter()
+        .filter_map(|d| d.key.map(|k| (k, d.addition)))
+        .filter(|(k, v)| {
+            BEYOND_THESIS
+                .iter()
+                .any(|d| d.key == Some(k) && d.reproduction != *v)
+        })
+        .collect()
+}
+
+/// Prints the "beyond the thesis" table: key, engine default, the value that turns our addition
+/// on, and the reproduction value.
 pub fn print_beyond_thesis() {
     println!("Beyond the thesis (switches; docs/DEPARTURES.md):");
     let key = |d: &Departure| d.key.unwrap_or("(no switch yet)");
@@ -109,12 +136,16 @@ pub fn print_beyond_thesis() {
         .max()
         .unwrap_or(0)
         .max("default".len());
-    println!("  {:<w$}  {:<wd$}  reproduction", "key", "default");
+    println!(
+        "  {:<w$}  {:<wd$}  {:<8}  reproduction",
+        "key", "default", "addition"
+    );
     for d in BEYOND_THESIS {
         println!(
-            "  {:<w$}  {:<wd$}  {}",
+            "  {:<w$}  {:<wd$}  {:<8}  {}",
             key(d),
             d.engine_default,
+            d.addition,
             d.reproduction
         );
         println!("  {:<w$}  {}", "", d.name);
@@ -150,7 +181,7 @@ mod tests {
                 .scenarios
                 .first()
                 .map_or(hover.clone(), |s| scenario_path(s));
-            for v in [d.engine_default, d.reproduction] {
+            for v in [d.engine_default, d.reproduction, d.addition] {
                 let (_, resolved) = scenario::load_scenario(&base, &[format!("{key}={v}")])
                     .unwrap_or_else(|e| panic!("{key}={v}: {e}"));
                 assert_eq!(
@@ -171,6 +202,69 @@ mod tests {
                     overrides::lookup(&resolved, key),
                     Some(&overrides::parse_value(d.reproduction)),
                     "{s}: {key}"
+                );
+            }
+        }
+    }
+
+    /// The additions are the switches whose value differs from the reproduction's: here every
+    /// boolean switch, and not the code distance (the reproduction already uses ours).
+    #[test]
+    fn additions_are_the_switches_the_reproduction_turns_off() {
+        let a = additions();
+        assert!(a.contains(&("steering.rotation_compensation", "true")));
+        assert!(a.contains(&("control.avoidance.enabled", "true")));
+        assert!(!a.iter().any(|(k, _)| *k == "sensor.ir.ids.d_min"));
+        for (k, v) in &a {
+            let d = BEYOND_THESIS.iter().find(|d| d.key == Some(k)).unwrap();
+            assert_ne!(d.reproduction, *v, "{k}");
+        }
+    }
+
+    /// The ablation sweeps switch exactly the departures table's additions, one at a time on
+    /// the thesis's laws (plus the thesis's laws and all of them): one factor at a time.
+    #[test]
+    fn ablation_sweeps_switch_one_addition_at_a_time() {
+        let mut want: Vec<&str> = additions().iter().map(|a| a.0).collect();
+        want.sort_unstable();
+        for stem in ["ablation_scenario1", "ablation_scenario2"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../sweeps")
+                .join(format!("{stem}.toml"));
+            let t: toml::Table = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            assert_eq!(t["mode"].as_str(), Some("zip"), "{stem}");
+            let axes = t["axes"].as_table().unwrap();
+            let switches: Vec<(&str, Vec<bool>)> = axes
+                .iter()
+                .filter_map(|(k, v)| {
+                    let b: Option<Vec<bool>> = v.as_array()?.iter().map(|x| x.as_bool()).collect();
+                    b.map(|b| (k.as_str(), b))
+                })
+                .collect();
+            let mut keys: Vec<&str> = switches.iter().map(|s| s.0).collect();
+            keys.sort_unstable();
+            assert_eq!(keys, want, "{stem}: the switched keys");
+            let cells = switches[0].1.len();
+            let (mut none, mut all) = (0, 0);
+            for c in 0..cells {
+                let on = switches.iter().filter(|s| s.1[c]).count();
+                assert!(
+                    on <= 1 || on == switches.len(),
+                    "{stem}: cell {c} switches {on} additions (not one factor at a time)"
+                );
+                none += usize::from(on == 0);
+                all += usize::from(on == switches.len());
+            }
+            assert!(
+                none > 0 && all > 0,
+                "{stem}: no thesis's-laws or all-on cell"
+            );
+            // Every addition has its own cell.
+            for s in &switches {
+                assert!(
+                    (0..cells).any(|c| s.1[c] && switches.iter().filter(|x| x.1[c]).count() == 1),
+                    "{stem}: {} never alone",
+                    s.0
                 );
             }
         }
