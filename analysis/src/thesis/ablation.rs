@@ -191,6 +191,7 @@ mod tests {
             swept: vec!["steering.mode".into(), "a".into(), "b".into()],
             rows,
             duplicates: 0,
+            warnings: Vec::new(),
         }
     }
 
