@@ -15,6 +15,7 @@ pub mod math;
 pub mod rng;
 pub mod sensors;
 pub mod sim;
+pub mod spatial;
 pub mod world;
 
 /// Engine version recorded in every result row and manifest.

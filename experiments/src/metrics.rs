@@ -45,7 +45,10 @@ pub struct MetricsAccumulator {
     last: VecDeque<(f64, f64)>,
     last_m1: f64,
     broke_at: Option<f64>,
-    contact: Vec<bool>,
+    /// UAV pairs (i < j) in contact at the last sample, sorted: sparse, as few pairs touch.
+    contact: Vec<(u32, u32)>,
+    /// The pairs in contact now (a buffer swapped with `contact` every sample).
+    contact_now: Vec<(u32, u32)>,
     collisions: u64,
     obstacle_contacts: u64,
     /// Per course segment: (first entry, last exit, M1 max, M1 sum, samples, broke inside).
@@ -102,8 +105,12 @@ pub fn achieved_motion(
 /// Running sums of the follow metrics over OPERATING samples.
 #[derive(Clone, Debug, Default)]
 pub struct FollowAcc {
-    /// The previous sample: time and true horizontal positions.
-    prev: Option<(f64, Vec<nalgebra::Vector2<f64>>)>,
+    /// The previous sample's time (None before the first) and true horizontal positions.
+    prev_t: Option<f64>,
+    /// The previous sample's positions.
+    prev: Vec<nalgebra::Vector2<f64>>,
+    /// The current sample's positions (a buffer reused every sample).
+    now: Vec<nalgebra::Vector2<f64>>,
     /// Samples with an achieved motion.
     samples: u64,
     /// Σ |speed achieved − speed commanded| \[m/s\].
@@ -119,9 +126,16 @@ pub struct FollowAcc {
 impl FollowAcc {
     /// One OPERATING sample at `t` of the true positions `pos` under the command
     /// (speed \[m/s\], turn rate \[rad/s\]).
-    pub fn sample(&mut self, t: f64, pos: Vec<nalgebra::Vector2<f64>>, cmd: (f64, f64)) {
-        if let Some((t0, prev)) = &self.prev {
-            let (v, w) = achieved_motion(prev, &pos, t - t0);
+    pub fn sample(
+        &mut self,
+        t: f64,
+        pos: impl IntoIterator<Item = nalgebra::Vector2<f64>>,
+        cmd: (f64, f64),
+    ) {
+        self.now.clear();
+        self.now.extend(pos);
+        if let Some(t0) = self.prev_t {
+            let (v, w) = achieved_motion(&self.prev, &self.now, t - t0);
             if v.is_finite() && w.is_finite() {
                 let (vc, wc) = cmd;
                 self.samples += 1;
@@ -137,7 +151,8 @@ impl FollowAcc {
                 }
             }
         }
-        self.prev = Some((t, pos));
+        self.prev_t = Some(t);
+        std::mem::swap(&mut self.prev, &mut self.now);
     }
 
     /// The run's follow metrics: the ratios `None` where no sample passes their gate, the errors
@@ -267,7 +282,8 @@ impl MetricsAccumulator {
             last: VecDeque::with_capacity(256),
             last_m1: f64::NAN,
             broke_at: None,
-            contact: vec![false; n * n],
+            contact: Vec::with_capacity(4 * n),
+            contact_now: Vec::with_capacity(4 * n),
             collisions: 0,
             obstacle_contacts: 0,
             segments: sim
@@ -312,16 +328,25 @@ impl MetricsAccumulator {
         let t = sim.t_s();
         let s = sim.states();
         let n = s.len();
+        // Pairs in contact now, through the simulation's spatial index (work bounded by the
+        // UAVs near each one, never N²); a collision is the onset of a pair's contact.
+        let d = self.collision_d2.sqrt();
+        self.contact_now.clear();
         for i in 0..n {
-            for j in i + 1..n {
-                let c = (s[j].pos_w - s[i].pos_w).norm_squared() < self.collision_d2;
-                let k = i * n + j;
-                if c && !self.contact[k] {
-                    self.collisions += 1;
+            let now = &mut self.contact_now;
+            sim.for_each_near(i, d, |j| {
+                if j > i && (s[j].pos_w - s[i].pos_w).norm_squared() < self.collision_d2 {
+                    now.push((i as u32, j as u32));
                 }
-                self.contact[k] = c;
+            });
+        }
+        self.contact_now.sort_unstable();
+        for p in &self.contact_now {
+            if self.contact.binary_search(p).is_err() {
+                self.collisions += 1;
             }
         }
+        std::mem::swap(&mut self.contact, &mut self.contact_now);
         self.obstacle_contacts = sim.obstacle_contacts();
         if self.start_t.is_none() && sim.all_have_operated() {
             self.start_t = Some(t + self.settle_s);
@@ -330,11 +355,8 @@ impl MetricsAccumulator {
             Some(t0) if t >= t0 => {}
             _ => return,
         }
-        self.follow.sample(
-            t,
-            s.iter().map(|st| st.pos_w.xy()).collect(),
-            sim.formation_command(),
-        );
+        self.follow
+            .sample(t, s.iter().map(|st| st.pos_w.xy()), sim.formation_command());
         let m1 = self.instantaneous_m1(sim);
         self.last_m1 = m1;
         self.n_samples += 1;

@@ -137,10 +137,11 @@ impl Default for FormationConfig {
     }
 }
 
-/// Largest formation the engine accepts. The tracker keeps one dense slot per UAV id (≈ 0.5 kB),
-/// so memory grows as N²: 256 UAVs need ≈ 30 MB of tracks, which is the sensible ceiling until
-/// tracks are keyed sparsely.
-pub const MAX_UAV: usize = 256;
+/// Largest formation the engine accepts \[chosen\]. Per-UAV state is sparse (tracks per designed
+/// neighbour, pairwise work through the spatial index), so memory and work grow with N and the
+/// neighbourhood, not N²; 4096 keeps the ids well inside the index's `u32` and the sizes inside
+/// what has been run (1000 UAVs measured, docs/PERFORMANCE.md).
+pub const MAX_UAV: usize = 4096;
 
 impl FormationConfig {
     /// Semantic checks of the section, keys relative to it (`n_uav`; the root places them

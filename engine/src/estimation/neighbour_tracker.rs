@@ -337,15 +337,19 @@ fn rot_z_cov(c: f64, s: f64, r: &Matrix3<f64>) -> Matrix3<f64> {
 /// well beyond the camera's 150 ms.
 const HISTORY: usize = 32;
 
-/// One filter per neighbour ID; fixed capacity = formation size (the `Vec<Track>` is allocated
-/// once at construction and indexed by neighbour id).
+/// One filter per neighbour the UAV may track — its designed neighbours (MODEL §7: only they
+/// enter the laws, and `capture` delivers only theirs) — allocated once at construction. Storage
+/// is sparse: a UAV of a 1000-UAV lattice keeps its 6 tracks, not 1000, so memory grows as the
+/// number of designed edges rather than N².
 #[derive(Clone, Debug)]
 pub struct NeighbourTracker {
+    /// The trackable neighbour IDs, ascending; `tracks[k]` is the filter of `ids[k]`.
+    ids: Vec<usize>,
     tracks: Vec<Track>,
-    /// IDs of the active tracks: predict visits only these, so its cost scales with the
-    /// neighbours in range rather than with the formation size.
+    /// Slots (indices into `tracks`) of the active tracks: predict visits only these, so its
+    /// cost scales with the neighbours in range rather than with the formation size.
     active_ids: Vec<usize>,
-    /// IDs of the dropped tracks still remembered in lost mode.
+    /// Slots of the dropped tracks still remembered in lost mode.
     lost_ids: Vec<usize>,
     lost_mode_s: f64,
     lost_gate_m: f64,
@@ -374,7 +378,19 @@ pub struct NeighbourTracker {
 impl NeighbourTracker {
     /// A tracker for neighbour IDs `0..n_ids`, all inactive.
     pub fn new(p: &TrackerConfig, n_ids: usize) -> Self {
+        let ids: Vec<usize> = (0..n_ids).collect();
+        Self::for_ids(p, &ids)
+    }
+
+    /// A tracker for the neighbour IDs `ids` (e.g. the designed neighbours), all inactive; a
+    /// measurement of any other ID is not used.
+    pub fn for_ids(p: &TrackerConfig, ids: &[usize]) -> Self {
+        let mut ids = ids.to_vec();
+        ids.sort_unstable();
+        ids.dedup();
+        let n_ids = ids.len();
         Self {
+            ids,
             tracks: vec![Track::EMPTY; n_ids],
             active_ids: Vec::with_capacity(n_ids),
             lost_ids: Vec::with_capacity(n_ids),
@@ -503,10 +519,10 @@ impl NeighbourTracker {
         if !m.is_identified() {
             return self.update_lost(m, t_s);
         }
-        if m.target >= self.tracks.len() {
-            return false;
+        match self.slot(m.target) {
+            Some(k) => self.fuse(k, m, t_s, false),
+            None => false,
         }
-        self.fuse(m.target, m, t_s, false)
     }
 
     /// Delay `d` and the capture-time measurement turned into the current frame: position,
@@ -569,7 +585,13 @@ impl NeighbourTracker {
         }
     }
 
-    /// Fuses `m` into track `id` (initialising it if inactive); `lost` = the measurement came
+    /// The slot of neighbour `id`, if it is trackable.
+    #[inline]
+    fn slot(&self, id: usize) -> Option<usize> {
+        self.ids.binary_search(&id).ok()
+    }
+
+    /// Fuses `m` into track slot `id` (initialising it if inactive); `lost` = the measurement came
     /// without an ID, so the track stays in lost mode; with an ID it leaves it.
     fn fuse(&mut self, id: usize, m: &RelMeasurement, t_s: f64, lost: bool) -> bool {
         let was_active = self.tracks[id].active;
@@ -631,7 +653,7 @@ impl NeighbourTracker {
     /// The track of neighbour `id`, if active.
     #[inline]
     pub fn get(&self, id: usize) -> Option<&Track> {
-        self.tracks.get(id).filter(|t| t.active)
+        self.slot(id).map(|k| &self.tracks[k]).filter(|t| t.active)
     }
 
     /// True if neighbour `id` has an active track.
@@ -640,12 +662,16 @@ impl NeighbourTracker {
         self.get(id).is_some()
     }
 
-    /// Active tracks with their neighbour IDs.
+    /// Active tracks with their neighbour IDs, ascending.
     pub fn active(&self) -> impl Iterator<Item = (usize, &Track)> {
-        self.tracks.iter().enumerate().filter(|(_, t)| t.active)
+        self.ids
+            .iter()
+            .copied()
+            .zip(&self.tracks)
+            .filter(|(_, t)| t.active)
     }
 
-    /// Number of neighbour IDs (the capacity).
+    /// Number of trackable neighbour IDs (the capacity).
     #[inline]
     pub fn n_ids(&self) -> usize {
         self.tracks.len()
@@ -654,7 +680,8 @@ impl NeighbourTracker {
     /// Drops the track of `id` (e.g. on a safety decision); it re-initialises on the next
     /// measurement.
     pub fn drop_track(&mut self, id: usize) {
-        if let Some(t) = self.tracks.get_mut(id) {
+        if let Some(id) = self.slot(id) {
+            let t = &mut self.tracks[id];
             t.active = false;
             t.lost_mode = false;
             self.active_ids.retain(|&a| a != id);
@@ -750,6 +777,25 @@ mod tests {
             vel_rms: (sv / n).sqrt(),
             prior_rms: (sp / n).sqrt(),
         }
+    }
+
+    /// Sparse storage: a tracker keyed by a UAV's designed neighbours holds only their tracks,
+    /// uses only their measurements, and lists them ascending whatever order they were given.
+    #[test]
+    fn sparse_tracks_only_the_listed_neighbours() {
+        let mut rng = stream(1, 0, Purpose::RelativeSensor);
+        let mut tr = NeighbourTracker::for_ids(&TrackerConfig::default(), &[907, 5, 2]);
+        assert_eq!(tr.n_ids(), 3);
+        let x = Vector3::new(1.7, 0.0, 0.0);
+        assert!(!tr.update(&ideal(3, 0.0, x, None, &mut rng), 0.0));
+        assert!(!tr.is_tracked(3));
+        assert!(tr.update(&ideal(907, 0.0, x, None, &mut rng), 0.0));
+        assert!(tr.update(&ideal(2, 0.0, -x, None, &mut rng), 0.0));
+        let ids: Vec<usize> = tr.active().map(|(id, _)| id).collect();
+        assert_eq!(ids, vec![2, 907]);
+        assert!((tr.get(907).unwrap().rel_pos_l() - x).norm() < 0.2);
+        tr.drop_track(907);
+        assert!(!tr.is_tracked(907) && tr.is_tracked(2));
     }
 
     /// The written-out frame turn of `measurement_now` gives the dense products' bits.

@@ -26,6 +26,7 @@ use crate::sensors::camera::CameraSystem;
 use crate::sensors::config::SensorKind;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 use nalgebra::Vector3;
 use rand::RngExt;
@@ -47,7 +48,13 @@ impl Simulation {
         let groups = hop_groups(&spec, spec.leader);
         let upstream = lost_leader_upstream(cfg, &spec, &groups);
         let steering = Steering::new(&cfg.steering, &spec, n, seed, &mut world);
+        // Cells as wide as the widest pairwise range of a step: the sensing range (the metrics'
+        // collision distance is far smaller).
+        let cell_m = cfg.sensor.max_range_m.max(cfg.metrics.collision_distance_m);
+        let mut grid = SpatialGrid::new(cell_m, n);
+        grid.rebuild(states.iter().map(|s| &s.pos_w));
         Ok(Self {
+            grid,
             gains: FormationGains::from_config(&cfg.control),
             aperture: aperture_params(cfg),
             cfg: cfg.clone(),
@@ -143,7 +150,7 @@ fn start_states(
 /// UAV `i`'s onboard stack before take-off, with its constant ψ_b (MODEL §1) and AHRS bias drawn
 /// from its own streams.
 fn vehicle(cfg: &ScenarioConfig, spec: &FormationSpec, i: usize, seed: u64) -> Vehicle {
-    let n = cfg.formation.n_uav;
+    let nb = spec.neighbours[i].len();
     let id = i as u32;
     let mut rb = stream(seed, id, Purpose::Bias);
     let psi_b_mag = cfg.uncertainty.psi_b_deg.to_radians();
@@ -163,7 +170,7 @@ fn vehicle(cfg: &ScenarioConfig, spec: &FormationSpec, i: usize, seed: u64) -> V
         autopilot: Autopilot::new(&cfg.autopilot, &cfg.vehicle),
         fsm: FlightStateMachine::new(&cfg.autopilot),
         self_est: SelfStateEstimator::new(&cfg.estimation.self_state, 0.0),
-        tracker: NeighbourTracker::new(&cfg.estimation.tracker, n),
+        tracker: NeighbourTracker::for_ids(&cfg.estimation.tracker, &spec.neighbours[i]),
         last_self: None,
         cmd: AttitudeCommand {
             thrust_n: 0.0,
@@ -177,10 +184,11 @@ fn vehicle(cfg: &ScenarioConfig, spec: &FormationSpec, i: usize, seed: u64) -> V
         vgoto_yaw_rate: 0.0,
         psi_b,
         ahrs_bias,
-        // 150 ms of deliveries (three camera frames) of every neighbour, plus the
-        // ID-less markers a camera may report (≤ MAX_SLOTS per frame).
-        inbox: Vec::with_capacity(4 * n + 3 * crate::sensors::camera::extraction::MAX_SLOTS),
-        nbr_buf: Vec::with_capacity(n),
+        // 150 ms of deliveries (three camera frames) of every designed neighbour (the only
+        // ones `capture` delivers), plus the ID-less markers a camera may report (≤ MAX_SLOTS
+        // per frame): sized by the neighbourhood, not by N.
+        inbox: Vec::with_capacity(4 * (nb + 1) + 3 * crate::sensors::camera::extraction::MAX_SLOTS),
+        nbr_buf: Vec::with_capacity(nb),
         leader_lost: false,
         upstream_seen: false,
         formation_on: false,

@@ -40,6 +40,7 @@ use crate::dynamics::{self, QuadState, QuadrotorConfig};
 use crate::issue::ConfigIssue;
 use crate::math::tilt_fast;
 use crate::sensors::{RelMeasurement, RelativeSensor};
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 use faults::FaultInjection;
 use nalgebra::Vector3;
@@ -116,6 +117,9 @@ pub struct Simulation {
     in_contact: Vec<bool>,
     /// Onsets of UAV–obstacle contact.
     obstacle_contacts: u64,
+    /// The spatial index of the true positions (MODEL §0 positions; rebuilt whenever they
+    /// change and are read): every pairwise query of a step goes through it.
+    grid: SpatialGrid,
     meas_buf: Vec<RelMeasurement>,
     cand_buf: Vec<usize>,
     events: Vec<SimEvent>,
@@ -180,6 +184,14 @@ impl Simulation {
     pub fn detectable(&self, i: usize, j: usize) -> bool {
         self.sensor.detectable(&self.states, i, j)
     }
+    /// Calls `f(j)` for every UAV `j ≠ i` whose true position is within `radius_m` of UAV `i`'s
+    /// (3-D), through the spatial index of the current states, so the work is that of the UAVs
+    /// near `i` and never of the formation's size (for the metrics: collisions, ground truth).
+    pub fn for_each_near(&self, i: usize, radius_m: f64, f: impl FnMut(usize)) {
+        self.grid
+            .for_each_within(&self.states[i].pos_w, radius_m, i, f);
+    }
+
     /// Whether every UAV is OPERATING.
     pub fn all_operating(&self) -> bool {
         all_operating(&self.vehicles)
@@ -224,6 +236,7 @@ impl Simulation {
         let t = self.t_s();
         if let Some(f) = &self.faults {
             f.inject(t, &mut self.states);
+            self.reindex();
         }
         // 1: `self.states` is the snapshot until `fly_period`.
         self.apply_timeline(t);
@@ -233,6 +246,9 @@ impl Simulation {
         }
         self.onboard(t);
         self.fly_period();
+        // The index of the period's final states: the next step's first capture and every
+        // query between steps (the metrics) read it.
+        self.reindex();
         self.check_bounded()
     }
 
@@ -290,6 +306,7 @@ impl Simulation {
             let k = self.physics_step;
             let tk = k as f64 * self.dt_phys;
             if s > 0 && k.is_multiple_of(period) {
+                self.reindex();
                 self.capture(tk);
             }
             self.physics_substep(tk);

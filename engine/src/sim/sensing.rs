@@ -124,20 +124,17 @@ impl SelfSensing<'_> {
 }
 
 impl Simulation {
-    /// Relative-sensor capture by every observer from the current true states.
+    /// Relative-sensor capture by every observer from the current true states (the spatial
+    /// index must hold them: `step` keeps it current).
     pub(super) fn capture(&mut self, t: f64) {
         let n = self.states.len();
         let sensor = &mut self.sensor;
-        let r2 = sensor.max_range_m().powi(2);
+        let range = sensor.max_range_m();
         for i in 0..n {
-            // Neighbour work bounded by the sensing range: only UAVs within range are candidates.
-            self.cand_buf.clear();
-            let pi = self.states[i].pos_w;
-            for j in 0..n {
-                if j != i && (self.states[j].pos_w - pi).norm_squared() <= r2 {
-                    self.cand_buf.push(j);
-                }
-            }
+            // Neighbour work bounded by the sensing range: only UAVs within range are candidates,
+            // found through the index, ascending (the order the sensors draw their noise in).
+            self.grid
+                .within_sorted(&self.states[i].pos_w, range, i, &mut self.cand_buf);
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
             sensor.measure(
@@ -154,5 +151,10 @@ impl Simulation {
                 }
             }
         }
+    }
+
+    /// Rebuilds the spatial index from the current true states.
+    pub(super) fn reindex(&mut self) {
+        self.grid.rebuild(self.states.iter().map(|s| &s.pos_w));
     }
 }

@@ -1,0 +1,231 @@
+//! The one spatial index every pairwise part of a step shares: a uniform horizontal grid over the
+//! UAVs' positions, rebuilt from the true states whenever they are read (a capture, a metrics
+//! sample), with cells as wide as the largest range any pairwise test asks about (the sensing or
+//! interference range; the collision distance is smaller).
+//!
+//! Why a sorted grid rather than a hash table: the cells are keyed row-major (row, column) and the
+//! UAVs sorted by (key, id), so one row of a query's 3 × 3 block of cells is one contiguous run
+//! of the sorted array, found by two binary searches. A query therefore touches exactly the UAVs
+//! in the cells around the point, never one hashed into the same bucket from far away — which is
+//! what the far-away test below asserts. Rebuilding is a sort of N (key, id) pairs in a buffer
+//! allocated once, so the step allocates nothing and its work is O(N log N) for the build and
+//! O(neighbours in range) per query, whatever the formation's size or spread. Heights are not
+//! binned: flat formations (MODEL §9) make the horizontal grid the one that separates UAVs, and
+//! every query's exact test is on the 3-D distance.
+
+use nalgebra::Vector3;
+use std::cell::Cell;
+
+/// Offset that keeps cell coordinates non-negative in the key (±2³¹ cells: ±6·10⁹ m at 3 m).
+const BIAS: i64 = 1 << 31;
+
+/// One point in the grid.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    key: u64,
+    id: u32,
+    p: Vector3<f64>,
+}
+
+/// A uniform horizontal grid of cell width `cell_m` over a set of points, rebuilt in place.
+#[derive(Clone, Debug)]
+pub struct SpatialGrid {
+    /// Cell width \[m\] \[chosen: the largest range queried, so a query of radius ≤ `cell_m`
+    /// needs only the 3 × 3 cells around the point\].
+    cell_m: f64,
+    inv_cell: f64,
+    /// The grid's contents sorted by (cell key, id), each with its position (copied at
+    /// rebuild, so a query's distance tests read one contiguous run of memory).
+    entries: Vec<Entry>,
+    /// UAVs whose distance the last query tested (what the far-away test inspects).
+    visited: Cell<usize>,
+}
+
+impl SpatialGrid {
+    /// An empty grid of cells `cell_m` wide, with room for `capacity` points.
+    pub fn new(cell_m: f64, capacity: usize) -> Self {
+        let cell_m = if cell_m.is_finite() && cell_m > 1e-3 {
+            cell_m
+        } else {
+            1.0
+        };
+        Self {
+            cell_m,
+            inv_cell: 1.0 / cell_m,
+            entries: Vec::with_capacity(capacity),
+            visited: Cell::new(0),
+        }
+    }
+
+    /// Cell width \[m\].
+    pub fn cell_m(&self) -> f64 {
+        self.cell_m
+    }
+
+    /// Cell coordinates of a horizontal position (non-finite positions fall in cell (0, 0);
+    /// `Simulation::step` ends such a run anyway).
+    #[inline]
+    fn cell(&self, x: f64, y: f64) -> (i64, i64) {
+        let c = |v: f64| {
+            let k = (v * self.inv_cell).floor();
+            if k.is_finite() {
+                (k as i64).clamp(-BIAS + 2, BIAS - 2)
+            } else {
+                0
+            }
+        };
+        (c(x), c(y))
+    }
+
+    /// Row-major key of cell (cx, cy).
+    #[inline]
+    fn key(cx: i64, cy: i64) -> u64 {
+        (((cy + BIAS) as u64) << 32) | (cx + BIAS) as u64
+    }
+
+    /// Rebuilds the grid from `points` (ids = their indices).
+    pub fn rebuild<'a>(&mut self, points: impl IntoIterator<Item = &'a Vector3<f64>>) {
+        self.entries.clear();
+        for (id, p) in points.into_iter().enumerate() {
+            let (cx, cy) = self.cell(p.x, p.y);
+            self.entries.push(Entry {
+                key: Self::key(cx, cy),
+                id: id as u32,
+                p: *p,
+            });
+        }
+        // Ties by id: the cell's UAVs in ascending order, whatever order they came in.
+        self.entries.sort_unstable_by_key(|e| (e.key, e.id));
+    }
+
+    /// Number of points in the grid.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether the grid holds no point.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Calls `f(j)` for every point `j` within `radius_m` of `p` in 3-D, except `skip`; visits
+    /// only the cells that can hold such points. The order is by cell, then id: sort the ids if
+    /// a caller needs them ascending.
+    pub fn for_each_within(
+        &self,
+        p: &Vector3<f64>,
+        radius_m: f64,
+        skip: usize,
+        mut f: impl FnMut(usize),
+    ) {
+        let r2 = radius_m * radius_m;
+        let span = (radius_m * self.inv_cell).ceil().max(1.0) as i64;
+        let (cx, cy) = self.cell(p.x, p.y);
+        let mut visited = 0;
+        for dy in -span..=span {
+            let lo = Self::key(cx - span, cy + dy);
+            let hi = Self::key(cx + span, cy + dy);
+            let a = self.entries.partition_point(|e| e.key < lo);
+            let b = a + self.entries[a..].partition_point(|e| e.key <= hi);
+            for e in &self.entries[a..b] {
+                let j = e.id as usize;
+                if j == skip {
+                    continue;
+                }
+                visited += 1;
+                if (e.p - p).norm_squared() <= r2 {
+                    f(j);
+                }
+            }
+        }
+        self.visited.set(visited);
+    }
+
+    /// The ids within `radius_m` of `p` (except `skip`), ascending, into `out` (cleared first).
+    pub fn within_sorted(
+        &self,
+        p: &Vector3<f64>,
+        radius_m: f64,
+        skip: usize,
+        out: &mut Vec<usize>,
+    ) {
+        out.clear();
+        self.for_each_within(p, radius_m, skip, |j| out.push(j));
+        out.sort_unstable();
+    }
+
+    /// How many points the last query tested the distance of (the work a query did).
+    pub fn last_visited(&self) -> usize {
+        self.visited.get()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 30 × 30 lattice 1.7 m apart plus one UAV 200 m away.
+    fn points() -> Vec<Vector3<f64>> {
+        let mut v: Vec<_> = (0..900)
+            .map(|k| Vector3::new(1.7 * (k % 30) as f64, 1.7 * (k / 30) as f64, 1.0))
+            .collect();
+        v.push(Vector3::new(200.0, 200.0, 1.0));
+        v
+    }
+
+    #[test]
+    fn queries_match_brute_force_in_ascending_order() {
+        let p = points();
+        let mut g = SpatialGrid::new(3.0, p.len());
+        g.rebuild(&p);
+        let mut out = Vec::new();
+        for i in [0usize, 17, 455, 899, 900] {
+            for r in [1.0, 2.9, 3.0, 5.5] {
+                g.within_sorted(&p[i], r, i, &mut out);
+                let brute: Vec<usize> = (0..p.len())
+                    .filter(|&j| j != i && (p[j] - p[i]).norm_squared() <= r * r)
+                    .collect();
+                assert_eq!(out, brute, "i = {i}, r = {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_far_away_uav_is_never_visited_and_work_is_bounded_by_range() {
+        let p = points();
+        let mut g = SpatialGrid::new(3.0, p.len());
+        g.rebuild(&p);
+        let far = 900;
+        let mut max_visited = 0;
+        for i in 0..900 {
+            g.for_each_within(&p[i], 3.0, i, |j| {
+                assert_ne!(j, far, "UAV {far} is 200 m from {i}");
+            });
+            // The 3 × 3 cells of 3 m around a 1.7 m lattice hold at most 36 UAVs: never the
+            // 900 of a brute-force pass, nor the far one.
+            max_visited = max_visited.max(g.last_visited());
+        }
+        assert!(max_visited <= 36, "visited {max_visited}");
+        // The far UAV's own query visits nobody: its cells are empty.
+        g.for_each_within(&p[far], 3.0, far, |_| panic!("nobody is near"));
+        assert_eq!(g.last_visited(), 0);
+    }
+
+    #[test]
+    fn negative_coordinates_and_cell_borders() {
+        let p = vec![
+            Vector3::new(-0.01, 0.0, 0.0),
+            Vector3::new(0.01, 0.0, 0.0),
+            Vector3::new(-2.99, -2.99, 0.0),
+            Vector3::new(5.99, 0.0, 0.0),
+        ];
+        let mut g = SpatialGrid::new(3.0, 4);
+        g.rebuild(&p);
+        let mut out = Vec::new();
+        g.within_sorted(&p[0], 4.3, 0, &mut out);
+        assert_eq!(out, vec![1, 2]);
+        // A radius beyond the cell width widens the block of cells.
+        g.within_sorted(&p[0], 6.5, 0, &mut out);
+        assert_eq!(out, vec![1, 2, 3]);
+    }
+}
