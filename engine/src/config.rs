@@ -465,6 +465,14 @@ impl ScenarioConfig {
                     .map(|i| i.under("sensor.ir")),
             );
         }
+        // Cross-section: every designed edge must be sensable at the desired shape (G_S = G_F,
+        // MODEL §7): an edge longer than `sensor.max_range_m` is never measured, so the law
+        // would fly on the others and the metrics would call the formation broken from the
+        // start. Refused, naming the edges (only once the formation section itself is sound).
+        if v.iter().all(|i| !i.key.starts_with("formation.")) && self.sensor.max_range_m.is_finite()
+        {
+            v.extend(unsensable_edges(&self.formation, self.sensor.max_range_m));
+        }
         for (k, e) in self.timeline.iter().enumerate() {
             let mut issues = e.issues();
             // Cross-section: an event's `uav` is bounded by `formation.n_uav`, which the event
@@ -486,6 +494,47 @@ impl ScenarioConfig {
     }
 }
 
+/// The issue for the designed edges of `f` longer than the sensing range `range_m` at the
+/// desired shape (at most one issue, naming the first few edges and the count).
+fn unsensable_edges(f: &FormationConfig, range_m: f64) -> Option<ConfigIssue> {
+    let spec = crate::control::formation::FormationSpec::from_config(f);
+    let far: Vec<(usize, usize, f64)> = spec
+        .edges()
+        .map(|(i, j)| (i, j, spec.desired_range(i, j)))
+        // 1 mm of slack \[chosen\]: a 6-gon of 1.5 m sides is 3 m across up to rounding, and
+        // an edge *at* the range is marginal, not unsensable by design.
+        .filter(|e| e.2 > range_m + 1e-3)
+        .collect();
+    let longest = far.iter().map(|e| e.2).fold(0.0, f64::max);
+    let named: Vec<String> = far
+        .iter()
+        .take(6)
+        .map(|(i, j, d)| format!("{i}–{j} ({d:.2} m)"))
+        .collect();
+    (!far.is_empty()).then(|| {
+        let more = if far.len() > named.len() {
+            format!(" and {} more", far.len() - named.len())
+        } else {
+            String::new()
+        };
+        ConfigIssue::new(
+            "formation.graph",
+            format!(
+                "designed edges no longer than sensor.max_range_m = {range_m} m at the desired shape"
+            ),
+            format!(
+                "{} edge(s) up to {longest:.2} m: {}{more}",
+                far.len(),
+                named.join(", ")
+            ),
+        )
+        .with_help(
+            "use graph = \"nearest\" (with shape = \"lattice\", \"hexagon\" or \"grid\"), a \
+             shorter formation.edge_m, or a longer sensor.max_range_m",
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -493,6 +542,28 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         assert_eq!(ScenarioConfig::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn designed_edges_beyond_the_sensing_range_are_refused_and_named() {
+        // A complete graph on a 12-gon of 1.5 m sides: diagonals up to 5.8 m for a 3 m sensor.
+        let mut c = ScenarioConfig::default();
+        c.formation.n_uav = 12;
+        c.formation.graph = GraphKind::Complete;
+        let e = c.validate().unwrap_err();
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!(e[0].key, "formation.graph");
+        assert!(e[0].found.contains("0–6 (5.80 m)"), "{}", e[0].found);
+        // The same 12 UAVs on a ring, or the complete graph with a long enough sensor, pass.
+        c.formation.graph = GraphKind::Ring;
+        assert_eq!(c.validate(), Ok(()));
+        c.formation.graph = GraphKind::Complete;
+        c.sensor.max_range_m = 6.0;
+        assert_eq!(c.validate(), Ok(()));
+        // At the thesis's sizes nothing changes: 6 on a complete hexagon of 1.5 m is sensable.
+        let mut c = ScenarioConfig::default();
+        c.formation.n_uav = 6;
+        assert_eq!(c.validate(), Ok(()));
     }
 
     #[test]

@@ -41,6 +41,18 @@ pub enum Shape {
     /// `graph = "nearest"` the designed edges are the lattice neighbours, so every N ≥ 3 is
     /// triangulated (rigid) and, beyond 3, not complete. Any N works.
     Lattice,
+    /// A filled hexagonal patch on the triangular lattice of spacing `edge_m` (beyond the thesis's
+    /// sizes, for large N): the N lattice places nearest the centre, ring after ring (a partial
+    /// outer ring filled by angle from the front). UAV 0 is the front (furthest along +x), the
+    /// others numbered from the front back; with `graph = "nearest"` the designed edges are the
+    /// lattice neighbours (triangulated, rigid; ≤ 6 per UAV). Any N works.
+    Hexagon,
+    /// A square grid of spacing `edge_m`, ⌈√N⌉ columns across the formation's y axis, rows
+    /// filled from the front (each row centre-out, left before right), UAV 0 at the front row's
+    /// centre. With `graph = "nearest"` the designed edges are the 8 grid neighbours (sides
+    /// and diagonals, ≤ 1.01·√2·`edge_m`): a square grid of sides alone is not rigid under the
+    /// range terms of Eq 4.10 (each square can shear). Any N works.
+    Grid,
 }
 
 impl Shape {
@@ -49,7 +61,7 @@ impl Shape {
         match self {
             Shape::Triangle => Some(3),
             Shape::Square => Some(4),
-            Shape::Line | Shape::Polygon | Shape::Lattice => None,
+            Shape::Line | Shape::Polygon | Shape::Lattice | Shape::Hexagon | Shape::Grid => None,
         }
     }
 }
@@ -63,7 +75,8 @@ pub enum GraphKind {
     /// Each UAV senses its two polygon neighbours (a path for `line`).
     Ring,
     /// Pairs whose desired distance is at most 1.01 × `edge_m` (lattice neighbours; the ring
-    /// for a polygon, the path for a line).
+    /// for a polygon, the path for a line); 1.01·√2 × `edge_m` for the `grid` (sides and
+    /// diagonals).
     Nearest,
     /// The edges listed in `formation.edges`.
     Custom,
@@ -241,6 +254,8 @@ impl FormationSpec {
             Shape::Line => (0..n).map(|k| Vector2::new(0.0, -(k as f64) * a)).collect(),
             Shape::Polygon if n == 1 => vec![Vector2::zeros()],
             Shape::Lattice => lattice_arrowhead(n, a),
+            Shape::Hexagon => hexagon_patch(n, a),
+            Shape::Grid => square_grid(n, a),
             Shape::Triangle | Shape::Square | Shape::Polygon => {
                 // Regular N-gon of side a: circumradius a / (2 sin(π/N)). Vertex 0 at the front,
                 // numbered counter-clockwise; for N = 2 this is a pair across the x axis.
@@ -268,13 +283,14 @@ impl FormationSpec {
                 }
                 nb
             }
-            GraphKind::Nearest => (0..n)
-                .map(|i| {
-                    (0..n)
-                        .filter(|&j| j != i && (pos_f[j] - pos_f[i]).norm() <= 1.01 * a)
-                        .collect()
-                })
-                .collect(),
+            GraphKind::Nearest => {
+                let reach = if cfg.shape == Shape::Grid {
+                    1.01 * 2f64.sqrt() * a
+                } else {
+                    1.01 * a
+                };
+                nearest_graph(&pos_f, reach)
+            }
             GraphKind::Complete => (0..n)
                 .map(|i| (0..n).filter(|&j| j != i).collect())
                 .collect(),
@@ -380,6 +396,95 @@ fn lattice_arrowhead(n: usize, a: f64) -> Vec<Vector2<f64>> {
                 break;
             }
             out.push(Vector2::new(-(r as f64) * a * 3f64.sqrt() / 2.0, y));
+        }
+        r += 1;
+    }
+    out
+}
+
+/// The pairs of `pos` at most `reach` apart, per UAV ascending: one pass over a sort by x, so
+/// building a 1000-UAV formation's graph is not N² (construction only, not per step).
+fn nearest_graph(pos: &[Vector2<f64>], reach: f64) -> Vec<Vec<usize>> {
+    let n = pos.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&p, &q| pos[p].x.total_cmp(&pos[q].x).then(p.cmp(&q)));
+    let mut nb = vec![Vec::new(); n];
+    for (k, &i) in order.iter().enumerate() {
+        for &j in &order[k + 1..] {
+            if pos[j].x - pos[i].x > reach {
+                break;
+            }
+            if (pos[j] - pos[i]).norm() <= reach {
+                nb[i].push(j);
+                nb[j].push(i);
+            }
+        }
+    }
+    for v in &mut nb {
+        v.sort_unstable();
+    }
+    nb
+}
+
+/// Orders places front to back: by x descending, then |y|, then left (+y) first — so UAV 0 is
+/// the front (the leader's place, `formation.leader = 0`) and ids grow towards the back.
+fn front_to_back(mut places: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
+    let key = |v: f64| (v * 1e6).round();
+    places.sort_by(|p, q| {
+        key(q.x)
+            .total_cmp(&key(p.x))
+            .then(key(p.y.abs()).total_cmp(&key(q.y.abs())))
+            .then(q.y.total_cmp(&p.y))
+    });
+    places
+}
+
+/// Places of the hexagonal patch (see [`Shape::Hexagon`]): the N places of the triangular
+/// lattice nearest the centre, ties (one ring) by angle from the front (+x), counter-clockwise
+/// first; then ordered front to back.
+fn hexagon_patch(n: usize, a: f64) -> Vec<Vector2<f64>> {
+    // Rings 0..=k hold 1 + 3k(k+1) places; k rings more than enough for N.
+    let mut k = 0i64;
+    while ((1 + 3 * k * (k + 1)) as usize) < n {
+        k += 1;
+    }
+    let k = k + 1;
+    let (e1, e2) = (
+        Vector2::new(a, 0.0),
+        Vector2::new(0.5 * a, 0.5 * 3f64.sqrt() * a),
+    );
+    let mut all: Vec<(i64, f64, Vector2<f64>)> = Vec::new();
+    for u in -k..=k {
+        for v in -k..=k {
+            // Hexagonal ring index of lattice point u·e1 + v·e2.
+            let ring = u.abs().max(v.abs()).max((u + v).abs());
+            if ring <= k {
+                let p = e1 * u as f64 + e2 * v as f64;
+                let ang = p.y.atan2(p.x).rem_euclid(2.0 * PI);
+                all.push((ring, ang, p));
+            }
+        }
+    }
+    all.sort_by(|p, q| p.0.cmp(&q.0).then(p.1.total_cmp(&q.1)));
+    front_to_back(all.into_iter().take(n).map(|x| x.2).collect())
+}
+
+/// Places of the square grid (see [`Shape::Grid`]): ⌈√N⌉ columns, row r at x = −r·a, each row
+/// taken centre-out, left before right.
+fn square_grid(n: usize, a: f64) -> Vec<Vector2<f64>> {
+    let cols = ((n as f64).sqrt().ceil() as usize).max(1);
+    let mut out = Vec::with_capacity(n);
+    let mut r = 0usize;
+    while out.len() < n {
+        let mut row: Vec<f64> = (0..cols)
+            .map(|c| (c as f64 - 0.5 * (cols - 1) as f64) * a)
+            .collect();
+        row.sort_by(|p, q| p.abs().total_cmp(&q.abs()).then(q.total_cmp(p)));
+        for y in row {
+            if out.len() == n {
+                break;
+            }
+            out.push(Vector2::new(-(r as f64) * a, y));
         }
         r += 1;
     }
@@ -758,6 +863,76 @@ mod tests {
             // The front is the UAV furthest along the formation's x axis.
             assert!((1..n).all(|k| s.pos_f[k].x < s.pos_f[0].x));
         }
+    }
+
+    /// Hop groups by breadth-first search from UAV 0 over the designed graph.
+    fn bfs(s: &FormationSpec) -> Vec<usize> {
+        let n = s.n();
+        let mut hop = vec![usize::MAX; n];
+        hop[0] = 0;
+        let mut q = std::collections::VecDeque::from([0usize]);
+        while let Some(u) = q.pop_front() {
+            for &v in &s.neighbours[u] {
+                if hop[v] == usize::MAX {
+                    hop[v] = hop[u] + 1;
+                    q.push_back(v);
+                }
+            }
+        }
+        hop
+    }
+
+    #[test]
+    fn hexagon_and_grid_patches_are_rigid_local_and_led_from_the_front() {
+        for shape in [Shape::Hexagon, Shape::Grid] {
+            for n in [2usize, 3, 7, 10, 19, 25, 50, 100, 1000] {
+                let s = FormationSpec::from_config(&FormationConfig {
+                    n_uav: n,
+                    shape,
+                    graph: GraphKind::Nearest,
+                    edge_m: 1.7,
+                    ..Default::default()
+                });
+                let e = s.edges().count();
+                assert!(e >= 2 * n - 3, "{shape:?} N = {n}: {e} edges, not rigid");
+                let (max_deg, reach) = match shape {
+                    Shape::Hexagon => (6, 1.7 + 1e-9),
+                    _ => (8, 1.7 * 2f64.sqrt() + 1e-9),
+                };
+                assert!(s.neighbours.iter().all(|nb| nb.len() <= max_deg));
+                for (i, j) in s.edges() {
+                    assert!(s.desired_range(i, j) <= reach, "{shape:?} N = {n}: {i}–{j}");
+                }
+                // Every place distinct, and no two closer than the spacing.
+                for i in 0..n.min(120) {
+                    for j in 0..i {
+                        assert!(s.desired_range(i, j) > 1.7 - 1e-9);
+                    }
+                }
+                // UAV 0 (the default leader) is the front; hop groups reach everyone and grow
+                // towards the back (a deep hierarchy: about √N groups for a patch).
+                assert!((1..n).all(|k| s.pos_f[k].x <= s.pos_f[0].x + 1e-9));
+                let hop = bfs(&s);
+                assert!(hop.iter().all(|&h| h != usize::MAX), "{shape:?} N = {n}");
+                let depth = *hop.iter().max().unwrap();
+                if n >= 100 {
+                    assert!(depth >= 8, "{shape:?} N = {n}: {depth} hops");
+                }
+                for (k, &h) in hop.iter().enumerate() {
+                    // Each hop is at most one neighbour spacing (√2 for the grid) back.
+                    assert!(s.pos_f[0].x - s.pos_f[k].x <= h as f64 * reach + 1e-9);
+                }
+            }
+        }
+        // A full hexagon of two rings is the 19-UAV patch with its centre 6-connected.
+        let s = FormationSpec::from_config(&FormationConfig {
+            n_uav: 19,
+            shape: Shape::Hexagon,
+            graph: GraphKind::Nearest,
+            ..Default::default()
+        });
+        assert_eq!(s.edges().count(), 42);
+        assert_eq!(s.neighbours.iter().filter(|nb| nb.len() == 6).count(), 7);
     }
 
     #[test]
