@@ -465,6 +465,15 @@ impl ScenarioConfig {
                     .map(|i| i.under("sensor.ir")),
             );
         }
+        if let Some(v_max) = self.steering.max_edge_speed_mps
+            && !(v_max.is_finite() && v_max > 0.0)
+        {
+            v.push(ConfigIssue::new(
+                "steering.max_edge_speed_mps",
+                "a speed > 0 m/s (or leave it out: the script as written)",
+                v_max.to_string(),
+            ));
+        }
         // Cross-section: every designed edge must be sensable at the desired shape (G_S = G_F,
         // MODEL §7): an edge longer than `sensor.max_range_m` is never measured, so the law
         // would fly on the others and the metrics would call the formation broken from the

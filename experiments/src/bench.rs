@@ -5,7 +5,7 @@
 //! The wall-clock timing lives here, outside the engine (which does no I/O and reads no clock).
 
 use engine::autopilot::{AttitudeCommand, Autopilot};
-use engine::config::{GraphKind, ScenarioConfig, StartKind};
+use engine::config::{GraphKind, ScenarioConfig, Shape, StartKind};
 use engine::dynamics::{self, PropellerNoise, QuadState};
 use engine::math::tilt_fast;
 use engine::rng::{Purpose, stream};
@@ -104,9 +104,13 @@ fn full_stack(n: usize, seconds: f64) -> BenchResult {
     cfg.formation.n_uav = n;
     cfg.formation.start = StartKind::Formation;
     // Beyond six UAVs a complete graph is neither what the thesis designs nor what a 3 m sensor
-    // could keep: large benches use the ring.
+    // could keep (it is refused): large benches fly the filled hexagonal patch on its
+    // nearest-neighbour lattice (≤ 6 designed neighbours, ≈ 12 UAVs within 3 m), the dense
+    // neighbourhood a large formation has.
     if n > 6 {
-        cfg.formation.graph = GraphKind::Ring;
+        cfg.formation.shape = Shape::Hexagon;
+        cfg.formation.graph = GraphKind::Nearest;
+        cfg.formation.edge_m = 1.7;
     }
     cfg.sim.duration_s = 1.0e6;
     let mut sim = Simulation::new(&cfg, 0).expect("bench config is valid");

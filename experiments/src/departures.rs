@@ -81,6 +81,15 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: &[],
     },
     Departure {
+        name: "virtual-structure centre estimate: known offsets (the large-N runs use it)",
+        key: Some("steering.centre_estimate"),
+        thesis: "Eq 5.29: x̂_fi = mean of the measured neighbours (a local centroid)",
+        ours: "\"exact\": mean of x_ij + R(Î_Fx)(−x_fj), each neighbour plus its designed offset",
+        engine_default: "\"printed\"",
+        reproduction: "\"printed\"",
+        scenarios: S724,
+    },
+    Departure {
         name: "IR code distance (the reproduction keeps 4: 5 gives 18 codes, fewer than 32)",
         key: Some("sensor.ir.ids.d_min"),
         thesis: "32 codes at rotational Hamming distance ≥ 5 (L12190)",

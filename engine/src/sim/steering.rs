@@ -13,7 +13,9 @@ use super::vehicle::Vehicle;
 use crate::control::formation::FormationSpec;
 use crate::control::steering::external::estimator::{noisy_centre, watched_heading};
 use crate::control::steering::external::link::CommandLink;
-use crate::control::steering::external::teleop::{PointsEvent, PointsTeleop, Teleop};
+use crate::control::steering::external::teleop::{
+    PointsEvent, PointsTeleop, Teleop, TeleopSegment,
+};
 use crate::control::steering::external::{ExternalConfig, ExternalSystem};
 use crate::control::steering::virtual_structure::VsCommand;
 use crate::control::steering::{Driver, SteeringConfig, SteeringMode};
@@ -108,11 +110,16 @@ impl Steering {
             })),
             Driver::Teleop => {
                 let leader_script = lf && !st.leader_full_script && !st.teleop_leader.is_empty();
-                SteeringDriver::Script(Teleop::new(if leader_script {
-                    st.teleop_leader.clone()
+                let script = if leader_script {
+                    &st.teleop_leader
                 } else {
-                    st.teleop.clone()
-                }))
+                    &st.teleop
+                };
+                SteeringDriver::Script(Teleop::new(edge_speed_capped(
+                    script,
+                    spec,
+                    st.max_edge_speed_mps,
+                )))
             }
             Driver::RandomPoints => {
                 let r = &st.random_points;
@@ -277,4 +284,77 @@ impl Steering {
 /// teleoperator watching sees.
 fn true_centre(states: &[QuadState]) -> Vector3<f64> {
     states.iter().fold(Vector3::zeros(), |a, s| a + s.pos_w) / states.len() as f64
+}
+
+/// `script` with every rotation capped so the formation's edge moves at most `max_edge_mps`
+/// (`steering.max_edge_speed_mps`): |ω| ≤ v_max / R, R the desired shape's extent (largest
+/// distance from its centre, about which Eq 5.24 turns the virtual structure; the same R in
+/// leader-follower, so one cap means one script whatever the mode). Translations are
+/// unchanged; None leaves the script as written.
+fn edge_speed_capped(
+    script: &[TeleopSegment],
+    spec: &FormationSpec,
+    max_edge_mps: Option<f64>,
+) -> Vec<TeleopSegment> {
+    let Some(v_max) = max_edge_mps else {
+        return script.to_vec();
+    };
+    let extent = spec.pos_f.iter().map(|p| p.norm()).fold(0.0, f64::max);
+    let w_max = if extent > 1e-9 {
+        v_max / extent
+    } else {
+        f64::INFINITY
+    };
+    script
+        .iter()
+        .map(|s| TeleopSegment {
+            yaw_rate: s.yaw_rate.clamp(-w_max, w_max),
+            ..*s
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::formation::{FormationConfig, GraphKind, Shape};
+
+    fn lattice(n: usize) -> FormationSpec {
+        FormationSpec::from_config(&FormationConfig {
+            n_uav: n,
+            shape: Shape::Lattice,
+            graph: GraphKind::Nearest,
+            edge_m: 1.7,
+            ..Default::default()
+        })
+    }
+
+    fn turn(w: f64) -> Vec<TeleopSegment> {
+        vec![TeleopSegment {
+            t_start_s: 0.0,
+            duration_s: 5.0,
+            vx: 1.0,
+            vy: 0.0,
+            yaw_rate: w,
+        }]
+    }
+
+    /// Scenario 1's 0.6 rad/s is kept at the thesis's sizes under a 1.2 m/s edge cap and cut on
+    /// a 100-UAV arrowhead so its edge moves at the cap; signs and translations kept.
+    #[test]
+    fn the_edge_speed_cap_scales_rotations_with_the_formation() {
+        for n in 2..=6 {
+            let s = edge_speed_capped(&turn(-0.6), &lattice(n), Some(1.2));
+            assert_eq!(s, turn(-0.6), "N = {n}");
+        }
+        let big = lattice(100);
+        let extent = big.pos_f.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        for w in [0.6, -0.6] {
+            let s = edge_speed_capped(&turn(w), &big, Some(1.0));
+            assert!((s[0].yaw_rate.abs() * extent - 1.0).abs() < 1e-9);
+            assert_eq!(s[0].yaw_rate.signum(), w.signum());
+            assert_eq!(s[0].vx, 1.0);
+        }
+        assert_eq!(edge_speed_capped(&turn(0.6), &big, None), turn(0.6));
+    }
 }

@@ -9,7 +9,7 @@ use crate::bench;
 /// Arguments of `formation bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Formation sizes to measure (repeatable) [default: 1, 4, 256].
+    /// Formation sizes to measure (repeatable) [default: 1, 4, 256, 1000].
     #[arg(long = "n", value_name = "N")]
     pub n: Vec<usize>,
     /// Simulated seconds per measurement.
@@ -27,7 +27,11 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
         eprintln!("error: --n must be ≥ 1");
         return Ok(EXIT_USAGE);
     }
-    let ns = if a.n.is_empty() { vec![1, 4, 256] } else { a.n };
+    let ns = if a.n.is_empty() {
+        vec![1, 4, 256, 1000]
+    } else {
+        a.n
+    };
     let fmt = |x: f64| {
         if x.is_finite() {
             format!("{x:.3e}")

@@ -125,6 +125,12 @@ pub struct SteeringConfig {
     /// distortion, which shrinks the commanded speed). On by default; the §7.2.4 reproduction
     /// scenarios set it off (docs/DEPARTURES.md).
     pub normalise_axis: bool,
+    /// Teleoperator scripts (`teleop`, `teleop_leader`): the fastest the formation's edge may
+    /// move under a scripted rotation \[m/s\]. Each segment's rate is capped at this speed over
+    /// the formation's extent (the desired shape's largest distance from its centre, or from
+    /// the leader in leader-follower), so a script written for 6 UAVs scales to 100. None (the
+    /// default): the script as written.
+    pub max_edge_speed_mps: Option<f64>,
 }
 
 impl Default for SteeringConfig {
@@ -143,6 +149,7 @@ impl Default for SteeringConfig {
             centre_estimate: Default::default(),
             rotation_compensation: true,
             normalise_axis: true,
+            max_edge_speed_mps: None,
         }
     }
 }
