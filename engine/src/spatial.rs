@@ -211,6 +211,35 @@ mod tests {
         assert_eq!(g.last_visited(), 0);
     }
 
+    /// A 1000-UAV hexagonal patch flies a step at a time with tracks only for designed
+    /// neighbours, and every UAV's range query through the simulation's index visits its
+    /// neighbourhood, never the formation.
+    #[test]
+    fn a_thousand_uav_run_keeps_sparse_tracks_and_local_queries() {
+        use crate::config::{GraphKind, ScenarioConfig, Shape, StartKind};
+        use crate::sim::Simulation;
+        let mut cfg = ScenarioConfig::default();
+        cfg.formation.n_uav = 1000;
+        cfg.formation.shape = Shape::Hexagon;
+        cfg.formation.graph = GraphKind::Nearest;
+        cfg.formation.edge_m = 1.7;
+        cfg.formation.start = StartKind::Formation;
+        let mut sim = Simulation::new(&cfg, 3).unwrap();
+        for _ in 0..40 {
+            sim.step().unwrap();
+        }
+        assert!(sim.vehicles().iter().all(|v| v.tracker.n_ids() <= 6));
+        let mut max_visited = 0;
+        for i in 0..1000 {
+            let mut near = 0;
+            sim.for_each_near(i, 3.0, |_| near += 1);
+            // ≈ 12 UAVs within 3 m in a 1.7 m lattice.
+            assert!(near <= 18, "UAV {i}: {near} within 3 m");
+            max_visited = max_visited.max(sim.index().last_visited());
+        }
+        assert!(max_visited < 60, "visited {max_visited} of 1000");
+    }
+
     #[test]
     fn negative_coordinates_and_cell_borders() {
         let p = vec![

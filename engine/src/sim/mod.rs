@@ -192,6 +192,11 @@ impl Simulation {
             .for_each_within(&self.states[i].pos_w, radius_m, i, f);
     }
 
+    /// The spatial index of the current true positions (diagnostics: the work of a query).
+    pub fn index(&self) -> &SpatialGrid {
+        &self.grid
+    }
+
     /// Whether every UAV is OPERATING.
     pub fn all_operating(&self) -> bool {
         all_operating(&self.vehicles)

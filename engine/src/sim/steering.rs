@@ -357,4 +357,55 @@ mod tests {
         }
         assert_eq!(edge_speed_capped(&turn(0.6), &big, None), turn(0.6));
     }
+
+    /// Why the large-N runs use `centre_estimate = "exact"`: on a 100-UAV hexagonal patch at its
+    /// desired shape, Eq 5.29's mean of the measured neighbours is a local centroid (zero for an
+    /// interior UAV, so a commanded rotation would not move it), while the known-offset estimate
+    /// is the true offset to the formation centre for every UAV.
+    #[test]
+    fn at_large_n_only_the_known_offset_centre_estimate_finds_the_centre() {
+        use crate::control::formation::NeighbourEstimate;
+        use crate::control::steering::CentreEstimate;
+        use crate::control::steering::virtual_structure::interpret_full;
+        let s = FormationSpec::from_config(&FormationConfig {
+            n_uav: 100,
+            shape: Shape::Hexagon,
+            graph: GraphKind::Nearest,
+            edge_m: 1.7,
+            ..Default::default()
+        });
+        let cmd = VsCommand {
+            u_wfz: 0.1,
+            ..VsCommand::hold(1.0)
+        };
+        let (mut worst_exact, mut interior_printed) = (0.0f64, 0.0f64);
+        for i in 0..s.n() {
+            // Exact measurements at the desired shape, UAV i facing the formation's x axis.
+            let nbrs: Vec<NeighbourEstimate> = s.neighbours[i]
+                .iter()
+                .map(|&j| {
+                    let d = s.pos_f[j] - s.pos_f[i];
+                    NeighbourEstimate {
+                        id: j,
+                        rel_pos_l: Vector3::new(d.x, d.y, 0.0),
+                        rel_vel_l: Vector3::zeros(),
+                        rel_yaw: 0.0,
+                        weight: 1.0,
+                    }
+                })
+                .collect();
+            let truth = -s.pos_f[i];
+            let ex = interpret_full(&s, i, &nbrs, &cmd, CentreEstimate::Exact, true);
+            worst_exact = worst_exact.max((ex.centre_l - truth).norm());
+            if nbrs.len() == 6 && truth.norm() > 5.0 {
+                let pr = interpret_full(&s, i, &nbrs, &cmd, CentreEstimate::Printed, true);
+                interior_printed = interior_printed.max(pr.centre_l.norm());
+                // The rotation term u_wfz I_z × (x_i − c) vanishes with the printed estimate.
+                assert!(pr.v_h_d_l.norm() < 1e-9, "UAV {i}: {:?}", pr.v_h_d_l);
+                assert!((ex.v_h_d_l.norm() - 0.1 * truth.norm()).abs() < 1e-9);
+            }
+        }
+        assert!(worst_exact < 1e-9, "{worst_exact}");
+        assert!(interior_printed < 1e-9, "{interior_printed}");
+    }
 }
