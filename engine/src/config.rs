@@ -454,13 +454,14 @@ impl ScenarioConfig {
                 n_uav.to_string(),
             ));
         }
-        // Cross-section: the IR code book at `sensor.ir.ids.d_min` must hold a code for every
-        // beacon of the `formation.n_uav` markers.
+        // The IR code book at `sensor.ir.ids.d_min` must hold `sensor.ir.ids.codes` codes (the
+        // markers reuse them beyond two hops, `sensors::ir::mac`, so `formation.n_uav` does not
+        // bound it; checked only when the IR sensor is used).
         if self.sensor.kind == SensorKind::Ir {
             v.extend(
                 self.sensor
                     .ir
-                    .id_issues(n_uav)
+                    .id_issues()
                     .into_iter()
                     .map(|i| i.under("sensor.ir")),
             );

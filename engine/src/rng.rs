@@ -31,6 +31,10 @@ pub enum Purpose {
     /// IR noise of one (observer, marker) pair at one capture (`sensors::ir`,
     /// [`seek_pair_report`]).
     IrPair = 9,
+    /// A marker's super-slot decisions of the IR channel's adaptive TDMA (`sensors::ir::mac`).
+    IrSlot = 10,
+    /// A marker's beacon-code decisions of the IR channel (`sensors::ir::mac`).
+    IrCode = 11,
 }
 
 /// Vehicle index used for streams that belong to the world rather than to a UAV.

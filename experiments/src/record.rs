@@ -88,6 +88,8 @@ pub struct RunRow {
     pub wall_time_s: f64,
     /// Mean delivered relative-measurement rate per observed neighbour \[Hz\].
     pub rate_hz: f64,
+    /// What the IR channel did (zeros and nulls without IR).
+    pub ir: IrChannelCounts,
     /// `ok` | `diverged` | `panicked`.
     pub status: RunStatus,
     /// What went wrong, when status ≠ ok.
@@ -98,6 +100,23 @@ pub struct RunRow {
     pub engine_version: String,
     /// One (dotted key, value) per swept key, written as extra columns named by the key.
     pub swept: Vec<(String, SweptValue)>,
+}
+
+/// The IR channel's counters of a run (`engine::sensors::ir::mac`; docs/CONTRACT.md, `runs`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IrChannelCounts {
+    /// (receiver, report, super-slot) with two or more markers heard.
+    pub slot_collisions: i64,
+    /// Super-slot changes (moves, releases, takes).
+    pub slot_changes: i64,
+    /// Reports in which a designed neighbour in range was silent or in a collided super-slot.
+    pub unheard: i64,
+    /// Markers received under another's identity (equal codes at one receiver).
+    pub code_clashes: i64,
+    /// Reports heard per designed neighbour in range per second \[Hz\] (null without IR).
+    pub report_rate_hz: Option<f64>,
+    /// Time of the last super-slot or code change \[s\] (null: none, or no IR).
+    pub settled_s: Option<f64>,
 }
 
 /// A swept value, typed as it was swept.

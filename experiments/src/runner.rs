@@ -28,6 +28,7 @@ struct Outcome {
     metrics: crate::metrics::MetricsSummary,
     sim_time_s: f64,
     rate_hz: f64,
+    ir: crate::record::IrChannelCounts,
     series: Vec<SeriesRow>,
     measurements: Vec<MeasurementRow>,
     segments: Vec<SegmentRow>,
@@ -56,6 +57,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             metrics: nan,
             sim_time_s: c.sim_time_s,
             rate_hz: c.rate_hz,
+            ir: Default::default(),
             series: Vec::new(),
             measurements: c.rows,
             segments: Vec::new(),
@@ -87,10 +89,12 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
     } else {
         0.0
     };
+    let ir = ir_counts(&sim, directed, t_end);
     Ok(Outcome {
         metrics: metrics.finish(t_end),
         sim_time_s: t_end,
         rate_hz,
+        ir,
         series,
         measurements: Vec::new(),
         segments: metrics
@@ -112,6 +116,25 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             .collect(),
         error,
     })
+}
+
+/// The IR channel's counters of a finished run; `directed` designed pairs over `t_end` seconds.
+fn ir_counts(sim: &Simulation, directed: usize, t_end: f64) -> crate::record::IrChannelCounts {
+    let engine::sim::SensorSystem::Ir(s) = sim.sensor() else {
+        return Default::default();
+    };
+    let st = s.stats();
+    let pairs_in_range = st.heard + st.unheard;
+    crate::record::IrChannelCounts {
+        slot_collisions: st.slot_collisions as i64,
+        slot_changes: st.slot_changes as i64,
+        unheard: st.unheard as i64,
+        code_clashes: st.code_clashes as i64,
+        // Reports heard per (designed pair in range, report): times the report rate.
+        report_rate_hz: (directed > 0 && t_end > 0.0 && pairs_in_range > 0)
+            .then(|| st.heard as f64 / pairs_in_range as f64 * s.report_rate_hz()),
+        settled_s: st.settled_s,
+    }
 }
 
 fn push_series(
@@ -223,6 +246,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         sim_time_s: 0.0,
         wall_time_s,
         rate_hz: 0.0,
+        ir: Default::default(),
         status: RunStatus::Ok,
         error: None,
         config_toml: opts.config_toml.clone(),
@@ -259,6 +283,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.collisions = m.collisions as i64;
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;
+            row.ir = o.ir;
             series = o.series;
             measurements = o.measurements;
             segments = o.segments;

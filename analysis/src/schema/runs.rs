@@ -61,6 +61,18 @@ columns! {
         WALL_TIME_S: "wall_time_s", Float64, required => "wall-clock seconds";
         RATE_HZ: "rate_hz", Float64, required =>
             "mean delivered relative-measurement rate per observed neighbour, in Hz";
+        IR_SLOT_COLLISIONS: "ir_slot_collisions", Int64, required =>
+            "IR channel: (receiver, report, super-slot) with two or more markers heard; 0 without IR";
+        IR_SLOT_CHANGES: "ir_slot_changes", Int64, required =>
+            "IR channel: super-slot changes of the markers (moves, releases, takes); 0 without IR";
+        IR_UNHEARD: "ir_unheard", Int64, required =>
+            "IR channel: reports in which a designed neighbour within range was silent or in a collided super-slot; 0 without IR";
+        IR_CODE_CLASHES: "ir_code_clashes", Int64, required =>
+            "IR channel: markers received under another's identity (equal beacon codes at one receiver); 0 without IR";
+        IR_REPORT_RATE_HZ: "ir_report_rate_hz", Float64, nullable =>
+            "IR channel: reports heard per designed neighbour in range per second, in Hz; null without IR";
+        IR_SETTLED_S: "ir_settled_s", Float64, nullable =>
+            "IR channel: time of the last super-slot or code change, in s; null when the a-priori assignment held (or without IR)";
         STATUS: "status", Utf8, required => "`ok`, `diverged` or `panicked`";
         ERROR: "error", Utf8, nullable => "what went wrong when status ≠ ok";
         ENGINE_VERSION: "engine_version", Utf8, required => "version of the engine that ran it";

@@ -60,9 +60,15 @@ pub trait RelativeSensor {
     fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool;
     /// Measurement period in physics steps.
     fn period_steps(&self) -> u64;
-    /// Beyond this range nothing is detected \[m\]; the simulation only offers UAVs within it as
-    /// candidates, so neighbour work is bounded by the sensing range.
+    /// Beyond this range nothing is detected \[m\].
     fn max_range_m(&self) -> f64;
+    /// The simulation offers the UAVs within this range as candidates \[m\], so neighbour work is
+    /// bounded by it: the detection range, or farther where the sensor's process involves more
+    /// (the IR channel's markers interfere out to where their beacons reach the detection
+    /// threshold, beyond the `sensor.max_range_m` cap on measurements).
+    fn candidate_range_m(&self) -> f64 {
+        self.max_range_m()
+    }
     /// Capture-to-delivery delay \[s\].
     fn delay_s(&self) -> f64;
     /// Appends the measurements of capture `at` (observer `i`'s view of its candidates at
@@ -78,7 +84,7 @@ pub struct Capture<'a> {
     pub states: &'a [QuadState],
     /// The observer's index `i`.
     pub observer: usize,
-    /// The UAVs offered for measurement (within [`RelativeSensor::max_range_m`]).
+    /// The UAVs offered for measurement (within [`RelativeSensor::candidate_range_m`]).
     pub candidates: &'a [usize],
     /// Capture time \[s\].
     pub t_s: f64,

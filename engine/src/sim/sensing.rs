@@ -50,6 +50,13 @@ impl RelativeSensor for SensorSystem {
             SensorSystem::Camera(s) => s.max_range_m(),
         }
     }
+    fn candidate_range_m(&self) -> f64 {
+        match self {
+            SensorSystem::Ideal(s) => s.candidate_range_m(),
+            SensorSystem::Ir(s) => s.candidate_range_m(),
+            SensorSystem::Camera(s) => s.candidate_range_m(),
+        }
+    }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
@@ -128,7 +135,7 @@ impl Simulation {
     pub(super) fn capture(&mut self, t: f64) {
         let n = self.states.len();
         let sensor = &mut self.sensor;
-        let r2 = sensor.max_range_m().powi(2);
+        let r2 = sensor.candidate_range_m().powi(2);
         for i in 0..n {
             // Neighbour work bounded by the sensing range: only UAVs within range are candidates.
             self.cand_buf.clear();

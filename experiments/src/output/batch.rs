@@ -208,6 +208,18 @@ pub fn runs_batch(
     c.f64(&rc::SIM_TIME_S, rows.iter().map(|r| r.sim_time_s));
     c.f64(&rc::WALL_TIME_S, rows.iter().map(|r| r.wall_time_s));
     c.f64(&rc::RATE_HZ, rows.iter().map(|r| r.rate_hz));
+    c.i64(
+        &rc::IR_SLOT_COLLISIONS,
+        rows.iter().map(|r| r.ir.slot_collisions),
+    );
+    c.i64(&rc::IR_SLOT_CHANGES, rows.iter().map(|r| r.ir.slot_changes));
+    c.i64(&rc::IR_UNHEARD, rows.iter().map(|r| r.ir.unheard));
+    c.i64(&rc::IR_CODE_CLASHES, rows.iter().map(|r| r.ir.code_clashes));
+    c.opt_f64(
+        &rc::IR_REPORT_RATE_HZ,
+        rows.iter().map(|r| r.ir.report_rate_hz),
+    );
+    c.opt_f64(&rc::IR_SETTLED_S, rows.iter().map(|r| r.ir.settled_s));
     c.str(&rc::STATUS, rows.iter().map(|r| r.status.as_str()));
     c.opt_str(&rc::ERROR, rows.iter().map(|r| r.error.as_deref()));
     c.str(

@@ -189,6 +189,15 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
         follow(&rc::FOLLOW_SPEED_ERR_MPS),
         follow(&rc::FOLLOW_TURN_ERR_DPS),
     );
+    // The IR channel columns are an addition: an older dataset without them reads as 0 / null.
+    let ir_i = |c| column::<Int64Array>(b, c, f).ok();
+    let (isc, isch, iun, icc) = (
+        ir_i(&rc::IR_SLOT_COLLISIONS),
+        ir_i(&rc::IR_SLOT_CHANGES),
+        ir_i(&rc::IR_UNHEARD),
+        ir_i(&rc::IR_CODE_CLASHES),
+    );
+    let (irr, ist) = (follow(&rc::IR_REPORT_RATE_HZ), follow(&rc::IR_SETTLED_S));
     let (ttb, sim, wall, rate) = (
         f64c(&rc::TIME_TO_BREAK_S)?,
         f64c(&rc::SIM_TIME_S)?,
@@ -272,6 +281,14 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
             sim_time_s: sim.value(i),
             wall_time_s: wall.value(i),
             rate_hz: rate.value(i),
+            ir: crate::record::IrChannelCounts {
+                slot_collisions: isc.map_or(0, |a| a.value(i)),
+                slot_changes: isch.map_or(0, |a| a.value(i)),
+                unheard: iun.map_or(0, |a| a.value(i)),
+                code_clashes: icc.map_or(0, |a| a.value(i)),
+                report_rate_hz: irr.and_then(opt_f),
+                settled_s: ist.and_then(opt_f),
+            },
             status,
             error: (!error.is_null(i)).then(|| error.value(i).to_string()),
             config_toml: cfg.value(i).into(),

@@ -3,11 +3,12 @@
 //! downtime slot, one marker's beacons in consecutive slot pairs; a report is relayed every
 //! N_c TDMA periods of N_s slots, so `f = 1 / (N_s N_c T)` ≈ 83 Hz.
 //!
-//! A faithful-but-cheap model (MODEL §6): the report rate, the slot capacity (a TDMA period of
+//! A faithful-but-cheap model (MODEL §6): the report rate, the super-slots (a TDMA period of
 //! N_s slots holds N_s / 2 beacons, i.e. ⌊N_s / (2 N_b)⌋ markers including the observer's own, so
 //! six neighbours with the thesis's values — "six different UAVs can be simultaneously
-//! detected", §7.1.2.2, L9607), and a report latency. Slot synchronisation (Appendix C's consensus)
-//! is assumed converged: markers within the capacity never collide.
+//! detected", §7.1.2.2, L9607), and a report latency. Slot synchronisation (Appendix C's
+//! consensus) is assumed converged; which marker holds which super-slot is the markers'
+//! distributed choice (`mac.rs`), and markers sharing one at a receiver collide there.
 
 use serde::{Deserialize, Serialize};
 
@@ -26,9 +27,6 @@ pub struct ChannelConfig {
     /// then the board relays them and the driver runs the EKF (≈ 8 ms serial + processing).
     /// The thesis measured "< 50 ms" without resolving it (§7.1.2.2, L9473–9475).
     pub latency_s: f64,
-    /// Maximum number of neighbour markers in one TDMA period; `None` = derived from the slots,
-    /// ⌊N_s / (2 N_b)⌋ − 1 (the observer's own marker takes one super-slot).
-    pub capacity: Option<usize>,
 }
 
 impl Default for ChannelConfig {
@@ -38,7 +36,6 @@ impl Default for ChannelConfig {
             periods_per_report: 20,
             slot_us: 10.0,
             latency_s: 0.02,
-            capacity: None,
         }
     }
 }
@@ -64,34 +61,11 @@ impl ChannelConfig {
         ((physics_hz as f64 * self.report_period_s()).round() as u64).max(1)
     }
 
-    /// Neighbour markers one observer can hold in the channel.
-    pub fn capacity(&self, beacons_per_marker: usize) -> usize {
-        self.capacity.unwrap_or_else(|| {
-            (self.slots as usize / (2 * beacons_per_marker.max(1))).saturating_sub(1)
-        })
+    /// Super-slots per TDMA period, ⌊N_s / (2 N_b)⌋ (one per marker, the observer's own
+    /// included; 7 with the thesis's values).
+    pub fn super_slots(&self, beacons_per_marker: usize) -> u32 {
+        self.slots / (2 * beacons_per_marker.max(1) as u32)
     }
-}
-
-/// Capacity rule: of the markers in physical range of observer `i`, the `capacity` with the
-/// lowest IDs hold super-slots and are seen; the others are not. Deterministic and
-/// order-independent; with the consensus of Appendix C, the super-slots go to whichever markers
-/// joined the channel first, which lowest-ID-first stands in for. Returns whether `j` is seen,
-/// given a predicate telling which markers are in range.
-pub fn within_capacity(
-    j: usize,
-    capacity: usize,
-    candidates_in_range: impl Iterator<Item = usize>,
-) -> bool {
-    let mut lower = 0;
-    for k in candidates_in_range {
-        if k < j {
-            lower += 1;
-            if lower >= capacity {
-                return false;
-            }
-        }
-    }
-    true
 }
 
 #[cfg(test)]
@@ -105,18 +79,7 @@ mod tests {
         assert_eq!(c.period_steps(1000), 12);
         assert_eq!(c.period_steps(400), 5);
         // 60 slots = 30 beacons = 7 markers, one of them the observer's own.
-        assert_eq!(c.capacity(4), 6);
+        assert_eq!(c.super_slots(4), 7);
         assert!(c.latency_s < 0.05);
-    }
-
-    #[test]
-    fn markers_beyond_capacity_are_not_seen_lowest_ids_win() {
-        let in_range = [1usize, 2, 4, 5, 7, 8, 9, 11];
-        let seen: Vec<usize> = in_range
-            .iter()
-            .copied()
-            .filter(|&j| within_capacity(j, 6, in_range.iter().copied().filter(|&k| k != j)))
-            .collect();
-        assert_eq!(seen, vec![1, 2, 4, 5, 7, 8]);
     }
 }

@@ -25,10 +25,15 @@ pub struct IdConfig {
     /// A beacon undetected for this long loses its ID \[s\]. \[chosen\] 0.25 s (≈ 20 reports).
     pub lost_after_s: f64,
     /// Smallest pairwise Hamming distance of the code book under every rotation [-]. \[thesis\]
-    /// 5 (L12190), which admits only 18 of the 32 codes (`ids.rs`); \[chosen\] 4: 32 codes. A
-    /// book must hold `formation.n_uav × beacons` codes (one per beacon): 1..=4 give 32, 5 gives
-    /// 18, larger fewer.
+    /// 5 (L12190), which admits only 18 of the 32 codes (`ids.rs`); \[chosen\] 4: 32 codes.
+    /// Books at 1–2 hold up to 351 codes, at 3–4 up to 169, at 5 18.
     pub d_min: u32,
+    /// Codes in the book [-]: the markers share them out in sets of one code per beacon
+    /// ("colours", ⌊codes / beacons⌋ of them, at most 64), each set reused only beyond two hops
+    /// of interference (`mac.rs`). \[thesis\] 32 (L12190): 8 colours for 4 beacons, so formations
+    /// of up to 8 keep the thesis's a-priori one-code-per-beacon book. Dense formations need
+    /// more (a receiver can hear ~36 markers in a 1.7 m lattice): at most 169 at d_min 4.
+    pub codes: usize,
 }
 
 impl Default for IdConfig {
@@ -39,6 +44,7 @@ impl Default for IdConfig {
             false_pulse_prob: 0.0,
             lost_after_s: 0.25,
             d_min: super::ids::DEFAULT_D_MIN,
+            codes: super::ids::BOOK_CODES,
         }
     }
 }
@@ -97,10 +103,10 @@ impl Default for IrConfig {
 }
 
 impl IrConfig {
-    /// The cross-section check of `ids.d_min` (key below `sensor.ir`): the code book at that
-    /// distance must hold a code for each of the `n_uav × beacons` beacons, since beacon IDs
-    /// are the book's indices (Appendix B).
-    pub fn id_issues(&self, n_uav: usize) -> Vec<ConfigIssue> {
+    /// The check of `ids.d_min` and `ids.codes` (keys below `sensor.ir`): the code book at that
+    /// distance must hold `codes` codes, at least one per beacon (Appendix B: beacon IDs are
+    /// the book's indices).
+    pub fn id_issues(&self) -> Vec<ConfigIssue> {
         let d = self.ids.d_min;
         if d == 0 || d > super::ids::SEQ_BITS {
             return vec![ConfigIssue::new(
@@ -111,17 +117,18 @@ impl IrConfig {
         }
         let nb = IrGeometry::design(&self.geometry, 0.17, &self.rss)
             .beacons
-            .len();
-        let have = super::ids::CodeBook::book(d).seqs.len();
-        let need = n_uav * nb;
-        if have < need {
+            .len()
+            .max(1);
+        let have = super::ids::CodeBook::book_of(d, 4096).seqs.len();
+        let want = self.ids.codes;
+        if want < nb || want > have {
             return vec![ConfigIssue::new(
-                "ids.d_min",
+                "ids.codes",
                 format!(
-                    "a code distance whose book holds {need} codes (n_uav {n_uav} × {nb} beacons); \
-                     d_min {d} gives only {have}"
+                    "a book size in {nb}..={have} (one code per beacon at least; d_min {d} admits \
+                     {have})"
                 ),
-                d.to_string(),
+                want.to_string(),
             )];
         }
         Vec::new()
@@ -213,6 +220,18 @@ impl IrConfig {
                 &format!(
                     "at least {} slots (own + one neighbour marker, 2 slots per beacon)",
                     4 * nb.max(1)
+                ),
+                c.slots.to_string(),
+            );
+        }
+        if c.super_slots(nb.max(1)) > super::mac::MAX_VALUES {
+            bad(
+                "channel.slots",
+                &format!(
+                    "at most {} slots ({} super-slots of {} beacons × 2 slots)",
+                    super::mac::MAX_VALUES as usize * 2 * nb.max(1),
+                    super::mac::MAX_VALUES,
+                    nb.max(1)
                 ),
                 c.slots.to_string(),
             );
@@ -376,16 +395,21 @@ mod tests {
     }
 
     #[test]
-    fn d_min_needs_a_code_per_beacon() {
+    fn the_book_must_hold_the_codes_asked_for() {
         let mut c = IrConfig::default();
-        assert!(c.id_issues(8).is_empty(), "d_min 4: 32 codes");
-        c.ids.d_min = 5;
-        let nb = IrGeometry::design(&c.geometry, 0.17, &c.rss).beacons.len();
-        assert!(c.id_issues(18 / nb).is_empty(), "d_min 5: 18 codes");
-        let i = c.id_issues(18 / nb + 1);
+        assert!(c.id_issues().is_empty(), "d_min 4: 32 codes");
+        c.ids.codes = 169;
+        assert!(c.id_issues().is_empty(), "d_min 4: 169 codes");
+        c.ids.codes = 170;
+        let i = c.id_issues();
         assert_eq!(i.len(), 1);
-        assert_eq!(i[0].clone().under("sensor.ir").key, "sensor.ir.ids.d_min");
+        assert_eq!(i[0].clone().under("sensor.ir").key, "sensor.ir.ids.codes");
+        c.ids.d_min = 5;
+        c.ids.codes = 18;
+        assert!(c.id_issues().is_empty(), "d_min 5: 18 codes");
+        c.ids.codes = 3;
+        assert_eq!(c.id_issues().len(), 1, "fewer than one per beacon");
         c.ids.d_min = 0;
-        assert_eq!(c.id_issues(2).len(), 1);
+        assert_eq!(c.id_issues().len(), 1);
     }
 }

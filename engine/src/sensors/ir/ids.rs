@@ -103,6 +103,27 @@ impl CodeBook {
         BOOKS[d as usize].get_or_init(|| CodeBook::generate(d, BOOK_CODES))
     }
 
+    /// The first `n` codes of the greedy book at `d_min` (`sensor.ir.ids.codes`; fewer where
+    /// the search runs out: 169 at d_min 3–4, 351 at 1–2, 18 at 5), computed once per
+    /// (d_min, n). The first 32 are those of [`Self::book`] (the greedy order is fixed), so a
+    /// larger book keeps every code a smaller one gives.
+    pub fn book_of(d_min: u32, n: usize) -> &'static CodeBook {
+        use std::sync::Mutex;
+        static BOOKS: Mutex<Vec<(u32, usize, &'static CodeBook)>> = Mutex::new(Vec::new());
+        let d = d_min.min(SEQ_BITS);
+        if n == BOOK_CODES {
+            return Self::book(d);
+        }
+        let mut books = BOOKS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(&(_, _, b)) = books.iter().find(|(dd, nn, _)| *dd == d && *nn == n) {
+            return b;
+        }
+        // One leak per distinct (d_min, n) a process asks for: a handful of small books.
+        let b: &'static CodeBook = Box::leak(Box::new(CodeBook::generate(d, n)));
+        books.push((d, n, b));
+        b
+    }
+
     /// Errors corrected deterministically: ⌊(d_min − 1) / 2⌋.
     pub fn max_errors(&self) -> u32 {
         self.d_min.saturating_sub(1) / 2

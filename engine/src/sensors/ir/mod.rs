@@ -29,6 +29,7 @@ pub mod channel;
 pub mod config;
 pub mod geometry;
 pub mod ids;
+pub mod mac;
 mod occlusion;
 pub mod pose_ekf;
 mod quarter_turns;
@@ -44,6 +45,7 @@ use channel::ChannelConfig;
 use config::{EstimatorConfig, IrConfig};
 use geometry::{IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
 use ids::{CodeBook, IdChannel, IdDecoder};
+use mac::{Assignment, NONE};
 use nalgebra::Vector3;
 use occlusion::own_clearance;
 use pose_ekf::PoseEkf;
@@ -66,8 +68,23 @@ pub struct IrStats {
     pub wrong_marker: u64,
     /// Beacons decoded as another beacon of the right marker (their RSS misattributed).
     pub wrong_beacon: u64,
-    /// Markers in range but beyond the slot capacity.
-    pub over_capacity: u64,
+    /// Channel collisions: (receiver, report, super-slot) with two or more markers heard, the
+    /// receiver's own included (`mac`).
+    pub slot_collisions: u64,
+    /// Super-slot changes of the markers (moves, releases, takes).
+    pub slot_changes: u64,
+    /// Reports in which a used marker within range was not heard: silent (no super-slot) or
+    /// in a collided super-slot.
+    pub unheard: u64,
+    /// Reports in which a used marker within range was heard alone in its super-slot.
+    pub heard: u64,
+    /// Markers received under another marker's identity (equal codes heard by one receiver,
+    /// Appendix B's decoder cannot tell them apart).
+    pub code_clashes: u64,
+    /// Code-set changes of the markers.
+    pub code_changes: u64,
+    /// Time of the last super-slot or code change \[s\] (`None`: the a-priori assignment held).
+    pub settled_s: Option<f64>,
     /// Beacon-station rays blocked (line of sight).
     pub blocked_rays: u64,
     /// Beacon-station rays through the receiving UAV's rotor discs.
@@ -116,6 +133,8 @@ fn select_and_update(
 #[derive(Clone, Debug, Default)]
 struct Scratch {
     in_range: Vec<usize>,
+    /// The markers within the interference range of the observer (one report).
+    heard: Vec<usize>,
     occluders: Vec<usize>,
     samples: Vec<RssSample>,
     keys: Vec<SortKey>,
@@ -138,7 +157,17 @@ pub struct IrSensor {
     aniso: f64,
     los: bool,
     channel: ChannelConfig,
-    capacity: usize,
+    /// The range at which a marker's beacons can reach the detection threshold at some
+    /// receiver (head-on, the strongest beacon, plus the marker and station extents; not capped
+    /// by `sensor.max_range_m`): the markers a receiver hears, so the channel's interference
+    /// range.
+    interference_m: f64,
+    /// Every marker's super-slot (`mac`).
+    mac_slots: Assignment,
+    /// Every marker's code set, its colour (`mac`).
+    mac_codes: Assignment,
+    /// The capture index of the channel's current round (`u64::MAX`: none yet).
+    round_capture: u64,
     period_steps: u64,
     report_period_s: f64,
     /// Time between two captures, `period_steps` physics steps: a capture's index
@@ -154,7 +183,7 @@ pub struct IrSensor {
     est: EstimatorConfig,
     /// `est`'s selection numbers.
     rule: SelectionRule,
-    /// Per observer: neighbour slots (capacity + 2, allocated once).
+    /// Per observer: neighbour slots (super-slots + 1, or used markers + 2, allocated once).
     slots: Vec<Vec<PairState>>,
     world: World,
     /// Indices of the *live* true receivers of each station (a ray's receivers are visited
@@ -208,7 +237,7 @@ impl IrSensor {
         let e_thr = cfg.rss.g.inverse(cfg.detection_threshold).max(1e-12);
         let phys = (truth.max_gain() * cfg.rss.f.f(1.0) / e_thr).sqrt() + 2.0 * truth.extent_m();
         let nb = truth.beacons.len();
-        let capacity = cfg.channel.capacity(nb);
+        let super_slots = cfg.channel.super_slots(nb);
         let ids = vec![IdDecoder::new(0); nb];
         let slot = PairState {
             target: usize::MAX,
@@ -217,7 +246,12 @@ impl IrSensor {
             ids,
             used: false,
         };
-        let n_slots = capacity.min(n_uav.saturating_sub(1)) + 2;
+        // A receiver hears at most one marker per super-slot but its own.
+        let n_slots = (super_slots as usize)
+            .saturating_sub(1)
+            .min(n_uav.saturating_sub(1))
+            + 2;
+        let colours = (cfg.ids.codes / nb.max(1)) as u32;
         let shape = QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b());
         Self {
             own_clear: truth
@@ -236,7 +270,10 @@ impl IrSensor {
             prop_decay: cfg.propeller_decay_max,
             aniso: cfg.beacon_anisotropy,
             los: cfg.line_of_sight,
-            capacity,
+            interference_m: phys,
+            mac_slots: Assignment::new(n_uav, super_slots, true, 0, Purpose::IrSlot),
+            mac_codes: Assignment::new(n_uav, colours, false, 0, Purpose::IrCode),
+            round_capture: u64::MAX,
             period_steps: cfg.channel.period_steps(physics_hz),
             report_period_s: cfg.channel.report_period_s(),
             capture_period_s: cfg.channel.period_steps(physics_hz) as f64 / physics_hz as f64,
@@ -244,7 +281,7 @@ impl IrSensor {
             max_range_m: phys.min(max_range_cap_m),
             ids_enabled: cfg.ids.enabled,
             id_channel: IdChannel {
-                book: CodeBook::book(cfg.ids.d_min),
+                book: CodeBook::book_of(cfg.ids.d_min, cfg.ids.codes),
                 p_false: cfg.ids.false_pulse_prob,
                 w: cfg.ids.fuzzy_weight as f32,
                 lost_after_s: cfg.ids.lost_after_s,
@@ -271,6 +308,7 @@ impl IrSensor {
             },
             scratch: Scratch {
                 in_range: Vec::with_capacity(n_uav),
+                heard: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
                 samples: Vec::with_capacity(nb * truth.receivers.len()),
                 keys: Vec::with_capacity(nb * truth.receivers.len()),
@@ -292,6 +330,11 @@ impl IrSensor {
     /// received, decoded or fused at all. Each pair draws its noise from its own stream
     /// ([`Self::with_seed`]), so the outputs that are used do not change at all.
     pub fn with_consumers(mut self, consumers: Vec<Vec<usize>>) -> Self {
+        // Only used markers get a neighbour slot: as many as i uses, and two to spare.
+        for (slots, c) in self.slots.iter_mut().zip(&consumers) {
+            slots.truncate((c.len() + 2).max(2));
+            slots.shrink_to_fit();
+        }
         self.consumers = consumers;
         self
     }
@@ -305,7 +348,77 @@ impl IrSensor {
     /// that differ elsewhere).
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.noise = Some(stream(seed, 0, Purpose::IrPair));
+        let n = self.slots.len();
+        let (s, c) = (self.mac_slots.n_values(), self.mac_codes.n_values());
+        self.mac_slots = Assignment::new(n, s, true, seed, Purpose::IrSlot);
+        self.mac_codes = Assignment::new(n, c, false, seed, Purpose::IrCode);
         self
+    }
+
+    /// The channel's round at capture `capture`: the first report of a new capture closes the
+    /// last round (every marker decides its super-slot and code set, `mac`).
+    fn channel_round(&mut self, capture: u64, t_s: f64) {
+        if self.round_capture == capture {
+            return;
+        }
+        if self.round_capture != u64::MAX {
+            let changed = self.mac_slots.advance() + self.mac_codes.advance();
+            if changed > 0 {
+                self.stats.settled_s = Some(t_s);
+            }
+        }
+        self.round_capture = capture;
+    }
+
+    /// Receiver `i`'s observation of the channel this round: the markers among `candidates`
+    /// within the interference range, their super-slots and code sets (`mac`).
+    fn hear(&mut self, states: &[QuadState], i: usize, candidates: &[usize]) {
+        let pi = states[i].pos_w;
+        let r2 = self.interference_m * self.interference_m;
+        let heard = &mut self.scratch.heard;
+        heard.clear();
+        heard.extend(
+            candidates
+                .iter()
+                .copied()
+                .filter(|&j| j != i && (states[j].pos_w - pi).norm_squared() <= r2),
+        );
+        let emits = self.mac_slots.value(i) != NONE;
+        self.mac_slots.observe(i, heard, emits);
+        self.mac_codes.observe(i, heard, emits);
+    }
+
+    /// Whom observer `i` takes marker `k` (in range, `in_range` sorted) for: the lowest-index
+    /// marker it uses whose code set is `k`'s (itself when the codes are unique in range; with
+    /// equal codes Appendix B's decoder names both the same), or `None` when `k`'s codes name
+    /// no marker `i` uses.
+    fn identity(&self, i: usize, k: usize, in_range: &[usize]) -> Option<usize> {
+        let c = self.mac_codes.value(k);
+        match self.consumers.get(i) {
+            None => in_range
+                .iter()
+                .copied()
+                .find(|&x| self.mac_codes.value(x) == c),
+            Some(used) => used
+                .iter()
+                .copied()
+                .find(|&x| x != i && self.mac_codes.value(x) == c),
+        }
+    }
+
+    /// The channel's interference range \[m\] (the markers a receiver hears).
+    pub fn interference_range_m(&self) -> f64 {
+        self.interference_m
+    }
+
+    /// The channel's assignments (super-slots, code sets), for tests and diagnostics.
+    pub fn channel_state(&self) -> (&Assignment, &Assignment) {
+        (&self.mac_slots, &self.mac_codes)
+    }
+
+    /// Forces marker `j` into super-slot `slot` (tests and fault studies: a forced collision).
+    pub fn force_slot(&mut self, j: usize, slot: u8) {
+        self.mac_slots.force(j, slot);
     }
 
     /// The index of the capture at `t_s` (captures are `capture_period_s` apart).
@@ -342,15 +455,20 @@ impl IrSensor {
     }
     /// What the sensor did so far.
     pub fn stats(&self) -> IrStats {
-        self.stats
+        IrStats {
+            slot_collisions: self.mac_slots.collisions,
+            slot_changes: self.mac_slots.changes,
+            code_changes: self.mac_codes.changes,
+            ..self.stats
+        }
     }
     /// Report rate \[Hz\] (Eq 5.19).
     pub fn report_rate_hz(&self) -> f64 {
         self.channel.report_rate_hz()
     }
-    /// Slot capacity (neighbour markers per observer).
-    pub fn capacity(&self) -> usize {
-        self.capacity
+    /// Super-slots per TDMA period (markers one receiver can hear, its own included).
+    pub fn super_slots(&self) -> u32 {
+        self.mac_slots.n_values()
     }
     /// The EKF of observer `i` for neighbour `j`, if it holds one.
     pub fn ekf(&self, i: usize, j: usize) -> Option<&PoseEkf> {
@@ -364,7 +482,8 @@ impl IrSensor {
     /// The beacon-ID (code book index) of beacon `m` of marker `j`.
     #[inline]
     fn beacon_code(&self, j: usize, m: usize) -> usize {
-        (j * self.truth.beacons.len() + m) % self.id_channel.book.seqs.len()
+        let c = self.mac_codes.value(j) as usize;
+        (c * self.truth.beacons.len() + m) % self.id_channel.book.seqs.len()
     }
 
     /// Beacon positions and headings of marker j in B_i.
@@ -457,9 +576,8 @@ impl RelativeSensor for IrSensor {
         if (states[j].pos_w - pi).norm_squared() > r2 {
             return false;
         }
-        let in_range = (0..states.len())
-            .filter(|&k| k != i && k != j && (states[k].pos_w - pi).norm_squared() <= r2);
-        if !channel::within_capacity(j, self.capacity, in_range) {
+        // Heard alone in its super-slot at i's last observation (`mac`).
+        if !self.mac_slots.clean_at(i, j) {
             return false;
         }
         let margin = self.shape.bound_r + 0.15;
@@ -489,6 +607,10 @@ impl RelativeSensor for IrSensor {
         self.max_range_m
     }
 
+    fn candidate_range_m(&self) -> f64 {
+        self.interference_m.max(self.max_range_m)
+    }
+
     fn delay_s(&self) -> f64 {
         self.channel.latency_s
     }
@@ -496,9 +618,11 @@ impl RelativeSensor for IrSensor {
     fn measure<R: Rng>(&mut self, at: Capture<'_>, _rng: &mut R, out: &mut Vec<RelMeasurement>) {
         let (states, i, candidates, t_s) = at.parts();
         self.stats.reports += 1;
+        let capture_idx = self.capture_index(t_s);
+        self.channel_round(capture_idx, t_s);
+        self.hear(states, i, candidates);
         let si = &states[i];
         let in_range = self.markers_in_range(states, i, candidates);
-        let capture_idx = self.capture_index(t_s);
         let report = self.report_of(si, t_s);
         let mut noise = self
             .noise
@@ -516,15 +640,34 @@ impl RelativeSensor for IrSensor {
                     .map(|st| si.pos_w + si.q_wb * st.centre_b),
             );
         }
-        for &j in &in_range {
-            // A marker whose pose nobody uses still holds its slot (`in_range`) and still
+        for &k in &in_range {
+            // Marker k is received as j: itself, or a used marker with the same codes. A marker
+            // whose codes name no one i uses still holds its super-slot (`hear`) and still
             // occludes (`collect_occluders` looks at every UAV); nothing else of it matters.
-            if !self.consumed(i, j) {
+            let Some(j) = self.identity(i, k, &in_range) else {
+                continue;
+            };
+            // A silent marker, or one sharing its super-slot at i: its pulses overlap another's
+            // and the Manchester code is violated (two pulses in a symbol), so the report's
+            // samples of that super-slot are discarded (`mac`).
+            let clean = self.mac_slots.clean_at(i, k);
+            if self.consumed(i, k) {
+                if clean {
+                    self.stats.heard += 1;
+                } else {
+                    self.stats.unheard += 1;
+                }
+            }
+            if !clean {
                 continue;
             }
-            seek_pair_report(&mut noise, i, j, capture_idx);
-            let sj = &states[j];
-            self.collect_occluders(states, i, j);
+            if j != k {
+                self.stats.code_clashes += 1;
+            }
+            // The noise of what k emits at i (its own window, whoever it is taken for).
+            seek_pair_report(&mut noise, i, k, capture_idx);
+            let sj = &states[k];
+            self.collect_occluders(states, i, k);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
             samples.clear();
@@ -534,7 +677,7 @@ impl RelativeSensor for IrSensor {
             let pair = Pair {
                 states,
                 i,
-                j,
+                j: k,
                 occluders: &occluders,
                 ps_w: &ps_w,
                 ps_j: &ps_j,
@@ -627,26 +770,118 @@ mod tests {
         assert!(s.stats().fused > 0 && s.stats().wrong_beacon == 0);
     }
 
-    #[test]
-    fn markers_beyond_the_slot_capacity_are_not_measured() {
-        let qp = QuadrotorConfig::default();
-        let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, &qp)];
+    /// Observer 0 and nine markers on a 2 m circle.
+    fn ring(qp: &QuadrotorConfig) -> Vec<QuadState> {
+        let mut states = vec![hover(Vector3::new(0.0, 0.0, 1.0), 0.0, qp)];
         for k in 0..9 {
             let a = k as f64 * 40f64.to_radians();
             states.push(hover(
                 Vector3::new(2.0 * a.cos(), 2.0 * a.sin(), 1.0),
                 0.0,
-                &qp,
+                qp,
             ));
         }
-        let mut s = sensor(&IrConfig::default(), states.len(), 4.0);
-        let ms = run(&mut s, &states, 20);
-        let mut seen: Vec<usize> = ms.iter().map(|(_, m)| m.target).collect();
+        states
+    }
+
+    /// The distinct targets measured in reports `from..`.
+    fn targets(ms: &[(usize, RelMeasurement)], from: usize) -> Vec<usize> {
+        let mut seen: Vec<usize> = ms
+            .iter()
+            .filter(|(k, _)| *k >= from)
+            .map(|(_, m)| m.target)
+            .collect();
         seen.sort_unstable();
         seen.dedup();
-        assert_eq!(seen, vec![1, 2, 3, 4, 5, 6], "six neighbours, lowest IDs");
-        assert!(!s.detectable(&states, 0, 8) && s.detectable(&states, 0, 6));
-        assert!(s.stats().over_capacity > 0);
+        seen
+    }
+
+    #[test]
+    fn more_markers_than_super_slots_collide_and_some_go_unheard() {
+        let qp = QuadrotorConfig::default();
+        let states = ring(&qp);
+        // 7 super-slots for 10 markers all within range of each other.
+        let mut s = sensor(&IrConfig::default(), states.len(), 4.0);
+        assert_eq!(s.super_slots(), 7);
+        let ms = run(&mut s, &states, 80);
+        let st = s.stats();
+        assert!(st.slot_collisions > 0 && st.unheard > 0, "{st:?}");
+        let late = targets(&ms, 60);
+        assert!(
+            late.len() <= 6,
+            "at most 6 clean super-slots besides the own: {late:?}"
+        );
+        // With 10 super-slots (and 10 code sets) every marker is heard, and nothing collides.
+        let mut cfg = IrConfig::default();
+        cfg.channel.slots = 80;
+        cfg.ids.codes = 40;
+        let mut s = sensor(&cfg, states.len(), 4.0);
+        let ms = run(&mut s, &states, 40);
+        assert_eq!(targets(&ms, 20), (1..10).collect::<Vec<_>>());
+        let st = s.stats();
+        assert_eq!(
+            (st.slot_collisions, st.unheard, st.slot_changes),
+            (0, 0, 0),
+            "{st:?}"
+        );
+        assert!(
+            (s.report_rate_hz() - 1.0 / (80.0 * 20.0 * 10e-6)).abs() < 1e-9,
+            "Eq 5.19 with N_s = 80: 62.5 Hz"
+        );
+    }
+
+    #[test]
+    fn a_forced_slot_collision_loses_both_markers_until_resolved() {
+        let qp = QuadrotorConfig::default();
+        let states = ring(&qp)[..4].to_vec();
+        let mut s = sensor(&IrConfig::default(), states.len(), 4.0);
+        let ms = run(&mut s, &states, 20);
+        assert_eq!(targets(&ms, 10), vec![1, 2, 3]);
+        assert_eq!(s.stats().slot_collisions, 0);
+        let v = s.channel_state().0.value(1);
+        s.force_slot(2, v);
+        // The next report: both lost at observer 0, the collision counted.
+        let mut rng = stream(5, 0, Purpose::RelativeSensor);
+        let mut out = Vec::new();
+        s.measure(
+            Capture::new(&states, 0, &[1, 2, 3], 20.0 * s.report_period_s),
+            &mut rng,
+            &mut out,
+        );
+        let got: Vec<usize> = out.iter().map(|m| m.target).collect();
+        assert_eq!(got, vec![3], "1 and 2 share a super-slot");
+        assert!(s.stats().slot_collisions >= 1 && s.stats().unheard >= 2);
+        assert!(!s.detectable(&states, 0, 1) && !s.detectable(&states, 0, 2));
+        // The protocol moves one of them: heard again.
+        let mut later = Vec::new();
+        for k in 21..80 {
+            out.clear();
+            s.measure(
+                Capture::new(&states, 0, &[1, 2, 3], k as f64 * s.report_period_s),
+                &mut rng,
+                &mut out,
+            );
+            later.extend(out.iter().map(|m| (k, *m)));
+        }
+        assert_eq!(targets(&later, 60), vec![1, 2, 3]);
+        assert!(s.stats().slot_changes >= 1 && s.stats().settled_s.is_some());
+    }
+
+    #[test]
+    fn equal_codes_in_range_are_taken_for_one_marker() {
+        let qp = QuadrotorConfig::default();
+        let states = ring(&qp)[..4].to_vec();
+        // 8 codes = 2 colours for 4 markers: the a-priori colours are 0, 1, 0, 1, so marker 2
+        // carries marker 0's codes and marker 3 marker 1's. With enough super-slots all are
+        // heard; the colours cannot all differ, so clashes persist and are counted.
+        let mut cfg = IrConfig::default();
+        cfg.ids.codes = 8;
+        let mut s = sensor(&cfg, states.len(), 4.0);
+        let ms = run(&mut s, &states, 40);
+        let st = s.stats();
+        assert!(st.code_clashes > 0, "{st:?}");
+        // Observer 0 takes marker 3 (colour of 1) for 1: it never outputs a pose of 3.
+        assert!(ms.iter().all(|(_, m)| m.target != 3), "3 is taken for 1");
     }
 
     #[test]

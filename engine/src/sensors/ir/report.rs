@@ -1,5 +1,5 @@
 //! The stages of one IR report of one observer (`IrSensor::measure`, MODEL §6), in their
-//! order: the markers in range and within the slot capacity (Eq 5.19's channel), then per
+//! order: the markers in range (whether each is heard is the channel's, `mac`), then per
 //! neighbour the RSS of its beacons at the observer's receivers (Eqs 5.11–5.12, thesis
 //! §5.1.2.2), its neighbour slot, its beacon IDs (Appendix B) and its pose extraction (the
 //! Fig 5.15 start-up or the §5.1.2.2 selection (L5805–5850) and the Eq 5.15 updates).
@@ -73,8 +73,8 @@ pub(super) fn relabel(
 }
 
 impl IrSensor {
-    /// The markers among `candidates` within range of observer `i`, sorted; beyond the slot
-    /// capacity only the lowest IDs keep a slot, the others count as over capacity.
+    /// The markers among `candidates` within range of observer `i`, sorted (whether each is
+    /// heard is the channel's, `mac`).
     #[inline]
     pub(super) fn markers_in_range(
         &mut self,
@@ -93,10 +93,6 @@ impl IrSensor {
                 .filter(|&j| j != i && (states[j].pos_w - si.pos_w).norm_squared() <= r2),
         );
         in_range.sort_unstable();
-        if in_range.len() > self.capacity {
-            self.stats.over_capacity += (in_range.len() - self.capacity) as u64;
-            in_range.truncate(self.capacity);
-        }
         in_range
     }
 
