@@ -89,6 +89,15 @@ pub const BEYOND_THESIS: &[Departure] = &[
         reproduction: "4",
         scenarios: S724,
     },
+    Departure {
+        name: "IR channel: adaptive TDMA (identical to the a-priori TDMA up to 7 markers)",
+        key: Some("sensor.ir.channel.adaptive"),
+        thesis: "super-slots selected a priori (§5.1.2.1, L5290–5298; App. C); an adaptive TDMA or CSMA left for future work (L5168–5174)",
+        ours: "markers move out of super-slots and code sets reported in collision (engine/src/sensors/ir/mac.rs)",
+        engine_default: "true",
+        reproduction: "true",
+        scenarios: S724,
+    },
 ];
 
 /// Prints the "beyond the thesis" table: key, engine default and reproduction value.

@@ -27,6 +27,12 @@ pub struct ChannelConfig {
     /// then the board relays them and the driver runs the EKF (≈ 8 ms serial + processing).
     /// The thesis measured "< 50 ms" without resolving it (§7.1.2.2, L9473–9475).
     pub latency_s: f64,
+    /// The markers' adaptive TDMA (`mac.rs`, beyond the thesis): markers move out of a
+    /// super-slot (and a code set) reported in collision. `false` = the thesis's a-priori TDMA,
+    /// marker j in super-slot j mod the super-slots for good (§5.1.2.1, L5290–5298). Both are
+    /// the same, draw for draw, while no two markers a receiver hears share a super-slot: at
+    /// the thesis's ≤ 7 markers. \[chosen\] true.
+    pub adaptive: bool,
 }
 
 impl Default for ChannelConfig {
@@ -36,6 +42,7 @@ impl Default for ChannelConfig {
             periods_per_report: 20,
             slot_us: 10.0,
             latency_s: 0.02,
+            adaptive: true,
         }
     }
 }

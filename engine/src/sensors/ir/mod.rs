@@ -361,7 +361,7 @@ impl IrSensor {
         if self.round_capture == capture {
             return;
         }
-        if self.round_capture != u64::MAX {
+        if self.round_capture != u64::MAX && self.channel.adaptive {
             let changed = self.mac_slots.advance() + self.mac_codes.advance();
             if changed > 0 {
                 self.stats.settled_s = Some(t_s);
