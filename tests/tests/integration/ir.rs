@@ -222,3 +222,108 @@ fn static_dwells_do_not_start_in_the_mirrored_attitude_minimum() {
         "dwells (pose, first |Δψ| [deg]) starting > 45° off: {flipped:?}"
     );
 }
+
+/// Scenario 1's lattice with `n` UAVs for `duration_s`, extra `sets`: the IR sensor's counters
+/// when all UAVs first operate and at the end, and its report rate [Hz].
+fn channel_flight(
+    n: usize,
+    duration_s: f64,
+    sets: &[&str],
+) -> (
+    engine::sensors::ir::IrStats,
+    engine::sensors::ir::IrStats,
+    f64,
+) {
+    let mut all = vec![
+        format!("formation.n_uav={n}"),
+        format!("sim.duration_s={duration_s}"),
+    ];
+    all.extend(sets.iter().map(|s| s.to_string()));
+    let sets: Vec<&str> = all.iter().map(String::as_str).collect();
+    let cfg = load_scenario("s724_scenario1", &sets);
+    let mut sim = Simulation::new(&cfg, 0).expect("valid");
+    let ir = |sim: &Simulation| match sim.sensor() {
+        engine::sim::SensorSystem::Ir(s) => (s.stats(), s.report_rate_hz()),
+        _ => panic!("an IR scenario"),
+    };
+    let mut at_operate = None;
+    while !sim.finished() {
+        sim.step().expect("no divergence");
+        if at_operate.is_none() && sim.all_have_operated() {
+            at_operate = Some(ir(&sim).0);
+        }
+    }
+    let (end, rate) = ir(&sim);
+    (at_operate.expect("operated"), end, rate)
+}
+
+#[test]
+fn up_to_six_uavs_the_adaptive_channel_is_the_thesis_a_priori_tdma() {
+    // The thesis's 7 super-slots hold every marker of a formation of ≤ 6 (+ spare): the
+    // a-priori schedule never collides, nothing changes, every designed neighbour in range is
+    // heard in every report, at Eq 5.19's 83.3 Hz.
+    for n in [3, 6] {
+        let (_, end, rate) = channel_flight(n, 12.0, &[]);
+        assert!((rate - 83.333).abs() < 0.01, "{rate}");
+        assert_eq!(
+            (
+                end.slot_collisions,
+                end.slot_changes,
+                end.code_changes,
+                end.unheard,
+                end.code_clashes
+            ),
+            (0, 0, 0, 0, 0),
+            "n {n}: {end:?}"
+        );
+        assert!(end.heard > 0 && end.settled_s.is_none(), "{end:?}");
+    }
+}
+
+#[test]
+fn eight_uavs_overflow_the_thesis_channel_but_fit_a_larger_one() {
+    // 8 markers within range of each other, 7 super-slots: some designed neighbour goes unheard.
+    let (_, end, _) = channel_flight(8, 8.0, &[]);
+    assert!(end.unheard > 0 && end.slot_collisions > 0, "{end:?}");
+    // 16 super-slots (N_s = 128) and 16 code sets: nothing lost, at 1/(128·20·10 µs) Hz.
+    let (_, end, rate) = channel_flight(
+        8,
+        8.0,
+        &["sensor.ir.channel.slots=128", "sensor.ir.ids.codes=64"],
+    );
+    assert!((rate - 1.0 / (128.0 * 20.0 * 10e-6)).abs() < 1e-9, "{rate}");
+    assert_eq!((end.unheard, end.slot_collisions), (0, 0), "{end:?}");
+}
+
+#[test]
+fn a_fifty_uav_lattice_channel_converges_before_operate_and_never_collides_after() {
+    // 64 super-slots and 64 code sets (256 codes at d_min 2) for a 1.7 m lattice of 50 whose
+    // receivers hear up to ~36 markers within the ≈ 5.4 m interference range.
+    let sets = [
+        "sensor.ir.channel.slots=512",
+        "sensor.ir.ids.d_min=2",
+        "sensor.ir.ids.codes=256",
+    ];
+    let (op, end, rate) = channel_flight(50, 10.0, &sets);
+    assert!(rate < 10.0, "{rate} Hz: far below 83 Hz");
+    assert!(
+        op.settled_s.is_none_or(|t| t < 3.0),
+        "settled before operate: {op:?}"
+    );
+    assert_eq!(
+        (
+            end.slot_collisions,
+            end.slot_changes,
+            end.unheard,
+            end.code_clashes
+        ),
+        (
+            op.slot_collisions,
+            op.slot_changes,
+            op.unheard,
+            op.code_clashes
+        ),
+        "nothing collides, changes or is lost after operate: {op:?} → {end:?}"
+    );
+    assert!(end.heard > op.heard);
+}
