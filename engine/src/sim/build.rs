@@ -22,6 +22,7 @@ use crate::dynamics::{self, PropellerNoise, QuadState};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
 use crate::rng::{ChaCha8Rng, Purpose, stream, world_stream};
+use crate::sensors::RelativeSensor;
 use crate::sensors::camera::CameraSystem;
 use crate::sensors::config::SensorKind;
 use crate::sensors::ideal::IdealSensor;
@@ -48,9 +49,13 @@ impl Simulation {
         let groups = hop_groups(&spec, spec.leader);
         let upstream = lost_leader_upstream(cfg, &spec, &groups);
         let steering = Steering::new(&cfg.steering, &spec, n, seed, &mut world);
-        // Cells as wide as the widest pairwise range of a step: the sensing range (the metrics'
-        // collision distance is far smaller).
-        let cell_m = cfg.sensor.max_range_m.max(cfg.metrics.collision_distance_m);
+        // Cells as wide as the widest pairwise range of a step: the sensor's candidate range
+        // (for IR the interference range of the channel, which can exceed the sensing range;
+        // the metrics' collision distance is far smaller).
+        let cell_m = sensor
+            .candidate_range_m()
+            .max(cfg.sensor.max_range_m)
+            .max(cfg.metrics.collision_distance_m);
         let mut grid = SpatialGrid::new(cell_m, n);
         grid.rebuild(states.iter().map(|s| &s.pos_w));
         Ok(Self {

@@ -50,6 +50,13 @@ impl RelativeSensor for SensorSystem {
             SensorSystem::Camera(s) => s.max_range_m(),
         }
     }
+    fn candidate_range_m(&self) -> f64 {
+        match self {
+            SensorSystem::Ideal(s) => s.candidate_range_m(),
+            SensorSystem::Ir(s) => s.candidate_range_m(),
+            SensorSystem::Camera(s) => s.candidate_range_m(),
+        }
+    }
     fn delay_s(&self) -> f64 {
         match self {
             SensorSystem::Ideal(s) => s.delay_s(),
@@ -129,7 +136,7 @@ impl Simulation {
     pub(super) fn capture(&mut self, t: f64) {
         let n = self.states.len();
         let sensor = &mut self.sensor;
-        let range = sensor.max_range_m();
+        let range = sensor.candidate_range_m();
         for i in 0..n {
             // Neighbour work bounded by the sensing range: only UAVs within range are candidates,
             // found through the index, ascending (the order the sensors draw their noise in).
