@@ -21,7 +21,9 @@
 //!   the pulses overlap; for colours: two markers with the same codes). It broadcasts the mask
 //!   of values in use and the mask of values in collision with its next emission — which it
 //!   only has if it holds a super-slot — so the markers it hears learn, one report period
-//!   later, the occupancy two hops away.
+//!   later, the occupancy two hops away. (The frame information is taken to reach every marker
+//!   the receiver hears, even one at which the receiver's own super-slot collides: a lost one
+//!   would only slow the convergence.)
 //! - A marker in a value reported in collision by any receiver that hears it (or by its own)
 //!   keeps it with probability 1/2 \[chosen\] (the ALOHA-style symmetric back-off that breaks
 //!   the tie without knowing who else is in it), else moves to a value drawn uniformly from
