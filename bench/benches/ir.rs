@@ -62,7 +62,8 @@ fn benches(c: &mut Criterion) {
             })
         });
         g.bench_function("detectable_pair", |b| {
-            b.iter(|| black_box(s.detectable(black_box(&states), 0, 3)))
+            let near = engine::spatial::SpatialGrid::of_states(&states, 6.0);
+            b.iter(|| black_box(s.detectable(black_box(&states), &near, 0, 3)))
         });
     }
     g.finish();

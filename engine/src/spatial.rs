@@ -16,6 +16,40 @@
 use nalgebra::Vector3;
 use std::cell::Cell;
 
+/// Tests only: a watch on a region of space. Every distance test of a pairwise part — the
+/// index's own, and the segment tests of line of sight (`math::geom::point_segment_dist2`, which
+/// the IR occluders and the camera's occluders go through) — reports the point it tests, and
+/// the far-away tests assert none fell in the watched region. A pass over every UAV would test
+/// the far one's position there; a pass over the index's neighbours never does.
+#[cfg(test)]
+pub(crate) mod spy {
+    use nalgebra::Vector3;
+    use std::cell::Cell;
+    thread_local! {
+        static WATCH: Cell<Option<(Vector3<f64>, f64)>> = const { Cell::new(None) };
+        static HITS: Cell<u64> = const { Cell::new(0) };
+    }
+    /// Watches the ball of `radius_m` about `c` (this thread), hits reset.
+    pub(crate) fn watch(c: Vector3<f64>, radius_m: f64) {
+        WATCH.set(Some((c, radius_m)));
+        HITS.set(0);
+    }
+    /// Stops watching; returns the hits.
+    pub(crate) fn unwatch() -> u64 {
+        WATCH.set(None);
+        HITS.get()
+    }
+    /// A distance test of point `p`.
+    #[inline]
+    pub(crate) fn touch(p: &Vector3<f64>) {
+        if let Some((c, r)) = WATCH.get()
+            && (p - c).norm_squared() <= r * r
+        {
+            HITS.set(HITS.get() + 1);
+        }
+    }
+}
+
 /// Offset that keeps cell coordinates non-negative in the key (±2³¹ cells: ±6·10⁹ m at 3 m).
 const BIAS: i64 = 1 << 31;
 
@@ -39,6 +73,10 @@ pub struct SpatialGrid {
     entries: Vec<Entry>,
     /// UAVs whose distance the last query tested (what the far-away test inspects).
     visited: Cell<usize>,
+    /// Tests only: per id, how many queries *from another point* tested its distance (the
+    /// far-away tests assert a distant UAV's count stays 0 through whole steps).
+    #[cfg(test)]
+    visits: std::cell::RefCell<Vec<u32>>,
 }
 
 impl SpatialGrid {
@@ -54,6 +92,8 @@ impl SpatialGrid {
             inv_cell: 1.0 / cell_m,
             entries: Vec::with_capacity(capacity),
             visited: Cell::new(0),
+            #[cfg(test)]
+            visits: std::cell::RefCell::new(Vec::new()),
         }
     }
 
@@ -133,6 +173,15 @@ impl SpatialGrid {
                     continue;
                 }
                 visited += 1;
+                #[cfg(test)]
+                {
+                    let mut v = self.visits.borrow_mut();
+                    if v.len() <= j {
+                        v.resize(j + 1, 0);
+                    }
+                    v[j] += 1;
+                    spy::touch(&e.p);
+                }
                 if (e.p - p).norm_squared() <= r2 {
                     f(j);
                 }
@@ -157,6 +206,20 @@ impl SpatialGrid {
     /// How many points the last query tested the distance of (the work a query did).
     pub fn last_visited(&self) -> usize {
         self.visited.get()
+    }
+
+    /// Tests only: how many queries tested point `id`'s distance since the grid was made.
+    #[cfg(test)]
+    pub(crate) fn visits_of(&self, id: usize) -> u32 {
+        self.visits.borrow().get(id).copied().unwrap_or(0)
+    }
+
+    /// A grid of cells `cell_m` wide over the positions of `states` (tests, benches and
+    /// characterisation harnesses that call a sensor outside a [`Simulation`](crate::sim::Simulation)).
+    pub fn of_states(states: &[crate::dynamics::QuadState], cell_m: f64) -> Self {
+        let mut g = Self::new(cell_m, states.len());
+        g.rebuild(states.iter().map(|s| &s.pos_w));
+        g
     }
 }
 
@@ -238,6 +301,59 @@ mod tests {
             max_visited = max_visited.max(sim.index().last_visited());
         }
         assert!(max_visited < 60, "visited {max_visited} of 1000");
+    }
+
+    /// With the IR system and with the camera, a UAV placed 200 m from a 30-UAV patch is never
+    /// visited by any pairwise part of the steps — the capture's candidates, the channel, the
+    /// occluders of every measured pair, the break metric's detectability of every designed
+    /// edge (both ways, the far UAV's included) and the collision pairs — while the patch's
+    /// UAVs are visited and see each other.
+    #[test]
+    fn a_far_away_uav_is_never_visited_by_any_pairwise_part() {
+        use crate::config::{GraphKind, ScenarioConfig, Shape, StartKind};
+        use crate::sensors::config::SensorKind;
+        use crate::sim::Simulation;
+        for kind in [SensorKind::Ir, SensorKind::Camera] {
+            let mut cfg = ScenarioConfig::default();
+            cfg.formation.n_uav = 30;
+            cfg.formation.shape = Shape::Hexagon;
+            cfg.formation.graph = GraphKind::Nearest;
+            cfg.formation.edge_m = 1.7;
+            cfg.formation.start = StartKind::Formation;
+            cfg.sensor.kind = kind;
+            let mut sim = Simulation::new(&cfg, 3).unwrap();
+            let far = 29;
+            assert!(sim.spec().edges().any(|(a, b)| a == far || b == far));
+            sim.place(far, Vector3::new(200.0, 200.0, 1.0));
+            spy::watch(Vector3::new(200.0, 200.0, 1.0), 50.0);
+            let (mut detected, mut asked) = (0, 0);
+            for _ in 0..60 {
+                sim.step().unwrap();
+                let edges: Vec<_> = sim.spec().edges().collect();
+                for (a, b) in edges {
+                    detected += sim.detectable(a, b) as usize + sim.detectable(b, a) as usize;
+                    asked += 2;
+                }
+                for i in 0..30 {
+                    sim.for_each_near(i, 0.3, |_| {});
+                }
+            }
+            let g = sim.index();
+            assert_eq!(
+                spy::unwatch(),
+                0,
+                "{kind:?}: a distance test of the far UAV"
+            );
+            assert_eq!(g.visits_of(far), 0, "{kind:?}: the far UAV was visited");
+            assert!(
+                (0..29).all(|i| g.visits_of(i) > 0),
+                "{kind:?}: every patch UAV is visited"
+            );
+            assert!(
+                detected > asked / 10,
+                "{kind:?}: {detected} of {asked} edges detectable"
+            );
+        }
     }
 
     #[test]

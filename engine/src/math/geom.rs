@@ -6,6 +6,8 @@ use nalgebra::Vector3;
 /// Squared distance from point c to segment p–q.
 #[inline]
 pub fn point_segment_dist2(c: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> f64 {
+    #[cfg(test)]
+    crate::spatial::spy::touch(c);
     let d = q - p;
     let l2 = d.norm_squared();
     let t = if l2 > 0.0 {

@@ -11,6 +11,7 @@ use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::issue::ConfigIssue;
 use crate::math::{world_to_flying, wrap_pi, yaw};
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
@@ -147,7 +148,8 @@ impl IdealSensor {
 }
 
 impl RelativeSensor for IdealSensor {
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+    /// Pairwise only: no other UAV occludes the ideal sensor, so `near` is not needed.
+    fn detectable(&self, states: &[QuadState], _near: &SpatialGrid, i: usize, j: usize) -> bool {
         i != j
             && self.visible_rel(&Self::rel_l(states, i, j))
             && (self.world.is_empty() || !self.world.blocked(&states[i].pos_w, &states[j].pos_w))
@@ -226,6 +228,11 @@ mod tests {
         vec![a, b]
     }
 
+    /// `detectable` through an index of `states`.
+    fn det(s: &IdealSensor, states: &[QuadState], i: usize, j: usize) -> bool {
+        s.detectable(states, &SpatialGrid::of_states(states, 3.0), i, j)
+    }
+
     #[test]
     fn range_and_fov_limits() {
         let cfg = IdealSensorConfig {
@@ -233,12 +240,12 @@ mod tests {
             ..Default::default()
         };
         let s = IdealSensor::new(&cfg, 3.0, 1000);
-        assert!(s.detectable(&pair(Vector3::new(2.0, 0.0, 0.0), 0.0), 0, 1));
-        assert!(!s.detectable(&pair(Vector3::new(3.1, 0.0, 0.0), 0.0), 0, 1));
+        assert!(det(&s, &pair(Vector3::new(2.0, 0.0, 0.0), 0.0), 0, 1));
+        assert!(!det(&s, &pair(Vector3::new(3.1, 0.0, 0.0), 0.0), 0, 1));
         // 50° off the nose is outside a 90° FOV; yawing the observer towards it brings it in.
         let d = Vector3::new(50f64.to_radians().cos(), 50f64.to_radians().sin(), 0.0) * 2.0;
-        assert!(!s.detectable(&pair(d, 0.0), 0, 1));
-        assert!(s.detectable(&pair(d, 30f64.to_radians()), 0, 1));
+        assert!(!det(&s, &pair(d, 0.0), 0, 1));
+        assert!(det(&s, &pair(d, 30f64.to_radians()), 0, 1));
     }
 
     #[test]

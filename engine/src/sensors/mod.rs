@@ -49,6 +49,7 @@ pub mod ideal;
 pub mod ir;
 
 use crate::dynamics::QuadState;
+use crate::spatial::SpatialGrid;
 use rand::Rng;
 
 /// A relative positioning system: the ideal sensor, the camera (§5.1.1) and the IR system (§5.1.2).
@@ -56,8 +57,11 @@ use rand::Rng;
 /// explicitly, as nyx's sensors do.
 pub trait RelativeSensor {
     /// Whether observer `i` can detect `j` in truth (range, field of view, occlusion): the
-    /// geometric condition the break metric (MODEL §9) is computed from.
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool;
+    /// geometric condition the break metric (MODEL §9) is computed from. `near` is the spatial
+    /// index of `states` (cells at least [`Self::candidate_range_m`] wide): the UAVs that could
+    /// stand between `i` and `j` are found through it, so a query's work is that of the UAVs
+    /// near the pair, never of the formation's size.
+    fn detectable(&self, states: &[QuadState], near: &SpatialGrid, i: usize, j: usize) -> bool;
     /// Measurement period in physics steps.
     fn period_steps(&self) -> u64;
     /// Beyond this range nothing is detected \[m\].

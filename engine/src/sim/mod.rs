@@ -181,8 +181,9 @@ impl Simulation {
         &self.events
     }
     /// Whether `i` can detect `j` in truth now (range, FOV, occlusion): for the break metric.
+    /// Its occlusion tests visit the UAVs near the pair through the spatial index.
     pub fn detectable(&self, i: usize, j: usize) -> bool {
-        self.sensor.detectable(&self.states, i, j)
+        self.sensor.detectable(&self.states, &self.grid, i, j)
     }
     /// Calls `f(j)` for every UAV `j ≠ i` whose true position is within `radius_m` of UAV `i`'s
     /// (3-D), through the spatial index of the current states, so the work is that of the UAVs
@@ -190,6 +191,14 @@ impl Simulation {
     pub fn for_each_near(&self, i: usize, radius_m: f64, f: impl FnMut(usize)) {
         self.grid
             .for_each_within(&self.states[i].pos_w, radius_m, i, f);
+    }
+
+    /// Tests only: moves UAV `i` to `p` (at rest there) and re-indexes.
+    #[cfg(test)]
+    pub(crate) fn place(&mut self, i: usize, p: nalgebra::Vector3<f64>) {
+        self.states[i].pos_w = p;
+        self.states[i].vel_w = nalgebra::Vector3::zeros();
+        self.reindex();
     }
 
     /// The spatial index of the current true positions (diagnostics: the work of a query).

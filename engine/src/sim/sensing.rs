@@ -14,6 +14,7 @@ use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::{SelfSensorConfig, measure_self};
 use crate::sensors::{Capture, RelMeasurement, RelativeSensor};
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 
 /// The relative sensor of a run, selected by `sensor.kind` (a closed set, so an enum).
@@ -29,11 +30,11 @@ pub enum SensorSystem {
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
 impl RelativeSensor for SensorSystem {
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+    fn detectable(&self, states: &[QuadState], near: &SpatialGrid, i: usize, j: usize) -> bool {
         match self {
-            SensorSystem::Ideal(s) => s.detectable(states, i, j),
-            SensorSystem::Ir(s) => s.detectable(states, i, j),
-            SensorSystem::Camera(s) => s.detectable(states, i, j),
+            SensorSystem::Ideal(s) => s.detectable(states, near, i, j),
+            SensorSystem::Ir(s) => s.detectable(states, near, i, j),
+            SensorSystem::Camera(s) => s.detectable(states, near, i, j),
         }
     }
     fn period_steps(&self) -> u64 {

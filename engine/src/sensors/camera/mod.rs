@@ -36,6 +36,7 @@ pub mod projection;
 use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
 use crate::math::euler;
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 use blobs::{CameraPose, Image, ImageModel, Scene};
 use config::CameraConfig;
@@ -46,6 +47,7 @@ use marker::{BodyShape, CameraMount, MarkerLayout, Occluder};
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use projection::Intrinsics;
 use rand::Rng;
+use std::cell::RefCell;
 
 /// Capture grid [s]: frames start on physics steps of this spacing. 5 ms: the exact schedule
 /// keeps the mean rate (17 or 20 Hz) unquantised, a frame starts at most 5 ms late, and a
@@ -227,6 +229,9 @@ pub struct CameraSystem {
     obs: Vec<Observer>,
     obstacles: Vec<Occluder>,
     world: World,
+    /// The UAVs near a pair that [`Self::beacon_views`] tests as occluders (reused; a
+    /// `RefCell` because `detectable` takes `&self`).
+    near_buf: RefCell<Vec<usize>>,
 }
 
 impl CameraSystem {
@@ -255,6 +260,7 @@ impl CameraSystem {
             obs,
             obstacles: Vec::new(),
             world: World::default(),
+            near_buf: RefCell::new(Vec::with_capacity(n_uav)),
         }
     }
 
@@ -383,10 +389,14 @@ impl CameraSystem {
         n
     }
 
-    /// Noise-free views of j's beacons from i (for detectability and tests).
+    /// Noise-free views of j's beacons from i (for detectability and tests). The UAVs that may
+    /// occlude them are those of the index `near` within reach of the rays: a ray runs from the
+    /// camera to a beacon, so every point of it lies within max(|camera − p_i|, |p_j − p_i| +
+    /// the marker's extent) of i, and an occluder's bounding sphere within `bound_m` more.
     pub fn beacon_views(
         &self,
         states: &[QuadState],
+        near: &SpatialGrid,
         i: usize,
         j: usize,
     ) -> [Option<blobs::BeaconView>; 5] {
@@ -396,16 +406,26 @@ impl CameraSystem {
             obstacles: &self.obstacles,
             world: &self.world,
         };
-        self.params
-            .image
-            .beacon_views(&scene, &cam, i, j, 0..states.len())
+        let im = &self.params.image;
+        let (pi, pj) = (&states[i].pos_w, &states[j].pos_w);
+        let extent = im
+            .layout
+            .beacons_b
+            .iter()
+            .chain(std::iter::once(&im.layout.id_b))
+            .fold(0.0f64, |a, b| a.max(b.norm()));
+        let reach = (cam.p_wc - pi).norm().max((pj - pi).norm() + extent) + im.body.bound_m;
+        let mut others = self.near_buf.borrow_mut();
+        // Ascending, as the pass over every UAV was (the result does not depend on the order).
+        near.within_sorted(pi, reach * (1.0 + 1e-9) + 1e-9, i, &mut others);
+        im.beacon_views(&scene, &cam, i, j, others.iter().copied())
     }
 }
 
 impl RelativeSensor for CameraSystem {
     /// Geometric truth: within the range cap, and at least three localisation beacons in the
     /// image, unoccluded, above σc1 and not merged (what a tracked marker needs).
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+    fn detectable(&self, states: &[QuadState], near: &SpatialGrid, i: usize, j: usize) -> bool {
         if i == j {
             return false;
         }
@@ -415,7 +435,7 @@ impl RelativeSensor for CameraSystem {
         }
         let im = &self.params.image;
         ImageModel::enough_beacons(
-            &self.beacon_views(states, i, j),
+            &self.beacon_views(states, near, i, j),
             im.merge_px,
             im.sigma_c1_px,
             3,

@@ -8,6 +8,11 @@ use crate::math::{world_to_flying, wrap_pi, yaw};
 use crate::rng::{ChaCha8Rng, Purpose, stream};
 use std::f64::consts::FRAC_1_SQRT_2;
 
+/// `detectable` through an index of `states`.
+fn det(cam: &CameraSystem, states: &[QuadState], i: usize, j: usize) -> bool {
+    cam.detectable(states, &SpatialGrid::of_states(states, 3.0), i, j)
+}
+
 fn at(x: f64, y: f64, z: f64, yaw_rad: f64) -> QuadState {
     QuadState::at_rest(Vector3::new(x, y, z), yaw_rad)
 }
@@ -79,7 +84,7 @@ fn a_marker_in_view_is_measured_with_its_decoded_id_only() {
     // UAV 1 pulses every 450 ms: six intervals need ≈ 3 s.
     let t_id = first.expect("ID decoded");
     assert!((2.5..5.0).contains(&t_id), "ID after {t_id} s");
-    assert!(cam.detectable(&states, 0, 1));
+    assert!(det(&cam, &states, 0, 1));
 }
 
 #[test]
@@ -97,17 +102,17 @@ fn outside_the_fov_is_not_detected() {
         ];
         let out = run_frames(&mut cam, &states, 6.0, 0.05, &mut rng);
         assert!(out.is_empty() && cam.last_detections(0).is_empty());
-        assert!(!cam.detectable(&states, 0, 1));
+        assert!(!det(&cam, &states, 0, 1));
     }
     // Behind the camera.
     let states = vec![at(0.0, 0.0, 1.0, 0.0), at(-2.0, 0.0, 1.0, 0.0)];
-    assert!(!cam.detectable(&states, 0, 1));
+    assert!(!det(&cam, &states, 0, 1));
     // Well inside: 25° to the side.
     let states = vec![
         at(0.0, 0.0, 1.0, 0.0),
         at(2.0, 2.0 * 25f64.to_radians().tan(), 1.0, 3.0),
     ];
-    assert!(cam.detectable(&states, 0, 1));
+    assert!(det(&cam, &states, 0, 1));
     run_frames(&mut cam, &states, 0.5, 0.05, &mut rng);
     assert_eq!(cam.last_detections(0).len(), 1);
 }
@@ -138,7 +143,7 @@ fn detection_ends_where_the_beacons_merge() {
         if hits * 10 >= n * 9 {
             last_ok = r;
         }
-        if !cam.detectable(&states, 0, 1) {
+        if !det(&cam, &states, 0, 1) {
             first_geo_lost = f64::min(first_geo_lost, r);
         }
         r += 0.1;
@@ -174,7 +179,7 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
         at(1.5, 0.0, 1.07, 0.3),
     ];
     let mut cam = system(&cfg, 3);
-    assert!(!cam.detectable(&states, 0, 1));
+    assert!(!det(&cam, &states, 0, 1));
     let out = run_frames(&mut cam, &states, 6.0, 0.05, &mut rng);
     // Nothing of UAV 1, neither under its ID nor without an ID: what is measured is the
     // occluding UAV 2's own marker, 1.5 m ahead.
@@ -190,17 +195,17 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
     // Moved 0.5 m aside, it no longer occludes.
     let mut s2 = states.clone();
     s2[2].pos_w.y = 0.5;
-    assert!(cam.detectable(&s2, 0, 1));
+    assert!(det(&cam, &s2, 0, 1));
 
     // Obstacle hook: a wall between the two.
     let mut cam = system(&cfg, 2);
     let pair = facing_pair(2.5);
-    assert!(cam.detectable(&pair, 0, 1));
+    assert!(det(&cam, &pair, 0, 1));
     cam.set_obstacles(&[Occluder::Aabb {
         min: Vector3::new(1.2, -1.0, 0.0),
         max: Vector3::new(1.3, 1.0, 2.0),
     }]);
-    assert!(!cam.detectable(&pair, 0, 1));
+    assert!(!det(&cam, &pair, 0, 1));
     run_frames(&mut cam, &pair, 1.0, 0.05, &mut rng);
     assert!(cam.last_detections(0).is_empty());
 
@@ -217,12 +222,12 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
         at(d * FRAC_1_SQRT_2, d * FRAC_1_SQRT_2, 1.0 - 0.03, -2.3),
     ];
     let low = system(&wide, 2);
-    let views = low.beacon_views(&below, 0, 1);
+    let views = low.beacon_views(&below, &SpatialGrid::of_states(&below, 3.0), 0, 1);
     assert!(
         views[..4].iter().filter(|v| v.is_some()).count() < 3,
         "{views:?}"
     );
-    assert!(!low.detectable(&below, 0, 1));
+    assert!(!det(&low, &below, 0, 1));
     let high = system(
         &CameraConfig {
             mount_height_m: None,
@@ -231,7 +236,7 @@ fn occlusion_by_another_uav_by_the_own_arms_and_by_obstacles() {
         2,
     );
     assert!(high.params.image.mount.pos_b.z > 0.05);
-    assert!(high.detectable(&below, 0, 1));
+    assert!(det(&high, &below, 0, 1));
 }
 
 /// Five markers pulsing at distinct periods in one image: each gets its own ID, none a wrong one.

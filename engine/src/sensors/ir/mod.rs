@@ -40,6 +40,7 @@ pub mod selection;
 use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::{QuadState, QuadrotorConfig};
 use crate::rng::{ChaCha8Rng, Purpose, seek_pair_report, stream};
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 use channel::ChannelConfig;
 use config::{EstimatorConfig, IrConfig};
@@ -47,7 +48,7 @@ use geometry::{IrGeometry, QuadShape, ShadowCone, seg_point_dist2};
 use ids::{CodeBook, IdChannel, IdDecoder};
 use mac::{Assignment, NONE};
 use nalgebra::Vector3;
-use occlusion::own_clearance;
+use occlusion::{Occluders, own_clearance, reach_m};
 use pose_ekf::PoseEkf;
 use rand::Rng;
 use report::{Pair, relabel};
@@ -567,36 +568,33 @@ impl IrSensor {
 }
 
 impl RelativeSensor for IrSensor {
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+    fn detectable(&self, states: &[QuadState], near: &SpatialGrid, i: usize, j: usize) -> bool {
         if i == j {
             return false;
         }
         let pi = states[i].pos_w;
         let r2 = self.max_range_m * self.max_range_m;
-        if (states[j].pos_w - pi).norm_squared() > r2 {
+        let d2 = (states[j].pos_w - pi).norm_squared();
+        if d2 > r2 {
             return false;
         }
         // Heard alone in its super-slot at i's last observation (`mac`).
         if !self.mac_slots.clean_at(i, j) {
             return false;
         }
-        let margin = self.shape.bound_r + 0.15;
-        // At most a handful of UAVs can stand between two others; a fixed array avoids allocating.
-        let mut occ = [0usize; 8];
-        let mut n_occ = 0;
+        let mut occ = Occluders::default();
         if self.los {
-            for (k, sk) in states.iter().enumerate() {
-                if k != i
-                    && k != j
-                    && n_occ < occ.len()
-                    && seg_point_dist2(&pi, &states[j].pos_w, &sk.pos_w) < margin * margin
-                {
-                    occ[n_occ] = k;
-                    n_occ += 1;
+            // Whatever stands within the margin of the segment [i, j] lies within |ij| + margin
+            // of i: the index's UAVs there are the only ones tested.
+            let margin = self.occlusion_margin_m();
+            let pj = states[j].pos_w;
+            near.for_each_within(&pi, reach_m(d2.sqrt(), margin), i, |k| {
+                if k != j && seg_point_dist2(&pi, &pj, &states[k].pos_w) < margin * margin {
+                    occ.insert(k);
                 }
-            }
+            });
         }
-        self.geometric_detect(states, i, j, &occ[..n_occ])
+        self.geometric_detect(states, i, j, occ.ids())
     }
 
     fn period_steps(&self) -> u64 {
@@ -607,8 +605,15 @@ impl RelativeSensor for IrSensor {
         self.max_range_m
     }
 
+    /// The interference range, and at least the range plus the occlusion margin: whatever can
+    /// stand between an observer and a marker it measures is then among its candidates.
     fn candidate_range_m(&self) -> f64 {
-        self.interference_m.max(self.max_range_m)
+        let occ = if self.los {
+            self.max_range_m + self.occlusion_margin_m()
+        } else {
+            self.max_range_m
+        };
+        self.interference_m.max(occ)
     }
 
     fn delay_s(&self) -> f64 {
@@ -643,7 +648,7 @@ impl RelativeSensor for IrSensor {
         for &k in &in_range {
             // Marker k is received as j: itself, or a used marker with the same codes. A marker
             // whose codes name no one i uses still holds its super-slot (`hear`) and still
-            // occludes (`collect_occluders` looks at every UAV); nothing else of it matters.
+            // occludes (`collect_occluders` looks at every candidate); nothing else of it matters.
             let Some(j) = self.identity(i, k, &in_range) else {
                 continue;
             };
@@ -667,7 +672,7 @@ impl RelativeSensor for IrSensor {
             // The noise of what k emits at i (its own window, whoever it is taken for).
             seek_pair_report(&mut noise, i, k, capture_idx);
             let sj = &states[k];
-            self.collect_occluders(states, i, k);
+            self.collect_occluders(states, i, k, candidates);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
             samples.clear();
@@ -711,6 +716,11 @@ mod tests {
         s
     }
 
+    /// `detectable` through an index of `states`.
+    fn det(s: &IrSensor, states: &[QuadState], i: usize, j: usize) -> bool {
+        s.detectable(states, &SpatialGrid::of_states(states, 6.0), i, j)
+    }
+
     fn sensor(cfg: &IrConfig, n: usize, cap_m: f64) -> IrSensor {
         IrSensor::new(cfg, cap_m, 1000, &QuadrotorConfig::default(), n)
     }
@@ -747,7 +757,7 @@ mod tests {
             ),
         ];
         let mut s = sensor(&IrConfig::default(), 2, 4.0);
-        assert!(s.detectable(&states, 0, 1));
+        assert!(det(&s, &states, 0, 1));
         let ms = run(&mut s, &states, 100);
         // IDs need two reports, then the EKF two more before it outputs.
         let first = ms.first().expect("measured").0;
@@ -851,7 +861,7 @@ mod tests {
         let got: Vec<usize> = out.iter().map(|m| m.target).collect();
         assert_eq!(got, vec![3], "1 and 2 share a super-slot");
         assert!(s.stats().slot_collisions >= 1 && s.stats().unheard >= 2);
-        assert!(!s.detectable(&states, 0, 1) && !s.detectable(&states, 0, 2));
+        assert!(!det(&s, &states, 0, 1) && !det(&s, &states, 0, 2));
         // The protocol moves one of them: heard again.
         let mut later = Vec::new();
         for k in 21..80 {
@@ -946,6 +956,59 @@ mod tests {
         }
     }
 
+    /// The index-based detectability equals the pass over every UAV it replaced (the 8
+    /// lowest-id UAVs within the margin of the segment as occluders), bit for bit, in a
+    /// cluttered crowd where many pairs are occluded — some by more than 8 bodies.
+    #[test]
+    fn detectability_through_the_index_is_the_brute_force_one() {
+        use rand::RngExt;
+        let qp = QuadrotorConfig::default();
+        let mut rng = stream(17, 0, Purpose::RelativeSensor);
+        let mut u = || rng.random::<f64>();
+        let states: Vec<QuadState> = (0..80)
+            .map(|_| {
+                let p = Vector3::new(4.0 * u(), 4.0 * u(), 1.0 + 0.2 * u());
+                hover(p, 6.3 * u(), &qp)
+            })
+            .collect();
+        let mut cfg = IrConfig::default();
+        cfg.channel.slots = 512;
+        let s = sensor(&cfg, states.len(), 10.0);
+        let brute = |i: usize, j: usize, with_occ: bool| {
+            let pi = states[i].pos_w;
+            if i == j
+                || (states[j].pos_w - pi).norm() > s.max_range_m
+                || !s.mac_slots.clean_at(i, j)
+            {
+                return false;
+            }
+            let m = s.occlusion_margin_m();
+            let occ: Vec<usize> = (0..states.len())
+                .filter(|&k| {
+                    k != i
+                        && k != j
+                        && seg_point_dist2(&pi, &states[j].pos_w, &states[k].pos_w) < m * m
+                })
+                .take(if with_occ { 8 } else { 0 })
+                .collect();
+            s.geometric_detect(&states, i, j, &occ)
+        };
+        let near = SpatialGrid::of_states(&states, s.candidate_range_m());
+        let (mut seen, mut occluded) = (0, 0);
+        for i in 0..states.len() {
+            for j in 0..states.len() {
+                let d = s.detectable(&states, &near, i, j);
+                assert_eq!(d, brute(i, j, true), "pair ({i}, {j})");
+                seen += d as usize;
+                occluded += (!d && brute(i, j, false)) as usize;
+            }
+        }
+        assert!(
+            seen > 200 && occluded > 100,
+            "{seen} seen, {occluded} occluded"
+        );
+    }
+
     #[test]
     fn range_obstacles_and_rotor_discs_shape_what_is_seen() {
         let qp = QuadrotorConfig::default();
@@ -957,9 +1020,9 @@ mod tests {
             "{}",
             s.max_range_m()
         );
-        assert!(!s.detectable(&far, 0, 1), "beyond the physical range");
+        assert!(!det(&s, &far, 0, 1), "beyond the physical range");
         let mid = vec![obs, hover(Vector3::new(3.5, 0.0, 1.0), 0.0, &qp)];
-        assert!(s.detectable(&mid, 0, 1), "3.5 m is within range");
+        assert!(det(&s, &mid, 0, 1), "3.5 m is within range");
         // A wall-like obstacle between them hides the marker.
         let wall = crate::world::Obstacle::Wall {
             from: [1.7, -2.0],
@@ -968,7 +1031,7 @@ mod tests {
             height_m: 3.0,
         };
         let mut s2 = sensor(&IrConfig::default(), 2, 10.0).with_world(World::new(&[wall], &[]));
-        assert!(!s2.detectable(&mid, 0, 1));
+        assert!(!det(&s2, &mid, 0, 1));
         assert!(run(&mut s2, &mid, 10).is_empty());
         // A marker 25° below, off an arm: rays into the top station cross the rotor discs.
         let el = -25f64.to_radians();

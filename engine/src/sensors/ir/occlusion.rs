@@ -138,22 +138,77 @@ impl IrSensor {
         sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w))
     }
 
-    /// UAVs other than i, j that could stand between them.
+    /// The distance from a pair's segment within which another UAV's shapes can reach a ray of
+    /// the pair \[m\] \[chosen: the bounding radius plus 0.15 m, which covers the markers' and
+    /// stations' extents about the centres the segment joins\].
     #[inline]
-    pub(super) fn collect_occluders(&mut self, states: &[QuadState], i: usize, j: usize) {
+    pub(super) fn occlusion_margin_m(&self) -> f64 {
+        self.shape.bound_r + 0.15
+    }
+
+    /// UAVs other than i, j that could stand between them, ascending, from observer i's
+    /// `candidates` (ascending; they span [`RelativeSensor::candidate_range_m`], ≥ the range
+    /// plus the margin, so they hold every UAV near the segment of a pair in range).
+    ///
+    /// [`RelativeSensor::candidate_range_m`]: crate::sensors::RelativeSensor::candidate_range_m
+    #[inline]
+    pub(super) fn collect_occluders(
+        &mut self,
+        states: &[QuadState],
+        i: usize,
+        j: usize,
+        candidates: &[usize],
+    ) {
         self.scratch.occluders.clear();
         if !self.los {
             return;
         }
-        let margin = self.shape.bound_r + 0.15;
-        for (k, sk) in states.iter().enumerate() {
-            if k != i
-                && k != j
-                && seg_point_dist2(&states[i].pos_w, &states[j].pos_w, &sk.pos_w) < margin * margin
-            {
-                self.scratch.occluders.push(k);
-            }
+        debug_assert!(candidates.is_sorted(), "candidates ascending");
+        let margin = self.occlusion_margin_m();
+        let (pi, pj) = (&states[i].pos_w, &states[j].pos_w);
+        self.scratch
+            .occluders
+            .extend(candidates.iter().copied().filter(|&k| {
+                k != i && k != j && seg_point_dist2(pi, pj, &states[k].pos_w) < margin * margin
+            }));
+    }
+}
+
+/// The radius about the observer that holds every point within `margin` of a segment of length
+/// `len` from it \[m\] (a relative 1e-9 and 1 nm more, so rounding never drops one).
+#[inline]
+pub(super) fn reach_m(len: f64, margin: f64) -> f64 {
+    (len + margin) * (1.0 + 1e-9) + 1e-9
+}
+
+/// The UAVs that may occlude one pair in [`IrSensor::detectable`] (`&self`, so no scratch): the
+/// 8 lowest ids, ascending — at most a handful of bodies fit within the margin of a segment.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Occluders {
+    ids: [usize; 8],
+    n: usize,
+}
+
+impl Occluders {
+    /// Inserts `k` in order; beyond 8 the highest id is dropped (what a pass in ascending
+    /// order that stops at 8 would keep).
+    #[inline]
+    pub(super) fn insert(&mut self, k: usize) {
+        let cap = self.ids.len();
+        let pos = self.ids[..self.n].partition_point(|&x| x < k);
+        if pos == cap {
+            return;
         }
+        let end = self.n.min(cap - 1);
+        self.ids.copy_within(pos..end, pos + 1);
+        self.ids[pos] = k;
+        self.n = (self.n + 1).min(cap);
+    }
+
+    /// The kept ids, ascending.
+    #[inline]
+    pub(super) fn ids(&self) -> &[usize] {
+        &self.ids[..self.n]
     }
 }
 
