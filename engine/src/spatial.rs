@@ -159,12 +159,17 @@ impl SpatialGrid {
         mut f: impl FnMut(usize),
     ) {
         let r2 = radius_m * radius_m;
-        let span = (radius_m * self.inv_cell).ceil().max(1.0) as i64;
-        let (cx, cy) = self.cell(p.x, p.y);
+        // The cells the query's bounding square overlaps: a query narrower than a cell visits
+        // one to four of them, a query of a cell's radius 3 × 3.
+        // (Padded by a relative 1e-12 and 1 nm, so rounding at a cell border never drops a
+        // point at the query's exact radius.)
+        let pad = radius_m * (1.0 + 1e-12) + 1e-9;
+        let (x0, y0) = self.cell(p.x - pad, p.y - pad);
+        let (x1, y1) = self.cell(p.x + pad, p.y + pad);
         let mut visited = 0;
-        for dy in -span..=span {
-            let lo = Self::key(cx - span, cy + dy);
-            let hi = Self::key(cx + span, cy + dy);
+        for cy in y0..=y1 {
+            let lo = Self::key(x0, cy);
+            let hi = Self::key(x1, cy);
             let a = self.entries.partition_point(|e| e.key < lo);
             let b = a + self.entries[a..].partition_point(|e| e.key <= hi);
             for e in &self.entries[a..b] {

@@ -391,8 +391,9 @@ impl CameraSystem {
 
     /// Noise-free views of j's beacons from i (for detectability and tests). The UAVs that may
     /// occlude them are those of the index `near` within reach of the rays: a ray runs from the
-    /// camera to a beacon, so every point of it lies within max(|camera − p_i|, |p_j − p_i| +
-    /// the marker's extent) of i, and an occluder's bounding sphere within `bound_m` more.
+    /// camera c to a beacon within the marker's extent of p_j, so every point of it lies within
+    /// |p_j − c| / 2 + the extent of the midpoint of c and p_j, and an occluder's bounding sphere
+    /// within `bound_m` more.
     pub fn beacon_views(
         &self,
         states: &[QuadState],
@@ -407,17 +408,18 @@ impl CameraSystem {
             world: &self.world,
         };
         let im = &self.params.image;
-        let (pi, pj) = (&states[i].pos_w, &states[j].pos_w);
+        let pj = &states[j].pos_w;
         let extent = im
             .layout
             .beacons_b
             .iter()
             .chain(std::iter::once(&im.layout.id_b))
             .fold(0.0f64, |a, b| a.max(b.norm()));
-        let reach = (cam.p_wc - pi).norm().max((pj - pi).norm() + extent) + im.body.bound_m;
+        let mid = 0.5 * (cam.p_wc + pj);
+        let reach = 0.5 * (pj - cam.p_wc).norm() + extent + im.body.bound_m;
         let mut others = self.near_buf.borrow_mut();
         // Ascending, as the pass over every UAV was (the result does not depend on the order).
-        near.within_sorted(pi, reach * (1.0 + 1e-9) + 1e-9, i, &mut others);
+        near.within_sorted(&mid, reach * (1.0 + 1e-9) + 1e-9, i, &mut others);
         im.beacon_views(&scene, &cam, i, j, others.iter().copied())
     }
 }

@@ -584,11 +584,12 @@ impl RelativeSensor for IrSensor {
         }
         let mut occ = Occluders::default();
         if self.los {
-            // Whatever stands within the margin of the segment [i, j] lies within |ij| + margin
-            // of i: the index's UAVs there are the only ones tested.
+            // Whatever stands within the margin of the segment [i, j] lies within |ij| / 2 +
+            // margin of its midpoint: the index's UAVs there are the only ones tested.
             let margin = self.occlusion_margin_m();
             let pj = states[j].pos_w;
-            near.for_each_within(&pi, reach_m(d2.sqrt(), margin), i, |k| {
+            let mid = 0.5 * (pi + pj);
+            near.for_each_within(&mid, reach_m(0.5 * d2.sqrt(), margin), i, |k| {
                 if k != j && seg_point_dist2(&pi, &pj, &states[k].pos_w) < margin * margin {
                     occ.insert(k);
                 }

@@ -174,8 +174,8 @@ impl IrSensor {
     }
 }
 
-/// The radius about the observer that holds every point within `margin` of a segment of length
-/// `len` from it \[m\] (a relative 1e-9 and 1 nm more, so rounding never drops one).
+/// The radius about a point of a segment that holds every point within `margin` of the segment,
+/// when its farthest end is `len` from it \[m\] (a relative 1e-9 and 1 nm more, so rounding never drops one).
 #[inline]
 pub(super) fn reach_m(len: f64, margin: f64) -> f64 {
     (len + margin) * (1.0 + 1e-9) + 1e-9
