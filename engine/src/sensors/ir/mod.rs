@@ -137,6 +137,9 @@ struct Scratch {
     /// The markers within the interference range of the observer (one report).
     heard: Vec<usize>,
     occluders: Vec<usize>,
+    /// The candidates that may occlude a pair of the report: within the range plus the
+    /// occlusion margin of the observer, ascending.
+    occ_pool: Vec<usize>,
     samples: Vec<RssSample>,
     keys: Vec<SortKey>,
     sel: Vec<u16>,
@@ -311,6 +314,7 @@ impl IrSensor {
                 in_range: Vec::with_capacity(n_uav),
                 heard: Vec::with_capacity(n_uav),
                 occluders: Vec::with_capacity(n_uav),
+                occ_pool: Vec::with_capacity(n_uav),
                 samples: Vec::with_capacity(nb * truth.receivers.len()),
                 keys: Vec::with_capacity(nb * truth.receivers.len()),
                 sel: Vec::with_capacity(nb * truth.receivers.len()),
@@ -629,6 +633,7 @@ impl RelativeSensor for IrSensor {
         self.hear(states, i, candidates);
         let si = &states[i];
         let in_range = self.markers_in_range(states, i, candidates);
+        self.occluder_pool(states, i, candidates);
         let report = self.report_of(si, t_s);
         let mut noise = self
             .noise
@@ -649,7 +654,8 @@ impl RelativeSensor for IrSensor {
         for &k in &in_range {
             // Marker k is received as j: itself, or a used marker with the same codes. A marker
             // whose codes name no one i uses still holds its super-slot (`hear`) and still
-            // occludes (`collect_occluders` looks at every candidate); nothing else of it matters.
+            // occludes (`occluder_pool` takes every candidate near enough); nothing else of it
+            // matters.
             let Some(j) = self.identity(i, k, &in_range) else {
                 continue;
             };
@@ -673,7 +679,7 @@ impl RelativeSensor for IrSensor {
             // The noise of what k emits at i (its own window, whoever it is taken for).
             seek_pair_report(&mut noise, i, k, capture_idx);
             let sj = &states[k];
-            self.collect_occluders(states, i, k, candidates);
+            self.collect_occluders(states, i, k);
             let occluders = std::mem::take(&mut self.scratch.occluders);
             let mut samples = std::mem::take(&mut self.scratch.samples);
             samples.clear();

@@ -146,31 +146,45 @@ impl IrSensor {
         self.shape.bound_r + 0.15
     }
 
-    /// UAVs other than i, j that could stand between them, ascending, from observer i's
-    /// `candidates` (ascending; they span [`RelativeSensor::candidate_range_m`], ≥ the range
-    /// plus the margin, so they hold every UAV near the segment of a pair in range).
+    /// The UAVs that may stand between observer i and a marker it measures, ascending, from
+    /// its `candidates` (ascending; they span [`RelativeSensor::candidate_range_m`], ≥ the
+    /// range plus the occlusion margin): those within that distance of i, since whatever is
+    /// within the margin of a segment from i to a marker in range is.
     ///
     /// [`RelativeSensor::candidate_range_m`]: crate::sensors::RelativeSensor::candidate_range_m
-    #[inline]
-    pub(super) fn collect_occluders(
-        &mut self,
-        states: &[QuadState],
-        i: usize,
-        j: usize,
-        candidates: &[usize],
-    ) {
-        self.scratch.occluders.clear();
+    pub(super) fn occluder_pool(&mut self, states: &[QuadState], i: usize, candidates: &[usize]) {
+        let r = reach_m(self.max_range_m, self.occlusion_margin_m());
+        let pool = &mut self.scratch.occ_pool;
+        pool.clear();
         if !self.los {
             return;
         }
         debug_assert!(candidates.is_sorted(), "candidates ascending");
+        let pi = &states[i].pos_w;
+        pool.extend(
+            candidates
+                .iter()
+                .copied()
+                .filter(|&k| k != i && (states[k].pos_w - pi).norm_squared() <= r * r),
+        );
+    }
+
+    /// UAVs other than i, j that could stand between them, ascending, from the report's
+    /// [`Self::occluder_pool`].
+    #[inline]
+    pub(super) fn collect_occluders(&mut self, states: &[QuadState], i: usize, j: usize) {
+        self.scratch.occluders.clear();
+        if !self.los {
+            return;
+        }
         let margin = self.occlusion_margin_m();
         let (pi, pj) = (&states[i].pos_w, &states[j].pos_w);
-        self.scratch
-            .occluders
-            .extend(candidates.iter().copied().filter(|&k| {
-                k != i && k != j && seg_point_dist2(pi, pj, &states[k].pos_w) < margin * margin
-            }));
+        let pool = &self.scratch.occ_pool;
+        self.scratch.occluders.extend(
+            pool.iter()
+                .copied()
+                .filter(|&k| k != j && seg_point_dist2(pi, pj, &states[k].pos_w) < margin * margin),
+        );
     }
 }
 
