@@ -95,6 +95,18 @@ pub const BEYOND_THESIS: &[Departure] = &[
         scenarios: &["s724_scenario2"],
     },
     Departure {
+        name: "virtual-structure centre estimate: known offsets (the large-N runs use it)",
+        key: Some("steering.centre_estimate"),
+        thesis: "Eq 5.29: x̂_fi = mean of the measured neighbours (a local centroid)",
+        ours: "\"exact\": mean of x_ij + R(Î_Fx)(−x_fj), each neighbour plus its designed offset; \
+               a large-N option, not yet in the beyond-the-thesis column or the ablation (its \
+               addition value is the printed one until they measure it)",
+        engine_default: "\"printed\"",
+        reproduction: "\"printed\"",
+        addition: "\"printed\"",
+        scenarios: S724,
+    },
+    Departure {
         name: "IR code distance (the reproduction keeps 4: 5 gives 18 codes, fewer than 32)",
         key: Some("sensor.ir.ids.d_min"),
         thesis: "32 codes at rotational Hamming distance ≥ 5 (L12190)",
@@ -102,6 +114,16 @@ pub const BEYOND_THESIS: &[Departure] = &[
         engine_default: "4",
         reproduction: "4",
         addition: "4",
+        scenarios: S724,
+    },
+    Departure {
+        name: "IR channel: adaptive TDMA (identical to the a-priori TDMA up to 7 markers)",
+        key: Some("sensor.ir.channel.adaptive"),
+        thesis: "super-slots selected a priori (§5.1.2.1, L5290–5298; App. C); an adaptive TDMA or CSMA left for future work (L5168–5174)",
+        ours: "markers move out of super-slots and code sets reported in collision (engine/src/sensors/ir/mac.rs)",
+        engine_default: "true",
+        reproduction: "true",
+        addition: "true",
         scenarios: S724,
     },
 ];

@@ -14,6 +14,7 @@ use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
 use crate::sensors::self_sensors::{SelfSensorConfig, measure_self};
 use crate::sensors::{Capture, RelMeasurement, RelativeSensor};
+use crate::spatial::SpatialGrid;
 use crate::world::World;
 
 /// The relative sensor of a run, selected by `sensor.kind` (a closed set, so an enum).
@@ -29,11 +30,11 @@ pub enum SensorSystem {
 
 /// Dispatch over the closed set of sensors (each new sensor adds one arm per method).
 impl RelativeSensor for SensorSystem {
-    fn detectable(&self, states: &[QuadState], i: usize, j: usize) -> bool {
+    fn detectable(&self, states: &[QuadState], near: &SpatialGrid, i: usize, j: usize) -> bool {
         match self {
-            SensorSystem::Ideal(s) => s.detectable(states, i, j),
-            SensorSystem::Ir(s) => s.detectable(states, i, j),
-            SensorSystem::Camera(s) => s.detectable(states, i, j),
+            SensorSystem::Ideal(s) => s.detectable(states, near, i, j),
+            SensorSystem::Ir(s) => s.detectable(states, near, i, j),
+            SensorSystem::Camera(s) => s.detectable(states, near, i, j),
         }
     }
     fn period_steps(&self) -> u64 {
@@ -48,6 +49,13 @@ impl RelativeSensor for SensorSystem {
             SensorSystem::Ideal(s) => s.max_range_m(),
             SensorSystem::Ir(s) => s.max_range_m(),
             SensorSystem::Camera(s) => s.max_range_m(),
+        }
+    }
+    fn candidate_range_m(&self) -> f64 {
+        match self {
+            SensorSystem::Ideal(s) => s.candidate_range_m(),
+            SensorSystem::Ir(s) => s.candidate_range_m(),
+            SensorSystem::Camera(s) => s.candidate_range_m(),
         }
     }
     fn delay_s(&self) -> f64 {
@@ -124,20 +132,17 @@ impl SelfSensing<'_> {
 }
 
 impl Simulation {
-    /// Relative-sensor capture by every observer from the current true states.
+    /// Relative-sensor capture by every observer from the current true states (the spatial
+    /// index must hold them: `step` keeps it current).
     pub(super) fn capture(&mut self, t: f64) {
         let n = self.states.len();
         let sensor = &mut self.sensor;
-        let r2 = sensor.max_range_m().powi(2);
+        let range = sensor.candidate_range_m();
         for i in 0..n {
-            // Neighbour work bounded by the sensing range: only UAVs within range are candidates.
-            self.cand_buf.clear();
-            let pi = self.states[i].pos_w;
-            for j in 0..n {
-                if j != i && (self.states[j].pos_w - pi).norm_squared() <= r2 {
-                    self.cand_buf.push(j);
-                }
-            }
+            // Neighbour work bounded by the sensing range: only UAVs within range are candidates,
+            // found through the index, ascending (the order the sensors draw their noise in).
+            self.grid
+                .within_sorted(&self.states[i].pos_w, range, i, &mut self.cand_buf);
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
             sensor.measure(
@@ -154,5 +159,10 @@ impl Simulation {
                 }
             }
         }
+    }
+
+    /// Rebuilds the spatial index from the current true states.
+    pub(super) fn reindex(&mut self) {
+        self.grid.rebuild(self.states.iter().map(|s| &s.pos_w));
     }
 }

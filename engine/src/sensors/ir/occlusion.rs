@@ -138,22 +138,91 @@ impl IrSensor {
         sj.q_wb.inverse_transform_vector(&(ps_w - sj.pos_w))
     }
 
-    /// UAVs other than i, j that could stand between them.
+    /// The distance from a pair's segment within which another UAV's shapes can reach a ray of
+    /// the pair \[m\] \[chosen: the bounding radius plus 0.15 m, which covers the markers' and
+    /// stations' extents about the centres the segment joins\].
+    #[inline]
+    pub(super) fn occlusion_margin_m(&self) -> f64 {
+        self.shape.bound_r + 0.15
+    }
+
+    /// The UAVs that may stand between observer i and a marker it measures, ascending, from
+    /// its `candidates` (ascending; they span [`RelativeSensor::candidate_range_m`], ≥ the
+    /// range plus the occlusion margin): those within that distance of i, since whatever is
+    /// within the margin of a segment from i to a marker in range is.
+    ///
+    /// [`RelativeSensor::candidate_range_m`]: crate::sensors::RelativeSensor::candidate_range_m
+    pub(super) fn occluder_pool(&mut self, states: &[QuadState], i: usize, candidates: &[usize]) {
+        let r = reach_m(self.max_range_m, self.occlusion_margin_m());
+        let pool = &mut self.scratch.occ_pool;
+        pool.clear();
+        if !self.los {
+            return;
+        }
+        debug_assert!(candidates.is_sorted(), "candidates ascending");
+        let pi = &states[i].pos_w;
+        pool.extend(
+            candidates
+                .iter()
+                .copied()
+                .filter(|&k| k != i && (states[k].pos_w - pi).norm_squared() <= r * r),
+        );
+    }
+
+    /// UAVs other than i, j that could stand between them, ascending, from the report's
+    /// [`Self::occluder_pool`].
     #[inline]
     pub(super) fn collect_occluders(&mut self, states: &[QuadState], i: usize, j: usize) {
         self.scratch.occluders.clear();
         if !self.los {
             return;
         }
-        let margin = self.shape.bound_r + 0.15;
-        for (k, sk) in states.iter().enumerate() {
-            if k != i
-                && k != j
-                && seg_point_dist2(&states[i].pos_w, &states[j].pos_w, &sk.pos_w) < margin * margin
-            {
-                self.scratch.occluders.push(k);
-            }
+        let margin = self.occlusion_margin_m();
+        let (pi, pj) = (&states[i].pos_w, &states[j].pos_w);
+        let pool = &self.scratch.occ_pool;
+        self.scratch.occluders.extend(
+            pool.iter()
+                .copied()
+                .filter(|&k| k != j && seg_point_dist2(pi, pj, &states[k].pos_w) < margin * margin),
+        );
+    }
+}
+
+/// The radius about a point of a segment that holds every point within `margin` of the segment,
+/// when its farthest end is `len` from it \[m\] (a relative 1e-9 and 1 nm more, so rounding never drops one).
+#[inline]
+pub(super) fn reach_m(len: f64, margin: f64) -> f64 {
+    (len + margin) * (1.0 + 1e-9) + 1e-9
+}
+
+/// The UAVs that may occlude one pair in [`IrSensor::detectable`] (`&self`, so no scratch): the
+/// 8 lowest ids, ascending — at most a handful of bodies fit within the margin of a segment.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Occluders {
+    ids: [usize; 8],
+    n: usize,
+}
+
+impl Occluders {
+    /// Inserts `k` in order; beyond 8 the highest id is dropped (what a pass in ascending
+    /// order that stops at 8 would keep).
+    #[inline]
+    pub(super) fn insert(&mut self, k: usize) {
+        let cap = self.ids.len();
+        let pos = self.ids[..self.n].partition_point(|&x| x < k);
+        if pos == cap {
+            return;
         }
+        let end = self.n.min(cap - 1);
+        self.ids.copy_within(pos..end, pos + 1);
+        self.ids[pos] = k;
+        self.n = (self.n + 1).min(cap);
+    }
+
+    /// The kept ids, ascending.
+    #[inline]
+    pub(super) fn ids(&self) -> &[usize] {
+        &self.ids[..self.n]
     }
 }
 
