@@ -81,6 +81,14 @@ pub struct TimelineEvent {
     /// `vgoto` / `fgoto` height \[m\]; none keeps the current one.
     #[serde(default)]
     pub z_m: Option<f64>,
+    /// With `when`: the longest the operator waits for the condition once the event's time and
+    /// delay have passed \[s\]; the event then fires anyway and a `<command>_timed_out` event is
+    /// logged. None waits for ever (the thesis's operator) \[chosen: the gate of a large formation,
+    /// whose max edge error (M1) is dominated by the noise of hundreds of edges, may never pass
+    /// a bound set for 6 UAVs; an experimenter would start the manoeuvre once the shape has
+    /// formed, not wait out the run\].
+    #[serde(default)]
+    pub timeout_s: Option<f64>,
 }
 
 impl TimelineEvent {
@@ -95,6 +103,7 @@ impl TimelineEvent {
             v_mps: [0.0; 3],
             yaw_rate_dps: 0.0,
             z_m: None,
+            timeout_s: None,
         }
     }
 
@@ -109,6 +118,21 @@ impl TimelineEvent {
                 "a time ≥ 0 s",
                 self.t_s.to_string(),
             ));
+        }
+        if let Some(to) = self.timeout_s {
+            if !(to.is_finite() && to >= 0.0) {
+                v.push(ConfigIssue::new(
+                    "timeout_s",
+                    "a time ≥ 0 s",
+                    to.to_string(),
+                ));
+            } else if self.when.is_none() {
+                v.push(ConfigIssue::new(
+                    "timeout_s",
+                    "a timeout only on an event that waits (`when`)",
+                    to.to_string(),
+                ));
+            }
         }
         if !self.v_mps.iter().all(|x| x.is_finite() && x.abs() <= 10.0) {
             v.push(ConfigIssue::new(
@@ -144,6 +168,8 @@ pub(super) struct Timeline {
     converged_since: Option<f64>,
     /// `metrics.converged_hold_s`: how long `converged` must hold [s].
     converged_hold_s: f64,
+    /// Whether the event last returned by `next_due` fired on its `timeout_s`.
+    timed_out: bool,
 }
 
 impl Timeline {
@@ -155,7 +181,14 @@ impl Timeline {
             last_fired_s: 0.0,
             converged_since: None,
             converged_hold_s,
+            timed_out: false,
         }
+    }
+
+    /// Whether the event last returned by [`Self::next_due`] fired on its `timeout_s` rather
+    /// than on its condition.
+    pub(super) fn last_timed_out(&self) -> bool {
+        self.timed_out
     }
 
     /// The next event if it is due at `t` (its time and delay have passed and its condition
@@ -171,7 +204,10 @@ impl Timeline {
         if t + 1e-9 < ev.t_s || t + 1e-9 < self.last_fired_s + ev.delay_s {
             return None;
         }
-        let holds = match ev.when {
+        let (when, timeout_s) = (ev.when, ev.timeout_s);
+        // The wait starts once the event's own time and delay have passed.
+        let pending_since = ev.t_s.max(self.last_fired_s + ev.delay_s);
+        let holds = match when {
             None => true,
             Some(c @ Condition::Converged) => {
                 let now = holds_now(c);
@@ -179,9 +215,11 @@ impl Timeline {
             }
             Some(c @ Condition::AllTracked) => holds_now(c),
         };
-        if !holds {
+        let timed_out = !holds && timeout_s.is_some_and(|to| t + 1e-9 >= pending_since + to);
+        if !holds && !timed_out {
             return None;
         }
+        self.timed_out = timed_out;
         self.next += 1;
         self.last_fired_s = t;
         self.converged_since = None;
@@ -211,6 +249,13 @@ impl Simulation {
                 Condition::AllTracked => all_tracked(vehicles, spec),
             });
             let Some(ev) = due.cloned() else { return };
+            if self.timeline.last_timed_out() {
+                self.events.push(SimEvent {
+                    t_s: t,
+                    uav: usize::MAX,
+                    what: format!("{:?}_timed_out", ev.command).to_lowercase(),
+                });
+            }
             self.fire(&ev, t);
         }
     }
@@ -282,6 +327,40 @@ mod tests {
 
     fn fired(tl: &mut Timeline, t: f64, holds: bool) -> Option<Command> {
         tl.next_due(t, |_| holds).map(|e| e.command)
+    }
+
+    #[test]
+    fn a_timed_out_wait_fires_at_its_timeout_and_not_before() {
+        let ev = TimelineEvent {
+            when: Some(Condition::Converged),
+            timeout_s: Some(5.0),
+            ..TimelineEvent::at(2.0, Command::Steer)
+        };
+        let mut tl = Timeline::new(vec![ev], 1.0);
+        // Never converged: pending from t = 2 s, so it fires at 7 s, flagged as timed out.
+        assert_eq!(fired(&mut tl, 6.9, false), None);
+        assert_eq!(fired(&mut tl, 7.0, false), Some(Command::Steer));
+        assert!(tl.last_timed_out());
+        // Converged well before the timeout: fires on the condition, not flagged.
+        let ev = TimelineEvent {
+            when: Some(Condition::Converged),
+            timeout_s: Some(5.0),
+            ..TimelineEvent::at(2.0, Command::Steer)
+        };
+        let mut tl = Timeline::new(vec![ev], 1.0);
+        assert_eq!(fired(&mut tl, 2.0, true), None);
+        assert_eq!(fired(&mut tl, 3.0, true), Some(Command::Steer));
+        assert!(!tl.last_timed_out());
+    }
+
+    #[test]
+    fn a_timeout_needs_a_condition() {
+        let ev = TimelineEvent {
+            timeout_s: Some(5.0),
+            ..TimelineEvent::at(2.0, Command::Steer)
+        };
+        assert_eq!(ev.issues().len(), 1);
+        assert_eq!(ev.issues()[0].key, "timeout_s");
     }
 
     #[test]
