@@ -7,8 +7,8 @@
 //! Data flows one way: [`schema`] names the columns; [`load`] (and [`plots::data`] for what only
 //! the figures need) reads the tables into rows; [`aggregate`], [`camera_table`] and
 //! [`ir_table`] turn rows into statistics, [`stats`] tests the differences between them,
-//! [`measured`] keeps measured figures apart from modelled constants; [`report`], [`plots`] and
-//! [`thesis`] present them.
+//! [`measured`] keeps measured figures apart from modelled constants; [`report`], [`plots`],
+//! [`thesis`] and [`scalability`] (the study beyond the thesis's six UAVs) present them.
 //! No module imports one of a later stage.
 #![warn(missing_docs)]
 
@@ -19,6 +19,7 @@ pub mod load;
 pub mod measured;
 pub mod plots;
 pub mod report;
+pub mod scalability;
 pub mod schema;
 pub mod stats;
 pub mod tables;

@@ -16,6 +16,7 @@
 pub mod canvas;
 pub mod data;
 pub mod run;
+pub mod scalability;
 pub mod shapes;
 pub mod sweep;
 

@@ -84,36 +84,36 @@ pub fn distinct(runs: &[&RunInfo], axis: Axis) -> Vec<f64> {
 }
 
 /// One line of an M1 panel: label, colour, dashed, points (x, mean, std, runs).
-type Line = (String, RGBColor, bool, Vec<(f64, f64, f64, usize)>);
+pub(super) type Line = (String, RGBColor, bool, Vec<(f64, f64, f64, usize)>);
 
-struct XyErr {
-    title: String,
-    subtitle: String,
-    x_desc: String,
-    y_desc: String,
-    lines: Vec<Line>,
+pub(super) struct XyErr {
+    pub(super) title: String,
+    pub(super) subtitle: String,
+    pub(super) x_desc: String,
+    pub(super) y_desc: String,
+    pub(super) lines: Vec<Line>,
     /// Category names for a categorical x axis (positions 0, 1, …).
-    categories: Vec<String>,
+    pub(super) categories: Vec<String>,
     /// Bars instead of lines: (x, height, lo, hi, colour, marker) with an optional diamond.
-    bars: Vec<Bar>,
-    bar_w: f64,
-    legend: Vec<(String, Mark)>,
-    y_from_zero: bool,
+    pub(super) bars: Vec<Bar>,
+    pub(super) bar_w: f64,
+    pub(super) legend: Vec<(String, Mark)>,
+    pub(super) y_from_zero: bool,
     /// Label only the integers of the x axis (N, categories).
-    x_integer: bool,
+    pub(super) x_integer: bool,
     /// The axis values of a numeric x axis (the lines' points are offset a little).
-    x_values: Vec<f64>,
+    pub(super) x_values: Vec<f64>,
 }
 
 #[derive(Clone, Debug)]
-struct Bar {
-    x: f64,
-    h: f64,
-    lo: f64,
-    hi: f64,
-    colour: RGBColor,
-    diamond: Option<f64>,
-    label: String,
+pub(super) struct Bar {
+    pub(super) x: f64,
+    pub(super) h: f64,
+    pub(super) lo: f64,
+    pub(super) hi: f64,
+    pub(super) colour: RGBColor,
+    pub(super) diamond: Option<f64>,
+    pub(super) label: String,
 }
 
 const W: u32 = 1000;

@@ -15,6 +15,7 @@ pub mod list;
 pub mod report;
 pub mod reproduce;
 pub mod run;
+pub mod scalability;
 pub mod sweep;
 
 /// Exit status: everything ok.
@@ -48,6 +49,8 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Re-run the thesis experiments and compare with the thesis.
     Reproduce(reproduce::ReproduceArgs),
+    /// The scalability study beyond the thesis (6 to 500 UAVs), with its own report.
+    Scalability(scalability::ScalabilityArgs),
     /// Measure simulation throughput.
     Bench(bench::BenchArgs),
     /// Validate scenario files without running them.
@@ -93,6 +96,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Sweep(a) => sweep::run(a),
         Command::Report(a) => report::run(a),
         Command::Reproduce(a) => reproduce::run(a),
+        Command::Scalability(a) => scalability::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Check(a) => check::run(a),
         Command::List => list::run(),

@@ -107,7 +107,7 @@ pub const STUDIES: &[Study] = &[
 ];
 
 /// `sweeps/` next to the sources the binary was built from, else under the current directory.
-fn sweeps_dir() -> Result<PathBuf, CliError> {
+pub(super) fn sweeps_dir() -> Result<PathBuf, CliError> {
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
     for d in [
         manifest.parent().unwrap_or(manifest).join("sweeps"),

@@ -5,4 +5,5 @@
 mod cli;
 mod common;
 mod departures;
+mod scalability;
 mod sweep;
