@@ -12,7 +12,7 @@
 //!
 //! - "VS below LF at N" (per sensor): per-seed d = M1_LF − M1_VS of the runs' time-mean M1,
 //!   holds when the 95 % interval of the mean d lies above zero.
-//! - "<sensor> holds the formation at N" (per mode): every run ok and the script flown (a
+//! - "ideal (or IR) holds the formation at N" (per sensor and mode): every run ok and the script flown (a
 //!   commanded motion was measured), M2 consistent with 0 (the Wilson interval of k/n contains
 //!   0, i.e. k = 0; its upper end says how small M2 is shown to be), and the runs' time-mean M1
 //!   below 0.5 m (the 95 % interval of 0.5 − M1 above zero).
