@@ -7,4 +7,5 @@ mod common;
 mod datasets;
 mod departures;
 mod faults;
+mod scalability;
 mod sweep;
