@@ -89,6 +89,65 @@ impl Simulation {
     }
 }
 
+/// Advice on a scenario that is valid but will not fly as its size suggests: the IR channel's
+/// super-slots or beacon-code sets fewer than the markers one receiver hears at the desired shape
+/// (the adaptive TDMA then leaves markers colliding or silent, MODEL §13 — the channel is the
+/// physics of the design, so this is advice, not a refusal), and the virtual structure's printed
+/// centre estimate (Eq 5.29) on a formation beyond the thesis's six, where it is a local
+/// centroid. Each line names the keys to set. Computed once at load time from the desired shape.
+pub fn advisories(cfg: &ScenarioConfig) -> Vec<String> {
+    let spec = FormationSpec::from_config(&cfg.formation);
+    let n = spec.pos_f.len();
+    let mut out = Vec::new();
+    if let SensorSystem::Ir(ir) = relative_sensor(cfg, &spec, 0) {
+        let r2 = ir.interference_range_m().powi(2);
+        // Markers one receiver hears (itself included), at the desired shape: O(N²) once here,
+        // never in a step.
+        let heard = (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| (spec.pos_f[j] - spec.pos_f[i]).norm_squared() <= r2)
+                    .count()
+            })
+            .max()
+            .unwrap_or(0);
+        let (slots, codes) = ir.channel_state();
+        if heard as u32 > slots.n_values() {
+            out.push(format!(
+                "a receiver hears up to {heard} markers within the IR interference range ({:.1} m) at the \
+                 desired shape, but the channel has {} super-slots (sensor.ir.channel.slots = {}): \
+                 markers will collide or stay silent and the formation may break; for large formations \
+                 set sensor.ir.channel.slots (up to 512: 64 super-slots, the report rate falls as \
+                 1/slots)",
+                ir.interference_range_m(),
+                slots.n_values(),
+                cfg.sensor.ir.channel.slots,
+            ));
+        }
+        if heard as u32 > codes.n_values() {
+            out.push(format!(
+                "a receiver hears up to {heard} markers but the code book holds {} code sets \
+                 (sensor.ir.ids.codes = {} at d_min {}): equal codes will be heard together; set \
+                 sensor.ir.ids.codes (and sensor.ir.ids.d_min = 2 for more than 169)",
+                codes.n_values(),
+                cfg.sensor.ir.ids.codes,
+                cfg.sensor.ir.ids.d_min,
+            ));
+        }
+    }
+    if n > 6
+        && cfg.steering.mode == SteeringMode::VirtualStructure
+        && cfg.steering.centre_estimate == crate::control::steering::CentreEstimate::Printed
+    {
+        out.push(format!(
+            "{n} UAVs in a virtual structure with the printed centre estimate (Eq 5.29): on a \
+             graph beyond the thesis's six it is a local centroid, so commanded rotations barely \
+             turn the formation; set steering.centre_estimate = \"exact\" (docs/DEPARTURES.md)"
+        ));
+    }
+    out
+}
+
 /// The relative sensor of `sensor.kind`, each seeing the course's obstacles.
 fn relative_sensor(cfg: &ScenarioConfig, spec: &FormationSpec, seed: u64) -> SensorSystem {
     let n = cfg.formation.n_uav;
@@ -249,5 +308,44 @@ fn aperture_params(cfg: &ScenarioConfig) -> ApertureParams {
         k_perp: cfg.control.k_perp,
         hfov_deg,
         sensor_dir_deg: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::formation::Shape;
+    use crate::control::steering::CentreEstimate;
+
+    fn ir_vs(n: usize) -> ScenarioConfig {
+        let mut c = ScenarioConfig::default();
+        c.formation.n_uav = n;
+        c.formation.shape = Shape::Hexagon;
+        c.sensor.kind = SensorKind::Ir;
+        c.steering.mode = SteeringMode::VirtualStructure;
+        c
+    }
+
+    /// The thesis's sizes get no advice; a 50-UAV patch on the thesis's channel is told that its
+    /// 7 super-slots and 8 code sets are fewer than the markers one receiver hears, and about the
+    /// printed centre estimate; sized as the large-N runs size it, it is told nothing.
+    #[test]
+    fn advice_names_an_undersized_channel_and_the_local_centre_estimate() {
+        assert!(
+            advisories(&ir_vs(6)).is_empty(),
+            "{:?}",
+            advisories(&ir_vs(6))
+        );
+        let big = advisories(&ir_vs(50));
+        assert_eq!(big.len(), 3, "{big:?}");
+        assert!(big[0].contains("7 super-slots"), "{}", big[0]);
+        assert!(big[1].contains("8 code sets"), "{}", big[1]);
+        assert!(big[2].contains("steering.centre_estimate"), "{}", big[2]);
+        let mut sized = ir_vs(50);
+        sized.sensor.ir.channel.slots = 512;
+        sized.sensor.ir.ids.d_min = 2;
+        sized.sensor.ir.ids.codes = 256;
+        sized.steering.centre_estimate = CentreEstimate::Exact;
+        assert!(advisories(&sized).is_empty(), "{:?}", advisories(&sized));
     }
 }

@@ -45,7 +45,12 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             continue;
         }
         match scenario::load_scenario(f, &[]) {
-            Ok((cfg, _)) => println!("OK  {} (scenario `{}`)", f.display(), cfg.name),
+            Ok((cfg, _)) => {
+                println!("OK  {} (scenario `{}`)", f.display(), cfg.name);
+                for note in engine::sim::advisories(&cfg) {
+                    eprintln!("note: {note}");
+                }
+            }
             Err(e) => {
                 bad += 1;
                 eprintln!("error: {e}");

@@ -46,6 +46,11 @@ pub fn run(a: RunArgs) -> Result<u8, CliError> {
     let started = SystemTime::now();
     let clock = Instant::now();
     let (cfg, _resolved) = scenario::load_scenario(&a.scenario, &a.sets)?;
+    // Valid but likely not what the size suggests (the IR channel, the centre estimate): said
+    // before the run, on stderr, so the run's outputs are untouched.
+    for note in engine::sim::advisories(&cfg) {
+        eprintln!("note: {note}");
+    }
     let out = a
         .out
         .clone()
