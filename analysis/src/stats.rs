@@ -260,6 +260,8 @@ impl Proportion {
 pub enum Bound {
     /// "< x": holds when ours is below `x`, reversed otherwise.
     Below(f64),
+    /// "≤ x": holds when ours is at most `x`, reversed otherwise.
+    AtMost(f64),
     /// "> x": holds when ours is above `x`, reversed otherwise.
     Above(f64),
     /// "≈ x": holds when ours lies within [`ABOUT_TOLERANCE`] of `x` (relative), reversed
@@ -281,6 +283,7 @@ impl Bound {
         }
         let holds = match *self {
             Bound::Below(x) => ours < x,
+            Bound::AtMost(x) => ours <= x,
             Bound::Above(x) => ours > x,
             Bound::About(x) => (ours - x).abs() <= ABOUT_TOLERANCE * x.abs(),
         };
@@ -295,6 +298,7 @@ impl Bound {
     pub fn describe(&self) -> String {
         match *self {
             Bound::Below(x) => format!("bound: ours < {x}"),
+            Bound::AtMost(x) => format!("bound: ours ≤ {x}"),
             Bound::Above(x) => format!("bound: ours > {x}"),
             Bound::About(x) => format!(
                 "≈ {x}: ours within ± {:.0} % of it",
@@ -402,6 +406,8 @@ mod tests {
         assert_eq!(Bound::Below(0.2).judge(0.19), Resolution::Holds);
         assert_eq!(Bound::Below(0.2).judge(0.21), Resolution::Reversed);
         assert_eq!(Bound::Above(0.1).judge(0.05), Resolution::Reversed);
+        assert_eq!(Bound::AtMost(15.0).judge(15.0), Resolution::Holds);
+        assert_eq!(Bound::AtMost(15.0).judge(15.1), Resolution::Reversed);
         assert_eq!(Bound::About(0.28).judge(0.30), Resolution::Holds);
         assert_eq!(Bound::About(0.28).judge(0.10), Resolution::Reversed);
         assert_eq!(Bound::About(0.28).judge(0.40), Resolution::Reversed);

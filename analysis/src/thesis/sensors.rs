@@ -350,7 +350,7 @@ pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
             "IR range error (relative to range)",
             "≤ 10 %",
             (rel, format!("{} %", f(100.0 * rel, 1))),
-            Bound::Below(0.10),
+            Bound::AtMost(0.10),
             &format!("{q}; as a fraction"),
         ),
         bound_claim(
@@ -380,7 +380,7 @@ pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
             "IR bearing error, damaged section",
             "≤ 15°",
             (b_dmg, format!("{}° over {n_dmg} positions", f(b_dmg, 2))),
-            Bound::Below(15.0 + 1e-9),
+            Bound::AtMost(15.0),
             &format!("{q}; 225° ± 45°, elevation ≤ 45°"),
         ),
         bound_claim(
