@@ -397,21 +397,7 @@ fn compare(
 
 /// The plan fingerprint in DIR's `manifest.json` (or any shard manifest), if any.
 pub fn manifest_fingerprint(dir: &Path) -> Option<String> {
-    let mut candidates = vec![dir.join("manifest.json")];
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        let mut shard: Vec<PathBuf> = entries
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| {
-                p.file_name()
-                    .map(|n| n.to_string_lossy())
-                    .is_some_and(|n| n.starts_with("manifest-") && n.ends_with(".json"))
-            })
-            .collect();
-        shard.sort();
-        candidates.extend(shard);
-    }
-    candidates.iter().find_map(|m| {
+    crate::load::manifest_paths(dir).iter().find_map(|m| {
         let text = std::fs::read_to_string(m).ok()?;
         let v: serde_json::Value = serde_json::from_str(&text).ok()?;
         v["plan"]["fingerprint"].as_str().map(str::to_string)

@@ -216,9 +216,9 @@ pub fn read_columns(path: &Path, columns: &[&Column]) -> Result<Vec<RecordBatch>
         .map_err(|e| fmt_err(path, e.to_string()))
 }
 
-/// The swept keys of a dataset: the `axes` of its manifest (`manifest.json`, else any shard's
-/// `manifest-K-of-N.json`), else the columns whose names are dotted keys.
-pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
+/// DIR's manifests in the order they are consulted: `manifest.json`, then every shard's
+/// `manifest-K-of-N.json` by name.
+pub(crate) fn manifest_paths(dir: &Path) -> Vec<PathBuf> {
     let mut manifests = vec![dir.join("manifest.json")];
     if let Ok(entries) = std::fs::read_dir(dir) {
         let mut shard: Vec<PathBuf> = entries
@@ -233,7 +233,13 @@ pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
         shard.sort();
         manifests.extend(shard);
     }
-    for m in manifests {
+    manifests
+}
+
+/// The swept keys of a dataset: the `axes` of its manifest (`manifest.json`, else any shard's
+/// `manifest-K-of-N.json`), else the columns whose names are dotted keys.
+pub fn swept_keys(dir: &Path, columns: &[String]) -> Vec<String> {
+    for m in manifest_paths(dir) {
         let Ok(text) = std::fs::read_to_string(&m) else {
             continue;
         };

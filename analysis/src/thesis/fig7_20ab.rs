@@ -55,22 +55,10 @@ pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
         ok.iter().sum::<f64>() / ok.len() as f64
     };
     // How well each mode follows the command: M1 alone rewards a formation that does not move.
-    let mean_of = |rs: &[&Run], value: fn(&Run) -> Option<f64>| {
-        let v: Vec<f64> = rs
-            .iter()
-            .filter(|r| r.status == "ok")
-            .filter_map(|r| value(r))
-            .collect();
-        if v.is_empty() {
-            f64::NAN
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
     let follow = |rs: &[&Run]| {
         (
-            mean_of(rs, |r| r.follow_speed_ratio),
-            mean_of(rs, |r| r.follow_turn_ratio),
+            super::mean_ok(rs, |r| r.follow_speed_ratio),
+            super::mean_ok(rs, |r| r.follow_turn_ratio),
         )
     };
     cells
