@@ -10,6 +10,7 @@ pub use crate::control::formation::{
 };
 pub use crate::control::steering::{Driver, RandomPointsConfig, SteeringConfig, SteeringMode};
 pub use crate::issue::ConfigIssue;
+use crate::issue::Checks;
 pub use crate::sensors::camera::config::{
     CameraConfig, CameraCovariance, CameraPreset, focal_from_hfov,
 };
@@ -89,13 +90,15 @@ impl Default for ScenarioConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Simulated duration \[s\].
+    /// Simulated duration \[s\]. Domain: (0, 1e6].
     pub duration_s: f64,
     /// Physics (integration) rate \[Hz\]. 1 kHz \[chosen\]: results change little from 400 Hz up.
+    /// Domain: 100..=100000, a multiple of `control_hz`.
     pub physics_hz: u32,
-    /// Onboard stack rate \[Hz\]; the thesis's stack ran at 40 Hz (L8878).
+    /// Onboard stack rate \[Hz\]; the thesis's stack ran at 40 Hz (L8878). Domain: 1..=1000.
     pub control_hz: u32,
-    /// Decimation rate of the `series` table \[Hz\].
+    /// Decimation rate of the `series` table \[Hz\]. Domain: (0, 1e5] (above the control rate
+    /// every control step is traced).
     pub trace_hz: f64,
 }
 
@@ -145,8 +148,12 @@ impl SimConfig {
                 self.physics_hz.to_string(),
             );
         }
-        if !(self.trace_hz.is_finite() && self.trace_hz > 0.0) {
-            bad("trace_hz", "a rate > 0 Hz", self.trace_hz.to_string());
+        if !(self.trace_hz > 0.0 && self.trace_hz <= 1.0e5) {
+            bad(
+                "trace_hz",
+                "a rate > 0 and ≤ 1e5 Hz",
+                self.trace_hz.to_string(),
+            );
         }
         out
     }
@@ -166,19 +173,20 @@ pub enum BiasMode {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct UncertaintyConfig {
-    /// ψ_b bias magnitude \[deg\] (L8295).
+    /// ψ_b bias magnitude \[deg\] (L8295). Domain: [0, 90].
     pub psi_b_deg: f64,
     /// How each UAV's ψ_b is drawn.
     pub psi_b_mode: BiasMode,
-    /// Per-propeller thrust noise σ as a fraction of the thrust (thesis 5 %, L8219).
+    /// Per-propeller thrust noise σ as a fraction of the thrust (thesis 5 %, L8219). Domain:
+    /// [0, 0.5].
     pub thrust_noise: f64,
     /// How long each thrust-noise draw is held \[s\] [chosen: 20 ms], so the disturbance does not
-    /// vanish as the physics rate grows.
+    /// vanish as the physics rate grows. Domain: (0, 3600].
     pub thrust_noise_hold_s: f64,
     /// σ of the auto-pilot AHRS's constant roll/pitch bias \[deg\] [chosen: 0.5°, a calibrated
     /// commercial AHRS]. The inner attitude loop runs at the physics rate on this AHRS; a bias
     /// rather than white noise keeps that loop cheap and is what the disturbance estimate f of the
-    /// self-state KF must absorb.
+    /// self-state KF must absorb. Domain: [0, 30].
     pub ahrs_bias_std_deg: f64,
 }
 
@@ -214,11 +222,18 @@ impl UncertaintyConfig {
                 self.thrust_noise.to_string(),
             );
         }
-        if !(self.thrust_noise_hold_s.is_finite() && self.thrust_noise_hold_s > 0.0) {
+        if !(self.thrust_noise_hold_s > 0.0 && self.thrust_noise_hold_s <= 3600.0) {
             bad(
                 "thrust_noise_hold_s",
-                "a hold period > 0 s",
+                "a hold period > 0 and ≤ 3600 s",
                 self.thrust_noise_hold_s.to_string(),
+            );
+        }
+        if !(self.ahrs_bias_std_deg >= 0.0 && self.ahrs_bias_std_deg <= 30.0) {
+            bad(
+                "ahrs_bias_std_deg",
+                "a σ in 0..=30 degrees",
+                self.ahrs_bias_std_deg.to_string(),
             );
         }
         out
@@ -230,15 +245,17 @@ impl UncertaintyConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct MetricsConfig {
     /// T_rec \[s\]: an edge undetectable for longer than this breaks the formation [chosen: 2 s].
+    /// Domain: (0, 1e6].
     pub t_rec_s: f64,
     /// Distance between two UAV centres below which they are in contact \[m\]
-    /// [chosen: two rotor spans, 2·(arm + prop radius) ≈ 0.5 m].
+    /// [chosen: two rotor spans, 2·(arm + prop radius) ≈ 0.5 m]. Domain: [0, 100].
     pub collision_distance_m: f64,
-    /// Metrics start when every UAV is OPERATING, plus this settling time \[s\].
+    /// Metrics start when every UAV is OPERATING, plus this settling time \[s\]. Domain: [0, 1e6].
     pub settle_s: f64,
     /// The timeline's `converged` condition: true M1 below this \[m\] [chosen: 0.1 m]...
+    /// Domain: (0, 1000].
     pub converged_m1_m: f64,
-    /// ... for at least this long \[s\] [chosen: 2 s].
+    /// ... for at least this long \[s\] [chosen: 2 s]. Domain: [0, 1e6].
     pub converged_hold_s: f64,
 }
 
@@ -257,15 +274,25 @@ impl Default for MetricsConfig {
 impl MetricsConfig {
     /// Semantic checks of the section, keys relative to it.
     pub fn issues(&self) -> Vec<ConfigIssue> {
-        let mut out = Vec::new();
-        if !(self.t_rec_s.is_finite() && self.t_rec_s > 0.0) {
-            out.push(ConfigIssue::new(
-                "t_rec_s",
-                "a time > 0 s",
-                self.t_rec_s.to_string(),
-            ));
-        }
-        out
+        let mut c = Checks::new();
+        c.positive("t_rec_s", self.t_rec_s, 1.0e6, "a time in s");
+        c.within(
+            "collision_distance_m",
+            self.collision_distance_m,
+            0.0,
+            100.0,
+            "a distance in m",
+        );
+        c.within("settle_s", self.settle_s, 0.0, 1.0e6, "a time in s");
+        c.positive("converged_m1_m", self.converged_m1_m, 1.0e3, "a distance in m");
+        c.within(
+            "converged_hold_s",
+            self.converged_hold_s,
+            0.0,
+            1.0e6,
+            "a time in s",
+        );
+        c.finish()
     }
 }
 
@@ -277,6 +304,16 @@ pub struct EstimationConfig {
     pub self_state: crate::estimation::self_state::SelfStateConfig,
     /// Neighbour tracker (Eqs 4.4–4.6).
     pub tracker: crate::estimation::neighbour_tracker::TrackerConfig,
+}
+
+impl EstimationConfig {
+    /// Semantic checks of both filters' sections, keys relative to `estimation`.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.extend_under("self_state", self.self_state.issues());
+        c.extend_under("tracker", self.tracker.issues());
+        c.finish()
+    }
 }
 
 /// How the characterisation target is placed.
@@ -387,6 +424,39 @@ impl CharacterizationConfig {
                 self.moving_range_m.to_string(),
             );
         }
+        let mut c = Checks::new();
+        c.all_within("ranges_m", &self.ranges_m, 0.0, 1.0e3, "ranges in m");
+        for (k, l) in [
+            ("bearings_deg", &self.bearings_deg),
+            ("target_yaw_deg", &self.target_yaw_deg),
+            ("target_roll_deg", &self.target_roll_deg),
+            ("target_pitch_deg", &self.target_pitch_deg),
+        ] {
+            c.all_within(k, l, -360.0, 360.0, "angles in degrees");
+        }
+        c.positive("height_m", self.height_m, 1.0e3, "a height in m");
+        c.within("dwell_s", self.dwell_s, 0.0, 3600.0, "a time in s");
+        c.within("moving_range_m", self.moving_range_m, 0.0, 1.0e3, "a radius in m");
+        c.within(
+            "moving_speed_mps",
+            self.moving_speed_mps,
+            0.0,
+            100.0,
+            "a speed in m/s",
+        );
+        c.within(
+            "moving_turn_dps",
+            self.moving_turn_dps,
+            -3600.0,
+            3600.0,
+            "a rate in deg/s",
+        );
+        // Each bound once: a value the checks above already refused is not named twice.
+        for i in c.finish() {
+            if !out.iter().any(|o| o.key == i.key) {
+                out.push(i);
+            }
+        }
         out
     }
 
@@ -421,6 +491,16 @@ pub struct DebugConfig {
     pub nan_at_s: Option<f64>,
 }
 
+impl DebugConfig {
+    /// Semantic checks of the section, keys relative to it (`debug`): times when set.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.within_opt("panic_at_s", self.panic_at_s, 0.0, 1.0e6, "a time in s");
+        c.within_opt("nan_at_s", self.nan_at_s, 0.0, 1.0e6, "a time in s");
+        c.finish()
+    }
+}
+
 impl ScenarioConfig {
     /// Semantic checks that the type system cannot express. Returns every issue found: each
     /// section's own checks, in the order of the sections, then the checks that need two
@@ -434,6 +514,12 @@ impl ScenarioConfig {
             ("course", self.course.issues()),
             ("steering", self.steering.issues()),
             ("metrics", self.metrics.issues()),
+            ("control", self.control.issues()),
+            ("vehicle", self.vehicle.issues()),
+            ("autopilot", self.autopilot.issues()),
+            ("self_sensors", self.self_sensors.issues()),
+            ("estimation", self.estimation.issues()),
+            ("debug", self.debug.issues()),
             (
                 "characterization",
                 self.characterization
@@ -445,6 +531,32 @@ impl ScenarioConfig {
             .into_iter()
             .flat_map(|(prefix, issues)| issues.into_iter().map(move |i| i.under(prefix)))
             .collect();
+        // Cross-section: the auto-pilot's thrust range (fractions of `[vehicle]`'s maximum total
+        // thrust) must hold the hover thrust m·g, or the vehicle can neither hold a height nor
+        // take off (only once both sections are sound on their own).
+        if v
+            .iter()
+            .all(|i| !i.key.starts_with("vehicle.") && !i.key.starts_with("autopilot."))
+        {
+            let (hover, max) = (self.vehicle.hover_thrust_n(), self.vehicle.max_total_thrust_n());
+            let (lo, hi) = (self.autopilot.thrust_min_frac, self.autopilot.thrust_max_frac);
+            if !(lo * max < hover && hover < hi * max) {
+                v.push(
+                    ConfigIssue::new(
+                        "autopilot.thrust_max_frac",
+                        format!(
+                            "a thrust range [thrust_min_frac, thrust_max_frac] × {max:.3} N (4 b \
+                             ω_max², [vehicle]) that holds the hover thrust m·g = {hover:.3} N"
+                        ),
+                        format!("[{lo}, {hi}] × {max:.3} N = [{:.3}, {:.3}] N", lo * max, hi * max),
+                    )
+                    .with_help(
+                        "raise vehicle.omega_max_rads or vehicle.thrust_coeff, lower \
+                         vehicle.mass_kg, or widen the autopilot's thrust fractions",
+                    ),
+                );
+            }
+        }
         let n_uav = self.formation.n_uav;
         // Cross-section: the characterisation set-up (§7.1) is an observer and a target, so it
         // constrains `formation.n_uav`, which only the root sees together with it.

@@ -27,18 +27,9 @@ pub struct Mixer {
 impl Mixer {
     /// Builds E from the rotor geometry of `qp` and inverts it.
     pub fn new(qp: &QuadrotorConfig) -> Self {
-        let (b, d) = (qp.thrust_coeff, qp.drag_coeff);
-        let r = qp.rotor_positions_b();
-        // Yaw row of Eq 3.3: rotors 1, 3 react −d, rotors 2, 4 +d.
-        let yaw = [-d, d, -d, d];
-        let mut e = Matrix4::zeros();
-        for m in 0..4 {
-            // τ = r × (0, 0, b ω²): τx = r_y b ω², τy = −r_x b ω².
-            e[(0, m)] = b;
-            e[(1, m)] = r[m][1] * b;
-            e[(2, m)] = -r[m][0] * b;
-            e[(3, m)] = yaw[m];
-        }
+        let e = qp.effectiveness();
+        // `QuadrotorConfig::issues` refuses a vehicle whose E does not invert, so a validated
+        // scenario never reaches the panic.
         let allocation = e
             .try_inverse()
             .expect("quadrotor effectiveness is invertible");

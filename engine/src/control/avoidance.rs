@@ -15,6 +15,7 @@
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::issue::{Checks, ConfigIssue};
 use crate::world::World;
 
 /// `[control.avoidance]`.
@@ -26,9 +27,11 @@ pub struct AvoidanceConfig {
     /// Proximity-sensor range, measured from the body surface \[m\] [chosen: 0.8 m — about
     /// half the 1.7 m neighbour distance, so the term acts on walls the formation brushes, not
     /// on the whole corridor; typical of small ToF rangers].
+    /// Domain: [0, 100] (0: the term is off).
     pub range_m: f64,
     /// Repulsion at contact [m/s²] [chosen: 2.0 — below the 3 m/s² command saturation so the
     /// formation law keeps authority; enough to stop 1 m/s within the range].
+    /// Domain: [0, 100].
     pub gain_mps2: f64,
 }
 
@@ -39,6 +42,16 @@ impl Default for AvoidanceConfig {
             range_m: 0.8,
             gain_mps2: 2.0,
         }
+    }
+}
+
+impl AvoidanceConfig {
+    /// Semantic checks of the section, keys relative to it (`control.avoidance`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.within("range_m", self.range_m, 0.0, 100.0, "a range in m");
+        c.within("gain_mps2", self.gain_mps2, 0.0, 100.0, "an acceleration in m/s²");
+        c.finish()
     }
 }
 

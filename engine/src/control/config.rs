@@ -4,6 +4,7 @@
 //! gains from it without importing each other through it.
 
 use super::avoidance::AvoidanceConfig;
+use crate::issue::{Checks, ConfigIssue};
 use serde::{Deserialize, Serialize};
 
 /// Which K⊥ the aperture term 5.21 uses.
@@ -24,6 +25,7 @@ pub enum KPerp {
 #[serde(default, deny_unknown_fields)]
 pub struct ControlConfig {
     /// k_p of Eqs 4.9/4.10 [1/s²].
+    /// Domain: a gain in [0, 1e6] (as every gain of the section).
     pub kp: f64,
     /// k_v of Eqs 4.9/4.10 [1/s].
     pub kv: f64,
@@ -34,8 +36,10 @@ pub struct ControlConfig {
     /// k_v1 of Eqs 4.12/4.13 (own velocity) [1/s].
     pub kv1: f64,
     /// Saturation of the horizontal acceleration command [m/s²].
+    /// Domain: (0, 100].
     pub a_max_mps2: f64,
     /// Saturation of the yaw-rate command [deg/s].
+    /// Domain: (0, 3600].
     pub yaw_rate_max_dps: f64,
     /// Aperture (FOV) control, Eqs 5.20–5.21.
     pub fov_constraints: bool,
@@ -46,6 +50,28 @@ pub struct ControlConfig {
     /// Obstacle avoidance from a short-range proximity sensor — beyond the thesis, which flew
     /// without one (§8.1, L11697–11706, proposes it as an application); off by default and in the thesis comparison.
     pub avoidance: AvoidanceConfig,
+}
+
+impl ControlConfig {
+    /// Semantic checks of the section, keys relative to it (the root places them under
+    /// `control`): each key's domain (its doc comment), then `avoidance`'s.
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        for (k, x) in [
+            ("kp", self.kp),
+            ("kv", self.kv),
+            ("kpsi", self.kpsi),
+            ("kp1", self.kp1),
+            ("kv1", self.kv1),
+            ("k_alpha", self.k_alpha),
+        ] {
+            c.gain(k, x);
+        }
+        c.positive("a_max_mps2", self.a_max_mps2, 100.0, "an acceleration in m/s²");
+        c.positive("yaw_rate_max_dps", self.yaw_rate_max_dps, 3600.0, "a rate in deg/s");
+        c.extend_under("avoidance", self.avoidance.issues());
+        c.finish()
+    }
 }
 
 impl Default for ControlConfig {

@@ -126,9 +126,9 @@ pub struct FormationConfig {
     pub leader: usize,
     /// Start placement.
     pub start: StartKind,
-    /// Horizontal spread of random starts \[m\].
+    /// Horizontal spread of random starts \[m\]. Domain: [0, 1000].
     pub start_spread_m: f64,
-    /// Heading spread of random starts \[deg\].
+    /// Heading spread of random starts \[deg\]. Domain: [0, 180].
     pub start_yaw_spread_deg: f64,
 }
 
@@ -217,11 +217,18 @@ impl FormationConfig {
                 self.height_m.to_string(),
             );
         }
-        if !(self.start_spread_m.is_finite() && self.start_spread_m >= 0.0) {
+        if !(self.start_spread_m >= 0.0 && self.start_spread_m <= 1.0e3) {
             bad(
                 "start_spread_m",
-                "a distance ≥ 0",
+                "a distance in 0..=1000 m",
                 self.start_spread_m.to_string(),
+            );
+        }
+        if !(self.start_yaw_spread_deg >= 0.0 && self.start_yaw_spread_deg <= 180.0) {
+            bad(
+                "start_yaw_spread_deg",
+                "an angle in 0..=180 degrees",
+                self.start_yaw_spread_deg.to_string(),
             );
         }
         out

@@ -23,6 +23,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::kalman;
+use crate::issue::{Checks, ConfigIssue};
 use crate::math::{rot2, wrap_pi};
 use crate::sensors::RelMeasurement;
 
@@ -38,23 +39,29 @@ pub struct TrackerConfig {
     /// 20 Hz it gives a steady-state velocity std ≈ 0.3 m/s and a bandwidth ≈ 4 rad/s; with
     /// an ideal 3 cm sensor at 40 Hz ≈ 0.18 m/s and ≈ 10 rad/s. Formation manoeuvres change a
     /// neighbour's velocity by ≲ 1 m/s (the command saturation) over a few seconds.
+    /// Domain: (0, 1000].
     pub rel_accel_std_mps2: f64,
     /// Random walk of ψ_ij [deg/√s] (1σ change after 1 s), covering the neighbour's own yaw
     /// rate. \[chosen\] 30: formation rotations run at up to 0.6 rad/s ≈ 34 °/s (§7.2.4).
+    /// Domain: (0, 1e4].
     pub rel_yaw_rate_std_dps: f64,
     /// Drop a track after this long without a fused measurement \[s\]. \[chosen\] 0.5 s: the
     /// thesis flags 100 ms without data (Fig 7.26, L10913) — one or two missed camera frames
     /// at 17–20 Hz — which is a warning, not a loss; 0.5 s (≈ 10 missed frames) rides through
     /// short occlusions while the coasted position stays within ≈ 0.15 m for a neighbour
     /// accelerating at 1 m/s² (a·t²/2 = 0.125 m), small against the 1.5–1.7 m spacing.
+    /// Domain: (0, 3600].
     pub timeout_s: f64,
     /// Velocity std of a newly initialised track [m/s]. \[chosen\] 1.0: the command saturation.
+    /// Domain: (0, 1000].
     pub init_vel_std_mps: f64,
     /// ψ_ij std of a new track whose sensor gives no ψ_ij \[deg\]. \[chosen\] 180: unknown.
+    /// Domain: (0, 1e4].
     pub init_yaw_std_deg: f64,
     /// Optional χ² gate on the 3-D position innovation (NIS); `None` = accept all. \[chosen\]
     /// `None`: the thesis describes no gate and both sensors deliver IDs; e.g. 16.27 (3 dof,
     /// 99.9 %) rejects outliers.
+    /// Domain: (0, 1e6] when set.
     pub gate_chi2: Option<f64>,
     /// Compensate the measurement delay (observer yaw since capture and relative motion).
     /// Beyond the thesis (docs/DEPARTURES.md): `true` by default; `false` fuses measurements as
@@ -71,11 +78,13 @@ pub struct TrackerConfig {
     /// holds its formation slot stays near its last relative position, which is what a remembered
     /// track assumes (it turns with the own yaw but is not coasted with a velocity estimate that
     /// has gone stale).
+    /// Domain: [0, 3600].
     pub lost_mode_s: f64,
     /// "Sufficiently close" (§5.1.1.2, L4611): an ID-less measurement re-acquires or updates a lost
     /// track only within this distance of the track's estimate \[m\], and only if no other track is
     /// as close. \[chosen\] 0.5 m: a third of the 1.5 m formation spacing, so a neighbour holding
     /// its slot is never taken for another.
+    /// Domain: [0, 100].
     pub lost_gate_m: f64,
 }
 
@@ -92,6 +101,30 @@ impl Default for TrackerConfig {
             lost_mode_s: 3.0,
             lost_gate_m: 0.5,
         }
+    }
+}
+
+impl TrackerConfig {
+    /// Semantic checks of the section, keys relative to it (the root places them under
+    /// `estimation.tracker`): each key's domain (its doc comment).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.positive("rel_accel_std_mps2", self.rel_accel_std_mps2, 1.0e3, "a spectral density");
+        c.positive(
+            "rel_yaw_rate_std_dps",
+            self.rel_yaw_rate_std_dps,
+            1.0e4,
+            "a random walk in deg/√s",
+        );
+        c.positive("timeout_s", self.timeout_s, 3600.0, "a time in s");
+        c.positive("init_vel_std_mps", self.init_vel_std_mps, 1.0e3, "a σ in m/s");
+        c.positive("init_yaw_std_deg", self.init_yaw_std_deg, 1.0e4, "a σ in degrees");
+        if let Some(g) = self.gate_chi2 {
+            c.positive("gate_chi2", g, 1.0e6, "a χ² threshold (or leave it out)");
+        }
+        c.within("lost_mode_s", self.lost_mode_s, 0.0, 3600.0, "a time in s");
+        c.within("lost_gate_m", self.lost_gate_m, 0.0, 100.0, "a distance in m");
+        c.finish()
     }
 }
 

@@ -12,6 +12,7 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::kalman;
+use crate::issue::{Checks, ConfigIssue};
 use crate::math::rot2;
 use crate::sensors::self_sensors::SelfMeasurement;
 
@@ -24,23 +25,31 @@ pub struct SelfStateConfig {
     /// walk: the 1σ velocity drift after 1 s). \[chosen\] 0.15: covers the 5 % per-propeller
     /// thrust noise (≈ 0.04 equivalent), IMU attitude noise (≈ 0.015) and the lag between the
     /// commanded and the actual thrust and tilt, which dominates.
+    /// Domain: (0, 100].
     pub accel_asd_mps2_per_rt_hz: f64,
     /// Random walk of the disturbance f [m/s² per √s] (1σ change of f over 1 s). \[chosen\] 0.05:
     /// wind and thrust-scale drift (battery sag) change over tens of seconds.
+    /// Domain: [0, 100].
     pub dist_walk_mps2_per_rt_s: f64,
     /// Height-measurement std used by the filter \[m\]. \[thesis\] 0.07 (§6.2.1, L8227); keep equal
     /// to `SelfSensorConfig::height_std_m`.
+    /// Domain: (0, 10] (the filter divides by it).
     pub height_meas_std_m: f64,
     /// Optic-flow std used by the filter [m/s]. \[thesis\] 0.20 (§6.2.1, L8229); keep equal to
     /// `SelfSensorConfig::flow_std_mps`.
+    /// Domain: (0, 10].
     pub flow_meas_std_mps: f64,
     /// Initial height std \[m\]. \[chosen\] 0.1: the start height is known (on the ground).
+    /// Domain: (0, 100].
     pub init_z_std_m: f64,
     /// Initial velocity std [m/s]. \[chosen\] 0.1: the vehicle starts at rest.
+    /// Domain: (0, 100].
     pub init_vel_std_mps: f64,
     /// Initial disturbance std [m/s²]. \[chosen\] 0.5: wind / mass errors of a few tenths of g·5 %.
+    /// Domain: (0, 100].
     pub init_dist_std_mps2: f64,
     /// Gravity [m/s²]; keep equal to the dynamics' value.
+    /// Domain: (0, 100].
     pub gravity_mps2: f64,
 }
 
@@ -56,6 +65,34 @@ impl Default for SelfStateConfig {
             init_dist_std_mps2: 0.5,
             gravity_mps2: 9.81,
         }
+    }
+}
+
+impl SelfStateConfig {
+    /// Semantic checks of the section, keys relative to it (the root places them under
+    /// `estimation.self_state`): each key's domain (its doc comment).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.positive(
+            "accel_asd_mps2_per_rt_hz",
+            self.accel_asd_mps2_per_rt_hz,
+            100.0,
+            "a spectral density",
+        );
+        c.within(
+            "dist_walk_mps2_per_rt_s",
+            self.dist_walk_mps2_per_rt_s,
+            0.0,
+            100.0,
+            "a random walk",
+        );
+        c.positive("height_meas_std_m", self.height_meas_std_m, 10.0, "a σ in m");
+        c.positive("flow_meas_std_mps", self.flow_meas_std_mps, 10.0, "a σ in m/s");
+        c.positive("init_z_std_m", self.init_z_std_m, 100.0, "a σ in m");
+        c.positive("init_vel_std_mps", self.init_vel_std_mps, 100.0, "a σ in m/s");
+        c.positive("init_dist_std_mps2", self.init_dist_std_mps2, 100.0, "a σ in m/s²");
+        c.positive("gravity_mps2", self.gravity_mps2, 100.0, "an acceleration in m/s²");
+        c.finish()
     }
 }
 

@@ -7,6 +7,7 @@ use rand::RngExt;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use crate::issue::{Checks, ConfigIssue};
 use crate::math::{euler, world_to_flying};
 
 /// Noise and rate of the self sensors.
@@ -14,22 +15,28 @@ use crate::math::{euler, world_to_flying};
 #[serde(default, deny_unknown_fields)]
 pub struct SelfSensorConfig {
     /// Height-sensor noise std \[m\]. \[thesis\] 7 cm (§6.2.1, L8227).
+    /// Domain: [0, 10].
     pub height_std_m: f64,
     /// Optic-flow horizontal-velocity noise std per axis [m/s]. \[thesis\] 20 cm/s (§6.2.1, L8229).
+    /// Domain: [0, 10].
     pub flow_std_mps: f64,
     /// IMU roll/pitch noise std \[deg\]. \[chosen\] 0.5°: a typical complementary-filter attitude
     /// jitter for small quadrotor IMUs; it enters the estimators as ≈ g·0.009 = 0.09 m/s² of
     /// horizontal acceleration error.
+    /// Domain: [0, 30] (a σ of tens of degrees is no longer an attitude measurement).
     pub imu_att_std_deg: f64,
     /// Gyro yaw-rate noise std [deg/s]. \[chosen\] 0.5 °/s: MEMS gyro noise after the
     /// autopilot's low-pass filter at 40 Hz.
+    /// Domain: [0, 1000].
     pub gyro_std_dps: f64,
     /// Rate at which the stack samples these sensors \[Hz\]. \[chosen\] 40 Hz, the rate of the
     /// thesis's onboard stack (§7.1.1.2, L8878). Scheduling is the caller's job; this is the
     /// setting.
+    /// Domain: (0, 1e5].
     pub rate_hz: f64,
     /// Test switch: height and optic flow stop (return `None`) from this time on \[s\], to
     /// exercise the emergency landing (MODEL §2 safety trigger 2). `None` = never.
+    /// Domain: [0, 1e6] when set.
     pub dropout_after_s: Option<f64>,
 }
 
@@ -43,6 +50,21 @@ impl Default for SelfSensorConfig {
             rate_hz: 40.0,
             dropout_after_s: None,
         }
+    }
+}
+
+impl SelfSensorConfig {
+    /// Semantic checks of the section, keys relative to it (the root places them under
+    /// `self_sensors`): each key's domain (its doc comment).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.within("height_std_m", self.height_std_m, 0.0, 10.0, "a σ in m");
+        c.within("flow_std_mps", self.flow_std_mps, 0.0, 10.0, "a σ in m/s");
+        c.within("imu_att_std_deg", self.imu_att_std_deg, 0.0, 30.0, "a σ in degrees");
+        c.within("gyro_std_dps", self.gyro_std_dps, 0.0, 1.0e3, "a σ in deg/s");
+        c.positive("rate_hz", self.rate_hz, 1.0e5, "a rate in Hz");
+        c.within_opt("dropout_after_s", self.dropout_after_s, 0.0, 1.0e6, "a time in s");
+        c.finish()
     }
 }
 
