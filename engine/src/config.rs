@@ -616,11 +616,14 @@ impl ScenarioConfig {
             let mut issues = e.issues();
             // Cross-section: an event's `uav` is bounded by `formation.n_uav`, which the event
             // does not see. Its issue takes the field's place among the event's own (which
-            // come in field order): after `t_s`'s, before `v_mps`'s.
+            // come in field order): after `t_s`'s and `delay_s`'s, before `v_mps`'s.
             if let Some(u) = e.uav
                 && u >= n_uav
             {
-                let at = issues.iter().take_while(|i| i.key == "t_s").count();
+                let at = issues
+                    .iter()
+                    .take_while(|i| i.key == "t_s" || i.key == "delay_s")
+                    .count();
                 issues.insert(
                     at,
                     ConfigIssue::new("uav", "a UAV index below formation.n_uav", u.to_string()),

@@ -10,11 +10,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QuadrotorConfig {
-    /// Total mass with battery and sensor payload \[kg\]. Domain: (0, 1000].
+    /// Total mass with battery and sensor payload \[kg\]. Domain: [0.001, 1000].
     pub mass_kg: f64,
     /// Distance from the centre of mass to each rotor axis \[m\]. Domain: (0, 10].
     pub arm_m: f64,
-    /// Diagonal of the body inertia tensor (x, y, z) [kg·m²]. Domain: each in (0, 1000].
+    /// Diagonal of the body inertia tensor (x, y, z) [kg·m²]. Domain: each in [1e-6, 1000].
     pub inertia_kgm2: [f64; 3],
     /// Thrust coefficient b of `F_m = b ω_m²` (Eq 3.1) [N/(rad/s)²]. Domain: (0, 1], and the
     /// mixer's effectiveness matrix ([`effectiveness`](Self::effectiveness)) invertible.
@@ -85,11 +85,14 @@ impl QuadrotorConfig {
     /// non-zero and of magnitudes whose product does not underflow).
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut c = Checks::new();
-        c.positive("mass_kg", self.mass_kg, 1.0e3, "a mass in kg");
+        // Lower bounds \[chosen\]: a tenth of the lightest quadrotors flown (≈ 30 g, inertia
+        // ≈ 1e-5 kg·m²); below them the rigid body's time constants fall under any physics step.
+        c.within("mass_kg", self.mass_kg, 1.0e-3, 1.0e3, "a mass in kg");
         c.positive("arm_m", self.arm_m, 10.0, "an arm length in m");
-        c.all_positive(
+        c.all_within(
             "inertia_kgm2",
             &self.inertia_kgm2,
+            1.0e-6,
             1.0e3,
             "moments of inertia in kg·m²",
         );

@@ -51,9 +51,8 @@ impl Default for SensorConfig {
 
 impl SensorConfig {
     /// Semantic checks of the section and its subsections, keys relative to it (`max_range_m`,
-    /// `camera.width_px`; the root places them under `sensor`). The IR subsection is checked
-    /// only when `kind = "ir"` (its checks design the receiver geometry); the camera and ideal
-    /// subsections whatever the kind.
+    /// `camera.width_px`; the root places them under `sensor`): every subsection, whatever the
+    /// kind.
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut out = Vec::new();
         if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
@@ -63,9 +62,10 @@ impl SensorConfig {
                 self.max_range_m.to_string(),
             ));
         }
-        if self.kind == SensorKind::Ir {
-            out.extend(self.ir.issues().into_iter().map(|i| i.under("ir")));
-        }
+        // Every subsection whatever the kind, so that no value is accepted out of its domain
+        // (a NaN under `[sensor.ir]` of a camera scenario is refused too); the code book's
+        // size (`IrConfig::id_issues`) is a check of the root, for the IR sensor only.
+        out.extend(self.ir.issues().into_iter().map(|i| i.under("ir")));
         out.extend(self.camera.issues().into_iter().map(|i| i.under("camera")));
         out.extend(self.ideal.issues().into_iter().map(|i| i.under("ideal")));
         out

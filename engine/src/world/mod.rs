@@ -141,6 +141,49 @@ impl CourseConfig {
                 );
             }
         }
+        // The arena's extent \[chosen\]: a course of kilometres, not of 1e308 m.
+        const MAX_XY_M: f64 = 1.0e5;
+        let mut c = crate::issue::Checks::new();
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let at = |f: &str| format!("obstacles[{k}].{f}");
+            let height = match o {
+                Obstacle::Cylinder { center, radius_m, height_m } => {
+                    c.all_within(&at("center"), center, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                    c.positive(&at("radius_m"), *radius_m, 1.0e3, "a radius in m");
+                    height_m
+                }
+                Obstacle::Box { center, size_m, yaw_deg, height_m } => {
+                    c.all_within(&at("center"), center, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                    c.all_positive(&at("size_m"), size_m, 1.0e4, "sizes in m");
+                    c.within(&at("yaw_deg"), *yaw_deg, -360.0, 360.0, "an angle in degrees");
+                    height_m
+                }
+                Obstacle::Wall { from, to, thickness_m, height_m } => {
+                    c.all_within(&at("from"), from, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                    c.all_within(&at("to"), to, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                    c.positive(&at("thickness_m"), *thickness_m, 1.0e3, "a thickness in m");
+                    height_m
+                }
+            };
+            c.positive(&at("height_m"), *height, 1.0e3, "a height in m");
+        }
+        for (k, seg) in self.segments.iter().enumerate() {
+            let flat: Vec<f64> = seg.polygon.iter().flatten().copied().collect();
+            c.all_within(
+                &format!("segments[{k}].polygon"),
+                &flat,
+                -MAX_XY_M,
+                MAX_XY_M,
+                "vertex coordinates in m",
+            );
+        }
+        if let Some(cl) = &self.clutter {
+            c.all_within("clutter.region", &cl.region, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+            c.positive("clutter.height_m", cl.height_m, 1.0e3, "a height in m");
+            c.within("clutter.min_gap_m", cl.min_gap_m, 0.0, 1.0e3, "a gap in m");
+        }
+        out.extend(c.finish());
+        let mut bad = |k: &str, e: &str, f: String| out.push(ConfigIssue::new(k, e, f));
         if let Some(c) = &self.clutter {
             if !(c.region[2] > c.region[0] && c.region[3] > c.region[1]) {
                 bad(
@@ -157,10 +200,10 @@ impl CourseConfig {
                 );
             }
         }
-        if !(self.body_radius_m.is_finite() && self.body_radius_m > 0.0) {
+        if !(self.body_radius_m > 0.0 && self.body_radius_m <= 10.0) {
             bad(
                 "body_radius_m",
-                "a radius > 0 m",
+                "a radius > 0 and ≤ 10 m",
                 self.body_radius_m.to_string(),
             );
         }

@@ -14,6 +14,30 @@ use crate::record::RunStatus;
 use crate::runner::{RunOptions, run_scenario};
 use crate::{runid, scenario};
 
+/// The M1 part of the summary line: the figures when the run sampled M1, else why it has none,
+/// in words (the `runs` row keeps its NaN, CONTRACT.md "runs": a value that does not exist).
+pub fn m1_summary(cfg: &engine::config::ScenarioConfig, row: &crate::record::RunRow) -> String {
+    if row.m1_samples > 0 {
+        format!(
+            "M1 max {:.3} m  mean {:.3} m",
+            row.m1_max_m, row.m1_mean_m
+        )
+    } else if cfg.characterization.is_some() {
+        "no M1 (a sensor characterisation run flies no formation)".into()
+    } else {
+        format!(
+            "no M1 samples (M1 is sampled once every UAV is OPERATING{}; the run ended at {:.1} \
+             s before that)",
+            if cfg.metrics.settle_s > 0.0 {
+                format!(" plus metrics.settle_s = {} s", cfg.metrics.settle_s)
+            } else {
+                String::new()
+            },
+            row.sim_time_s
+        )
+    }
+}
+
 /// Arguments of `formation run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -113,13 +137,12 @@ pub fn run(a: RunArgs) -> Result<u8, CliError> {
             "-".into()
         };
         println!(
-            "{status}  {name} seed {seed} (run {run_id})  M1 max {max:.3} m  mean {mean:.3} m  \
+            "{status}  {name} seed {seed} (run {run_id})  {m1}  \
              sim {sim:.1} s  wall {wall:.2} s  {rtf}  -> {out}{err}",
             status = status.as_str(),
             name = cfg.name,
             seed = a.seed,
-            max = row.m1_max_m,
-            mean = row.m1_mean_m,
+            m1 = m1_summary(&cfg, &row),
             sim = row.sim_time_s,
             wall = row.wall_time_s,
             out = out.display(),

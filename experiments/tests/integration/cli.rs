@@ -151,6 +151,36 @@ fn non_empty_out_is_refused_without_force() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// The summary line never prints NaN: a run past the take-off gives its M1 figures, a
+/// characterisation run (no formation) says it has none.
+#[test]
+fn the_summary_line_gives_m1_or_says_why_not() {
+    let out = tmp("summary");
+    let o = run_hover(&out, &["--set", "sim.duration_s=6"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let summary = stdout(&o);
+    assert!(summary.contains("M1 max "), "{summary}");
+    assert!(!summary.contains("NaN"), "{summary}");
+    std::fs::remove_dir_all(&out).unwrap();
+    let scen = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/s712_ir_characterization.toml"
+    );
+    let o = formation(&[
+        "run",
+        scen,
+        "--set",
+        "characterization.dwell_s=0.02",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let summary = stdout(&o);
+    assert!(summary.contains("no M1 (a sensor characterisation run"), "{summary}");
+    assert!(!summary.contains("NaN"), "{summary}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
 #[test]
 fn run_writes_a_dataset_with_the_contract_schema() {
     let out = tmp("run");
@@ -168,7 +198,9 @@ fn run_writes_a_dataset_with_the_contract_schema() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let summary = stdout(&o);
     assert!(summary.starts_with("ok "), "{summary}");
-    assert!(summary.contains("M1 max"), "{summary}");
+    // 2 s is shorter than the take-off (OPERATING from t = 3 s): no M1 sample, said in words.
+    assert!(summary.contains("no M1 samples"), "{summary}");
+    assert!(!summary.contains("NaN"), "{summary}");
 
     let batches = output::read_table(&out, Table::Runs).unwrap();
     assert_eq!(batches.iter().map(|b| b.num_rows()).sum::<usize>(), 1);

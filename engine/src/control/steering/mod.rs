@@ -20,7 +20,7 @@ pub mod virtual_structure;
 
 pub use virtual_structure::{CentreEstimate, VsCommand, interpret};
 
-use crate::issue::ConfigIssue;
+use crate::issue::{Checks, ConfigIssue};
 use serde::{Deserialize, Serialize};
 
 /// Steering mode (§5.2.2).
@@ -59,12 +59,16 @@ pub enum Driver {
 #[serde(default, deny_unknown_fields)]
 pub struct RandomPointsConfig {
     /// Number of points.
+    /// Domain: 0..=10000.
     pub n: usize,
     /// Points uniform in [−h, h]² around the start \[m\].
+    /// Domain: (0, 1e4].
     pub half_extent_m: f64,
     /// Speed [m/s] (0.5 in §7.2.1/7.2.2, L9810).
+    /// Domain: (0, 100].
     pub speed_mps: f64,
     /// Hover after each point \[s\] (for the formation to re-converge).
+    /// Domain: [0, 3600].
     pub pause_s: f64,
     /// Leader-follower: fly the leader to each point in closed loop, watching it (default), or
     /// send timed constant-velocity segments sized for a free leader (`false`; the formation
@@ -72,6 +76,7 @@ pub struct RandomPointsConfig {
     /// timed segments.
     pub closed_loop: bool,
     /// Closed loop: a point is reached within this distance of the leader \[m\] [chosen: 0.1 m].
+    /// Domain: (0, 1000].
     pub tol_m: f64,
 }
 
@@ -136,6 +141,7 @@ pub struct SteeringConfig {
     /// the formation's extent (the desired shape's largest distance from its centre, or from
     /// the leader in leader-follower), so a script written for 6 UAVs scales to 100. None (the
     /// default): the script as written.
+    /// Domain: (0, 100] when set.
     pub max_edge_speed_mps: Option<f64>,
 }
 
@@ -165,12 +171,30 @@ impl SteeringConfig {
     /// Semantic checks of the section, keys relative to it (the root places them under
     /// `steering`).
     pub fn issues(&self) -> Vec<ConfigIssue> {
-        let mut out: Vec<ConfigIssue> = self
-            .teleop_course
-            .issues()
-            .into_iter()
-            .map(|i| i.under("teleop_course"))
-            .collect();
+        let mut c = Checks::new();
+        for (k, g) in self.goals.iter().enumerate() {
+            c.extend_under(&format!("goals[{k}]"), g.issues());
+        }
+        c.extend_under("external", self.external.issues());
+        for (name, script) in [("teleop", &self.teleop), ("teleop_leader", &self.teleop_leader)] {
+            for (k, seg) in script.iter().enumerate() {
+                c.extend_under(&format!("{name}[{k}]"), seg.issues());
+            }
+        }
+        let rp = &self.random_points;
+        c.int_within("random_points.n", rp.n as u64, 0, 10_000, "a number of points");
+        c.positive(
+            "random_points.half_extent_m",
+            rp.half_extent_m,
+            1.0e4,
+            "a distance in m",
+        );
+        c.positive("random_points.speed_mps", rp.speed_mps, 100.0, "a speed in m/s");
+        c.within("random_points.pause_s", rp.pause_s, 0.0, 3600.0, "a time in s");
+        c.positive("random_points.tol_m", rp.tol_m, 1.0e3, "a distance in m");
+        c.extend_under("teleop_course", self.teleop_course.issues());
+        c.extend_under("link", self.link.issues());
+        let mut out = c.finish();
         if self.driver == Driver::TeleopCourse
             && self.teleop_course.path == external::course_teleop::CoursePath::Goals
             && self.goals.is_empty()

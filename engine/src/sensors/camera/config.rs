@@ -315,10 +315,19 @@ impl CameraConfig {
             ("prune_min_range_m", self.prune_min_range_m),
             ("sigma_c4_factor", self.sigma_c4_factor),
         ];
+        // Upper bounds \[chosen\]: 1e6 of each unit (m, px, ms, s, degrees capped below) is
+        // beyond any camera, marker or timing, and keeps products with them finite.
         for (key, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                bad(key, "a value > 0", v.to_string());
+            if !(v > 0.0 && v <= 1.0e6) {
+                bad(key, "a value > 0 and ≤ 1e6", v.to_string());
             }
+        }
+        if !(self.max_marker_tilt_deg <= 90.0) {
+            bad(
+                "max_marker_tilt_deg",
+                "an angle in (0, 90] degrees",
+                self.max_marker_tilt_deg.to_string(),
+            );
         }
         let nonneg = [
             ("pixel_noise_px", self.pixel_noise_px),
@@ -330,8 +339,8 @@ impl CameraConfig {
             ("delay_ms", self.delay_ms),
         ];
         for (key, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                bad(key, "a value ≥ 0", v.to_string());
+            if !(v >= 0.0 && v <= 1.0e6) {
+                bad(key, "a value in 0..=1e6", v.to_string());
             }
         }
         if let Some(PixelNoise::Gaussian { std_px }) = self.pixel_noise {

@@ -171,6 +171,44 @@ impl IrConfig {
                 self.beacon_anisotropy.to_string(),
             );
         }
+        let geometry = self.geometry.issues();
+        let sound = geometry.is_empty();
+        let mut more: Vec<ConfigIssue> = geometry.into_iter().map(|i| i.under("geometry")).collect();
+        let f = &self.rss.f;
+        if !(f.alpha > 0.0 && f.alpha <= 1.0e3) {
+            more.push(ConfigIssue::new("rss.f.alpha", "an absorption coefficient > 0 and ≤ 1000", f.alpha.to_string()));
+        }
+        if !(f.beta.abs() <= 1.0e3) {
+            more.push(ConfigIssue::new("rss.f.beta", "an absorption coefficient in −1000..=1000", f.beta.to_string()));
+        }
+        if !self.rss.g.is_bounded() {
+            more.push(ConfigIssue::new(
+                "rss.g",
+                "a gain curve with finite knots ≤ 1e6 and finite values",
+                format!("{:?}", super::rss::GainCurveSpec::from(self.rss.g)),
+            ));
+        }
+        let e = &self.estimator;
+        let mut c = crate::issue::Checks::new();
+        c.positive("estimator.max_rel_speed_mps", e.max_rel_speed_mps, 100.0, "a speed in m/s");
+        c.positive("estimator.max_rel_yaw_rate_dps", e.max_rel_yaw_rate_dps, 3600.0, "a rate in deg/s");
+        c.positive("estimator.rss_noise_frac", e.rss_noise_frac, 1.0, "a fraction");
+        c.positive("estimator.reinit_after_s", e.reinit_after_s, 3600.0, "a time in s");
+        c.positive("estimator.collinear_tol_deg", e.collinear_tol_deg, 89.0, "an angle in degrees");
+        c.int_within("estimator.per_beacon", e.per_beacon as u64, 1, 255, "an integer");
+        c.int_within("estimator.relinearize_reports", e.relinearize_reports as u64, 0, 1_000_000, "a number of reports");
+        c.int_within("estimator.reports_before_output", e.reports_before_output as u64, 0, 1_000_000, "a number of reports");
+        c.within("estimator.output_floor_m", e.output_floor_m, 0.0, 10.0, "a σ in m");
+        c.within("estimator.output_floor_deg", e.output_floor_deg, 0.0, 180.0, "a σ in degrees");
+        c.int_within("channel.periods_per_report", self.channel.periods_per_report as u64, 1, 10_000, "an integer");
+        c.positive("channel.slot_us", self.channel.slot_us, 1.0e4, "a slot length in µs");
+        more.extend(c.finish());
+        for i in more {
+            bad(&i.key, &i.expected, i.found);
+        }
+        if !sound {
+            return v;
+        }
         let g = IrGeometry::design(&self.geometry, 0.17, &self.rss);
         let nb = g.beacons.len();
         if nb == 0 || nb > 8 {
@@ -236,16 +274,6 @@ impl IrConfig {
                 c.slots.to_string(),
             );
         }
-        if c.periods_per_report == 0 {
-            bad("channel.periods_per_report", "an integer ≥ 1", "0".into());
-        }
-        if !pos(c.slot_us) {
-            bad(
-                "channel.slot_us",
-                "a slot length > 0 µs",
-                c.slot_us.to_string(),
-            );
-        }
         if !(c.latency_s.is_finite() && (0.0..=1.0).contains(&c.latency_s)) {
             bad(
                 "channel.latency_s",
@@ -274,17 +302,6 @@ impl IrConfig {
                 self.ids.lost_after_s.to_string(),
             );
         }
-        let e = &self.estimator;
-        for (k, x) in [
-            ("estimator.max_rel_speed_mps", e.max_rel_speed_mps),
-            ("estimator.max_rel_yaw_rate_dps", e.max_rel_yaw_rate_dps),
-            ("estimator.rss_noise_frac", e.rss_noise_frac),
-            ("estimator.reinit_after_s", e.reinit_after_s),
-        ] {
-            if !pos(x) {
-                bad(k, "a value > 0", x.to_string());
-            }
-        }
         if !(e.max_incidence_deg.is_finite()
             && e.max_incidence_deg > 0.0
             && e.max_incidence_deg <= 90.0)
@@ -294,9 +311,6 @@ impl IrConfig {
                 "an angle in (0, 90] degrees",
                 e.max_incidence_deg.to_string(),
             );
-        }
-        if e.per_beacon == 0 {
-            bad("estimator.per_beacon", "an integer ≥ 1", "0".into());
         }
         if !(1..=3).contains(&e.independent_headings) {
             bad(

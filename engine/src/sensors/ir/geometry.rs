@@ -10,6 +10,7 @@
 //! k·45°, and e = 0 horizontal, 1 at ±45° (up on the top station, down on the bottom one).
 
 use super::rss::RssModel;
+use crate::issue::{Checks, ConfigIssue};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -203,6 +204,72 @@ pub struct GeometryConfig {
     pub faults: Vec<ReceiverFault>,
     /// UAV shapes.
     pub body: BodyShape,
+}
+
+/// Largest body-frame coordinate of a beacon, station or receiver \[m\] \[chosen\]: a UAV of
+/// metres, not kilometres.
+const MAX_BODY_M: f64 = 10.0;
+/// Most receiver sections on one station \[chosen\]: 255 receivers in all are the most the
+/// selection indexes (`IrConfig::issues`).
+const MAX_SECTIONS: u32 = 255;
+
+impl GeometryConfig {
+    /// Domain checks of the geometry's own keys, relative to `sensor.ir.geometry` (the counts of
+    /// the designed beacons and receivers are checked by `IrConfig::issues`, which designs the
+    /// geometry only once these pass).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        let b = &self.beacons;
+        c.within("beacons.arm_tip_offset_m", b.arm_tip_offset_m, -1.0, MAX_BODY_M, "an offset in m");
+        c.within("beacons.z_m", b.z_m, -MAX_BODY_M, MAX_BODY_M, "a height in m");
+        c.all_positive("beacons.gains", &b.gains, 100.0, "beacon gains");
+        for (k, bs) in b.custom.iter().enumerate() {
+            c.all_within(
+                &format!("beacons.custom[{k}].pos_b_m"),
+                &bs.pos_b_m,
+                -MAX_BODY_M,
+                MAX_BODY_M,
+                "body-frame coordinates in m",
+            );
+            c.positive(&format!("beacons.custom[{k}].gain"), bs.gain, 100.0, "a gain");
+        }
+        for (k, st) in self.stations.iter().enumerate() {
+            let at = |f: &str| format!("stations[{k}].{f}");
+            c.all_within(&at("centre_b_m"), &st.centre_b_m, -MAX_BODY_M, MAX_BODY_M, "body-frame coordinates in m");
+            c.positive(&at("radius_m"), st.radius_m, MAX_BODY_M, "a radius in m");
+            c.int_within(&at("sections"), st.sections as u64, 1, MAX_SECTIONS as u64, "a number of sections");
+            c.within(&at("azimuth_offset_deg"), st.azimuth_offset_deg, -360.0, 360.0, "an angle in degrees");
+            if st.elevations_deg.is_empty() || st.elevations_deg.len() > MAX_SECTIONS as usize {
+                c.push(ConfigIssue::new(
+                    at("elevations_deg"),
+                    format!("1..={MAX_SECTIONS} elevations"),
+                    format!("{} elevations", st.elevations_deg.len()),
+                ));
+            }
+            c.all_within(&at("elevations_deg"), &st.elevations_deg, -90.0, 90.0, "elevations in degrees");
+        }
+        for (k, r) in self.receivers.iter().enumerate() {
+            let at = |f: &str| format!("receivers[{k}].{f}");
+            c.all_within(&at("pos_b_m"), &r.pos_b_m, -MAX_BODY_M, MAX_BODY_M, "body-frame coordinates in m");
+            c.within(&at("azimuth_deg"), r.azimuth_deg, -360.0, 360.0, "an angle in degrees");
+            c.within(&at("elevation_deg"), r.elevation_deg, -90.0, 90.0, "an angle in degrees");
+        }
+        for (k, f) in self.faults.iter().enumerate() {
+            let at = |x: &str| format!("faults[{k}].{x}");
+            c.within(&at("azimuth_error_deg"), f.azimuth_error_deg, -180.0, 180.0, "an angle in degrees");
+            c.within(&at("elevation_error_deg"), f.elevation_error_deg, -180.0, 180.0, "an angle in degrees");
+        }
+        let body = &self.body;
+        for (k, x) in [
+            ("body.body_radius_m", body.body_radius_m),
+            ("body.arm_radius_m", body.arm_radius_m),
+            ("body.rotor_radius_m", body.rotor_radius_m),
+        ] {
+            c.within(k, x, 0.0, MAX_BODY_M, "a radius in m");
+        }
+        c.within("body.rotor_z_m", body.rotor_z_m, -MAX_BODY_M, MAX_BODY_M, "a height in m");
+        c.finish()
+    }
 }
 
 impl Default for GeometryConfig {

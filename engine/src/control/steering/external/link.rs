@@ -2,6 +2,7 @@
 //! perfect in the thesis's simulation, thesis §7.2.3, L10299 for what a failing link does; loss
 //! and latency are an extension).
 
+use crate::issue::{Checks, ConfigIssue};
 use rand::{Rng, RngExt};
 
 /// Command link model (MODEL §8: perfect in the thesis's simulation; loss and latency as an
@@ -10,13 +11,25 @@ use rand::{Rng, RngExt};
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Link {
-    /// Probability that a packet is lost (Bernoulli per packet) [0, 1].
+    /// Probability that a packet is lost (Bernoulli per packet). Domain: [0, 1].
     pub loss: f64,
-    /// Fixed latency \[s\] (at most [`LINK_CAPACITY`] packets in flight).
+    /// Fixed latency \[s\] (at most [`LINK_CAPACITY`] packets in flight: a longer delay drops
+    /// the oldest). Domain: [0, 60].
     pub delay_s: f64,
     /// How long a receiver keeps executing the last command without a new one \[s\]
-    /// [chosen: 0.5 s = 20 packets at 40 Hz, far beyond a few isolated losses].
+    /// [chosen: 0.5 s = 20 packets at 40 Hz, far beyond a few isolated losses]. Domain: [0, 3600].
     pub hold_s: f64,
+}
+
+impl Link {
+    /// Semantic checks of the section, keys relative to it (`steering.link`).
+    pub fn issues(&self) -> Vec<ConfigIssue> {
+        let mut c = Checks::new();
+        c.within("loss", self.loss, 0.0, 1.0, "a probability");
+        c.within("delay_s", self.delay_s, 0.0, 60.0, "a latency in s");
+        c.within("hold_s", self.hold_s, 0.0, 3600.0, "a time in s");
+        c.finish()
+    }
 }
 
 impl Default for Link {

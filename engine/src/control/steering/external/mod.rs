@@ -31,10 +31,13 @@ use nalgebra::{Vector2, Vector3};
 #[serde(default, deny_unknown_fields)]
 pub struct Goal {
     /// Centre x \[m\].
+    /// Domain: [−1e6, 1e6].
     pub x: f64,
     /// Centre y \[m\].
+    /// Domain: [−1e6, 1e6].
     pub y: f64,
     /// Formation heading ψ_f,d \[deg\].
+    /// Domain: [−1e4, 1e4].
     pub heading_deg: f64,
 }
 
@@ -49,6 +52,15 @@ impl Default for Goal {
 }
 
 impl Goal {
+    /// Semantic checks of one goal, keys relative to it (`steering.goals[k]`).
+    pub fn issues(&self) -> Vec<crate::issue::ConfigIssue> {
+        let mut c = crate::issue::Checks::new();
+        c.within("x", self.x, -1.0e6, 1.0e6, "a position in m");
+        c.within("y", self.y, -1.0e6, 1.0e6, "a position in m");
+        c.within("heading_deg", self.heading_deg, -1.0e4, 1.0e4, "a heading in degrees");
+        c.finish()
+    }
+
     /// Goal from metres and radians.
     pub fn new(x: f64, y: f64, heading_rad: f64) -> Self {
         Self {
@@ -75,47 +87,64 @@ impl Goal {
 pub struct ExternalConfig {
     /// th1 of Algorithm 2 \[deg\]: rotate in place above it [chosen: 10°, twice the goal heading
     /// tolerance, so a translation never starts far off the goal heading].
+    /// Domain: (0, 180].
     pub th1_deg: f64,
     /// Hysteresis: once rotating, rotate until below this \[deg\] [chosen: 2°].
+    /// Domain: [0, `th1_deg`].
     pub th0_deg: f64,
     /// k_w of Algorithm 2 [1/s] [chosen: 0.5, the saturation 0.3 rad/s then holds above 34°].
+    /// Domain: a gain in [0, 1e6].
     pub k_w: f64,
     /// k_v of Algorithm 2 [1/s] [chosen: 0.5: with the formation's own velocity lag
     /// (k_v1 = 0.6 1/s → τ ≈ 1.7 s) the cascade is a damped second order, ζ ≈ 0.55].
+    /// Domain: a gain in [0, 1e6].
     pub k_v: f64,
     /// Horizontal speed saturation [m/s] (1.0 in §7.2.3 and §7.2.4) \[thesis\].
+    /// Domain: (0, 100].
     pub v_max_mps: f64,
     /// Angular speed saturation [rad/s] (0.3 in §7.2.3, 0.6 in §7.2.4) \[thesis\].
+    /// Domain: (0, 100].
     pub w_max_radps: f64,
     /// Formation height u_zf \[m\] (1 m, §7.2.3, L10183).
+    /// Domain: (0, 1000].
     pub height_m: f64,
     /// σ of the centre measurement the scenario generates \[m\] (0: the exact mean, §7.2.3,
     /// L10136).
+    /// Domain: [0, 100].
     pub meas_sigma_m: f64,
     /// σ assumed by the KF for the centre measurement \[m\] [chosen: 0.02 m, small but not zero
     /// so the filter also weighs the motion model when the measurement is exact].
+    /// Domain: (0, 100].
     pub kf_sigma_m: f64,
     /// White-acceleration spectral density of the KF motion model 5.30 [m²/s³] [chosen: 0.5,
     /// the formation's accelerations between commands are ≈ 0.5 m/s²].
+    /// Domain: (0, 1e4].
     pub kf_q_accel: f64,
     /// Time constant of the 5.32 heading low-pass \[s\] [chosen: 1 s: averages the velocity
     /// noise over ~40 samples yet follows the formation within the th1 margin].
+    /// Domain: (0, 3600].
     pub heading_tau_s: f64,
     /// Minimum |v̂_Fh| and |u_vfh| for a 5.32 heading measurement [m/s] [chosen: 0.15].
+    /// Domain: [0, 100].
     pub heading_min_speed_mps: f64,
     /// Scale of the issued u_wfz used to predict ψ̂_f while rotating [chosen: 1; N/(N−1) would
     /// match the printed centre estimate of a complete graph].
+    /// Domain: [0, 100].
     pub rot_rate_scale: f64,
     /// Optional time constant of the formation's response to u_wfz used to predict ψ̂_f while
     /// rotating \[s\] [chosen: 0 = none]. The UAVs track their share of a rotation through the
     /// first-order velocity loop of Eq 4.13 (τ = 1/k_v1), so a larger τ here matches a slower
     /// formation; nothing can correct ψ̂_f while rotating in place.
+    /// Domain: [0, 3600].
     pub rot_lag_s: f64,
     /// Initial heading estimate \[deg\] (the formation is still at the start).
+    /// Domain: [−1e4, 1e4].
     pub initial_heading_deg: f64,
     /// Goal position tolerance \[m\] [chosen: 0.1 m].
+    /// Domain: (0, 1000].
     pub goal_tol_m: f64,
     /// Goal heading tolerance \[deg\] [chosen: 5°].
+    /// Domain: (0, 180].
     pub goal_tol_deg: f64,
     /// Leader-follower variant: also rotate the leader in place towards the goal heading. Off by
     /// default: the thesis's LF leader could not rotate the formation (§7.2.4, L10506), so LF goals
@@ -127,7 +156,55 @@ pub struct ExternalConfig {
     /// on to the goal — what the §7.3.1 operators did ("the leader stopping to let the
     /// follower catch up") and what anyone watching a formation fall apart would do. It uses
     /// only what the external system sees (the centre and the leader's pose).
+    /// Domain: [0, 1e4].
     pub leader_wait_m: f64,
+}
+
+impl ExternalConfig {
+    /// Semantic checks of the section, keys relative to it (`steering.external`): each key's
+    /// domain (its doc comment) and Algorithm 2's hysteresis th0 ≤ th1.
+    pub fn issues(&self) -> Vec<crate::issue::ConfigIssue> {
+        let mut c = crate::issue::Checks::new();
+        c.positive("th1_deg", self.th1_deg, 180.0, "an angle in degrees");
+        c.within("th0_deg", self.th0_deg, 0.0, 180.0, "an angle in degrees");
+        c.gain("k_w", self.k_w);
+        c.gain("k_v", self.k_v);
+        c.positive("v_max_mps", self.v_max_mps, 100.0, "a speed in m/s");
+        c.positive("w_max_radps", self.w_max_radps, 100.0, "a rate in rad/s");
+        c.positive("height_m", self.height_m, 1.0e3, "a height in m");
+        c.within("meas_sigma_m", self.meas_sigma_m, 0.0, 100.0, "a σ in m");
+        c.positive("kf_sigma_m", self.kf_sigma_m, 100.0, "a σ in m");
+        c.positive("kf_q_accel", self.kf_q_accel, 1.0e4, "a spectral density");
+        c.positive("heading_tau_s", self.heading_tau_s, 3600.0, "a time constant in s");
+        c.within(
+            "heading_min_speed_mps",
+            self.heading_min_speed_mps,
+            0.0,
+            100.0,
+            "a speed in m/s",
+        );
+        c.within("rot_rate_scale", self.rot_rate_scale, 0.0, 100.0, "a scale");
+        c.within("rot_lag_s", self.rot_lag_s, 0.0, 3600.0, "a time constant in s");
+        c.within(
+            "initial_heading_deg",
+            self.initial_heading_deg,
+            -1.0e4,
+            1.0e4,
+            "a heading in degrees",
+        );
+        c.positive("goal_tol_m", self.goal_tol_m, 1.0e3, "a distance in m");
+        c.positive("goal_tol_deg", self.goal_tol_deg, 180.0, "an angle in degrees");
+        c.within("leader_wait_m", self.leader_wait_m, 0.0, 1.0e4, "a distance in m");
+        let mut out = c.finish();
+        if out.is_empty() && self.th0_deg > self.th1_deg {
+            out.push(crate::issue::ConfigIssue::new(
+                "th0_deg",
+                format!("an angle ≤ steering.external.th1_deg = {}", self.th1_deg),
+                self.th0_deg.to_string(),
+            ));
+        }
+        out
+    }
 }
 
 impl Default for ExternalConfig {

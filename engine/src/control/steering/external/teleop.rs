@@ -13,16 +13,29 @@ use rand::{Rng, RngExt};
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TeleopSegment {
-    /// Start \[s\].
+    /// Start \[s\]. Domain: [0, 1e6].
     pub t_start_s: f64,
-    /// Duration \[s\].
+    /// Duration \[s\]. Domain: [0, 1e6].
     pub duration_s: f64,
-    /// Velocity x [m/s].
+    /// Velocity x [m/s]. Domain: [−100, 100].
     pub vx: f64,
-    /// Velocity y [m/s].
+    /// Velocity y [m/s]. Domain: [−100, 100].
     pub vy: f64,
-    /// Angular rate, counter-clockwise positive [rad/s].
+    /// Angular rate, counter-clockwise positive [rad/s]. Domain: [−100, 100].
     pub yaw_rate: f64,
+}
+
+impl TeleopSegment {
+    /// Semantic checks of one segment, keys relative to it (`steering.teleop[k]`).
+    pub fn issues(&self) -> Vec<crate::issue::ConfigIssue> {
+        let mut c = crate::issue::Checks::new();
+        c.within("t_start_s", self.t_start_s, 0.0, 1.0e6, "a time in s");
+        c.within("duration_s", self.duration_s, 0.0, 1.0e6, "a duration in s");
+        c.within("vx", self.vx, -100.0, 100.0, "a speed in m/s");
+        c.within("vy", self.vy, -100.0, 100.0, "a speed in m/s");
+        c.within("yaw_rate", self.yaw_rate, -100.0, 100.0, "a rate in rad/s");
+        c.finish()
+    }
 }
 
 /// Scripted teleoperator: timed constant-speed commands (§7.2.1/7.2.2 leader moves, §7.2.4

@@ -181,6 +181,16 @@ impl GainCurve {
         Ok(g)
     }
 
+    /// Knots finite and ≤ 1e6 and every value finite: a curve a config may carry (the
+    /// constructor checks order and signs, `IrConfig::issues` this).
+    pub fn is_bounded(&self) -> bool {
+        let n = self.n;
+        self.knots[..n].iter().all(|k| k.abs() <= 1.0e6)
+            && self.slopes[..n].iter().all(|s| *s <= 1.0e6)
+            && self.values[..n].iter().all(|v| v.is_finite())
+            && self.values[0].abs() <= 1.0e6
+    }
+
     /// Knots `E_k`.
     pub fn knots(&self) -> &[f64] {
         &self.knots[..self.n]
