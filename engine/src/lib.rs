@@ -5,6 +5,7 @@
 //! No file I/O happens here: configs come in as values, results go out as values.
 #![warn(missing_docs)]
 
+pub mod auto;
 pub mod autopilot;
 pub mod config;
 pub mod control;

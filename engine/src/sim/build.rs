@@ -15,7 +15,7 @@ use crate::config::{BiasMode, ScenarioConfig};
 use crate::control::aperture::{ApertureParams, ApertureTerm};
 use crate::control::formation::StartKind;
 use crate::control::formation::{FormationCommand, FormationGains, FormationSpec};
-use crate::control::steering::SteeringMode;
+use crate::control::steering::{CentreEstimate, SteeringMode};
 use crate::control::steering::leader_follower::{hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation};
 use crate::dynamics::{self, PropellerNoise, QuadState};
@@ -27,6 +27,7 @@ use crate::sensors::camera::CameraSystem;
 use crate::sensors::config::SensorKind;
 use crate::sensors::ideal::IdealSensor;
 use crate::sensors::ir::IrSensor;
+use crate::sensors::ir::geometry::IrGeometry;
 use crate::spatial::SpatialGrid;
 use crate::world::World;
 use nalgebra::Vector3;
@@ -37,6 +38,10 @@ impl Simulation {
     /// every onboard stack. Fails with every issue [`ScenarioConfig::validate`] finds.
     pub fn new(cfg: &ScenarioConfig, seed: u64) -> Result<Self, SimError> {
         cfg.validate().map_err(SimError::Config)?;
+        // A loaded scenario is resolved already (the loader resolves before the run id is
+        // taken); one built in code may still say "auto".
+        let resolved = resolve_auto(cfg);
+        let cfg = &resolved;
         let n = cfg.formation.n_uav;
         let spec = FormationSpec::from_config(&cfg.formation);
         let quad = cfg.vehicle.clone();
@@ -89,37 +94,131 @@ impl Simulation {
     }
 }
 
+/// The markers one IR receiver hears at the desired shape, its own included: the most, over the
+/// UAVs, of the markers within the IR interference range of it (O(N²) once at load, never in a
+/// step). `None` without the IR sensor. What the channel and the code book must hold: the
+/// sizing of `"auto"` ([`resolve_auto`]) and of the notes ([`advisories`]).
+fn ir_neighbourhood(cfg: &ScenarioConfig, spec: &FormationSpec) -> Option<(usize, f64)> {
+    let SensorSystem::Ir(ir) = relative_sensor(cfg, spec, 0) else {
+        return None;
+    };
+    let range_m = ir.interference_range_m();
+    let r2 = range_m.powi(2);
+    let n = spec.pos_f.len();
+    let heard = (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&j| (spec.pos_f[j] - spec.pos_f[i]).norm_squared() <= r2)
+                .count()
+        })
+        .max()
+        .unwrap_or(0);
+    Some((heard, range_m))
+}
+
+/// The scenario with every `"auto"` key sized (docs/CONTRACT.md): run once at load, after
+/// validation, so that the run, its `config_toml` and its `run_id` see numbers only.
+///
+/// - `sensor.ir.channel.slots = "auto"`: the thesis's 60 slots while their super-slots (7 for 4
+///   beacons) hold the markers one receiver hears at the desired shape; else 2 × beacons × those
+///   markers, capped at the protocol's 64 super-slots (beyond, the markers' adaptive TDMA has to
+///   share, and the note says so).
+/// - `sensor.ir.ids.codes = "auto"` (the default): with an `"auto"` channel, the thesis's 32
+///   codes while their colours (⌊32 / beacons⌋) cover those markers, else one colour per marker
+///   heard (at most 64), within the book at `d_min`; with a fixed channel the thesis's 32, so
+///   that a channel set by hand keeps the thesis's book (and its note when undersized).
+/// - `sensor.ir.ids.d_min = "auto"` (the default): 4 (ours, docs/DEPARTURES.md) when that book
+///   holds the codes, else the largest distance that does.
+/// - `steering.centre_estimate = "auto"`: `printed` (Eq 5.29) up to the thesis's six UAVs,
+///   `exact` beyond.
+///
+/// Without the IR sensor the channel and the book resolve to the thesis's values; so does every
+/// formation of the thesis's sizes, so its outputs are unchanged.
+pub fn resolve_auto(cfg: &ScenarioConfig) -> ScenarioConfig {
+    use crate::auto::OrAuto;
+    use crate::sensors::ir::channel::THESIS_SLOTS;
+    use crate::sensors::ir::config::IdConfig;
+    use crate::sensors::ir::ids::{BOOK_CODES, CodeBook, DEFAULT_D_MIN};
+    let mut out = cfg.clone();
+    let ir = &cfg.sensor.ir;
+    let wants = ir.channel.slots.is_auto() || ir.ids.codes.is_auto() || ir.ids.d_min.is_auto();
+    let spec = FormationSpec::from_config(&cfg.formation);
+    let n = spec.pos_f.len();
+    if wants {
+        let heard = ir_neighbourhood(cfg, &spec).map(|(h, _)| h).unwrap_or(0);
+        let nb = IrGeometry::design(&ir.geometry, cfg.vehicle.arm_m, &ir.rss)
+            .beacons
+            .len()
+            .max(1);
+        let cap = crate::sensors::ir::mac::MAX_VALUES as usize;
+        let auto_channel = ir.channel.slots.is_auto();
+        let o = &mut out.sensor.ir;
+        if auto_channel {
+            let thesis = (THESIS_SLOTS as usize) / (2 * nb);
+            let slots = if heard <= thesis {
+                THESIS_SLOTS
+            } else {
+                (2 * nb * heard.min(cap)) as u32
+            };
+            o.channel.slots = OrAuto::Fixed(slots);
+        }
+        if ir.ids.codes.is_auto() {
+            let thesis = BOOK_CODES / nb;
+            let codes = if !auto_channel || heard <= thesis {
+                BOOK_CODES
+            } else {
+                let want = nb * heard.min(cap);
+                // Within the book at a fixed distance (its size is then what the note reports).
+                match ir.ids.d_min {
+                    OrAuto::Fixed(d) => want.min(CodeBook::book_of(d, 4096).seqs.len()).max(nb),
+                    OrAuto::Auto => want,
+                }
+            };
+            o.ids.codes = OrAuto::Fixed(codes);
+        }
+        if ir.ids.d_min.is_auto() {
+            let codes = o.ids.codes_n();
+            let at_default = CodeBook::book_of(DEFAULT_D_MIN, 4096).seqs.len() >= codes;
+            o.ids.d_min = OrAuto::Fixed(if at_default {
+                DEFAULT_D_MIN
+            } else {
+                IdConfig::d_min_for(codes)
+            });
+        }
+    }
+    if cfg.steering.centre_estimate == CentreEstimate::Auto {
+        out.steering.centre_estimate = if n <= 6 {
+            CentreEstimate::Printed
+        } else {
+            CentreEstimate::Exact
+        };
+    }
+    out
+}
+
 /// Advice on a scenario that is valid but will not fly as its size suggests: the IR channel's
 /// super-slots or beacon-code sets fewer than the markers one receiver hears at the desired shape
 /// (the adaptive TDMA then leaves markers colliding or silent, MODEL §13 — the channel is the
 /// physics of the design, so this is advice, not a refusal), and the virtual structure's printed
 /// centre estimate (Eq 5.29) on a formation beyond the thesis's six, where it is a local
-/// centroid. Each line names the keys to set. Computed once at load time from the desired shape.
+/// centroid. Each line names the keys to set. Computed once at load time from the desired shape,
+/// on the scenario with its `"auto"` keys sized ([`resolve_auto`]).
 pub fn advisories(cfg: &ScenarioConfig) -> Vec<String> {
+    let cfg = &resolve_auto(cfg);
     let spec = FormationSpec::from_config(&cfg.formation);
     let n = spec.pos_f.len();
     let mut out = Vec::new();
-    if let SensorSystem::Ir(ir) = relative_sensor(cfg, &spec, 0) {
-        let r2 = ir.interference_range_m().powi(2);
-        // Markers one receiver hears (itself included), at the desired shape: O(N²) once here,
-        // never in a step.
-        let heard = (0..n)
-            .map(|i| {
-                (0..n)
-                    .filter(|&j| (spec.pos_f[j] - spec.pos_f[i]).norm_squared() <= r2)
-                    .count()
-            })
-            .max()
-            .unwrap_or(0);
+    if let Some((heard, range_m)) = ir_neighbourhood(cfg, &spec)
+        && let SensorSystem::Ir(ir) = relative_sensor(cfg, &spec, 0)
+    {
         let (slots, codes) = ir.channel_state();
         if heard as u32 > slots.n_values() {
             out.push(format!(
-                "a receiver hears up to {heard} markers within the IR interference range ({:.1} m) at the \
+                "a receiver hears up to {heard} markers within the IR interference range ({range_m:.1} m) at the \
                  desired shape, but the channel has {} super-slots (sensor.ir.channel.slots = {}): \
                  markers will collide or stay silent and the formation may break; for large formations \
-                 set sensor.ir.channel.slots (up to 512: 64 super-slots, the report rate falls as \
-                 1/slots)",
-                ir.interference_range_m(),
+                 set sensor.ir.channel.slots = \"auto\" (sized for the formation, up to 64 \
+                 super-slots) or a number up to 512 (the report rate falls as 1/slots)",
                 slots.n_values(),
                 cfg.sensor.ir.channel.slots,
             ));
@@ -128,6 +227,7 @@ pub fn advisories(cfg: &ScenarioConfig) -> Vec<String> {
             out.push(format!(
                 "a receiver hears up to {heard} markers but the code book holds {} code sets \
                  (sensor.ir.ids.codes = {} at d_min {}): equal codes will be heard together; set \
+                 sensor.ir.channel.slots = \"auto\" (it sizes the book too) or \
                  sensor.ir.ids.codes (and sensor.ir.ids.d_min = 2 for more than 169)",
                 codes.n_values(),
                 cfg.sensor.ir.ids.codes,
@@ -137,12 +237,13 @@ pub fn advisories(cfg: &ScenarioConfig) -> Vec<String> {
     }
     if n > 6
         && cfg.steering.mode == SteeringMode::VirtualStructure
-        && cfg.steering.centre_estimate == crate::control::steering::CentreEstimate::Printed
+        && cfg.steering.centre_estimate == CentreEstimate::Printed
     {
         out.push(format!(
             "{n} UAVs in a virtual structure with the printed centre estimate (Eq 5.29): on a \
              graph beyond the thesis's six it is a local centroid, so commanded rotations barely \
-             turn the formation; set steering.centre_estimate = \"exact\" (docs/DEPARTURES.md)"
+             turn the formation; set steering.centre_estimate = \"exact\" or \"auto\" \
+             (docs/DEPARTURES.md)"
         ));
     }
     out
@@ -315,7 +416,7 @@ fn aperture_params(cfg: &ScenarioConfig) -> ApertureParams {
 mod tests {
     use super::*;
     use crate::control::formation::Shape;
-    use crate::control::steering::CentreEstimate;
+    use crate::auto::OrAuto;
 
     fn ir_vs(n: usize) -> ScenarioConfig {
         let mut c = ScenarioConfig::default();
@@ -342,10 +443,59 @@ mod tests {
         assert!(big[1].contains("8 code sets"), "{}", big[1]);
         assert!(big[2].contains("steering.centre_estimate"), "{}", big[2]);
         let mut sized = ir_vs(50);
-        sized.sensor.ir.channel.slots = 512;
-        sized.sensor.ir.ids.d_min = 2;
-        sized.sensor.ir.ids.codes = 256;
+        sized.sensor.ir.channel.slots = OrAuto::Fixed(512);
+        sized.sensor.ir.ids.d_min = OrAuto::Fixed(2);
+        sized.sensor.ir.ids.codes = OrAuto::Fixed(256);
         sized.steering.centre_estimate = CentreEstimate::Exact;
         assert!(advisories(&sized).is_empty(), "{:?}", advisories(&sized));
+        // An explicit channel too small keeps its note even with the book sized.
+        let mut explicit = sized.clone();
+        explicit.sensor.ir.channel.slots = OrAuto::Fixed(120);
+        let e = advisories(&explicit);
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert!(e[0].contains("15 super-slots"), "{}", e[0]);
+    }
+
+    /// `"auto"` is the thesis's channel, book and centre estimate at the thesis's sizes (so their
+    /// outputs stay bit-identical), and beyond them the sizes the notes ask for: one word sizes
+    /// a 100-UAV patch so that no note is left.
+    #[test]
+    fn auto_is_the_thesis_channel_at_its_sizes_and_sized_for_large_formations() {
+        for n in [2, 4, 6] {
+            let mut c = ir_vs(n);
+            c.sensor.ir.channel.slots = OrAuto::Auto;
+            c.steering.centre_estimate = CentreEstimate::Auto;
+            let r = resolve_auto(&c);
+            assert_eq!(r.sensor.ir.channel.slots, OrAuto::Fixed(60), "N = {n}");
+            assert_eq!(r.sensor.ir.ids.codes, OrAuto::Fixed(32), "N = {n}");
+            assert_eq!(r.sensor.ir.ids.d_min, OrAuto::Fixed(4), "N = {n}");
+            assert_eq!(r.steering.centre_estimate, CentreEstimate::Printed);
+            // The defaults (a fixed channel, an "auto" book) resolve to the thesis's too.
+            let d = resolve_auto(&ir_vs(n)).sensor.ir;
+            assert_eq!(
+                (d.channel.slots, d.ids.codes, d.ids.d_min),
+                (OrAuto::Fixed(60), OrAuto::Fixed(32), OrAuto::Fixed(4))
+            );
+        }
+        let mut c = ir_vs(100);
+        assert_eq!(advisories(&c).len(), 3, "{:?}", advisories(&c));
+        c.sensor.ir.channel.slots = OrAuto::Auto;
+        c.steering.centre_estimate = CentreEstimate::Auto;
+        assert!(advisories(&c).is_empty(), "{:?}", advisories(&c));
+        let r = resolve_auto(&c);
+        let spec = FormationSpec::from_config(&r.formation);
+        let (heard, _) = ir_neighbourhood(&r, &spec).unwrap();
+        assert!(heard > 7 && heard <= 64, "{heard}");
+        // 4 beacons × 2 slots per heard marker; one colour of 4 codes per heard marker.
+        assert_eq!(r.sensor.ir.channel.slots, OrAuto::Fixed(8 * heard as u32));
+        assert_eq!(r.sensor.ir.ids.codes, OrAuto::Fixed(4 * heard));
+        assert_eq!(r.steering.centre_estimate, CentreEstimate::Exact);
+        assert_eq!(r.validate(), Ok(()));
+        // Resolving twice changes nothing; a sensor other than IR keeps the thesis's channel.
+        assert_eq!(resolve_auto(&r), r);
+        c.sensor.kind = SensorKind::Ideal;
+        let i = resolve_auto(&c);
+        assert_eq!(i.sensor.ir.channel.slots, OrAuto::Fixed(60));
+        assert_eq!(i.sensor.ir.ids.codes, OrAuto::Fixed(32));
     }
 }

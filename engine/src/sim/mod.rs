@@ -28,7 +28,7 @@ mod steering;
 pub mod timeline;
 pub mod vehicle;
 
-pub use build::advisories;
+pub use build::{advisories, resolve_auto};
 pub use sensing::SensorSystem;
 
 use crate::autopilot::FlightMode;

@@ -173,6 +173,9 @@ pub fn load_scenario_full(
     if let Err(issues) = loaded.value.validate() {
         return Err(ConfigError::Invalid(loaded.locate_issues(&issues)));
     }
+    // The "auto" keys sized from the scenario before anything reads it (run id, config_toml).
+    let mut loaded = loaded;
+    loaded.value = engine::sim::resolve_auto(&loaded.value);
     Ok(loaded)
 }
 

@@ -400,7 +400,7 @@ impl SweepPlan {
                 errors.extend(e.diagnostics().iter().cloned());
                 continue;
             }
-            let cfg: ScenarioConfig = match t.try_into() {
+            let cfg: ScenarioConfig = match t.try_into::<ScenarioConfig>() {
                 Ok(c) => c,
                 Err(e) => {
                     let mut d = scenario::diagnose_serde(e.message(), None, &sc_schema);
@@ -430,6 +430,8 @@ impl SweepPlan {
                 }
                 continue;
             }
+            // The "auto" keys sized from the cell before its run ids and config_toml.
+            let cfg = engine::sim::resolve_auto(&cfg);
             let resolved = scenario::resolved_table(&cfg);
             resolved_swept.push(
                 axes.iter()

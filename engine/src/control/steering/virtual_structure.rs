@@ -80,6 +80,10 @@ pub enum CentreEstimate {
     Printed,
     /// Each measured neighbour plus its known offset to the centre (switchable improvement).
     Exact,
+    /// Resolved at load (`sim::resolve_auto`): `printed` up to the thesis's six UAVs, `exact`
+    /// beyond, where the printed mean of the neighbours is a local centroid. Unresolved (a
+    /// config built in code and flown without resolution) it is the printed law.
+    Auto,
 }
 
 /// UAV i's local interpretation of a [`VsCommand`] (Eq 5.25), with its estimates.
@@ -152,7 +156,7 @@ pub fn interpret_full(
             continue;
         }
         c += match centre {
-            CentreEstimate::Printed => x,
+            CentreEstimate::Printed | CentreEstimate::Auto => x,
             // c − x_i = x_ij + (c − x_j), and c − x_j = −x_fj in F, rotated into L_i by Î_Fx.
             CentreEstimate::Exact => x + rot2(fx_angle, &(-spec.pos_f[nb.id])),
         };

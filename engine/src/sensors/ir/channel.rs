@@ -10,14 +10,22 @@
 //! consensus) is assumed converged; which marker holds which super-slot is the markers'
 //! distributed choice (`mac.rs`), and markers sharing one at a receiver collide there.
 
+use crate::auto::OrAuto;
 use serde::{Deserialize, Serialize};
+
+/// The thesis's slots per TDMA period N_s (§5.1.2.5, L6589): 7 super-slots of 4 beacons.
+pub const THESIS_SLOTS: u32 = 60;
 
 /// TDMA and report parameters (`sensor.ir.channel`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChannelConfig {
-    /// Slots per TDMA period N_s. \[thesis\] 60 (§5.1.2.5, L6589).
-    pub slots: u32,
+    /// Slots per TDMA period N_s. \[thesis\] 60 (§5.1.2.5, L6589). `"auto"`: sized at load for
+    /// the markers one receiver hears at the desired shape (`sim::resolve_auto`): the thesis's
+    /// 60 while its 7 super-slots suffice, else 2 × beacons × the markers heard, at most 64
+    /// super-slots (the report rate falls as 1 / N_s, Eq 5.19). Domain: an integer of at least
+    /// 4 × beacons (the own marker and one neighbour's) and at most 64 super-slots, or `"auto"`.
+    pub slots: OrAuto<u32>,
     /// TDMA periods per report N_c. \[thesis\] 20.
     pub periods_per_report: u32,
     /// Slot length T \[µs\]. \[thesis\] 10 µs.
@@ -38,7 +46,7 @@ pub struct ChannelConfig {
 impl Default for ChannelConfig {
     fn default() -> Self {
         Self {
-            slots: 60,
+            slots: OrAuto::Fixed(THESIS_SLOTS),
             periods_per_report: 20,
             slot_us: 10.0,
             latency_s: 0.02,
@@ -48,9 +56,14 @@ impl Default for ChannelConfig {
 }
 
 impl ChannelConfig {
+    /// N_s: the number of slots (the thesis's while `"auto"` is not yet resolved).
+    pub fn slots_n(&self) -> u32 {
+        self.slots.or(THESIS_SLOTS)
+    }
+
     /// Report period `N_s N_c T` \[s\] (Eq 5.19).
     pub fn report_period_s(&self) -> f64 {
-        self.slots as f64 * self.periods_per_report as f64 * self.slot_us * 1e-6
+        self.slots_n() as f64 * self.periods_per_report as f64 * self.slot_us * 1e-6
     }
 
     /// Report rate \[Hz\] (Eq 5.19): 83.3 Hz for the thesis's values.
@@ -60,7 +73,7 @@ impl ChannelConfig {
 
     /// TDMA period `N_s T` \[s\]: one bit of every beacon's pulse sequence per period (App. B).
     pub fn tdma_period_s(&self) -> f64 {
-        self.slots as f64 * self.slot_us * 1e-6
+        self.slots_n() as f64 * self.slot_us * 1e-6
     }
 
     /// Report period on the physics grid \[steps\] (rounded, at least 1).
@@ -71,7 +84,7 @@ impl ChannelConfig {
     /// Super-slots per TDMA period, ⌊N_s / (2 N_b)⌋ (one per marker, the observer's own
     /// included; 7 with the thesis's values).
     pub fn super_slots(&self, beacons_per_marker: usize) -> u32 {
-        self.slots / (2 * beacons_per_marker.max(1) as u32)
+        self.slots_n() / (2 * beacons_per_marker.max(1) as u32)
     }
 }
 

@@ -8,6 +8,7 @@
 use super::channel::ChannelConfig;
 use super::geometry::{GeometryConfig, IrGeometry};
 use super::rss::RssModel;
+use crate::auto::OrAuto;
 use crate::issue::ConfigIssue;
 use serde::{Deserialize, Serialize};
 
@@ -27,13 +28,41 @@ pub struct IdConfig {
     /// Smallest pairwise Hamming distance of the code book under every rotation [-]. \[thesis\]
     /// 5 (L12190), which admits only 18 of the 32 codes (`ids.rs`); \[chosen\] 4: 32 codes.
     /// Books at 1–2 hold up to 351 codes, at 3–4 up to 169, at 5 18.
-    pub d_min: u32,
+    /// `"auto"` (the default): the largest distance up to 4 whose book holds `codes`.
+    /// Domain: 1..=`ids::SEQ_BITS`, or `"auto"`.
+    pub d_min: OrAuto<u32>,
     /// Codes in the book [-]: the markers share them out in sets of one code per beacon
     /// ("colours", ⌊codes / beacons⌋ of them, at most 64), each set reused only beyond two hops
     /// of interference (`mac.rs`). \[thesis\] 32 (L12190): 8 colours for 4 beacons, so formations
     /// of up to 8 keep the thesis's a-priori one-code-per-beacon book. Dense formations need
     /// more (a receiver can hear ~36 markers in a 1.7 m lattice): at most 169 at d_min 4.
-    pub codes: usize,
+    /// `"auto"` (the default): sized at load for the markers one receiver hears at the desired
+    /// shape (`sim::resolve_auto`) — the thesis's 32 while its 8 colours suffice (every
+    /// formation of the thesis), else one colour per marker heard (at most 64) — only when
+    /// `channel.slots = "auto"` too: a fixed channel keeps the thesis's book, and an undersized
+    /// one gets its note. Domain: beacons..=the book's size at `d_min`, or `"auto"`.
+    pub codes: OrAuto<usize>,
+}
+
+impl IdConfig {
+    /// The book's size (the thesis's 32 while `"auto"` is not yet resolved).
+    pub fn codes_n(&self) -> usize {
+        self.codes.or(super::ids::BOOK_CODES)
+    }
+
+    /// The book's distance (the default 4 while `"auto"` is not yet resolved).
+    pub fn d_min_n(&self) -> u32 {
+        self.d_min.or(super::ids::DEFAULT_D_MIN)
+    }
+
+    /// The largest distance up to the default `DEFAULT_D_MIN` whose book holds `codes` codes
+    /// (1 when none does; `id_issues` then refuses the size).
+    pub fn d_min_for(codes: usize) -> u32 {
+        (1..=super::ids::DEFAULT_D_MIN)
+            .rev()
+            .find(|&d| super::ids::CodeBook::book_of(d, 4096).seqs.len() >= codes)
+            .unwrap_or(1)
+    }
 }
 
 impl Default for IdConfig {
@@ -43,8 +72,8 @@ impl Default for IdConfig {
             fuzzy_weight: 0.5,
             false_pulse_prob: 0.0,
             lost_after_s: 0.25,
-            d_min: super::ids::DEFAULT_D_MIN,
-            codes: super::ids::BOOK_CODES,
+            d_min: OrAuto::Auto,
+            codes: OrAuto::Auto,
         }
     }
 }
@@ -107,7 +136,13 @@ impl IrConfig {
     /// distance must hold `codes` codes, at least one per beacon (Appendix B: beacon IDs are
     /// the book's indices).
     pub fn id_issues(&self) -> Vec<ConfigIssue> {
-        let d = self.ids.d_min;
+        // An "auto" distance takes the largest that holds the book (checked below as resolved);
+        // an "auto" book is sized within the book at its distance, so only fixed sizes are
+        // checked against it.
+        let d = match self.ids.d_min {
+            OrAuto::Fixed(d) => d,
+            OrAuto::Auto => IdConfig::d_min_for(self.ids.codes_n()),
+        };
         if d == 0 || d > super::ids::SEQ_BITS {
             return vec![ConfigIssue::new(
                 "ids.d_min",
@@ -120,7 +155,9 @@ impl IrConfig {
             .len()
             .max(1);
         let have = super::ids::CodeBook::book_of(d, 4096).seqs.len();
-        let want = self.ids.codes;
+        let Some(want) = self.ids.codes.fixed() else {
+            return Vec::new();
+        };
         if want < nb || want > have {
             return vec![ConfigIssue::new(
                 "ids.codes",
@@ -252,7 +289,10 @@ impl IrConfig {
             }
         }
         let c = &self.channel;
-        if (c.slots as usize) < 4 * nb.max(1) {
+        if c.slots.is_auto() {
+            return v;
+        }
+        if (c.slots_n() as usize) < 4 * nb.max(1) {
             bad(
                 "channel.slots",
                 &format!(
@@ -412,18 +452,19 @@ mod tests {
     fn the_book_must_hold_the_codes_asked_for() {
         let mut c = IrConfig::default();
         assert!(c.id_issues().is_empty(), "d_min 4: 32 codes");
-        c.ids.codes = 169;
+        c.ids.d_min = OrAuto::Fixed(4);
+        c.ids.codes = OrAuto::Fixed(169);
         assert!(c.id_issues().is_empty(), "d_min 4: 169 codes");
-        c.ids.codes = 170;
+        c.ids.codes = OrAuto::Fixed(170);
         let i = c.id_issues();
         assert_eq!(i.len(), 1);
         assert_eq!(i[0].clone().under("sensor.ir").key, "sensor.ir.ids.codes");
-        c.ids.d_min = 5;
-        c.ids.codes = 18;
+        c.ids.d_min = OrAuto::Fixed(5);
+        c.ids.codes = OrAuto::Fixed(18);
         assert!(c.id_issues().is_empty(), "d_min 5: 18 codes");
-        c.ids.codes = 3;
+        c.ids.codes = OrAuto::Fixed(3);
         assert_eq!(c.id_issues().len(), 1, "fewer than one per beacon");
-        c.ids.d_min = 0;
+        c.ids.d_min = OrAuto::Fixed(0);
         assert_eq!(c.id_issues().len(), 1);
     }
 }

@@ -255,7 +255,7 @@ impl IrSensor {
             .saturating_sub(1)
             .min(n_uav.saturating_sub(1))
             + 2;
-        let colours = (cfg.ids.codes / nb.max(1)) as u32;
+        let colours = (cfg.ids.codes_n() / nb.max(1)) as u32;
         let shape = QuadShape::new(&cfg.geometry.body, quad.rotor_positions_b());
         Self {
             own_clear: truth
@@ -285,7 +285,7 @@ impl IrSensor {
             max_range_m: phys.min(max_range_cap_m),
             ids_enabled: cfg.ids.enabled,
             id_channel: IdChannel {
-                book: CodeBook::book_of(cfg.ids.d_min, cfg.ids.codes),
+                book: CodeBook::book_of(cfg.ids.d_min_n(), cfg.ids.codes_n()),
                 p_false: cfg.ids.false_pulse_prob,
                 w: cfg.ids.fuzzy_weight as f32,
                 lost_after_s: cfg.ids.lost_after_s,
@@ -830,8 +830,8 @@ mod tests {
         );
         // With 10 super-slots (and 10 code sets) every marker is heard, and nothing collides.
         let mut cfg = IrConfig::default();
-        cfg.channel.slots = 80;
-        cfg.ids.codes = 40;
+        cfg.channel.slots = crate::auto::OrAuto::Fixed(80);
+        cfg.ids.codes = crate::auto::OrAuto::Fixed(40);
         let mut s = sensor(&cfg, states.len(), 4.0);
         let ms = run(&mut s, &states, 40);
         assert_eq!(targets(&ms, 20), (1..10).collect::<Vec<_>>());
@@ -892,7 +892,7 @@ mod tests {
         // carries marker 0's codes and marker 3 marker 1's. With enough super-slots all are
         // heard; the colours cannot all differ, so clashes persist and are counted.
         let mut cfg = IrConfig::default();
-        cfg.ids.codes = 8;
+        cfg.ids.codes = crate::auto::OrAuto::Fixed(8);
         let mut s = sensor(&cfg, states.len(), 4.0);
         let ms = run(&mut s, &states, 40);
         let st = s.stats();
@@ -979,7 +979,7 @@ mod tests {
             })
             .collect();
         let mut cfg = IrConfig::default();
-        cfg.channel.slots = 512;
+        cfg.channel.slots = crate::auto::OrAuto::Fixed(512);
         let s = sensor(&cfg, states.len(), 10.0);
         let brute = |i: usize, j: usize, with_occ: bool| {
             let pi = states[i].pos_w;
