@@ -28,12 +28,16 @@ pub struct ControlConfig {
     /// Domain: a gain in [0, 1e6] (as every gain of the section).
     pub kp: f64,
     /// k_v of Eqs 4.9/4.10 [1/s].
+    /// Domain: a gain.
     pub kv: f64,
     /// k_ψ of Eq 4.11 [1/s].
+    /// Domain: a gain.
     pub kpsi: f64,
     /// k_p1 of Eq 4.12 (own height) [1/s²].
+    /// Domain: a gain.
     pub kp1: f64,
     /// k_v1 of Eqs 4.12/4.13 (own velocity) [1/s].
+    /// Domain: a gain.
     pub kv1: f64,
     /// Saturation of the horizontal acceleration command [m/s²].
     /// Domain: (0, 100].
@@ -44,6 +48,7 @@ pub struct ControlConfig {
     /// Aperture (FOV) control, Eqs 5.20–5.21.
     pub fov_constraints: bool,
     /// k_α of Eq 5.21 (see `control::aperture::ApertureParams`) [chosen: 2.0].
+    /// Domain: a gain.
     pub k_alpha: f64,
     /// K⊥ of Eq 5.21: `zero` (the thesis) or `proof`.
     pub k_perp: KPerp,

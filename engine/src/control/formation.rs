@@ -109,20 +109,25 @@ pub enum StartKind {
 #[serde(default, deny_unknown_fields)]
 pub struct FormationConfig {
     /// Number of UAVs.
+    /// Domain: 1..=4096 (the shape's own size for `triangle`, `square`).
     pub n_uav: usize,
     /// Shape of the desired geometry.
     pub shape: Shape,
     /// Side length / neighbour distance \[m\].
+    /// Domain: (0.2, 100).
     pub edge_m: f64,
     /// Formation height \[m\] (MODEL §9: 1 m).
+    /// Domain: (0.2, 50).
     pub height_m: f64,
     /// Designed graph.
     pub graph: GraphKind,
     /// Edges (0-based pairs) for `graph = "custom"`.
+    /// Domain: pairs of distinct indices below `n_uav`, non-empty for `graph = "custom"`.
     pub edges: Vec<[usize; 2]>,
     /// Desired headings.
     pub heading: HeadingRule,
     /// Index of the leader (leader-follower steering).
+    /// Domain: an index below `n_uav`.
     pub leader: usize,
     /// Start placement.
     pub start: StartKind,

@@ -28,6 +28,7 @@ pub struct SensorConfig {
     /// Sensor kind.
     pub kind: SensorKind,
     /// Maximum range \[m\] (MODEL §9: capped at 3 m in the §7.2 experiments, L9760).
+    /// Domain: (0, ∞), finite.
     pub max_range_m: f64,
     /// Ideal sensor parameters.
     pub ideal: IdealSensorConfig,

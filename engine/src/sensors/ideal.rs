@@ -23,10 +23,13 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct IdealSensorConfig {
     /// Measurement rate per neighbour \[Hz\] [chosen: 40 Hz, the stack rate].
+    /// Domain: (0, ∞), finite.
     pub rate_hz: f64,
     /// Delivery delay \[s\] [chosen: 0].
+    /// Domain: [0, 2].
     pub delay_s: f64,
     /// Range noise σ \[m\] [chosen: 0.03 m, between the IR and camera systems at 1.5 m].
+    /// Domain: [0, ∞), finite (as the other σ).
     pub range_std_m: f64,
     /// Bearing noise σ \[deg\] [chosen: 1°].
     pub bearing_std_deg: f64,
@@ -35,6 +38,7 @@ pub struct IdealSensorConfig {
     /// Relative-yaw noise σ \[deg\] [chosen: 3°].
     pub rel_yaw_std_deg: f64,
     /// Horizontal field of view centred on the body x axis \[deg\]; none = 360°.
+    /// Domain: (0, 360] when set.
     pub hfov_deg: Option<f64>,
 }
 

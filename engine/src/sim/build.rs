@@ -94,38 +94,56 @@ impl Simulation {
     }
 }
 
-/// The markers one IR receiver hears at the desired shape, its own included: the most, over the
-/// UAVs, of the markers within the IR interference range of it (O(N²) once at load, never in a
-/// step). `None` without the IR sensor. What the channel and the code book must hold: the
-/// sizing of `"auto"` ([`resolve_auto`]) and of the notes ([`advisories`]).
-fn ir_neighbourhood(cfg: &ScenarioConfig, spec: &FormationSpec) -> Option<(usize, f64)> {
+/// The IR neighbourhood at the desired shape (O(N²) once at load, never in a step), `None`
+/// without the IR sensor: the interference range R, the most markers one receiver hears (its
+/// own included: the super-slots and code sets it takes to hear them all apart, so fewer means
+/// collisions for certain — the notes, [`advisories`]), and the most markers within 2R of one
+/// marker, itself included (every marker it could share a receiver with: that many super-slots
+/// and code sets let every marker hold one no receiver hears twice, as a greedy colouring shows
+/// — the sizing of `"auto"`, [`resolve_auto`]).
+struct IrNeighbourhood {
+    range_m: f64,
+    heard: usize,
+    conflicts: usize,
+}
+
+fn ir_neighbourhood(cfg: &ScenarioConfig, spec: &FormationSpec) -> Option<IrNeighbourhood> {
     let SensorSystem::Ir(ir) = relative_sensor(cfg, spec, 0) else {
         return None;
     };
     let range_m = ir.interference_range_m();
-    let r2 = range_m.powi(2);
-    let n = spec.pos_f.len();
-    let heard = (0..n)
-        .map(|i| {
-            (0..n)
-                .filter(|&j| (spec.pos_f[j] - spec.pos_f[i]).norm_squared() <= r2)
-                .count()
-        })
-        .max()
-        .unwrap_or(0);
-    Some((heard, range_m))
+    let within = |r: f64| {
+        let r2 = r * r;
+        let n = spec.pos_f.len();
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| (spec.pos_f[j] - spec.pos_f[i]).norm_squared() <= r2)
+                    .count()
+            })
+            .max()
+            .unwrap_or(0)
+    };
+    Some(IrNeighbourhood {
+        range_m,
+        heard: within(range_m),
+        conflicts: within(2.0 * range_m),
+    })
 }
 
 /// The scenario with every `"auto"` key sized (docs/CONTRACT.md): run once at load, after
 /// validation, so that the run, its `config_toml` and its `run_id` see numbers only.
 ///
 /// - `sensor.ir.channel.slots = "auto"`: the thesis's 60 slots while their super-slots (7 for 4
-///   beacons) hold the markers one receiver hears at the desired shape; else 2 × beacons × those
-///   markers, capped at the protocol's 64 super-slots (beyond, the markers' adaptive TDMA has to
-///   share, and the note says so).
+///   beacons) outnumber the markers any one marker could share a receiver with (those within
+///   twice the interference range at the desired shape, itself included); else 2 × beacons ×
+///   that many, capped at the protocol's 64 super-slots (beyond, the markers' adaptive TDMA has
+///   to find a sharing no receiver hears twice). Sizing to the markers one receiver hears is
+///   not enough: measured on a 100-UAV patch (docs/CONTRACT.md), 37 super-slots left it broken
+///   where 64 flew.
 /// - `sensor.ir.ids.codes = "auto"` (the default): with an `"auto"` channel, the thesis's 32
-///   codes while their colours (⌊32 / beacons⌋) cover those markers, else one colour per marker
-///   heard (at most 64), within the book at `d_min`; with a fixed channel the thesis's 32, so
+///   codes while their colours (⌊32 / beacons⌋) cover that many markers, else one colour per
+///   marker (at most 64), within the book at `d_min`; with a fixed channel the thesis's 32, so
 ///   that a channel set by hand keeps the thesis's book (and its note when undersized).
 /// - `sensor.ir.ids.d_min = "auto"` (the default): 4 (ours, docs/DEPARTURES.md) when that book
 ///   holds the codes, else the largest distance that does.
@@ -145,7 +163,7 @@ pub fn resolve_auto(cfg: &ScenarioConfig) -> ScenarioConfig {
     let spec = FormationSpec::from_config(&cfg.formation);
     let n = spec.pos_f.len();
     if wants {
-        let heard = ir_neighbourhood(cfg, &spec).map(|(h, _)| h).unwrap_or(0);
+        let heard = ir_neighbourhood(cfg, &spec).map_or(0, |h| h.conflicts);
         let nb = IrGeometry::design(&ir.geometry, cfg.vehicle.arm_m, &ir.rss)
             .beacons
             .len()
@@ -208,7 +226,7 @@ pub fn advisories(cfg: &ScenarioConfig) -> Vec<String> {
     let spec = FormationSpec::from_config(&cfg.formation);
     let n = spec.pos_f.len();
     let mut out = Vec::new();
-    if let Some((heard, range_m)) = ir_neighbourhood(cfg, &spec)
+    if let Some(IrNeighbourhood { range_m, heard, .. }) = ir_neighbourhood(cfg, &spec)
         && let SensorSystem::Ir(ir) = relative_sensor(cfg, &spec, 0)
     {
         let (slots, codes) = ir.channel_state();
@@ -478,18 +496,33 @@ mod tests {
             );
         }
         let mut c = ir_vs(100);
+        c.formation.graph = crate::control::formation::GraphKind::Nearest;
         assert_eq!(advisories(&c).len(), 3, "{:?}", advisories(&c));
         c.sensor.ir.channel.slots = OrAuto::Auto;
         c.steering.centre_estimate = CentreEstimate::Auto;
         assert!(advisories(&c).is_empty(), "{:?}", advisories(&c));
         let r = resolve_auto(&c);
         let spec = FormationSpec::from_config(&r.formation);
-        let (heard, _) = ir_neighbourhood(&r, &spec).unwrap();
-        assert!(heard > 7 && heard <= 64, "{heard}");
-        // 4 beacons × 2 slots per heard marker; one colour of 4 codes per heard marker.
-        assert_eq!(r.sensor.ir.channel.slots, OrAuto::Fixed(8 * heard as u32));
-        assert_eq!(r.sensor.ir.ids.codes, OrAuto::Fixed(4 * heard));
+        let h = ir_neighbourhood(&r, &spec).unwrap();
+        assert!(h.heard > 7 && h.conflicts > 64, "{} {}", h.heard, h.conflicts);
+        // The protocol's most: 64 super-slots of 4 beacons × 2 slots, 64 colours of 4 codes,
+        // which the book holds at d_min 2 (169 at 3–4) — the channel the scalability study sized
+        // by hand.
+        assert_eq!(r.sensor.ir.channel.slots, OrAuto::Fixed(512));
+        assert_eq!(r.sensor.ir.ids.codes, OrAuto::Fixed(256));
+        assert_eq!(r.sensor.ir.ids.d_min, OrAuto::Fixed(2));
         assert_eq!(r.steering.centre_estimate, CentreEstimate::Exact);
+        // A 25-UAV patch: every marker within twice the interference range of every other, one
+        // super-slot and one colour each, and the book at d_min 4 holds 100 codes.
+        let mut m = c.clone();
+        m.formation.n_uav = 25;
+        let r25 = resolve_auto(&m);
+        let h25 = ir_neighbourhood(&r25, &FormationSpec::from_config(&r25.formation)).unwrap();
+        assert_eq!(h25.conflicts, 25);
+        assert_eq!(r25.sensor.ir.channel.slots, OrAuto::Fixed(200));
+        assert_eq!(r25.sensor.ir.ids.codes, OrAuto::Fixed(100));
+        assert_eq!(r25.sensor.ir.ids.d_min, OrAuto::Fixed(4));
+        assert!(advisories(&m).is_empty(), "{:?}", advisories(&m));
         assert_eq!(r.validate(), Ok(()));
         // Resolving twice changes nothing; a sensor other than IR keeps the thesis's channel.
         assert_eq!(resolve_auto(&r), r);

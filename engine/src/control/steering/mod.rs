@@ -124,6 +124,7 @@ pub struct SteeringConfig {
     pub link: external::link::Link,
     /// Virtual structure: each UAV's estimate of the formation centre (`printed` as Eqs
     /// 5.27/5.29, or `exact`: measured neighbour + its known offset).
+    /// Domain: `"printed"`, `"exact"` or `"auto"` (`printed` up to six UAVs, `exact` beyond; resolved at load).
     pub centre_estimate: CentreEstimate,
     /// Virtual structure: compare each relative velocity v_ij of the k_v consensus (Eqs
     /// 4.9–4.10) with the commanded rigid motion ω_f × x_ij (ω_f = u_wfz, x_ij measured) instead
