@@ -110,7 +110,8 @@ pub const BEYOND_THESIS: &[Departure] = &[
         name: "IR code distance (the reproduction keeps 4: 5 gives 18 codes, fewer than 32)",
         key: Some("sensor.ir.ids.d_min"),
         thesis: "32 codes at rotational Hamming distance ≥ 5 (L12190)",
-        ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes",
+        ours: "d_min = 4 (169 codes, the first 32 used); ≥ 5 gives at most 18 codes; \
+               \"auto\" (the default) is 4 whenever that book holds the codes",
         engine_default: "4",
         reproduction: "4",
         addition: "4",

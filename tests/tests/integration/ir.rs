@@ -327,3 +327,66 @@ fn a_fifty_uav_lattice_channel_converges_before_operate_and_never_collides_after
     );
     assert!(end.heard > op.heard);
 }
+
+/// Issue 24: one word sizes the IR channel for a large formation. `slots = "auto"` on
+/// s724_scenario1 grown to 100 UAVs resolves to the channel the notes ask for (64 super-slots,
+/// 64 code sets of 4 at d_min 2, the known-offset centre estimate), and no note is left; the
+/// same word at the thesis's sizes resolves to the thesis's channel (the same run id, so the
+/// same outputs); an explicit channel too small keeps its note.
+#[test]
+fn one_word_sizes_the_ir_channel_and_keeps_the_thesis_channel_at_its_sizes() {
+    use engine::auto::OrAuto;
+    use engine::control::steering::CentreEstimate;
+    let big = ["formation.n_uav=100", "sensor.ir.channel.slots=auto"];
+    let c = load_scenario("s724_scenario1", &big);
+    assert_eq!(c.sensor.ir.channel.slots, OrAuto::Fixed(512));
+    assert_eq!(c.sensor.ir.ids.codes, OrAuto::Fixed(256));
+    assert_eq!(c.sensor.ir.ids.d_min, OrAuto::Fixed(2));
+    assert_eq!(c.steering.centre_estimate, CentreEstimate::Exact);
+    assert!(
+        engine::sim::advisories(&c).is_empty(),
+        "{:?}",
+        engine::sim::advisories(&c)
+    );
+    let without = load_scenario("s724_scenario1", &["formation.n_uav=100"]);
+    let notes = engine::sim::advisories(&without);
+    assert_eq!(notes.len(), 2, "{notes:?}");
+    assert!(notes[0].contains("sensor.ir.channel.slots"), "{}", notes[0]);
+    let explicit = load_scenario(
+        "s724_scenario1",
+        &["formation.n_uav=100", "sensor.ir.channel.slots=120"],
+    );
+    let notes = engine::sim::advisories(&explicit);
+    assert!(
+        notes.iter().any(|n| n.contains("15 super-slots")),
+        "{notes:?}"
+    );
+    for n in 2..=6 {
+        let set = format!("formation.n_uav={n}");
+        let thesis = load_scenario("s724_scenario1", &[&set]);
+        let auto = load_scenario("s724_scenario1", &[&set, "sensor.ir.channel.slots=auto"]);
+        assert_eq!(thesis, auto, "N = {n}");
+        assert_eq!(
+            experiments::runid::run_id(&thesis, 3),
+            experiments::runid::run_id(&auto, 3)
+        );
+        assert_eq!(thesis.sensor.ir.channel.slots, OrAuto::Fixed(60));
+        assert_eq!(thesis.steering.centre_estimate, CentreEstimate::Printed);
+    }
+}
+
+/// The one-word 100-UAV IR run flies Scenario 1's whole script without breaking (measured:
+/// M1 mean 0.30 m, no contact, seed 0); about a minute of CPU, so not in CI.
+#[test]
+#[ignore = "100 UAVs on IR for 120 s"]
+fn one_word_100_uav_ir_run_flies() {
+    let c = load_scenario(
+        "s724_scenario1",
+        &["formation.n_uav=100", "sensor.ir.channel.slots=auto"],
+    );
+    let rec = experiments::runner::run_scenario(&c, 0, &Default::default());
+    let row = rec.run.expect("a row");
+    assert_eq!(row.status.as_str(), "ok", "{:?}", row.error);
+    assert!(!row.broke, "broke at {:?}", row.time_to_break_s);
+    assert!(row.m1_mean_m < 0.5, "M1 mean {}", row.m1_mean_m);
+}
