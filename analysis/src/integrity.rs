@@ -25,7 +25,7 @@ use arrow_array::{
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::AnalysisError;
-use crate::load::table_files;
+use crate::files::table_files;
 use crate::schema::{Table, runs as rc};
 
 /// The Parquet key-value metadata key holding the plan fingerprint of the sweep that wrote a
@@ -397,7 +397,7 @@ fn compare(
 
 /// The plan fingerprint in DIR's `manifest.json` (or any shard manifest), if any.
 pub fn manifest_fingerprint(dir: &Path) -> Option<String> {
-    crate::load::manifest_paths(dir).iter().find_map(|m| {
+    crate::files::manifest_paths(dir).iter().find_map(|m| {
         let text = std::fs::read_to_string(m).ok()?;
         let v: serde_json::Value = serde_json::from_str(&text).ok()?;
         v["plan"]["fingerprint"].as_str().map(str::to_string)

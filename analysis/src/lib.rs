@@ -4,7 +4,7 @@
 //! read the same thing; the plots use the engine's own configuration types to read a run's
 //! resolved scenario (`config_toml`: desired geometry, obstacles, goals), not its simulation.
 //!
-//! Data flows one way: [`schema`] names the columns; [`load`] (and [`plots::data`] for what only
+//! Data flows one way: [`schema`] names the columns; [`files`] lists a dataset's files; [`load`] (and [`plots::data`] for what only
 //! the figures need) reads the tables into rows; [`aggregate`], [`camera_table`] and
 //! [`ir_table`] turn rows into statistics, [`stats`] tests the differences between them,
 //! [`measured`] keeps measured figures apart from modelled constants; [`report`], [`plots`],
@@ -14,6 +14,7 @@
 
 pub mod aggregate;
 pub mod camera_table;
+pub mod files;
 pub mod integrity;
 pub mod ir_table;
 pub mod load;

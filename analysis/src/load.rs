@@ -19,6 +19,8 @@ use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::AnalysisError;
+use crate::files::manifest_paths;
+pub use crate::files::table_files;
 use crate::schema::{Column, Table, runs as rc, segments as sc};
 
 /// A swept value, ordered numerically where it is a number.
@@ -142,29 +144,6 @@ pub struct Runs {
     pub warnings: Vec<String>,
 }
 
-/// The final (non-hidden) Parquet files of `DIR/<table>/`, sorted; empty when there are none.
-pub fn table_files(dir: &Path, table: Table) -> Result<Vec<PathBuf>, AnalysisError> {
-    let d = dir.join(table.dir_name());
-    let entries = match std::fs::read_dir(&d) {
-        Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => return Err(AnalysisError::Io { path: d, source }),
-    };
-    let mut files: Vec<PathBuf> = entries
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| {
-            let n = p
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            !n.starts_with('.') && n.ends_with(".parquet")
-        })
-        .collect();
-    files.sort();
-    Ok(files)
-}
-
 /// Every record batch of one Parquet file.
 pub fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, AnalysisError> {
     let fmt = |message: String| AnalysisError::Format {
@@ -214,26 +193,6 @@ pub fn read_columns(path: &Path, columns: &[&Column]) -> Result<Vec<RecordBatch>
     reader
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| fmt_err(path, e.to_string()))
-}
-
-/// DIR's manifests in the order they are consulted: `manifest.json`, then every shard's
-/// `manifest-K-of-N.json` by name.
-pub(crate) fn manifest_paths(dir: &Path) -> Vec<PathBuf> {
-    let mut manifests = vec![dir.join("manifest.json")];
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        let mut shard: Vec<PathBuf> = entries
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| {
-                p.file_name()
-                    .map(|n| n.to_string_lossy())
-                    .is_some_and(|n| n.starts_with("manifest-") && n.ends_with(".json"))
-            })
-            .collect();
-        shard.sort();
-        manifests.extend(shard);
-    }
-    manifests
 }
 
 /// The swept keys of a dataset: the `axes` of its manifest (`manifest.json`, else any shard's

@@ -15,7 +15,7 @@ pub use crate::sensors::camera::config::{
 };
 pub use crate::sensors::config::{SensorConfig, SensorKind};
 pub use crate::sensors::ideal::IdealSensorConfig;
-pub use crate::sim::timeline::{Command, Condition, TimelineEvent, default_timeline};
+pub use crate::sim::script::{Command, Condition, TimelineEvent, default_timeline};
 pub use crate::world::CourseConfig;
 use serde::{Deserialize, Serialize};
 

@@ -23,6 +23,7 @@
 
 mod build;
 mod faults;
+pub mod script;
 mod sensing;
 mod steering;
 pub mod timeline;

@@ -210,7 +210,13 @@ pub fn run(a: ScalabilityArgs) -> Result<u8, CliError> {
     sections.push(timing_section(&timing, total_s, jobs, a.quick));
     print!("{}", analysis::report::comparison_text(&sections));
     let report_dir = out.join("report");
-    match analysis::scalability::write_report(&runs, &sections, &dirs, &report_dir, !a.no_plots) {
+    match analysis::scalability::report::write_report(
+        &runs,
+        &sections,
+        &dirs,
+        &report_dir,
+        !a.no_plots,
+    ) {
         Ok(_) => eprintln!("wrote {}", report_dir.join("report.md").display()),
         Err(e) => {
             eprintln!("error: {e}");

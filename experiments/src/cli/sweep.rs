@@ -15,13 +15,14 @@ use super::{CliError, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK};
 use crate::manifest::{AxisInfo, PlanInfo, Provenance, SweepCounts, SweepManifest, rfc3339_utc};
 use crate::output::{DatasetWriter, SweptType};
 use crate::record::SweptValue;
-use crate::sweep::dataset::{self, DirError, Shard};
+use crate::sweep::dataset;
 use crate::sweep::exec::{self, ExecParams};
 use crate::sweep::lock::{self, Role};
 use crate::sweep::plan::{SweepPlan, describe_cell};
 use crate::sweep::progress::{Progress, format_duration};
 use crate::sweep::quarantine;
 use crate::sweep::recheck::Written;
+use crate::sweep::{DirError, Shard};
 
 /// Arguments of `formation sweep`.
 #[derive(Debug, Args)]

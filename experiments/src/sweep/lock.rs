@@ -26,7 +26,7 @@ use std::io::{self, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
 
-use super::dataset::{DirError, Shard};
+use super::dir::{DirError, Shard};
 use crate::manifest::rfc3339_utc;
 
 /// Set in the environment, every writer behaves as on a file system without locks: a test hook

@@ -4,6 +4,7 @@
 //! shards and finalized ([`dataset`]).
 
 pub mod dataset;
+pub mod dir;
 pub mod exec;
 pub mod lock;
 pub mod plan;
@@ -11,5 +12,5 @@ pub mod progress;
 pub mod quarantine;
 pub mod recheck;
 
-pub use dataset::{DirError, Shard};
+pub use dir::{DirError, Shard};
 pub use plan::{SweepMode, SweepPlan};

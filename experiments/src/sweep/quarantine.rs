@@ -14,7 +14,7 @@ use std::time::SystemTime;
 
 use analysis::integrity::{self, Expect, Offender, Survey};
 
-use super::dataset::DirError;
+use super::dir::DirError;
 use super::lock;
 use crate::manifest::{host_name, rfc3339_utc};
 use crate::output::{self, OutputError, Table};

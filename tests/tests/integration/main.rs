@@ -2,6 +2,7 @@
 //! instead of one per file): `cargo test --release -p formation-tests -- camera::` runs a subject.
 
 mod camera;
+mod house;
 mod ir;
 mod robustness;
 mod thesis;
