@@ -1,14 +1,16 @@
-//! The command timeline (§6.1.1's operator): the script's types — [`Command`], [`Condition`],
-//! [`TimelineEvent`], [`default_timeline`] — and, at run time, the cursor that fires each event
-//! when it is due and applies it to the UAVs' state machines and to the steering layer.
+//! The command timeline (§6.1.1's operator) at run time: the cursor that fires each event of the
+//! script ([`super::script`]: [`Command`], [`Condition`], [`TimelineEvent`],
+//! [`default_timeline`], re-exported here) when it is due and applies it to the UAVs' state
+//! machines and to the steering layer.
 //!
 //! Conditions are the operator's decision, taken from what the experimenter sees (the truth); their
 //! outcome reaches the UAVs only as commands.
 
+pub use super::script::{Command, Condition, TimelineEvent, default_timeline};
 use super::{SimEvent, Simulation, all_operating, all_tracked, true_m1};
 use crate::autopilot::FlightCommand;
-use crate::issue::ConfigIssue;
 use nalgebra::Vector3;
+<<<<<<< HEAD
 use serde::{Deserialize, Serialize};
 
 /// A command of the §6.1.1 command set (thesis L8050–8110).
@@ -185,6 +187,8 @@ pub fn default_timeline() -> Vec<TimelineEvent> {
         TimelineEvent::at(3.0, Command::Formation),
     ]
 }
+=======
+>>>>>>> a8016f8
 
 /// The script at run time: the next event to fire, when the last one fired, and the clock of the
 /// `converged` condition.

@@ -3,6 +3,7 @@
 
 mod camera;
 mod fuzz;
+mod house;
 mod ir;
 mod robustness;
 mod thesis;
