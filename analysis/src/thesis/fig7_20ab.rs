@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 
+use super::claims::{Measured, judge};
 use super::{Claim, LF, PAIRED_T, VS, Verdict, by_seed, f, m2_counts, pm, pooled, slug};
 use crate::aggregate::M2Counts;
 use crate::load::{Run, Value};
@@ -129,34 +130,31 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
         .map(|c| format!("{} (n = {})", cell_name(c), c.diff.n))
         .collect();
     let note = super::paired_note("the per-run M1 mean", &exceptions, &untestable);
-    out.push(Claim {
-        source: "Fig 7.20a/b, L10503".into(),
-        claim: format!("Scenario 1 ({label}): VS has lower M1 than LF for every N and ψ_b"),
-        thesis: "every cell".into(),
-        ours: format!(
+    out.push(judge(
+        "s1_vs_below_lf_every_cell",
+        Measured::new(format!(
             "VS below LF resolved in {} of {} testable cells, reversed in {} ({PAIRED_T}, \
              {seeds} seeds per cell)",
             count(Resolution::Holds),
             res.len(),
             count(Resolution::Reversed)
-        ),
-        verdict: Resolution::all(res.iter().copied()).into(),
-        note,
-    });
+        ))
+        .tests(res.iter().copied())
+        .var("label", label)
+        .var("detail", note),
+    ));
     // The same ordering over all cells at once: one pair per (N, ψ_b, seed).
     let parts: Vec<(Vec<f64>, usize)> = both
         .iter()
         .map(|c| stats::differences(&c.lf_seeds, &c.vs_seeds))
         .collect();
     let all = Paired::pooled(&parts);
-    out.push(Claim {
-        source: "Fig 7.20a/b, L10503".into(),
-        claim: format!("Scenario 1 ({label}): VS has lower M1 than LF, over all cells"),
-        thesis: "VS below LF".into(),
-        ours: all.describe(3, " m"),
-        verdict: all.resolution().into(),
-        note: format!("{PAIRED_T}: Δ = LF − VS, one pair per N, ψ_b and seed"),
-    });
+    out.push(judge(
+        "s1_vs_below_lf_pooled",
+        Measured::new(all.describe(3, " m"))
+            .tests([all.resolution()])
+            .var("label", label),
+    ));
     // ψ_b degrades integrity in both modes (the uncertainty profile of Fig 7.20b): per mode, the
     // per-seed difference of M1 between the largest ψ_b and ψ_b = 0 at the same N, pooled over N.
     let psis: Vec<f64> = {
@@ -181,21 +179,18 @@ pub(super) fn s1_claims(label: &str, cells: &[S1Cell], out: &mut Vec<Claim>) {
         };
         let lf = trend(&|c| &c.lf_seeds);
         let vs = trend(&|c| &c.vs_seeds);
-        out.push(Claim {
-            source: "Fig 7.20b".into(),
-            claim: format!("Scenario 1 ({label}): M1 grows with ψ_b in both modes"),
-            thesis: "grows (bars)".into(),
-            ours: format!(
+        out.push(judge(
+            "s1_m1_grows_with_psi_b",
+            Measured::new(format!(
                 "LF {}; VS {} (ψ_b {lo}° → {hi}°)",
                 lf.describe(3, " m"),
                 vs.describe(3, " m")
-            ),
-            verdict: Resolution::all([lf.resolution(), vs.resolution()]).into(),
-            note: format!(
-                "{PAIRED_T}: Δ = M1(ψ_b {hi}°) − M1(ψ_b {lo}°) per seed at the same N, pooled \
-                 over N"
-            ),
-        });
+            ))
+            .tests([lf.resolution(), vs.resolution()])
+            .var("label", label)
+            .var("lo", lo.to_string())
+            .var("hi", hi.to_string()),
+        ));
     }
 }
 

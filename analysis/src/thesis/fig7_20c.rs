@@ -4,11 +4,12 @@
 
 use std::collections::BTreeMap;
 
-use super::{Claim, LF, PAIRED_T, THESIS, VS, Verdict, f, m2_counts, pct, pm, slug};
+use super::claims::{Measured, judge};
+use super::{Claim, LF, VS, Verdict, f, m2_counts, pct, pm, slug};
 use crate::aggregate::{M2Counts, SegmentStats as SegStat};
 use crate::load::{Run, SegmentRow};
 use crate::report::Section;
-use crate::stats::{Paired, Proportion, Resolution};
+use crate::stats::{PAIRED_T, Paired, Proportion, Resolution};
 use crate::tables::{Align, Table};
 
 /// Per-segment statistics of one mode's ok runs, by segment name (segments no run entered are
@@ -81,6 +82,15 @@ fn weakest(tests: &[(String, Paired)]) -> (Resolution, Option<&(String, Paired)>
     (res, pick)
 }
 
+/// "; untestable: …", or nothing.
+fn untestable_note(untestable: &[String]) -> String {
+    if untestable.is_empty() {
+        String::new()
+    } else {
+        format!("; untestable: {}", untestable.join(", "))
+    }
+}
+
 fn describe_weakest(w: Option<&(String, Paired)>) -> String {
     w.map(|(k, p)| format!("weakest: {k} {}", p.describe(3, " m")))
         .unwrap_or_else(|| "no testable comparison".into())
@@ -98,38 +108,13 @@ pub(super) fn s2_claims_and_table(
     let (ml, mv) = (m2_counts(&lf), m2_counts(&vs));
     if ml.runs > 0 && mv.runs > 0 {
         // The thesis's two numbers, each against our Wilson interval.
-        let (pl, pv) = (
-            Proportion::new(ml.failures(), ml.runs),
-            Proportion::new(mv.failures(), mv.runs),
-        );
-        let (jv, jl) = (
-            pv.judge(THESIS::M2_VS_PCT / 100.0),
-            pl.judge(THESIS::M2_LF_PCT / 100.0),
-        );
-        let outside: Vec<&str> = [("VS", jv), ("LF", jl)]
-            .iter()
-            .filter(|x| x.1 != Resolution::Holds)
-            .map(|x| x.0)
-            .collect();
-        out.push(Claim {
-            source: "§7.2.4, L10536".into(),
-            claim: format!("Scenario 2 ({label}): M2 of VS vs LF"),
-            thesis: format!("VS {} %, LF {} %", THESIS::M2_VS_PCT, THESIS::M2_LF_PCT),
-            ours: format!("VS {}; LF {}", pct(&mv), pct(&ml)),
-            verdict: Resolution::all([jv, jl]).into(),
-            note: format!(
-                "Wilson 95 % intervals over every run with a row (diverged and panicked runs \
-                 are failures); the thesis ran about 10 runs per mode{}",
-                if outside.is_empty() {
-                    String::new()
-                } else {
-                    format!(
-                        "; the thesis's value lies outside ours for {}",
-                        outside.join(", ")
-                    )
-                }
-            ),
-        });
+        out.push(judge(
+            "s2_m2",
+            Measured::new(format!("VS {}; LF {}", pct(&mv), pct(&ml)))
+                .proportion("VS", Proportion::new(mv.failures(), mv.runs))
+                .proportion("LF", Proportion::new(ml.failures(), ml.runs))
+                .var("label", label),
+        ));
         // The ordering: per seed, LF's failure minus VS's (1, 0 or −1).
         let fails = |rs: &[&Run]| -> BTreeMap<u64, f64> {
             let mut m = BTreeMap::new();
@@ -142,17 +127,12 @@ pub(super) fn s2_claims_and_table(
             m
         };
         let d = Paired::of(&fails(&lf), &fails(&vs));
-        out.push(Claim {
-            source: "§7.2.4, L10536".into(),
-            claim: format!("Scenario 2 ({label}): VS fails integrity less often than LF"),
-            thesis: "25 % < 41.5 %".into(),
-            ours: d.describe(2, ""),
-            verdict: d.resolution().into(),
-            note: format!(
-                "{PAIRED_T}: Δ = LF failed − VS failed (1/0) per seed; diverged and panicked \
-                 runs are failures"
-            ),
-        });
+        out.push(judge(
+            "s2_vs_fails_less",
+            Measured::new(d.describe(2, ""))
+                .tests([d.resolution()])
+                .var("label", label),
+        ));
     }
     let sl = seg_stats(runs, segs, LF);
     let sv = seg_stats(runs, segs, VS);
@@ -177,26 +157,26 @@ pub(super) fn s2_claims_and_table(
         .filter(|(_, p)| !p.testable())
         .map(|(k, p)| format!("{k} (n = {})", p.n))
         .collect();
-    out.push(Claim {
-        source: "Fig 7.20c, L10515".into(),
-        claim: format!("Scenario 2 ({label}): VS has lower M1 than LF on every segment"),
-        thesis: "every segment".into(),
-        ours: format!(
+    let ex: Vec<String> = diff
+        .iter()
+        .filter(|(_, p)| p.testable() && p.resolution() != Resolution::Holds)
+        .map(|(k, p)| format!("{k}: {}", p.describe(3, " m")))
+        .collect();
+    out.push(judge(
+        "s2_vs_below_lf_every_segment",
+        Measured::new(format!(
             "VS below LF resolved on {} of {} testable segments, reversed on {} ({PAIRED_T})",
             count(Resolution::Holds),
             res.len(),
             count(Resolution::Reversed)
+        ))
+        .tests(res.iter().copied())
+        .var("label", label)
+        .var(
+            "detail",
+            super::paired_note("the segment's time-mean M1", &ex, &untestable),
         ),
-        verdict: Resolution::all(res.iter().copied()).into(),
-        note: {
-            let ex: Vec<String> = diff
-                .iter()
-                .filter(|(_, p)| p.testable() && p.resolution() != Resolution::Holds)
-                .map(|(k, p)| format!("{k}: {}", p.describe(3, " m")))
-                .collect();
-            super::paired_note("the segment's time-mean M1", &ex, &untestable)
-        },
-    });
+    ));
     // "when passing through curve2 and the clutter, the leader-follower approach performs
     // worst" (Fig 7.20c, L10517): in LF's runs, each of the two above every other segment.
     let tops: Vec<&String> = names
@@ -220,30 +200,18 @@ pub(super) fn s2_claims_and_table(
         let mut ranked: Vec<(&String, f64)> = sl.iter().map(|(k, v)| (k, v.m1_mean_m)).collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
         let top2: Vec<&str> = ranked.iter().take(2).map(|x| x.0.as_str()).collect();
-        let mut note = format!(
-            "{PAIRED_T} within LF's runs: Δ = M1(curve2 or clutter) − M1(other segment), {} \
-             comparisons, all must resolve",
-            tests.len()
-        );
-        if !untestable.is_empty() {
-            note.push_str(&format!("; untestable: {}", untestable.join(", ")));
-        }
-        out.push(Claim {
-            source: "Fig 7.20c, L10517".into(),
-            claim: format!("Scenario 2 ({label}): LF is worst in curve2 and the clutter"),
-            thesis: "curve2, clutter".into(),
-            ours: format!(
+        out.push(judge(
+            "s2_lf_worst_curve2_clutter",
+            Measured::new(format!(
                 "LF's two worst by mean: {}; {}",
                 top2.join(", "),
                 describe_weakest(w)
-            ),
-            verdict: if tests.is_empty() {
-                Verdict::NotResolved
-            } else {
-                res.into()
-            },
-            note,
-        });
+            ))
+            .tests([res])
+            .var("label", label)
+            .var("comparisons", tests.len().to_string())
+            .var("untestable", untestable_note(&untestable)),
+        ));
     }
     // "During the bottleneck periods both approaches performed worst since the formation had to
     // be distorted" (Fig 7.20c, L10532): among the segments where the formation is still whole (no
@@ -268,27 +236,24 @@ pub(super) fn s2_claims_and_table(
             .map(|u| format!("LF {u}"))
             .chain(uv.iter().map(|u| format!("VS {u}")))
             .collect();
-        let mut note = format!(
-            "{PAIRED_T} within each mode's runs: Δ = M1(bottleneck) − M1(intact segment); \
-             intact = no run broke inside the segment"
-        );
-        if !untestable.is_empty() {
-            note.push_str(&format!("; untestable: {}", untestable.join(", ")));
-        }
-        out.push(Claim {
-            source: "Fig 7.20c, L10532".into(),
-            claim: format!("Scenario 2 ({label}): both modes are most distorted in the bottleneck"),
-            thesis: "both bad".into(),
-            ours: format!("LF {}; VS {}", describe_weakest(wl), describe_weakest(wv)),
-            verdict: if il.is_empty() || iv.is_empty() {
-                Verdict::NoData
-            } else if tl.is_empty() || tv.is_empty() {
-                Verdict::NotResolved
-            } else {
-                Resolution::all([rl, rv]).into()
-            },
-            note,
-        });
+        // Either mode without a testable comparison leaves the claim unresolved.
+        let tests = if tl.is_empty() || tv.is_empty() {
+            vec![Resolution::Unresolved]
+        } else {
+            vec![rl, rv]
+        };
+        out.push(judge(
+            "s2_bottleneck_both",
+            Measured::new(format!(
+                "LF {}; VS {}",
+                describe_weakest(wl),
+                describe_weakest(wv)
+            ))
+            .tests(tests)
+            .no_data(il.is_empty() || iv.is_empty())
+            .var("label", label)
+            .var("untestable", untestable_note(&untestable)),
+        ));
     }
     let headers = [
         "segment",

@@ -10,9 +10,12 @@
 //! points, not targets: the thesis found its simulation's errors smaller than its flights'
 //! (§7.3.3, L11088).
 //!
-//! Every figure is computed here from the `runs`, `segments`, `series` and `measurements`
-//! tables, which hold ground-truth metrics (MODEL §9); nothing is read from the thesis but the
-//! numbers quoted in [`THESIS`].
+//! The claims themselves — source, words, the thesis's figure, the kind of test, its bound, the
+//! metric it reads, the note — are one table, `claims.toml` ([`claims`]), which docs/CLAIMS.md
+//! prints; the modules here compute our side of each and [`claims::judge`] gives the verdict.
+//! Every figure is computed from the `runs`, `segments`, `series` and `measurements` tables,
+//! which hold ground-truth metrics (MODEL §9); nothing is read from the thesis but the figures
+//! of that table.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -25,6 +28,7 @@ use crate::stats::{PAIRED_T, Proportion, Resolution};
 use crate::tables::{Align, Table};
 
 mod ablation;
+pub mod claims;
 mod fig7_20ab;
 mod fig7_20c;
 mod gather;
@@ -38,31 +42,6 @@ use gather::{Found, gather};
 use reference::{ref_claims, ref_stats};
 
 pub use reference::RefStats;
-
-/// The thesis's numbers that the comparison quotes, with where they are written.
-pub mod thesis_figures {
-    /// Scenario 2 M2, virtual structure [%] (§7.2.4, L10534–10536).
-    pub const M2_VS_PCT: f64 = 25.0;
-    /// Scenario 2 M2, leader-follower [%] (§7.2.4, L10534–10536).
-    pub const M2_LF_PCT: f64 = 41.5;
-    /// §7.3.1, 2-UAV LF with the camera at 1.5 m: horizontal range error mean \[m\] (L10750).
-    pub const LF_CAM_RANGE_MEAN_M: f64 = 0.10;
-    /// Same, its standard deviation \[m\] (§7.3.1, L10750).
-    pub const LF_CAM_RANGE_STD_M: f64 = 0.162;
-    /// Same, elevation error mean \[deg\] (§7.3.1, L10766).
-    pub const LF_CAM_ELEV_MEAN_DEG: f64 = 0.0;
-    /// Same, elevation error std \[deg\] (§7.3.1, L10766).
-    pub const LF_CAM_ELEV_STD_DEG: f64 = 4.7;
-    /// §7.3.3, 2-UAV VS with IR at 2.26 m: horizontal range error mean \[m\] (L11132).
-    pub const VS_IR_RANGE_MEAN_M: f64 = 0.0;
-    /// Same, std \[m\] (§7.3.3, L11132).
-    pub const VS_IR_RANGE_STD_M: f64 = 0.272;
-    /// Same, elevation mean \[deg\] (§7.3.3, L11138).
-    pub const VS_IR_ELEV_MEAN_DEG: f64 = 2.0;
-    /// Same, elevation std \[deg\] (§7.3.3, L11138).
-    pub const VS_IR_ELEV_STD_DEG: f64 = 5.0;
-}
-use thesis_figures as THESIS;
 
 /// Scenario names the comparison recognises (the bundled scenario files' `name`).
 pub const SCENARIO1: &str = "s724_scenario1";
@@ -255,37 +234,16 @@ pub fn sections(dirs: &[PathBuf]) -> Result<Vec<Section>, AnalysisError> {
             .iter()
             .map(|(name, runs)| ablation::ablation_section(name, runs)),
     );
-    if found.s1.is_empty() {
-        claims.push(no_data(
-            "Fig 7.20a/b",
-            "Scenario 1: VS below LF in every cell",
-        ));
-    }
-    if found.s2.is_empty() {
-        claims.push(no_data(
-            "§7.2.4, L10536",
-            "Scenario 2: M2 25 % (VS) vs 41.5 % (LF)",
-        ));
-    }
-    for (seen, source, claim) in [
-        (
-            !found.s721.is_empty(),
-            "§7.2.1",
-            "baseline LF with the camera does not re-converge",
-        ),
-        (
-            !found.s722.is_empty(),
-            "§7.2.2",
-            "with aperture control the formation re-converges after every leader move",
-        ),
-        (
-            !found.s723.is_empty(),
-            "§7.2.3",
-            "VS at 1.0 m/s distorts much less than LF at 0.5 m/s",
-        ),
+    // A scenario without a dataset: its first claim, marked so.
+    for (seen, id) in [
+        (!found.s1.is_empty(), "s1_vs_below_lf_every_cell"),
+        (!found.s2.is_empty(), "s2_m2"),
+        (!found.s721.is_empty(), "s721_no_reconvergence"),
+        (!found.s722.is_empty(), "s722_reconverges"),
+        (!found.s723.is_empty(), "s723_vs_much_less"),
     ] {
         if !seen {
-            claims.push(no_data(source, claim));
+            claims.push(no_data(id));
         }
     }
     let mut t = Table {
@@ -408,11 +366,13 @@ fn evaluate(found: &Found) -> (Vec<Claim>, Vec<Section>) {
     (claims, detail)
 }
 
-fn no_data(source: &str, claim: &str) -> Claim {
+/// The row `id` where no dataset of its scenario was given.
+fn no_data(id: &str) -> Claim {
+    let row = claims::spec(id);
     Claim {
-        source: source.into(),
-        claim: claim.into(),
-        thesis: "-".into(),
+        source: row.source.clone(),
+        claim: row.claim.replace("{label}", "no dataset"),
+        thesis: row.thesis.clone(),
         ours: "-".into(),
         verdict: Verdict::NoData,
         note: "no dataset of this scenario given".into(),

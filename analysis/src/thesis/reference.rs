@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use super::{Claim, REF_LF_CAMERA, THESIS, Verdict, f};
+use super::claims::{Measured, judge};
+use super::{Claim, REF_LF_CAMERA, f};
 use crate::AnalysisError;
 use crate::aggregate;
 use crate::plots::data;
@@ -85,59 +86,27 @@ pub(super) fn ref_stats(
 /// The §7.3 reference claims (one pair per set-up found).
 pub(super) fn ref_claims(refs: &[(String, RefStats)], out: &mut Vec<Claim>) {
     for (scenario, s) in refs {
-        let (src, what, tr, ts, te, tes) = if scenario == REF_LF_CAMERA {
-            (
-                "§7.3.1, L10750/L10766",
-                "2-UAV LF, camera, 1.5 m (flights)",
-                THESIS::LF_CAM_RANGE_MEAN_M,
-                THESIS::LF_CAM_RANGE_STD_M,
-                THESIS::LF_CAM_ELEV_MEAN_DEG,
-                THESIS::LF_CAM_ELEV_STD_DEG,
-            )
+        let (range, elevation) = if scenario == REF_LF_CAMERA {
+            ("s731_range", "s731_elevation")
         } else {
-            (
-                "§7.3.3, L11132",
-                "2-UAV VS, IR, 2.26 m (flights)",
-                THESIS::VS_IR_RANGE_MEAN_M,
-                THESIS::VS_IR_RANGE_STD_M,
-                THESIS::VS_IR_ELEV_MEAN_DEG,
-                THESIS::VS_IR_ELEV_STD_DEG,
-            )
+            ("s733_range", "s733_elevation")
         };
-        // (quantity, the thesis's figure, ours, what it rests on): one reference claim each.
-        let pair = [
-            (
-                "horizontal range error",
-                format!("mean {tr:.2} m, σ {ts:.3} m"),
-                format!(
-                    "mean {} m, σ {} m ({} runs)",
-                    f(s.range_mean_m, 3),
-                    f(s.range_std_m, 3),
-                    s.runs
-                ),
-                "flights, not a target: the thesis's own simulation was tighter (L11088)",
-            ),
-            (
-                "elevation",
-                format!("mean {te:.1}°, σ {tes:.1}°"),
-                format!(
-                    "mean {}°, σ {}°",
-                    f(s.elev_mean_deg, 2),
-                    f(s.elev_std_deg, 2)
-                ),
-                "relative heights are 0 by design (MODEL §9)",
-            ),
-        ];
-        out.extend(
-            pair.into_iter()
-                .map(|(quantity, thesis, ours, note)| Claim {
-                    source: src.into(),
-                    claim: format!("{what}: {quantity}"),
-                    thesis,
-                    ours,
-                    verdict: Verdict::Reference,
-                    note: note.into(),
-                }),
-        );
+        out.push(judge(
+            range,
+            Measured::new(format!(
+                "mean {} m, σ {} m ({} runs)",
+                f(s.range_mean_m, 3),
+                f(s.range_std_m, 3),
+                s.runs
+            )),
+        ));
+        out.push(judge(
+            elevation,
+            Measured::new(format!(
+                "mean {}°, σ {}°",
+                f(s.elev_mean_deg, 2),
+                f(s.elev_std_deg, 2)
+            )),
+        ));
     }
 }

@@ -21,10 +21,11 @@ use std::path::Path;
 
 use engine::control::formation::FormationSpec;
 
-use super::{Claim, PAIRED_T, f};
+use super::claims::{Measured, judge};
+use super::{Claim, f};
 use crate::AnalysisError;
 use crate::plots::data::{self, Sample, Series};
-use crate::stats::{Bound, Paired, Resolution};
+use crate::stats::{Paired, Resolution};
 
 /// §7.2.1 scenario name.
 pub const S721: &str = "s721_baseline_camera";
@@ -361,23 +362,17 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
             .iter()
             .map(|r| r.square_err_after_first_move)
             .fold(f64::INFINITY, f64::min);
-        out.push(Claim {
-            source: "§7.2.1, L9890–9912".into(),
-            claim: "baseline LF with the camera does not re-converge after the leader moves".into(),
-            thesis: "range errors never converge".into(),
-            ours: format!(
+        out.push(judge(
+            "s721_no_reconvergence",
+            Measured::new(format!(
                 "square error from the first move on > 0.10 m on {above} of {} seeds; vs §7.2.2 \
                  at its pause ends {}",
                 s721.len(),
                 p.describe(3, " m")
-            ),
-            verdict: Resolution::all([p.resolution(), Bound::Above(0.10).judge(min)]).into(),
-            note: format!(
-                "{PAIRED_T}: Δ = s721 whole-square error (time mean from the first move) − s722's \
-                 at its pause ends, same seeds (same leader points); and every seed's above 0.10 \
-                 m (6.7 % of the edge, the behaviour test's bound)"
-            ),
-        });
+            ))
+            .tests([p.resolution()])
+            .value(min),
+        ));
         let ind = |rs: &[FovRun], f: fn(&FovRun) -> bool| {
             by_seed(rs, |r| r.seed, |r| if f(r) { 1.0 } else { 0.0 })
         };
@@ -386,11 +381,9 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         let pl = Paired::of(&ind(s721, lost), &ind(s722, lost));
         let pw = Paired::of(&ind(s721, wait), &ind(s722, wait));
         let count = |rs: &[FovRun], f: fn(&FovRun) -> bool| rs.iter().filter(|r| f(r)).count();
-        out.push(Claim {
-            source: "§7.2.1, L9900–9912, §6.1.1".into(),
-            claim: "baseline: neighbours leave the view and the followers hover".into(),
-            thesis: "neighbours lost; followers hover".into(),
-            ours: format!(
+        out.push(judge(
+            "s721_neighbours_lost",
+            Measured::new(format!(
                 "neighbour out of view and untracked on {} of {} seeds (s722: {} of {}); a \
                  follower waiting at the end on {} (s722: {}); lost {}; waiting {}",
                 count(s721, lost),
@@ -401,13 +394,9 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
                 count(s722, wait),
                 pl.describe(2, ""),
                 pw.describe(2, "")
-            ),
-            verdict: Resolution::all([pl.resolution(), pw.resolution()]).into(),
-            note: format!(
-                "{PAIRED_T}: Δ = s721 − s722 of a per-seed indicator (1 = it happened), same \
-                 seeds; both must resolve"
-            ),
-        });
+            ))
+            .tests([pl.resolution(), pw.resolution()]),
+        ));
     }
     if !s722.is_empty() {
         let pauses: usize = s722.iter().map(|r| r.pauses.len()).sum();
@@ -427,47 +416,34 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         };
         let m1 = all(0);
         let span = format!("{pauses} pauses of {} seeds", s722.len());
-        out.push(Claim {
-            source: "§7.2.2, L9955–10050, Fig 7.15".into(),
-            claim: "with aperture control the formation re-converges after every leader move"
-                .into(),
-            thesis: "converges after each move".into(),
-            ours: format!(
+        out.push(judge(
+            "s722_reconverges",
+            Measured::new(format!(
                 "worst pause-end M1 {} m over {span}; seeds without a completed pause {no_pause}, \
                  with a neighbour lost {lost}, with a follower waiting {wait}",
                 f(m1, 3)
-            ),
-            verdict: Resolution::all([Bound::Below(0.10).judge(m1), intact]).into(),
-            note: format!(
-                "{} m (6.7 % of the edge, the behaviour test's bound) on M1 over the last 2 s of \
-                 every pause; and no neighbour lost, no follower waiting, a pause on every seed",
-                Bound::Below(0.10).describe()
-            ),
-        });
+            ))
+            .value(m1)
+            .tests([intact]),
+        ));
         let da = all(1);
-        out.push(Claim {
-            source: "§7.2.2, Fig 7.16b".into(),
-            claim: "the apertures converge to their desired values".into(),
-            thesis: "α → α_d".into(),
-            ours: format!("worst pause-end |α − α_d| {}° over {span}", f(da, 2)),
-            verdict: Bound::Below(6.0).judge(da).into(),
-            note: format!(
-                "{}° (the behaviour test's bound; FOV half-width 45°), true geometry",
-                Bound::Below(6.0).describe()
-            ),
-        });
+        out.push(judge(
+            "s722_apertures",
+            Measured::new(format!(
+                "worst pause-end |α − α_d| {}° over {span}",
+                f(da, 2)
+            ))
+            .value(da),
+        ));
         let db = all(2);
-        out.push(Claim {
-            source: "§7.2.2, Fig 7.16a".into(),
-            claim: "the neighbours' bisector ends on the sensor direction".into(),
-            thesis: "bearings symmetric about β_s".into(),
-            ours: format!("worst pause-end bisector offset {}° over {span}", f(db, 2)),
-            verdict: Bound::Below(4.0).judge(db).into(),
-            note: format!(
-                "{}° (the behaviour test's bound), true geometry",
-                Bound::Below(4.0).describe()
-            ),
-        });
+        out.push(judge(
+            "s722_bisector",
+            Measured::new(format!(
+                "worst pause-end bisector offset {}° over {span}",
+                f(db, 2)
+            ))
+            .value(db),
+        ));
     }
 }
 
@@ -482,36 +458,28 @@ pub(super) fn steer_claims(runs: &[SteerRun], out: &mut Vec<Claim>) {
     let p = Paired::of(&m(&lf), &m(&vs));
     let mean = |rs: &[&SteerRun]| rs.iter().map(|r| r.m1_moving_m).sum::<f64>() / rs.len() as f64;
     let ratio = mean(&vs) / mean(&lf);
-    out.push(Claim {
-        source: "§7.2.3, L10190–10200".into(),
-        claim: "VS at 1.0 m/s distorts much less than LF at 0.5 m/s".into(),
-        thesis: "VS much lower M1 at twice the speed".into(),
-        ours: format!(
+    out.push(judge(
+        "s723_vs_much_less",
+        Measured::new(format!(
             "M1 while moving: VS {} m, LF {} m (ratio {}); LF − VS {}",
             f(mean(&vs), 3),
             f(mean(&lf), 3),
             f(ratio, 2),
             p.describe(3, " m")
-        ),
-        verdict: Resolution::all([p.resolution(), Bound::Below(0.7).judge(ratio)]).into(),
-        note: format!(
-            "{PAIRED_T} on the per-seed M1 time mean once the formation moves; and \"much\" as \
-             the behaviour test reads it, {} on the ratio of the means",
-            Bound::Below(0.7).describe()
-        ),
-    });
+        ))
+        .tests([p.resolution()])
+        .value(ratio),
+    ));
     let e = worst(vs.iter().map(|r| r.centre_err_max_m));
-    out.push(Claim {
-        source: "§7.2.3, L10136, Fig 7.18".into(),
-        claim: "the external system's centre estimate follows the formation centre".into(),
-        thesis: "measures the mean position".into(),
-        ours: format!("worst |ĉ − c| {} m over {} VS runs", f(e, 3), vs.len()),
-        verdict: Bound::Below(0.10).judge(e).into(),
-        note: format!(
-            "{} m (the behaviour test's bound), true centroid, once the formation moves",
-            Bound::Below(0.10).describe()
-        ),
-    });
+    out.push(judge(
+        "s723_centre_estimate",
+        Measured::new(format!(
+            "worst |ĉ − c| {} m over {} VS runs",
+            f(e, 3),
+            vs.len()
+        ))
+        .value(e),
+    ));
 }
 
 #[cfg(test)]

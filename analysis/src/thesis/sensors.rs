@@ -1,5 +1,5 @@
 //! The Table 7.1/7.2 and Fig 7.6 rows of the comparison: the thesis's figures beside ours, every
-//! accuracy figure measured from the `measurements` rows and judged by [`Bound`] (the thesis
+//! accuracy figure measured from the `measurements` rows and judged by its row's [`crate::stats::Bound`] in `claims.toml` (the thesis
 //! states them as bounds or single approximate values), the rates measured, the delays modelled.
 //!
 //! Both kinds are judged `modelled`: the delay is a configured constant the rows only echo (the
@@ -10,34 +10,11 @@
 
 use std::path::Path;
 
-use super::{Claim, Verdict, f};
+use super::claims::{Measured, judge};
+use super::{Claim, f};
 use crate::AnalysisError;
 use crate::report::camera_rows;
-use crate::stats::Bound;
 use crate::{camera_table, ir_table};
-
-/// One accuracy claim judged by `bound` on `value` (ours), printed as `ours`.
-fn bound_claim(
-    source: &str,
-    claim: &str,
-    thesis: &str,
-    (value, ours): (f64, String),
-    bound: Bound,
-    note: &str,
-) -> Claim {
-    Claim {
-        source: source.into(),
-        claim: claim.into(),
-        thesis: thesis.into(),
-        ours,
-        verdict: bound.judge(value).into(),
-        note: if note.is_empty() {
-            bound.describe()
-        } else {
-            format!("{}; {note}", bound.describe())
-        },
-    }
-}
 
 /// The rate and delay claims of the characterisation data in `dir` (none without it).
 pub(super) fn sensor_claims(dir: &Path) -> Result<Vec<Claim>, AnalysisError> {
@@ -59,27 +36,18 @@ pub(super) fn sensor_claims(dir: &Path) -> Result<Vec<Claim>, AnalysisError> {
 pub(super) fn camera_claims(rows: &[camera_table::CameraMeasurement]) -> Vec<Claim> {
     let t = camera_table::table_7_1(&camera_table::per_position(rows));
     vec![
-        Claim {
-            source: "Table 7.1, §7.1.1.2, L8846–8848".into(),
-            claim: "camera measuring frequency".into(),
-            thesis: "20 Hz (one neighbour), 17 Hz (two)".into(),
-            ours: format!(
+        judge(
+            "camera_rate",
+            Measured::new(format!(
                 "measured {} Hz (one marker; mean over {} positions of detections per second)",
                 f(t.rate_hz, 1),
                 t.rate_positions
-            ),
-            verdict: Verdict::Modelled,
-            note: "set by the modelled frame-processing time (50–60 ms): checks the model".into(),
-        },
-        Claim {
-            source: "Table 7.1, §7.1.1.2, L8852".into(),
-            claim: "camera measuring delay".into(),
-            thesis: "≈ 150 ms".into(),
-            ours: format!("modelled: {} ms", f(1e3 * t.delay_s, 0)),
-            verdict: Verdict::Modelled,
-            note: "sensor.camera.delay_ms, configured; not measured (no delivery time in the data)"
-                .into(),
-        },
+            )),
+        ),
+        judge(
+            "camera_delay",
+            Measured::new(format!("modelled: {} ms", f(1e3 * t.delay_s, 0))),
+        ),
     ]
 }
 
@@ -88,111 +56,57 @@ pub(super) fn ir_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
     let t = ir_table::table7_2(rows, 0.1);
     let s = ir_table::summary(&t, 3.0);
     vec![
-        Claim {
-            source: "Table 7.2, §7.1.2, L9468".into(),
-            claim: "IR measuring frequency".into(),
-            thesis: "80 Hz (designed 83 Hz)".into(),
-            ours: format!(
+        judge(
+            "ir_rate",
+            Measured::new(format!(
                 "measured {} Hz mean, {} Hz min (detections per second over {} positions)",
                 f(s.rate_mean_hz, 1),
                 f(s.rate_min_hz, 1),
                 s.poses
-            ),
-            verdict: Verdict::Modelled,
-            note: "set by the modelled slot schedule (sensor.ir.channel): checks the model".into(),
-        },
-        Claim {
-            source: "Table 7.2, §7.1.2, L9472–9473".into(),
-            claim: "IR measuring delay".into(),
-            thesis: "< 50 ms".into(),
-            ours: format!("modelled: {} ms", f(1e3 * t.latency_s, 0)),
-            verdict: Verdict::Modelled,
-            note: "sensor.ir.channel.latency_s, configured; not measured (no delivery time in \
-                   the data)"
-                .into(),
-        },
+            )),
+        ),
+        judge(
+            "ir_delay",
+            Measured::new(format!("modelled: {} ms", f(1e3 * t.latency_s, 0))),
+        ),
     ]
 }
-
-/// The note of every Table 7.1 accuracy row: the simulated real camera's pixel noise is set so
-/// that its range errors meet this table, so agreement there is a calibration.
-const CAMERA_FITTED: &str = "the real camera's pixel noise is [fitted] to Table 7.1's range \
-                             errors (sensor.camera): a calibration, not evidence";
 
 /// Table 7.1's accuracy rows and Fig 7.6 (Eq 5.6), from the static grid of the real camera.
 pub(super) fn camera_accuracy_claims(rows: &[camera_table::CameraMeasurement]) -> Vec<Claim> {
     let st = camera_table::per_position(rows);
     let t = camera_table::table_7_1(&st);
-    let q = "worst position's 99.7 % quantile of |error|";
-    let src = "Table 7.1, §7.1.1.2";
+    let worst_mean = |worst: f64, mean: f64, unit: &str, d: usize| {
+        format!("{}{unit} (mean {}{unit})", f(worst, d), f(mean, d))
+    };
     let mut out = vec![
-        bound_claim(
-            src,
-            "camera range error up to 3 m",
-            "< 0.20 m",
-            (
-                t.range_max_m,
-                format!(
-                    "{} m (mean {} m)",
-                    f(t.range_max_m, 3),
-                    f(t.range_mean_m, 3)
-                ),
-            ),
-            Bound::Below(0.20),
-            &format!("{q}, nominal attitude; {CAMERA_FITTED}"),
+        judge(
+            "camera_range_3m",
+            Measured::new(worst_mean(t.range_max_m, t.range_mean_m, " m", 3)).value(t.range_max_m),
         ),
-        bound_claim(
-            src,
-            "camera range error at 3.5 m",
-            "≈ 0.28 m",
-            (t.range_max_far_m, format!("{} m", f(t.range_max_far_m, 3))),
-            Bound::About(0.28),
-            &format!("{q} beyond 3 m, nominal attitude; {CAMERA_FITTED}"),
+        judge(
+            "camera_range_3_5m",
+            Measured::new(format!("{} m", f(t.range_max_far_m, 3))).value(t.range_max_far_m),
         ),
-        bound_claim(
-            src,
-            "camera bearing error",
-            "< 5°",
-            (
-                t.bearing_max_deg,
-                format!(
-                    "{}° (mean {}°)",
-                    f(t.bearing_max_deg, 2),
-                    f(t.bearing_mean_deg, 2)
-                ),
-            ),
-            Bound::Below(5.0),
-            &format!("{q} up to 3 m, every attitude"),
+        judge(
+            "camera_bearing",
+            Measured::new(worst_mean(t.bearing_max_deg, t.bearing_mean_deg, "°", 2))
+                .value(t.bearing_max_deg),
         ),
-        bound_claim(
-            src,
-            "camera elevation error",
-            "< 2°",
-            (
+        judge(
+            "camera_elevation",
+            Measured::new(worst_mean(
                 t.elevation_max_deg,
-                format!(
-                    "{}° (mean {}°)",
-                    f(t.elevation_max_deg, 2),
-                    f(t.elevation_mean_deg, 2)
-                ),
-            ),
-            Bound::Below(2.0),
-            &format!("{q} up to 3 m, every attitude"),
+                t.elevation_mean_deg,
+                "°",
+                2,
+            ))
+            .value(t.elevation_max_deg),
         ),
-        bound_claim(
-            src,
-            "camera attitude (relative yaw) error",
-            "< 15°",
-            (
-                t.attitude_max_deg,
-                format!(
-                    "{}° (mean {}°)",
-                    f(t.attitude_max_deg, 2),
-                    f(t.attitude_mean_deg, 2)
-                ),
-            ),
-            Bound::Below(15.0),
-            &format!("{q} up to 2.5 m"),
+        judge(
+            "camera_attitude",
+            Measured::new(worst_mean(t.attitude_max_deg, t.attitude_mean_deg, "°", 2))
+                .value(t.attitude_max_deg),
         ),
     ];
     // Fig 7.6: the measured maxima "follow well the behaviour" of Eq 5.6 (L8965), whose range
@@ -224,25 +138,16 @@ pub(super) fn camera_accuracy_claims(rows: &[camera_table::CameraMeasurement]) -
         ratio.iter().copied().fold(f64::INFINITY, f64::min),
         ratio.iter().copied().fold(f64::NEG_INFINITY, f64::max),
     );
-    out.push(bound_claim(
-        "Fig 7.6, Eq 5.6, L8965",
-        "camera range error grows as Eq 5.6 predicts (∝ e²)",
-        "follows Eq 5.6",
-        (
-            slope,
-            format!(
-                "log-log slope {} over {} ranges; measured / Eq 5.6 (δp = 2.5 px) {}–{}",
-                f(slope, 2),
-                pts.len(),
-                f(rmin, 2),
-                f(rmax, 2)
-            ),
-        ),
-        Bound::About(2.0),
-        &format!(
-            "slope of ln(worst 99.7 % |Δrange|) on ln(range), nominal positions; f = 220 px, \
-             l = 0.28 m; {CAMERA_FITTED}"
-        ),
+    out.push(judge(
+        "camera_fig7_6",
+        Measured::new(format!(
+            "log-log slope {} over {} ranges; measured / Eq 5.6 (δp = 2.5 px) {}–{}",
+            f(slope, 2),
+            pts.len(),
+            f(rmin, 2),
+            f(rmax, 2)
+        ))
+        .value(slope),
     ));
     out
 }
@@ -284,24 +189,17 @@ pub(super) fn calibration_claim(seeds: u64) -> Claim {
         el.iter().copied().fold(f64::NEG_INFINITY, f64::max),
     );
     let ratio = r.iter().map(|x| x.2 / x.1).fold(f64::NAN, f64::max);
-    bound_claim(
-        "§7.1.2.1, Fig 7.7, L9190–9200",
-        "calibration recovers a receiver mounted at 55° (design 45°)",
-        "estimated 59° (4° off)",
-        (
-            worst,
-            format!(
-                "estimated {}–{}° over {} rigs (worst {}° off); RMS RSS error after / before ≤ {}",
-                f(lo, 1),
-                f(hi, 1),
-                el.len(),
-                f(worst, 1),
-                f(ratio, 2)
-            ),
-        ),
-        Bound::Below(5.0),
-        "on the worst rig's |estimate − 55°|, the engine test's bound (the thesis's 59° is 4° \
-         off); Algorithm 1 run at report time on simulated rig data (400 RSS pairs, 2 % noise)",
+    judge(
+        "ir_calibration",
+        Measured::new(format!(
+            "estimated {}–{}° over {} rigs (worst {}° off); RMS RSS error after / before ≤ {}",
+            f(lo, 1),
+            f(hi, 1),
+            el.len(),
+            f(worst, 1),
+            f(ratio, 2)
+        ))
+        .value(worst),
     )
 }
 
@@ -310,8 +208,6 @@ pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
     let t = ir_table::table7_2(rows, 0.1);
     let healthy = |p: &ir_table::PoseStats| !ir_table::in_damaged_zone(p.bearing_deg);
     let up_to = |e: f64| move |p: &ir_table::PoseStats| p.elevation_deg <= e + 1e-9;
-    let q = "worst position's 99.7 % quantile of |error| after 0.1 s of settling, ranges ≤ 3 m";
-    let src = "Table 7.2, §7.1.2";
     let (range, n) = ir_worst(&t, |_| true, |p| p.range.q997);
     let (rel, _) = ir_worst(&t, |_| true, |p| p.range.q997 / p.range_m);
     let (b45, n45) = ir_worst(&t, |p| healthy(p) && up_to(45.0)(p), |p| p.bearing.q997);
@@ -336,91 +232,46 @@ pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
     };
     let (att_q, _) = ir_worst(&t, up_to(45.0), |p| p.attitude.q997);
     let moving = t.moving_velocity.mean;
+    let over = |x: f64, n: usize| format!("{}° over {n} positions", f(x, 2));
+    let att_max = att_q.max(t.moving_attitude_max_deg);
     vec![
-        bound_claim(
-            src,
-            "IR range error (absolute)",
-            "< 0.20 m",
-            (range, format!("{} m over {n} positions", f(range, 3))),
-            Bound::Below(0.20),
-            q,
+        judge(
+            "ir_range",
+            Measured::new(format!("{} m over {n} positions", f(range, 3))).value(range),
         ),
-        bound_claim(
-            src,
-            "IR range error (relative to range)",
-            "≤ 10 %",
-            (rel, format!("{} %", f(100.0 * rel, 1))),
-            Bound::AtMost(0.10),
-            &format!("{q}; as a fraction"),
+        judge(
+            "ir_range_relative",
+            Measured::new(format!("{} %", f(100.0 * rel, 1))).value(rel),
         ),
-        bound_claim(
-            src,
-            "IR bearing error, healthy receivers, elevation ≤ 45°",
-            "< 5°",
-            (b45, format!("{}° over {n45} positions", f(b45, 2))),
-            Bound::Below(5.0),
-            &format!("{q}; outside the damaged 225° ± 45° zone"),
+        judge("ir_bearing_45", Measured::new(over(b45, n45)).value(b45)),
+        judge(
+            "ir_bearing_steep",
+            Measured::new(over(b_steep, n_steep)).value(b_steep),
         ),
-        bound_claim(
-            src,
-            "IR bearing error, healthy receivers, elevation 60–75°",
-            "< 5° (no elevation limit printed)",
-            (
-                b_steep,
-                format!("{}° over {n_steep} positions", f(b_steep, 2)),
-            ),
-            Bound::Below(5.0),
-            &format!(
-                "{q}; bearing degrades as 1/cos(elevation) and no receiver faces up, so the \
-                 thesis's bound is tested where it is hardest"
-            ),
+        judge(
+            "ir_bearing_damaged",
+            Measured::new(over(b_dmg, n_dmg)).value(b_dmg),
         ),
-        bound_claim(
-            src,
-            "IR bearing error, damaged section",
-            "≤ 15°",
-            (b_dmg, format!("{}° over {n_dmg} positions", f(b_dmg, 2))),
-            Bound::AtMost(15.0),
-            &format!("{q}; 225° ± 45°, elevation ≤ 45°"),
+        judge(
+            "ir_elevation",
+            Measured::new(format!("{}°", f(elev, 2))).value(elev),
         ),
-        bound_claim(
-            src,
-            "IR elevation error",
-            "< 10°",
-            (elev, format!("{}°", f(elev, 2))),
-            Bound::Below(10.0),
-            q,
+        judge(
+            "ir_attitude_mean",
+            Measured::new(format!("{}°", f(att_mean, 2))).value(att_mean),
         ),
-        bound_claim(
-            src,
-            "IR attitude error, mean",
-            "≈ 10°",
-            (att_mean, format!("{}°", f(att_mean, 2))),
-            Bound::About(10.0),
-            "mean over positions ≤ 3 m, elevation ≤ 45°, of the per-position mean |Δψ_ij|",
+        judge(
+            "ir_attitude_max",
+            Measured::new(format!(
+                "static {}°, moving max {}°",
+                f(att_q, 2),
+                f(t.moving_attitude_max_deg, 2)
+            ))
+            .value(att_max),
         ),
-        bound_claim(
-            src,
-            "IR attitude error, static 99.7 % and moving max",
-            "< 23.5°",
-            (
-                att_q.max(t.moving_attitude_max_deg),
-                format!(
-                    "static {}°, moving max {}°",
-                    f(att_q, 2),
-                    f(t.moving_attitude_max_deg, 2)
-                ),
-            ),
-            Bound::Below(23.5),
-            &format!("{q}, elevation ≤ 45°; the moving marker's largest |Δψ_ij| over a full turn"),
-        ),
-        bound_claim(
-            src,
-            "IR relative velocity error (moving marker)",
-            "< 0.4 m/s",
-            (moving, format!("mean {} m/s", f(moving, 3))),
-            Bound::Below(0.4),
-            "mean tracker ‖Δv‖ of the moving marker",
+        judge(
+            "ir_velocity",
+            Measured::new(format!("mean {} m/s", f(moving, 3))).value(moving),
         ),
     ]
 }
@@ -428,6 +279,7 @@ pub(super) fn ir_accuracy_claims(rows: &[ir_table::MeasRow]) -> Vec<Claim> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::thesis::Verdict;
 
     #[test]
     fn delays_are_modelled_rates_measured_and_neither_is_reproduced() {
