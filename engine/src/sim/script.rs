@@ -56,9 +56,11 @@ pub enum Condition {
 pub struct TimelineEvent {
     /// Earliest time \[s\].
     #[serde(default)]
+    /// Domain: [0, 1e6].
     pub t_s: f64,
     /// Wait after the previous event fired \[s\].
     #[serde(default)]
+    /// Domain: [0, 1e6].
     pub delay_s: f64,
     /// Condition to wait for.
     #[serde(default)]
@@ -70,12 +72,15 @@ pub struct TimelineEvent {
     pub uav: Option<usize>,
     /// `vgoto` velocity in the UAV's flying frame, or `fgoto` (u_vfx, u_vfy, ·) [m/s].
     #[serde(default)]
+    /// Domain: each in [−10, 10].
     pub v_mps: [f64; 3],
     /// `vgoto` / `fgoto` yaw rate [deg/s].
     #[serde(default)]
+    /// Domain: [−3600, 3600].
     pub yaw_rate_dps: f64,
     /// `vgoto` / `fgoto` height \[m\]; none keeps the current one.
     #[serde(default)]
+    /// Domain: [0, 1000] when set.
     pub z_m: Option<f64>,
     /// With `when`: the longest the operator waits for the condition once the event's time and
     /// delay have passed \[s\]; the event then fires anyway and a `<command>_timed_out` event is
@@ -84,6 +89,7 @@ pub struct TimelineEvent {
     /// a bound set for 6 UAVs; an experimenter would start the manoeuvre once the shape has
     /// formed, not wait out the run\].
     #[serde(default)]
+    /// Domain: [0, 1e6] when set, only with `when`.
     pub timeout_s: Option<f64>,
 }
 
@@ -108,18 +114,25 @@ impl TimelineEvent {
     /// is checked by the root.
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut v = Vec::new();
-        if !(self.t_s.is_finite() && self.t_s >= 0.0) {
+        if !(self.t_s >= 0.0 && self.t_s <= 1.0e6) {
             v.push(ConfigIssue::new(
                 "t_s",
-                "a time ≥ 0 s",
+                "a time in 0..=1e6 s",
                 self.t_s.to_string(),
             ));
         }
+        if !(self.delay_s >= 0.0 && self.delay_s <= 1.0e6) {
+            v.push(ConfigIssue::new(
+                "delay_s",
+                "a delay in 0..=1e6 s",
+                self.delay_s.to_string(),
+            ));
+        }
         if let Some(to) = self.timeout_s {
-            if !(to.is_finite() && to >= 0.0) {
+            if !(to >= 0.0 && to <= 1.0e6) {
                 v.push(ConfigIssue::new(
                     "timeout_s",
-                    "a time ≥ 0 s",
+                    "a time in 0..=1e6 s",
                     to.to_string(),
                 ));
             } else if self.when.is_none() {
@@ -135,6 +148,22 @@ impl TimelineEvent {
                 "v_mps",
                 "a velocity with components in −10..=10 m/s",
                 format!("{:?}", self.v_mps),
+            ));
+        }
+        if !(self.yaw_rate_dps.abs() <= 3600.0) {
+            v.push(ConfigIssue::new(
+                "yaw_rate_dps",
+                "a yaw rate in −3600..=3600 deg/s",
+                self.yaw_rate_dps.to_string(),
+            ));
+        }
+        if let Some(z) = self.z_m
+            && !(z >= 0.0 && z <= 1.0e3)
+        {
+            v.push(ConfigIssue::new(
+                "z_m",
+                "a height in 0..=1000 m (or leave it out)",
+                z.to_string(),
             ));
         }
         v
