@@ -75,3 +75,11 @@ pub enum AnalysisError {
     #[error("{}: no runs/*.parquet files (is this a dataset directory?)", .0.display())]
     NotADataset(std::path::PathBuf),
 }
+
+impl AnalysisError {
+    /// Wraps an I/O error on `path` (for `map_err`).
+    pub fn io_at(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> AnalysisError + use<> {
+        let path = path.to_owned();
+        move |source| AnalysisError::Io { path, source }
+    }
+}

@@ -29,10 +29,7 @@ pub fn write_report(
     out: &Path,
     plots: bool,
 ) -> Result<Vec<PathBuf>, AnalysisError> {
-    let io = |path: &Path| {
-        let path = path.to_owned();
-        move |source| AnalysisError::Io { path, source }
-    };
+    let io = AnalysisError::io_at;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let mut files = Vec::new();
     let prefix = |i: usize, r: &Report| {

@@ -212,36 +212,28 @@ pub(super) fn s1_table(label: &str, cells: &[S1Cell]) -> Section {
         "ok runs LF/VS",
     ];
     let csv_headers = [
-        "n_uav",
-        "psi_b_deg",
-        "lf_m1_mean_m",
-        "lf_m1_std_m",
-        "vs_m1_mean_m",
-        "vs_m1_std_m",
-        "lf_minus_vs_mean_m",
-        "lf_minus_vs_ci_low_m",
-        "lf_minus_vs_ci_high_m",
-        "pairs",
-        "vs_below_lf",
-        "lf_m1_max_mean_m",
-        "vs_m1_max_mean_m",
-        "lf_follow_speed_ratio",
-        "lf_follow_turn_ratio",
-        "vs_follow_speed_ratio",
-        "vs_follow_turn_ratio",
-        "lf_m2_fail",
-        "lf_m2_runs",
-        "lf_diverged",
-        "lf_panicked",
-        "vs_m2_fail",
-        "vs_m2_runs",
-        "vs_diverged",
-        "vs_panicked",
-    ];
+        &["n_uav", "psi_b_deg"][..],
+        super::MODES_CSV,
+        &[
+            "lf_follow_speed_ratio",
+            "lf_follow_turn_ratio",
+            "vs_follow_speed_ratio",
+            "vs_follow_turn_ratio",
+            "lf_m2_fail",
+            "lf_m2_runs",
+            "lf_diverged",
+            "lf_panicked",
+            "vs_m2_fail",
+            "vs_m2_runs",
+            "vs_diverged",
+            "vs_panicked",
+        ],
+    ]
+    .concat();
     let mut t = Table {
         headers: headers.map(String::from).to_vec(),
         align: vec![Align::Right; headers.len()],
-        csv_headers: csv_headers.map(String::from).to_vec(),
+        csv_headers: csv_headers.iter().map(|h| h.to_string()).collect(),
         ..Default::default()
     };
     for c in cells {

@@ -272,24 +272,11 @@ pub(super) fn s2_claims_and_table(
             a[0] = Align::Left;
             a
         },
-        csv_headers: [
-            "segment",
-            "lf_m1_mean_m",
-            "lf_m1_std_m",
-            "vs_m1_mean_m",
-            "vs_m1_std_m",
-            "lf_minus_vs_mean_m",
-            "lf_minus_vs_ci_low_m",
-            "lf_minus_vs_ci_high_m",
-            "pairs",
-            "vs_below_lf",
-            "lf_m1_max_mean_m",
-            "vs_m1_max_mean_m",
-            "lf_runs",
-            "vs_runs",
-        ]
-        .map(String::from)
-        .to_vec(),
+        csv_headers: [&["segment"][..], super::MODES_CSV, &["lf_runs", "vs_runs"]]
+            .concat()
+            .iter()
+            .map(|h| h.to_string())
+            .collect(),
         ..Default::default()
     };
     // Course order: by the earliest mean entry time is not in these stats; the names sort.

@@ -52,6 +52,22 @@ pub const REF_LF_CAMERA: &str = "s731_lf_camera_2uav";
 /// §7.3.3 reference set-up.
 pub const REF_VS_IR: &str = "s733_vs_ir_2uav";
 
+/// The CSV columns of an LF-against-VS row (Fig 7.20a/b per cell, Fig 7.20c per segment): each
+/// mode's pooled M1, the paired difference, its verdict and each mode's mean M1 maximum.
+const MODES_CSV: &[&str] = &[
+    "lf_m1_mean_m",
+    "lf_m1_std_m",
+    "vs_m1_mean_m",
+    "vs_m1_std_m",
+    "lf_minus_vs_mean_m",
+    "lf_minus_vs_ci_low_m",
+    "lf_minus_vs_ci_high_m",
+    "pairs",
+    "vs_below_lf",
+    "lf_m1_max_mean_m",
+    "vs_m1_max_mean_m",
+];
+
 const LF: &str = "leader_follower";
 const VS: &str = "virtual_structure";
 /// How a claim fares, by the test its row names ([`crate::stats`]).

@@ -16,6 +16,7 @@ pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod scalability;
+pub mod study;
 pub mod sweep;
 
 /// Exit status: everything ok.

@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use clap::Args;
 
-use super::sweep::SweepArgs;
+use super::study::{StudyArgs, sweeps_dir};
 use super::{CliError, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK};
 use analysis::report::Section;
 use analysis::tables::{Align, Table};
@@ -33,18 +33,9 @@ pub struct ReproduceArgs {
     /// Fewer seeds and cells: the pipeline in minutes, not the statistics.
     #[arg(long)]
     pub quick: bool,
-    /// Output root [default: results/reproduce, or results/reproduce-quick].
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Parallel runs [default: all cores, or SLURM_CPUS_PER_TASK].
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Tables only, no plots.
-    #[arg(long)]
-    pub no_plots: bool,
-    /// No progress bars.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Where, how many at once, what to draw.
+    #[command(flatten)]
+    pub study: StudyArgs,
 }
 
 /// One study: a bundled sweep and how `--quick` reduces it.
@@ -171,24 +162,6 @@ pub const STUDIES: &[Study] = &[
         seeds: None,
     },
 ];
-
-/// `sweeps/` next to the sources the binary was built from, else under the current directory.
-pub(super) fn sweeps_dir() -> Result<PathBuf, CliError> {
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for d in [
-        manifest.parent().unwrap_or(manifest).join("sweeps"),
-        PathBuf::from("sweeps"),
-    ] {
-        if d.join("fig7_20_scenario1.toml").is_file() {
-            return Ok(d);
-        }
-    }
-    Err(CliError::Usage(
-        "cannot find the bundled sweeps (sweeps/fig7_20_scenario1.toml): run from the \
-         repository root"
-            .into(),
-    ))
-}
 
 /// The sweep `study` runs, written under `dir` when it is not the bundled file as is: the
 /// quick variant (seeds and axes replaced) and the "beyond the thesis" variant (named
@@ -336,15 +309,8 @@ fn timing_section(t: &[Timing], total_s: f64, jobs: usize, quick: bool) -> Secti
 pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
     let clock = Instant::now();
     let sweeps = sweeps_dir()?;
-    let out = a.out.clone().unwrap_or_else(|| {
-        PathBuf::from("results").join(if a.quick {
-            "reproduce-quick"
-        } else {
-            "reproduce"
-        })
-    });
-    let jobs =
-        super::sweep::resolve_jobs(a.jobs, |k| std::env::var(k).ok()).map_err(CliError::Usage)?;
+    let out = a.study.out_root("reproduce", a.quick);
+    let jobs = a.study.jobs()?;
     // Validate every sweep before running any, so a broken definition costs nothing.
     let mut files = Vec::new();
     for s in STUDIES {
@@ -361,26 +327,11 @@ pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
     let mut worst = EXIT_OK;
     for (s, file) in STUDIES.iter().zip(files) {
         let dir = out.join(s.sweep);
-        if !a.quiet {
+        if !a.study.quiet {
             eprintln!("== {} — {}", s.sweep, s.what);
         }
         let t0 = Instant::now();
-        let code = super::sweep::run(SweepArgs {
-            sweep: file,
-            out: Some(dir.clone()),
-            jobs: Some(jobs),
-            shard: None,
-            shards: None,
-            resume: true,
-            retry_failed: false,
-            force: false,
-            dry_run: false,
-            finalize: false,
-            quiet: a.quiet,
-            sets: Vec::new(),
-            batch_runs: 64,
-            batch_seconds: 5.0,
-        })?;
+        let code = super::sweep::run(a.study.sweep(file, &dir, jobs))?;
         let wall_s = t0.elapsed().as_secs_f64();
         let (runs, sim_s, run_wall_s) = match analysis::load::load_runs(&dir) {
             Ok(r) => (
@@ -390,7 +341,7 @@ pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
             ),
             Err(_) => (0, 0.0, 0.0),
         };
-        if !a.quiet {
+        if !a.study.quiet {
             eprintln!("   {runs} runs, {wall_s:.1} s wall");
         }
         timings.push(Timing {
@@ -421,7 +372,7 @@ pub fn run(a: ReproduceArgs) -> Result<u8, CliError> {
     }
     print!("{}", analysis::report::comparison_text(&comparison));
     let report_dir = out.join("report");
-    match analysis::report::write_report(&reports, &comparison, &report_dir, !a.no_plots) {
+    match analysis::report::write_report(&reports, &comparison, &report_dir, !a.study.no_plots) {
         Ok(_) => eprintln!("wrote {}", report_dir.join("report.md").display()),
         Err(e) => {
             eprintln!("error: {e}");

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use clap::Args;
 
-use super::sweep::SweepArgs;
+use super::study::StudyArgs;
 use super::{CliError, EXIT_INTERRUPTED, EXIT_OK};
 use analysis::report::Section;
 use analysis::tables::{Align, Table};
@@ -33,18 +33,9 @@ pub struct ScalabilityArgs {
     /// 2 seeds and N ≤ 50: the pipeline in about a minute, not the statistics.
     #[arg(long)]
     pub quick: bool,
-    /// Output root [default: results/scalability, or results/scalability-quick].
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Parallel runs [default: all cores, or SLURM_CPUS_PER_TASK].
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Tables only, no plots.
-    #[arg(long)]
-    pub no_plots: bool,
-    /// No progress bars.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Where, how many at once, what to draw.
+    #[command(flatten)]
+    pub study: StudyArgs,
     /// Run nothing: report on what `DIR/scalability_*/` already holds (a partial study).
     #[arg(long)]
     pub report_only: bool,
@@ -138,16 +129,9 @@ fn timing_section(
 /// Runs `formation scalability`.
 pub fn run(a: ScalabilityArgs) -> Result<u8, CliError> {
     let clock = Instant::now();
-    let sweeps = super::reproduce::sweeps_dir()?;
-    let out = a.out.clone().unwrap_or_else(|| {
-        PathBuf::from("results").join(if a.quick {
-            "scalability-quick"
-        } else {
-            "scalability"
-        })
-    });
-    let jobs =
-        super::sweep::resolve_jobs(a.jobs, |k| std::env::var(k).ok()).map_err(CliError::Usage)?;
+    let sweeps = super::study::sweeps_dir()?;
+    let out = a.study.out_root("scalability", a.quick);
+    let jobs = a.study.jobs()?;
     let mut files = Vec::new();
     for s in SWEEPS {
         let src = sweeps.join(format!("{s}.toml"));
@@ -164,34 +148,19 @@ pub fn run(a: ScalabilityArgs) -> Result<u8, CliError> {
     let mut dirs = Vec::new();
     for (s, file) in SWEEPS.iter().zip(files) {
         let dir = out.join(s);
-        if !a.quiet {
+        if !a.study.quiet {
             eprintln!("== {s}");
         }
         let t0 = Instant::now();
         let code = if a.report_only {
             EXIT_OK
         } else {
-            super::sweep::run(SweepArgs {
-                sweep: file,
-                out: Some(dir.clone()),
-                jobs: Some(jobs),
-                shard: None,
-                shards: None,
-                resume: true,
-                retry_failed: false,
-                force: false,
-                dry_run: false,
-                finalize: false,
-                quiet: a.quiet,
-                sets: Vec::new(),
-                batch_runs: 64,
-                batch_seconds: 5.0,
-            })?
+            super::sweep::run(a.study.sweep(file, &dir, jobs))?
         };
         let wall = t0.elapsed().as_secs_f64();
         let rows = analysis::scalability::load(&dir).unwrap_or_default();
         let vs: f64 = rows.iter().map(|r| r.sim_time_s * r.n_uav as f64).sum();
-        if !a.quiet {
+        if !a.study.quiet {
             eprintln!("   {} runs, {wall:.1} s wall", rows.len());
         }
         timing.push((s.to_string(), rows.len(), wall, vs));
@@ -215,7 +184,7 @@ pub fn run(a: ScalabilityArgs) -> Result<u8, CliError> {
         &sections,
         &dirs,
         &report_dir,
-        !a.no_plots,
+        !a.study.no_plots,
     ) {
         Ok(_) => eprintln!("wrote {}", report_dir.join("report.md").display()),
         Err(e) => {

@@ -27,6 +27,25 @@ enum Tok {
     Punct(char),
 }
 
+/// At `c[i]`, the prefix of a raw or byte string (r"…", r#"…"#, b"…", br"…", br#"…"#): the
+/// index of its opening quote, whether it is raw, and its `#` count.
+fn string_prefix(c: &[char], i: usize) -> Option<(usize, bool, usize)> {
+    let ch = c[i];
+    if ch != 'r' && ch != 'b' {
+        return None;
+    }
+    let mut j = i + 1;
+    if ch == 'b' && c.get(j) == Some(&'r') {
+        j += 1;
+    }
+    let raw = ch == 'r' || j > i + 1;
+    let mut h = 0;
+    while raw && c.get(j + h) == Some(&'#') {
+        h += 1;
+    }
+    (c.get(j + h) == Some(&'"')).then_some((j + h, raw, h))
+}
+
 /// Tokenises `src` into (token, line) pairs, dropping comments, string/char literals and
 /// lifetimes' quotes: only the shape the import parser needs.
 fn tokens(src: &str) -> Vec<(Tok, usize)> {
@@ -88,29 +107,8 @@ fn tokens(src: &str) -> Vec<(Tok, usize)> {
             }
         } else if ch == '"' {
             i = skip_str(i + 1, false, 0, &mut line);
-        } else if (ch == 'r' || ch == 'b') && (next == '"' || next == '#' || next == 'r') && {
-            // r"…", r#"…"#, b"…", br"…", br#"…"#
-            let mut j = i + 1;
-            if ch == 'b' && c.get(j) == Some(&'r') {
-                j += 1;
-            }
-            let raw = ch == 'r' || j > i + 1;
-            let mut h = 0;
-            while raw && c.get(j + h) == Some(&'#') {
-                h += 1;
-            }
-            c.get(j + h) == Some(&'"') && (raw || h == 0)
-        } {
-            let mut j = i + 1;
-            if ch == 'b' && c.get(j) == Some(&'r') {
-                j += 1;
-            }
-            let raw = ch == 'r' || j > i + 1;
-            let mut h = 0;
-            while raw && c.get(j + h) == Some(&'#') {
-                h += 1;
-            }
-            i = skip_str(j + h + 1, raw, h, &mut line);
+        } else if let Some((open, raw, h)) = string_prefix(&c, i) {
+            i = skip_str(open + 1, raw, h, &mut line);
         } else if ch == '\'' {
             // A char literal ('x', '\n', '\u{..}') or a lifetime ('a).
             if next == '\\' {
@@ -195,6 +193,11 @@ struct Reference {
     line: usize,
 }
 
+/// Whether a path starting with `s` is one this test follows.
+fn rooted(s: &str) -> bool {
+    s == "crate" || s == "super" || s == "self"
+}
+
 /// The file's `mod name;` declarations (with whether each is `#[cfg(test)]`) and its
 /// `crate::` / `super::` / `self::` references outside `#[cfg(test)]` modules: a file's tests
 /// may reach anywhere in the crate without making the file depend on it.
@@ -233,7 +236,16 @@ fn scan(src: &str, module: &[String]) -> (Vec<(String, bool)>, Vec<Reference>) {
     };
     let mut k = 0;
     while k < t.len() {
-        let in_test = inline.iter().any(|(_, _, test)| *test);
+        // A reference from inside a `#[cfg(test)]` module is not an edge.
+        let push = |refs: &mut Vec<Reference>, inline: &[(String, usize, bool)], path, line| {
+            if !inline.iter().any(|(_, _, test)| *test) {
+                refs.push(Reference {
+                    at: at(inline),
+                    path,
+                    line,
+                });
+            }
+        };
         match &t[k] {
             Tok::Punct('{') => depth += 1,
             Tok::Punct('}') => {
@@ -260,23 +272,15 @@ fn scan(src: &str, module: &[String]) -> (Vec<(String, bool)>, Vec<Reference>) {
                     .find(|&e| t[e] == Tok::Punct(';'))
                     .unwrap_or(t.len());
                 for path in use_paths(&t[k + 1..end]) {
-                    if !in_test
-                        && path
-                            .first()
-                            .is_some_and(|s| s == "crate" || s == "super" || s == "self")
-                    {
-                        refs.push(Reference {
-                            at: at(&inline),
-                            path,
-                            line: toks[k].1,
-                        });
+                    if path.first().is_some_and(|s| rooted(s)) {
+                        push(&mut refs, &inline, path, toks[k].1);
                     }
                 }
                 k = end;
                 continue;
             }
             Tok::Ident(s)
-                if (s == "crate" || s == "super" || s == "self")
+                if rooted(s)
                     && t.get(k + 1) == Some(&Tok::Sep)
                     && !matches!(
                         k.checked_sub(1).map(|p| &t[p]),
@@ -292,13 +296,7 @@ fn scan(src: &str, module: &[String]) -> (Vec<(String, bool)>, Vec<Reference>) {
                     }
                     e += 2;
                 }
-                if !in_test {
-                    refs.push(Reference {
-                        at: at(&inline),
-                        path,
-                        line: toks[k].1,
-                    });
-                }
+                push(&mut refs, &inline, path, toks[k].1);
                 k = e;
                 continue;
             }
