@@ -34,7 +34,7 @@ use crate::load::{col, nullable, opt, read_columns, table_files};
 use crate::report::Section;
 use crate::schema::{Column, Table as DataTable, runs as rc};
 use crate::stats::{PAIRED_T, Paired, Proportion, Resolution};
-use crate::tables::{Align, Table};
+use crate::tables::Table;
 
 /// The M1 threshold of "holds the formation" \[m\] [chosen: the bound the study's brief sets
 /// for the 50- and 100-UAV formations, a third of the 1.7 m spacing].
@@ -305,13 +305,7 @@ fn mode_short(m: &str) -> &str {
 }
 
 fn table(headers: &[&str], left: usize) -> Table {
-    Table {
-        headers: headers.iter().map(|h| h.to_string()).collect(),
-        align: (0..headers.len())
-            .map(|i| if i < left { Align::Left } else { Align::Right })
-            .collect(),
-        ..Default::default()
-    }
+    Table::new(headers, left)
 }
 
 /// Every run of the study's datasets in `dirs`.

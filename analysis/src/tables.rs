@@ -10,6 +10,19 @@ pub enum Align {
     Right,
 }
 
+impl Table {
+    /// An empty table with `headers`, the first `left` columns text, the rest numbers.
+    pub fn new(headers: &[&str], left: usize) -> Table {
+        Table {
+            headers: headers.iter().map(|h| h.to_string()).collect(),
+            align: (0..headers.len())
+                .map(|i| if i < left { Align::Left } else { Align::Right })
+                .collect(),
+            ..Default::default()
+        }
+    }
+}
+
 /// A table: a header row and data rows of the same width.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Table {

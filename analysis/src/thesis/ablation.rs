@@ -14,7 +14,7 @@ use super::{PAIRED_T, by_seed, follow_text, m2_counts, pct, pm, pooled, slug};
 use crate::load::{Run, Runs, Value};
 use crate::report::Section;
 use crate::stats::Paired;
-use crate::tables::{Align, Table};
+use crate::tables::Table;
 
 /// The factor of each cell — "thesis's laws", the switch whose value differs from its
 /// reference value, or "all N on" — and its context (the other swept values).
@@ -109,19 +109,7 @@ pub(super) fn ablation_section(name: &str, runs: &Runs) -> Section {
         "follow: achieved / commanded",
         "ok runs",
     ];
-    let mut t = Table {
-        headers: headers.map(String::from).to_vec(),
-        align: vec![
-            Align::Left,
-            Align::Left,
-            Align::Right,
-            Align::Right,
-            Align::Right,
-            Align::Right,
-            Align::Right,
-        ],
-        ..Default::default()
-    };
+    let mut t = Table::new(&headers, 2);
     for ((context, rank, f), rs) in &groups {
         let (m, s, ok) = pooled(rs);
         let d = if *rank == 0 {

@@ -25,7 +25,7 @@ use clap::Args;
 use super::study::{StudyArgs, sweeps_dir};
 use super::{CliError, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK};
 use analysis::report::Section;
-use analysis::tables::{Align, Table};
+use analysis::tables::Table;
 
 /// Arguments of `formation reproduce`.
 #[derive(Debug, Args)]
@@ -182,14 +182,7 @@ fn study_sweep(src: &Path, study: &Study, dir: &Path, quick: bool) -> Result<Pat
     if let Some(n) = seeds {
         t.insert("seeds".into(), toml::Value::Integer(n as i64));
     }
-    if let Some(toml::Value::String(s)) = t.get("scenario").cloned() {
-        let abs = src.parent().unwrap_or(Path::new(".")).join(s);
-        let abs = abs.canonicalize().unwrap_or(abs);
-        t.insert(
-            "scenario".into(),
-            toml::Value::String(abs.to_string_lossy().into_owned()),
-        );
-    }
+    super::study::absolute_scenario(&mut t, src);
     let table = |t: &mut toml::Table, name: &str| {
         if let toml::Value::Table(x) = t
             .entry(name)
@@ -251,8 +244,8 @@ struct Timing {
 }
 
 fn timing_section(t: &[Timing], total_s: f64, jobs: usize, quick: bool) -> Section {
-    let mut table = Table {
-        headers: [
+    let mut table = Table::new(
+        &[
             "study",
             "reproduces",
             "runs",
@@ -260,20 +253,9 @@ fn timing_section(t: &[Timing], total_s: f64, jobs: usize, quick: bool) -> Secti
             "simulated [s]",
             "CPU-side run time [s]",
             "exit",
-        ]
-        .map(String::from)
-        .to_vec(),
-        align: vec![
-            Align::Left,
-            Align::Left,
-            Align::Right,
-            Align::Right,
-            Align::Right,
-            Align::Right,
-            Align::Right,
         ],
-        ..Default::default()
-    };
+        2,
+    );
     for x in t {
         table.rows.push(vec![
             x.study.sweep.into(),

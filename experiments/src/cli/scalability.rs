@@ -49,14 +49,7 @@ pub fn quick_zip(src: &Path, seeds: i64, max_n: i64, dir: &Path) -> Result<PathB
     let text = std::fs::read_to_string(src).map_err(|e| err(e.to_string()))?;
     let mut t: toml::Table = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
     t.insert("seeds".into(), toml::Value::Integer(seeds));
-    if let Some(toml::Value::String(s)) = t.get("scenario").cloned() {
-        let abs = src.parent().unwrap_or(Path::new(".")).join(s);
-        let abs = abs.canonicalize().unwrap_or(abs);
-        t.insert(
-            "scenario".into(),
-            toml::Value::String(abs.to_string_lossy().into_owned()),
-        );
-    }
+    super::study::absolute_scenario(&mut t, src);
     let Some(toml::Value::Table(axes)) = t.get_mut("axes") else {
         return Err(err("no [axes] table".into()));
     };

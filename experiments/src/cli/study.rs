@@ -81,3 +81,16 @@ pub fn sweeps_dir() -> Result<PathBuf, CliError> {
             .into(),
     ))
 }
+
+/// `scenario = "…"` of a sweep table read from `src`, made absolute, so the sweep can be written
+/// elsewhere.
+pub fn absolute_scenario(t: &mut toml::Table, src: &Path) {
+    if let Some(toml::Value::String(s)) = t.get("scenario").cloned() {
+        let abs = src.parent().unwrap_or(Path::new(".")).join(s);
+        let abs = abs.canonicalize().unwrap_or(abs);
+        t.insert(
+            "scenario".into(),
+            toml::Value::String(abs.to_string_lossy().into_owned()),
+        );
+    }
+}
