@@ -104,7 +104,7 @@ pub struct Survey {
     /// Per file (not an offender's): the run ids whose rows there are extra copies.
     pub drops: BTreeMap<PathBuf, HashSet<String>>,
     /// Extra rows per table (in [`Table::ALL`] order).
-    pub dropped_rows: [usize; 4],
+    pub dropped_rows: [usize; Table::ALL.len()],
     /// Runs with more than one copy in `runs`.
     pub duplicated_runs: usize,
     /// Copies that differ (none resolved).
@@ -213,7 +213,7 @@ pub fn survey(dir: &Path, expect: &Expect<'_>) -> Result<Survey, AnalysisError> 
     let runs_names: HashSet<String> = files[0].iter().map(|p| name_of(p)).collect();
     // Offenders, by batch name.
     let mut why: BTreeMap<String, String> = BTreeMap::new();
-    let mut found: Vec<Vec<(PathBuf, HashMap<String, usize>)>> = vec![Vec::new(); 4];
+    let mut found: Vec<Vec<(PathBuf, HashMap<String, usize>)>> = vec![Vec::new(); Table::ALL.len()];
     for (ti, t) in Table::ALL.into_iter().enumerate() {
         let decode = t == Table::Runs || expect.tables.contains(&t);
         for f in &files[ti] {
@@ -571,7 +571,7 @@ mod tests {
             s.offenders.is_empty() && s.disagreements.is_empty(),
             "{s:?}"
         );
-        assert_eq!((s.duplicated_runs, s.dropped_rows), (1, [1, 0, 0, 2]));
+        assert_eq!((s.duplicated_runs, s.dropped_rows), (1, [1, 0, 0, 2, 0, 0]));
         assert!(!s.keeps(&b, "r1") && !s.keeps(&bs, "r1"));
         assert!(s.keeps(&d.join("runs/a.parquet"), "r1"));
         // One ulp apart in a metric: a disagreement with both values.

@@ -14,6 +14,7 @@
 
 pub mod aggregate;
 pub mod camera_table;
+pub mod export;
 pub mod integrity;
 pub mod ir_table;
 pub mod load;

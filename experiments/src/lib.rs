@@ -14,3 +14,4 @@ pub mod runid;
 pub mod runner;
 pub mod scenario;
 pub mod sweep;
+pub mod trace;

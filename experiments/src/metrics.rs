@@ -444,6 +444,36 @@ impl MetricsAccumulator {
         }
     }
 
+    /// Whether the formation is broken at the last sample by the break rule (MODEL §9): some
+    /// designed edge undetectable, or some UAV without a detectable designed neighbour, for
+    /// longer than T_rec. The run's `broke` is whether this was ever true; the trace's `break`
+    /// and `recover` events are its edges.
+    pub fn breaking(&self, t: f64) -> bool {
+        let over = |s0: &Option<f64>| s0.is_some_and(|s0| t - s0 > self.t_rec_s);
+        self.directed.iter().any(|e| over(&e.2)) || self.isolated_since.iter().any(over)
+    }
+
+    /// Since when every designed edge has been detectable (None: not whole now, or the
+    /// metrics window has not opened).
+    pub fn whole_since(&self) -> Option<f64> {
+        self.whole_since
+    }
+
+    /// T_rec of the break rule \[s\].
+    pub fn t_rec_s(&self) -> f64 {
+        self.t_rec_s
+    }
+
+    /// The UAV pairs (i < j) whose contact began at the last sample (a collision each).
+    pub fn contact_onsets(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        // After `sample`'s swap, `contact` holds the pairs in contact now and `contact_now` those
+        // of the sample before.
+        self.contact
+            .iter()
+            .copied()
+            .filter(|p| self.contact_now.binary_search(p).is_err())
+    }
+
     /// The per-segment accumulators (visited or not).
     pub fn segments(&self) -> &[SegmentAcc] {
         &self.segments

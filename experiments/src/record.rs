@@ -1,5 +1,5 @@
 //! What one run produces, before it is written: the row of the `runs` table, and optional rows of
-//! the `segments`, `measurements` and `series` tables (CONTRACT.md "Output dataset").
+//! the `segments`, `measurements`, `series`, `tracks` and `events` tables (CONTRACT.md "Output dataset").
 //! `runner` fills these in; `output` writes them.
 
 /// Final status of a run (the `status` column).
@@ -211,6 +211,42 @@ pub struct SeriesRow {
     pub ext_heading_deg: f64,
 }
 
+/// One row of the `tracks` table: what a UAV's tracker estimates of one designed neighbour.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackRow {
+    /// Run id.
+    pub run_id: String,
+    /// Time \[s\].
+    pub t_s: f64,
+    /// The observer.
+    pub uav: i64,
+    /// Its designed neighbour.
+    pub target: i64,
+    /// A live track is held.
+    pub tracked: bool,
+    /// Detectable in truth now (the break metric's test).
+    pub detectable: bool,
+    /// Estimated relative position in the observer's flying frame L \[m\] (NaN untracked).
+    pub est_rel_pos_l: [f64; 3],
+    /// Estimated relative yaw \[deg\] (NaN untracked).
+    pub est_rel_yaw_deg: f64,
+}
+
+/// One row of the `events` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EventRow {
+    /// Run id.
+    pub run_id: String,
+    /// Time \[s\].
+    pub t_s: f64,
+    /// The UAV concerned; −1 for the formation.
+    pub uav: i64,
+    /// `sim` or `metrics`.
+    pub source: &'static str,
+    /// What happened.
+    pub event: String,
+}
+
 /// One row of the `measurements` table (characterisation scenarios), CONTRACT.md columns.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeasurementRow {
@@ -275,4 +311,8 @@ pub struct RunRecord {
     pub measurements: Vec<MeasurementRow>,
     /// `series` rows (empty unless traced).
     pub series: Vec<SeriesRow>,
+    /// `tracks` rows (empty unless traced).
+    pub tracks: Vec<TrackRow>,
+    /// `events` rows (empty unless traced).
+    pub events: Vec<EventRow>,
 }

@@ -3,6 +3,7 @@
 //! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
 
 use crate::metrics::MetricsAccumulator;
+use crate::trace::Tracer;
 use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SegmentRow, SeriesRow};
 use engine::config::ScenarioConfig;
 use engine::math::yaw;
@@ -30,6 +31,7 @@ struct Outcome {
     rate_hz: f64,
     ir: crate::record::IrChannelCounts,
     series: Vec<SeriesRow>,
+    tracer: Option<Tracer>,
     measurements: Vec<MeasurementRow>,
     segments: Vec<SegmentRow>,
     error: Option<SimError>,
@@ -59,6 +61,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             rate_hz: c.rate_hz,
             ir: Default::default(),
             series: Vec::new(),
+            tracer: None,
             measurements: c.rows,
             segments: Vec::new(),
             error: None,
@@ -68,6 +71,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
     let mut metrics = MetricsAccumulator::new(&sim);
     let ctrl_per_trace = ((cfg.sim.control_hz as f64 / cfg.sim.trace_hz).round() as u64).max(1);
     let mut series = Vec::new();
+    let mut tracer = opts.trace.then(|| Tracer::new(&opts.run_id));
     let mut k: u64 = 0;
     let mut error = None;
     while !sim.finished() {
@@ -76,8 +80,12 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             break;
         }
         metrics.sample(&sim);
-        if opts.trace && k.is_multiple_of(ctrl_per_trace) {
-            push_series(&sim, &metrics, &opts.run_id, &mut series);
+        if let Some(tr) = &mut tracer {
+            tr.events(&sim, &metrics);
+            if k.is_multiple_of(ctrl_per_trace) {
+                push_series(&sim, &metrics, &opts.run_id, &mut series);
+                tr.tracks(&sim);
+            }
         }
         k += 1;
     }
@@ -96,6 +104,7 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
         rate_hz,
         ir,
         series,
+        tracer,
         measurements: Vec::new(),
         segments: metrics
             .segments()
@@ -254,6 +263,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         swept: Vec::new(),
     };
     let mut series = Vec::new();
+    let mut tracer = None;
     let mut measurements = Vec::new();
     let mut segments = Vec::new();
     match result {
@@ -285,6 +295,7 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.rate_hz = o.rate_hz;
             row.ir = o.ir;
             series = o.series;
+            tracer = o.tracer;
             measurements = o.measurements;
             segments = o.segments;
             if let Some(e) = o.error {
@@ -305,11 +316,14 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.error = Some(panic_text(p.as_ref()));
         }
     }
+    let (tracks, events) = tracer.map_or_else(Default::default, |t| (t.tracks, t.events));
     RunRecord {
         run: Some(row),
         segments,
         measurements,
         series,
+        tracks,
+        events,
     }
 }
 

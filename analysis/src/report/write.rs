@@ -52,7 +52,7 @@ pub fn write_report(
         if plots {
             // A dataset the plots cannot read (an older schema) still gets its tables; a file
             // that cannot be written is an error.
-            let set = match crate::plots::write_all(&r.dir, out, &prefix(i, r)) {
+            let mut set = match crate::plots::write_all(&r.dir, out, &prefix(i, r)) {
                 Ok(s) => s,
                 Err(e @ (AnalysisError::Format { .. } | AnalysisError::Config { .. })) => {
                     crate::plots::PlotSet {
@@ -62,6 +62,9 @@ pub fn write_report(
                 }
                 Err(e) => return Err(e),
             };
+            if let Some(f) = replay(&r.dir, out, &prefix(i, r), &mut set.notes)? {
+                files.push(f);
+            }
             for p in &set.plots {
                 files.push(p.png.clone());
                 files.push(p.svg.clone());
@@ -96,4 +99,48 @@ pub fn write_report(
     std::fs::write(&p, md).map_err(io(&p))?;
     files.insert(0, p);
     Ok(files)
+}
+
+/// Beside a traced dataset's static plots: its first traced run exported as MCAP
+/// (`crate::export`) to `out/<prefix>replay-<run_id>.mcap`, with a note linking it. A dataset
+/// without traced runs gets none; one whose run cannot be exported gets a warning note instead
+/// (the tables and plots still stand).
+fn replay(
+    dir: &Path,
+    out: &Path,
+    prefix: &str,
+    notes: &mut Vec<String>,
+) -> Result<Option<PathBuf>, AnalysisError> {
+    use crate::export::{ExportError, export_run, traced_runs};
+    let first = match traced_runs(dir) {
+        Ok(ids) => ids.into_iter().next(),
+        Err(ExportError::Analysis(e)) => return Err(e),
+        Err(e) => {
+            notes.push(format!("warning: no replay: {e}"));
+            None
+        }
+    };
+    let Some(id) = first else { return Ok(None) };
+    let name = format!("{prefix}replay-{id}.mcap");
+    let path = out.join(&name);
+    match export_run(dir, &id, &path, true) {
+        Ok(s) => {
+            notes.push(format!(
+                "**Replay** of traced run `{id}` ({:.1} MB, {:.0}–{:.0} s simulated): \
+                 [{name}]({name}) — open it with `rerun {name}` (`pip install rerun-sdk`) or in \
+                 Foxglove: the UAVs, the neighbours each one tracks where it estimates them, the \
+                 designed edges coloured by range error, the sensors' fields of view, M1, \
+                 `n_tracked` and the events over time (docs/CONTRACT.md, \"formation export\").",
+                s.bytes as f64 / 1e6,
+                s.time_range_s.0,
+                s.time_range_s.1
+            ));
+            Ok(Some(path))
+        }
+        Err(ExportError::Analysis(e)) => Err(e),
+        Err(e) => {
+            notes.push(format!("warning: no replay of run `{id}`: {e}"));
+            Ok(None)
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! The four tables of a result dataset (docs/CONTRACT.md "Output dataset"), each column defined
+//! The tables of a result dataset (docs/CONTRACT.md "Output dataset"), each column defined
 //! once: its name, Arrow type, nullability and meaning. The `experiments` writer builds its Arrow
 //! schemas from these definitions and its reader, like this crate's loaders, names the columns
 //! through them; a test holds docs/CONTRACT.md's column tables ([`contract`]) to the same
@@ -14,6 +14,8 @@ pub mod measurements;
 pub mod runs;
 pub mod segments;
 pub mod series;
+pub mod tracks;
+pub mod events;
 
 /// One column of a dataset table.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,15 +74,21 @@ pub enum Table {
     Measurements,
     /// `DIR/series/`: decimated time series per (run, uav).
     Series,
+    /// `DIR/tracks/`: a traced run's neighbour estimates per (time, uav, designed neighbour).
+    Tracks,
+    /// `DIR/events/`: a traced run's events.
+    Events,
 }
 
 impl Table {
     /// Every table.
-    pub const ALL: [Table; 4] = [
+    pub const ALL: [Table; 6] = [
         Table::Runs,
         Table::Segments,
         Table::Measurements,
         Table::Series,
+        Table::Tracks,
+        Table::Events,
     ];
 
     /// The sub-directory name (also the table's name).
@@ -90,6 +98,8 @@ impl Table {
             Table::Segments => "segments",
             Table::Measurements => "measurements",
             Table::Series => "series",
+            Table::Tracks => "tracks",
+            Table::Events => "events",
         }
     }
 
@@ -106,6 +116,8 @@ impl Table {
             Table::Segments => (segments::COLUMNS, &[]),
             Table::Measurements => (measurements::COLUMNS, &[]),
             Table::Series => (series::COLUMNS, &[]),
+            Table::Tracks => (tracks::COLUMNS, &[]),
+            Table::Events => (events::COLUMNS, &[]),
         };
         a.iter().chain(b)
     }

@@ -451,12 +451,18 @@ impl World {
     /// The world of a scenario's course for `seed`: its obstacles plus its clutter.
     pub fn for_course(course: &CourseConfig, seed: u64) -> Self {
         let course = &course.resolved();
+        Self::new(&Self::obstacles_for(course, seed), &course.segments)
+    }
+
+    /// The obstacles of a resolved course for `seed`: those listed plus its clutter, drawn from
+    /// the run's clutter stream (for drawing the world a run flew in, heights included).
+    pub fn obstacles_for(course: &CourseConfig, seed: u64) -> Vec<Obstacle> {
         let mut obstacles = course.obstacles.clone();
         if let Some(c) = &course.clutter {
             let mut rng = crate::rng::stream(seed, crate::rng::WORLD, crate::rng::Purpose::Clutter);
             obstacles.extend(c.place(&mut rng));
         }
-        Self::new(&obstacles, &course.segments)
+        obstacles
     }
 
     /// The footprints, for drawing: (kind, parameters) as circles (cx, cy, r) and oriented

@@ -11,6 +11,7 @@ use crate::scenario::ConfigError;
 
 pub mod bench;
 pub mod check;
+pub mod export;
 pub mod list;
 pub mod report;
 pub mod reproduce;
@@ -55,6 +56,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Validate scenario files without running them.
     Check(check::CheckArgs),
+    /// Export a traced run as an MCAP file (Rerun, Foxglove).
+    Export(export::ExportArgs),
     /// List the bundled scenarios and sweeps.
     List,
 }
@@ -99,6 +102,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Scalability(a) => scalability::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Check(a) => check::run(a),
+        Command::Export(a) => export::run(a),
         Command::List => list::run(),
     }
 }

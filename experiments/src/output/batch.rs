@@ -6,7 +6,10 @@
 
 use std::sync::Arc;
 
-use analysis::schema::{Column, measurements as mc, runs as rc, segments as sc, series as tc};
+use analysis::schema::{
+    Column, events as ec, measurements as mc, runs as rc, segments as sc, series as tc,
+    tracks as kc,
+};
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
 };
@@ -14,7 +17,9 @@ use arrow_schema::{ArrowError, SchemaRef};
 
 use super::Table;
 use super::schema::{SweptType, schema};
-use crate::record::{MeasurementRow, RunRow, SegmentRow, SeriesRow, SweptValue};
+use crate::record::{
+    EventRow, MeasurementRow, RunRow, SegmentRow, SeriesRow, SweptValue, TrackRow,
+};
 
 /// Fills a table's columns in schema order.
 struct Columns {
@@ -336,6 +341,33 @@ pub fn series_batch(rows: &[SeriesRow]) -> Result<RecordBatch, ArrowError> {
     c.f64(&tc::EXT_CX_M, rows.iter().map(|r| r.ext_cx_m));
     c.f64(&tc::EXT_CY_M, rows.iter().map(|r| r.ext_cy_m));
     c.f64(&tc::EXT_HEADING_DEG, rows.iter().map(|r| r.ext_heading_deg));
+    c.batch()
+}
+
+/// The `tracks` rows as a record batch.
+pub fn tracks_batch(rows: &[TrackRow]) -> Result<RecordBatch, ArrowError> {
+    let mut c = Columns::new(schema(Table::Tracks, &[]));
+    c.str(&kc::RUN_ID, rows.iter().map(|r| r.run_id.as_str()));
+    c.f64(&kc::T_S, rows.iter().map(|r| r.t_s));
+    c.i64(&kc::UAV, rows.iter().map(|r| r.uav));
+    c.i64(&kc::TARGET, rows.iter().map(|r| r.target));
+    c.bool(&kc::TRACKED, rows.iter().map(|r| r.tracked));
+    c.bool(&kc::DETECTABLE, rows.iter().map(|r| r.detectable));
+    c.f64(&kc::EST_X_L_M, rows.iter().map(|r| r.est_rel_pos_l[0]));
+    c.f64(&kc::EST_Y_L_M, rows.iter().map(|r| r.est_rel_pos_l[1]));
+    c.f64(&kc::EST_Z_L_M, rows.iter().map(|r| r.est_rel_pos_l[2]));
+    c.f64(&kc::EST_REL_YAW_DEG, rows.iter().map(|r| r.est_rel_yaw_deg));
+    c.batch()
+}
+
+/// The `events` rows as a record batch.
+pub fn events_batch(rows: &[EventRow]) -> Result<RecordBatch, ArrowError> {
+    let mut c = Columns::new(schema(Table::Events, &[]));
+    c.str(&ec::RUN_ID, rows.iter().map(|r| r.run_id.as_str()));
+    c.f64(&ec::T_S, rows.iter().map(|r| r.t_s));
+    c.i64(&ec::UAV, rows.iter().map(|r| r.uav));
+    c.str(&ec::SOURCE, rows.iter().map(|r| r.source));
+    c.str(&ec::EVENT, rows.iter().map(|r| r.event.as_str()));
     c.batch()
 }
 

@@ -26,7 +26,9 @@ mod writer;
 
 pub use analysis::schema::Table;
 pub use atomic::{sync_dir, write_atomic, write_bytes_atomic};
-pub use batch::{measurements_batch, runs_batch, segments_batch, series_batch};
+pub use batch::{
+    events_batch, measurements_batch, runs_batch, segments_batch, series_batch, tracks_batch,
+};
 pub use reader::{
     file_fingerprint, file_schema, read_run_ids, read_run_ids_in, read_runs, read_table,
     table_files,

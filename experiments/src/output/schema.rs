@@ -66,7 +66,7 @@ mod tests {
     use super::super::writer::tests::{row, tmpdir};
     use super::super::{DatasetWriter, file_schema, table_files};
     use super::*;
-    use crate::record::{MeasurementRow, RunRecord, SegmentRow, SeriesRow};
+    use crate::record::{EventRow, MeasurementRow, RunRecord, SegmentRow, SeriesRow, TrackRow};
 
     /// docs/CONTRACT.md, the contract the files are held to.
     const CONTRACT: &str =
@@ -138,6 +138,23 @@ mod tests {
                 ext_cx_m: f64::NAN,
                 ext_cy_m: f64::NAN,
                 ext_heading_deg: f64::NAN,
+            }],
+            tracks: vec![TrackRow {
+                run_id: run.run_id.clone(),
+                t_s: 0.0,
+                uav: 0,
+                target: 1,
+                tracked: true,
+                detectable: true,
+                est_rel_pos_l: [1.0, 0.0, 0.0],
+                est_rel_yaw_deg: 0.0,
+            }],
+            events: vec![EventRow {
+                run_id: run.run_id.clone(),
+                t_s: 0.0,
+                uav: -1,
+                source: "metrics",
+                event: "break".into(),
             }],
             run: Some(run),
         }

@@ -17,10 +17,12 @@ use parquet::file::properties::WriterProperties;
 pub use analysis::integrity::FINGERPRINT_KEY;
 
 use super::atomic::{sync_dir, write_atomic};
-use super::batch::{measurements_batch, runs_batch, segments_batch, series_batch};
+use super::batch::{
+    events_batch, measurements_batch, runs_batch, segments_batch, series_batch, tracks_batch,
+};
 use super::reader::column;
 use super::{OutputError, SweptType, Table, io_err};
-use crate::record::{MeasurementRow, RunRecord, RunRow, SegmentRow, SeriesRow};
+use crate::record::{EventRow, MeasurementRow, RunRecord, RunRow, SegmentRow, SeriesRow, TrackRow};
 
 /// Writes one record batch as a Snappy-compressed Parquet file, atomically.
 pub fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<(), OutputError> {
@@ -76,6 +78,8 @@ pub struct DatasetWriter {
     segments: Vec<SegmentRow>,
     measurements: Vec<MeasurementRow>,
     series: Vec<SeriesRow>,
+    tracks: Vec<TrackRow>,
+    events: Vec<EventRow>,
     next_batch: u64,
     files: Vec<PathBuf>,
     runs_written: usize,
@@ -117,6 +121,8 @@ impl DatasetWriter {
             segments: Vec::new(),
             measurements: Vec::new(),
             series: Vec::new(),
+            tracks: Vec::new(),
+            events: Vec::new(),
             next_batch,
             files: Vec::new(),
             runs_written: 0,
@@ -160,6 +166,8 @@ impl DatasetWriter {
         self.segments.extend(record.segments);
         self.measurements.extend(record.measurements);
         self.series.extend(record.series);
+        self.tracks.extend(record.tracks);
+        self.events.extend(record.events);
         Ok(())
     }
 
@@ -188,6 +196,8 @@ impl DatasetWriter {
             Table::Segments,
             Table::Measurements,
             Table::Series,
+            Table::Tracks,
+            Table::Events,
             Table::Runs,
         ] {
             let batch = match table {
@@ -197,6 +207,8 @@ impl DatasetWriter {
                     measurements_batch(&self.measurements)
                 }
                 Table::Series if !self.series.is_empty() => series_batch(&self.series),
+                Table::Tracks if !self.tracks.is_empty() => tracks_batch(&self.tracks),
+                Table::Events if !self.events.is_empty() => events_batch(&self.events),
                 _ => continue,
             };
             let tdir = self.dir.join(table.dir_name());
@@ -218,6 +230,8 @@ impl DatasetWriter {
         self.segments.clear();
         self.measurements.clear();
         self.series.clear();
+        self.tracks.clear();
+        self.events.clear();
         self.files.extend(new.iter().cloned());
         Ok(new)
     }

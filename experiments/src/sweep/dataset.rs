@@ -484,7 +484,7 @@ pub fn drop_runs(
     let mut dropped = 0;
     for f in runs_files {
         let Some(name) = f.file_name() else { continue };
-        for t in [Table::Segments, Table::Measurements, Table::Series] {
+        for t in Table::ALL.into_iter().filter(|&t| t != Table::Runs) {
             let companion = dir.join(t.dir_name()).join(name);
             if companion.is_file() {
                 output::drop_rows(&companion, ids)?;

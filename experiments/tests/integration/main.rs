@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod datasets;
 mod departures;
+mod export;
 mod faults;
 mod scalability;
 mod sweep;
