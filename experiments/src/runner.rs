@@ -3,8 +3,8 @@
 //! [`RunRecord`]. A failing run never takes the process (or a sweep) down with it.
 
 use crate::metrics::MetricsAccumulator;
-use crate::trace::Tracer;
 use crate::record::{MeasurementRow, RunRecord, RunRow, RunStatus, SegmentRow, SeriesRow};
+use crate::trace::Tracer;
 use engine::config::ScenarioConfig;
 use engine::math::yaw;
 use engine::sim::{SimError, Simulation};

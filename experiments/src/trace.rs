@@ -65,7 +65,10 @@ impl Tracer {
         }
         let oc = sim.obstacle_contacts();
         if oc > self.obstacle_contacts {
-            push(-1, format!("obstacle_contact {}", oc - self.obstacle_contacts));
+            push(
+                -1,
+                format!("obstacle_contact {}", oc - self.obstacle_contacts),
+            );
             self.obstacle_contacts = oc;
         }
         // MODEL §9: a break is the break rule turning true; a recovery is the whole designed

@@ -5,8 +5,12 @@
 use crate::AnalysisError;
 use crate::integrity::Survey;
 use crate::load::read_columns;
-use crate::schema::{Column, Table, events as ec, runs as rc, segments as sc, series as tc, tracks as kc};
-use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array};
+use crate::schema::{
+    Column, Table, events as ec, runs as rc, segments as sc, series as tc, tracks as kc,
+};
+use arrow_array::{
+    Array, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
+};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -231,8 +235,7 @@ pub fn run_heads(dir: &Path, survey: &Survey) -> Result<Vec<RunHead>, AnalysisEr
             let seed = col::<UInt64Array>(&b, &rc::SEED, &f)?;
             let sim = col::<Float64Array>(&b, &rc::SIM_TIME_S, &f)?;
             for i in 0..b.num_rows() {
-                if !survey.keeps(&f, id.value(i)) || out.iter().any(|h| h.run_id == id.value(i))
-                {
+                if !survey.keeps(&f, id.value(i)) || out.iter().any(|h| h.run_id == id.value(i)) {
                     continue;
                 }
                 out.push(RunHead {
@@ -267,27 +270,34 @@ pub fn load_trace(
     let mut frames: BTreeMap<i64, Frame> = BTreeMap::new();
     let mut series_cols: Vec<&Column> = vec![&tc::T_S, &tc::UAV, &tc::MODE, &tc::N_TRACKED];
     series_cols.extend(F64_COLUMNS);
-    rows_of(dir, survey, Table::Series, &series_cols, &run_id, |b, f, i| {
-        let t = col::<Float64Array>(b, &tc::T_S, f)?.value(i);
-        let uav = col::<Int64Array>(b, &tc::UAV, f)?.value(i);
-        let mut row = UavRow {
-            mode: col::<StringArray>(b, &tc::MODE, f)?.value(i).to_string(),
-            n_tracked: col::<Int64Array>(b, &tc::N_TRACKED, f)?.value(i),
-            ..UavRow::default()
-        };
-        for (k, c) in F64_COLUMNS.iter().enumerate() {
-            row.v[k] = col::<Float64Array>(b, c, f)?.value(i);
-        }
-        let fr = frames.entry(key(t)).or_insert_with(|| Frame {
-            t_s: t,
-            uavs: vec![None; n_uav],
-            tracks: Vec::new(),
-        });
-        if let Some(slot) = usize::try_from(uav).ok().and_then(|u| fr.uavs.get_mut(u)) {
-            *slot = Some(row);
-        }
-        Ok(())
-    })?;
+    rows_of(
+        dir,
+        survey,
+        Table::Series,
+        &series_cols,
+        &run_id,
+        |b, f, i| {
+            let t = col::<Float64Array>(b, &tc::T_S, f)?.value(i);
+            let uav = col::<Int64Array>(b, &tc::UAV, f)?.value(i);
+            let mut row = UavRow {
+                mode: col::<StringArray>(b, &tc::MODE, f)?.value(i).to_string(),
+                n_tracked: col::<Int64Array>(b, &tc::N_TRACKED, f)?.value(i),
+                ..UavRow::default()
+            };
+            for (k, c) in F64_COLUMNS.iter().enumerate() {
+                row.v[k] = col::<Float64Array>(b, c, f)?.value(i);
+            }
+            let fr = frames.entry(key(t)).or_insert_with(|| Frame {
+                t_s: t,
+                uavs: vec![None; n_uav],
+                tracks: Vec::new(),
+            });
+            if let Some(slot) = usize::try_from(uav).ok().and_then(|u| fr.uavs.get_mut(u)) {
+                *slot = Some(row);
+            }
+            Ok(())
+        },
+    )?;
     let track_cols = [
         &kc::T_S,
         &kc::UAV,
@@ -298,21 +308,28 @@ pub fn load_trace(
         &kc::EST_Y_L_M,
         &kc::EST_Z_L_M,
     ];
-    rows_of(dir, survey, Table::Tracks, &track_cols, &run_id, |b, f, i| {
-        let t = col::<Float64Array>(b, &kc::T_S, f)?.value(i);
-        let g = |c| col::<Float64Array>(b, c, f).map(|a| a.value(i));
-        let row = TrackRow {
-            uav: col::<Int64Array>(b, &kc::UAV, f)?.value(i) as usize,
-            target: col::<Int64Array>(b, &kc::TARGET, f)?.value(i) as usize,
-            tracked: col::<BooleanArray>(b, &kc::TRACKED, f)?.value(i),
-            detectable: col::<BooleanArray>(b, &kc::DETECTABLE, f)?.value(i),
-            est_l: [g(&kc::EST_X_L_M)?, g(&kc::EST_Y_L_M)?, g(&kc::EST_Z_L_M)?],
-        };
-        if let Some(fr) = frames.get_mut(&key(t)) {
-            fr.tracks.push(row);
-        }
-        Ok(())
-    })?;
+    rows_of(
+        dir,
+        survey,
+        Table::Tracks,
+        &track_cols,
+        &run_id,
+        |b, f, i| {
+            let t = col::<Float64Array>(b, &kc::T_S, f)?.value(i);
+            let g = |c| col::<Float64Array>(b, c, f).map(|a| a.value(i));
+            let row = TrackRow {
+                uav: col::<Int64Array>(b, &kc::UAV, f)?.value(i) as usize,
+                target: col::<Int64Array>(b, &kc::TARGET, f)?.value(i) as usize,
+                tracked: col::<BooleanArray>(b, &kc::TRACKED, f)?.value(i),
+                detectable: col::<BooleanArray>(b, &kc::DETECTABLE, f)?.value(i),
+                est_l: [g(&kc::EST_X_L_M)?, g(&kc::EST_Y_L_M)?, g(&kc::EST_Z_L_M)?],
+            };
+            if let Some(fr) = frames.get_mut(&key(t)) {
+                fr.tracks.push(row);
+            }
+            Ok(())
+        },
+    )?;
     let mut events = Vec::new();
     let ev_cols = [&ec::T_S, &ec::UAV, &ec::SOURCE, &ec::EVENT];
     rows_of(dir, survey, Table::Events, &ev_cols, &run_id, |b, f, i| {
@@ -333,16 +350,23 @@ pub fn load_trace(
         &sc::M1_MAX_M,
         &sc::BROKE,
     ];
-    rows_of(dir, survey, Table::Segments, &seg_cols, &run_id, |b, f, i| {
-        segments.push(SegmentRow {
-            segment: col::<StringArray>(b, &sc::SEGMENT, f)?.value(i).to_string(),
-            t_enter_s: col::<Float64Array>(b, &sc::T_ENTER_S, f)?.value(i),
-            t_exit_s: col::<Float64Array>(b, &sc::T_EXIT_S, f)?.value(i),
-            m1_max_m: col::<Float64Array>(b, &sc::M1_MAX_M, f)?.value(i),
-            broke: col::<BooleanArray>(b, &sc::BROKE, f)?.value(i),
-        });
-        Ok(())
-    })?;
+    rows_of(
+        dir,
+        survey,
+        Table::Segments,
+        &seg_cols,
+        &run_id,
+        |b, f, i| {
+            segments.push(SegmentRow {
+                segment: col::<StringArray>(b, &sc::SEGMENT, f)?.value(i).to_string(),
+                t_enter_s: col::<Float64Array>(b, &sc::T_ENTER_S, f)?.value(i),
+                t_exit_s: col::<Float64Array>(b, &sc::T_EXIT_S, f)?.value(i),
+                m1_max_m: col::<Float64Array>(b, &sc::M1_MAX_M, f)?.value(i),
+                broke: col::<BooleanArray>(b, &sc::BROKE, f)?.value(i),
+            });
+            Ok(())
+        },
+    )?;
     Ok(RunTrace {
         head,
         frames: frames.into_values().collect(),

@@ -319,7 +319,10 @@ fn encode(
     let formation_state =
         proto::flat_descriptor_set("formation", "FormationState", FORMATION_STATE_FIELDS);
     let s_cloud = o.schema("foxglove.PointCloud", proto::foxglove::POINT_CLOUD)?;
-    let s_tf = o.schema("foxglove.FrameTransforms", proto::foxglove::FRAME_TRANSFORMS)?;
+    let s_tf = o.schema(
+        "foxglove.FrameTransforms",
+        proto::foxglove::FRAME_TRANSFORMS,
+    )?;
     let s_pose = o.schema("foxglove.PoseInFrame", proto::foxglove::POSE_IN_FRAME)?;
     let s_poses = o.schema("foxglove.PosesInFrame", proto::foxglove::POSES_IN_FRAME)?;
     let s_log = o.schema("foxglove.Log", proto::foxglove::LOG)?;
@@ -332,18 +335,28 @@ fn encode(
     let mut world = o.channel("/world", s_cloud, "world", "m")?;
     let mut tf = o.channel("/tf", s_tf, "world", m)?;
     let mut uavs = o.channel("/formation/uavs", s_cloud, "world", "m")?;
-    let mut edges = o.channel("/formation/edges", s_cloud, "world", "m; colour = |range error|")?;
+    let mut edges = o.channel(
+        "/formation/edges",
+        s_cloud,
+        "world",
+        "m; colour = |range error|",
+    )?;
     let mut centre = o.channel("/formation/centre", s_pose, "world", m)?;
-    let ext_runs = run.frames.iter().any(|f| first(f).is_some_and(|r| r.v[ix::EXT_CX].is_finite()));
+    let ext_runs = run
+        .frames
+        .iter()
+        .any(|f| first(f).is_some_and(|r| r.v[ix::EXT_CX].is_finite()));
     let mut centre_est = if ext_runs {
         Some(o.channel("/formation/centre_estimate", s_pose, "world", m)?)
     } else {
         None
     };
-    let vs_runs = run
-        .frames
-        .iter()
-        .any(|f| f.uavs.iter().flatten().any(|r| r.v[ix::EST_FX_DEG].is_finite()));
+    let vs_runs = run.frames.iter().any(|f| {
+        f.uavs
+            .iter()
+            .flatten()
+            .any(|r| r.v[ix::EST_FX_DEG].is_finite())
+    });
     let mut heading_est = if vs_runs {
         Some(o.channel("/formation/heading_estimates", s_poses, "world", m)?)
     } else {
@@ -356,7 +369,12 @@ fn encode(
         let fr = format!("uav{i}");
         per.push(UavChans {
             pose: o.channel(&format!("/uav{i}/pose"), s_pose, "world", m)?,
-            state: o.channel(&format!("/uav{i}/state"), s_uav, "world", "named in each field")?,
+            state: o.channel(
+                &format!("/uav{i}/state"),
+                s_uav,
+                "world",
+                "named in each field",
+            )?,
             tracks: o.channel(&format!("/uav{i}/tracks"), s_cloud, &fr, "m")?,
             fov: o.channel(&format!("/uav{i}/fov"), s_cloud, &fr, "m")?,
             aperture: o.channel(&format!("/uav{i}/aperture"), s_cloud, &fr, "m")?,
@@ -394,7 +412,14 @@ fn encode(
         let poses: Vec<Option<([f64; 3], f64)>> = f
             .uavs
             .iter()
-            .map(|r| r.as_ref().map(|r| ([r.v[ix::X], r.v[ix::Y], r.v[ix::Z]], r.v[ix::YAW_DEG].to_radians())))
+            .map(|r| {
+                r.as_ref().map(|r| {
+                    (
+                        [r.v[ix::X], r.v[ix::Y], r.v[ix::Z]],
+                        r.v[ix::YAW_DEG].to_radians(),
+                    )
+                })
+            })
             .collect();
         // W → L_i for every UAV in one message.
         for (i, p) in poses.iter().enumerate() {
@@ -423,12 +448,17 @@ fn encode(
             };
             designed += 1;
             let err = ((b[0] - a[0]).hypot(b[1] - a[1]) - spec.desired_range(i, j)).abs();
-            let seen = f
-                .tracks
-                .iter()
-                .any(|k| k.detectable && ((k.uav, k.target) == (i, j) || (k.uav, k.target) == (j, i)));
+            let seen = f.tracks.iter().any(|k| {
+                k.detectable && ((k.uav, k.target) == (i, j) || (k.uav, k.target) == (j, i))
+            });
             let alpha = if seen { 255 } else { 70 };
-            scene::line(&mut pts, a, b, 0.15, scene::error_colour(err, EDGE_ERROR_FULL_M, alpha));
+            scene::line(
+                &mut pts,
+                a,
+                b,
+                0.25,
+                scene::error_colour(err, EDGE_ERROR_FULL_M, alpha),
+            );
         }
         proto::point_cloud(&mut o.m, t, "world", &pts);
         o.send(&mut edges, t)?;
@@ -441,7 +471,13 @@ fn encode(
             && r.v[ix::EXT_CX].is_finite()
         {
             let p = [r.v[ix::EXT_CX], r.v[ix::EXT_CY], c[2]];
-            proto::pose_in_frame(&mut o.m, t, "world", p, r.v[ix::EXT_HEADING_DEG].to_radians());
+            proto::pose_in_frame(
+                &mut o.m,
+                t,
+                "world",
+                p,
+                r.v[ix::EXT_HEADING_DEG].to_radians(),
+            );
             o.send(ch, t)?;
         }
         if let Some(ch) = &mut heading_est {
@@ -450,7 +486,12 @@ fn encode(
                 .iter()
                 .flatten()
                 .filter(|r| r.v[ix::EST_FX_DEG].is_finite())
-                .map(|r| ([r.v[ix::X], r.v[ix::Y], r.v[ix::Z]], r.v[ix::EST_FX_DEG].to_radians()))
+                .map(|r| {
+                    (
+                        [r.v[ix::X], r.v[ix::Y], r.v[ix::Z]],
+                        r.v[ix::EST_FX_DEG].to_radians(),
+                    )
+                })
                 .collect();
             proto::poses_in_frame(&mut o.m, t, "world", &est);
             o.send(ch, t)?;
@@ -555,7 +596,10 @@ fn uav_frame(
     pts: &mut Vec<Point>,
 ) -> McapResult<()> {
     let t = ns(f.t_s);
-    let (p, yaw) = ([r.v[ix::X], r.v[ix::Y], r.v[ix::Z]], r.v[ix::YAW_DEG].to_radians());
+    let (p, yaw) = (
+        [r.v[ix::X], r.v[ix::Y], r.v[ix::Z]],
+        r.v[ix::YAW_DEG].to_radians(),
+    );
     proto::pose_in_frame(&mut o.m, t, "world", p, yaw);
     o.send(&mut c.pose, t)?;
     let (s, co) = yaw.sin_cos();
@@ -592,15 +636,19 @@ fn uav_frame(
     // Tracked neighbours as this UAV estimates them (its tracker's x̂_ij in L_i), each a small
     // cross in the neighbour's colour, with a faint line to where the neighbour truly is.
     pts.clear();
-    for k in f.tracks.iter().filter(|k: &&TrackRow| k.uav == i && k.tracked) {
+    for k in f
+        .tracks
+        .iter()
+        .filter(|k: &&TrackRow| k.uav == i && k.tracked)
+    {
         let e = k.est_l;
         let col = scene::uav_colour(k.target, 255);
         for d in [[0.12, 0.0, 0.0], [0.0, 0.12, 0.0], [0.0, 0.0, 0.12]] {
-            scene::line(pts, sub(e, d), add(e, d), 0.04, col);
+            scene::line(pts, sub(e, d), add(e, d), 0.08, col);
         }
         if let Some(Some((q, _))) = poses.get(k.target) {
             let truth = to_l(sub(*q, p));
-            scene::line(pts, e, truth, 0.05, [220, 220, 220, 160]);
+            scene::line(pts, e, truth, 0.15, [220, 220, 220, 160]);
         }
     }
     proto::point_cloud(&mut o.m, t, &format!("uav{i}"), pts);
@@ -614,9 +662,9 @@ fn uav_frame(
         let mid = bj + 0.5 * engine::math::wrap_pi(bk - bj);
         let ray = |a: f64, l: f64| [l * a.cos(), l * a.sin(), 0.0];
         let col = scene::uav_colour(i, 255);
-        scene::line(pts, [0.0; 3], ray(mid, 1.5), 0.05, [255, 255, 255, 255]);
-        scene::line(pts, [0.0; 3], ray(bj, 1.0), 0.05, col);
-        scene::line(pts, [0.0; 3], ray(bk, 1.0), 0.05, col);
+        scene::line(pts, [0.0; 3], ray(mid, 1.5), 0.15, [255, 255, 255, 255]);
+        scene::line(pts, [0.0; 3], ray(bj, 1.0), 0.15, col);
+        scene::line(pts, [0.0; 3], ray(bk, 1.0), 0.15, col);
     }
     proto::point_cloud(&mut o.m, t, &format!("uav{i}"), pts);
     o.send(&mut c.aperture, t)
@@ -645,7 +693,13 @@ fn log_event(o: &mut Out, c: &mut Chan, x: &data::EventRow) -> McapResult<()> {
     } else {
         format!("uav{}", x.uav)
     };
-    proto::log(&mut o.m, ns(x.t_s), level, &format!("{ev} [{}]", x.source), &name);
+    proto::log(
+        &mut o.m,
+        ns(x.t_s),
+        level,
+        &format!("{ev} [{}]", x.source),
+        &name,
+    );
     o.send(c, ns(x.t_s))
 }
 

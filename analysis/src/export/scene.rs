@@ -68,7 +68,10 @@ pub fn line(out: &mut Vec<Point>, a: [f64; 3], b: [f64; 3], step: f64, rgba: [u8
     let n = ((len / step).ceil() as usize).max(1);
     for k in 0..=n {
         let s = k as f64 / n as f64;
-        out.push(pt([a[0] + s * d[0], a[1] + s * d[1], a[2] + s * d[2]], rgba));
+        out.push(pt(
+            [a[0] + s * d[0], a[1] + s * d[1], a[2] + s * d[2]],
+            rgba,
+        ));
     }
 }
 
@@ -131,7 +134,13 @@ pub fn world(drawn: &Drawn, seed: u64) -> Vec<Point> {
                 polygon(&mut out, &ring, 0.0, STEP_M, grey);
                 polygon(&mut out, &ring, height_m, STEP_M, grey);
                 for v in ring.iter().step_by((n / 4).max(1)) {
-                    line(&mut out, [v[0], v[1], 0.0], [v[0], v[1], height_m], STEP_M, grey);
+                    line(
+                        &mut out,
+                        [v[0], v[1], 0.0],
+                        [v[0], v[1], height_m],
+                        STEP_M,
+                        grey,
+                    );
                 }
             }
             Obstacle::Box {
@@ -140,7 +149,11 @@ pub fn world(drawn: &Drawn, seed: u64) -> Vec<Point> {
                 yaw_deg,
                 height_m,
             } => {
-                let r = rectangle(center, [size_m[0] / 2.0, size_m[1] / 2.0], yaw_deg.to_radians());
+                let r = rectangle(
+                    center,
+                    [size_m[0] / 2.0, size_m[1] / 2.0],
+                    yaw_deg.to_radians(),
+                );
                 prism(&mut out, &r, height_m, grey);
             }
             Obstacle::Wall {
@@ -165,13 +178,13 @@ pub fn world(drawn: &Drawn, seed: u64) -> Vec<Point> {
 /// A UAV's marker in its own frame (x forward): the four arms of the X frame, ±45° and ±135°
 /// from the nose (`sensors/camera/marker.rs`), and a nose line, in its colour.
 pub fn uav_marker(out: &mut Vec<Point>, rgba: [u8; 4]) {
-    // [thesis] arm 0.17 m (course.body_radius_m's note); the nose line 0.35 m [chosen].
+    // [chosen] arms 0.17 m (the arm in `course.body_radius_m`'s note), nose line 0.35 m.
     let arm = 0.17;
     for a in [45.0f64, 135.0, 225.0, 315.0] {
         let (s, c) = a.to_radians().sin_cos();
-        line(out, [0.0; 3], [arm * c, arm * s, 0.0], 0.05, rgba);
+        line(out, [0.0; 3], [arm * c, arm * s, 0.0], 0.085, rgba);
     }
-    line(out, [0.0; 3], [0.35, 0.0, 0.0], 0.05, rgba);
+    line(out, [0.0; 3], [0.35, 0.0, 0.0], 0.0875, rgba);
 }
 
 /// The sensor's field of view in the UAV's flying frame L (x forward along its heading):
@@ -205,9 +218,20 @@ pub fn fov(sensor: &SensorConfig, rgba: [u8; 4]) -> Vec<Point> {
             }
         }
         SensorKind::Ideal if sensor.ideal.hfov_deg.is_some() => {
-            wedge(&mut out, 0.5 * sensor.ideal.hfov_deg.unwrap_or(360.0).to_radians());
+            wedge(
+                &mut out,
+                0.5 * sensor.ideal.hfov_deg.unwrap_or(360.0).to_radians(),
+            );
         }
-        _ => arc(&mut out, [0.0; 3], r, 0.0, std::f64::consts::TAU, step, rgba),
+        _ => arc(
+            &mut out,
+            [0.0; 3],
+            r,
+            0.0,
+            std::f64::consts::TAU,
+            step,
+            rgba,
+        ),
     }
     out
 }
@@ -245,6 +269,10 @@ mod tests {
             .iter()
             .map(|q| (q.p[1] as f64).atan2(q.p[0] as f64).abs())
             .fold(0.0, f64::max);
-        assert!((widest - hfov / 2.0).abs() < 1e-5, "{widest} vs {}", hfov / 2.0);
+        assert!(
+            (widest - hfov / 2.0).abs() < 1e-5,
+            "{widest} vs {}",
+            hfov / 2.0
+        );
     }
 }

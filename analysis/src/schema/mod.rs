@@ -10,12 +10,12 @@
 use arrow_schema::{DataType, Field, Schema};
 
 pub mod contract;
+pub mod events;
 pub mod measurements;
 pub mod runs;
 pub mod segments;
 pub mod series;
 pub mod tracks;
-pub mod events;
 
 /// One column of a dataset table.
 #[derive(Clone, Debug, PartialEq)]

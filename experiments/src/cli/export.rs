@@ -154,7 +154,10 @@ pub fn trace_command(dir: &Path, run_id: &str, seed: u64) -> String {
         parts.push(format!("--set {}", quote(&s)));
     }
     parts.push("--trace".into());
-    parts.push(format!("--out {}", quote(&traced_dir(dir, run_id).display().to_string())));
+    parts.push(format!(
+        "--out {}",
+        quote(&traced_dir(dir, run_id).display().to_string())
+    ));
     parts.join(" ")
 }
 
@@ -191,8 +194,7 @@ fn json_value(v: &serde_json::Value) -> String {
 
 /// Shell-quotes `s` when it holds anything but a plain path or key=value.
 fn quote(s: &str) -> String {
-    if s
-        .chars()
+    if s.chars()
         .all(|c| c.is_ascii_alphanumeric() || "/._-=:+,".contains(c))
     {
         s.to_string()

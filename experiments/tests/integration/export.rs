@@ -38,9 +38,12 @@ fn series_positions(dir: &Path) -> BTreeMap<i64, Vec<[f64; 4]>> {
         let uav = b.column_by_name("uav").unwrap();
         let uav = uav.as_any().downcast_ref::<Int64Array>().unwrap();
         for i in 0..b.num_rows() {
-            out.entry(uav.value(i))
-                .or_default()
-                .push([t.value(i), x.value(i), y.value(i), z.value(i)]);
+            out.entry(uav.value(i)).or_default().push([
+                t.value(i),
+                x.value(i),
+                y.value(i),
+                z.value(i),
+            ]);
         }
     }
     for v in out.values_mut() {
@@ -127,7 +130,9 @@ fn an_export_reads_back_with_the_mcap_crate_and_holds_the_run() {
     assert!(stderr(&o).contains("rerun "), "{}", stderr(&o));
 
     let bytes = std::fs::read(&file).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
     let n = 4; // s722_fov_camera flies four UAVs.
     // Channels and their schemas: every one protobuf, Foxglove's well-known schemas where one
     // exists.
@@ -137,7 +142,10 @@ fn an_export_reads_back_with_the_mcap_crate_and_holds_the_run() {
         assert_eq!(c.message_encoding, "protobuf", "{}", c.topic);
         assert_eq!(sc.encoding, "protobuf", "{}", c.topic);
         assert!(!sc.data.is_empty(), "{}", c.topic);
-        topics.insert(c.topic.clone(), (sc.name.clone(), c.metadata["frame_id"].clone()));
+        topics.insert(
+            c.topic.clone(),
+            (sc.name.clone(), c.metadata["frame_id"].clone()),
+        );
     }
     let want = |t: &str, schema: &str, frame: &str| {
         assert_eq!(
@@ -156,14 +164,33 @@ fn an_export_reads_back_with_the_mcap_crate_and_holds_the_run() {
     for i in 0..n {
         want(&format!("/uav{i}/pose"), "foxglove.PoseInFrame", "world");
         want(&format!("/uav{i}/state"), "formation.UavState", "world");
-        want(&format!("/uav{i}/tracks"), "foxglove.PointCloud", &format!("uav{i}"));
-        want(&format!("/uav{i}/fov"), "foxglove.PointCloud", &format!("uav{i}"));
-        want(&format!("/uav{i}/aperture"), "foxglove.PointCloud", &format!("uav{i}"));
+        want(
+            &format!("/uav{i}/tracks"),
+            "foxglove.PointCloud",
+            &format!("uav{i}"),
+        );
+        want(
+            &format!("/uav{i}/fov"),
+            "foxglove.PointCloud",
+            &format!("uav{i}"),
+        );
+        want(
+            &format!("/uav{i}/aperture"),
+            "foxglove.PointCloud",
+            &format!("uav{i}"),
+        );
     }
     assert!(!topics.contains_key(&format!("/uav{n}/pose")));
     // The file states its frames and units.
-    let meta = summary.metadata_indexes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>();
-    assert!(meta.contains(&"formation") && meta.contains(&"scenario"), "{meta:?}");
+    let meta = summary
+        .metadata_indexes
+        .iter()
+        .map(|m| m.name.as_str())
+        .collect::<Vec<_>>();
+    assert!(
+        meta.contains(&"formation") && meta.contains(&"scenario"),
+        "{meta:?}"
+    );
 
     // Every message, grouped by topic.
     let series = series_positions(&d);
@@ -184,7 +211,11 @@ fn an_export_reads_back_with_the_mcap_crate_and_holds_the_run() {
     for i in 0..n {
         let rows = &series[&(i as i64)];
         for ch in ["pose", "state", "tracks", "aperture"] {
-            assert_eq!(by_topic[&format!("/uav{i}/{ch}")].len(), rows.len(), "uav{i} {ch}");
+            assert_eq!(
+                by_topic[&format!("/uav{i}/{ch}")].len(),
+                rows.len(),
+                "uav{i} {ch}"
+            );
         }
         assert_eq!(by_topic[&format!("/uav{i}/fov")].len(), 1);
     }
@@ -196,7 +227,12 @@ fn an_export_reads_back_with_the_mcap_crate_and_holds_the_run() {
     let first_event = by_topic["/events"].first().map_or(u64::MAX, |e| e.0);
     assert_eq!(stats.message_start_time, ns(t0).min(first_event));
     assert_eq!(by_topic["/tf"][0].0, ns(t0));
-    assert!(stats.message_end_time >= ns(t1), "{} < {}", stats.message_end_time, ns(t1));
+    assert!(
+        stats.message_end_time >= ns(t1),
+        "{} < {}",
+        stats.message_end_time,
+        ns(t1)
+    );
     assert!(stats.message_end_time <= ns(8.0), "beyond the 8 s run");
     assert!(t1 > 7.5, "the series covers the run: last t {t1}");
     // A round trip of the poses, bit-exact: PoseInFrame.pose (3) .position (1) .x/.y/.z (1-3)
@@ -236,14 +272,25 @@ fn an_untraced_run_is_refused_with_the_command_that_traces_it() {
     let d = tmp("export-untraced");
     let hover = crate::common::HOVER;
     let o = formation(&[
-        "run", hover, "--seed", "3", "--quiet", "--set", "sim.duration_s=2", "--out", s(&d),
+        "run",
+        hover,
+        "--seed",
+        "3",
+        "--quiet",
+        "--set",
+        "sim.duration_s=2",
+        "--out",
+        s(&d),
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let id = only_run_id(&d);
     let o = formation(&["export", s(&d), "--run", &id]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("not traced") && err.contains("nothing was written"), "{err}");
+    assert!(
+        err.contains("not traced") && err.contains("nothing was written"),
+        "{err}"
+    );
     assert!(!d.join("mcap").exists(), "nothing written");
     // The command it gives traces the same run (same run id) and that run exports.
     let cmd = err
