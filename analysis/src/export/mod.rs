@@ -299,11 +299,11 @@ struct UavChans {
     aperture: Chan,
 }
 
+/// The file's bytes, the message counts per topic, and the time range \[s\].
+type Encoded = (Vec<u8>, BTreeMap<String, u64>, (f64, f64));
+
 /// The run as MCAP bytes, the message counts per topic, and the time range \[s\].
-fn encode(
-    run: &RunTrace,
-    drawn: &scene::Drawn,
-) -> McapResult<(Vec<u8>, BTreeMap<String, u64>, (f64, f64))> {
+fn encode(run: &RunTrace, drawn: &scene::Drawn) -> McapResult<Encoded> {
     let opts = mcap::WriteOptions::new()
         .compression(None)
         .profile("")
