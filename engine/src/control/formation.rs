@@ -109,26 +109,31 @@ pub enum StartKind {
 #[serde(default, deny_unknown_fields)]
 pub struct FormationConfig {
     /// Number of UAVs.
+    /// Domain: 1..=4096 (the shape's own size for `triangle`, `square`).
     pub n_uav: usize,
     /// Shape of the desired geometry.
     pub shape: Shape,
     /// Side length / neighbour distance \[m\].
+    /// Domain: (0.2, 100).
     pub edge_m: f64,
     /// Formation height \[m\] (MODEL §9: 1 m).
+    /// Domain: (0.2, 50).
     pub height_m: f64,
     /// Designed graph.
     pub graph: GraphKind,
     /// Edges (0-based pairs) for `graph = "custom"`.
+    /// Domain: pairs of distinct indices below `n_uav`, non-empty for `graph = "custom"`.
     pub edges: Vec<[usize; 2]>,
     /// Desired headings.
     pub heading: HeadingRule,
     /// Index of the leader (leader-follower steering).
+    /// Domain: an index below `n_uav`.
     pub leader: usize,
     /// Start placement.
     pub start: StartKind,
-    /// Horizontal spread of random starts \[m\].
+    /// Horizontal spread of random starts \[m\]. Domain: [0, 1000].
     pub start_spread_m: f64,
-    /// Heading spread of random starts \[deg\].
+    /// Heading spread of random starts \[deg\]. Domain: [0, 180].
     pub start_yaw_spread_deg: f64,
 }
 
@@ -217,11 +222,18 @@ impl FormationConfig {
                 self.height_m.to_string(),
             );
         }
-        if !(self.start_spread_m.is_finite() && self.start_spread_m >= 0.0) {
+        if !(self.start_spread_m >= 0.0 && self.start_spread_m <= 1.0e3) {
             bad(
                 "start_spread_m",
-                "a distance ≥ 0",
+                "a distance in 0..=1000 m",
                 self.start_spread_m.to_string(),
+            );
+        }
+        if !(self.start_yaw_spread_deg >= 0.0 && self.start_yaw_spread_deg <= 180.0) {
+            bad(
+                "start_yaw_spread_deg",
+                "an angle in 0..=180 degrees",
+                self.start_yaw_spread_deg.to_string(),
             );
         }
         out
