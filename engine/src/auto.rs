@@ -100,9 +100,17 @@ mod tests {
         let t: T = toml::from_str("n = \"auto\"").unwrap();
         assert_eq!(t.n, OrAuto::Auto);
         assert_eq!(toml::to_string(&t).unwrap().trim(), "n = \"auto\"");
-        let t = T { n: OrAuto::Fixed(7) };
+        let t = T {
+            n: OrAuto::Fixed(7),
+        };
         assert_eq!(toml::to_string(&t).unwrap().trim(), "n = 7");
-        for bad in ["n = -1", "n = 4294967296", "n = \"many\"", "n = 1.5", "n = true"] {
+        for bad in [
+            "n = -1",
+            "n = 4294967296",
+            "n = \"many\"",
+            "n = 1.5",
+            "n = true",
+        ] {
             let e = toml::from_str::<T>(bad).unwrap_err().to_string();
             assert!(e.contains("\"auto\""), "{bad}: {e}");
         }

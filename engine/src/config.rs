@@ -9,8 +9,8 @@ pub use crate::control::formation::{
     FormationConfig, GraphKind, HeadingRule, MAX_UAV, Shape, StartKind,
 };
 pub use crate::control::steering::{Driver, RandomPointsConfig, SteeringConfig, SteeringMode};
-pub use crate::issue::ConfigIssue;
 use crate::issue::Checks;
+pub use crate::issue::ConfigIssue;
 pub use crate::sensors::camera::config::{
     CameraConfig, CameraCovariance, CameraPreset, focal_from_hfov,
 };
@@ -284,7 +284,12 @@ impl MetricsConfig {
             "a distance in m",
         );
         c.within("settle_s", self.settle_s, 0.0, 1.0e6, "a time in s");
-        c.positive("converged_m1_m", self.converged_m1_m, 1.0e3, "a distance in m");
+        c.positive(
+            "converged_m1_m",
+            self.converged_m1_m,
+            1.0e3,
+            "a distance in m",
+        );
         c.within(
             "converged_hold_s",
             self.converged_hold_s,
@@ -436,7 +441,13 @@ impl CharacterizationConfig {
         }
         c.positive("height_m", self.height_m, 1.0e3, "a height in m");
         c.within("dwell_s", self.dwell_s, 0.0, 3600.0, "a time in s");
-        c.within("moving_range_m", self.moving_range_m, 0.0, 1.0e3, "a radius in m");
+        c.within(
+            "moving_range_m",
+            self.moving_range_m,
+            0.0,
+            1.0e3,
+            "a radius in m",
+        );
         c.within(
             "moving_speed_mps",
             self.moving_speed_mps,
@@ -534,12 +545,17 @@ impl ScenarioConfig {
         // Cross-section: the auto-pilot's thrust range (fractions of `[vehicle]`'s maximum total
         // thrust) must hold the hover thrust m·g, or the vehicle can neither hold a height nor
         // take off (only once both sections are sound on their own).
-        if v
-            .iter()
+        if v.iter()
             .all(|i| !i.key.starts_with("vehicle.") && !i.key.starts_with("autopilot."))
         {
-            let (hover, max) = (self.vehicle.hover_thrust_n(), self.vehicle.max_total_thrust_n());
-            let (lo, hi) = (self.autopilot.thrust_min_frac, self.autopilot.thrust_max_frac);
+            let (hover, max) = (
+                self.vehicle.hover_thrust_n(),
+                self.vehicle.max_total_thrust_n(),
+            );
+            let (lo, hi) = (
+                self.autopilot.thrust_min_frac,
+                self.autopilot.thrust_max_frac,
+            );
             if !(lo * max < hover && hover < hi * max) {
                 v.push(
                     ConfigIssue::new(
@@ -548,7 +564,11 @@ impl ScenarioConfig {
                             "a thrust range [thrust_min_frac, thrust_max_frac] × {max:.3} N (4 b \
                              ω_max², [vehicle]) that holds the hover thrust m·g = {hover:.3} N"
                         ),
-                        format!("[{lo}, {hi}] × {max:.3} N = [{:.3}, {:.3}] N", lo * max, hi * max),
+                        format!(
+                            "[{lo}, {hi}] × {max:.3} N = [{:.3}, {:.3}] N",
+                            lo * max,
+                            hi * max
+                        ),
                     )
                     .with_help(
                         "raise vehicle.omega_max_rads or vehicle.thrust_coeff, lower \

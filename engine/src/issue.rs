@@ -133,7 +133,13 @@ impl Checks {
 
     /// A gain: `0 ≤ x ≤` [`MAX_GAIN`] (0 switches its term off).
     pub fn gain(&mut self, key: &str, x: f64) {
-        self.within(key, x, 0.0, MAX_GAIN, "a gain ≥ 0 (0 switches the term off)");
+        self.within(
+            key,
+            x,
+            0.0,
+            MAX_GAIN,
+            "a gain ≥ 0 (0 switches the term off)",
+        );
     }
 
     /// Every element of `xs` `0 < x ≤ hi` (one issue naming the array).

@@ -75,17 +75,38 @@ impl AutopilotConfig {
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut c = Checks::new();
         c.positive("tilt_max_deg", self.tilt_max_deg, 80.0, "a tilt in degrees");
-        c.within("thrust_min_frac", self.thrust_min_frac, 0.0, 1.0, "a fraction");
+        c.within(
+            "thrust_min_frac",
+            self.thrust_min_frac,
+            0.0,
+            1.0,
+            "a fraction",
+        );
         c.positive("thrust_max_frac", self.thrust_max_frac, 1.0, "a fraction");
         c.all_gains("kp_att", &self.kp_att);
         c.all_gains("kd_att", &self.kd_att);
         c.gain("kp_yaw_rate", self.kp_yaw_rate);
-        c.positive("yaw_rate_max_dps", self.yaw_rate_max_dps, 3600.0, "a rate in deg/s");
+        c.positive(
+            "yaw_rate_max_dps",
+            self.yaw_rate_max_dps,
+            3600.0,
+            "a rate in deg/s",
+        );
         c.gain("kp_z", self.kp_z);
         c.gain("kd_z", self.kd_z);
         c.gain("kv_h", self.kv_h);
-        c.positive("takeoff_height_m", self.takeoff_height_m, 1.0e3, "a height in m");
-        c.positive("climb_rate_mps", self.climb_rate_mps, 100.0, "a speed in m/s");
+        c.positive(
+            "takeoff_height_m",
+            self.takeoff_height_m,
+            1.0e3,
+            "a height in m",
+        );
+        c.positive(
+            "climb_rate_mps",
+            self.climb_rate_mps,
+            100.0,
+            "a speed in m/s",
+        );
         c.positive("land_rate_mps", self.land_rate_mps, 100.0, "a speed in m/s");
         c.positive(
             "emergency_land_rate_mps",
@@ -93,9 +114,25 @@ impl AutopilotConfig {
             100.0,
             "a speed in m/s",
         );
-        c.positive("sensing_timeout_s", self.sensing_timeout_s, 3600.0, "a time in s");
-        c.positive("home_tolerance_m", self.home_tolerance_m, 1.0e3, "a distance in m");
-        c.within("home_settle_s", self.home_settle_s, 0.0, 3600.0, "a time in s");
+        c.positive(
+            "sensing_timeout_s",
+            self.sensing_timeout_s,
+            3600.0,
+            "a time in s",
+        );
+        c.positive(
+            "home_tolerance_m",
+            self.home_tolerance_m,
+            1.0e3,
+            "a distance in m",
+        );
+        c.within(
+            "home_settle_s",
+            self.home_settle_s,
+            0.0,
+            3600.0,
+            "a time in s",
+        );
         c.within(
             "touchdown_height_m",
             self.touchdown_height_m,

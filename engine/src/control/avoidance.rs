@@ -50,7 +50,13 @@ impl AvoidanceConfig {
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut c = Checks::new();
         c.within("range_m", self.range_m, 0.0, 100.0, "a range in m");
-        c.within("gain_mps2", self.gain_mps2, 0.0, 100.0, "an acceleration in m/s²");
+        c.within(
+            "gain_mps2",
+            self.gain_mps2,
+            0.0,
+            100.0,
+            "an acceleration in m/s²",
+        );
         c.finish()
     }
 }

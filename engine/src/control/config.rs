@@ -72,8 +72,18 @@ impl ControlConfig {
         ] {
             c.gain(k, x);
         }
-        c.positive("a_max_mps2", self.a_max_mps2, 100.0, "an acceleration in m/s²");
-        c.positive("yaw_rate_max_dps", self.yaw_rate_max_dps, 3600.0, "a rate in deg/s");
+        c.positive(
+            "a_max_mps2",
+            self.a_max_mps2,
+            100.0,
+            "an acceleration in m/s²",
+        );
+        c.positive(
+            "yaw_rate_max_dps",
+            self.yaw_rate_max_dps,
+            3600.0,
+            "a rate in deg/s",
+        );
         c.extend_under("avoidance", self.avoidance.issues());
         c.finish()
     }

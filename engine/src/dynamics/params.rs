@@ -96,8 +96,18 @@ impl QuadrotorConfig {
             1.0e3,
             "moments of inertia in kg·m²",
         );
-        c.positive("thrust_coeff", self.thrust_coeff, 1.0, "a thrust coefficient");
-        c.positive("drag_coeff", self.drag_coeff, 1.0, "a drag-torque coefficient");
+        c.positive(
+            "thrust_coeff",
+            self.thrust_coeff,
+            1.0,
+            "a thrust coefficient",
+        );
+        c.positive(
+            "drag_coeff",
+            self.drag_coeff,
+            1.0,
+            "a drag-torque coefficient",
+        );
         c.within(
             "rotor_inertia_kgm2",
             self.rotor_inertia_kgm2,
@@ -132,7 +142,12 @@ impl QuadrotorConfig {
             1.0e3,
             "a drag coefficient in N/(m/s)",
         );
-        c.positive("gravity_mps2", self.gravity_mps2, 100.0, "an acceleration in m/s²");
+        c.positive(
+            "gravity_mps2",
+            self.gravity_mps2,
+            100.0,
+            "an acceleration in m/s²",
+        );
         c.within(
             "ground_friction",
             self.ground_friction,
@@ -229,8 +244,14 @@ mod tests {
             c.issues().into_iter().map(|i| i.key).collect::<Vec<_>>()
         };
         assert_eq!(bad(&|c| c.drag_coeff = 0.0), ["drag_coeff"]);
-        assert_eq!(bad(&|c| c.motor_time_constant_s = -0.02), ["motor_time_constant_s"]);
-        assert_eq!(bad(&|c| c.omega_min_rads = f64::INFINITY), ["omega_min_rads"]);
+        assert_eq!(
+            bad(&|c| c.motor_time_constant_s = -0.02),
+            ["motor_time_constant_s"]
+        );
+        assert_eq!(
+            bad(&|c| c.omega_min_rads = f64::INFINITY),
+            ["omega_min_rads"]
+        );
         assert_eq!(bad(&|c| c.thrust_coeff = f64::INFINITY), ["thrust_coeff"]);
         assert_eq!(bad(&|c| c.gravity_mps2 = -1e308), ["gravity_mps2"]);
         assert_eq!(bad(&|c| c.inertia_kgm2[2] = f64::NAN), ["inertia_kgm2"]);

@@ -109,7 +109,12 @@ impl TrackerConfig {
     /// `estimation.tracker`): each key's domain (its doc comment).
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut c = Checks::new();
-        c.positive("rel_accel_std_mps2", self.rel_accel_std_mps2, 1.0e3, "a spectral density");
+        c.positive(
+            "rel_accel_std_mps2",
+            self.rel_accel_std_mps2,
+            1.0e3,
+            "a spectral density",
+        );
         c.positive(
             "rel_yaw_rate_std_dps",
             self.rel_yaw_rate_std_dps,
@@ -117,13 +122,29 @@ impl TrackerConfig {
             "a random walk in deg/√s",
         );
         c.positive("timeout_s", self.timeout_s, 3600.0, "a time in s");
-        c.positive("init_vel_std_mps", self.init_vel_std_mps, 1.0e3, "a σ in m/s");
-        c.positive("init_yaw_std_deg", self.init_yaw_std_deg, 1.0e4, "a σ in degrees");
+        c.positive(
+            "init_vel_std_mps",
+            self.init_vel_std_mps,
+            1.0e3,
+            "a σ in m/s",
+        );
+        c.positive(
+            "init_yaw_std_deg",
+            self.init_yaw_std_deg,
+            1.0e4,
+            "a σ in degrees",
+        );
         if let Some(g) = self.gate_chi2 {
             c.positive("gate_chi2", g, 1.0e6, "a χ² threshold (or leave it out)");
         }
         c.within("lost_mode_s", self.lost_mode_s, 0.0, 3600.0, "a time in s");
-        c.within("lost_gate_m", self.lost_gate_m, 0.0, 100.0, "a distance in m");
+        c.within(
+            "lost_gate_m",
+            self.lost_gate_m,
+            0.0,
+            100.0,
+            "a distance in m",
+        );
         c.finish()
     }
 }

@@ -86,12 +86,37 @@ impl SelfStateConfig {
             100.0,
             "a random walk",
         );
-        c.positive("height_meas_std_m", self.height_meas_std_m, 10.0, "a σ in m");
-        c.positive("flow_meas_std_mps", self.flow_meas_std_mps, 10.0, "a σ in m/s");
+        c.positive(
+            "height_meas_std_m",
+            self.height_meas_std_m,
+            10.0,
+            "a σ in m",
+        );
+        c.positive(
+            "flow_meas_std_mps",
+            self.flow_meas_std_mps,
+            10.0,
+            "a σ in m/s",
+        );
         c.positive("init_z_std_m", self.init_z_std_m, 100.0, "a σ in m");
-        c.positive("init_vel_std_mps", self.init_vel_std_mps, 100.0, "a σ in m/s");
-        c.positive("init_dist_std_mps2", self.init_dist_std_mps2, 100.0, "a σ in m/s²");
-        c.positive("gravity_mps2", self.gravity_mps2, 100.0, "an acceleration in m/s²");
+        c.positive(
+            "init_vel_std_mps",
+            self.init_vel_std_mps,
+            100.0,
+            "a σ in m/s",
+        );
+        c.positive(
+            "init_dist_std_mps2",
+            self.init_dist_std_mps2,
+            100.0,
+            "a σ in m/s²",
+        );
+        c.positive(
+            "gravity_mps2",
+            self.gravity_mps2,
+            100.0,
+            "an acceleration in m/s²",
+        );
         c.finish()
     }
 }

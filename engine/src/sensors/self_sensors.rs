@@ -60,10 +60,28 @@ impl SelfSensorConfig {
         let mut c = Checks::new();
         c.within("height_std_m", self.height_std_m, 0.0, 10.0, "a σ in m");
         c.within("flow_std_mps", self.flow_std_mps, 0.0, 10.0, "a σ in m/s");
-        c.within("imu_att_std_deg", self.imu_att_std_deg, 0.0, 30.0, "a σ in degrees");
-        c.within("gyro_std_dps", self.gyro_std_dps, 0.0, 1.0e3, "a σ in deg/s");
+        c.within(
+            "imu_att_std_deg",
+            self.imu_att_std_deg,
+            0.0,
+            30.0,
+            "a σ in degrees",
+        );
+        c.within(
+            "gyro_std_dps",
+            self.gyro_std_dps,
+            0.0,
+            1.0e3,
+            "a σ in deg/s",
+        );
         c.positive("rate_hz", self.rate_hz, 1.0e5, "a rate in Hz");
-        c.within_opt("dropout_after_s", self.dropout_after_s, 0.0, 1.0e6, "a time in s");
+        c.within_opt(
+            "dropout_after_s",
+            self.dropout_after_s,
+            0.0,
+            1.0e6,
+            "a time in s",
+        );
         c.finish()
     }
 }

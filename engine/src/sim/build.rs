@@ -15,9 +15,9 @@ use crate::config::{BiasMode, ScenarioConfig};
 use crate::control::aperture::{ApertureParams, ApertureTerm};
 use crate::control::formation::StartKind;
 use crate::control::formation::{FormationCommand, FormationGains, FormationSpec};
-use crate::control::steering::{CentreEstimate, SteeringMode};
 use crate::control::steering::leader_follower::{hop_groups, upstream};
 use crate::control::steering::virtual_structure::{VsCommand, VsInterpretation};
+use crate::control::steering::{CentreEstimate, SteeringMode};
 use crate::dynamics::{self, PropellerNoise, QuadState};
 use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::estimation::self_state::SelfStateEstimator;
@@ -433,8 +433,8 @@ fn aperture_params(cfg: &ScenarioConfig) -> ApertureParams {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::formation::Shape;
     use crate::auto::OrAuto;
+    use crate::control::formation::Shape;
 
     fn ir_vs(n: usize) -> ScenarioConfig {
         let mut c = ScenarioConfig::default();
@@ -504,7 +504,12 @@ mod tests {
         let r = resolve_auto(&c);
         let spec = FormationSpec::from_config(&r.formation);
         let h = ir_neighbourhood(&r, &spec).unwrap();
-        assert!(h.heard > 7 && h.conflicts > 64, "{} {}", h.heard, h.conflicts);
+        assert!(
+            h.heard > 7 && h.conflicts > 64,
+            "{} {}",
+            h.heard,
+            h.conflicts
+        );
         // The protocol's most: 64 super-slots of 4 beacons × 2 slots, 64 colours of 4 codes,
         // which the book holds at d_min 2 (169 at 3–4) — the channel the scalability study sized
         // by hand.

@@ -147,18 +147,50 @@ impl CourseConfig {
         for (k, o) in self.obstacles.iter().enumerate() {
             let at = |f: &str| format!("obstacles[{k}].{f}");
             let height = match o {
-                Obstacle::Cylinder { center, radius_m, height_m } => {
-                    c.all_within(&at("center"), center, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                Obstacle::Cylinder {
+                    center,
+                    radius_m,
+                    height_m,
+                } => {
+                    c.all_within(
+                        &at("center"),
+                        center,
+                        -MAX_XY_M,
+                        MAX_XY_M,
+                        "coordinates in m",
+                    );
                     c.positive(&at("radius_m"), *radius_m, 1.0e3, "a radius in m");
                     height_m
                 }
-                Obstacle::Box { center, size_m, yaw_deg, height_m } => {
-                    c.all_within(&at("center"), center, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+                Obstacle::Box {
+                    center,
+                    size_m,
+                    yaw_deg,
+                    height_m,
+                } => {
+                    c.all_within(
+                        &at("center"),
+                        center,
+                        -MAX_XY_M,
+                        MAX_XY_M,
+                        "coordinates in m",
+                    );
                     c.all_positive(&at("size_m"), size_m, 1.0e4, "sizes in m");
-                    c.within(&at("yaw_deg"), *yaw_deg, -360.0, 360.0, "an angle in degrees");
+                    c.within(
+                        &at("yaw_deg"),
+                        *yaw_deg,
+                        -360.0,
+                        360.0,
+                        "an angle in degrees",
+                    );
                     height_m
                 }
-                Obstacle::Wall { from, to, thickness_m, height_m } => {
+                Obstacle::Wall {
+                    from,
+                    to,
+                    thickness_m,
+                    height_m,
+                } => {
                     c.all_within(&at("from"), from, -MAX_XY_M, MAX_XY_M, "coordinates in m");
                     c.all_within(&at("to"), to, -MAX_XY_M, MAX_XY_M, "coordinates in m");
                     c.positive(&at("thickness_m"), *thickness_m, 1.0e3, "a thickness in m");
@@ -178,7 +210,13 @@ impl CourseConfig {
             );
         }
         if let Some(cl) = &self.clutter {
-            c.all_within("clutter.region", &cl.region, -MAX_XY_M, MAX_XY_M, "coordinates in m");
+            c.all_within(
+                "clutter.region",
+                &cl.region,
+                -MAX_XY_M,
+                MAX_XY_M,
+                "coordinates in m",
+            );
             c.positive("clutter.height_m", cl.height_m, 1.0e3, "a height in m");
             c.within("clutter.min_gap_m", cl.min_gap_m, 0.0, 1.0e3, "a gap in m");
         }

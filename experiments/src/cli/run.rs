@@ -18,10 +18,7 @@ use crate::{runid, scenario};
 /// in words (the `runs` row keeps its NaN, CONTRACT.md "runs": a value that does not exist).
 pub fn m1_summary(cfg: &engine::config::ScenarioConfig, row: &crate::record::RunRow) -> String {
     if row.m1_samples > 0 {
-        format!(
-            "M1 max {:.3} m  mean {:.3} m",
-            row.m1_max_m, row.m1_mean_m
-        )
+        format!("M1 max {:.3} m  mean {:.3} m", row.m1_max_m, row.m1_mean_m)
     } else if cfg.characterization.is_some() {
         "no M1 (a sensor characterisation run flies no formation)".into()
     } else {

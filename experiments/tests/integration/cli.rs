@@ -176,7 +176,10 @@ fn the_summary_line_gives_m1_or_says_why_not() {
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let summary = stdout(&o);
-    assert!(summary.contains("no M1 (a sensor characterisation run"), "{summary}");
+    assert!(
+        summary.contains("no M1 (a sensor characterisation run"),
+        "{summary}"
+    );
     assert!(!summary.contains("NaN"), "{summary}");
     std::fs::remove_dir_all(&out).unwrap();
 }

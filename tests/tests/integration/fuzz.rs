@@ -327,9 +327,7 @@ fn within_caps(key: &str, v: Value) -> Value {
         ("sim.duration_s", Value::Float(x)) => Value::Float(cap(x, CAP_S)),
         ("sim.duration_s", Value::Integer(n)) if n > 1 => Value::Integer(1),
         ("characterization.dwell_s", Value::Float(x)) => Value::Float(cap(x, DWELL_CAP_S)),
-        ("characterization.dwell_s", Value::Integer(n)) if n > 0 => {
-            Value::Float(DWELL_CAP_S)
-        }
+        ("characterization.dwell_s", Value::Integer(n)) if n > 0 => Value::Float(DWELL_CAP_S),
         ("formation.n_uav", Value::Integer(n)) if n > N_UAV_CAP && n <= 100_000 => {
             Value::Integer(N_UAV_CAP)
         }
@@ -342,7 +340,9 @@ fn within_caps(key: &str, v: Value) -> Value {
 fn set_arg(key: &str, v: &Value) -> String {
     match v {
         Value::Float(x) if x.is_nan() => format!("{key}=nan"),
-        Value::Float(x) if x.is_infinite() => format!("{key}={}inf", if *x > 0.0 { "" } else { "-" }),
+        Value::Float(x) if x.is_infinite() => {
+            format!("{key}={}inf", if *x > 0.0 { "" } else { "-" })
+        }
         Value::Float(x) if x.fract() == 0.0 && x.abs() < 1e15 => format!("{key}={x:.1}"),
         Value::Float(x) => format!("{key}={x:e}"),
         v => format!("{key}={v}"),
@@ -493,10 +493,7 @@ fn sweep_case(rng: &mut ChaCha8Rng, file: &Path, t: &toml::Table, id: usize) -> 
     let dir = file.parent().expect("a sweep has a directory");
     if let Some(Value::String(s)) = t.get("scenario") {
         let abs = dir.join(s);
-        t.insert(
-            "scenario".into(),
-            Value::String(abs.display().to_string()),
-        );
+        t.insert("scenario".into(), Value::String(abs.display().to_string()));
     }
     let top = [
         "name",
@@ -520,7 +517,10 @@ fn sweep_case(rng: &mut ChaCha8Rng, file: &Path, t: &toml::Table, id: usize) -> 
                 let keys: Vec<String> = s.keys().cloned().collect();
                 let mut s = s;
                 if keys.is_empty() || rng.random_range(0..8) == 0 {
-                    s.insert("zz.unknown_key".into(), Value::Array(vec![Value::Integer(1)]));
+                    s.insert(
+                        "zz.unknown_key".into(),
+                        Value::Array(vec![Value::Integer(1)]),
+                    );
                 } else {
                     let k = &keys[rng.random_range(0..keys.len())];
                     let v = s.get(k).cloned();

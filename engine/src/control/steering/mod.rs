@@ -177,21 +177,41 @@ impl SteeringConfig {
             c.extend_under(&format!("goals[{k}]"), g.issues());
         }
         c.extend_under("external", self.external.issues());
-        for (name, script) in [("teleop", &self.teleop), ("teleop_leader", &self.teleop_leader)] {
+        for (name, script) in [
+            ("teleop", &self.teleop),
+            ("teleop_leader", &self.teleop_leader),
+        ] {
             for (k, seg) in script.iter().enumerate() {
                 c.extend_under(&format!("{name}[{k}]"), seg.issues());
             }
         }
         let rp = &self.random_points;
-        c.int_within("random_points.n", rp.n as u64, 0, 10_000, "a number of points");
+        c.int_within(
+            "random_points.n",
+            rp.n as u64,
+            0,
+            10_000,
+            "a number of points",
+        );
         c.positive(
             "random_points.half_extent_m",
             rp.half_extent_m,
             1.0e4,
             "a distance in m",
         );
-        c.positive("random_points.speed_mps", rp.speed_mps, 100.0, "a speed in m/s");
-        c.within("random_points.pause_s", rp.pause_s, 0.0, 3600.0, "a time in s");
+        c.positive(
+            "random_points.speed_mps",
+            rp.speed_mps,
+            100.0,
+            "a speed in m/s",
+        );
+        c.within(
+            "random_points.pause_s",
+            rp.pause_s,
+            0.0,
+            3600.0,
+            "a time in s",
+        );
         c.positive("random_points.tol_m", rp.tol_m, 1.0e3, "a distance in m");
         c.extend_under("teleop_course", self.teleop_course.issues());
         c.extend_under("link", self.link.issues());

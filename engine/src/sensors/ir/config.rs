@@ -210,13 +210,22 @@ impl IrConfig {
         }
         let geometry = self.geometry.issues();
         let sound = geometry.is_empty();
-        let mut more: Vec<ConfigIssue> = geometry.into_iter().map(|i| i.under("geometry")).collect();
+        let mut more: Vec<ConfigIssue> =
+            geometry.into_iter().map(|i| i.under("geometry")).collect();
         let f = &self.rss.f;
         if !(f.alpha > 0.0 && f.alpha <= 1.0e3) {
-            more.push(ConfigIssue::new("rss.f.alpha", "an absorption coefficient > 0 and ≤ 1000", f.alpha.to_string()));
+            more.push(ConfigIssue::new(
+                "rss.f.alpha",
+                "an absorption coefficient > 0 and ≤ 1000",
+                f.alpha.to_string(),
+            ));
         }
         if !(f.beta.abs() <= 1.0e3) {
-            more.push(ConfigIssue::new("rss.f.beta", "an absorption coefficient in −1000..=1000", f.beta.to_string()));
+            more.push(ConfigIssue::new(
+                "rss.f.beta",
+                "an absorption coefficient in −1000..=1000",
+                f.beta.to_string(),
+            ));
         }
         if !self.rss.g.is_bounded() {
             more.push(ConfigIssue::new(
@@ -227,18 +236,84 @@ impl IrConfig {
         }
         let e = &self.estimator;
         let mut c = crate::issue::Checks::new();
-        c.positive("estimator.max_rel_speed_mps", e.max_rel_speed_mps, 100.0, "a speed in m/s");
-        c.positive("estimator.max_rel_yaw_rate_dps", e.max_rel_yaw_rate_dps, 3600.0, "a rate in deg/s");
-        c.positive("estimator.rss_noise_frac", e.rss_noise_frac, 1.0, "a fraction");
-        c.positive("estimator.reinit_after_s", e.reinit_after_s, 3600.0, "a time in s");
-        c.positive("estimator.collinear_tol_deg", e.collinear_tol_deg, 89.0, "an angle in degrees");
-        c.int_within("estimator.per_beacon", e.per_beacon as u64, 1, 255, "an integer");
-        c.int_within("estimator.relinearize_reports", e.relinearize_reports as u64, 0, 1_000_000, "a number of reports");
-        c.int_within("estimator.reports_before_output", e.reports_before_output as u64, 0, 1_000_000, "a number of reports");
-        c.within("estimator.output_floor_m", e.output_floor_m, 0.0, 10.0, "a σ in m");
-        c.within("estimator.output_floor_deg", e.output_floor_deg, 0.0, 180.0, "a σ in degrees");
-        c.int_within("channel.periods_per_report", self.channel.periods_per_report as u64, 1, 10_000, "an integer");
-        c.positive("channel.slot_us", self.channel.slot_us, 1.0e4, "a slot length in µs");
+        c.positive(
+            "estimator.max_rel_speed_mps",
+            e.max_rel_speed_mps,
+            100.0,
+            "a speed in m/s",
+        );
+        c.positive(
+            "estimator.max_rel_yaw_rate_dps",
+            e.max_rel_yaw_rate_dps,
+            3600.0,
+            "a rate in deg/s",
+        );
+        c.positive(
+            "estimator.rss_noise_frac",
+            e.rss_noise_frac,
+            1.0,
+            "a fraction",
+        );
+        c.positive(
+            "estimator.reinit_after_s",
+            e.reinit_after_s,
+            3600.0,
+            "a time in s",
+        );
+        c.positive(
+            "estimator.collinear_tol_deg",
+            e.collinear_tol_deg,
+            89.0,
+            "an angle in degrees",
+        );
+        c.int_within(
+            "estimator.per_beacon",
+            e.per_beacon as u64,
+            1,
+            255,
+            "an integer",
+        );
+        c.int_within(
+            "estimator.relinearize_reports",
+            e.relinearize_reports as u64,
+            0,
+            1_000_000,
+            "a number of reports",
+        );
+        c.int_within(
+            "estimator.reports_before_output",
+            e.reports_before_output as u64,
+            0,
+            1_000_000,
+            "a number of reports",
+        );
+        c.within(
+            "estimator.output_floor_m",
+            e.output_floor_m,
+            0.0,
+            10.0,
+            "a σ in m",
+        );
+        c.within(
+            "estimator.output_floor_deg",
+            e.output_floor_deg,
+            0.0,
+            180.0,
+            "a σ in degrees",
+        );
+        c.int_within(
+            "channel.periods_per_report",
+            self.channel.periods_per_report as u64,
+            1,
+            10_000,
+            "an integer",
+        );
+        c.positive(
+            "channel.slot_us",
+            self.channel.slot_us,
+            1.0e4,
+            "a slot length in µs",
+        );
         more.extend(c.finish());
         for i in more {
             bad(&i.key, &i.expected, i.found);

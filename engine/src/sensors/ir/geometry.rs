@@ -220,8 +220,20 @@ impl GeometryConfig {
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut c = Checks::new();
         let b = &self.beacons;
-        c.within("beacons.arm_tip_offset_m", b.arm_tip_offset_m, -1.0, MAX_BODY_M, "an offset in m");
-        c.within("beacons.z_m", b.z_m, -MAX_BODY_M, MAX_BODY_M, "a height in m");
+        c.within(
+            "beacons.arm_tip_offset_m",
+            b.arm_tip_offset_m,
+            -1.0,
+            MAX_BODY_M,
+            "an offset in m",
+        );
+        c.within(
+            "beacons.z_m",
+            b.z_m,
+            -MAX_BODY_M,
+            MAX_BODY_M,
+            "a height in m",
+        );
         c.all_positive("beacons.gains", &b.gains, 100.0, "beacon gains");
         for (k, bs) in b.custom.iter().enumerate() {
             c.all_within(
@@ -231,14 +243,37 @@ impl GeometryConfig {
                 MAX_BODY_M,
                 "body-frame coordinates in m",
             );
-            c.positive(&format!("beacons.custom[{k}].gain"), bs.gain, 100.0, "a gain");
+            c.positive(
+                &format!("beacons.custom[{k}].gain"),
+                bs.gain,
+                100.0,
+                "a gain",
+            );
         }
         for (k, st) in self.stations.iter().enumerate() {
             let at = |f: &str| format!("stations[{k}].{f}");
-            c.all_within(&at("centre_b_m"), &st.centre_b_m, -MAX_BODY_M, MAX_BODY_M, "body-frame coordinates in m");
+            c.all_within(
+                &at("centre_b_m"),
+                &st.centre_b_m,
+                -MAX_BODY_M,
+                MAX_BODY_M,
+                "body-frame coordinates in m",
+            );
             c.positive(&at("radius_m"), st.radius_m, MAX_BODY_M, "a radius in m");
-            c.int_within(&at("sections"), st.sections as u64, 1, MAX_SECTIONS as u64, "a number of sections");
-            c.within(&at("azimuth_offset_deg"), st.azimuth_offset_deg, -360.0, 360.0, "an angle in degrees");
+            c.int_within(
+                &at("sections"),
+                st.sections as u64,
+                1,
+                MAX_SECTIONS as u64,
+                "a number of sections",
+            );
+            c.within(
+                &at("azimuth_offset_deg"),
+                st.azimuth_offset_deg,
+                -360.0,
+                360.0,
+                "an angle in degrees",
+            );
             if st.elevations_deg.is_empty() || st.elevations_deg.len() > MAX_SECTIONS as usize {
                 c.push(ConfigIssue::new(
                     at("elevations_deg"),
@@ -246,18 +281,54 @@ impl GeometryConfig {
                     format!("{} elevations", st.elevations_deg.len()),
                 ));
             }
-            c.all_within(&at("elevations_deg"), &st.elevations_deg, -90.0, 90.0, "elevations in degrees");
+            c.all_within(
+                &at("elevations_deg"),
+                &st.elevations_deg,
+                -90.0,
+                90.0,
+                "elevations in degrees",
+            );
         }
         for (k, r) in self.receivers.iter().enumerate() {
             let at = |f: &str| format!("receivers[{k}].{f}");
-            c.all_within(&at("pos_b_m"), &r.pos_b_m, -MAX_BODY_M, MAX_BODY_M, "body-frame coordinates in m");
-            c.within(&at("azimuth_deg"), r.azimuth_deg, -360.0, 360.0, "an angle in degrees");
-            c.within(&at("elevation_deg"), r.elevation_deg, -90.0, 90.0, "an angle in degrees");
+            c.all_within(
+                &at("pos_b_m"),
+                &r.pos_b_m,
+                -MAX_BODY_M,
+                MAX_BODY_M,
+                "body-frame coordinates in m",
+            );
+            c.within(
+                &at("azimuth_deg"),
+                r.azimuth_deg,
+                -360.0,
+                360.0,
+                "an angle in degrees",
+            );
+            c.within(
+                &at("elevation_deg"),
+                r.elevation_deg,
+                -90.0,
+                90.0,
+                "an angle in degrees",
+            );
         }
         for (k, f) in self.faults.iter().enumerate() {
             let at = |x: &str| format!("faults[{k}].{x}");
-            c.within(&at("azimuth_error_deg"), f.azimuth_error_deg, -180.0, 180.0, "an angle in degrees");
-            c.within(&at("elevation_error_deg"), f.elevation_error_deg, -180.0, 180.0, "an angle in degrees");
+            c.within(
+                &at("azimuth_error_deg"),
+                f.azimuth_error_deg,
+                -180.0,
+                180.0,
+                "an angle in degrees",
+            );
+            c.within(
+                &at("elevation_error_deg"),
+                f.elevation_error_deg,
+                -180.0,
+                180.0,
+                "an angle in degrees",
+            );
         }
         let body = &self.body;
         for (k, x) in [
@@ -267,7 +338,13 @@ impl GeometryConfig {
         ] {
             c.within(k, x, 0.0, MAX_BODY_M, "a radius in m");
         }
-        c.within("body.rotor_z_m", body.rotor_z_m, -MAX_BODY_M, MAX_BODY_M, "a height in m");
+        c.within(
+            "body.rotor_z_m",
+            body.rotor_z_m,
+            -MAX_BODY_M,
+            MAX_BODY_M,
+            "a height in m",
+        );
         c.finish()
     }
 }

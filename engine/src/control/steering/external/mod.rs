@@ -57,7 +57,13 @@ impl Goal {
         let mut c = crate::issue::Checks::new();
         c.within("x", self.x, -1.0e6, 1.0e6, "a position in m");
         c.within("y", self.y, -1.0e6, 1.0e6, "a position in m");
-        c.within("heading_deg", self.heading_deg, -1.0e4, 1.0e4, "a heading in degrees");
+        c.within(
+            "heading_deg",
+            self.heading_deg,
+            -1.0e4,
+            1.0e4,
+            "a heading in degrees",
+        );
         c.finish()
     }
 
@@ -175,7 +181,12 @@ impl ExternalConfig {
         c.within("meas_sigma_m", self.meas_sigma_m, 0.0, 100.0, "a σ in m");
         c.positive("kf_sigma_m", self.kf_sigma_m, 100.0, "a σ in m");
         c.positive("kf_q_accel", self.kf_q_accel, 1.0e4, "a spectral density");
-        c.positive("heading_tau_s", self.heading_tau_s, 3600.0, "a time constant in s");
+        c.positive(
+            "heading_tau_s",
+            self.heading_tau_s,
+            3600.0,
+            "a time constant in s",
+        );
         c.within(
             "heading_min_speed_mps",
             self.heading_min_speed_mps,
@@ -184,7 +195,13 @@ impl ExternalConfig {
             "a speed in m/s",
         );
         c.within("rot_rate_scale", self.rot_rate_scale, 0.0, 100.0, "a scale");
-        c.within("rot_lag_s", self.rot_lag_s, 0.0, 3600.0, "a time constant in s");
+        c.within(
+            "rot_lag_s",
+            self.rot_lag_s,
+            0.0,
+            3600.0,
+            "a time constant in s",
+        );
         c.within(
             "initial_heading_deg",
             self.initial_heading_deg,
@@ -193,8 +210,19 @@ impl ExternalConfig {
             "a heading in degrees",
         );
         c.positive("goal_tol_m", self.goal_tol_m, 1.0e3, "a distance in m");
-        c.positive("goal_tol_deg", self.goal_tol_deg, 180.0, "an angle in degrees");
-        c.within("leader_wait_m", self.leader_wait_m, 0.0, 1.0e4, "a distance in m");
+        c.positive(
+            "goal_tol_deg",
+            self.goal_tol_deg,
+            180.0,
+            "an angle in degrees",
+        );
+        c.within(
+            "leader_wait_m",
+            self.leader_wait_m,
+            0.0,
+            1.0e4,
+            "a distance in m",
+        );
         let mut out = c.finish();
         if out.is_empty() && self.th0_deg > self.th1_deg {
             out.push(crate::issue::ConfigIssue::new(
