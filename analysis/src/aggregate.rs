@@ -283,6 +283,7 @@ mod tests {
             wall_time_s: 1.0,
             follow_speed_ratio: None,
             follow_turn_ratio: None,
+            m1_steer: None,
         }
     }
 

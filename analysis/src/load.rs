@@ -123,6 +123,22 @@ pub struct Run {
     pub follow_speed_ratio: Option<f64>,
     /// Achieved / commanded formation turn rate (`follow_turn_ratio`; `None` likewise).
     pub follow_turn_ratio: Option<f64>,
+    /// The thesis-window M1 (`m1_steer_*`: from the first `steer`, intact only) as (max, mean,
+    /// std, samples); `None` when null or absent (an older dataset).
+    pub m1_steer: Option<(f64, f64, f64, i64)>,
+}
+
+impl Run {
+    /// This run with its M1 fields on the thesis's window (issue 23: from the first scripted
+    /// manoeuvre, only while the formation is intact) when the dataset has it, else as it is:
+    /// what Fig 7.20a/b/c are computed on.
+    pub fn thesis_window(&self) -> Run {
+        let mut r = self.clone();
+        if let Some((max, mean, std, n)) = self.m1_steer {
+            (r.m1_max_m, r.m1_mean_m, r.m1_std_m, r.m1_samples) = (max, mean, std, n);
+        }
+        r
+    }
 }
 
 /// A dataset's `runs` table.
@@ -354,6 +370,12 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
             let wall_time = opt::<Float64Array>(&b, &rc::WALL_TIME_S);
             let follow_speed = opt::<Float64Array>(&b, &rc::FOLLOW_SPEED_RATIO);
             let follow_turn = opt::<Float64Array>(&b, &rc::FOLLOW_TURN_RATIO);
+            let steer = (
+                opt::<Float64Array>(&b, &rc::M1_STEER_MAX_M),
+                opt::<Float64Array>(&b, &rc::M1_STEER_MEAN_M),
+                opt::<Float64Array>(&b, &rc::M1_STEER_STD_M),
+                opt::<Int64Array>(&b, &rc::M1_STEER_SAMPLES),
+            );
             let cells: Vec<Option<&dyn Array>> = keys
                 .iter()
                 .map(|k| b.column_by_name(k).map(|c| c.as_ref()))
@@ -391,6 +413,15 @@ pub fn load_runs(dir: &Path) -> Result<Runs, AnalysisError> {
                     wall_time_s: wall_time.map_or(f64::NAN, |c| c.value(i)),
                     follow_speed_ratio: follow_speed.and_then(|c| nullable(c, i)),
                     follow_turn_ratio: follow_turn.and_then(|c| nullable(c, i)),
+                    m1_steer: match steer {
+                        (Some(a), Some(b), Some(c), Some(d)) => {
+                            match (nullable(a, i), nullable(b, i), nullable(c, i)) {
+                                (Some(x), Some(y), Some(z)) => Some((x, y, z, d.value(i))),
+                                _ => None,
+                            }
+                        }
+                        _ => None,
+                    },
                 });
             }
         }
@@ -420,6 +451,22 @@ pub struct SegmentRow {
     pub m1_mean_m: f64,
     /// The formation broke inside the segment.
     pub broke: bool,
+    /// The intact-only M1 (`m1_intact_max_m`, `m1_intact_mean_m`; NaN when null) and the
+    /// breaks begun inside (`break_onsets`); `None` in an older dataset.
+    pub intact: Option<(f64, f64, i64)>,
+}
+
+impl SegmentRow {
+    /// This row on the thesis's basis (issue 23) when the dataset has it: M1 only from the
+    /// first `steer` while the formation is intact (NaN — not entered — when it never was), and
+    /// `broke` = a break began inside.
+    pub fn thesis_window(&self) -> SegmentRow {
+        let mut r = self.clone();
+        if let Some((max, mean, onsets)) = self.intact {
+            (r.m1_max_m, r.m1_mean_m, r.broke) = (max, mean, onsets > 0);
+        }
+        r
+    }
 }
 
 /// Reads `DIR/segments/` (empty when the table is absent).
@@ -434,7 +481,20 @@ pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
             let max = col::<Float64Array>(&b, &sc::M1_MAX_M, &f)?;
             let mean = col::<Float64Array>(&b, &sc::M1_MEAN_M, &f)?;
             let broke = col::<BooleanArray>(&b, &sc::BROKE, &f)?;
+            let (imax, imean, onsets) = (
+                opt::<Float64Array>(&b, &sc::M1_INTACT_MAX_M),
+                opt::<Float64Array>(&b, &sc::M1_INTACT_MEAN_M),
+                opt::<Int64Array>(&b, &sc::BREAK_ONSETS),
+            );
             for i in 0..b.num_rows() {
+                let intact = match (imax, imean, onsets) {
+                    (Some(a), Some(m), Some(o)) => Some((
+                        nullable(a, i).unwrap_or(f64::NAN),
+                        nullable(m, i).unwrap_or(f64::NAN),
+                        o.value(i),
+                    )),
+                    _ => None,
+                };
                 out.push(SegmentRow {
                     run_id: id.value(i).to_string(),
                     segment: seg.value(i).to_string(),
@@ -442,6 +502,7 @@ pub fn load_segments(dir: &Path) -> Result<Vec<SegmentRow>, AnalysisError> {
                     m1_max_m: max.value(i),
                     m1_mean_m: mean.value(i),
                     broke: broke.value(i),
+                    intact,
                 });
             }
         }

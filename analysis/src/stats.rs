@@ -250,6 +250,53 @@ impl Proportion {
     }
 }
 
+/// The thesis's M2 figures read as counts: "about 10 runs" per mode (L10534) with 25 % and
+/// 41.5 % is 3 of 12 and 5 of 12 (41.7 %), the smallest run count near ten that gives both
+/// [chosen reading; 41.5 % is no multiple of 1/10 or 1/11].
+pub const THESIS_M2_RUNS: u64 = 12;
+
+/// Fisher's exact test of two binomial proportions `k1/n1` and `k2/n2`: the two-sided p-value
+/// (the hypergeometric probability of every table, with the margins fixed, no more likely than
+/// the one observed; a relative 1e-7 tolerance so ties are not lost to rounding). The exact
+/// two-sample test for small samples such as the thesis's ≈ 10 runs per mode (issue 23).
+pub fn fisher_exact_two_sided(k1: u64, n1: u64, k2: u64, n2: u64) -> f64 {
+    let (k1, n1, k2, n2) = (k1.min(n1), n1, k2.min(n2), n2);
+    let (n, k) = (n1 + n2, k1 + k2);
+    if n1 == 0 || n2 == 0 {
+        return 1.0;
+    }
+    let ln_choose = |a: u64, b: u64| ln_gamma(a + 1) - ln_gamma(b + 1) - ln_gamma(a - b + 1);
+    let p_of = |x: u64| (ln_choose(n1, x) + ln_choose(n2, k - x) - ln_choose(n, k)).exp();
+    let lo = k.saturating_sub(n2);
+    let hi = k.min(n1);
+    let p_obs = p_of(k1);
+    (lo..=hi)
+        .map(p_of)
+        .filter(|&p| p <= p_obs * (1.0 + 1e-7))
+        .sum::<f64>()
+        .min(1.0)
+}
+
+/// One-sided Fisher p-value that the first proportion is the smaller: P(X ≤ k1) under the
+/// hypergeometric law of the margins (the ordering test "VS fails less often than LF").
+pub fn fisher_exact_less(k1: u64, n1: u64, k2: u64, n2: u64) -> f64 {
+    let (n, k) = (n1 + n2, k1 + k2);
+    if n1 == 0 || n2 == 0 {
+        return 1.0;
+    }
+    let ln_choose = |a: u64, b: u64| ln_gamma(a + 1) - ln_gamma(b + 1) - ln_gamma(a - b + 1);
+    let lo = k.saturating_sub(n2);
+    (lo..=k1.min(k))
+        .map(|x| (ln_choose(n1, x) + ln_choose(n2, k - x) - ln_choose(n, k)).exp())
+        .sum::<f64>()
+        .min(1.0)
+}
+
+/// ln((m − 1)!) for an integer m ≥ 1, exact summation (the counts here are small).
+fn ln_gamma(m: u64) -> f64 {
+    (2..m).map(|i| (i as f64).ln()).sum()
+}
+
 /// A figure the thesis states as a bound or an approximate value (a sensor's worst error, a
 /// convergence tolerance), judged against ours.
 ///
@@ -387,6 +434,19 @@ mod tests {
         assert_eq!(Resolution::all([Holds, Unresolved]), Unresolved);
         assert_eq!(Resolution::all([Unresolved, Reversed, Holds]), Reversed);
         assert_eq!(Resolution::all([]), Unresolved);
+    }
+
+    #[test]
+    fn fisher_exact_matches_textbook_values() {
+        // Fisher's tea-tasting table (3 of 4 vs 1 of 4): two-sided p = 0.4857, one-sided 0.2429.
+        assert!((fisher_exact_two_sided(3, 4, 1, 4) - 34.0 / 70.0).abs() < 1e-9);
+        assert!((fisher_exact_less(1, 4, 3, 4) - 17.0 / 70.0).abs() < 1e-9);
+        // Identical proportions: p = 1; 0/12 vs 12/12: p = 2 / C(24, 12).
+        assert!((fisher_exact_two_sided(3, 12, 3, 12) - 1.0).abs() < 1e-9);
+        let p = fisher_exact_two_sided(0, 12, 12, 12);
+        assert!((p - 2.0 / 2_704_156.0).abs() < 1e-15, "{p}");
+        // A sign test: the one-sided p falls as the first proportion falls below the second.
+        assert!(fisher_exact_less(0, 40, 3, 12) < fisher_exact_less(10, 40, 3, 12));
     }
 
     #[test]

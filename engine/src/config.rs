@@ -225,6 +225,23 @@ impl UncertaintyConfig {
     }
 }
 
+/// Which rule says the formation broke (`metrics.break_rule`, MODEL §9). Both are always
+/// measured (the `m2_fail_edge` / `m2_fail_law` columns); this one decides `broke`, `recovered`,
+/// `m2_fail`, `time_to_break_s`, the break's segment and the intact windows of M1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BreakRule {
+    /// Ours, stricter than the thesis: any designed (directed) sensing edge undetectable for
+    /// longer than T_rec, or a UAV with no detectable designed neighbour for longer than T_rec.
+    #[default]
+    Edge,
+    /// The thesis's (L10467–10469, L10527–10529): a UAV without, for longer than T_rec, the
+    /// detectable neighbours its law needs — in leader-follower a follower its leader(s) (with
+    /// `steering.lost_leader_trigger = "any"` every one of its upstream group, with `"all"` at
+    /// least one; the leader needs none), in the virtual structure any one designed neighbour.
+    Law,
+}
+
 /// Metric definitions (MODEL §9).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -240,6 +257,9 @@ pub struct MetricsConfig {
     pub converged_m1_m: f64,
     /// ... for at least this long \[s\] [chosen: 2 s].
     pub converged_hold_s: f64,
+    /// Which break rule decides `broke` / `m2_fail` (`edge` | `law`) [chosen default `edge`,
+    /// the rule before the switch existed; both are reported in every run].
+    pub break_rule: BreakRule,
 }
 
 impl Default for MetricsConfig {
@@ -250,6 +270,7 @@ impl Default for MetricsConfig {
             settle_s: 0.0,
             converged_m1_m: 0.1,
             converged_hold_s: 2.0,
+            break_rule: BreakRule::Edge,
         }
     }
 }

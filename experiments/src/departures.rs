@@ -61,6 +61,18 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ],
     },
     Departure {
+        name: "lost-leader trigger: only when every leader is lost",
+        key: Some("steering.lost_leader_trigger"),
+        thesis: "a follower hovers when a lost neighbour \"was defined as a formation leader\" \
+                 (§6.1.1, L8150–8154): one lost leader",
+        ours: "only when every one of its upstream neighbours (its leaders under the hierarchy, \
+               MODEL §8) is lost; with one leader the same",
+        engine_default: "\"all\"",
+        reproduction: "\"any\"",
+        addition: "\"all\"",
+        scenarios: S724,
+    },
+    Departure {
         name: "proximity avoidance",
         key: Some("control.avoidance.enabled"),
         thesis: "no avoidance term (§8.1, L11697–11706)",
@@ -256,11 +268,15 @@ mod tests {
             let t: toml::Table = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
             assert_eq!(t["mode"].as_str(), Some("zip"), "{stem}");
             let axes = t["axes"].as_table().unwrap();
+            // A switch is an addition's axis; a cell switches it on when it holds the
+            // addition's value (a boolean, or a string such as `lost_leader_trigger = "all"`).
             let switches: Vec<(&str, Vec<bool>)> = axes
                 .iter()
                 .filter_map(|(k, v)| {
-                    let b: Option<Vec<bool>> = v.as_array()?.iter().map(|x| x.as_bool()).collect();
-                    b.map(|b| (k.as_str(), b))
+                    let (_, on) = additions().into_iter().find(|a| a.0 == k)?;
+                    let on = overrides::parse_value(on);
+                    let b: Vec<bool> = v.as_array()?.iter().map(|x| *x == on).collect();
+                    Some((k.as_str(), b))
                 })
                 .collect();
             let mut keys: Vec<&str> = switches.iter().map(|s| s.0).collect();

@@ -11,7 +11,23 @@
 //!   then differs from the first only in what it reports.
 //! - **Recovered**: after a break, every designed edge detectable again, continuously, for at
 //!   least T_rec before the end. **m2_fail** = broke ∧ ¬recovered.
-//! - **Collisions**: onsets of two UAV centres closer than `collision_distance_m` (3-D).
+//! - **The thesis's break** (`metrics.break_rule = "law"`, L10467–10469, L10527–10529): a UAV
+//!   without, for longer than T_rec, the detectable neighbours its law needs (LF follower: its
+//!   leader(s), as its lost-leader trigger counts them; VS: any one designed neighbour); recovered
+//!   when every UAV has them again for T_rec before the end. Both rules are measured in every run
+//!   (`m2_fail_edge`, `m2_fail_law`); `break_rule` picks the one behind `broke` / `m2_fail`.
+//! - **A crash** (`course.contact = "crash"`) breaks the formation under both rules at once, for
+//!   good: the formation has lost a member.
+//! - **Thesis-window M1** (`m1_steer_*`): from the first scripted manoeuvre (`steer`; "multiple
+//!   translation and rotation maneuvers", L10384) on, only while the formation is intact (the
+//!   chosen break rule's condition not holding, no crash): no take-off, no broken-formation
+//!   distances.
+//! - **Segments**: located by the course teleoperator's monotonic progress along the centreline
+//!   (the path point at the largest arc length reached), else by the true centre; each segment's
+//!   intact-only M1 and the breaks that began in it.
+//! - **Collisions**: onsets of two UAV centres closer than `collision_distance_m` (3-D), or with
+//!   `course.uav_contact = "solid"` the simulation's onsets of body contact; plus obstacle
+//!   contacts. Each contact onset's impact speed goes to `contact_speeds_mps`.
 //! - **Follow** (an addition beyond the thesis, since M1 alone rewards a formation that does not
 //!   move): per OPERATING sample, the achieved horizontal speed of the true centroid and turn rate
 //!   of the best-fit (2-D Kabsch) rotation of the true positions about it, both from consecutive
@@ -68,6 +84,33 @@ pub struct MetricsAccumulator {
     detect: Vec<bool>,
     /// Achieved vs commanded formation motion.
     follow: FollowAcc,
+    /// The break rule behind `broke` / `m2_fail`.
+    rule: engine::config::BreakRule,
+    /// Per UAV, the law rule's need: the indices into `directed` of the neighbours its law
+    /// needs, and whether it needs all of them (else any one); empty: needs none.
+    law_needs: Vec<(Vec<usize>, bool)>,
+    /// Per UAV: since when its law has lacked a needed neighbour.
+    law_since: Vec<Option<f64>>,
+    /// When every UAV last had its law's neighbours (None = some UAV lacks them now).
+    law_whole_since: Option<f64>,
+    /// First break under the edge rule and under the law rule.
+    broke_edge_at: Option<f64>,
+    broke_law_at: Option<f64>,
+    /// A UAV crashed (first crash time).
+    crashed_at: Option<f64>,
+    crashes: u64,
+    /// Whether the formation was broken (chosen rule) at the last sample.
+    broken_now: bool,
+    /// Segment (index) where the first break (chosen rule) began.
+    break_segment: Option<usize>,
+    /// The thesis-window M1: (samples, Σ, Σ², max) from `steer` on while intact.
+    steer_win: (u64, f64, f64, f64),
+    /// Impact speeds of every contact onset \[m/s\].
+    contact_speeds: Vec<f64>,
+    /// With solid UAV contacts the simulation's onsets replace the proximity count.
+    uav_solid: bool,
+    /// The simulation's UAV–UAV contact onsets so far (solid contacts).
+    uav_solid_contacts: u64,
 }
 
 /// Speed gate of `follow_speed_ratio`: samples commanding more than this \[m/s\].
@@ -200,6 +243,15 @@ pub struct SegmentAcc {
     pub samples: u64,
     /// A break happened while inside.
     pub broke: bool,
+    /// Σ of M1 over the intact samples inside (from `steer` on, chosen break rule, no crash)
+    /// \[m\].
+    m1_intact_sum: f64,
+    /// M1 max over the intact samples inside \[m\].
+    pub m1_intact_max_m: f64,
+    /// Intact samples inside.
+    pub intact_samples: u64,
+    /// Breaks (chosen rule; a crash counts) that began while the formation was in this segment.
+    pub break_onsets: u64,
 }
 
 impl SegmentAcc {
@@ -211,6 +263,45 @@ impl SegmentAcc {
             f64::NAN
         }
     }
+    /// M1 time mean over the intact samples inside \[m\] (NaN without any).
+    pub fn m1_intact_mean_m(&self) -> f64 {
+        if self.intact_samples > 0 {
+            self.m1_intact_sum / self.intact_samples as f64
+        } else {
+            f64::NAN
+        }
+    }
+}
+
+/// One break rule's outcome of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BreakOutcome {
+    /// Broke.
+    pub broke: bool,
+    /// Broke and was whole again (under this rule) for T_rec before the end.
+    pub recovered: bool,
+    /// Time of the first break \[s\].
+    pub time_s: Option<f64>,
+}
+
+impl BreakOutcome {
+    /// Broke and did not recover.
+    pub fn m2_fail(&self) -> bool {
+        self.broke && !self.recovered
+    }
+}
+
+/// The thesis-window M1 of a run (from `steer`, intact only).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SteerWindow {
+    /// Maximum \[m\].
+    pub max_m: f64,
+    /// Time mean \[m\].
+    pub mean_m: f64,
+    /// Time std \[m\].
+    pub std_m: f64,
+    /// Samples.
+    pub samples: u64,
 }
 
 /// The metrics of a finished run.
@@ -241,6 +332,16 @@ pub struct MetricsSummary {
     pub sensing_connected_frac: f64,
     /// Achieved vs commanded formation motion.
     pub follow: FollowSummary,
+    /// Crashes (`course.contact = "crash"`).
+    pub crashes: u64,
+    /// The edge rule's outcome.
+    pub edge: BreakOutcome,
+    /// The thesis's (law) rule's outcome.
+    pub law: BreakOutcome,
+    /// The thesis-window M1 (None when no `steer` came or no intact sample followed it).
+    pub steer: Option<SteerWindow>,
+    /// Index of the segment where the first break (chosen rule) began.
+    pub break_segment: Option<usize>,
 }
 
 impl MetricsAccumulator {
@@ -297,15 +398,39 @@ impl MetricsAccumulator {
                     m1_sum: 0.0,
                     samples: 0,
                     broke: false,
+                    m1_intact_sum: 0.0,
+                    m1_intact_max_m: 0.0,
+                    intact_samples: 0,
+                    break_onsets: 0,
                 })
                 .collect(),
             in_view_sum: 0.0,
             connected_samples: 0,
             uf: (0..n).collect(),
             out_edges,
+            law_needs: law_needs(sim, &out_edges_of(&spec.neighbours), &spec.neighbours),
+            law_since: vec![None; n],
+            law_whole_since: None,
+            broke_edge_at: None,
+            broke_law_at: None,
+            crashed_at: None,
+            crashes: 0,
+            broken_now: false,
+            break_segment: None,
+            steer_win: (0, 0.0, 0.0, 0.0),
+            contact_speeds: Vec::new(),
+            uav_solid: sim.config().course.uav_contact == engine::world::UavContact::Solid,
+            uav_solid_contacts: 0,
+            rule: m.break_rule,
             detect,
             follow: FollowAcc::default(),
         }
+    }
+
+    /// Impact speeds of every contact onset so far \[m/s\] (a UAV–UAV contact gives one per
+    /// UAV, both at the pair's approach speed).
+    pub fn contact_speeds(&self) -> &[f64] {
+        &self.contact_speeds
     }
 
     /// Instantaneous M1 of the current true states \[m\].
@@ -348,6 +473,13 @@ impl MetricsAccumulator {
         }
         std::mem::swap(&mut self.contact, &mut self.contact_now);
         self.obstacle_contacts = sim.obstacle_contacts();
+        self.uav_solid_contacts = sim.uav_contacts();
+        self.contact_speeds
+            .extend(sim.contact_onsets().iter().map(|c| c.speed_mps));
+        if sim.crashes() > self.crashes {
+            self.crashes = sim.crashes();
+            self.crashed_at.get_or_insert(t);
+        }
         if self.start_t.is_none() && sim.all_have_operated() {
             self.start_t = Some(t + self.settle_s);
         }
@@ -387,8 +519,8 @@ impl MetricsAccumulator {
             } else {
                 whole = false;
                 let since = *e.2.get_or_insert(t);
-                if t - since > self.t_rec_s && self.broke_at.is_none() {
-                    self.broke_at = Some(t);
+                if t - since > self.t_rec_s && self.broke_edge_at.is_none() {
+                    self.broke_edge_at = Some(t);
                 }
             }
         }
@@ -406,17 +538,71 @@ impl MetricsAccumulator {
                 self.isolated_since[i] = None;
             } else {
                 let since = *self.isolated_since[i].get_or_insert(t);
-                if t - since > self.t_rec_s && self.broke_at.is_none() {
-                    self.broke_at = Some(t);
+                if t - since > self.t_rec_s && self.broke_edge_at.is_none() {
+                    self.broke_edge_at = Some(t);
                 }
             }
         }
-        // Course segments, located by the true formation centre.
-        if !self.segments.is_empty() {
-            let c = s
+        // The thesis's rule: each UAV against the neighbours its law needs.
+        let mut law_whole = true;
+        for i in 0..n {
+            let (need, all) = &self.law_needs[i];
+            let ok = need.is_empty()
+                || if *all {
+                    need.iter().all(|&e| self.detect[e])
+                } else {
+                    need.iter().any(|&e| self.detect[e])
+                };
+            if ok {
+                self.law_since[i] = None;
+            } else {
+                law_whole = false;
+                let since = *self.law_since[i].get_or_insert(t);
+                if t - since > self.t_rec_s && self.broke_law_at.is_none() {
+                    self.broke_law_at = Some(t);
+                }
+            }
+        }
+        if let Some(tc) = self.crashed_at {
+            self.broke_edge_at.get_or_insert(tc);
+            self.broke_law_at.get_or_insert(tc);
+        }
+        let breaking_edge = self
+            .directed
+            .iter()
+            .any(|e| e.2.is_some_and(|s0| t - s0 > self.t_rec_s))
+            || self
+                .isolated_since
                 .iter()
-                .fold(nalgebra::Vector2::zeros(), |a, st| a + st.pos_w.xy())
-                / n as f64;
+                .any(|e| e.is_some_and(|s0| t - s0 > self.t_rec_s));
+        let breaking = self.crashed_at.is_some()
+            || match self.rule {
+                engine::config::BreakRule::Edge => breaking_edge,
+                engine::config::BreakRule::Law => self
+                    .law_since
+                    .iter()
+                    .any(|e| e.is_some_and(|s0| t - s0 > self.t_rec_s)),
+            };
+        let onset = breaking && !self.broken_now;
+        self.broken_now = breaking;
+        self.broke_at = match self.rule {
+            engine::config::BreakRule::Edge => self.broke_edge_at,
+            engine::config::BreakRule::Law => self.broke_law_at,
+        };
+        // The thesis-window M1: from the first `steer` on, while intact.
+        let in_window = !breaking && sim.steer_started_s().is_some_and(|t0| t >= t0);
+        if in_window {
+            let w = &mut self.steer_win;
+            *w = (w.0 + 1, w.1 + m1, w.2 + m1 * m1, w.3.max(m1));
+        }
+        // Course segments, located by the teleoperator's monotonic progress along the course
+        // (else by the true formation centre).
+        if !self.segments.is_empty() {
+            let c = sim.course_progress_point().unwrap_or_else(|| {
+                s.iter()
+                    .fold(nalgebra::Vector2::zeros(), |a, st| a + st.pos_w.xy())
+                    / n as f64
+            });
             if let Some(k) = sim.world().segment_at(&c) {
                 let seg = &mut self.segments[k];
                 if seg.samples == 0 {
@@ -426,21 +612,29 @@ impl MetricsAccumulator {
                 seg.samples += 1;
                 seg.m1_sum += m1;
                 seg.m1_max_m = seg.m1_max_m.max(m1);
-                let breaking = self
-                    .directed
-                    .iter()
-                    .any(|e| e.2.is_some_and(|s0| t - s0 > self.t_rec_s))
-                    || self
-                        .isolated_since
-                        .iter()
-                        .any(|e| e.is_some_and(|s0| t - s0 > self.t_rec_s));
                 seg.broke |= breaking;
+                if in_window {
+                    seg.intact_samples += 1;
+                    seg.m1_intact_sum += m1;
+                    seg.m1_intact_max_m = seg.m1_intact_max_m.max(m1);
+                }
+                if onset {
+                    seg.break_onsets += 1;
+                    if self.break_segment.is_none() {
+                        self.break_segment = Some(k);
+                    }
+                }
             }
         }
         if whole {
             self.whole_since.get_or_insert(t);
         } else {
             self.whole_since = None;
+        }
+        if law_whole {
+            self.law_whole_since.get_or_insert(t);
+        } else {
+            self.law_whole_since = None;
         }
     }
 
@@ -467,13 +661,37 @@ impl MetricsAccumulator {
         } else {
             self.last.iter().map(|x| x.1).sum::<f64>() / self.last.len() as f64
         };
-        let broke = self.broke_at.is_some();
         // A break needs an undetectable edge, so a graph that is whole at the end became whole
-        // after the break.
-        let recovered = broke
-            && self
-                .whole_since
-                .is_some_and(|ws| t_end - ws >= self.t_rec_s);
+        // after the break; a crash is never recovered.
+        let outcome = |at: Option<f64>, whole_since: Option<f64>| BreakOutcome {
+            broke: at.is_some(),
+            recovered: at.is_some()
+                && self.crashed_at.is_none()
+                && whole_since.is_some_and(|ws| t_end - ws >= self.t_rec_s),
+            time_s: at,
+        };
+        let edge = outcome(self.broke_edge_at, self.whole_since);
+        let law = outcome(self.broke_law_at, self.law_whole_since);
+        let chosen = match self.rule {
+            engine::config::BreakRule::Edge => edge,
+            engine::config::BreakRule::Law => law,
+        };
+        let (broke, recovered) = (chosen.broke, chosen.recovered);
+        let (k, sum, sumsq, max) = self.steer_win;
+        let steer = (k > 0).then(|| {
+            let kf = k as f64;
+            let var = if k > 1 {
+                ((sumsq - sum * sum / kf) / (kf - 1.0)).max(0.0)
+            } else {
+                0.0
+            };
+            SteerWindow {
+                max_m: max,
+                mean_m: sum / kf,
+                std_m: var.sqrt(),
+                samples: k,
+            }
+        });
         MetricsSummary {
             m1_max_m: if self.n_samples > 0 {
                 self.max
@@ -496,11 +714,59 @@ impl MetricsAccumulator {
             } else {
                 f64::NAN
             },
-            time_to_break_s: self.broke_at,
-            collisions: self.collisions + self.obstacle_contacts,
+            time_to_break_s: chosen.time_s,
+            collisions: if self.uav_solid {
+                self.uav_solid_contacts + self.obstacle_contacts
+            } else {
+                self.collisions + self.obstacle_contacts
+            },
             follow: self.follow.finish(),
+            crashes: self.crashes,
+            edge,
+            law,
+            steer,
+            break_segment: self.break_segment,
         }
     }
+}
+
+/// Per UAV, the range of `directed` holding its outgoing designed edges.
+fn out_edges_of(neighbours: &[Vec<usize>]) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::with_capacity(neighbours.len());
+    let mut start = 0;
+    for nb in neighbours {
+        out.push(start..start + nb.len());
+        start += nb.len();
+    }
+    out
+}
+
+/// The law rule's needs (see [`MetricsAccumulator`]'s `law_needs`): in leader-follower a
+/// follower needs its upstream neighbours (the lost-leader trigger's, all of them under
+/// `lost_leader_trigger = "any"`, one under `"all"`) and the leader none; in the virtual
+/// structure every UAV needs any one of its designed neighbours.
+fn law_needs(
+    sim: &Simulation,
+    out_edges: &[std::ops::Range<usize>],
+    neighbours: &[Vec<usize>],
+) -> Vec<(Vec<usize>, bool)> {
+    let cfg = sim.config();
+    let lf = cfg.steering.mode == engine::config::SteeringMode::LeaderFollower;
+    let all = cfg.steering.lost_leader_trigger == engine::control::steering::LostLeaderTrigger::Any;
+    (0..neighbours.len())
+        .map(|i| {
+            let edges = out_edges[i].clone();
+            if lf {
+                let up = sim.upstream(i);
+                let need = edges
+                    .filter(|&e| up.contains(&neighbours[i][e - out_edges[i].start]))
+                    .collect();
+                (need, all)
+            } else {
+                (edges.collect(), false)
+            }
+        })
+        .collect()
 }
 
 /// Union–find root with path halving.

@@ -90,6 +90,28 @@ pub struct RunRow {
     pub rate_hz: f64,
     /// What the IR channel did (zeros and nulls without IR).
     pub ir: IrChannelCounts,
+    /// Crashed UAVs.
+    pub crashes: i64,
+    /// Impact speeds of the contact onsets \[m/s\], ';'-separated (None without contacts).
+    pub contact_speeds_mps: Option<String>,
+    /// Thesis-window M1 (from `steer`, intact only): max, mean, std \[m\] and samples.
+    pub m1_steer_max_m: Option<f64>,
+    /// See `m1_steer_max_m`.
+    pub m1_steer_mean_m: Option<f64>,
+    /// See `m1_steer_max_m`.
+    pub m1_steer_std_m: Option<f64>,
+    /// See `m1_steer_max_m`.
+    pub m1_steer_samples: i64,
+    /// Broke under the edge rule.
+    pub broke_edge: bool,
+    /// Broke and did not recover under the edge rule.
+    pub m2_fail_edge: bool,
+    /// Broke under the thesis's (law) rule.
+    pub broke_law: bool,
+    /// Broke and did not recover under the law rule.
+    pub m2_fail_law: bool,
+    /// Segment where the first break (chosen rule) began.
+    pub break_segment: Option<String>,
     /// `ok` | `diverged` | `panicked`.
     pub status: RunStatus,
     /// What went wrong, when status ≠ ok.
@@ -149,6 +171,14 @@ pub struct SegmentRow {
     pub m1_mean_m: f64,
     /// The formation broke within the segment.
     pub broke: bool,
+    /// M1 max over the intact samples inside \[m\] (None without any).
+    pub m1_intact_max_m: Option<f64>,
+    /// M1 time mean over the intact samples inside \[m\] (None without any).
+    pub m1_intact_mean_m: Option<f64>,
+    /// Intact samples inside.
+    pub intact_samples: i64,
+    /// Breaks that began inside.
+    pub break_onsets: i64,
 }
 
 /// One row of the `series` table (truth in the world frame, plus estimates and commands).

@@ -26,6 +26,10 @@ pub struct RunOptions {
 /// What the simulation loop returns before it is turned into rows.
 struct Outcome {
     metrics: crate::metrics::MetricsSummary,
+    /// Impact speeds of the contact onsets \[m/s\].
+    contact_speeds: Vec<f64>,
+    /// Name of the segment where the first break began.
+    break_segment: Option<String>,
     sim_time_s: f64,
     rate_hz: f64,
     ir: crate::record::IrChannelCounts,
@@ -52,9 +56,16 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
             edges_in_view_frac: f64::NAN,
             sensing_connected_frac: f64::NAN,
             follow: Default::default(),
+            crashes: 0,
+            edge: Default::default(),
+            law: Default::default(),
+            steer: None,
+            break_segment: None,
         };
         return Ok(Outcome {
             metrics: nan,
+            contact_speeds: Vec::new(),
+            break_segment: None,
             sim_time_s: c.sim_time_s,
             rate_hz: c.rate_hz,
             ir: Default::default(),
@@ -90,8 +101,13 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
         0.0
     };
     let ir = ir_counts(&sim, directed, t_end);
+    let summary = metrics.finish(t_end);
     Ok(Outcome {
-        metrics: metrics.finish(t_end),
+        metrics: summary,
+        contact_speeds: metrics.contact_speeds().to_vec(),
+        break_segment: summary
+            .break_segment
+            .map(|k| metrics.segments()[k].name.clone()),
         sim_time_s: t_end,
         rate_hz,
         ir,
@@ -112,6 +128,10 @@ fn simulate(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> Result<Outcom
                 },
                 m1_mean_m: sg.m1_mean_m(),
                 broke: sg.broke,
+                m1_intact_max_m: (sg.intact_samples > 0).then_some(sg.m1_intact_max_m),
+                m1_intact_mean_m: (sg.intact_samples > 0).then(|| sg.m1_intact_mean_m()),
+                intact_samples: sg.intact_samples as i64,
+                break_onsets: sg.break_onsets as i64,
             })
             .collect(),
         error,
@@ -247,6 +267,17 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
         wall_time_s,
         rate_hz: 0.0,
         ir: Default::default(),
+        crashes: 0,
+        contact_speeds_mps: None,
+        m1_steer_max_m: None,
+        m1_steer_mean_m: None,
+        m1_steer_std_m: None,
+        m1_steer_samples: 0,
+        broke_edge: false,
+        m2_fail_edge: false,
+        broke_law: false,
+        m2_fail_law: false,
+        break_segment: None,
         status: RunStatus::Ok,
         error: None,
         config_toml: opts.config_toml.clone(),
@@ -284,6 +315,25 @@ pub fn run_scenario(cfg: &ScenarioConfig, seed: u64, opts: &RunOptions) -> RunRe
             row.sim_time_s = o.sim_time_s;
             row.rate_hz = o.rate_hz;
             row.ir = o.ir;
+            row.crashes = m.crashes as i64;
+            row.contact_speeds_mps = (!o.contact_speeds.is_empty()).then(|| {
+                o.contact_speeds
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(";")
+            });
+            if let Some(w) = m.steer {
+                row.m1_steer_max_m = Some(w.max_m);
+                row.m1_steer_mean_m = Some(w.mean_m);
+                row.m1_steer_std_m = Some(w.std_m);
+                row.m1_steer_samples = w.samples as i64;
+            }
+            row.broke_edge = m.edge.broke;
+            row.m2_fail_edge = m.edge.m2_fail();
+            row.broke_law = m.law.broke;
+            row.m2_fail_law = m.law.m2_fail();
+            row.break_segment = o.break_segment;
             series = o.series;
             measurements = o.measurements;
             segments = o.segments;

@@ -9,7 +9,7 @@
 //!   diamond (Fig 7.20c);
 //! - [`m2_bars`]: M2 per steering mode with its Wilson 95 % interval (the M2 values quoted with
 //!   Fig 7.20c), over every run with a row: a diverged or panicked run is a failure of integrity,
-//!   as in the tables ([`M2Counts`]).
+//!   as in the tables ([`M2Counts`]); on Scenario 2 runs the thesis's M2 (L10534) is a diamond.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -531,6 +531,9 @@ pub fn m2_bars(
         return Ok(None);
     }
     let ms: Vec<String> = by_mode.iter().map(|(m, _)| m.clone()).collect();
+    let scenario2 = m2_runs(runs)
+        .iter()
+        .all(|r| r.scenario == crate::thesis::SCENARIO2);
     let mut bars = Vec::new();
     for (i, (m, c)) in by_mode.iter().enumerate() {
         let (k, n) = (c.failures(), c.runs);
@@ -541,7 +544,7 @@ pub fn m2_bars(
             lo: 100.0 * lo,
             hi: 100.0 * hi,
             colour: steering_colour(m),
-            diamond: None,
+            diamond: scenario2.then(|| thesis_m2_pct(m)).flatten(),
             label: format!("{} runs", c.describe()),
         });
     }
@@ -549,6 +552,12 @@ pub fn m2_bars(
         .iter()
         .map(|m| (mode_label(m), Mark::Patch(steering_colour(m))))
         .collect();
+    if scenario2 {
+        legend.push((
+            "diamond: the thesis's M2 (L10534: VS 25 %, LF 41.5 %, ≈ 10 runs)".into(),
+            Mark::Text,
+        ));
+    }
     legend.extend([
         (
             "bar: M2 = broke and not recovered, diverged or panicked".into(),
@@ -574,6 +583,15 @@ pub fn m2_bars(
         x_values: Vec::new(),
     };
     canvas::save(&fig, out, name).map(Some)
+}
+
+/// The thesis's Scenario 2 M2 of a steering mode, in % (L10534), for the plot's markers.
+fn thesis_m2_pct(mode: &str) -> Option<f64> {
+    match mode {
+        "virtual_structure" => Some(25.0),
+        "leader_follower" => Some(41.5),
+        _ => None,
+    }
 }
 
 #[cfg(test)]

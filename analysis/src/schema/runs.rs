@@ -73,6 +73,28 @@ columns! {
             "IR channel: reports heard per designed neighbour in range per second, in Hz; null without IR";
         IR_SETTLED_S: "ir_settled_s", Float64, nullable =>
             "IR channel: time of the last super-slot or code change, in s; null when the a-priori assignment held (or without IR)";
+        CRASHES: "crashes", Int64, required =>
+            "UAVs that crashed (course.contact = \"crash\": an impact faster than course.crash_speed_mps); 0 under slide";
+        CONTACT_SPEEDS_MPS: "contact_speeds_mps", Utf8, nullable =>
+            "impact speed of every contact onset (obstacle: into its surface; UAV–UAV: the pair's approach speed, once per UAV), in m/s, ';'-separated, 3 decimals; null without contacts";
+        M1_STEER_MAX_M: "m1_steer_max_m", Float64, nullable =>
+            "thesis-window M1 maximum: from the first steer command on, intact samples only (chosen break rule, no crash), in m; null without such samples";
+        M1_STEER_MEAN_M: "m1_steer_mean_m", Float64, nullable =>
+            "thesis-window M1 time mean (as m1_steer_max_m's window), in m";
+        M1_STEER_STD_M: "m1_steer_std_m", Float64, nullable =>
+            "thesis-window M1 time std (as m1_steer_max_m's window), in m";
+        M1_STEER_SAMPLES: "m1_steer_samples", Int64, required =>
+            "samples in the thesis-window M1 (for pooling)";
+        BROKE_EDGE: "broke_edge", Boolean, required =>
+            "the formation broke under the edge rule (any designed edge, or a UAV's every designed edge, undetectable > T_rec; or a crash)";
+        M2_FAIL_EDGE: "m2_fail_edge", Boolean, required =>
+            "broke under the edge rule and did not recover";
+        BROKE_LAW: "broke_law", Boolean, required =>
+            "the formation broke under the thesis's rule (a UAV without the detectable neighbours its law needs > T_rec, L10467–10469; or a crash)";
+        M2_FAIL_LAW: "m2_fail_law", Boolean, required =>
+            "broke under the thesis's rule and did not recover";
+        BREAK_SEGMENT: "break_segment", Utf8, nullable =>
+            "course segment (by the monotonic course progress) where the first break under the chosen rule began; null when it never broke or off the segments";
         STATUS: "status", Utf8, required => "`ok`, `diverged` or `panicked`";
         ERROR: "error", Utf8, nullable => "what went wrong when status ≠ ok";
         ENGINE_VERSION: "engine_version", Utf8, required => "version of the engine that ran it";

@@ -33,8 +33,11 @@ pub(super) struct S1Cell {
 /// One cell's runs: (leader-follower, virtual structure).
 type ByMode<'a> = (Vec<&'a Run>, Vec<&'a Run>);
 
-/// The cells of Scenario 1 runs, by (N, ψ_b).
+/// The cells of Scenario 1 runs, by (N, ψ_b), on the thesis's M1 window (from the first
+/// scripted manoeuvre, intact only: [`Run::thesis_window`]) where the dataset has it.
 pub(super) fn s1_cells(runs: &[Run]) -> Vec<S1Cell> {
+    let windowed: Vec<Run> = runs.iter().map(Run::thesis_window).collect();
+    let runs = &windowed[..];
     let mut cells: BTreeMap<(i64, Value), ByMode> = BTreeMap::new();
     for r in runs {
         let e = cells

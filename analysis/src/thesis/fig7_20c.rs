@@ -11,6 +11,12 @@ use crate::report::Section;
 use crate::stats::{Paired, Proportion, Resolution};
 use crate::tables::{Align, Table};
 
+/// The thesis's Scenario 2 M2 as counts of [`crate::stats::THESIS_M2_RUNS`] runs: 25 % and
+/// 41.5 % ≈ 3/12 and 5/12.
+const THESIS_VS_K: u64 = 3;
+/// See [`THESIS_VS_K`].
+const THESIS_LF_K: u64 = 5;
+
 /// Per-segment statistics of one mode's ok runs, by segment name (segments no run entered are
 /// left out).
 fn seg_stats(runs: &[Run], segs: &[SegmentRow], mode: &str) -> BTreeMap<String, SegStat> {
@@ -93,6 +99,12 @@ pub(super) fn s2_claims_and_table(
     segs: &[SegmentRow],
     out: &mut Vec<Claim>,
 ) -> Option<Section> {
+    // Fig 7.20c on the thesis's basis (issue 23): M1 from the first scripted manoeuvre while
+    // the formation is intact, segments by course progress, `broke` = a break began inside.
+    let windowed: Vec<Run> = runs.iter().map(Run::thesis_window).collect();
+    let runs = &windowed[..];
+    let windowed_segs: Vec<SegmentRow> = segs.iter().map(SegmentRow::thesis_window).collect();
+    let segs = &windowed_segs[..];
     let lf: Vec<&Run> = runs.iter().filter(|r| r.steering == LF).collect();
     let vs: Vec<&Run> = runs.iter().filter(|r| r.steering == VS).collect();
     let (ml, mv) = (m2_counts(&lf), m2_counts(&vs));
@@ -111,6 +123,7 @@ pub(super) fn s2_claims_and_table(
             .filter(|x| x.1 != Resolution::Holds)
             .map(|x| x.0)
             .collect();
+        let n = crate::stats::THESIS_M2_RUNS;
         out.push(Claim {
             source: "§7.2.4, L10536".into(),
             claim: format!("Scenario 2 ({label}): M2 of VS vs LF"),
@@ -119,7 +132,13 @@ pub(super) fn s2_claims_and_table(
             verdict: Resolution::all([jv, jl]).into(),
             note: format!(
                 "Wilson 95 % intervals over every run with a row (diverged and panicked runs \
-                 are failures); the thesis ran about 10 runs per mode{}",
+                 are failures); the thesis ran about 10 runs per mode, read as {}/{n} (VS) and \
+                 {}/{n} (LF): Fisher's exact two-sided test against ours, p = {:.3} (VS), \
+                 {:.3} (LF){}",
+                THESIS_VS_K,
+                THESIS_LF_K,
+                crate::stats::fisher_exact_two_sided(mv.failures(), mv.runs, THESIS_VS_K, n),
+                crate::stats::fisher_exact_two_sided(ml.failures(), ml.runs, THESIS_LF_K, n),
                 if outside.is_empty() {
                     String::new()
                 } else {

@@ -462,6 +462,7 @@ pub(super) mod fake {
             wall_time_s: 0.1,
             follow_speed_ratio: None,
             follow_turn_ratio: None,
+            m1_steer: None,
         }
     }
 }

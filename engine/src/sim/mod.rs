@@ -22,6 +22,8 @@
 //! Construction is in `build`; test-only fault injection in `faults`, outside the step's work.
 
 mod build;
+#[cfg(test)]
+mod contact_tests;
 mod faults;
 mod sensing;
 mod steering;
@@ -74,6 +76,20 @@ fn join_issues(v: &[ConfigIssue]) -> String {
         .join("; ")
 }
 
+/// The onset of one contact (an obstacle or another UAV) during the last control period, for the
+/// metrics: the contact-speed histograms and the `crashes` column.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactOnset {
+    /// When \[s\].
+    pub t_s: f64,
+    /// Which UAV.
+    pub uav: usize,
+    /// The other UAV, or `None` for an obstacle.
+    pub other: Option<usize>,
+    /// Impact speed: into the obstacle's surface, or the two UAVs' approach speed \[m/s\].
+    pub speed_mps: f64,
+}
+
 /// A logged discrete event (mode changes, safety triggers, timeline commands).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimEvent {
@@ -118,6 +134,21 @@ pub struct Simulation {
     in_contact: Vec<bool>,
     /// Onsets of UAV–obstacle contact.
     obstacle_contacts: u64,
+    /// Per UAV: crashed (`course.contact = "crash"`): motors off for good, not sensed.
+    crashed: Vec<bool>,
+    /// Crashes so far.
+    crashes: u64,
+    /// Contact onsets of the current control period (cleared at each step's start).
+    onsets: Vec<ContactOnset>,
+    /// UAV pairs (i < j) that may touch within the current period (solid UAV contacts): found
+    /// through the spatial index at the period's start.
+    pair_cand: Vec<(u32, u32)>,
+    /// UAV pairs in contact at the last physics sub-step, sorted.
+    pairs_touching: Vec<(u32, u32)>,
+    /// The pairs in contact now (a buffer swapped with `pairs_touching`).
+    pairs_now: Vec<(u32, u32)>,
+    /// Onsets of UAV–UAV contact (solid UAV contacts only).
+    uav_contacts: u64,
     /// The spatial index of the true positions (MODEL §0 positions; rebuilt whenever they
     /// change and are read): every pairwise query of a step goes through it.
     grid: SpatialGrid,
@@ -177,14 +208,49 @@ impl Simulation {
     pub fn obstacle_contacts(&self) -> u64 {
         self.obstacle_contacts
     }
+    /// Onsets of UAV–UAV body contact so far (`course.uav_contact = "solid"` only; with `pass`
+    /// the metrics count approaches instead).
+    pub fn uav_contacts(&self) -> u64 {
+        self.uav_contacts
+    }
+    /// Crashes so far (`course.contact = "crash"`).
+    pub fn crashes(&self) -> u64 {
+        self.crashes
+    }
+    /// Whether UAV `i` has crashed.
+    pub fn crashed(&self, i: usize) -> bool {
+        self.crashed[i]
+    }
+    /// The contact onsets of the last control period.
+    pub fn contact_onsets(&self) -> &[ContactOnset] {
+        &self.onsets
+    }
+    /// When the steering driver started (the timeline's first `steer`), if it has: the start of
+    /// the thesis's manoeuvres (L10384), where the thesis-window M1 opens.
+    pub fn steer_started_s(&self) -> Option<f64> {
+        self.steering.started_s()
+    }
+    /// The course teleoperator's point on the course centreline at the formation's progress so
+    /// far (the largest arc length reached, so it never goes back), when that driver runs.
+    pub fn course_progress_point(&self) -> Option<nalgebra::Vector2<f64>> {
+        self.steering.course_progress_point()
+    }
+    /// Per UAV: the designed neighbours its lost-leader trigger watches (leader-follower
+    /// followers; empty otherwise).
+    pub fn upstream(&self, i: usize) -> &[usize] {
+        &self.upstream[i]
+    }
     /// Discrete events so far.
     pub fn events(&self) -> &[SimEvent] {
         &self.events
     }
     /// Whether `i` can detect `j` in truth now (range, FOV, occlusion): for the break metric.
-    /// Its occlusion tests visit the UAVs near the pair through the spatial index.
+    /// Its occlusion tests visit the UAVs near the pair through the spatial index. A crashed UAV
+    /// neither detects nor is detected.
     pub fn detectable(&self, i: usize, j: usize) -> bool {
-        self.sensor.detectable(&self.states, &self.grid, i, j)
+        !self.crashed[i]
+            && !self.crashed[j]
+            && self.sensor.detectable(&self.states, &self.grid, i, j)
     }
     /// Calls `f(j)` for every UAV `j ≠ i` whose true position is within `radius_m` of UAV `i`'s
     /// (3-D), through the spatial index of the current states, so the work is that of the UAVs
@@ -199,6 +265,19 @@ impl Simulation {
     pub(crate) fn place(&mut self, i: usize, p: nalgebra::Vector3<f64>) {
         self.states[i].pos_w = p;
         self.states[i].vel_w = nalgebra::Vector3::zeros();
+        self.reindex();
+    }
+
+    /// Tests only: moves UAV `i` to `p` with velocity `v` and re-indexes.
+    #[cfg(test)]
+    pub(crate) fn place_moving(
+        &mut self,
+        i: usize,
+        p: nalgebra::Vector3<f64>,
+        v: nalgebra::Vector3<f64>,
+    ) {
+        self.states[i].pos_w = p;
+        self.states[i].vel_w = v;
         self.reindex();
     }
 
@@ -260,6 +339,7 @@ impl Simulation {
             f.inject(t, &mut self.states);
             self.reindex();
         }
+        self.onsets.clear();
         // 1: `self.states` is the snapshot until `fly_period`.
         self.apply_timeline(t);
         self.steer(t);
@@ -313,8 +393,20 @@ impl Simulation {
             normalise_axis: cfg.steering.normalise_axis,
             groups: &self.groups,
             upstream: &self.upstream,
+            lost_leader_any: cfg.steering.lost_leader_trigger
+                == crate::control::steering::LostLeaderTrigger::Any,
         };
-        for (v, st) in self.vehicles.iter_mut().zip(&self.states) {
+        for ((v, st), &crashed) in self
+            .vehicles
+            .iter_mut()
+            .zip(&self.states)
+            .zip(&self.crashed)
+        {
+            if crashed {
+                // A crashed UAV's motors stay off: nothing onboard runs any more.
+                v.motors_off = true;
+                continue;
+            }
             let input = sensing.measure(st, v.ahrs_bias, &mut v.rng_self, t);
             v.cmd = v.onboard_step(&input, &ctx, &mut self.events);
         }
@@ -323,6 +415,9 @@ impl Simulation {
     /// Step 6: the period's physics sub-steps, each with its relative capture when due (the
     /// first sub-step's was taken in step 3).
     fn fly_period(&mut self) {
+        if self.cfg.course.uav_contact == crate::world::UavContact::Solid {
+            self.find_pair_candidates();
+        }
         let period = self.sensor.period_steps();
         for s in 0..self.substeps {
             let k = self.physics_step;
@@ -361,12 +456,118 @@ impl Simulation {
                     &mut st.vel_w,
                     self.cfg.course.body_radius_m,
                 );
-                if c && !self.in_contact[i] {
-                    self.obstacle_contacts += 1;
+                // A crashed UAV still lies against what it hit, but its contacts no longer count.
+                if let (Some(speed), false) = (c, self.crashed[i]) {
+                    if !self.in_contact[i] {
+                        self.obstacle_contacts += 1;
+                        self.onsets.push(ContactOnset {
+                            t_s: tk,
+                            uav: i,
+                            other: None,
+                            speed_mps: speed,
+                        });
+                    }
+                    if self.cfg.course.contact == crate::world::ContactModel::Crash
+                        && speed > self.cfg.course.crash_speed_mps
+                    {
+                        crash(
+                            &mut self.crashed,
+                            &mut self.crashes,
+                            &mut self.events,
+                            i,
+                            tk,
+                        );
+                    }
                 }
-                self.in_contact[i] = c;
+                self.in_contact[i] = c.is_some();
             }
         }
+        if self.cfg.course.uav_contact == crate::world::UavContact::Solid {
+            self.resolve_uav_contacts(tk);
+        }
+    }
+
+    /// The UAV pairs that can touch before the period ends, from the spatial index of the
+    /// period's first states: two UAVs closer than two body radii plus the distance both can
+    /// close in one period at the fastest current speed (doubled for what they can still
+    /// accelerate) [chosen margin; exact for any pair that does not more than double its speed
+    /// within one control period]. Bounded by the index: each UAV visits only the UAVs near it.
+    fn find_pair_candidates(&mut self) {
+        let vmax = self
+            .states
+            .iter()
+            .map(|s| s.vel_w.norm())
+            .fold(0.0, f64::max);
+        let reach = 2.0 * self.cfg.course.body_radius_m + 4.0 * vmax * self.dt_ctrl + 0.05;
+        self.pair_cand.clear();
+        for i in 0..self.states.len() {
+            let cand = &mut self.pair_cand;
+            self.grid
+                .for_each_within(&self.states[i].pos_w, reach, i, |j| {
+                    if j > i {
+                        cand.push((i as u32, j as u32));
+                    }
+                });
+        }
+        self.pair_cand.sort_unstable();
+    }
+
+    /// Solid UAV–UAV contact (`course.uav_contact = "solid"`), after a sub-step's integration:
+    /// two body spheres that overlap are pushed apart along the line of their centres, half each,
+    /// and their approaching relative velocity is removed (perfectly inelastic, equal masses);
+    /// the approach speed is the impact speed of both, and under `contact = "crash"` above
+    /// `crash_speed_mps` both crash [chosen: a rotor strike between two UAVs breaks both].
+    /// Pairs in ascending order, so the result never depends on thread count or vehicle order.
+    fn resolve_uav_contacts(&mut self, tk: f64) {
+        let r2 = 2.0 * self.cfg.course.body_radius_m;
+        self.pairs_now.clear();
+        for k in 0..self.pair_cand.len() {
+            let (a, b) = self.pair_cand[k];
+            let (i, j) = (a as usize, b as usize);
+            let d = self.states[j].pos_w - self.states[i].pos_w;
+            let dist = d.norm();
+            if dist >= r2 {
+                continue;
+            }
+            let n = if dist > 1e-9 { d / dist } else { Vector3::x() };
+            let push = 0.5 * (r2 - dist);
+            self.states[i].pos_w -= n * push;
+            self.states[j].pos_w += n * push;
+            let vn = (self.states[j].vel_w - self.states[i].vel_w).dot(&n);
+            if vn < 0.0 {
+                self.states[i].vel_w += n * (0.5 * vn);
+                self.states[j].vel_w -= n * (0.5 * vn);
+            }
+            let speed = (-vn).max(0.0);
+            self.pairs_now.push((a, b));
+            if self.pairs_touching.binary_search(&(a, b)).is_err()
+                && !(self.crashed[i] && self.crashed[j])
+            {
+                self.uav_contacts += 1;
+                for (u, o) in [(i, j), (j, i)] {
+                    self.onsets.push(ContactOnset {
+                        t_s: tk,
+                        uav: u,
+                        other: Some(o),
+                        speed_mps: speed,
+                    });
+                }
+            }
+            if self.cfg.course.contact == crate::world::ContactModel::Crash
+                && speed > self.cfg.course.crash_speed_mps
+            {
+                for u in [i, j] {
+                    crash(
+                        &mut self.crashed,
+                        &mut self.crashes,
+                        &mut self.events,
+                        u,
+                        tk,
+                    );
+                }
+            }
+        }
+        std::mem::swap(&mut self.pairs_touching, &mut self.pairs_now);
     }
 
     /// Step 7: a non-finite or unbounded true state ends the run.
@@ -380,6 +581,21 @@ impl Simulation {
             }
         }
         Ok(())
+    }
+}
+
+/// UAV `i` crashes at `t` (once): its motors stop for good (the onboard stack no longer runs),
+/// it falls and stays where it lands, and its relative sensing is off — it is no longer sensed
+/// as flying, so its neighbours lose it (docs/MODEL.md §9 "Contacts").
+fn crash(crashed: &mut [bool], crashes: &mut u64, events: &mut Vec<SimEvent>, i: usize, t: f64) {
+    if !crashed[i] {
+        crashed[i] = true;
+        *crashes += 1;
+        events.push(SimEvent {
+            t_s: t,
+            uav: i,
+            what: "crash".into(),
+        });
     }
 }
 

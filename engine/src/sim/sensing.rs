@@ -139,10 +139,16 @@ impl Simulation {
         let sensor = &mut self.sensor;
         let range = sensor.candidate_range_m();
         for i in 0..n {
+            // A crashed UAV neither senses nor is sensed (docs/MODEL.md §9 "Contacts").
+            if self.crashed[i] {
+                continue;
+            }
             // Neighbour work bounded by the sensing range: only UAVs within range are candidates,
             // found through the index, ascending (the order the sensors draw their noise in).
             self.grid
                 .within_sorted(&self.states[i].pos_w, range, i, &mut self.cand_buf);
+            let crashed = &self.crashed;
+            self.cand_buf.retain(|&j| !crashed[j]);
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
             sensor.measure(

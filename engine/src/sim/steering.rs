@@ -77,6 +77,8 @@ pub(super) struct Steering {
     links: Links,
     /// When the driver started (the `steer` command).
     started_s: Option<f64>,
+    /// When the first `steer` command came.
+    first_started_s: Option<f64>,
     /// The broadcast formation motion command (u_vfx, u_vfy, u_zf, u_wfz) of `fgoto`.
     fgoto: [f64; 4],
     /// What the last control period commanded the formation, before the link(s): horizontal
@@ -172,6 +174,7 @@ impl Steering {
             driver,
             links,
             started_s: None,
+            first_started_s: None,
             fgoto: [0.0, 0.0, spec.height_m, 0.0],
             commanded: (0.0, 0.0),
         }
@@ -180,6 +183,20 @@ impl Steering {
     /// The `steer` command: the driver starts at `t`.
     pub(super) fn start(&mut self, t: f64) {
         self.started_s = Some(t);
+        self.first_started_s.get_or_insert(t);
+    }
+
+    /// When the first `steer` command came.
+    pub(super) fn started_s(&self) -> Option<f64> {
+        self.first_started_s
+    }
+
+    /// The course teleoperator's path point at the formation's largest progress, when it drives.
+    pub(super) fn course_progress_point(&self) -> Option<nalgebra::Vector2<f64>> {
+        match &self.driver {
+            SteeringDriver::Course(ct) => Some(ct.progress_point()),
+            _ => None,
+        }
     }
 
     /// The `fgoto` command (and `formation_config`'s reset): the broadcast formation motion

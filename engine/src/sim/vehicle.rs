@@ -83,6 +83,9 @@ pub struct Vehicle {
     pub leader_lost: bool,
     /// Whether some UAV of its upstream group has been tracked (the trigger fires on a loss).
     pub upstream_seen: bool,
+    /// Under `lost_leader_trigger = "any"`: per upstream neighbour (bit k for `upstream[k]`, the
+    /// first 64), whether it has been tracked once — only a leader once seen can be lost.
+    pub upstream_seen_mask: u64,
     /// Relative measurements delivered to the tracker (for `rate_hz`).
     pub delivered: u64,
     /// Held thrust noise of the four propellers.
@@ -146,6 +149,8 @@ pub(super) struct OnboardCtx<'a> {
     pub(super) groups: &'a [usize],
     /// Per UAV: the designed neighbours whose loss triggers the lost-leader hover.
     pub(super) upstream: &'a [Vec<usize>],
+    /// `steering.lost_leader_trigger = "any"`: one lost leader triggers the hover (§6.1.1).
+    pub(super) lost_leader_any: bool,
 }
 
 impl Vehicle {
@@ -228,12 +233,30 @@ impl Vehicle {
     /// tracked again.
     fn leader_loss_trigger(&mut self, ctx: &OnboardCtx, events: &mut Vec<SimEvent>) {
         let (t, i) = (ctx.t, self.id);
-        let tracked = ctx.upstream[i].iter().any(|&j| self.tracker.is_tracked(j));
-        // A leader is *lost* only after it has been tracked: a camera still decoding a
-        // neighbour's ID at `operate` is not a loss (it would send the UAV to WAITING
-        // before the formation even starts).
-        let was = self.upstream_seen;
-        self.upstream_seen |= tracked;
+        let (tracked, was) = if ctx.lost_leader_any {
+            // §6.1.1 as printed (L8150–8154): the follower is fine only while every leader it
+            // has once tracked is tracked; one lost leader triggers the hover.
+            let mut lost_one = false;
+            let was = self.upstream_seen_mask != 0;
+            for (k, &j) in ctx.upstream[i].iter().enumerate().take(64) {
+                let bit = 1u64 << k;
+                if self.tracker.is_tracked(j) {
+                    self.upstream_seen_mask |= bit;
+                } else if self.upstream_seen_mask & bit != 0 {
+                    lost_one = true;
+                }
+            }
+            (self.upstream_seen_mask != 0 && !lost_one, was)
+        } else {
+            // Ours: the follower holds on while any one of its leaders is tracked.
+            let tracked = ctx.upstream[i].iter().any(|&j| self.tracker.is_tracked(j));
+            // A leader is *lost* only after it has been tracked: a camera still decoding a
+            // neighbour's ID at `operate` is not a loss (it would send the UAV to WAITING
+            // before the formation even starts).
+            let was = self.upstream_seen;
+            self.upstream_seen |= tracked;
+            (tracked, was)
+        };
         if was && !tracked && !self.leader_lost && self.fsm.mode() == FlightMode::Operating {
             self.leader_lost = true;
             self.fsm.command(FlightCommand::LeaderLost, t);

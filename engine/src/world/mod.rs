@@ -4,7 +4,13 @@
 //!
 //! Obstacles stand on the floor and are `height_m` tall. Walls are solid, as Webots' rigid bodies
 //! were [chosen, MODEL §9]: a UAV whose body sphere touches one is pushed back onto the surface
-//! and keeps only its tangential velocity, so it slides along; contacts are counted.
+//! and keeps only its tangential velocity, so it slides along; contacts are counted, each with
+//! its impact speed (the velocity component into the surface just before the push).
+//!
+//! What a contact does to the UAV is `course.contact` ([`ContactModel`]): it slides on
+//! (`slide`), or a contact faster than `course.crash_speed_mps` crashes it (`crash`: motors off,
+//! it falls and stays where it lands; `sim` carries it out). `course.uav_contact` makes two UAVs'
+//! body spheres solid against each other too (`solid`) instead of passing through (`pass`).
 //!
 //! The `[course]` section ([`CourseConfig`]) is defined here with the obstacles it lists.
 
@@ -92,6 +98,42 @@ pub struct ClutterConfig {
     pub min_gap_m: f64,
 }
 
+/// What a contact does to the UAV (`course.contact`, §7.2.4 Scenario 2; docs/MODEL.md §9).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactModel {
+    /// Pushed back onto the surface, the normal velocity removed: it slides along and flies on,
+    /// whatever the impact speed (the behaviour before crashes existed).
+    #[default]
+    Slide,
+    /// As `slide`, but an impact faster than `course.crash_speed_mps` (into an obstacle or
+    /// another UAV) crashes it: motors off, it falls, stays where it lands, and is no longer
+    /// sensed (see `sim`).
+    Crash,
+}
+
+/// Whether two UAVs' body spheres are solid against each other (`course.uav_contact`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UavContact {
+    /// They pass through each other; only the metrics count the approach (the behaviour before
+    /// solid UAVs existed, kept as the default so scenarios that do not ask stay bit-identical).
+    #[default]
+    Pass,
+    /// Solid like the obstacles: two body spheres that touch are pushed apart along the line of
+    /// their centres and their approaching relative velocity is removed (a perfectly inelastic
+    /// contact of equal masses); the impact speed is that relative speed.
+    Solid,
+}
+
+/// Impact speed above which a UAV crashes under `course.contact = "crash"` \[m/s\]
+/// [chosen: 1.0 m/s, a Hummingbird-class rotor's survival speed, argued in docs/MODEL.md §9
+/// "Contacts": a 2-blade 8\" rotor at hover (≈ 432 rad/s, 69 rev/s) passes a blade over the
+/// contact point every 7.3 ms, so at 1 m/s the disc cuts about 7 mm into the obstacle between
+/// blade passes — about what a flexible 8\" blade's tip bends away; faster, each pass is a
+/// full blade strike that breaks or stops the blade. Never fitted to an M2.]
+pub const DEFAULT_CRASH_SPEED_MPS: f64 = 1.0;
+
 /// The arena: a label, static obstacles, and named course segments (MODEL §9 item 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -111,6 +153,17 @@ pub struct CourseConfig {
     /// Radius of the UAV's body sphere for contacts with obstacles \[m\] [chosen: 0.25 m, the arm
     /// of 0.17 m plus a propeller radius of ≈ 0.1 m, less a little for the rotor-disc gaps].
     pub body_radius_m: f64,
+    /// What a contact does (`slide` | `crash`) [chosen default `slide`: the behaviour before
+    /// crashes existed; the §7.2.4 scenarios set it].
+    pub contact: ContactModel,
+    /// With `contact = "crash"`: the impact speed (normal to an obstacle's surface, or the
+    /// approach speed of two UAVs) above which a UAV crashes \[m/s\]
+    /// ([`DEFAULT_CRASH_SPEED_MPS`], [chosen] from the rotor's survival speed).
+    pub crash_speed_mps: f64,
+    /// UAV–UAV contacts: `pass` (through each other) | `solid` (like obstacles) [chosen default
+    /// `pass`, so every scenario that does not set it stays bit-identical; the §7.2.4 scenarios
+    /// set `solid`, as Webots' rigid bodies were].
+    pub uav_contact: UavContact,
 }
 
 impl Default for CourseConfig {
@@ -122,6 +175,9 @@ impl Default for CourseConfig {
             clutter: None,
             scenario2: None,
             body_radius_m: 0.25,
+            contact: ContactModel::Slide,
+            crash_speed_mps: DEFAULT_CRASH_SPEED_MPS,
+            uav_contact: UavContact::Pass,
         }
     }
 }
@@ -162,6 +218,16 @@ impl CourseConfig {
                 "body_radius_m",
                 "a radius > 0 m",
                 self.body_radius_m.to_string(),
+            );
+        }
+        if !(self.crash_speed_mps.is_finite()
+            && self.crash_speed_mps > 0.0
+            && self.crash_speed_mps <= 50.0)
+        {
+            bad(
+                "crash_speed_mps",
+                "an impact speed in (0, 50] m/s",
+                self.crash_speed_mps.to_string(),
             );
         }
         match (&self.scenario2, self.kind == "scenario2") {
@@ -496,15 +562,16 @@ impl World {
     }
 
     /// Pushes a body sphere of `radius` at `pos` out of every obstacle it penetrates and removes
-    /// the velocity component into the surface (the UAV slides along). Returns whether it was in
-    /// contact.
+    /// the velocity component into the surface (the UAV slides along). Returns `None` out of
+    /// contact, else the impact speed: the largest velocity component into a touched surface
+    /// before it was removed (0 for a sphere resting against or leaving the surface) \[m/s\].
     pub fn resolve_contact(
         &self,
         pos: &mut Vector3<f64>,
         vel: &mut Vector3<f64>,
         radius: f64,
-    ) -> bool {
-        let mut touched = false;
+    ) -> Option<f64> {
+        let mut touched = None;
         let p = (pos.x, pos.y);
         for (s, _) in self.near(p, p, pos.z - radius, radius) {
             let (dist, n) = surface(s, &pos.xy());
@@ -517,7 +584,7 @@ impl World {
                     vel.x -= vn * n.x;
                     vel.y -= vn * n.y;
                 }
-                touched = true;
+                touched = Some(touched.unwrap_or(0.0f64).max(-vn.min(0.0)));
             }
         }
         touched
@@ -699,19 +766,25 @@ mod tests {
         let w = world();
         let mut pos = Vector3::new(1.0, 1.9, 1.0);
         let mut vel = Vector3::new(0.5, 1.0, 0.0);
-        assert!(w.resolve_contact(&mut pos, &mut vel, 0.25));
+        // The impact speed is the velocity into the wall (1.0 m/s), the tangential 0.5 m/s not.
+        assert_eq!(w.resolve_contact(&mut pos, &mut vel, 0.25), Some(1.0));
         // Pushed back to the surface (y = 2 − 0.05 − 0.25), normal velocity removed, tangential kept.
         assert!((pos.y - 1.70).abs() < 1e-9, "{pos}");
         assert!(vel.y.abs() < 1e-12 && (vel.x - 0.5).abs() < 1e-12, "{vel}");
         let mut pos = Vector3::new(2.0, -0.4, 1.0);
         let mut vel = Vector3::new(0.0, 1.0, 0.0);
-        assert!(w.resolve_contact(&mut pos, &mut vel, 0.25));
+        assert_eq!(w.resolve_contact(&mut pos, &mut vel, 0.25), Some(1.0));
         assert!(((pos.xy() - Vector2::new(2.0, 0.0)).norm() - 0.55).abs() < 1e-9);
         assert_eq!(vel.y, 0.0);
         // Free space: untouched.
         let mut pos = Vector3::new(0.0, 0.0, 1.0);
         let mut vel = Vector3::new(1.0, 0.0, 0.0);
-        assert!(!w.resolve_contact(&mut pos, &mut vel, 0.25));
+        assert_eq!(w.resolve_contact(&mut pos, &mut vel, 0.25), None);
+        // Touching while moving away from the surface: in contact, impact speed 0.
+        let mut pos = Vector3::new(1.0, 1.9, 1.0);
+        let mut vel = Vector3::new(0.0, -0.3, 0.0);
+        assert_eq!(w.resolve_contact(&mut pos, &mut vel, 0.25), Some(0.0));
+        assert_eq!(vel.y, -0.3, "a UAV leaving the surface keeps its velocity");
     }
 
     #[test]

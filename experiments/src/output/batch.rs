@@ -220,6 +220,26 @@ pub fn runs_batch(
         rows.iter().map(|r| r.ir.report_rate_hz),
     );
     c.opt_f64(&rc::IR_SETTLED_S, rows.iter().map(|r| r.ir.settled_s));
+    c.i64(&rc::CRASHES, rows.iter().map(|r| r.crashes));
+    c.opt_str(
+        &rc::CONTACT_SPEEDS_MPS,
+        rows.iter().map(|r| r.contact_speeds_mps.as_deref()),
+    );
+    c.opt_f64(&rc::M1_STEER_MAX_M, rows.iter().map(|r| r.m1_steer_max_m));
+    c.opt_f64(&rc::M1_STEER_MEAN_M, rows.iter().map(|r| r.m1_steer_mean_m));
+    c.opt_f64(&rc::M1_STEER_STD_M, rows.iter().map(|r| r.m1_steer_std_m));
+    c.i64(
+        &rc::M1_STEER_SAMPLES,
+        rows.iter().map(|r| r.m1_steer_samples),
+    );
+    c.bool(&rc::BROKE_EDGE, rows.iter().map(|r| r.broke_edge));
+    c.bool(&rc::M2_FAIL_EDGE, rows.iter().map(|r| r.m2_fail_edge));
+    c.bool(&rc::BROKE_LAW, rows.iter().map(|r| r.broke_law));
+    c.bool(&rc::M2_FAIL_LAW, rows.iter().map(|r| r.m2_fail_law));
+    c.opt_str(
+        &rc::BREAK_SEGMENT,
+        rows.iter().map(|r| r.break_segment.as_deref()),
+    );
     c.str(&rc::STATUS, rows.iter().map(|r| r.status.as_str()));
     c.opt_str(&rc::ERROR, rows.iter().map(|r| r.error.as_deref()));
     c.str(
@@ -243,6 +263,13 @@ pub fn segments_batch(rows: &[SegmentRow]) -> Result<RecordBatch, ArrowError> {
     c.f64(&sc::M1_MAX_M, rows.iter().map(|r| r.m1_max_m));
     c.f64(&sc::M1_MEAN_M, rows.iter().map(|r| r.m1_mean_m));
     c.bool(&sc::BROKE, rows.iter().map(|r| r.broke));
+    c.opt_f64(&sc::M1_INTACT_MAX_M, rows.iter().map(|r| r.m1_intact_max_m));
+    c.opt_f64(
+        &sc::M1_INTACT_MEAN_M,
+        rows.iter().map(|r| r.m1_intact_mean_m),
+    );
+    c.i64(&sc::INTACT_SAMPLES, rows.iter().map(|r| r.intact_samples));
+    c.i64(&sc::BREAK_ONSETS, rows.iter().map(|r| r.break_onsets));
     c.batch()
 }
 

@@ -212,6 +212,27 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
         ir_i(&rc::IR_CODE_CLASHES),
     );
     let (irr, ist) = (follow(&rc::IR_REPORT_RATE_HZ), follow(&rc::IR_SETTLED_S));
+    // The contact, thesis-window and break-rule columns are an addition (issue 23): an older
+    // dataset reads them as 0 / null / its own `broke` and `m2_fail`.
+    let opt_s = |c| column::<StringArray>(b, c, f).ok();
+    let opt_b = |c| column::<BooleanArray>(b, c, f).ok();
+    let (crashes, speeds, bseg) = (
+        ir_i(&rc::CRASHES),
+        opt_s(&rc::CONTACT_SPEEDS_MPS),
+        opt_s(&rc::BREAK_SEGMENT),
+    );
+    let (smax, smean, sstd, sn) = (
+        follow(&rc::M1_STEER_MAX_M),
+        follow(&rc::M1_STEER_MEAN_M),
+        follow(&rc::M1_STEER_STD_M),
+        ir_i(&rc::M1_STEER_SAMPLES),
+    );
+    let (be, me, bl, ml) = (
+        opt_b(&rc::BROKE_EDGE),
+        opt_b(&rc::M2_FAIL_EDGE),
+        opt_b(&rc::BROKE_LAW),
+        opt_b(&rc::M2_FAIL_LAW),
+    );
     let (ttb, sim, wall, rate) = (
         f64c(&rc::TIME_TO_BREAK_S)?,
         f64c(&rc::SIM_TIME_S)?,
@@ -303,6 +324,18 @@ fn batch_to_runs(b: &RecordBatch, f: &Path) -> Result<Vec<RunRow>, OutputError> 
                 report_rate_hz: irr.and_then(opt_f),
                 settled_s: ist.and_then(opt_f),
             },
+            crashes: crashes.map_or(0, |a| a.value(i)),
+            contact_speeds_mps: speeds
+                .and_then(|a| (!a.is_null(i)).then(|| a.value(i).to_string())),
+            m1_steer_max_m: smax.and_then(opt_f),
+            m1_steer_mean_m: smean.and_then(opt_f),
+            m1_steer_std_m: sstd.and_then(opt_f),
+            m1_steer_samples: sn.map_or(0, |a| a.value(i)),
+            broke_edge: be.map_or(broke.value(i), |a| a.value(i)),
+            m2_fail_edge: me.map_or(m2.value(i), |a| a.value(i)),
+            broke_law: bl.map_or(broke.value(i), |a| a.value(i)),
+            m2_fail_law: ml.map_or(m2.value(i), |a| a.value(i)),
+            break_segment: bseg.and_then(|a| (!a.is_null(i)).then(|| a.value(i).to_string())),
             status,
             error: (!error.is_null(i)).then(|| error.value(i).to_string()),
             config_toml: cfg.value(i).into(),

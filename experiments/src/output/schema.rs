@@ -83,6 +83,10 @@ mod tests {
                 m1_max_m: 0.2,
                 m1_mean_m: 0.1,
                 broke: false,
+                m1_intact_max_m: Some(0.2),
+                m1_intact_mean_m: None,
+                intact_samples: 10,
+                break_onsets: 0,
             }],
             measurements: vec![MeasurementRow {
                 run_id: run.run_id.clone(),

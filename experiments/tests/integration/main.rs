@@ -8,4 +8,5 @@ mod datasets;
 mod departures;
 mod faults;
 mod scalability;
+mod sensitivity;
 mod sweep;

@@ -158,26 +158,38 @@ fn scenario2_virtual_structure_fails_no_more_often_than_leader_follower() {
     let rows: Vec<(&str, RunRow)> = plan
         .par_iter()
         .map(|&(mode, seed)| {
-            let cfg = load_scenario("s724_scenario2", &[&format!("steering.mode={mode}")]);
+            // Contacts without consequence (`slide`): the ordering of the sensing and the laws.
+            // Under `crash` (the reproduction's default) the ordering is a measured result of
+            // docs/SCENARIO2-CONTACTS.md, not a property CI can demand.
+            let cfg = load_scenario(
+                "s724_scenario2",
+                &[&format!("steering.mode={mode}"), "course.contact=slide"],
+            );
             (mode, run(&cfg, seed))
         })
         .collect();
-    let fails = |mode: &str| rows.iter().filter(|r| r.0 == mode && r.1.m2_fail).count();
-    let (lf, vs) = (fails("leader_follower"), fails("virtual_structure"));
-    eprintln!(
-        "Scenario 2 M2: LF {lf}/{n}, VS {vs}/{n}",
-        n = bounds::S2_SEEDS
-    );
-    // A comparison of two zeros proves nothing: LF must fail at least once.
-    assert!(
-        lf > 0,
-        "Scenario 2: LF never failed in {} runs",
-        bounds::S2_SEEDS
-    );
-    assert!(
-        vs <= lf,
-        "§7.2.4: M2(VS) = {vs} must not exceed M2(LF) = {lf} (thesis 25 % vs 41.5 %)"
-    );
+    // Under both break rules (issue 23, item 8): ours (edge) and the thesis's (law).
+    for (rule, failed) in [
+        ("edge", (|r: &RunRow| r.m2_fail_edge) as fn(&RunRow) -> bool),
+        ("law", |r: &RunRow| r.m2_fail_law),
+    ] {
+        let fails = |mode: &str| rows.iter().filter(|r| r.0 == mode && failed(&r.1)).count();
+        let (lf, vs) = (fails("leader_follower"), fails("virtual_structure"));
+        eprintln!(
+            "Scenario 2 M2 ({rule} rule, slide): LF {lf}/{n}, VS {vs}/{n}",
+            n = bounds::S2_SEEDS
+        );
+        // A comparison of two zeros proves nothing: LF must fail at least once.
+        assert!(
+            lf > 0,
+            "Scenario 2 ({rule}): LF never failed in {} runs",
+            bounds::S2_SEEDS
+        );
+        assert!(
+            vs <= lf,
+            "§7.2.4 ({rule}): M2(VS) = {vs} must not exceed M2(LF) = {lf} (thesis 25 % vs 41.5 %)"
+        );
+    }
 }
 
 #[test]
@@ -234,7 +246,11 @@ fn scenario2_teleoperator_takes_the_virtual_structure_round_the_whole_course() {
     // through every segment in the course's order and back to the start, near the commanded
     // speed. (Algorithm 2 on the same course and laws, s724_scenario2_algorithm2, seed 1, is
     // still in curve2 at 200 s: it rotates in place until the heading is within th1.)
-    let cfg = load_scenario("s724_scenario2", &["steering.mode=virtual_structure"]);
+    // Without crashes (`slide`): a crashed formation stops flying the course.
+    let cfg = load_scenario(
+        "s724_scenario2",
+        &["steering.mode=virtual_structure", "course.contact=slide"],
+    );
     let rec = run_scenario(&cfg, 2, &RunOptions::default());
     let row = rec.run.expect("a runs row");
     assert_eq!(row.status.as_str(), "ok", "{:?}", row.error);

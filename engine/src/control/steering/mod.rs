@@ -88,6 +88,20 @@ impl Default for RandomPointsConfig {
     }
 }
 
+/// When a leader-follower follower hovers for a lost leader (`steering.lost_leader_trigger`,
+/// safety trigger 1 of §6.1.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LostLeaderTrigger {
+    /// As printed (§6.1.1, L8150–8154): the follower hovers as soon as one neighbour it lost
+    /// "was defined as a formation leader" — with the hierarchy, any one of its upstream group.
+    Any,
+    /// Ours (beyond the thesis): only when every one of its upstream neighbours is lost; with
+    /// one leader (no hierarchy) the same as `any`.
+    #[default]
+    All,
+}
+
 /// Steering configuration (§5.2.2, MODEL §8).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -137,6 +151,11 @@ pub struct SteeringConfig {
     /// the leader in leader-follower), so a script written for 6 UAVs scales to 100. None (the
     /// default): the script as written.
     pub max_edge_speed_mps: Option<f64>,
+    /// Leader-follower: a follower hovers in WAITING when `any` one of its leaders (its upstream
+    /// group, MODEL §8) is lost, as §6.1.1 prints (L8150–8154), or only when `all` of them are
+    /// (ours, beyond the thesis). Engine default `all` (what the engine did before the switch);
+    /// the §7.2.4 reproduction scenarios set `any` (docs/DEPARTURES.md).
+    pub lost_leader_trigger: LostLeaderTrigger,
 }
 
 impl Default for SteeringConfig {
@@ -157,6 +176,7 @@ impl Default for SteeringConfig {
             rotation_compensation: true,
             normalise_axis: true,
             max_edge_speed_mps: None,
+            lost_leader_trigger: LostLeaderTrigger::All,
         }
     }
 }

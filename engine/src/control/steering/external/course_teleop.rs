@@ -252,6 +252,9 @@ pub struct CourseTeleop {
     prepend_start: bool,
     clutter: Vec<[f64; 2]>,
     progress: f64,
+    /// The largest progress so far \[m\]: monotonic, so the metrics' course segments never go
+    /// back when the centre falls behind a little.
+    progress_max: f64,
     done: bool,
 }
 
@@ -284,8 +287,15 @@ impl CourseTeleop {
             prepend_start,
             clutter,
             progress: 0.0,
+            progress_max: 0.0,
             done: false,
         }
+    }
+
+    /// The path point at the largest progress so far (monotonic course progress, for the
+    /// metrics' segments).
+    pub fn progress_point(&self) -> Vector2<f64> {
+        self.path.at(self.progress_max).0
     }
 
     /// Progress along the path \[m\] and the path length \[m\].
@@ -321,6 +331,7 @@ impl CourseTeleop {
             (self.progress - SEARCH_BACK_M).max(0.0),
             (self.progress + SEARCH_AHEAD_M).min(end),
         );
+        self.progress_max = self.progress_max.max(self.progress);
         let (p_end, _) = path.at(end);
         let d_end = (p_end - c).norm();
         if end - self.progress < self.p.lookahead_m && d_end < self.p.end_tol_m {
