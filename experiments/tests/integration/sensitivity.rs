@@ -127,7 +127,14 @@ fn segments_follow_the_course_progress_and_intact_m1_is_a_subset() {
     let names: Vec<&str> = entered.iter().map(|e| e.1).collect();
     assert_eq!(
         names,
-        ["start", "bottleneck", "curve1", "curve2", "clutter", "return"]
+        [
+            "start",
+            "bottleneck",
+            "curve1",
+            "curve2",
+            "clutter",
+            "return"
+        ]
     );
     // Monotonic progress: each segment (but `start`, which the closed loop ends in) is left
     // before the next is entered.
