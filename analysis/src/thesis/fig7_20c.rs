@@ -103,6 +103,12 @@ pub(super) fn s2_claims_and_table(
     segs: &[SegmentRow],
     out: &mut Vec<Claim>,
 ) -> Option<Section> {
+    // Fig 7.20c on the thesis's basis (issue 23): M1 from the first scripted manoeuvre while
+    // the formation is intact, segments by course progress, `broke` = a break began inside.
+    let windowed: Vec<Run> = runs.iter().map(Run::thesis_window).collect();
+    let runs = &windowed[..];
+    let windowed_segs: Vec<SegmentRow> = segs.iter().map(SegmentRow::thesis_window).collect();
+    let segs = &windowed_segs[..];
     let lf: Vec<&Run> = runs.iter().filter(|r| r.steering == LF).collect();
     let vs: Vec<&Run> = runs.iter().filter(|r| r.steering == VS).collect();
     let (ml, mv) = (m2_counts(&lf), m2_counts(&vs));

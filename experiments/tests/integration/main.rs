@@ -9,4 +9,5 @@ mod departures;
 mod export;
 mod faults;
 mod scalability;
+mod sensitivity;
 mod sweep;
