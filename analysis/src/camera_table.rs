@@ -182,6 +182,10 @@ pub struct PositionStats {
     pub elevation: QuantMean,
     /// |Δψ_ij| \[deg\].
     pub rel_yaw: QuantMean,
+    /// Median |Δψ_ij| \[deg\] (NaN without detections): a wrong-pose lock-in shows here.
+    pub rel_yaw_median_deg: f64,
+    /// Processed frames at this position after its first detection (the ID decoded).
+    pub n_after_first: usize,
     /// Delivered rate after the first delivery at this position \[Hz\] (the ID is decoded anew at
     /// every position, as the harness starts each with a fresh sensor).
     pub rate_hz: f64,
@@ -213,6 +217,11 @@ pub fn per_position(rows: &[CameraMeasurement]) -> Vec<PositionStats> {
             } else {
                 0.0
             };
+            let n_after_first = all.iter().filter(|r| r.t_s >= t_first_det).count();
+            let rel_yaw_median_deg = {
+                let mut v: Vec<f64> = det.iter().filter_map(|r| r.err_rel_yaw_deg).collect();
+                median(&mut v)
+            };
             let col = |f: fn(&CameraMeasurement) -> Option<f64>| -> QuantMean {
                 let mut v: Vec<f64> = det.iter().filter_map(|r| f(r)).collect();
                 QuantMean::of(&mut v)
@@ -229,6 +238,8 @@ pub fn per_position(rows: &[CameraMeasurement]) -> Vec<PositionStats> {
                 bearing: col(|r| Some(r.err_bearing_deg)),
                 elevation: col(|r| Some(r.err_elevation_deg)),
                 rel_yaw: col(|r| r.err_rel_yaw_deg),
+                rel_yaw_median_deg,
+                n_after_first,
                 rate_hz,
                 latency_s: if det.is_empty() {
                     f64::NAN
@@ -238,6 +249,20 @@ pub fn per_position(rows: &[CameraMeasurement]) -> Vec<PositionStats> {
             })
         })
         .collect()
+}
+
+/// Median of `v` (sorted in place); NaN when empty.
+pub fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// The Table 7.1 analogue (this system's column).
@@ -606,5 +631,176 @@ mod tests {
             (fig[1].predicted_m / fig[1].predicted_literature_m - 2.35 * 0.22 / 0.28).abs() < 1e-9
         );
         assert!(render(&t, &fig).contains("Table 7.1"));
+    }
+}
+
+/// The optics of the camera a characterisation run simulated, read from its resolved scenario
+/// (the `runs` table's `config_toml`): what Eqs 5.6 and 5.8 are evaluated with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Optics {
+    /// Focal length \[px\].
+    pub f_px: f64,
+    /// Marker circumsphere diameter \[m\].
+    pub l_m: f64,
+    /// δp of Eq 5.6 \[px\] (`sensor.camera.pixel_noise_px`).
+    pub dp_px: f64,
+    /// The per-blob bound of the pixel noise \[px\] (δp or δp/2 by the noise reading).
+    pub blob_px: f64,
+    /// The camera preset's name (`real`, `sim90`, `sim90_pair`).
+    pub preset: &'static str,
+}
+
+impl Optics {
+    /// The thesis's real camera (f = 220 px, l = 0.28 m, δp = 2.5 px), when a dataset does not
+    /// say.
+    pub const REAL: Optics = Optics {
+        f_px: 220.0,
+        l_m: 0.28,
+        dp_px: 2.5,
+        blob_px: 2.5,
+        preset: "real",
+    };
+
+    /// From a run's resolved scenario; `None` if it is not a camera scenario this engine reads.
+    pub fn of_config_toml(text: &str) -> Option<Optics> {
+        #[derive(serde::Deserialize)]
+        struct Sensor {
+            camera: engine::sensors::camera::config::CameraConfig,
+        }
+        #[derive(serde::Deserialize)]
+        struct Cfg {
+            sensor: Sensor,
+        }
+        let c: Cfg = toml::from_str(text).ok()?;
+        let cam = c.sensor.camera;
+        Some(Optics {
+            f_px: cam.resolved_focal_px(),
+            l_m: cam.marker_circumsphere_m,
+            dp_px: cam.pixel_noise_px,
+            blob_px: cam.resolved_blob_noise_px(),
+            preset: cam.preset.name(),
+        })
+    }
+
+    /// Eq 5.8 without the cosine, in degrees: the bearing error of a δp pixel error.
+    pub fn eq_5_8_deg(&self) -> f64 {
+        (self.dp_px / self.f_px).to_degrees()
+    }
+}
+
+/// The characterisation grid summarised per range, against the thesis's own model: Eq 5.6 for
+/// the range error, Eq 5.8 for the bearing error, the ψ_ij error distribution and how reliably
+/// the marker is measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RangeRow {
+    /// Range \[m\].
+    pub range_m: f64,
+    /// Positions of the grid at this range.
+    pub positions: usize,
+    /// Positions with at least one detection.
+    pub detected_positions: usize,
+    /// Frames with a detection over the frames after the first one, pooled over the positions
+    /// with detections (after the ID was decoded).
+    pub frame_rate: f64,
+    /// Worst 99.7 % |Δrange| over the nominal positions \[m\].
+    pub range_q997_m: f64,
+    /// Eq 5.6 at this range \[m\].
+    pub eq_5_6_m: f64,
+    /// Worst 99.7 % |Δbearing| over every position \[deg\].
+    pub bearing_q997_deg: f64,
+    /// Median over the positions of their median |Δψ_ij| \[deg\].
+    pub yaw_median_deg: f64,
+    /// Worst position's median |Δψ_ij| \[deg\] (a lock-in on a wrong pose).
+    pub yaw_worst_median_deg: f64,
+    /// Worst position's 99.7 % |Δψ_ij| \[deg\].
+    pub yaw_q997_deg: f64,
+    /// Share of the detections with |Δψ_ij| above 15° (Table 7.1's bound).
+    pub yaw_over_15: f64,
+}
+
+/// [`RangeRow`]s of the per-position statistics `stats` and their rows.
+pub fn per_range(rows: &[CameraMeasurement], stats: &[PositionStats], o: &Optics) -> Vec<RangeRow> {
+    let key = |r: f64| (r * 100.0).round() / 100.0;
+    let mut ranges: Vec<f64> = stats.iter().map(|s| key(s.range_m)).collect();
+    ranges.sort_by(f64::total_cmp);
+    ranges.dedup();
+    ranges
+        .into_iter()
+        .map(|r| {
+            let at: Vec<&PositionStats> =
+                stats.iter().filter(|s| (key(s.range_m) - r).abs() < 1e-9).collect();
+            let det: Vec<&&PositionStats> = at.iter().filter(|s| s.n_detected > 0).collect();
+            let (nd, na) = det.iter().fold((0, 0), |a, s| (a.0 + s.n_detected, a.1 + s.n_after_first));
+            let mut meds: Vec<f64> = det
+                .iter()
+                .map(|s| s.rel_yaw_median_deg)
+                .filter(|x| x.is_finite())
+                .collect();
+            let poses: Vec<i64> = at.iter().map(|s| s.pose).collect();
+            let yaws: Vec<f64> = rows
+                .iter()
+                .filter(|x| x.detected && poses.contains(&x.pose))
+                .filter_map(|x| x.err_rel_yaw_deg)
+                .collect();
+            RangeRow {
+                range_m: r,
+                positions: at.len(),
+                detected_positions: det.len(),
+                frame_rate: if na > 0 { nd as f64 / na as f64 } else { f64::NAN },
+                range_q997_m: max_of(det.iter().filter(|s| s.nominal).map(|s| s.range.q997)),
+                eq_5_6_m: eq_5_6(r, o.l_m, o.f_px, o.dp_px),
+                bearing_q997_deg: max_of(det.iter().map(|s| s.bearing.q997)),
+                yaw_median_deg: median(&mut meds.clone()),
+                yaw_worst_median_deg: max_of(meds.iter_mut().map(|x| *x)),
+                yaw_q997_deg: max_of(det.iter().map(|s| s.rel_yaw.q997)),
+                yaw_over_15: if yaws.is_empty() {
+                    f64::NAN
+                } else {
+                    yaws.iter().filter(|&&y| y > 15.0).count() as f64 / yaws.len() as f64
+                },
+            }
+        })
+        .collect()
+}
+
+/// The per-range characterisation as a table.
+pub fn per_range_table(rr: &[RangeRow], o: &Optics) -> Table {
+    Table {
+        headers: [
+            "range [m]".to_string(),
+            "positions detected".into(),
+            "frames detected [%]".into(),
+            "range q99.7 [m]".into(),
+            format!("Eq 5.6 (f {:.0} px, δp {} px) [m]", o.f_px, o.dp_px),
+            "q99.7 / Eq 5.6".into(),
+            "bearing q99.7 [°]".into(),
+            format!("/ Eq 5.8 ({:.2}°)", o.eq_5_8_deg()),
+            "ψ_ij median [°]".into(),
+            "ψ_ij worst median [°]".into(),
+            "ψ_ij q99.7 [°]".into(),
+            "ψ_ij > 15° [%]".into(),
+        ]
+        .to_vec(),
+        align: vec![Align::Right; 12],
+        rows: rr
+            .iter()
+            .map(|r| {
+                vec![
+                    fmt(r.range_m, 2),
+                    format!("{}/{}", r.detected_positions, r.positions),
+                    fmt(100.0 * r.frame_rate, 1),
+                    fmt(r.range_q997_m, 3),
+                    fmt(r.eq_5_6_m, 3),
+                    fmt(r.range_q997_m / r.eq_5_6_m, 2),
+                    fmt(r.bearing_q997_deg, 2),
+                    fmt(r.bearing_q997_deg / o.eq_5_8_deg(), 2),
+                    fmt(r.yaw_median_deg, 1),
+                    fmt(r.yaw_worst_median_deg, 1),
+                    fmt(r.yaw_q997_deg, 1),
+                    fmt(100.0 * r.yaw_over_15, 1),
+                ]
+            })
+            .collect(),
+        ..Default::default()
     }
 }

@@ -150,6 +150,7 @@ pub fn characterize(
             if k % period == 0 {
                 out.clear();
                 let frames_before = camera_frames(&sensor);
+                sensor.offer_tracks(0, &tracker, t);
                 sensor.measure(Capture::new(&states, 0, &[1], t), &mut rng, &mut out);
                 // A capture offer the camera declined (still processing the last frame) is no
                 // measurement attempt: no row.

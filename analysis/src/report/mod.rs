@@ -16,7 +16,10 @@ mod write;
 
 pub use runs::{runs_section, segments_section};
 pub(crate) use sensors::camera_rows;
-pub use sensors::{camera_section, camera_section_of, fig7_6_section, ir_section, ir_section_of};
+pub use sensors::{
+    camera_grid_section, camera_section, camera_section_of, fig7_6_section, ir_section,
+    ir_section_of,
+};
 pub use write::{write, write_report, write_with};
 
 /// One part of a report: a titled table with notes.
@@ -52,6 +55,7 @@ pub const SECTIONS: &[SectionFn] = &[
     ir_section,
     camera_section,
     fig7_6_section,
+    camera_grid_section,
 ];
 
 /// Builds the report of the dataset in `dir`.

@@ -97,22 +97,62 @@ fn fitted_note() -> String {
     )
 }
 
-/// The Fig 7.6 comparison (Eq 5.6 predicted vs measured maximum range error; the real camera
-/// f = 220 px, l = 0.28 m, δp = 2.5 px).
+/// The optics of the camera the dataset in `dir` simulated (its first run's resolved
+/// scenario), else the thesis's real camera.
+pub(crate) fn camera_optics(dir: &Path) -> camera_table::Optics {
+    crate::plots::data::load_run_infos(dir)
+        .ok()
+        .and_then(|runs| {
+            runs.iter()
+                .find_map(|r| camera_table::Optics::of_config_toml(&r.config_toml))
+        })
+        .unwrap_or(camera_table::Optics::REAL)
+}
+
+/// The Fig 7.6 comparison (Eq 5.6 predicted vs measured maximum range error) with the optics of
+/// the simulated camera (the real camera: f = 220 px, l = 0.28 m, δp = 2.5 px).
 pub fn fig7_6_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
     let Some(rows) = camera_rows(dir)? else {
         return Ok(None);
     };
+    let o = camera_optics(dir);
     let st = camera_table::per_position(&rows);
     Ok(Some(Section {
         title: "Camera range error against Eq 5.6 — Fig 7.6 analogue".into(),
         slug: "fig7_6_camera".into(),
-        table: camera_table::fig_7_6_table(&camera_table::fig_7_6(&st, 220.0, 0.28, 2.5)),
-        notes: vec![
+        table: camera_table::fig_7_6_table(&camera_table::fig_7_6(&st, o.f_px, o.l_m, o.dp_px)),
+        notes: vec![format!(
             "measured = the worst 99.7 % quantile of |Δrange| over the nominal positions at \
-             that range; Eq 5.6 δe = e²/(l f) δp with δp = 2.5 px (see analysis::camera_table)."
-                .into(),
-        ],
+             that range; Eq 5.6 δe = e²/(l f) δp with the simulated camera's f = {:.0} px, \
+             l = {} m, δp = {} px (preset {}; see analysis::camera_table).",
+            o.f_px, o.l_m, o.dp_px, o.preset
+        )],
+    }))
+}
+
+/// The whole characterisation grid per range against the thesis's model (Eq 5.6, Eq 5.8), the
+/// ψ_ij error distribution and the detection rate.
+pub fn camera_grid_section(dir: &Path) -> Result<Option<Section>, AnalysisError> {
+    let Some(rows) = camera_rows(dir)? else {
+        return Ok(None);
+    };
+    let o = camera_optics(dir);
+    let st = camera_table::per_position(&rows);
+    let rr = camera_table::per_range(&rows, &st, &o);
+    Ok(Some(Section {
+        title: "Camera characterisation per range — Eqs 5.6, 5.8, ψ_ij, detection".into(),
+        slug: "camera_grid".into(),
+        table: camera_table::per_range_table(&rr, &o),
+        notes: vec![format!(
+            "preset {}, δp = {} px, per-blob bound {} px. Per range over every position of the \
+             grid (bearings, elevations, target yaw and pitch; each seed's position counted \
+             apart): positions with any detection; frames detected after the first detection; \
+             range q99.7 the worst nominal position (Eq 5.6 without the cosine); bearing q99.7 \
+             the worst position (Eq 5.8 without the cosine: δp/f); ψ_ij the median over \
+             positions of their median error, the worst position's median and q99.7, and the \
+             share of detections beyond 15°.",
+            o.preset, o.dp_px, o.blob_px
+        )],
     }))
 }
 

@@ -79,6 +79,22 @@ impl RelativeSensor for SensorSystem {
     }
 }
 
+impl SensorSystem {
+    /// Offers observer `i`'s neighbour-tracker estimates to the sensor before its capture at
+    /// `t_s`: the camera's extraction uses them to choose among P3P solutions
+    /// ([`CameraSystem::offer_tracks`]); the other sensors do not read them.
+    pub fn offer_tracks(
+        &mut self,
+        i: usize,
+        tracker: &crate::estimation::neighbour_tracker::NeighbourTracker,
+        t_s: f64,
+    ) {
+        if let SensorSystem::Camera(c) = self {
+            c.offer_tracks(i, tracker, t_s);
+        }
+    }
+}
+
 /// The self sensors (Eq 4.3; the IMU and gyro of Eq 4.2) and the proximity sensors of the
 /// optional avoidance, as configured for a run.
 #[derive(Clone, Copy, Debug)]
@@ -145,6 +161,7 @@ impl Simulation {
                 .within_sorted(&self.states[i].pos_w, range, i, &mut self.cand_buf);
             self.meas_buf.clear();
             let v = &mut self.vehicles[i];
+            sensor.offer_tracks(i, &v.tracker, t);
             sensor.measure(
                 Capture::new(&self.states, i, &self.cand_buf, t),
                 &mut v.rng_rel,

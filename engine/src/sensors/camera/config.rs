@@ -27,6 +27,14 @@ impl CameraPreset {
         }
     }
 
+    /// The preset's name, as in TOML.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraPreset::Real => "real",
+            CameraPreset::Sim90 => "sim90",
+        }
+    }
+
     /// The preset's pixel-noise model (the bound is `pixel_noise_px` for both).
     ///
     /// - `sim90`: uniform on the disc \[thesis: the simulated blobs were perturbed "according to
@@ -62,6 +70,15 @@ pub enum PixelNoise {
         std_px: f64,
     },
 }
+
+/// The proportionality constant of σc4 to Eq 5.8's pixel-error prediction δp_c (§7.1.1.1,
+/// L8640–8645, "manually selected") [chosen: 3. The check error of a correct four-blob
+/// association is the fourth blob's own offset plus the offset P3P on the other three puts into
+/// its projection; on the `sim90` grid (2.5 px per blob, 1–3.5 m) a constant of 2 rejected
+/// correct associations at 2.5–3.5 m (37, 23 and 9 of 54 positions detected, against 39, 24, 9
+/// with 3) and let fewer of them win over wrong ones (worst position's ψ_ij q99.7 at 2 m 160°
+/// with 2, 81° with 3); 4 admitted more wrong associations (q99.7 150° at 2 m)].
+pub const SIGMA_C4_PER_EQ_5_8: f64 = 3.0;
 
 /// Eq 5.9: `f = N_ph / (2 tan(θ_h / 2))` \[px\], `hfov_deg` in degrees.
 pub fn focal_from_hfov(width_px: u32, hfov_deg: f64) -> f64 {
@@ -131,10 +148,17 @@ pub struct CameraConfig {
     pub sigma_c3: Option<f64>,
     /// Closest range the pruning thresholds must admit \[m\] [chosen: 0.5 m].
     pub prune_min_range_m: f64,
-    /// σc4 = this × `pixel_noise_px` \[px\]: the maximum reprojection error of the fourth beacon
-    /// (§7.1.1.1, L8644: proportional to the Eq 5.8 pixel error with a manual constant)
-    /// [chosen: 2.0].
+    /// σc4 = this × δp_c \[px\]: the maximum reprojection error of the fourth beacon, δp_c being
+    /// the pixel error of a blob centre that Eq 5.8 maps to the bearing error (the per-blob
+    /// bound of the pixel noise, floored at 0.5 px) — "σc4 is made proportional to those
+    /// predictions, with a manually selected proportionality constant" (§7.1.1.1, L8640–8645)
+    /// [chosen: [`SIGMA_C4_PER_EQ_5_8`] = 3].
     pub sigma_c4_factor: f64,
+    /// Refine each validated P3P pose by Levenberg–Marquardt on the reprojection error of every
+    /// matched beacon (beyond the thesis, docs/DEPARTURES.md; the thesis selects and validates
+    /// the P3P solution with the fourth beacon only, §5.1.1.1, L4384–4393) [default false, as
+    /// printed].
+    pub refine: bool,
     /// σc5: minimum pixel count of an ID blob \[px\] [chosen: 2.0].
     pub sigma_c5_px: f64,
     /// The ID beacon is searched within `max(3 px, 0.15 × the marker's image diameter)` of its
@@ -212,7 +236,8 @@ impl Default for CameraConfig {
             sigma_c2: None,
             sigma_c3: None,
             prune_min_range_m: 0.5,
-            sigma_c4_factor: 2.0,
+            sigma_c4_factor: SIGMA_C4_PER_EQ_5_8,
+            refine: false,
             sigma_c5_px: 2.0,
             id_roi_noise_factor: 3.0,
             false_blobs_per_frame: 0.0,
@@ -243,6 +268,11 @@ impl CameraConfig {
             (None, Some(h)) => focal_from_hfov(self.width_px, h),
             (None, None) => self.preset.focal_px(self.width_px),
         }
+    }
+
+    /// The per-blob bound of the pixel noise in force \[px\] (for now δp itself).
+    pub fn resolved_blob_noise_px(&self) -> f64 {
+        self.pixel_noise_px
     }
 
     /// The pixel-noise model in force: `pixel_noise`, else the preset's.

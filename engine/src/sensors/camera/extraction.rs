@@ -26,8 +26,10 @@ use super::blobs::Image;
 use super::id::IdDecoder;
 use super::marker::MarkerLayout;
 use super::p3p::{self, Pose};
+use super::refine;
 use super::projection::Intrinsics;
-use nalgebra::{Rotation3, Vector2, Vector3};
+use crate::math::wrap_pi;
+use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 
 /// Markers one observer can follow at once.
 pub const MAX_SLOTS: usize = 8;
@@ -71,8 +73,15 @@ pub struct ExtractParams {
     pub sigma_c2: f64,
     /// σc3: maximum h2 \[px\].
     pub sigma_c3: f64,
-    /// σc4: maximum reprojection error of the fourth beacon \[px\].
+    /// σc4: maximum reprojection error of the fourth beacon \[px\], proportional to
+    /// `pixel_error_px` (§7.1.1.1, L8640–8645).
     pub sigma_c4_px: f64,
+    /// The pixel error of a blob centre that Eq 5.8 maps to the bearing error (δp_c, the
+    /// per-blob bound of the pixel noise) \[px\]: the unit of the check errors.
+    pub pixel_error_px: f64,
+    /// Refine every validated P3P pose on all matched beacons (`sensor.camera.refine`, beyond
+    /// the thesis).
+    pub refine: bool,
     /// σc5: minimum ID blob pixel count \[px\].
     pub sigma_c5_px: f64,
     /// Noise allowance of the ID beacon's search radius \[px\]: added to the distance-dependent
@@ -86,6 +95,34 @@ pub struct ExtractParams {
     /// have: quadrotors fly nearly level, and the observer knows its own roll and pitch (IMU), so
     /// strongly tilted P3P solutions are the flip ambiguity, not the neighbour.
     pub cos_max_tilt: f64,
+}
+
+/// Gain of the ROI prediction's rate on the position innovation per frame [chosen: 0.1: with
+/// the 2.5 px camera a single pose's range is off by up to 0.3–0.5 m at 2.5 m, which a gain of
+/// 0.5 turned into rates of several m/s and ROIs beside the marker (each miss re-started it in
+/// a new slot); neighbours move at ≤ 1 m/s, i.e. a few pixels per frame, inside the ROI margin
+/// even unpredicted].
+const VEL_GAIN: f64 = 0.1;
+/// Cap of that rate \[m/s\] [chosen: 2 m/s, twice the fastest formation speed of §7.2].
+const MAX_VEL_MPS: f64 = 2.0;
+
+/// σ of the relative yaw in the tracker-estimate term of the hypothesis cost \[rad\] [chosen:
+/// 15°, Table 7.1's bound on the camera's attitude error: a hypothesis that far from the
+/// filtered ψ_ij costs as much as a check error of δp_c; the flip alternatives of P3P differ from
+/// the true pose by 30–180° in ψ_ij].
+pub const PRIOR_YAW_SIGMA_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
+
+/// The neighbour tracker's filtered estimate of a followed marker, in this frame's camera frame
+/// (set by the camera system before each frame from the observer's own tracker: what a real UAV
+/// knows).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prior {
+    /// Marker origin in the camera frame \[m\].
+    pub t_c: Vector3<f64>,
+    /// ψ_ij in the observer's flying frame \[rad\].
+    pub yaw_l: f64,
+    /// σ of the position term \[m\].
+    pub sigma_t_m: f64,
 }
 
 /// A tracked beacon is not associated with a blob larger than this multiple of its predicted
@@ -124,6 +161,8 @@ pub struct MarkerSlot {
     pub decoder: IdDecoder,
     /// The ID blob was found lit in the current frame.
     pub id_lit_now: bool,
+    /// The tracker's estimate of this marker for the current frame, if any.
+    pub prior: Option<Prior>,
 }
 
 impl Default for MarkerSlot {
@@ -139,6 +178,7 @@ impl Default for MarkerSlot {
             check_err_px: 0.0,
             decoder: IdDecoder::default(),
             id_lit_now: false,
+            prior: None,
         }
     }
 }
@@ -153,6 +193,8 @@ pub struct Extractor {
     search: Vec<usize>,
     /// World up in the camera frame for the current frame (from the observer's roll and pitch).
     up_c: Vector3<f64>,
+    /// Rotation camera → observer's flying frame for the current frame.
+    r_lc: Matrix3<f64>,
     /// P3P problems solved in the last frame (cost accounting for benches and tests).
     pub p3p_calls: u32,
 }
@@ -180,7 +222,10 @@ pub fn pruning_metrics(px: &[Vector2<f64>; 4], area: &[f64; 4]) -> (f64, f64) {
 #[derive(Clone, Copy, Debug)]
 struct Hypothesis {
     pose: Pose,
+    /// Check error: the reprojection error of the beacon not fed to P3P \[px\].
     err_px: f64,
+    /// Selection cost ([`Extractor::cost`]).
+    cost: f64,
     blobs: [usize; 4],
     n: usize,
 }
@@ -195,23 +240,26 @@ impl Extractor {
             used: Vec::with_capacity(cap),
             search: Vec::with_capacity(cap),
             up_c: Vector3::z(),
+            r_lc: Matrix3::identity(),
             p3p_calls: 0,
         }
     }
 
     /// Processes one frame captured at `t_s`; `omega_c` is the observer's angular velocity in
-    /// the camera frame (gyro), used to predict where tracked markers moved. Returns the number
-    /// of markers detected.
+    /// the camera frame (gyro), used to predict where tracked markers moved; `r_lc` rotates the
+    /// camera frame into the observer's flying frame (its roll and pitch). Returns the number of
+    /// markers detected.
     pub fn process(
         &mut self,
         p: &ExtractParams,
         img: &Image,
         t_s: f64,
         omega_c: &Vector3<f64>,
-        up_c: &Vector3<f64>,
+        r_lc: &Matrix3<f64>,
     ) -> usize {
         self.p3p_calls = 0;
-        self.up_c = *up_c;
+        self.r_lc = *r_lc;
+        self.up_c = r_lc.transpose() * Vector3::z();
         self.bearings.clear();
         self.used.clear();
         for b in &img.blue {
@@ -231,7 +279,8 @@ impl Extractor {
                 continue;
             }
             let pred = predict(slot, t_s, omega_c);
-            if let Some(h) = self.track(p, img, &pred) {
+            let prior = slot.prior;
+            if let Some(h) = self.track(p, img, &pred, prior.as_ref()) {
                 self.accept(s, &h, &pred, t_s);
             }
         }
@@ -253,22 +302,36 @@ impl Extractor {
                     .sort_unstable_by(|a, b| blue[*b].area_px.total_cmp(&blue[*a].area_px));
                 self.search.truncate(MAX_SEARCH_BLOBS);
             }
-            let Some(h) = self.search_sets(p, img, None) else {
+            let Some(h) = self.search_sets(p, img, None, None) else {
                 break;
             };
             // A marker lost for a few frames re-appears where its slot predicts it: keep the slot
             // and its ID histogram (the thesis's "lost mode" serves the same purpose, §5.1.1.2,
             // L4605).
-            let mut target = None;
+            // (Of several such slots, the one with the most ID samples.)
+            let mut target: Option<(usize, Pose)> = None;
             for s in 0..MAX_SLOTS {
                 let sl = &self.slots[s];
                 if sl.active && !sl.detected_now {
                     let pred = predict(sl, t_s, omega_c);
-                    let gate = 0.3f64.max(0.15 * pred.t.norm());
-                    if (pred.t - h.pose.t).norm() < gate {
+                    if same_marker(p, &pred, &h.pose)
+                        && target.is_none_or(|(b, _)| {
+                            sl.decoder.samples() > self.slots[b].decoder.samples()
+                        })
+                    {
                         target = Some((s, pred));
-                        break;
                     }
+                }
+            }
+            // Other followed markers predicted where this one is are its stale copies.
+            for o in 0..MAX_SLOTS {
+                if target.is_some_and(|(s, _)| s == o) {
+                    continue;
+                }
+                let sl = &self.slots[o];
+                if sl.active && !sl.detected_now && same_marker(p, &predict(sl, t_s, omega_c), &h.pose)
+                {
+                    self.slots[o].active = false;
                 }
             }
             let (s, pred) = match target {
@@ -319,11 +382,10 @@ impl Extractor {
         let slot = &mut self.slots[s];
         let dt = t_s - slot.last_t;
         if dt > 1e-6 {
-            // Camera-frame rate from the innovation of the position, lightly smoothed.
-            let v_new = slot.vel_c + (h.pose.t - pred.t) / dt;
-            slot.vel_c = 0.5 * slot.vel_c + 0.5 * v_new;
-            if slot.vel_c.norm() > 5.0 {
-                slot.vel_c *= 5.0 / slot.vel_c.norm();
+            // Camera-frame rate from the innovation of the position (an α–β filter's β step).
+            slot.vel_c += VEL_GAIN * (h.pose.t - pred.t) / dt;
+            if slot.vel_c.norm() > MAX_VEL_MPS {
+                slot.vel_c *= MAX_VEL_MPS / slot.vel_c.norm();
             }
         }
         slot.pose = h.pose;
@@ -336,8 +398,22 @@ impl Extractor {
         }
     }
 
-    /// Tracked-marker extraction from a predicted pose.
-    fn track(&mut self, p: &ExtractParams, img: &Image, pred: &Pose) -> Option<Hypothesis> {
+    /// Tracked-marker extraction from a predicted pose (§5.1.1.1, L4395–4413). The ROI is the
+    /// predicted marker extent plus a margin. Whenever four blobs lie in it, the four-blob
+    /// association is made and validated like a new marker's (every visible beacon checks the
+    /// pose, σc4): first the association nearest the predicted beacon pixels, then every
+    /// association of the ROI's blobs. Only when the ROI holds three blobs (a beacon merged,
+    /// occluded or outside the image) does the thesis's short cut apply: three blob associations,
+    /// the P3P solution validated by the missing beacon's projection from the previous image.
+    /// (Validating three blobs against the previous pose while the fourth blob is visible let a
+    /// wrong association or a P3P flip that the fourth blob contradicts follow the marker.)
+    fn track(
+        &mut self,
+        p: &ExtractParams,
+        img: &Image,
+        pred: &Pose,
+        prior: Option<&Prior>,
+    ) -> Option<Hypothesis> {
         let range = pred.t.norm().max(0.1);
         let size_px = p.intr.f_px * p.layout.circumsphere_m / range;
         let gate = 6.0f64.max(0.3 * size_px);
@@ -371,33 +447,7 @@ impl Extractor {
                 }
             }
         }
-        let n_assoc = assoc.iter().filter(|&&a| a != usize::MAX).count();
-        if n_assoc == 4
-            && let Some(h) = self.best_of_assignment(p, img, &assoc, &[0, 1, 2, 3])
-            && h.err_px <= p.sigma_c4_px
-        {
-            return Some(h);
-        }
-        if n_assoc >= 3 {
-            // Three beacons: the missing (or least consistent) one is checked against its prediction.
-            for miss in 0..4 {
-                if n_assoc == 3 && assoc[miss] != usize::MAX {
-                    continue;
-                }
-                let tri = TRIPLES[miss];
-                if let Some(h) = self.three_blob(
-                    p,
-                    &tri,
-                    &[assoc[tri[0]], assoc[tri[1]], assoc[tri[2]]],
-                    miss,
-                    &pp[miss],
-                    size_px,
-                ) {
-                    return Some(h);
-                }
-            }
-        }
-        // Prediction failed: combinatorial search inside the ROI.
+        // The ROI's blobs.
         let (mut lo, mut hi) = (pp[0], pp[0]);
         for q in &pp[1..] {
             lo = lo.inf(q);
@@ -419,29 +469,63 @@ impl Extractor {
                 self.search.push(bi);
             }
         }
-        if self.search.len() >= 4
-            && let Some(h) = self.search_sets(p, img, Some(pred))
-        {
-            return Some(h);
+        // Two beacons merged into one blob: its pixel count is about the sum of two. Judged
+        // against the ROI's smallest blob as well as the prediction, so that a prediction too
+        // near (a wrong pose) cannot admit the merged blob and confirm itself.
+        if self.search.len() >= 2 {
+            let blue = &img.blue;
+            let amin = self
+                .search
+                .iter()
+                .map(|&k| blue[k].area_px)
+                .fold(f64::INFINITY, f64::min);
+            self.search
+                .retain(|&k| blue[k].area_px <= MERGED_AREA_RATIO * amin);
+            for a in assoc.iter_mut() {
+                if *a != usize::MAX && blue[*a].area_px > MERGED_AREA_RATIO * amin {
+                    *a = usize::MAX;
+                }
+            }
         }
-        if self.search.len() >= 3 {
+        let n_assoc = assoc.iter().filter(|&&a| a != usize::MAX).count();
+        if self.search.len() >= 4 {
+            // Four blobs in the ROI: four-blob association and validation.
+            if n_assoc == 4
+                && let Some(h) = self.best_of_assignment(p, img, &assoc, prior)
+                && h.err_px <= p.sigma_c4_px
+            {
+                return Some(h);
+            }
+            return self.search_sets(p, img, Some(pred), prior);
+        }
+        if n_assoc == 3 {
+            // Three beacons: the missing one is checked against its projection from the
+            // previous image.
+            let miss = (0..4).find(|&k| assoc[k] == usize::MAX).expect("one missing");
+            let tri = TRIPLES[miss];
+            if let Some(h) = self.three_blob(
+                p,
+                &tri,
+                &[assoc[tri[0]], assoc[tri[1]], assoc[tri[2]]],
+                miss,
+                &pp[miss],
+                size_px,
+                prior,
+            ) {
+                return Some(h);
+            }
+        }
+        if self.search.len() == 3 {
             // Any three ROI blobs as any three beacons, validated against the prediction.
-            let m = self.search.len();
+            let bl = [self.search[0], self.search[1], self.search[2]];
             let mut best: Option<Hypothesis> = None;
-            for a in 0..m {
-                for b in a + 1..m {
-                    for c in b + 1..m {
-                        let bl = [self.search[a], self.search[b], self.search[c]];
-                        for perm in &PERMS {
-                            let tri = [perm[0], perm[1], perm[2]];
-                            if let Some(h) =
-                                self.three_blob(p, &tri, &bl, perm[3], &pp[perm[3]], size_px)
-                                && best.is_none_or(|x| h.err_px < x.err_px)
-                            {
-                                best = Some(h);
-                            }
-                        }
-                    }
+            for perm in &PERMS {
+                let tri = [perm[0], perm[1], perm[2]];
+                if let Some(h) =
+                    self.three_blob(p, &tri, &bl, perm[3], &pp[perm[3]], size_px, prior)
+                    && best.is_none_or(|x| h.cost < x.cost)
+                {
+                    best = Some(h);
                 }
             }
             return best;
@@ -449,8 +533,27 @@ impl Extractor {
         None
     }
 
-    /// P3P on beacons `tri` ↔ blobs `bl`; the solution whose projection of beacon `miss` lies
-    /// nearest its predicted pixel `pp_miss`, if within the gate.
+    /// The selection cost of a pose hypothesis: its check error over the Eq 5.8 pixel error,
+    /// squared, plus — when the neighbour tracker's filtered estimate of this marker is
+    /// available — its distance from that estimate in position and relative yaw, each over its
+    /// σ, squared. Among the hypotheses the measurements admit (within σc4), the tracker
+    /// breaks the flip ambiguity where the check error cannot.
+    #[inline]
+    fn cost(&self, p: &ExtractParams, pose: &Pose, err_px: f64, prior: Option<&Prior>) -> f64 {
+        let e = err_px / p.pixel_error_px;
+        let mut c = e * e;
+        if let Some(pr) = prior {
+            let dt = (pose.t - pr.t_c).norm() / pr.sigma_t_m;
+            let m = self.r_lc * pose.r;
+            let dpsi = wrap_pi(m[(1, 0)].atan2(m[(0, 0)]) - pr.yaw_l) / PRIOR_YAW_SIGMA_RAD;
+            c += dt * dt + dpsi * dpsi;
+        }
+        c
+    }
+
+    /// P3P on beacons `tri` ↔ blobs `bl`; among the solutions whose projection of beacon `miss`
+    /// lies within the gate of its predicted pixel `pp_miss`, the one of least [`Self::cost`].
+    #[allow(clippy::too_many_arguments)]
     fn three_blob(
         &mut self,
         p: &ExtractParams,
@@ -459,6 +562,7 @@ impl Extractor {
         miss: usize,
         pp_miss: &Vector2<f64>,
         size_px: f64,
+        prior: Option<&Prior>,
     ) -> Option<Hypothesis> {
         let pts = [
             p.layout.beacons_b[tri[0]],
@@ -482,10 +586,12 @@ impl Extractor {
                 continue;
             };
             let e = (q - pp_miss).norm();
-            if e <= gate && best.is_none_or(|h| e < h.err_px) {
+            let c = self.cost(p, s, e, prior);
+            if e <= gate && best.is_none_or(|h| c < h.cost) {
                 best = Some(Hypothesis {
                     pose: *s,
                     err_px: e,
+                    cost: c,
                     blobs: [bl[0], bl[1], bl[2], usize::MAX],
                     n: 3,
                 });
@@ -494,26 +600,33 @@ impl Extractor {
         best
     }
 
-    /// The best P3P hypothesis for blobs `blobs[k]` ↔ beacons `perm[k]`: P3P on three of the four
-    /// associations, the solution chosen by the remaining one's reprojection error, over the four
-    /// choices of the three (§5.1.1.1, L4384–4393: "three of the associations are fed into the P3P
-    /// algorithm … the other associations are used to select the right solution"). Any single
-    /// triple is ill-conditioned in attitude when its plane faces the camera (the tilt is then a
-    /// second-order effect of foreshortening): b1–b3 do so when the marker is pitched 20° and
-    /// seen from 8° above, where P3P on them alone gave ψ_ij errors of 14° at 1 m with 0.25 px
-    /// noise. The triple whose solution best predicts the fourth beacon is the well-conditioned one.
+    /// The best P3P hypothesis for blobs `blobs[k]` ↔ beacons `k`: P3P on three of the four
+    /// associations, each solution checked by the remaining one's reprojection error, over the
+    /// four choices of the three (§5.1.1.1, L4384–4393: "three of the associations are fed into
+    /// the P3P algorithm … the other associations are used to select the right solution"). Any
+    /// single triple is ill-conditioned in attitude when its plane faces the camera (the tilt is
+    /// then a second-order effect of foreshortening): b1–b3 do so when the marker is pitched 20°
+    /// and seen from 8° above, where P3P on them alone gave ψ_ij errors of 14° at 1 m with
+    /// 0.25 px noise. Among the solutions within σc4 the one of least [`Self::cost`] wins (the
+    /// least check error without a tracker estimate, as printed); with `refine` every such
+    /// solution is first refined on all four beacons ([`super::refine`]) and scored by its
+    /// refined residual. None within σc4: the least check error is returned (and rejected by
+    /// the caller).
     fn best_of_assignment(
         &mut self,
         p: &ExtractParams,
         img: &Image,
         blobs: &[usize; 4],
-        perm: &[usize; 4],
+        prior: Option<&Prior>,
     ) -> Option<Hypothesis> {
         let mut best: Option<Hypothesis> = None;
+        let mut best_any: Option<Hypothesis> = None;
+        let pts4 = p.layout.beacons_b;
+        let f4 = blobs.map(|b| self.bearings[b]);
         for miss in (0..4).rev() {
             let tri = TRIPLES[miss];
-            let pts = tri.map(|k| p.layout.beacons_b[perm[k]]);
-            let f = tri.map(|k| self.bearings[blobs[k]]);
+            let pts = tri.map(|k| pts4[k]);
+            let f = tri.map(|k| f4[k]);
             self.p3p_calls += 1;
             let Ok(sols) = p3p::solve(&pts, &f) else {
                 continue;
@@ -523,30 +636,51 @@ impl Extractor {
                 if !plausible(s, &self.up_c, p.cos_max_tilt) {
                     continue;
                 }
-                let Some(q) = p.intr.project(&s.apply(&p.layout.beacons_b[perm[miss]])) else {
+                let Some(q) = p.intr.project(&s.apply(&pts4[miss])) else {
                     continue;
                 };
                 let e = (q - check).norm();
-                if best.is_none_or(|h| e < h.err_px) {
-                    best = Some(Hypothesis {
-                        pose: *s,
-                        err_px: e,
-                        blobs: *blobs,
-                        n: 4,
-                    });
+                let mut h = Hypothesis {
+                    pose: *s,
+                    err_px: e,
+                    cost: f64::INFINITY,
+                    blobs: *blobs,
+                    n: 4,
+                };
+                if best_any.is_none_or(|b| e < b.err_px) {
+                    best_any = Some(h);
+                }
+                if e > p.sigma_c4_px {
+                    continue;
+                }
+                if p.refine {
+                    let (r, ssd) = refine::refine(s, &pts4, &f4, p.intr.f_px);
+                    if !plausible(&r, &self.up_c, p.cos_max_tilt) || !ssd.is_finite() {
+                        continue;
+                    }
+                    h.pose = r;
+                    // The refined residual spread over the four beacons' two residual degrees
+                    // of freedom, in the units of the check error.
+                    h.cost = self.cost(p, &r, (0.5 * ssd).sqrt(), prior);
+                } else {
+                    h.cost = self.cost(p, s, e, prior);
+                }
+                if best.is_none_or(|b| h.cost < b.cost) {
+                    best = Some(h);
                 }
             }
         }
-        best
+        best.or(best_any)
     }
 
-    /// Every 4-set of `self.search` (pruned by σc2, σc3), every association; the best hypothesis
-    /// within σc4. With a prediction (ROI search), hypotheses far from it are ignored.
+    /// Every 4-set of `self.search` (pruned by σc2, σc3), every association; the hypothesis of
+    /// least cost within σc4. With a prediction (ROI search), hypotheses far from it are ignored.
     fn search_sets(
         &mut self,
         p: &ExtractParams,
         img: &Image,
         pred: Option<&Pose>,
+        prior: Option<&Prior>,
     ) -> Option<Hypothesis> {
         let m = self.search.len();
         let mut best: Option<Hypothesis> = None;
@@ -572,19 +706,18 @@ impl Extractor {
                             for k in 0..4 {
                                 blobs[k] = set[perm[k]];
                             }
-                            let Some(h) = self.best_of_assignment(p, img, &blobs, &[0, 1, 2, 3])
-                            else {
+                            let Some(h) = self.best_of_assignment(p, img, &blobs, prior) else {
                                 continue;
                             };
                             if h.err_px > p.sigma_c4_px {
                                 continue;
                             }
                             if let Some(pr) = pred
-                                && (h.pose.t - pr.t).norm() > 0.3f64.max(0.15 * pr.t.norm())
+                                && !same_marker(p, pr, &h.pose)
                             {
                                 continue;
                             }
-                            if best.is_none_or(|x| h.err_px < x.err_px) {
+                            if best.is_none_or(|x| h.cost < x.cost) {
                                 best = Some(h);
                             }
                         }
@@ -593,6 +726,26 @@ impl Extractor {
             }
         }
         best
+    }
+}
+
+/// Whether hypothesis `h` is the marker predicted at `pred`: its centre projects within the
+/// predicted marker's image extent of the prediction's (the ROI of §5.1.1.1, L4401–4405: the
+/// bearing is what the image measures well), at a range within 30 % (Eq 5.6's range error, up to
+/// ≈ 0.5 m at 3.5 m with the 2.5 px camera, stays well inside). A gate on the 3-D distance alone
+/// (0.3 m or 15 % of the range) rejected the noisy range of far markers and re-started them in
+/// new slots, their IDs decoded anew.
+fn same_marker(p: &ExtractParams, pred: &Pose, h: &Pose) -> bool {
+    let (rp, rh) = (pred.t.norm(), h.t.norm());
+    if (rh - rp).abs() > 0.3 * rp.max(0.5) {
+        return false;
+    }
+    match (p.intr.project(&pred.t), p.intr.project(&h.t)) {
+        (Some(a), Some(b)) => {
+            let size_px = p.intr.f_px * p.layout.circumsphere_m / rp.max(0.1);
+            (a - b).norm() < 8.0f64.max(size_px)
+        }
+        _ => false,
     }
 }
 

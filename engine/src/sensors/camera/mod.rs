@@ -32,6 +32,7 @@ pub mod id;
 pub mod marker;
 pub mod p3p;
 pub mod projection;
+pub mod refine;
 
 use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
@@ -41,7 +42,8 @@ use crate::world::World;
 use blobs::{CameraPose, Image, ImageModel, Scene};
 use config::CameraConfig;
 use covariance::CovarianceParams;
-use extraction::{ExtractParams, Extractor, pruning_metrics};
+use crate::estimation::neighbour_tracker::NeighbourTracker;
+use extraction::{ExtractParams, Extractor, Prior, pruning_metrics};
 use id::IdCode;
 use marker::{BodyShape, CameraMount, MarkerLayout, Occluder};
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
@@ -53,6 +55,17 @@ use std::cell::RefCell;
 /// keeps the mean rate (17 or 20 Hz) unquantised, a frame starts at most 5 ms late, and a
 /// harness that records every capture opportunity (the characterisation) sees 200 per second.
 const GRID_S: f64 = 0.005;
+
+/// A track is offered to the extraction only after this many fused measurements [chosen: 5,
+/// a quarter of a second of frames: a track started on a wrong pose has not yet settled on it].
+pub const PRIOR_MIN_UPDATES: u32 = 5;
+/// ... and only if updated within this time \[s\] [chosen: 0.5 s, half the marker timeout:
+/// older, the estimate is a prediction the image no longer supports].
+pub const PRIOR_MAX_AGE_S: f64 = 0.5;
+/// Floor added to the tracker's position σ in the prior term \[m\] [chosen: 0.1 m: the
+/// tracker lags the 150 ms-delayed measurements of a moving neighbour by up to ≈ 0.1 m at the
+/// formation's 0.5 m/s].
+pub const PRIOR_POS_FLOOR_M: f64 = 0.1;
 
 /// Resolved parameters of the camera system.
 #[derive(Clone, Debug, PartialEq)]
@@ -102,12 +115,18 @@ impl CameraParams {
             false_blobs: cfg.false_blobs_per_frame,
         };
         let (h1_max, h2_max) = calibrate_pruning(&image, cfg.prune_min_range_m);
+        // Eq 5.8's pixel error of a projected centre, δp_c: the per-blob bound (floored at
+        // 0.5 px, the blob centroid's own quantisation, so that a noise-free camera still
+        // validates).
+        let pixel_error_px = cfg.pixel_noise_px.max(0.5);
         let extract = ExtractParams {
             intr,
             layout,
             sigma_c2: cfg.sigma_c2.unwrap_or(1.25 * h1_max),
             sigma_c3: cfg.sigma_c3.unwrap_or(1.25 * h2_max),
-            sigma_c4_px: cfg.sigma_c4_factor * cfg.pixel_noise_px.max(0.5),
+            sigma_c4_px: cfg.sigma_c4_factor * pixel_error_px,
+            pixel_error_px,
+            refine: cfg.refine,
             sigma_c5_px: cfg.sigma_c5_px,
             id_noise_margin_px: cfg.id_roi_noise_factor * cfg.pixel_noise_px,
             timeout_s: cfg.marker_timeout_s,
@@ -213,6 +232,9 @@ pub struct Detection {
 /// Per-observer state.
 #[derive(Clone, Debug)]
 struct Observer {
+    /// The observer's tracker estimates offered for the next frame, by UAV index
+    /// ([`CameraSystem::offer_tracks`]): position in L_i, ψ_ij, σ of the position term.
+    priors: Vec<Option<(Vector3<f64>, f64, f64)>>,
     next_frame_s: f64,
     image: Image,
     extractor: Extractor,
@@ -248,6 +270,7 @@ impl CameraSystem {
         let grid_steps = ((physics_hz as f64 * GRID_S).round() as u64).max(1);
         let obs = (0..n_uav)
             .map(|_| Observer {
+                priors: vec![None; n_uav],
                 next_frame_s: 0.0,
                 image: Image::with_capacity(n_uav),
                 extractor: Extractor::new(n_uav),
@@ -297,6 +320,26 @@ impl CameraSystem {
         self.obs[i].extractor.p3p_calls
     }
 
+    /// Offers observer `i`'s neighbour-tracker estimates at `t_s` to its next frame: the
+    /// extraction breaks P3P's flip ambiguity with them (see [`extraction::Prior`]). Only tracks
+    /// the measurements support are offered — active, not in lost mode, fused at least
+    /// [`PRIOR_MIN_UPDATES`] measurements and updated within [`PRIOR_MAX_AGE_S`]; elsewhere the
+    /// extraction relies on the image alone.
+    pub fn offer_tracks(&mut self, i: usize, tracker: &NeighbourTracker, t_s: f64) {
+        let pri = &mut self.obs[i].priors;
+        pri.iter_mut().for_each(|p| *p = None);
+        for (j, tr) in tracker.active() {
+            if j < pri.len()
+                && !tr.lost_mode
+                && tr.n_updates >= PRIOR_MIN_UPDATES
+                && t_s - tr.last_update_s <= PRIOR_MAX_AGE_S
+            {
+                let sigma = tr.rel_pos_cov_l().trace().max(0.0).sqrt() + PRIOR_POS_FLOOR_M;
+                pri[j] = Some((tr.rel_pos_l(), tr.rel_yaw(), sigma));
+            }
+        }
+    }
+
     /// Observer `i`'s camera in the world.
     fn camera(&self, s: &QuadState) -> CameraPose {
         CameraPose::of(s, &self.params.image.mount)
@@ -340,10 +383,31 @@ impl CameraSystem {
         let omega_c = p.image.mount.r_bc.transpose() * si.omega_b;
         let r_lb = Self::r_lb(si);
         let r_lc = r_lb * p.image.mount.r_bc;
-        let up_c = r_lc.transpose() * Vector3::z();
+        // The tracker's estimates of the followed markers with a decoded ID, in the camera frame.
+        let mount = &p.image.mount;
+        for slot in ob.extractor.slots.iter_mut() {
+            slot.prior = None;
+            if !slot.active {
+                continue;
+            }
+            let Some(j) = slot
+                .decoder
+                .mean_interval_s()
+                .and_then(|m| id.uav_of_interval(m, n_uav))
+            else {
+                continue;
+            };
+            if let Some((x_l, yaw_l, sigma)) = ob.priors[j] {
+                slot.prior = Some(Prior {
+                    t_c: mount.r_bc.transpose() * (r_lb.transpose() * x_l - mount.pos_b),
+                    yaw_l,
+                    sigma_t_m: sigma,
+                });
+            }
+        }
         let n = ob
             .extractor
-            .process(&p.extract, &ob.image, t_s, &omega_c, &up_c);
+            .process(&p.extract, &ob.image, t_s, &omega_c, &r_lc);
         ob.frames += 1;
         ob.detections.clear();
         for (s, slot) in ob.extractor.slots.iter().enumerate() {

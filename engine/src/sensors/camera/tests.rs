@@ -884,3 +884,48 @@ fn attitude_of_a_pitched_marker_seen_from_above() {
         );
     }
 }
+
+/// Diagnostic: median ψ_ij error per grid position at 1.5–2.5 m (no tracker).
+#[test]
+#[ignore]
+fn diag_grid_yaw() {
+    for refine in [false, true] {
+        let cfg = CameraConfig {
+            refine,
+            ..Default::default()
+        };
+        let mut worst = Vec::new();
+        for r in [1.5, 2.0, 2.5] {
+            for b in [-30.0f64, 0.0, 30.0] {
+                for e in [-8.0f64, 0.0, 8.0] {
+                    for y in [180.0f64, 140.0, 220.0] {
+                        for p in [0.0f64, 20.0] {
+                            let mut cam = system(&cfg, 2);
+                            let mut rng = stream(5, 0, Purpose::RelativeSensor);
+                            let (bb, ee) = (b.to_radians(), e.to_radians());
+                            let rel = Vector3::new(r * ee.cos() * bb.cos(), r * ee.cos() * bb.sin(), r * ee.sin());
+                            let mut t = at(rel.x, rel.y, 1.0 + rel.z, 0.0);
+                            t.q_wb = UnitQuaternion::from_euler_angles(0.0, p.to_radians(), y.to_radians());
+                            let states = vec![at(0.0, 0.0, 1.0, 0.0), t];
+                            let mut out = Vec::new();
+                            let mut errs = Vec::new();
+                            for k in 0..200 {
+                                cam.process_frame(Capture::new(&states, 0, &[1], k as f64 * 0.05), &mut rng, &mut out);
+                                if let Some(d) = cam.last_detections(0).first() {
+                                    let ym = d.r_lj[(1, 0)].atan2(d.r_lj[(0, 0)]);
+                                    errs.push(wrap_pi(ym - y.to_radians()).abs().to_degrees());
+                                }
+                            }
+                            errs.sort_by(f64::total_cmp);
+                            let med = if errs.is_empty() { f64::NAN } else { errs[errs.len() / 2] };
+                            let q9 = if errs.is_empty() { f64::NAN } else { errs[errs.len() * 9 / 10] };
+                            worst.push((med, q9, r, b, e, y, p, errs.len()));
+                        }
+                    }
+                }
+            }
+        }
+        worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+        eprintln!("refine {refine}: worst {:?}", &worst[..8]);
+    }
+}
