@@ -264,6 +264,8 @@ pub enum Bound {
     AtMost(f64),
     /// "> x": holds when ours is above `x`, reversed otherwise.
     Above(f64),
+    /// "≥ x": holds when ours is at least `x`, reversed otherwise.
+    AtLeast(f64),
     /// "≈ x": holds when ours lies within [`ABOUT_TOLERANCE`] of `x` (relative), reversed
     /// otherwise.
     About(f64),
@@ -285,6 +287,7 @@ impl Bound {
             Bound::Below(x) => ours < x,
             Bound::AtMost(x) => ours <= x,
             Bound::Above(x) => ours > x,
+            Bound::AtLeast(x) => ours >= x,
             Bound::About(x) => (ours - x).abs() <= ABOUT_TOLERANCE * x.abs(),
         };
         if holds {
@@ -300,6 +303,7 @@ impl Bound {
             Bound::Below(x) => format!("bound: ours < {x}"),
             Bound::AtMost(x) => format!("bound: ours ≤ {x}"),
             Bound::Above(x) => format!("bound: ours > {x}"),
+            Bound::AtLeast(x) => format!("bound: ours ≥ {x}"),
             Bound::About(x) => format!(
                 "≈ {x}: ours within ± {:.0} % of it",
                 100.0 * ABOUT_TOLERANCE

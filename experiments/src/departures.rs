@@ -61,6 +61,20 @@ pub const BEYOND_THESIS: &[Departure] = &[
         ],
     },
     Departure {
+        name: "camera: least-squares pose refinement",
+        key: Some("sensor.camera.refine"),
+        thesis: "P3P on three blobs, the fourth only selects and validates (§5.1.1.1, L4384–4393)",
+        ours: "each validated P3P pose refined by Levenberg–Marquardt on every matched beacon; \
+               reported on and off beside the camera rows (sweeps/table7_1_camera_sim90.toml, \
+               s722_fov_camera_refine.toml), not in the beyond-the-thesis column or the \
+               ablation, which fly Scenarios 1–2 on IR (its addition value is the printed one \
+               there)",
+        engine_default: "false",
+        reproduction: "false",
+        addition: "false",
+        scenarios: &[],
+    },
+    Departure {
         name: "proximity avoidance",
         key: Some("control.avoidance.enabled"),
         thesis: "no avoidance term (§8.1, L11697–11706)",

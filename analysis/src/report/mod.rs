@@ -11,7 +11,7 @@ use crate::plots::PlotSet;
 use crate::tables::Table;
 
 mod runs;
-mod sensors;
+pub(crate) mod sensors;
 mod write;
 
 pub use runs::{runs_section, segments_section};

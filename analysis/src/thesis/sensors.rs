@@ -43,7 +43,12 @@ fn bound_claim(
 pub(super) fn sensor_claims(dir: &Path) -> Result<Vec<Claim>, AnalysisError> {
     let mut out = Vec::new();
     if let Some(rows) = camera_rows(dir)? {
-        out.extend(camera_accuracy_claims(&rows));
+        let o = crate::report::sensors::camera_optics(dir);
+        if o.preset == "real" {
+            out.extend(camera_accuracy_claims(&rows));
+        } else {
+            out.extend(sim_camera_claims(&rows, &o));
+        }
         out.extend(camera_claims(&rows));
     }
     let ir = ir_table::load_rows(dir, "ir")?;
@@ -245,6 +250,85 @@ pub(super) fn camera_accuracy_claims(rows: &[camera_table::CameraMeasurement]) -
         ),
     ));
     out
+}
+
+/// Share of a range's grid positions that must be detected for the camera to count as
+/// measuring "reliably" there \[chosen: 90 %: the thesis gives no figure (L8986); nine in ten
+/// positions across bearings, elevations and attitudes leaves room for the grid's edge views\].
+pub const RELIABLE_SHARE: f64 = 0.9;
+
+/// The thesis's simulated camera (§6.2.1, L8250–8252: the §7.2 camera, 90° FOV, f = 160 px,
+/// blobs within δp) on the characterisation grid, against the thesis's own model: Eq 5.6 as the
+/// maximum range error ("this work considers the maximum errors", L4751) and the range it
+/// measures reliably (L8986–8987).
+pub(super) fn sim_camera_claims(
+    rows: &[camera_table::CameraMeasurement],
+    o: &camera_table::Optics,
+) -> Vec<Claim> {
+    let st = camera_table::per_position(rows);
+    let rr = camera_table::per_range(rows, &st, o);
+    let ratios: Vec<(f64, f64)> = rr
+        .iter()
+        .filter(|r| r.range_q997_m.is_finite() && r.eq_5_6_m > 0.0)
+        .map(|r| (r.range_m, r.range_q997_m / r.eq_5_6_m))
+        .collect();
+    let worst = ratios
+        .iter()
+        .map(|x| x.1)
+        .fold(f64::NAN, |m, x| if m.is_nan() { x } else { m.max(x) });
+    let list = ratios
+        .iter()
+        .map(|(r, q)| format!("{r:.1} m {q:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut reliable = f64::NAN;
+    for r in &rr {
+        if r.positions > 0 && (r.detected_positions as f64) >= RELIABLE_SHARE * r.positions as f64 {
+            reliable = r.range_m;
+        } else {
+            break;
+        }
+    }
+    let grid_max = rr.last().map_or(f64::NAN, |r| r.range_m);
+    let shares = rr
+        .iter()
+        .map(|r| format!("{:.1} m {}/{}", r.range_m, r.detected_positions, r.positions))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let cam = format!(
+        "preset {}, f = {:.0} px, l = {} m, δp = {} px, per-blob bound {} px",
+        o.preset, o.f_px, o.l_m, o.dp_px, o.blob_px
+    );
+    vec![
+        bound_claim(
+            "§6.2.1 L8250–8252, Eq 5.6 (L4737, L4751), Fig 7.6 L8965",
+            "the thesis's simulated camera follows Eq 5.6",
+            "range error within Eq 5.6's maximum with δp = 2.5 px",
+            (
+                worst,
+                format!("worst 99.7 % |Δrange| / Eq 5.6 per range: {list}"),
+            ),
+            Bound::AtMost(1.0),
+            &format!("worst nominal position per range; {cam}"),
+        ),
+        bound_claim(
+            "§7.1.1.2, L8986–8987",
+            "the simulated camera measures reliably up to 4 m",
+            "reliably up to 4 m (320×240, 90° FOV)",
+            (
+                reliable,
+                format!("reliable to {} m (positions detected: {shares})", f(reliable, 1)),
+            ),
+            Bound::AtLeast(grid_max),
+            &format!(
+                "farthest range up to which at least {:.0} % of the grid's positions are \
+                 detected at every range; the grid ends at {} m, so \"holds\" means at least \
+                 that far; {cam}",
+                100.0 * RELIABLE_SHARE,
+                f(grid_max, 1)
+            ),
+        ),
+    ]
 }
 
 /// Worst 99.7 % quantile over the IR poses up to 3 m that `keep` selects (NaN when none).

@@ -14,8 +14,29 @@ pub enum CameraPreset {
     /// i.e. ≈ 72° × 57° by Eq 5.9. Used by the §7.1.1 characterisation (Table 7.1, Fig 7.6).
     Real,
     /// The simulated camera of the §7.2 formation scenarios: 90° horizontal FOV (§7.2.1, L9844), so
-    /// f = 160 px at 320 px by Eq 5.9.
+    /// f = 160 px at 320 px by Eq 5.9; each blob displaced by up to δp = 2.5 px (the `blob`
+    /// reading of δp, [`DeltaPReading::Blob`]).
     Sim90,
+    /// The same camera with the other reading of δp ([`DeltaPReading::Pair`]): each blob
+    /// displaced by up to δp/2 = 1.25 px, so that a blob pair's distance errs by at most δp. A
+    /// sensitivity case, not the thesis's camera as we read it.
+    Sim90Pair,
+}
+
+/// What δp of Eq 5.6 bounds in the simulated image (MODEL §5; the reading is argued in
+/// docs/MODEL.md §5 "δp: a blob or a blob pair").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeltaPReading {
+    /// δp bounds the displacement of each blob centre: "perturbations to the blob positions …
+    /// according to a maximum of 2.5 pixels around the ideal blob position. This value
+    /// corresponds to the value of δp" (§6.2.1, L8250–8252), the one passage that describes the
+    /// simulated camera. Per-blob bound = δp; a pair distance then errs by up to 2 δp.
+    Blob,
+    /// δp bounds the error of a blob pair's distance, as Eq 5.6 defines it ("an error on the
+    /// observed circle diameter", L4737) and §7.1.1.2 measured it ("half of the average of the
+    /// distance fluctuation observed for each blob pair", L8936–8940). Per-blob bound = δp/2.
+    Pair,
 }
 
 impl CameraPreset {
@@ -23,7 +44,7 @@ impl CameraPreset {
     pub fn focal_px(self, width_px: u32) -> f64 {
         match self {
             CameraPreset::Real => 220.0 * width_px as f64 / 320.0,
-            CameraPreset::Sim90 => focal_from_hfov(width_px, 90.0),
+            CameraPreset::Sim90 | CameraPreset::Sim90Pair => focal_from_hfov(width_px, 90.0),
         }
     }
 
@@ -32,6 +53,16 @@ impl CameraPreset {
         match self {
             CameraPreset::Real => "real",
             CameraPreset::Sim90 => "sim90",
+            CameraPreset::Sim90Pair => "sim90_pair",
+        }
+    }
+
+    /// The preset's reading of δp: `sim90_pair` a pair bound, the others a blob bound (the real
+    /// preset's Gaussian is fitted to Table 7.1 within the 2.5 px bound either way).
+    pub fn delta_p_reading(self) -> DeltaPReading {
+        match self {
+            CameraPreset::Sim90Pair => DeltaPReading::Pair,
+            CameraPreset::Real | CameraPreset::Sim90 => DeltaPReading::Blob,
         }
     }
 
@@ -49,7 +80,7 @@ impl CameraPreset {
     pub fn pixel_noise(self) -> PixelNoise {
         match self {
             CameraPreset::Real => PixelNoise::Gaussian { std_px: 0.25 },
-            CameraPreset::Sim90 => PixelNoise::UniformDisc {},
+            CameraPreset::Sim90 | CameraPreset::Sim90Pair => PixelNoise::UniformDisc {},
         }
     }
 }
@@ -121,6 +152,13 @@ pub struct CameraConfig {
     /// Bound of the pixel noise of each blob centre, δp of Eq 5.6 \[px\] (thesis: at most
     /// 2.5 px, §6.2.1, L8250, the value found in §7.1.1.2), for every noise model.
     pub pixel_noise_px: f64,
+    /// What δp (`pixel_noise_px`) bounds: `blob` (each blob centre within δp) or `pair` (each
+    /// within δp/2, so a blob pair's distance within δp); none = the preset's (`sim90_pair`:
+    /// `pair`, the others `blob`; see [`DeltaPReading`]).
+    pub delta_p_reading: Option<DeltaPReading>,
+    /// The per-blob bound of the pixel noise \[px\]; none = from δp by the reading. Given, it
+    /// wins over the reading (δp stays the Eq 5.6 figure the analysis compares with).
+    pub blob_noise_px: Option<f64>,
     /// The distribution inside the bound; none = the preset's ([`CameraPreset::pixel_noise`]:
     /// `sim90` uniform on the disc \[thesis\], `real` a Gaussian of σ 0.25 px \[fitted to Table
     /// 7.1\]).
@@ -227,6 +265,8 @@ impl Default for CameraConfig {
             k1: 0.0,
             k2: 0.0,
             pixel_noise_px: 2.5,
+            delta_p_reading: None,
+            blob_noise_px: None,
             pixel_noise: None,
             marker_circumsphere_m: 0.28,
             diffuser_m: 0.02,
@@ -270,9 +310,20 @@ impl CameraConfig {
         }
     }
 
-    /// The per-blob bound of the pixel noise in force \[px\] (for now δp itself).
+    /// The reading of δp in force: `delta_p_reading`, else the preset's.
+    pub fn resolved_delta_p_reading(&self) -> DeltaPReading {
+        self.delta_p_reading
+            .unwrap_or_else(|| self.preset.delta_p_reading())
+    }
+
+    /// The per-blob bound of the pixel noise in force \[px\]: `blob_noise_px`, else δp
+    /// (`blob` reading) or δp/2 (`pair`).
     pub fn resolved_blob_noise_px(&self) -> f64 {
-        self.pixel_noise_px
+        self.blob_noise_px
+            .unwrap_or(match self.resolved_delta_p_reading() {
+                DeltaPReading::Blob => self.pixel_noise_px,
+                DeltaPReading::Pair => 0.5 * self.pixel_noise_px,
+            })
     }
 
     /// The pixel-noise model in force: `pixel_noise`, else the preset's.
@@ -350,6 +401,11 @@ impl CameraConfig {
                 bad(key, "a value > 0", v.to_string());
             }
         }
+        if let Some(b) = self.blob_noise_px
+            && !(b.is_finite() && b >= 0.0)
+        {
+            bad("blob_noise_px", "a value ≥ 0", b.to_string());
+        }
         let nonneg = [
             ("pixel_noise_px", self.pixel_noise_px),
             ("blob_halo_px", self.blob_halo_px),
@@ -367,7 +423,7 @@ impl CameraConfig {
         if let Some(PixelNoise::Gaussian { std_px }) = self.pixel_noise {
             if !(std_px.is_finite() && std_px >= 0.0) {
                 bad("pixel_noise.std_px", "a σ ≥ 0 px", std_px.to_string());
-            } else if std_px > 0.0 && self.pixel_noise_px < 0.5 * std_px {
+            } else if std_px > 0.0 && self.resolved_blob_noise_px() < 0.5 * std_px {
                 bad(
                     "pixel_noise_px",
                     "a bound ≥ half of pixel_noise.std_px (the truncated Gaussian is redrawn \

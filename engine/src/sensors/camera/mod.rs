@@ -108,7 +108,7 @@ impl CameraParams {
             body,
             mount: CameraMount::at_height(h),
             noise: cfg.resolved_pixel_noise(),
-            noise_max_px: cfg.pixel_noise_px,
+            noise_max_px: cfg.resolved_blob_noise_px(),
             halo_px: cfg.blob_halo_px,
             merge_px: cfg.merge_px,
             sigma_c1_px: cfg.sigma_c1_px,
@@ -118,7 +118,7 @@ impl CameraParams {
         // Eq 5.8's pixel error of a projected centre, δp_c: the per-blob bound (floored at
         // 0.5 px, the blob centroid's own quantisation, so that a noise-free camera still
         // validates).
-        let pixel_error_px = cfg.pixel_noise_px.max(0.5);
+        let pixel_error_px = cfg.resolved_blob_noise_px().max(0.5);
         let extract = ExtractParams {
             intr,
             layout,
@@ -128,7 +128,7 @@ impl CameraParams {
             pixel_error_px,
             refine: cfg.refine,
             sigma_c5_px: cfg.sigma_c5_px,
-            id_noise_margin_px: cfg.id_roi_noise_factor * cfg.pixel_noise_px,
+            id_noise_margin_px: cfg.id_roi_noise_factor * cfg.resolved_blob_noise_px(),
             timeout_s: cfg.marker_timeout_s,
             halo_px: cfg.blob_halo_px,
             cos_max_tilt: cfg.max_marker_tilt_deg.to_radians().cos(),

@@ -885,47 +885,119 @@ fn attitude_of_a_pitched_marker_seen_from_above() {
     }
 }
 
-/// Diagnostic: median ψ_ij error per grid position at 1.5–2.5 m (no tracker).
-#[test]
-#[ignore]
-fn diag_grid_yaw() {
-    for refine in [false, true] {
-        let cfg = CameraConfig {
-            refine,
-            ..Default::default()
-        };
-        let mut worst = Vec::new();
-        for r in [1.5, 2.0, 2.5] {
-            for b in [-30.0f64, 0.0, 30.0] {
-                for e in [-8.0f64, 0.0, 8.0] {
-                    for y in [180.0f64, 140.0, 220.0] {
-                        for p in [0.0f64, 20.0] {
-                            let mut cam = system(&cfg, 2);
-                            let mut rng = stream(5, 0, Purpose::RelativeSensor);
-                            let (bb, ee) = (b.to_radians(), e.to_radians());
-                            let rel = Vector3::new(r * ee.cos() * bb.cos(), r * ee.cos() * bb.sin(), r * ee.sin());
-                            let mut t = at(rel.x, rel.y, 1.0 + rel.z, 0.0);
-                            t.q_wb = UnitQuaternion::from_euler_angles(0.0, p.to_radians(), y.to_radians());
-                            let states = vec![at(0.0, 0.0, 1.0, 0.0), t];
-                            let mut out = Vec::new();
-                            let mut errs = Vec::new();
-                            for k in 0..200 {
-                                cam.process_frame(Capture::new(&states, 0, &[1], k as f64 * 0.05), &mut rng, &mut out);
-                                if let Some(d) = cam.last_detections(0).first() {
-                                    let ym = d.r_lj[(1, 0)].atan2(d.r_lj[(0, 0)]);
-                                    errs.push(wrap_pi(ym - y.to_radians()).abs().to_degrees());
+/// Per grid position at 1.5–2.5 m (the s711 grid: bearings ±30°, elevations 0/±8°, target yaw
+/// 180/140/220°, pitch 0/20°), a fresh camera and 200 frames at 20 Hz without a tracker: the
+/// median |Δψ_ij| of the extractor's detections, and that of the oracle — the least-squares pose
+/// on the same frames' four blobs with their true beacons, refined from the truth — which no
+/// estimator from these blobs beats on average (the noise floor). (median, oracle median,
+/// position) per position.
+fn grid_yaw_medians(cfg: &CameraConfig, seed: u64) -> Vec<(f64, f64, [f64; 5])> {
+    let mut out_v = Vec::new();
+    for r in [1.5, 2.0, 2.5] {
+        for b in [-30.0f64, 0.0, 30.0] {
+            for e in [-8.0f64, 0.0, 8.0] {
+                for y in [180.0f64, 140.0, 220.0] {
+                    for p in [0.0f64, 20.0] {
+                        let mut cam = system(cfg, 2);
+                        let mut rng = stream(seed, 0, Purpose::RelativeSensor);
+                        let (bb, ee) = (b.to_radians(), e.to_radians());
+                        let rel = Vector3::new(
+                            r * ee.cos() * bb.cos(),
+                            r * ee.cos() * bb.sin(),
+                            r * ee.sin(),
+                        );
+                        let mut t = at(rel.x, rel.y, 1.0 + rel.z, 0.0);
+                        t.q_wb = UnitQuaternion::from_euler_angles(
+                            0.0,
+                            p.to_radians(),
+                            y.to_radians(),
+                        );
+                        let states = vec![at(0.0, 0.0, 1.0, 0.0), t];
+                        let cp = cam.camera(&states[0]);
+                        let r_wb = *states[1].q_wb.to_rotation_matrix().matrix();
+                        let truth = p3p::Pose {
+                            r: cp.r_wc.transpose() * r_wb,
+                            t: cp.r_wc.transpose() * (states[1].pos_w - cp.p_wc),
+                        };
+                        let r_lc = cam.params.image.mount.r_bc;
+                        let mut out = Vec::new();
+                        let (mut errs, mut oracle) = (Vec::new(), Vec::new());
+                        for k in 0..200 {
+                            cam.process_frame(
+                                Capture::new(&states, 0, &[1], k as f64 * 0.05),
+                                &mut rng,
+                                &mut out,
+                            );
+                            let yaw_err = |m: &Matrix3<f64>| {
+                                wrap_pi(m[(1, 0)].atan2(m[(0, 0)]) - y.to_radians())
+                                    .abs()
+                                    .to_degrees()
+                            };
+                            if let Some(d) = cam.last_detections(0).first() {
+                                errs.push(yaw_err(&d.r_lj));
+                            }
+                            let (mut pts, mut f) = (Vec::new(), Vec::new());
+                            for bl in &cam.last_image(0).blue {
+                                if let blobs::BlobTruth::Beacon { beacon, .. } = bl.truth {
+                                    pts.push(cam.params.extract.layout.beacons_b[beacon as usize]);
+                                    f.push(cam.params.extract.intr.bearing(&bl.px));
                                 }
                             }
-                            errs.sort_by(f64::total_cmp);
-                            let med = if errs.is_empty() { f64::NAN } else { errs[errs.len() / 2] };
-                            let q9 = if errs.is_empty() { f64::NAN } else { errs[errs.len() * 9 / 10] };
-                            worst.push((med, q9, r, b, e, y, p, errs.len()));
+                            if pts.len() == 4 {
+                                let (o, _) =
+                                    refine::refine(&truth, &pts, &f, cam.params.extract.intr.f_px);
+                                oracle.push(yaw_err(&(r_lc * o.r)));
+                            }
                         }
+                        let med = |v: &mut Vec<f64>| {
+                            v.sort_by(f64::total_cmp);
+                            if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+                        };
+                        out_v.push((med(&mut errs), med(&mut oracle), [r, b, e, y, p]));
                     }
                 }
             }
         }
-        worst.sort_by(|a, b| b.0.total_cmp(&a.0));
-        eprintln!("refine {refine}: worst {:?}", &worst[..8]);
+    }
+    out_v
+}
+
+/// Issue 22: on the thesis's simulated camera (`sim90`, each blob within 2.5 px) the extractor
+/// no longer locks onto a wrong pose. On main, at several static positions of this grid the
+/// median ψ_ij error was 90–152°. Here, over three seeds, at every position at 1.5–2.5 m the
+/// extractor's median is within 10° or within 3° of the oracle's noise floor (the
+/// least-squares pose of the true associations): a lock-in puts it tens of degrees above both.
+/// The flat 10° bound alone does not hold on `sim90` — the noise floor itself is 12–17° at the
+/// positions pitched 20° at 2–2.5 m (a facing marker's yaw is a second-order effect of
+/// foreshortening) — and is asserted on `sim90_pair` (each blob within 1.25 px).
+#[test]
+fn no_static_position_keeps_a_wrong_pose_on_the_thesis_camera() {
+    for (preset, flat) in [(CameraPreset::Sim90, false), (CameraPreset::Sim90Pair, true)] {
+        let cfg = CameraConfig {
+            preset,
+            ..Default::default()
+        };
+        let (mut worst, mut worst_excess) = ((0.0f64, [0.0; 5]), 0.0f64);
+        for seed in 0..3 {
+            for (med, orc, pos) in grid_yaw_medians(&cfg, seed) {
+                assert!(med.is_finite(), "{preset:?} seed {seed} {pos:?}: never detected");
+                if med > worst.0 {
+                    worst = (med, pos);
+                }
+                worst_excess = worst_excess.max(med - orc);
+                if flat {
+                    assert!(med <= 10.0, "{preset:?} seed {seed} {pos:?}: median {med:.1}°");
+                } else {
+                    assert!(
+                        med <= 10.0 || med <= orc + 3.0,
+                        "{preset:?} seed {seed} {pos:?}: median {med:.1}° (oracle {orc:.1}°)"
+                    );
+                }
+            }
+        }
+        eprintln!(
+            "{preset:?}: worst median |Δψ_ij| {:.1}° at {:?}; largest excess over the oracle {:.1}°",
+            worst.0, worst.1, worst_excess
+        );
     }
 }
