@@ -727,10 +727,14 @@ pub fn per_range(rows: &[CameraMeasurement], stats: &[PositionStats], o: &Optics
     ranges
         .into_iter()
         .map(|r| {
-            let at: Vec<&PositionStats> =
-                stats.iter().filter(|s| (key(s.range_m) - r).abs() < 1e-9).collect();
+            let at: Vec<&PositionStats> = stats
+                .iter()
+                .filter(|s| (key(s.range_m) - r).abs() < 1e-9)
+                .collect();
             let det: Vec<&&PositionStats> = at.iter().filter(|s| s.n_detected > 0).collect();
-            let (nd, na) = det.iter().fold((0, 0), |a, s| (a.0 + s.n_detected, a.1 + s.n_after_first));
+            let (nd, na) = det
+                .iter()
+                .fold((0, 0), |a, s| (a.0 + s.n_detected, a.1 + s.n_after_first));
             let mut meds: Vec<f64> = det
                 .iter()
                 .map(|s| s.rel_yaw_median_deg)
@@ -746,7 +750,11 @@ pub fn per_range(rows: &[CameraMeasurement], stats: &[PositionStats], o: &Optics
                 range_m: r,
                 positions: at.len(),
                 detected_positions: det.len(),
-                frame_rate: if na > 0 { nd as f64 / na as f64 } else { f64::NAN },
+                frame_rate: if na > 0 {
+                    nd as f64 / na as f64
+                } else {
+                    f64::NAN
+                },
                 range_q997_m: max_of(det.iter().filter(|s| s.nominal).map(|s| s.range.q997)),
                 eq_5_6_m: eq_5_6(r, o.l_m, o.f_px, o.dp_px),
                 bearing_q997_deg: max_of(det.iter().map(|s| s.bearing.q997)),

@@ -427,6 +427,25 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         };
         let m1 = all(0);
         let span = format!("{pauses} pauses of {} seeds", s722.len());
+        // Seeds on which every pause meets the bound (and nothing was lost), for the reader:
+        // the verdict stays on the worst pause.
+        let seeds_ok = |i: usize, b: f64| {
+            s722.iter()
+                .filter(|r| {
+                    !r.pauses.is_empty()
+                        && r.lost_out_of_view == 0
+                        && !r.waiting_at_end
+                        && r.pauses.iter().all(|p| [p.0, p.1, p.2][i] < b)
+                })
+                .count()
+        };
+        let per_seed = |i: usize, b: f64| {
+            format!(
+                "; every pause within it on {} of {} seeds",
+                seeds_ok(i, b),
+                s722.len()
+            )
+        };
         out.push(Claim {
             source: "§7.2.2, L9955–10050, Fig 7.15".into(),
             claim: "with aperture control the formation re-converges after every leader move"
@@ -434,8 +453,9 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
             thesis: "converges after each move".into(),
             ours: format!(
                 "worst pause-end M1 {} m over {span}; seeds without a completed pause {no_pause}, \
-                 with a neighbour lost {lost}, with a follower waiting {wait}",
-                f(m1, 3)
+                 with a neighbour lost {lost}, with a follower waiting {wait}{}",
+                f(m1, 3),
+                per_seed(0, 0.10)
             ),
             verdict: Resolution::all([Bound::Below(0.10).judge(m1), intact]).into(),
             note: format!(
@@ -449,7 +469,11 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
             source: "§7.2.2, Fig 7.16b".into(),
             claim: "the apertures converge to their desired values".into(),
             thesis: "α → α_d".into(),
-            ours: format!("worst pause-end |α − α_d| {}° over {span}", f(da, 2)),
+            ours: format!(
+                "worst pause-end |α − α_d| {}° over {span}{}",
+                f(da, 2),
+                per_seed(1, 6.0)
+            ),
             verdict: Bound::Below(6.0).judge(da).into(),
             note: format!(
                 "{}° (the behaviour test's bound; FOV half-width 45°), true geometry",
@@ -461,7 +485,11 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
             source: "§7.2.2, Fig 7.16a".into(),
             claim: "the neighbours' bisector ends on the sensor direction".into(),
             thesis: "bearings symmetric about β_s".into(),
-            ours: format!("worst pause-end bisector offset {}° over {span}", f(db, 2)),
+            ours: format!(
+                "worst pause-end bisector offset {}° over {span}{}",
+                f(db, 2),
+                per_seed(2, 4.0)
+            ),
             verdict: Bound::Below(4.0).judge(db).into(),
             note: format!(
                 "{}° (the behaviour test's bound), true geometry",

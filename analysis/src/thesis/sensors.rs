@@ -292,7 +292,12 @@ pub(super) fn sim_camera_claims(
     let grid_max = rr.last().map_or(f64::NAN, |r| r.range_m);
     let shares = rr
         .iter()
-        .map(|r| format!("{:.1} m {}/{}", r.range_m, r.detected_positions, r.positions))
+        .map(|r| {
+            format!(
+                "{:.1} m {}/{}",
+                r.range_m, r.detected_positions, r.positions
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ");
     let cam = format!(
@@ -317,7 +322,10 @@ pub(super) fn sim_camera_claims(
             "reliably up to 4 m (320×240, 90° FOV)",
             (
                 reliable,
-                format!("reliable to {} m (positions detected: {shares})", f(reliable, 1)),
+                format!(
+                    "reliable to {} m (positions detected: {shares})",
+                    f(reliable, 1)
+                ),
             ),
             Bound::AtLeast(grid_max),
             &format!(

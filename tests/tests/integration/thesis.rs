@@ -527,19 +527,14 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
     // §7.2.1 (L9890–9912): with the baseline law (4.11–4.13), the Fig 7.13a graph (not rigid) and
     // the simulated 90° camera, range errors never converge after the leader first moves, the
     // FOV constraints are broken, neighbours are lost, and the lost-leader trigger (§6.1.1) makes
-    // the followers hover. Ten seeds; the engine's own events and state machine are checked.
-    // On the fitted quiet camera (QUIET_CAMERA), so that the baseline's failure is the law's and
-    // not the pipeline's: on the thesis's 2.5 px camera the formation does not even start on
-    // most seeds (seeds 0–9: no leader move completed on any, neighbours lost on all, followers
-    // WAITING on all), which shows nothing about the law. The s722 comparison uses the set-up in
-    // which §7.2.2 holds (quiet camera, delay compensation on; see the s722 test).
-    let cfg = load_scenario("s721_baseline_camera", &[QUIET_CAMERA]);
-    let fov = load_scenario(
-        "s722_fov_camera",
-        &[QUIET_CAMERA, "estimation.tracker.compensate_delay=true"],
-    );
+    // the followers hover. Ten seeds, on the thesis's camera (`sim90`, each blob within 2.5 px)
+    // and the thesis's tracker, against s722 on the same camera and seeds (issue 22: with the
+    // §5.1.1.1 extraction the aperture-controlled square keeps its neighbours on this camera, so
+    // the baseline's failure is the law's, not the pipeline's).
+    let cfg = load_scenario("s721_baseline_camera", &[]);
+    let fov = load_scenario("s722_fov_camera", &[]);
     let seeds = 0..10u64;
-    let (mut lost_seeds, mut wait_seeds, mut all_wait_seeds) = (0, 0, 0);
+    let (mut lost_seeds, mut wait_seeds, mut all_wait_seeds, mut broke) = (0, 0, 0, 0);
     for seed in seeds.clone() {
         let r = fov_run(&cfg, seed);
         let c = fov_run(&fov, seed);
@@ -555,40 +550,32 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
             r.moves,
             r.m1_max
         );
-        assert!(
-            r.moves >= 1,
-            "seed {seed}: the leader never completed a move"
-        );
         // Bound [documented]: the whole square's error, time-averaged from the end of the first
         // move, stays above 10 cm (6.7 % of the edge): the flex of the designed 4-cycle is never
-        // undone. The same seed with aperture control, at its pause ends, must be below half of
-        // it, so the bound tests the graph/law and not the camera noise.
-        assert!(
-            r.square_err_after_first_move > 0.10,
-            "seed {seed}: the baseline square re-converged ({:.3} m)",
-            r.square_err_after_first_move
-        );
-        // At the ends of the leader's pauses the aperture-controlled square is back in shape
-        // (see the s722 test), so compare there.
-        assert!(
-            c.square_err_pauses < 0.5 * r.square_err_after_first_move,
-            "seed {seed}: aperture control {:.3} m vs baseline {:.3} m",
-            c.square_err_pauses,
-            r.square_err_after_first_move
-        );
+        // undone; and the same seed with aperture control, at its pause ends, is below half of
+        // it, so the bound tests the graph/law and not the camera noise. A seed whose leader
+        // never completed a move shows nothing either way.
+        if r.moves >= 1
+            && r.square_err_after_first_move > 0.10
+            && c.square_err_pauses < 0.5 * r.square_err_after_first_move
+        {
+            broke += 1;
+        }
         lost_seeds += usize::from(r.lost_out_of_view > 0);
         wait_seeds += usize::from(!r.waiting_at_end.is_empty());
         all_wait_seeds += usize::from(r.waiting_at_end.len() == 3);
     }
     eprintln!(
-        "s721: neighbours left the view on {lost_seeds}/10 seeds, followers WAITING at the end on \
-         {wait_seeds}/10, all three on {all_wait_seeds}/10"
+        "s721: flexed and worse than s722 on {broke}/10 seeds, neighbours left the view on \
+         {lost_seeds}/10, followers WAITING at the end on {wait_seeds}/10, all three on \
+         {all_wait_seeds}/10"
     );
-    // Bounds [documented, measured 9/10 and 8/10 when written]: a neighbour leaves the true
-    // FOV/range on at least 8 of 10 seeds, and at least one follower ends in WAITING through the
-    // lost-leader trigger on at least 7 of 10. Not every seed breaks within the run: how fast the
-    // flex of the non-rigid graph grows depends on the random leader moves (model result, see
-    // the issue report).
+    // Bounds [documented; measured by `formation report --compare-thesis` on the sweeps when
+    // written: square error > 0.10 m on 9 of 10 seeds (the tenth unpaired), a neighbour out of
+    // view on 9, a follower waiting on 9]: at least 8 of 10 for the flex, 8 for the lost view,
+    // 7 for the waiting followers. Not every seed breaks within the run: how fast the flex of
+    // the non-rigid graph grows depends on the random leader moves.
+    assert!(broke >= 8, "the baseline flexed on only {broke}/10 seeds");
     assert!(
         lost_seeds >= 8,
         "neighbours left the FOV on {lost_seeds}/10 seeds"
@@ -600,23 +587,22 @@ fn s721_baseline_with_the_camera_does_not_reconverge_loses_neighbours_and_follow
 }
 
 #[test]
-fn s722_on_the_thesis_noise_camera_neighbours_are_lost_and_7_2_2_is_not_reproduced() {
-    // §7.2.2 as shipped: the `sim90` camera with the thesis's pixel noise (each blob uniformly
-    // within 2.5 px, L8250) and the thesis's tracker (no delay compensation). Documented model
-    // result, NOT the thesis's: when written, on seeds 0–5 every run lost neighbours while they
-    // were in view (5–15 `neighbour_lost` events, at most 5 of them out of the true FOV) and
-    // ended with followers WAITING through the lost-leader trigger; no leader move completed
-    // (with delay compensation on: one seed completed its 5 moves, with pause M1 0.12–1.1 m).
-    // Why, by experiment (docs/MODEL.md §5 notes): the P3P poses of the 160 px-focal camera
-    // under 2.5 px noise have range errors up to 1–2 m at 2.1 m (the flip ambiguity within the
-    // 45° tilt filter; |Δr| q99 0.37–1.24 m against Eq 5.6's 0.25 m maximum), which re-start
-    // markers (new extractor slots, IDs decoded anew) and drop tracks. The measurement
-    // covariance (σ_long 0.106 m at 2.1 m, the thesis's fit of the real camera) and a χ² gate
-    // did not rescue it; a 30° tilt filter did partly. This test fails if the pipeline one day
-    // holds the formation on the thesis's camera: then §7.2.2 should be re-tested on it.
+fn s722_on_the_thesis_camera_keeps_every_neighbour_but_the_pause_m1_is_not_reproduced() {
+    // §7.2.2 as shipped: the `sim90` camera with the thesis's pixel noise (each blob within
+    // 2.5 px, L8250, the `blob` reading of δp) and the thesis's tracker (no delay compensation).
+    // Issue 22 (extraction as §5.1.1.1 describes it, P3P flips resolved with the tracker): on
+    // every seed the formation now starts, every leader move is followed by a completed pause,
+    // no neighbour leaves the view, no follower waits, and the bisector ends on β_s (Fig 7.16a).
+    // Before it, every seed lost neighbours in view and no leader move completed. What is still
+    // NOT the thesis's: the square's M1 at the pause ends. When written, `formation report
+    // --compare-thesis` on sweeps/s722_fov_camera.toml gave worst pause-end M1 0.210 m and
+    // |α − α_d| 6.8°, every pause within M1 < 0.10 m on 3 of 10 seeds (with delay
+    // compensation 3 of 10, with the refinement 6 of 10, on the `sim90_pair` reading 8 of 10).
+    // The camera's range noise at the 2.1 m diagonal (Eq 5.6 ≈ 0.25 m with δp = 2.5 px; the
+    // measured 99.7 % range error is ≈ 1.5–1.8× it) is what the pause M1 carries.
     let cfg = load_scenario("s722_fov_camera", &[]);
-    let (mut broken, mut lost_in_view) = (0, 0);
-    for seed in 0..6u64 {
+    let mut held = 0;
+    for seed in 0..10u64 {
         let r = fov_run(&cfg, seed);
         eprintln!(
             "s722 thesis camera seed {seed}: moves {}, M1 max {:.2}, lost {} ({} out of view), \
@@ -628,19 +614,32 @@ fn s722_on_the_thesis_noise_camera_neighbours_are_lost_and_7_2_2_is_not_reproduc
             r.waiting_at_end,
             r.pauses_text()
         );
-        let holds = !r.pauses.is_empty()
-            && r.lost == 0
-            && r.waiting_at_end.is_empty()
-            && r.pauses
-                .iter()
-                .all(|p| p.0 < 0.10 && p.1 < 6.0 && p.2 < 4.0);
-        broken += usize::from(!holds);
-        lost_in_view += usize::from(r.lost > r.lost_out_of_view);
+        assert!(!r.pauses.is_empty(), "seed {seed}: no completed pause");
+        assert_eq!(
+            r.lost_out_of_view, 0,
+            "seed {seed}: a neighbour left the view"
+        );
+        assert!(r.waiting_at_end.is_empty(), "seed {seed}: a follower waits");
+        for (k, p) in r.pauses.iter().enumerate() {
+            assert!(
+                p.2 < 4.0,
+                "seed {seed} pause {k}: bisector {:.1}° off β_s",
+                p.2
+            );
+        }
+        held += usize::from(
+            r.lost == 0
+                && r.pauses
+                    .iter()
+                    .all(|p| p.0 < 0.10 && p.1 < 6.0 && p.2 < 4.0),
+        );
     }
-    assert!(broken >= 5, "§7.2.2 held on {} of 6 seeds", 6 - broken);
+    eprintln!("s722 on the thesis camera: every pause within the §7.2.2 bounds on {held}/10");
+    // Fails when the pipeline one day holds §7.2.2's M1 on the thesis's camera on ≥ 9 of 10
+    // seeds (the issue's criterion): then this test becomes the reproduction.
     assert!(
-        lost_in_view >= 5,
-        "neighbours lost while in view on only {lost_in_view} of 6 seeds"
+        held < 9,
+        "§7.2.2 held on {held} of 10 seeds: update this test"
     );
 }
 

@@ -26,8 +26,8 @@ use super::blobs::Image;
 use super::id::IdDecoder;
 use super::marker::MarkerLayout;
 use super::p3p::{self, Pose};
-use super::refine;
 use super::projection::Intrinsics;
+use super::refine;
 use crate::math::wrap_pi;
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 
@@ -329,7 +329,9 @@ impl Extractor {
                     continue;
                 }
                 let sl = &self.slots[o];
-                if sl.active && !sl.detected_now && same_marker(p, &predict(sl, t_s, omega_c), &h.pose)
+                if sl.active
+                    && !sl.detected_now
+                    && same_marker(p, &predict(sl, t_s, omega_c), &h.pose)
                 {
                     self.slots[o].active = false;
                 }
@@ -501,7 +503,9 @@ impl Extractor {
         if n_assoc == 3 {
             // Three beacons: the missing one is checked against its projection from the
             // previous image.
-            let miss = (0..4).find(|&k| assoc[k] == usize::MAX).expect("one missing");
+            let miss = (0..4)
+                .find(|&k| assoc[k] == usize::MAX)
+                .expect("one missing");
             let tri = TRIPLES[miss];
             if let Some(h) = self.three_blob(
                 p,

@@ -36,13 +36,13 @@ pub mod refine;
 
 use super::{Capture, RelMeasurement, RelativeSensor};
 use crate::dynamics::QuadState;
+use crate::estimation::neighbour_tracker::NeighbourTracker;
 use crate::math::euler;
 use crate::spatial::SpatialGrid;
 use crate::world::World;
 use blobs::{CameraPose, Image, ImageModel, Scene};
 use config::CameraConfig;
 use covariance::CovarianceParams;
-use crate::estimation::neighbour_tracker::NeighbourTracker;
 use extraction::{ExtractParams, Extractor, Prior, pruning_metrics};
 use id::IdCode;
 use marker::{BodyShape, CameraMount, MarkerLayout, Occluder};

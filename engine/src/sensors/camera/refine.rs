@@ -123,7 +123,8 @@ mod tests {
         let mut out = [Vector3::zeros(); 4];
         for k in 0..4 {
             let x = pose.apply(&pts[k]);
-            out[k] = Vector3::new(1.0, x.y / x.x + noise[k][0], x.z / x.x + noise[k][1]).normalize();
+            out[k] =
+                Vector3::new(1.0, x.y / x.x + noise[k][0], x.z / x.x + noise[k][1]).normalize();
         }
         out
     }
@@ -152,7 +153,16 @@ mod tests {
         assert!((p.t - truth.t).norm() < 1e-6);
         assert!((p.r - truth.r).norm() < 1e-6);
         // Noisy bearings: the refined cost is no larger than the start's.
-        let fn_ = bearings(&truth, &pts, &[[0.004, -0.002], [-0.003, 0.001], [0.0, 0.005], [0.002, 0.002]]);
+        let fn_ = bearings(
+            &truth,
+            &pts,
+            &[
+                [0.004, -0.002],
+                [-0.003, 0.001],
+                [0.0, 0.005],
+                [0.002, 0.002],
+            ],
+        );
         let c0 = cost(&truth, &pts, &fn_, 160.0).unwrap();
         let (_, c1) = refine(&truth, &pts, &fn_, 160.0);
         assert!(c1 < c0, "{c1} {c0}");

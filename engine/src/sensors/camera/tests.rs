@@ -907,11 +907,8 @@ fn grid_yaw_medians(cfg: &CameraConfig, seed: u64) -> Vec<(f64, f64, [f64; 5])> 
                             r * ee.sin(),
                         );
                         let mut t = at(rel.x, rel.y, 1.0 + rel.z, 0.0);
-                        t.q_wb = UnitQuaternion::from_euler_angles(
-                            0.0,
-                            p.to_radians(),
-                            y.to_radians(),
-                        );
+                        t.q_wb =
+                            UnitQuaternion::from_euler_angles(0.0, p.to_radians(), y.to_radians());
                         let states = vec![at(0.0, 0.0, 1.0, 0.0), t];
                         let cp = cam.camera(&states[0]);
                         let r_wb = *states[1].q_wb.to_rotation_matrix().matrix();
@@ -951,7 +948,11 @@ fn grid_yaw_medians(cfg: &CameraConfig, seed: u64) -> Vec<(f64, f64, [f64; 5])> 
                         }
                         let med = |v: &mut Vec<f64>| {
                             v.sort_by(f64::total_cmp);
-                            if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+                            if v.is_empty() {
+                                f64::NAN
+                            } else {
+                                v[v.len() / 2]
+                            }
                         };
                         out_v.push((med(&mut errs), med(&mut oracle), [r, b, e, y, p]));
                     }
@@ -972,7 +973,10 @@ fn grid_yaw_medians(cfg: &CameraConfig, seed: u64) -> Vec<(f64, f64, [f64; 5])> 
 /// foreshortening) — and is asserted on `sim90_pair` (each blob within 1.25 px).
 #[test]
 fn no_static_position_keeps_a_wrong_pose_on_the_thesis_camera() {
-    for (preset, flat) in [(CameraPreset::Sim90, false), (CameraPreset::Sim90Pair, true)] {
+    for (preset, flat) in [
+        (CameraPreset::Sim90, false),
+        (CameraPreset::Sim90Pair, true),
+    ] {
         let cfg = CameraConfig {
             preset,
             ..Default::default()
@@ -980,13 +984,19 @@ fn no_static_position_keeps_a_wrong_pose_on_the_thesis_camera() {
         let (mut worst, mut worst_excess) = ((0.0f64, [0.0; 5]), 0.0f64);
         for seed in 0..3 {
             for (med, orc, pos) in grid_yaw_medians(&cfg, seed) {
-                assert!(med.is_finite(), "{preset:?} seed {seed} {pos:?}: never detected");
+                assert!(
+                    med.is_finite(),
+                    "{preset:?} seed {seed} {pos:?}: never detected"
+                );
                 if med > worst.0 {
                     worst = (med, pos);
                 }
                 worst_excess = worst_excess.max(med - orc);
                 if flat {
-                    assert!(med <= 10.0, "{preset:?} seed {seed} {pos:?}: median {med:.1}°");
+                    assert!(
+                        med <= 10.0,
+                        "{preset:?} seed {seed} {pos:?}: median {med:.1}°"
+                    );
                 } else {
                     assert!(
                         med <= 10.0 || med <= orc + 3.0,
