@@ -23,12 +23,13 @@
 
 mod build;
 mod faults;
+pub mod script;
 mod sensing;
 mod steering;
 pub mod timeline;
 pub mod vehicle;
 
-pub use build::advisories;
+pub use build::{advisories, resolve_auto};
 pub use sensing::SensorSystem;
 
 use crate::autopilot::FlightMode;

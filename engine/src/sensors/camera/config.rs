@@ -396,15 +396,24 @@ impl CameraConfig {
             ("prune_min_range_m", self.prune_min_range_m),
             ("sigma_c4_factor", self.sigma_c4_factor),
         ];
+        // Upper bounds \[chosen\]: 1e6 of each unit (m, px, ms, s, degrees capped below) is
+        // beyond any camera, marker or timing, and keeps products with them finite.
         for (key, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                bad(key, "a value > 0", v.to_string());
+            if !(v > 0.0 && v <= 1.0e6) {
+                bad(key, "a value > 0 and ≤ 1e6", v.to_string());
             }
         }
         if let Some(b) = self.blob_noise_px
-            && !(b.is_finite() && b >= 0.0)
+            && !(b.is_finite() && (0.0..=20.0).contains(&b))
         {
-            bad("blob_noise_px", "a value ≥ 0", b.to_string());
+            bad("blob_noise_px", "a bound in 0..=20 px", b.to_string());
+        }
+        if !(self.max_marker_tilt_deg <= 90.0) {
+            bad(
+                "max_marker_tilt_deg",
+                "an angle in (0, 90] degrees",
+                self.max_marker_tilt_deg.to_string(),
+            );
         }
         let nonneg = [
             ("pixel_noise_px", self.pixel_noise_px),
@@ -416,8 +425,8 @@ impl CameraConfig {
             ("delay_ms", self.delay_ms),
         ];
         for (key, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                bad(key, "a value ≥ 0", v.to_string());
+            if !(v >= 0.0 && v <= 1.0e6) {
+                bad(key, "a value in 0..=1e6", v.to_string());
             }
         }
         if let Some(PixelNoise::Gaussian { std_px }) = self.pixel_noise {
