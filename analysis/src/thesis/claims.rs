@@ -65,7 +65,7 @@ pub struct ClaimSpec {
     pub thesis: String,
     /// The test.
     pub kind: Kind,
-    /// `"< x"`, `"≤ x"`, `"> x"` or `"≈ x"`: the bound ours is judged by, if any.
+    /// `"< x"`, `"≤ x"`, `"> x"`, `"≥ x"` or `"≈ x"`: the bound ours is judged by, if any.
     #[serde(default)]
     pub bound: Option<String>,
     /// Proportions: the names of the thesis's percentages, in the order of `thesis_pct`.
@@ -112,6 +112,7 @@ pub fn parse_bound(s: &str) -> Result<Bound, String> {
         "<" => Ok(Bound::Below(x)),
         "≤" => Ok(Bound::AtMost(x)),
         ">" => Ok(Bound::Above(x)),
+        "≥" => Ok(Bound::AtLeast(x)),
         "≈" => Ok(Bound::About(x)),
         _ => Err(format!(
             "bound `{s}`: expected `< x`, `≤ x`, `> x` or `≈ x`"

@@ -416,12 +416,32 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         };
         let m1 = all(0);
         let span = format!("{pauses} pauses of {} seeds", s722.len());
+        // Seeds on which every pause meets the bound (and nothing was lost), for the reader:
+        // the verdict stays on the worst pause.
+        let seeds_ok = |i: usize, b: f64| {
+            s722.iter()
+                .filter(|r| {
+                    !r.pauses.is_empty()
+                        && r.lost_out_of_view == 0
+                        && !r.waiting_at_end
+                        && r.pauses.iter().all(|p| [p.0, p.1, p.2][i] < b)
+                })
+                .count()
+        };
+        let per_seed = |i: usize, b: f64| {
+            format!(
+                "; every pause within it on {} of {} seeds",
+                seeds_ok(i, b),
+                s722.len()
+            )
+        };
         out.push(judge(
             "s722_reconverges",
             Measured::new(format!(
                 "worst pause-end M1 {} m over {span}; seeds without a completed pause {no_pause}, \
-                 with a neighbour lost {lost}, with a follower waiting {wait}",
-                f(m1, 3)
+                 with a neighbour lost {lost}, with a follower waiting {wait}{}",
+                f(m1, 3),
+                per_seed(0, 0.10)
             ))
             .value(m1)
             .tests([intact]),
@@ -430,8 +450,9 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         out.push(judge(
             "s722_apertures",
             Measured::new(format!(
-                "worst pause-end |α − α_d| {}° over {span}",
-                f(da, 2)
+                "worst pause-end |α − α_d| {}° over {span}{}",
+                f(da, 2),
+                per_seed(1, 6.0)
             ))
             .value(da),
         ));
@@ -439,8 +460,9 @@ pub(super) fn fov_claims(s721: &[FovRun], s722: &[FovRun], out: &mut Vec<Claim>)
         out.push(judge(
             "s722_bisector",
             Measured::new(format!(
-                "worst pause-end bisector offset {}° over {span}",
-                f(db, 2)
+                "worst pause-end bisector offset {}° over {span}{}",
+                f(db, 2),
+                per_seed(2, 4.0)
             ))
             .value(db),
         ));

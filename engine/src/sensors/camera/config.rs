@@ -14,8 +14,29 @@ pub enum CameraPreset {
     /// i.e. ≈ 72° × 57° by Eq 5.9. Used by the §7.1.1 characterisation (Table 7.1, Fig 7.6).
     Real,
     /// The simulated camera of the §7.2 formation scenarios: 90° horizontal FOV (§7.2.1, L9844), so
-    /// f = 160 px at 320 px by Eq 5.9.
+    /// f = 160 px at 320 px by Eq 5.9; each blob displaced by up to δp = 2.5 px (the `blob`
+    /// reading of δp, [`DeltaPReading::Blob`]).
     Sim90,
+    /// The same camera with the other reading of δp ([`DeltaPReading::Pair`]): each blob
+    /// displaced by up to δp/2 = 1.25 px, so that a blob pair's distance errs by at most δp. A
+    /// sensitivity case, not the thesis's camera as we read it.
+    Sim90Pair,
+}
+
+/// What δp of Eq 5.6 bounds in the simulated image (MODEL §5; the reading is argued in
+/// docs/MODEL.md §5 "δp: a blob or a blob pair").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeltaPReading {
+    /// δp bounds the displacement of each blob centre: "perturbations to the blob positions …
+    /// according to a maximum of 2.5 pixels around the ideal blob position. This value
+    /// corresponds to the value of δp" (§6.2.1, L8250–8252), the one passage that describes the
+    /// simulated camera. Per-blob bound = δp; a pair distance then errs by up to 2 δp.
+    Blob,
+    /// δp bounds the error of a blob pair's distance, as Eq 5.6 defines it ("an error on the
+    /// observed circle diameter", L4737) and §7.1.1.2 measured it ("half of the average of the
+    /// distance fluctuation observed for each blob pair", L8936–8940). Per-blob bound = δp/2.
+    Pair,
 }
 
 impl CameraPreset {
@@ -23,7 +44,25 @@ impl CameraPreset {
     pub fn focal_px(self, width_px: u32) -> f64 {
         match self {
             CameraPreset::Real => 220.0 * width_px as f64 / 320.0,
-            CameraPreset::Sim90 => focal_from_hfov(width_px, 90.0),
+            CameraPreset::Sim90 | CameraPreset::Sim90Pair => focal_from_hfov(width_px, 90.0),
+        }
+    }
+
+    /// The preset's name, as in TOML.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraPreset::Real => "real",
+            CameraPreset::Sim90 => "sim90",
+            CameraPreset::Sim90Pair => "sim90_pair",
+        }
+    }
+
+    /// The preset's reading of δp: `sim90_pair` a pair bound, the others a blob bound (the real
+    /// preset's Gaussian is fitted to Table 7.1 within the 2.5 px bound either way).
+    pub fn delta_p_reading(self) -> DeltaPReading {
+        match self {
+            CameraPreset::Sim90Pair => DeltaPReading::Pair,
+            CameraPreset::Real | CameraPreset::Sim90 => DeltaPReading::Blob,
         }
     }
 
@@ -41,7 +80,7 @@ impl CameraPreset {
     pub fn pixel_noise(self) -> PixelNoise {
         match self {
             CameraPreset::Real => PixelNoise::Gaussian { std_px: 0.25 },
-            CameraPreset::Sim90 => PixelNoise::UniformDisc {},
+            CameraPreset::Sim90 | CameraPreset::Sim90Pair => PixelNoise::UniformDisc {},
         }
     }
 }
@@ -62,6 +101,15 @@ pub enum PixelNoise {
         std_px: f64,
     },
 }
+
+/// The proportionality constant of σc4 to Eq 5.8's pixel-error prediction δp_c (§7.1.1.1,
+/// L8640–8645, "manually selected") [chosen: 3. The check error of a correct four-blob
+/// association is the fourth blob's own offset plus the offset P3P on the other three puts into
+/// its projection; on the `sim90` grid (2.5 px per blob, 1–3.5 m) a constant of 2 rejected
+/// correct associations at 2.5–3.5 m (37, 23 and 9 of 54 positions detected, against 39, 24, 9
+/// with 3) and let fewer of them win over wrong ones (worst position's ψ_ij q99.7 at 2 m 160°
+/// with 2, 81° with 3); 4 admitted more wrong associations (q99.7 150° at 2 m)].
+pub const SIGMA_C4_PER_EQ_5_8: f64 = 3.0;
 
 /// Eq 5.9: `f = N_ph / (2 tan(θ_h / 2))` \[px\], `hfov_deg` in degrees.
 pub fn focal_from_hfov(width_px: u32, hfov_deg: f64) -> f64 {
@@ -104,6 +152,13 @@ pub struct CameraConfig {
     /// Bound of the pixel noise of each blob centre, δp of Eq 5.6 \[px\] (thesis: at most
     /// 2.5 px, §6.2.1, L8250, the value found in §7.1.1.2), for every noise model.
     pub pixel_noise_px: f64,
+    /// What δp (`pixel_noise_px`) bounds: `blob` (each blob centre within δp) or `pair` (each
+    /// within δp/2, so a blob pair's distance within δp); none = the preset's (`sim90_pair`:
+    /// `pair`, the others `blob`; see [`DeltaPReading`]).
+    pub delta_p_reading: Option<DeltaPReading>,
+    /// The per-blob bound of the pixel noise \[px\]; none = from δp by the reading. Given, it
+    /// wins over the reading (δp stays the Eq 5.6 figure the analysis compares with).
+    pub blob_noise_px: Option<f64>,
     /// The distribution inside the bound; none = the preset's ([`CameraPreset::pixel_noise`]:
     /// `sim90` uniform on the disc \[thesis\], `real` a Gaussian of σ 0.25 px \[fitted to Table
     /// 7.1\]).
@@ -131,10 +186,17 @@ pub struct CameraConfig {
     pub sigma_c3: Option<f64>,
     /// Closest range the pruning thresholds must admit \[m\] [chosen: 0.5 m].
     pub prune_min_range_m: f64,
-    /// σc4 = this × `pixel_noise_px` \[px\]: the maximum reprojection error of the fourth beacon
-    /// (§7.1.1.1, L8644: proportional to the Eq 5.8 pixel error with a manual constant)
-    /// [chosen: 2.0].
+    /// σc4 = this × δp_c \[px\]: the maximum reprojection error of the fourth beacon, δp_c being
+    /// the pixel error of a blob centre that Eq 5.8 maps to the bearing error (the per-blob
+    /// bound of the pixel noise, floored at 0.5 px) — "σc4 is made proportional to those
+    /// predictions, with a manually selected proportionality constant" (§7.1.1.1, L8640–8645)
+    /// [chosen: [`SIGMA_C4_PER_EQ_5_8`] = 3].
     pub sigma_c4_factor: f64,
+    /// Refine each validated P3P pose by Levenberg–Marquardt on the reprojection error of every
+    /// matched beacon (beyond the thesis, docs/DEPARTURES.md; the thesis selects and validates
+    /// the P3P solution with the fourth beacon only, §5.1.1.1, L4384–4393) [default false, as
+    /// printed].
+    pub refine: bool,
     /// σc5: minimum pixel count of an ID blob \[px\] [chosen: 2.0].
     pub sigma_c5_px: f64,
     /// The ID beacon is searched within `max(3 px, 0.15 × the marker's image diameter)` of its
@@ -203,6 +265,8 @@ impl Default for CameraConfig {
             k1: 0.0,
             k2: 0.0,
             pixel_noise_px: 2.5,
+            delta_p_reading: None,
+            blob_noise_px: None,
             pixel_noise: None,
             marker_circumsphere_m: 0.28,
             diffuser_m: 0.02,
@@ -212,7 +276,8 @@ impl Default for CameraConfig {
             sigma_c2: None,
             sigma_c3: None,
             prune_min_range_m: 0.5,
-            sigma_c4_factor: 2.0,
+            sigma_c4_factor: SIGMA_C4_PER_EQ_5_8,
+            refine: false,
             sigma_c5_px: 2.0,
             id_roi_noise_factor: 3.0,
             false_blobs_per_frame: 0.0,
@@ -243,6 +308,22 @@ impl CameraConfig {
             (None, Some(h)) => focal_from_hfov(self.width_px, h),
             (None, None) => self.preset.focal_px(self.width_px),
         }
+    }
+
+    /// The reading of δp in force: `delta_p_reading`, else the preset's.
+    pub fn resolved_delta_p_reading(&self) -> DeltaPReading {
+        self.delta_p_reading
+            .unwrap_or_else(|| self.preset.delta_p_reading())
+    }
+
+    /// The per-blob bound of the pixel noise in force \[px\]: `blob_noise_px`, else δp
+    /// (`blob` reading) or δp/2 (`pair`).
+    pub fn resolved_blob_noise_px(&self) -> f64 {
+        self.blob_noise_px
+            .unwrap_or(match self.resolved_delta_p_reading() {
+                DeltaPReading::Blob => self.pixel_noise_px,
+                DeltaPReading::Pair => 0.5 * self.pixel_noise_px,
+            })
     }
 
     /// The pixel-noise model in force: `pixel_noise`, else the preset's.
@@ -322,6 +403,11 @@ impl CameraConfig {
                 bad(key, "a value > 0 and ≤ 1e6", v.to_string());
             }
         }
+        if let Some(b) = self.blob_noise_px
+            && !(b.is_finite() && (0.0..=20.0).contains(&b))
+        {
+            bad("blob_noise_px", "a bound in 0..=20 px", b.to_string());
+        }
         if !(self.max_marker_tilt_deg <= 90.0) {
             bad(
                 "max_marker_tilt_deg",
@@ -346,7 +432,7 @@ impl CameraConfig {
         if let Some(PixelNoise::Gaussian { std_px }) = self.pixel_noise {
             if !(std_px.is_finite() && std_px >= 0.0) {
                 bad("pixel_noise.std_px", "a σ ≥ 0 px", std_px.to_string());
-            } else if std_px > 0.0 && self.pixel_noise_px < 0.5 * std_px {
+            } else if std_px > 0.0 && self.resolved_blob_noise_px() < 0.5 * std_px {
                 bad(
                     "pixel_noise_px",
                     "a bound ≥ half of pixel_noise.std_px (the truncated Gaussian is redrawn \
