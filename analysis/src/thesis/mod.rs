@@ -11,7 +11,7 @@
 //! (§7.3.3, L11088).
 //!
 //! The claims themselves — source, words, the thesis's figure, the kind of test, its bound, the
-//! metric it reads, the note — are one table, `claims.toml` ([`claims`]), which docs/CLAIMS.md
+//! metric it reads, the note — are one table, `claims.toml` ([`claims`](mod@claims)), which docs/CLAIMS.md
 //! prints; the modules here compute our side of each and [`claims::judge`] gives the verdict.
 //! Every figure is computed from the `runs`, `segments`, `series` and `measurements` tables,
 //! which hold ground-truth metrics (MODEL §9); nothing is read from the thesis but the figures
