@@ -12,7 +12,7 @@ use super::sweep::SweepArgs;
 /// The options of a study command, beside its own `--quick`.
 #[derive(Debug, Args)]
 pub struct StudyArgs {
-    /// Output root [default: results/<command>, or results/<command>-quick].
+    /// Output root [default: results/COMMAND, or results/COMMAND-quick].
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parallel runs [default: all cores, or SLURM_CPUS_PER_TASK].
