@@ -229,7 +229,7 @@ impl UncertaintyConfig {
                 self.thrust_noise_hold_s.to_string(),
             );
         }
-        if !(self.ahrs_bias_std_deg >= 0.0 && self.ahrs_bias_std_deg <= 30.0) {
+        if !(0.0..=30.0).contains(&self.ahrs_bias_std_deg) {
             bad(
                 "ahrs_bias_std_deg",
                 "a σ in 0..=30 degrees",

@@ -222,14 +222,14 @@ impl FormationConfig {
                 self.height_m.to_string(),
             );
         }
-        if !(self.start_spread_m >= 0.0 && self.start_spread_m <= 1.0e3) {
+        if !(0.0..=1.0e3).contains(&self.start_spread_m) {
             bad(
                 "start_spread_m",
                 "a distance in 0..=1000 m",
                 self.start_spread_m.to_string(),
             );
         }
-        if !(self.start_yaw_spread_deg >= 0.0 && self.start_yaw_spread_deg <= 180.0) {
+        if !(0.0..=180.0).contains(&self.start_yaw_spread_deg) {
             bad(
                 "start_yaw_spread_deg",
                 "an angle in 0..=180 degrees",

@@ -114,14 +114,14 @@ impl TimelineEvent {
     /// is checked by the root.
     pub fn issues(&self) -> Vec<ConfigIssue> {
         let mut v = Vec::new();
-        if !(self.t_s >= 0.0 && self.t_s <= 1.0e6) {
+        if !(0.0..=1.0e6).contains(&self.t_s) {
             v.push(ConfigIssue::new(
                 "t_s",
                 "a time in 0..=1e6 s",
                 self.t_s.to_string(),
             ));
         }
-        if !(self.delay_s >= 0.0 && self.delay_s <= 1.0e6) {
+        if !(0.0..=1.0e6).contains(&self.delay_s) {
             v.push(ConfigIssue::new(
                 "delay_s",
                 "a delay in 0..=1e6 s",
@@ -129,7 +129,7 @@ impl TimelineEvent {
             ));
         }
         if let Some(to) = self.timeout_s {
-            if !(to >= 0.0 && to <= 1.0e6) {
+            if !(0.0..=1.0e6).contains(&to) {
                 v.push(ConfigIssue::new(
                     "timeout_s",
                     "a time in 0..=1e6 s",
@@ -158,7 +158,7 @@ impl TimelineEvent {
             ));
         }
         if let Some(z) = self.z_m
-            && !(z >= 0.0 && z <= 1.0e3)
+            && !(0.0..=1.0e3).contains(&z)
         {
             v.push(ConfigIssue::new(
                 "z_m",

@@ -339,7 +339,7 @@ impl CameraConfig {
             ("delay_ms", self.delay_ms),
         ];
         for (key, v) in nonneg {
-            if !(v >= 0.0 && v <= 1.0e6) {
+            if !(0.0..=1.0e6).contains(&v) {
                 bad(key, "a value in 0..=1e6", v.to_string());
             }
         }
