@@ -142,12 +142,11 @@ fn a_second_writer_is_refused_until_the_first_dies_then_one_row_per_run() {
         assert!(err.contains("--resume (nothing was written)"), "{err}");
         first.kill().unwrap(); // SIGKILL
         first.wait().unwrap();
-        // The lock died with its holder: the second writer starts at once.
-        let t = Instant::now();
+        // The lock died with its holder: the second writer is not refused and writes every row
+        // (no wall-clock bound: tests never assert timings, and a loaded machine is slow).
         let o = formation(&args);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         eprintln!("after kill -9: {}", stderr(&o).lines().last().unwrap_or(""));
-        assert!(t.elapsed() < Duration::from_secs(60));
         if shard.is_some() {
             for k in ["1/3", "3/3"] {
                 let mut a = args.clone();
