@@ -183,7 +183,13 @@ pub fn resolve_auto(cfg: &ScenarioConfig) -> ScenarioConfig {
         if ir.ids.codes.is_auto() {
             let thesis = BOOK_CODES / nb;
             let codes = if !auto_channel || heard <= thesis {
-                BOOK_CODES
+                // Within the book at a fixed distance (d_min 5 holds 18).
+                match ir.ids.d_min {
+                    OrAuto::Fixed(d) => BOOK_CODES
+                        .min(CodeBook::book_of(d, 4096).seqs.len())
+                        .max(nb),
+                    OrAuto::Auto => BOOK_CODES,
+                }
             } else {
                 let want = nb * heard.min(cap);
                 // Within the book at a fixed distance (its size is then what the note reports).

@@ -155,9 +155,12 @@ impl IrConfig {
             .len()
             .max(1);
         let have = super::ids::CodeBook::book_of(d, 4096).seqs.len();
-        let Some(want) = self.ids.codes.fixed() else {
-            return Vec::new();
-        };
+        // An "auto" book takes at most what the book holds: it must hold one code per beacon.
+        let want = self
+            .ids
+            .codes
+            .fixed()
+            .unwrap_or(nb.max(have.min(super::ids::BOOK_CODES)));
         if want < nb || want > have {
             return vec![ConfigIssue::new(
                 "ids.codes",
