@@ -108,10 +108,11 @@ fn replay(
     prefix: &str,
     notes: &mut Vec<String>,
 ) -> Result<Option<PathBuf>, AnalysisError> {
-    use crate::export::{ExportError, export_run, traced_runs};
+    use crate::export::{export_run, traced_runs};
+    // Any failure of the replay (including a dataset the exporter's stricter reader refuses) is
+    // a warning note: the report's tables and plots do not depend on it.
     let first = match traced_runs(dir) {
         Ok(ids) => ids.into_iter().next(),
-        Err(ExportError::Analysis(e)) => return Err(e),
         Err(e) => {
             notes.push(format!("warning: no replay: {e}"));
             None
@@ -134,7 +135,6 @@ fn replay(
             ));
             Ok(Some(path))
         }
-        Err(ExportError::Analysis(e)) => Err(e),
         Err(e) => {
             notes.push(format!("warning: no replay of run `{id}`: {e}"));
             Ok(None)
