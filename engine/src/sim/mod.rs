@@ -229,7 +229,7 @@ impl Simulation {
     /// When the steering driver started (the timeline's first `steer`), if it has: the start of
     /// the thesis's manoeuvres (L10384), where the thesis-window M1 opens.
     pub fn steer_started_s(&self) -> Option<f64> {
-        self.steering.started_s()
+        self.steering.first_started_s()
     }
     /// The course teleoperator's point on the course centreline at the formation's progress so
     /// far (the largest arc length reached, so it never goes back), when that driver runs.

@@ -187,7 +187,7 @@ impl Steering {
     }
 
     /// When the first `steer` command came.
-    pub(super) fn started_s(&self) -> Option<f64> {
+    pub(super) fn first_started_s(&self) -> Option<f64> {
         self.first_started_s
     }
 

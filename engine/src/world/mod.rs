@@ -158,7 +158,7 @@ pub struct CourseConfig {
     pub contact: ContactModel,
     /// With `contact = "crash"`: the impact speed (normal to an obstacle's surface, or the
     /// approach speed of two UAVs) above which a UAV crashes \[m/s\]
-    /// ([`DEFAULT_CRASH_SPEED_MPS`], [chosen] from the rotor's survival speed).
+    /// ([`DEFAULT_CRASH_SPEED_MPS`], \[chosen\] from the rotor's survival speed).
     pub crash_speed_mps: f64,
     /// UAV–UAV contacts: `pass` (through each other) | `solid` (like obstacles) [chosen default
     /// `pass`, so every scenario that does not set it stays bit-identical; the §7.2.4 scenarios
